@@ -1,0 +1,38 @@
+"""adrswarm: top-down design of robot-swarm control policies with advection-diffusion-reaction models.
+
+    >>> import adrswarm
+    >>> scenario = adrswarm.scenarios.pollination(params="par1", n_robots=10_000)
+    >>> result = adrswarm.simulate(scenario, model="macro")
+    >>> result["mass"].sel(species="P1").values[-1]
+"""
+
+__version__ = "0.1.0"
+
+from adrswarm import scenarios
+from adrswarm.compare import compare
+from adrswarm.network import Reaction, compile_network
+from adrswarm.result import load_result, save_result
+from adrswarm.scenario import Scenario, ScenarioError, load_scenario
+from adrswarm.simulate import simulate
+
+__all__ = [
+    "__version__",
+    "Scenario",
+    "ScenarioError",
+    "load_scenario",
+    "simulate",
+    "compare",
+    "save_result",
+    "load_result",
+    "scenarios",
+    "Reaction",
+    "compile_network",
+    "environment",
+]
+
+
+def environment() -> str:
+    """Versions, threads and numba settings, for bug reports (also ``adrswarm info``)."""
+    from adrswarm.info import environment_report
+
+    return environment_report()

@@ -1,0 +1,67 @@
+r"""Error metrics between two Results on the same output grid (model.md 5.7).
+
+``eps_s(t) = (1/G) || x_s^a - x_s^b ||_1`` over the G cell centres is the paper's metric (Fig. 4).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import xarray as xr
+
+__all__ = ["compare", "common_times"]
+
+
+def common_times(a: xr.Dataset, b: xr.Dataset, rtol: float = 1e-9) -> np.ndarray:
+    """Output times present in both Results (to a relative tolerance)."""
+    ta, tb = a["time"].values, b["time"].values
+    scale = max(np.max(np.abs(ta), initial=1.0), np.max(np.abs(tb), initial=1.0))
+    keep = [t for t in ta if np.any(np.abs(tb - t) <= rtol * scale)]
+    return np.asarray(keep)
+
+
+def compare(a: xr.Dataset, b: xr.Dataset) -> xr.Dataset:
+    """Compare Result ``a`` with reference ``b`` at their common times and species.
+
+    Returns a Dataset over (time, species) with
+    ``eps`` [mass/length^d]: mean absolute difference over cells (the paper's eps_s);
+    ``rel_l1`` : ``sum|a-b| / sum|b|`` (NaN where b is zero everywhere);
+    ``max_abs`` : largest cell difference; ``mass_a``, ``mass_b``, ``mass_rel_diff``.
+    """
+    spatial = [d for d in a["concentration"].dims if d not in ("time", "species")]
+    spatial_b = [d for d in b["concentration"].dims if d not in ("time", "species")]
+    if spatial != spatial_b or any(a.sizes[d] != b.sizes[d] for d in spatial):
+        raise ValueError(
+            "Results must share an output grid: "
+            f"{ {d: a.sizes[d] for d in spatial} } vs { {d: b.sizes[d] for d in spatial_b} }"
+        )
+    for d in spatial:
+        if not np.allclose(a[d].values, b[d].values):
+            raise ValueError(f"Results have different {d} cell centres")
+    times = common_times(a, b)
+    if len(times) == 0:
+        raise ValueError("Results have no output time in common")
+    species = [s for s in a["species"].values if s in set(b["species"].values)]
+    ca = _at(a, times, species)
+    cb = _at(b, times, species)
+    diff = np.abs(ca - cb)
+    total_b = np.abs(cb).sum(spatial)
+    ma = a["mass"].sel(species=species).sel(time=times, method="nearest").values
+    mb = b["mass"].sel(species=species).sel(time=times, method="nearest").values
+    out = xr.Dataset(
+        {
+            "eps": diff.mean(spatial),
+            "rel_l1": diff.sum(spatial) / total_b.where(total_b > 0),
+            "max_abs": diff.max(spatial),
+            "mass_a": (("time", "species"), ma),
+            "mass_b": (("time", "species"), mb),
+            "mass_rel_diff": (("time", "species"), np.where(mb != 0, (ma - mb) / np.where(mb != 0, mb, 1), np.nan)),
+        },
+        coords={"time": times, "species": species},
+    )
+    out.attrs.update({"a_model": a.attrs.get("model", "?"), "b_model": b.attrs.get("model", "?")})
+    return out
+
+
+def _at(ds: xr.Dataset, times: np.ndarray, species: list[str]) -> xr.DataArray:
+    c = ds["concentration"].sel(species=species).sel(time=times, method="nearest")
+    return c.assign_coords(time=times)

@@ -1,0 +1,95 @@
+r"""Velocity fields and diffusion: the motion a species follows (model.md 2.1, eq. (1)).
+
+A field is given per axis as numbers or safe expressions of ``x, y, z, t``
+(see :mod:`adrswarm.expression`). :class:`VelocityField` evaluates it and its divergence on
+arrays, and exposes a compiled form for numba kernels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from adrswarm.expression import VARIABLES, Expression
+
+__all__ = ["VelocityField", "CompiledField"]
+
+
+@dataclass(frozen=True)
+class CompiledField:
+    """A velocity field as arrays for kernels.
+
+    uniform : bool; True when every component is a constant (then only ``vector`` matters).
+    vector : float64 [d], the constant velocity when uniform [length/time].
+    ops, args : int64 [d, n_ops] postfix programs per component (padded with OP_CONST 0 at the
+        end; ``lengths`` [d] gives each program's length); consts : float64 [d, n_consts].
+    """
+
+    uniform: bool
+    vector: np.ndarray
+    ops: np.ndarray
+    args: np.ndarray
+    consts: np.ndarray
+    lengths: np.ndarray
+
+
+@dataclass(frozen=True)
+class VelocityField:
+    """Velocity ``v(q, t)`` with one expression per axis."""
+
+    components: tuple[Expression, ...]
+
+    @classmethod
+    def from_spec(cls, spec) -> VelocityField:
+        return cls(tuple(Expression.parse(c) for c in spec))
+
+    @property
+    def dim(self) -> int:
+        return len(self.components)
+
+    @property
+    def is_uniform(self) -> bool:
+        return all(c.is_constant for c in self.components)
+
+    @property
+    def is_time_dependent(self) -> bool:
+        return any("t" in c.variables() for c in self.components)
+
+    @property
+    def vector(self) -> np.ndarray:
+        """The constant velocity [d] of a uniform field."""
+        return np.array([c.constant for c in self.components])
+
+    def __call__(self, points: np.ndarray, t: float = 0.0) -> np.ndarray:
+        """Velocity at points [n, d], shape [n, d] [length/time]."""
+        points = np.atleast_2d(points)
+        return np.stack([c(points, t) for c in self.components], axis=1)
+
+    def divergence_expression(self) -> Expression:
+        return Expression.sum([c.derivative(VARIABLES[a]) for a, c in enumerate(self.components)])
+
+    def divergence(self, points: np.ndarray, t: float = 0.0) -> np.ndarray:
+        """div v at points [n, d], shape [n] [1/time]."""
+        return self.divergence_expression()(points, t)
+
+    @property
+    def is_divergence_free(self) -> bool:
+        div = self.divergence_expression()
+        return div.is_constant and div.constant == 0.0
+
+    def compile(self) -> CompiledField:
+        programs = [c.program() for c in self.components]
+        n_ops = max(len(p[0]) for p in programs)
+        n_consts = max(len(p[2]) for p in programs)
+        ops = np.zeros((self.dim, n_ops), dtype=np.int64)
+        args = np.zeros((self.dim, n_ops), dtype=np.int64)
+        consts = np.zeros((self.dim, n_consts))
+        lengths = np.zeros(self.dim, dtype=np.int64)
+        for a, (o, g, c) in enumerate(programs):
+            ops[a, : len(o)] = o
+            args[a, : len(g)] = g
+            consts[a, : len(c)] = c
+            lengths[a] = len(o)
+        vector = np.array([c.constant if c.is_constant else np.nan for c in self.components])
+        return CompiledField(self.is_uniform, vector, ops, args, consts, lengths)

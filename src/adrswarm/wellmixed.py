@@ -1,0 +1,60 @@
+r"""The well-mixed model: the spatially uniform limit of eq. (7), integrated with scipy.
+
+Every species is spread evenly over the domain, so its concentration is its initial total mass
+divided by the domain volume, and the ADR system reduces to the ODEs ``dx/dt = R(K, x)``.
+"""
+
+from __future__ import annotations
+
+import time as _time
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from adrswarm.options import WellMixedOptions
+from adrswarm.result import make_result
+
+__all__ = ["run", "initial_state"]
+
+
+def initial_state(scenario) -> np.ndarray:
+    """Uniform initial concentration [n_s]: total initial mass over the domain volume."""
+    x0 = scenario.initial_concentration()
+    mass = x0.reshape(len(x0), -1).sum(axis=1) * scenario.grid.cell_volume
+    return mass / scenario.domain.volume
+
+
+def run(scenario, *, seed=None, progress=False, options: WellMixedOptions) -> "xr.Dataset":  # noqa: F821
+    """Integrate the well-mixed ODEs and return a Result on the scenario's output grid."""
+    network = scenario.network
+    times = scenario.output_times()
+    x0 = initial_state(scenario)
+    start = _time.perf_counter()
+    if network.n_reactions == 0:
+        x = np.repeat(x0[None, :], len(times), axis=0)
+    else:
+        sol = solve_ivp(
+            lambda _t, y: network.rates(y),
+            (0.0, scenario.time.t_end),
+            x0,
+            method=options.method,
+            t_eval=times,
+            rtol=options.rtol,
+            atol=options.atol,
+        )
+        if not sol.success:
+            raise RuntimeError(f"well-mixed integration failed: {sol.message}")
+        x = sol.y.T
+    wall = _time.perf_counter() - start
+    shape = (len(times), network.n_species) + (1,) * scenario.dim
+    concentration = np.broadcast_to(x.reshape(shape), (len(times), network.n_species) + scenario.grid.shape)
+    return make_result(
+        scenario,
+        "wellmixed",
+        times,
+        concentration,
+        x * scenario.domain.volume,
+        options=options.model_dump(),
+        seed=None,
+        wall_time=wall,
+    )
