@@ -62,6 +62,10 @@ def _convert(node: ast.AST, text: str) -> tuple:
         if len(node.args) != n_args:
             raise ExpressionError(f"{name}() takes {n_args} argument(s) in {text!r}")
         return ("f", name, *(_convert(a, text) for a in node.args))
+    if isinstance(node, ast.Call):
+        raise ExpressionError(f"only calls of the functions {', '.join(FUNCTIONS)} are allowed in {text!r}")
+    if isinstance(node, ast.Attribute):
+        raise ExpressionError(f"attribute access ('.{node.attr}') is not allowed in {text!r}")
     raise ExpressionError(
         f"{type(node).__name__} is not allowed in {text!r}: only numbers, x, y, z, t, "
         f"+ - * / **, and the functions {', '.join(FUNCTIONS)}"

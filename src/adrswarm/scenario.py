@@ -459,27 +459,37 @@ def _loc(parts) -> str:
             out += f"[{p}]"
         elif p in ("rectangle", "disc", "str", "float", "int", "list[...]", "tuple[...]"):
             continue  # pydantic's union branch labels: noise for the reader
-        elif str(p).startswith(("list[", "tuple[", "literal[", "function-")):
+        elif str(p).startswith(("list[", "tuple[", "literal[", "function-", "tagged-union[")):
             continue
         else:
             out += f".{p}" if out else str(p)
     return out
 
 
+def _num(value) -> str:
+    return f"{value:g}" if isinstance(value, (int, float)) else repr(value)
+
+
 def _format_validation_error(exc: ValidationError) -> list[str]:
     problems: list[str] = []
     seen: set[str] = set()
-    for err in exc.errors(include_url=False):
+    errors = exc.errors(include_url=False)
+    # A field that may be "one item or a list" reports a failure for both forms: keep the
+    # item's, which says what is wrong, and drop "should be a valid list".
+    item_locs = {_loc(e["loc"]) for e in errors if e["type"] != "list_type"}
+    for err in errors:
         loc = _loc(err["loc"])
+        if err["type"] == "list_type" and any(other.startswith(loc) for other in item_locs):
+            continue
         kind = err["type"]
         ctx = err.get("ctx", {})
         got = err.get("input")
         if kind == "greater_than_equal":
-            msg = f"{loc} must be >= {ctx['ge']}, got {got!r}"
+            msg = f"{loc} must be >= {_num(ctx['ge'])}, got {got!r}"
         elif kind == "greater_than":
-            msg = f"{loc} must be > {ctx['gt']}, got {got!r}"
+            msg = f"{loc} must be > {_num(ctx['gt'])}, got {got!r}"
         elif kind == "less_than":
-            msg = f"{loc} must be < {ctx['lt']}, got {got!r}"
+            msg = f"{loc} must be < {_num(ctx['lt'])}, got {got!r}"
         elif kind == "extra_forbidden":
             msg = f"{loc} is not a known key"
         elif kind == "missing":

@@ -1,0 +1,30 @@
+import numpy as np
+
+from adrswarm.geometry import Grid, in_disc, in_rectangle
+from adrswarm.neighbors import CellList
+
+
+def test_grid_centres_and_index_are_consistent():
+    g = Grid((0.0, 0.0), (50.0, 18.0), (50, 18))
+    c = g.centers()
+    assert c.shape == (900, 2) and g.shape == (18, 50) and g.dims == ("y", "x")
+    np.testing.assert_array_equal(g.cell_index(c), np.arange(900))
+    assert g.cell_index(np.array([[50.0, 1.0], [-0.1, 1.0]])).tolist() == [-1, -1]
+    assert g.cell_volume == 1.0
+
+
+def test_half_open_membership():
+    pts = np.array([[1.0, 7.0], [3.0, 7.0], [2.9, 9.99]])
+    assert in_rectangle(pts, (1, 7), (3, 10)).tolist() == [True, False, True]
+    assert in_disc(pts, (2, 8), 1.0).tolist() == [False, False, False]
+    assert in_disc(np.array([[2.5, 8.0]]), (2, 8), 1.0).tolist() == [True]
+
+
+def test_cell_list_matches_brute_force_in_1_2_3_d():
+    rng = np.random.default_rng(0)
+    for d in (1, 2, 3):
+        pts = rng.uniform(0, 5, size=(400, d))
+        cl = CellList(pts, 0.7)
+        for q in rng.uniform(-0.5, 5.5, size=(20, d)):
+            ref = np.flatnonzero(((pts - q) ** 2).sum(1) < 0.7**2)
+            np.testing.assert_array_equal(cl.neighbours(q, 0.7), ref)

@@ -1,0 +1,149 @@
+import copy
+
+import numpy as np
+import pytest
+import tomli_w
+from click.testing import CliRunner
+
+from adrswarm import Scenario, ScenarioError, load_scenario
+from adrswarm.cli import main
+
+BASE = {
+    "name": "base",
+    "units": {"length": "m", "time": "s"},
+    "domain": {"lower": [0.0, 0.0], "upper": [4.0, 2.0], "boundary": "reflecting"},
+    "motions": {"m": {"velocity": [1.0, "0.1 * sin(x)"], "D_inh": 0.001, "D_act": 0.01}},
+    "species": [{"name": "A", "motion": "m"}, {"name": "F"}, {"name": "W"}],
+    "reactions": [{"equation": "A + F -> A + F + W", "k": 2.0}],
+    "initial": [
+        {"species": "A", "region": {"shape": "rectangle", "lower": [0.0, 0.0], "upper": [1.0, 1.0]}, "concentration": 1.0},
+        {"species": "F", "region": {"shape": "disc", "center": [3.0, 1.0], "radius": 0.5}, "count": 50},
+    ],
+    "population": {"n_robots": 100},
+    "time": {"dt": 0.01, "t_end": 1.0, "output_times": [0.0, 0.5, 1.0]},
+    "output": {"cells": [8, 4]},
+}
+
+
+def mutate(path: str, value):
+    """A copy of BASE with the value at a dotted path (list items as [i]) set; None deletes."""
+    data = copy.deepcopy(BASE)
+    keys = path.replace("[", ".").replace("]", "").split(".")
+    node = data
+    for key in keys[:-1]:
+        node = node[int(key)] if key.isdigit() else node[key]
+    last = int(keys[-1]) if keys[-1].isdigit() else keys[-1]
+    if value is None:
+        del node[last]
+    else:
+        node[last] = value
+    return data
+
+
+BAD = [
+    (mutate("reactions[0].equation", "A + Q -> A"), "reactions[0].equation names unknown species 'Q'"),
+    (mutate("species[1].name", "A"), "species[1].name 'A' duplicates species[0]"),
+    (mutate("motions.m.D_act", -1.0), "motions.m.D_act must be >= 0, got -1.0"),
+    (mutate("reactions[0].k", -1.0), "reactions[0].k must be >= 0, got -1.0"),
+    (mutate("time.dt", 0.0), "time.dt must be > 0, got 0.0"),
+    (mutate("time.output_times", [0.0, 2.0]), "time.output_times[1] must lie in [0, t_end = 1.0], got 2.0"),
+    (mutate("initial[0].region.upper", [5.0, 1.0]), "initial[0].region reaches outside the domain"),
+    (mutate("population.n_robots", 0), "population.n_robots must be >= 1, got 0"),
+    (mutate("motions.m.velocity", [1.0, "sin(x"]), "motions.m.velocity[1]: cannot parse"),
+    (mutate("motions.m.velocity", [1.0, "__import__('os').getcwd()"]), "motions.m.velocity[1]: only calls of the functions sin, cos"),
+    (mutate("motions.m.velocity", [1.0, 0.0, 0.0]), "motions.m.velocity must have 2 component(s) (the domain is 2-D), got 3"),
+    (mutate("colour", "blue"), "colour is not a known key"),
+    (mutate("time.dtt", 0.1), "time.dtt is not a known key"),
+    (mutate("species[0].motion", "fly"), "species[0].motion 'fly' is not defined in motions"),
+    (mutate("initial[0].species", "Z"), "initial[0].species 'Z' is not a declared species"),
+    (mutate("initial[0].count", 10), "initial[0] must give exactly one of concentration or count"),
+    (mutate("domain.lower", [5.0, 0.0]), "domain.lower[0] must be < domain.upper[0]"),
+    (mutate("output.cells", [8, 0]), "output.cells: value error, every entry must be >= 1, got 0"),
+    (mutate("motions.m.velocity", [1.0, "z"]), "motions.m.velocity[1] uses z, not a coordinate of a 2-D domain"),
+    (mutate("reactions[0].equation", "A => B"), "must contain exactly one '->'"),
+    (mutate("time", None), "time is required but missing"),
+    (mutate("initial[1].region.shape", "hexagon"), "initial[1].region.shape must be 'rectangle' or 'disc', got 'hexagon'"),
+    (mutate("time.output_times", [0.5, 0.0]), "time.output_times must be in increasing order"),
+    (mutate("time.dt", 2.0), "time.dt must be <= time.t_end"),
+    (mutate("population.mass", 0.1), "population must give exactly one of n_robots or mass"),
+    (mutate("initial[1].region.radius", 0.01), "initial[1].region contains no output cell centre"),
+    (mutate("species[0].name", "1A"), "species[0].name must be a name of letters"),
+    (mutate("domain.boundary", [["periodic", "open"], "open"]), "domain.boundary[0]: periodic must apply to both sides"),
+    (mutate("options", {"micro": {"r_sim": -1.0}}), "options.micro.r_sim must be > 0, got -1.0"),
+    (mutate("domain.boundary", "sticky"), "domain.boundary must be one of 'open', 'reflecting' or 'periodic', got 'sticky'"),
+    (mutate("time.t_end", 1.005), "must be a whole number of steps"),
+    (mutate("initial[0].region.lower", [0.0]), "initial[0].region must have 2 component(s)"),
+    (mutate("motions.m.velocity", [1.0, "x.real"]), "attribute access ('.real') is not allowed"),
+]
+
+
+def test_base_scenario_is_valid():
+    sc = Scenario.from_dict(BASE)
+    assert sc.dim == 2 and sc.species_names == ("A", "F", "W")
+    assert sc.mass == pytest.approx(1.0 * 4 * 0.25 / 100)  # 4 cells of 0.5 x 0.5 m^2 hold x = 1
+
+
+@pytest.mark.parametrize("data, message", BAD, ids=[m[:40] for _, m in BAD])
+def test_bad_scenario_file_is_reported(tmp_path, data, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(tomli_w.dumps(data))
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    assert any(message in p for p in info.value.problems), info.value.problems
+    result = CliRunner().invoke(main, ["validate", str(path)])
+    assert result.exit_code == 1
+    assert message in result.output
+
+
+def test_validate_lists_every_problem(tmp_path):
+    data = mutate("reactions[0].k", -1.0)
+    data["time"]["dt"] = -0.1
+    data["colour"] = 1
+    path = tmp_path / "three.toml"
+    path.write_text(tomli_w.dumps(data))
+    result = CliRunner().invoke(main, ["validate", str(path)])
+    assert result.exit_code == 1
+    assert "3 problems" in result.output
+
+
+def test_not_toml_and_missing_file(tmp_path):
+    path = tmp_path / "x.toml"
+    path.write_text("domain = [")
+    with pytest.raises(ScenarioError, match="not valid TOML"):
+        load_scenario(path)
+    with pytest.raises(ScenarioError, match="file not found"):
+        load_scenario(tmp_path / "nope.toml")
+
+
+def test_toml_round_trip_is_lossless(tmp_path):
+    sc = Scenario.from_dict(BASE).with_options("micro", encounter="policy", r_e=0.05)
+    path = tmp_path / "s.toml"
+    sc.to_toml(path)
+    again = load_scenario(path)
+    assert again == sc and again.hash == sc.hash
+    assert again.options.micro.r_e == 0.05
+
+
+def test_scenario_is_inert_and_replace_validates():
+    sc = Scenario.from_dict(BASE)
+    with pytest.raises(Exception):
+        sc.name = "other"
+    with pytest.raises(ScenarioError, match="time.dt must be > 0"):
+        sc.replace(time={"dt": -1.0, "t_end": 1.0})
+    assert sc.replace(name="x").name == "x" and sc.name == "base"
+
+
+def test_count_initial_condition_spreads_mass_over_cells():
+    sc = Scenario.from_dict(BASE)
+    x0 = sc.initial_concentration()
+    cells = np.count_nonzero(x0[1])
+    assert x0[1].sum() * sc.grid.cell_volume == pytest.approx(sc.mass * 50)
+    assert sc.initial_counts()[1].sum() == 50 and cells > 0
+
+
+def test_velocity_divergence():
+    sc = Scenario.from_dict(mutate("motions.m.velocity", ["x * y", "-y"]))
+    field = sc.motion_of("A").field
+    pts = np.array([[1.0, 2.0], [0.5, 0.5]])
+    np.testing.assert_allclose(field.divergence(pts), pts[:, 1] - 1.0)
+    assert not field.is_divergence_free and Scenario.from_dict(BASE).motion_of("A").field.is_divergence_free
