@@ -17,7 +17,13 @@ def box_scenario(dim: int = 2, reactions=(), species=None, initial=None, **extra
         "species": species,
         "reactions": [{"equation": eq, "k": k} for eq, k in reactions],
         "initial": initial
-        or [{"species": "A", "region": {"shape": "rectangle", "lower": [0.0] * dim, "upper": [1.0] * dim}, "concentration": 1.0}],
+        or [
+            {
+                "species": "A",
+                "region": {"shape": "rectangle", "lower": [0.0] * dim, "upper": [1.0] * dim},
+                "concentration": 1.0,
+            }
+        ],
         "population": {"n_robots": 100},
         "time": {"dt": 0.01, "t_end": 1.0, "output_every": 0.1},
         "output": {"cells": [10] * dim},

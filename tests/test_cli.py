@@ -8,7 +8,9 @@ from adrswarm.cli import main
 
 def test_run_builtin_wellmixed_writes_result_and_record(tmp_path):
     out = tmp_path / "run.nc"
-    res = CliRunner().invoke(main, ["run", "pollination", "--model", "wellmixed", "--out", str(out), "-p", "k=3", "-p", 'params="par2"'])
+    res = CliRunner().invoke(
+        main, ["run", "pollination", "--model", "wellmixed", "--out", str(out), "-p", "k=3", "-p", 'params="par2"']
+    )
     assert res.exit_code == 0, res.output
     ds = load_result(out)
     assert ds.attrs["model"] == "wellmixed" and "par2" in ds.attrs["scenario_toml"]

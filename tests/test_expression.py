@@ -23,7 +23,13 @@ def test_unsafe_or_invalid_text_is_rejected(text):
         Expression.parse(text)
 
 
-FIELDS = ["8.2 * (1 - 0.1 * sin(y))", "x**2 * y - exp(-x) / (1 + y**2)", "sqrt(1 + x*x) * tanh(y) + atan2(y, x + 2)", "-x + 3", "cos(pi * x) * t"]
+FIELDS = [
+    "8.2 * (1 - 0.1 * sin(y))",
+    "x**2 * y - exp(-x) / (1 + y**2)",
+    "sqrt(1 + x*x) * tanh(y) + atan2(y, x + 2)",
+    "-x + 3",
+    "cos(pi * x) * t",
+]
 
 
 @pytest.mark.parametrize("text", FIELDS)

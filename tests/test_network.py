@@ -19,7 +19,13 @@ def test_parse_coefficients_and_empty_side():
 
 @pytest.mark.parametrize(
     "text, fragment",
-    [("A + B + C -> D", "3 reactants"), ("A => B", "exactly one '->'"), ("A + x.y -> B", "cannot parse"), ("A + 0 B -> C", "must be >= 1"), ("-> A", "0 reactants")],
+    [
+        ("A + B + C -> D", "3 reactants"),
+        ("A => B", "exactly one '->'"),
+        ("A + x.y -> B", "cannot parse"),
+        ("A + 0 B -> C", "must be >= 1"),
+        ("-> A", "0 reactants"),
+    ],
 )
 def test_parse_errors(text, fragment):
     with pytest.raises(NetworkError, match=fragment):
@@ -41,7 +47,9 @@ def test_unknown_species_is_rejected():
 
 def test_rates_on_any_shape_match_mass_action():
     net = compile_network(
-        ["A", "B", "C"], [True, True, True], [Reaction.parse("A + B -> C", 2.0), Reaction.parse("C -> A", 0.5), Reaction.parse("2 A -> B", 0.1)]
+        ["A", "B", "C"],
+        [True, True, True],
+        [Reaction.parse("A + B -> C", 2.0), Reaction.parse("C -> A", 0.5), Reaction.parse("2 A -> B", 0.1)],
     )
     rng = np.random.default_rng(1)
     x = rng.uniform(size=(3, 4, 5, 6))

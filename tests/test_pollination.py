@@ -51,7 +51,11 @@ def test_table_one_presets_meet_the_flight_speed_constraint(name):
     sc = pollination(params=name)
     motion = sc.motion_of("B0")
     v, D = motion.field.vector[0], motion.D
-    assert (v, D, sc.reactions[0].k) == (PARAMETER_SETS[name]["v"], PARAMETER_SETS[name]["D"], PARAMETER_SETS[name]["k"])
+    assert (v, D, sc.reactions[0].k) == (
+        PARAMETER_SETS[name]["v"],
+        PARAMETER_SETS[name]["D"],
+        PARAMETER_SETS[name]["k"],
+    )
     # Table I gives D to 4 significant figures, so the constraint holds to that precision.
     assert flight_speed(v, D, sc.time.dt) == pytest.approx(MAX_FLIGHT_SPEED, rel=2e-4)
     sigma_ratio = np.sqrt(2 * D * sc.time.dt) / (v * sc.time.dt)
@@ -61,12 +65,27 @@ def test_table_one_presets_meet_the_flight_speed_constraint(name):
 
 def test_overrides_reach_the_scenario():
     sc = pollination(
-        "par2", n_robots=1000, v=5.0, D=0.02, D_inh=0.005, k=3.0, dt=0.004, t_end=2.0, output_times=[0.0, 1.0, 2.0],
-        flowers_per_plant=500, hive=((1.0, 6.0), (3.0, 9.0)), row_x=(10.0, 30.0), row_cultivars=(1, 2), plant_y=(5.0, 12.0), canopy=(2.0, 2.0),
+        "par2",
+        n_robots=1000,
+        v=5.0,
+        D=0.02,
+        D_inh=0.005,
+        k=3.0,
+        dt=0.004,
+        t_end=2.0,
+        output_times=[0.0, 1.0, 2.0],
+        flowers_per_plant=500,
+        hive=((1.0, 6.0), (3.0, 9.0)),
+        row_x=(10.0, 30.0),
+        row_cultivars=(1, 2),
+        plant_y=(5.0, 12.0),
+        canopy=(2.0, 2.0),
     )
     m = sc.motion_of("B2")
     assert m.field.vector.tolist() == [5.0, 0.0] and m.D == pytest.approx(0.02) and m.D_inh == 0.005
-    assert {r.k for r in sc.reactions} == {3.0} and sc.time.dt == 0.004 and sc.output_times().tolist() == [0.0, 1.0, 2.0]
+    assert (
+        {r.k for r in sc.reactions} == {3.0} and sc.time.dt == 0.004 and sc.output_times().tolist() == [0.0, 1.0, 2.0]
+    )
     assert sc.initial_counts()[sc.species_names.index("U1")].sum() == 1000  # 2 plants x 500
     assert sc.mass == pytest.approx(6.0 / 1000)
 

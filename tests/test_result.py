@@ -47,4 +47,6 @@ def test_compare_is_zero_against_itself_and_sees_a_difference(make_box):
     cmp = compare(a, b)
     t = cmp["time"].values
     # uniform fields, so eps is |exp(-t) - exp(-2t)| exactly
-    np.testing.assert_allclose(cmp["eps"].sel(species="A").values, np.abs(np.exp(-t) - np.exp(-2 * t)), rtol=1e-5, atol=1e-12)
+    np.testing.assert_allclose(
+        cmp["eps"].sel(species="A").values, np.abs(np.exp(-t) - np.exp(-2 * t)), rtol=1e-5, atol=1e-12
+    )

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import tomli_w
 from click.testing import CliRunner
+from pydantic import ValidationError
 
 from adrswarm import Scenario, ScenarioError, load_scenario
 from adrswarm.cli import main
@@ -16,7 +17,11 @@ BASE = {
     "species": [{"name": "A", "motion": "m"}, {"name": "F"}, {"name": "W"}],
     "reactions": [{"equation": "A + F -> A + F + W", "k": 2.0}],
     "initial": [
-        {"species": "A", "region": {"shape": "rectangle", "lower": [0.0, 0.0], "upper": [1.0, 1.0]}, "concentration": 1.0},
+        {
+            "species": "A",
+            "region": {"shape": "rectangle", "lower": [0.0, 0.0], "upper": [1.0, 1.0]},
+            "concentration": 1.0,
+        },
         {"species": "F", "region": {"shape": "disc", "center": [3.0, 1.0], "radius": 0.5}, "count": 50},
     ],
     "population": {"n_robots": 100},
@@ -50,8 +55,14 @@ BAD = [
     (mutate("initial[0].region.upper", [5.0, 1.0]), "initial[0].region reaches outside the domain"),
     (mutate("population.n_robots", 0), "population.n_robots must be >= 1, got 0"),
     (mutate("motions.m.velocity", [1.0, "sin(x"]), "motions.m.velocity[1]: cannot parse"),
-    (mutate("motions.m.velocity", [1.0, "__import__('os').getcwd()"]), "motions.m.velocity[1]: only calls of the functions sin, cos"),
-    (mutate("motions.m.velocity", [1.0, 0.0, 0.0]), "motions.m.velocity must have 2 component(s) (the domain is 2-D), got 3"),
+    (
+        mutate("motions.m.velocity", [1.0, "__import__('os').getcwd()"]),
+        "motions.m.velocity[1]: only calls of the functions sin, cos",
+    ),
+    (
+        mutate("motions.m.velocity", [1.0, 0.0, 0.0]),
+        "motions.m.velocity must have 2 component(s) (the domain is 2-D), got 3",
+    ),
     (mutate("colour", "blue"), "colour is not a known key"),
     (mutate("time.dtt", 0.1), "time.dtt is not a known key"),
     (mutate("species[0].motion", "fly"), "species[0].motion 'fly' is not defined in motions"),
@@ -62,15 +73,24 @@ BAD = [
     (mutate("motions.m.velocity", [1.0, "z"]), "motions.m.velocity[1] uses z, not a coordinate of a 2-D domain"),
     (mutate("reactions[0].equation", "A => B"), "must contain exactly one '->'"),
     (mutate("time", None), "time is required but missing"),
-    (mutate("initial[1].region.shape", "hexagon"), "initial[1].region.shape must be 'rectangle' or 'disc', got 'hexagon'"),
+    (
+        mutate("initial[1].region.shape", "hexagon"),
+        "initial[1].region.shape must be 'rectangle' or 'disc', got 'hexagon'",
+    ),
     (mutate("time.output_times", [0.5, 0.0]), "time.output_times must be in increasing order"),
     (mutate("time.dt", 2.0), "time.dt must be <= time.t_end"),
     (mutate("population.mass", 0.1), "population must give exactly one of n_robots or mass"),
     (mutate("initial[1].region.radius", 0.01), "initial[1].region contains no output cell centre"),
     (mutate("species[0].name", "1A"), "species[0].name must be a name of letters"),
-    (mutate("domain.boundary", [["periodic", "open"], "open"]), "domain.boundary[0]: periodic must apply to both sides"),
+    (
+        mutate("domain.boundary", [["periodic", "open"], "open"]),
+        "domain.boundary[0]: periodic must apply to both sides",
+    ),
     (mutate("options", {"micro": {"r_sim": -1.0}}), "options.micro.r_sim must be > 0, got -1.0"),
-    (mutate("domain.boundary", "sticky"), "domain.boundary must be one of 'open', 'reflecting' or 'periodic', got 'sticky'"),
+    (
+        mutate("domain.boundary", "sticky"),
+        "domain.boundary must be one of 'open', 'reflecting' or 'periodic', got 'sticky'",
+    ),
     (mutate("time.t_end", 1.005), "must be a whole number of steps"),
     (mutate("initial[0].region.lower", [0.0]), "initial[0].region must have 2 component(s)"),
     (mutate("motions.m.velocity", [1.0, "x.real"]), "attribute access ('.real') is not allowed"),
@@ -126,7 +146,7 @@ def test_toml_round_trip_is_lossless(tmp_path):
 
 def test_scenario_is_inert_and_replace_validates():
     sc = Scenario.from_dict(BASE)
-    with pytest.raises(Exception):
+    with pytest.raises(ValidationError, match="frozen"):
         sc.name = "other"
     with pytest.raises(ScenarioError, match="time.dt must be > 0"):
         sc.replace(time={"dt": -1.0, "t_end": 1.0})

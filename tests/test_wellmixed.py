@@ -20,7 +20,10 @@ def test_second_order_with_equal_amounts(make_box, method):
     sc = make_box(
         reactions=[("A + B -> C", 4.0)],
         species=[{"name": "A", "motion": "m"}, {"name": "B"}, {"name": "C"}],
-        initial=[{"species": "A", "region": box, "concentration": 0.5}, {"species": "B", "region": box, "concentration": 0.5}],
+        initial=[
+            {"species": "A", "region": box, "concentration": 0.5},
+            {"species": "B", "region": box, "concentration": 0.5},
+        ],
     )
     r = simulate(sc, model="wellmixed", method=method)
     t = r["time"].values

@@ -1,9 +1,9 @@
 """adrswarm: top-down design of robot-swarm control policies with advection-diffusion-reaction models.
 
-    >>> import adrswarm
-    >>> scenario = adrswarm.scenarios.pollination(params="par1", n_robots=10_000)
-    >>> result = adrswarm.simulate(scenario, model="macro")
-    >>> result["mass"].sel(species="P1").values[-1]
+>>> import adrswarm
+>>> scenario = adrswarm.scenarios.pollination(params="par1", n_robots=10_000)
+>>> result = adrswarm.simulate(scenario, model="macro")
+>>> result["mass"].sel(species="P1").values[-1]
 """
 
 __version__ = "0.1.0"

@@ -38,9 +38,11 @@ class _LazyGroup(click.Group):
         try:
             return getattr(importlib.import_module(module), attr)
         except (ImportError, AttributeError) as exc:
-            @click.command(name=name, help=f"{help_text} (unavailable: {exc})")
+            reason = str(exc)
+
+            @click.command(name=name, help=f"{help_text} (unavailable: {reason})")
             def _unavailable():
-                raise click.ClickException(f"'{name}' is not available in this installation: {exc}")
+                raise click.ClickException(f"'{name}' is not available in this installation: {reason}")
 
             return _unavailable
 

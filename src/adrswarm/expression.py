@@ -44,9 +44,7 @@ def _convert(node: ast.AST, text: str) -> tuple:
             return ("v", node.id)
         if node.id in CONSTANTS:
             return ("c", CONSTANTS[node.id])
-        raise ExpressionError(
-            f"unknown name {node.id!r} in {text!r}; allowed variables are {', '.join(VARIABLES)}"
-        )
+        raise ExpressionError(f"unknown name {node.id!r} in {text!r}; allowed variables are {', '.join(VARIABLES)}")
     if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
         return (_BINOPS[type(node.op)], _convert(node.left, text), _convert(node.right, text))
     if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
@@ -55,9 +53,7 @@ def _convert(node: ast.AST, text: str) -> tuple:
     if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and not node.keywords:
         name = node.func.id
         if name not in FUNCTIONS:
-            raise ExpressionError(
-                f"function {name!r} is not allowed in {text!r}; allowed: {', '.join(FUNCTIONS)}"
-            )
+            raise ExpressionError(f"function {name!r} is not allowed in {text!r}; allowed: {', '.join(FUNCTIONS)}")
         n_args = 2 if name == "atan2" else 1
         if len(node.args) != n_args:
             raise ExpressionError(f"{name}() takes {n_args} argument(s) in {text!r}")
@@ -169,8 +165,16 @@ def _diff(n: tuple, var: str) -> tuple:
 
 
 _NP_FUNCS = {
-    "sin": np.sin, "cos": np.cos, "tan": np.tan, "exp": np.exp, "log": np.log,
-    "sqrt": np.sqrt, "tanh": np.tanh, "abs": np.abs, "sign": np.sign, "atan2": np.arctan2,
+    "sin": np.sin,
+    "cos": np.cos,
+    "tan": np.tan,
+    "exp": np.exp,
+    "log": np.log,
+    "sqrt": np.sqrt,
+    "tanh": np.tanh,
+    "abs": np.abs,
+    "sign": np.sign,
+    "atan2": np.arctan2,
 }
 
 

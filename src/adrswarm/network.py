@@ -130,9 +130,7 @@ class CompiledNetwork:
         k = np.asarray(k, dtype=np.float64)
         if k.shape != self.k.shape:
             raise ValueError(f"k must have shape {self.k.shape}, got {k.shape}")
-        return CompiledNetwork(
-            self.species, self.mobile, k, self.reactants, self.products, self.stoich, self.order
-        )
+        return CompiledNetwork(self.species, self.mobile, k, self.reactants, self.products, self.stoich, self.order)
 
     def reaction_rates(self, x: np.ndarray) -> np.ndarray:
         r"""Mass-action rate of every reaction, ``k_r x_A (x_B)``.

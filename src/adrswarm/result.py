@@ -74,7 +74,11 @@ def make_result(
         "mass": (("time", "species"), np.asarray(mass, dtype=np.float64), {"units": "mass", "long_name": "total mass"}),
     }
     if count is not None:
-        data_vars["count"] = (("time", "species"), np.asarray(count, dtype=np.int64), {"long_name": "number of elements"})
+        data_vars["count"] = (
+            ("time", "species"),
+            np.asarray(count, dtype=np.int64),
+            {"long_name": "number of elements"},
+        )
     ds = xr.Dataset(data_vars, coords=coords)
     for name, var in (extra_vars or {}).items():
         ds[name] = var

@@ -59,10 +59,7 @@ class ScenarioError(ValueError):
         self.source = source
         head = f"{source}: " if source else ""
         n = len(self.problems)
-        super().__init__(
-            f"{head}{n} problem{'s' if n != 1 else ''} in scenario:\n  "
-            + "\n  ".join(self.problems)
-        )
+        super().__init__(f"{head}{n} problem{'s' if n != 1 else ''} in scenario:\n  " + "\n  ".join(self.problems))
 
 
 class _Model(BaseModel):
@@ -441,7 +438,9 @@ _SCALAR_ARRAY = re.compile(r"\[\n((?:[ ]+[^\[\]{}\n]+,\n)+)[ ]*\]")
 
 def _compact_arrays(text: str) -> str:
     """Put arrays of scalars on one line (tomli_w writes one item per line)."""
-    return _SCALAR_ARRAY.sub(lambda m: "[" + ", ".join(i.strip().rstrip(",") for i in m.group(1).splitlines()) + "]", text)
+    return _SCALAR_ARRAY.sub(
+        lambda m: "[" + ", ".join(i.strip().rstrip(",") for i in m.group(1).splitlines()) + "]", text
+    )
 
 
 def _drop_none(value):
@@ -595,7 +594,9 @@ def _semantic_problems(s: Scenario) -> list[str]:
                     p.append(_dimension_problem(f"{rw}.upper", region.upper, d))
                     continue
                 if np.any(np.asarray(region.lower) >= np.asarray(region.upper)):
-                    p.append(f"{rw}.lower must be < upper on every axis, got {list(region.lower)} and {list(region.upper)}")
+                    p.append(
+                        f"{rw}.lower must be < upper on every axis, got {list(region.lower)} and {list(region.upper)}"
+                    )
             lo, hi = region.bounds()
             tol = 1e-9 * (upper - lower)
             if np.any(lo < lower - tol) or np.any(hi > upper + tol):
@@ -628,5 +629,8 @@ def _semantic_problems(s: Scenario) -> list[str]:
         if pop.n_robots - counted <= 0:
             p.append(f"population.n_robots ({pop.n_robots}) must exceed the robots placed by count ({counted})")
         elif not robot_ics or s.mass <= 0:
-            p.append("population.n_robots needs a mobile species with a positive initial concentration to fix the element mass")
+            p.append(
+                "population.n_robots needs a mobile species with a positive initial concentration "
+                "to fix the element mass"
+            )
     return [q for q in p if q]

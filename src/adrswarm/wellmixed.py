@@ -24,7 +24,7 @@ def initial_state(scenario) -> np.ndarray:
     return mass / scenario.domain.volume
 
 
-def run(scenario, *, seed=None, progress=False, options: WellMixedOptions) -> "xr.Dataset":  # noqa: F821
+def run(scenario, *, seed=None, progress=False, options: WellMixedOptions) -> xr.Dataset:  # noqa: F821
     """Integrate the well-mixed ODEs and return a Result on the scenario's output grid."""
     network = scenario.network
     times = scenario.output_times()

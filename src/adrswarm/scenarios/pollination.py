@@ -30,10 +30,22 @@ MAX_FLIGHT_SPEED = 16.4
 
 #: Reactions (19): every visit has the same rate constant k.
 REACTIONS = (
-    "B0 + U1 -> B1 + U1", "B0 + U2 -> B2 + U2", "B0 + P1 -> B1 + P1", "B0 + P2 -> B2 + P2",
-    "B1 + U1 -> B1 + U1 + W", "B1 + U2 -> B3 + P2", "B1 + P1 -> B1 + P1 + W", "B1 + P2 -> B3 + P2",
-    "B2 + U1 -> B3 + P1", "B2 + U2 -> B2 + U2 + W", "B2 + P1 -> B3 + P1", "B2 + P2 -> B2 + P2 + W",
-    "B3 + U1 -> B3 + P1", "B3 + U2 -> B3 + P2", "B3 + P1 -> B3 + P1 + W", "B3 + P2 -> B3 + P2 + W",
+    "B0 + U1 -> B1 + U1",
+    "B0 + U2 -> B2 + U2",
+    "B0 + P1 -> B1 + P1",
+    "B0 + P2 -> B2 + P2",
+    "B1 + U1 -> B1 + U1 + W",
+    "B1 + U2 -> B3 + P2",
+    "B1 + P1 -> B1 + P1 + W",
+    "B1 + P2 -> B3 + P2",
+    "B2 + U1 -> B3 + P1",
+    "B2 + U2 -> B2 + U2 + W",
+    "B2 + P1 -> B3 + P1",
+    "B2 + P2 -> B2 + P2 + W",
+    "B3 + U1 -> B3 + P1",
+    "B3 + U2 -> B3 + P2",
+    "B3 + P1 -> B3 + P1 + W",
+    "B3 + P2 -> B3 + P2 + W",
 )
 
 _SPECIES = {
@@ -116,7 +128,13 @@ def pollination(
             for y in plant_y
         ]
 
-    initial = [{"species": "B0", "region": {"shape": "rectangle", "lower": list(hive[0]), "upper": list(hive[1])}, "concentration": 1.0}]
+    initial = [
+        {
+            "species": "B0",
+            "region": {"shape": "rectangle", "lower": list(hive[0]), "upper": list(hive[1])},
+            "concentration": 1.0,
+        }
+    ]
     for cultivar in (1, 2):
         regions = canopies(cultivar)
         if regions:
