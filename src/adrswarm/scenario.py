@@ -465,6 +465,23 @@ def _loc(parts) -> str:
     return out
 
 
+# pydantic error types -> our one message format: "<location> <rule>, got <value>".
+_MESSAGES = {
+    "greater_than_equal": "{loc} must be >= {ge}, got {got}",
+    "greater_than": "{loc} must be > {gt}, got {got}",
+    "less_than_equal": "{loc} must be <= {le}, got {got}",
+    "less_than": "{loc} must be < {lt}, got {got}",
+    "extra_forbidden": "{loc} is not a known key",
+    "missing": "{loc} is required but missing",
+    "too_short": "{loc} must have between 1 and 3 entries (one per axis), got {got}",
+    "too_long": "{loc} must have between 1 and 3 entries (one per axis), got {got}",
+    "string_pattern_mismatch": "{loc} must be a name of letters, digits and _ (not starting with a digit), got {got}",
+    "literal_error": "{loc} must be one of {expected}, got {got}",
+    "union_tag_invalid": "{loc}.shape must be 'rectangle' or 'disc', got {tag!r}",
+    "union_tag_not_found": "{loc} needs a shape ('rectangle' or 'disc')",
+}
+
+
 def _num(value) -> str:
     return f"{value:g}" if isinstance(value, (int, float)) else repr(value)
 
@@ -480,29 +497,11 @@ def _format_validation_error(exc: ValidationError) -> list[str]:
         loc = _loc(err["loc"])
         if err["type"] == "list_type" and any(other.startswith(loc) for other in item_locs):
             continue
-        kind = err["type"]
-        ctx = err.get("ctx", {})
         got = err.get("input")
-        if kind == "greater_than_equal":
-            msg = f"{loc} must be >= {_num(ctx['ge'])}, got {got!r}"
-        elif kind == "greater_than":
-            msg = f"{loc} must be > {_num(ctx['gt'])}, got {got!r}"
-        elif kind == "less_than":
-            msg = f"{loc} must be < {_num(ctx['lt'])}, got {got!r}"
-        elif kind == "extra_forbidden":
-            msg = f"{loc} is not a known key"
-        elif kind == "missing":
-            msg = f"{loc} is required but missing"
-        elif kind in ("too_short", "too_long"):
-            msg = f"{loc} must have between 1 and 3 entries (one per axis), got {got!r}"
-        elif kind == "string_pattern_mismatch":
-            msg = f"{loc} must be a name of letters, digits and _ (not starting with a digit), got {got!r}"
-        elif kind == "literal_error":
-            msg = f"{loc} must be one of {ctx.get('expected')}, got {got!r}"
-        elif kind == "union_tag_invalid":
-            msg = f"{loc}.shape must be 'rectangle' or 'disc', got {ctx.get('tag')!r}"
-        elif kind == "union_tag_not_found":
-            msg = f"{loc} needs a shape ('rectangle' or 'disc')"
+        fields = {k: _num(v) if isinstance(v, (int, float)) else v for k, v in err.get("ctx", {}).items()}
+        template = _MESSAGES.get(err["type"])
+        if template is not None:
+            msg = template.format(loc=loc, got=repr(got), **fields)
         else:
             msg = f"{loc}: {err['msg'].lower()}" + (f", got {got!r}" if not isinstance(got, dict) else "")
         if msg not in seen:
