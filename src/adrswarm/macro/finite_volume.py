@@ -1,0 +1,529 @@
+r"""Eulerian finite-volume solver of eq. (7): the second macro backend (``method="fv"``).
+
+    dx_s/dt + div(v_s x_s) = D_s lap(x_s) + R_s(K, x)                                  (7)
+
+Two schemes, chosen by ``FiniteVolumeOptions.advection``:
+
+**Co-moving** (every mobile species shares one uniform, constant velocity ``v``). Stationary
+species live on a fixed grid of cell size ``h`` over the domain; mobile species on a grid of the
+same cell size that moves with ``v``, so advection is exact: after time ``t`` the robot grid sits
+``v t / h`` cells further on, a whole number plus a fraction ``f``. Uniform diffusion on the
+moving grid is the exact semi-discrete heat kernel ``exp(D dt L_h)`` (``L_h`` the 3-point
+Laplacian per axis; entries ``e^{-2r} I_n(2r)``, ``r = D dt / h^2``), unconditionally stable,
+positive and mass conserving, applied axis by axis. Reactions couple the two grids through their
+overlaps: a robot cell covers fixed cells with volume fractions ``1 - f`` and ``f`` per axis, and
+each overlap reacts with its own pair of cell values, so reaction terms are exact integrals of the
+piecewise-constant fields and every conservation law of the stoichiometry holds to rounding.
+Transport (shift + diffusion) and reactions are split (Strang by default); reactions are
+integrated by Heun (RK2) or classical RK4. Open axes are free space: the robot grid reaches
+``margin`` standard deviations of the total spread beyond the initial robots, robots may leave
+the domain (they keep their mass, and there are no stationary species out there).
+
+**Flux** (any velocity field). Every species on the fixed grid; conservative MUSCL upwind fluxes
+``v.n x`` at cell faces (so the ``- x div v`` part of ``div(v x)`` is carried exactly), central
+diffusive fluxes, local reactions, all integrated together by Heun or RK4 under a Courant limit.
+
+Mass: the ``mass`` variable is the total of each species in the model; the concentration on the
+output grid covers the domain only, so robots that left an open domain count in ``mass`` but not
+in ``concentration``.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass
+
+import numpy as np
+import xarray as xr
+from scipy.special import ive
+
+from adrswarm.macro import finite_volume_kernels as _k
+from adrswarm.result import make_result
+
+__all__ = ["run", "plan", "heat_kernel"]
+
+_MODES = {"open": 0, "periodic": 1, "reflecting": 2}
+_RK = {"rk2": (np.array([0.0, 1.0]), np.array([0.5, 0.5])),
+       "rk4": (np.array([0.0, 0.5, 0.5, 1.0]), np.array([1.0, 2.0, 2.0, 1.0]) / 6.0)}
+_SNAP = 1e-9  # fractions of a cell closer than this to a face are put on it (a 1e-9 h shift)
+
+
+def heat_kernel(r: float, tol: float = 1e-13) -> np.ndarray:
+    r"""Entries ``e^{-2r} I_n(2r)``, n = -T..T, of ``exp(r L)`` for the 3-point Laplacian L.
+
+    r : D dt / h^2 [-]; T is the first n whose entry is below ``tol`` times the centre.
+    Returns float64 [2T + 1], renormalised to sum to 1 exactly (the truncated tail is < tol).
+    """
+    if r <= 0:
+        return np.ones(1)
+    values = [float(ive(0, 2.0 * r))]
+    while values[-1] >= tol * values[0]:
+        values.append(float(ive(len(values), 2.0 * r)))
+    half = np.array(values[:-1] if len(values) > 2 else values)
+    kern = np.concatenate([half[:0:-1], half])
+    return kern / kern.sum()
+
+
+@dataclass(frozen=True)
+class _Network:
+    """The reaction network split for the kernels (species indices are global)."""
+
+    k: np.ndarray
+    reactants: np.ndarray
+    mob_rx: np.ndarray  # reactions with a mobile reactant (react on pieces)
+    stat_rx: np.ndarray  # reactions of stationary species only (react on fixed cells)
+    ptr: np.ndarray  # nonzero stoichiometry entries of reaction r: ptr[r]:ptr[r+1]
+    ent_s: np.ndarray
+    ent_v: np.ndarray
+    is_mob: np.ndarray
+    local: np.ndarray  # index of a species inside its grid's array
+    any_mobile_only: bool
+
+
+def _split_network(network, is_mob: np.ndarray) -> _Network:
+    reactants = network.reactants.astype(np.int64)
+    has_mob = np.array([any(is_mob[s] for s in row if s >= 0) for row in reactants], dtype=bool)
+    mobile_only = np.array([all(is_mob[s] for s in row if s >= 0) for row in reactants], dtype=bool)
+    ptr, ent_s, ent_v = [0], [], []
+    for r in range(network.n_reactions):
+        for s in np.flatnonzero(network.stoich[r]):
+            ent_s.append(int(s))
+            ent_v.append(float(network.stoich[r, s]))
+        ptr.append(len(ent_s))
+    local = np.zeros(len(is_mob), dtype=np.int64)
+    local[is_mob] = np.arange(int(is_mob.sum()))
+    local[~is_mob] = np.arange(int((~is_mob).sum()))
+    return _Network(
+        k=network.k.astype(np.float64),
+        reactants=reactants,
+        mob_rx=np.flatnonzero(has_mob).astype(np.int64),
+        stat_rx=np.flatnonzero(~has_mob).astype(np.int64),
+        ptr=np.array(ptr, dtype=np.int64),
+        ent_s=np.array(ent_s, dtype=np.int64),
+        ent_v=np.array(ent_v, dtype=np.float64),
+        is_mob=is_mob.copy(),
+        local=local,
+        any_mobile_only=bool(np.any(mobile_only & has_mob)),
+    )
+
+
+def _pad3(values, fill) -> np.ndarray:
+    out = [fill] * 3
+    out[: len(values)] = list(values)
+    return np.array(out)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What the solver will do: scheme, grid and step, decided before any work starts."""
+
+    scheme: str  # "comoving" or "flux"
+    reason: str
+    cell_size: tuple[float, ...]  # [length] per axis
+    dt_max: float  # [time], largest step; steps are shortened to hit output times
+    velocity: tuple[float, ...] | None  # the shared uniform velocity (comoving)
+
+
+def _uniform_velocity(scenario):
+    """The one constant velocity shared by every mobile species, or None."""
+    vectors = []
+    for name in scenario.mobile_species:
+        field = scenario.motion_of(name).field
+        if not field.is_uniform or field.is_time_dependent:
+            return None
+        vectors.append(tuple(field.vector))
+    if not vectors:
+        return (0.0,) * scenario.dim
+    return vectors[0] if all(v == vectors[0] for v in vectors) else None
+
+
+def plan(scenario, options) -> Plan:
+    """Choose and check the scheme, cell size and step for ``scenario`` (``options``: MacroOptions).
+
+    Raises ValueError naming the option when the requested configuration cannot be run.
+    """
+    fv = options.fv
+    h = tuple(float(s) / fv.refine for s in scenario.grid.spacing)
+    v = _uniform_velocity(scenario)
+    bounds = scenario.domain.boundaries()
+    comoving_ok, reason = v is not None, "every mobile species shares one uniform, constant velocity"
+    if v is None:
+        reason = "the mobile species do not share one uniform, constant velocity"
+    else:
+        for a, (lo, hi) in enumerate(bounds):
+            if lo != hi:
+                comoving_ok, reason = False, f"axis {a} has different boundary kinds on its two sides"
+            elif lo == "reflecting" and v[a] != 0.0:
+                comoving_ok, reason = False, f"a reflecting wall lies across the flow on axis {a}"
+    scheme = fv.advection
+    if scheme == "auto":
+        scheme = "comoving" if comoving_ok else "flux"
+    elif scheme == "comoving" and not comoving_ok:
+        raise ValueError(f"options.macro.fv.advection = 'comoving' is not possible: {reason}; use 'flux' or 'auto'")
+    if scheme == "flux":
+        if any(lo != hi for lo, hi in bounds):
+            raise ValueError("the flux scheme needs the same boundary kind on both sides of each axis")
+        reason = reason if fv.advection == "auto" else "requested"
+
+    courant = fv.courant if fv.courant is not None else (1.0 if scheme == "comoving" else 0.4)
+    speeds = _max_speeds(scenario, scheme, v)
+    limits = [h[a] / speeds[a] for a in range(scenario.dim) if speeds[a] > 0]
+    if scheme == "flux":
+        if courant > 1.0:
+            raise ValueError(f"options.macro.fv.courant must be <= 1 for the flux scheme, got {courant}")
+        D = float(np.max(scenario.diffusion(), initial=0.0))
+        if D > 0:  # explicit central diffusion: sum_a 2 D dt / h_a^2 <= 1 (with a 0.9 safety)
+            limits.append(0.9 / (2.0 * D * sum(1.0 / ha**2 for ha in h)) / courant)
+    dt_max = courant * min(limits) if limits else scenario.time.dt
+    if fv.dt is not None:
+        dt_max = min(dt_max, fv.dt) if scheme == "flux" else fv.dt
+    _check_reaction_step(scenario, dt_max)
+    return Plan(scheme, reason, h, float(dt_max), v if scheme == "comoving" else None)
+
+
+def _max_speeds(scenario, scheme, v) -> np.ndarray:
+    if scheme == "comoving":
+        return np.abs(np.asarray(v, dtype=np.float64))
+    lower, upper = np.asarray(scenario.domain.lower), np.asarray(scenario.domain.upper)
+    probe = scenario.grid.centers()
+    speeds = np.zeros(scenario.dim)
+    times = np.linspace(0.0, scenario.time.t_end, 5)
+    for name in scenario.mobile_species:
+        field = scenario.motion_of(name).field
+        for t in times:
+            speeds = np.maximum(speeds, np.max(np.abs(field(np.vstack([probe, lower, upper]), t)), axis=0))
+    return speeds
+
+
+def _check_reaction_step(scenario, dt: float) -> None:
+    """Refuse steps whose explicit reaction update is unstable for the initial concentrations.
+
+    The loss rate of a species is at most ``lambda = sum_r k_r x_other`` over its reactions, with
+    ``x_other`` the largest initial concentration of the partner (1 for a unimolecular one);
+    ``lambda dt <= 1`` keeps Heun and RK4 stable and the update free of sign changes.
+    """
+    net = scenario.network
+    x0 = scenario.initial_concentration()
+    top = x0.reshape(len(x0), -1).max(axis=1)
+    lam = np.zeros(net.n_species)
+    for r in range(net.n_reactions):
+        a, b = net.reactants[r]
+        lam[a] += net.k[r] * (top[b] if b >= 0 else 1.0)
+        if b >= 0:
+            lam[b] += net.k[r] * top[a]
+    worst = float(lam.max(initial=0.0)) * dt
+    if worst > 1.0:
+        raise ValueError(
+            f"the finite-volume step {dt:.4g} is too long for the reaction rates (lambda dt = {worst:.3g} > 1); "
+            "set options.macro.fv.dt or courant smaller"
+        )
+
+
+def _block_mean(field: np.ndarray, refine: int, dim: int) -> np.ndarray:
+    """Average fine cells [ns, nz, ny, nx] onto the output grid, returned as [ns, *grid.shape]."""
+    ns, nz, ny, nx = field.shape
+    rz = refine if dim == 3 else 1
+    ry = refine if dim >= 2 else 1
+    coarse = field.reshape(ns, nz // rz, rz, ny // ry, ry, nx // refine, refine).mean(axis=(2, 4, 6))
+    return coarse.reshape((ns,) + coarse.shape[1:][3 - dim:])
+
+
+class _Comoving:
+    """State and steps of the co-moving scheme (see the module docstring)."""
+
+    def __init__(self, scenario, fv, p: Plan):
+        self.dim = d = scenario.dim
+        self.refine = fv.refine
+        names = scenario.species_names
+        self.is_mob = np.array([scenario.motion_of(s) is not None for s in names], dtype=bool)
+        self.net = _split_network(scenario.network, self.is_mob)
+        self.h = _pad3(p.cell_size, 1.0)
+        self.nfix = _pad3([c * fv.refine for c in scenario.grid.cells], 1).astype(np.int64)
+        self.v = _pad3(p.velocity, 0.0)
+        kinds = [lo for lo, _ in scenario.domain.boundaries()] + ["open"] * (3 - d)
+        self.mode = np.array([_MODES[kd] for kd in kinds], dtype=np.int64)
+        self.periodic = (self.mode == 1).astype(np.int64)
+        self.D = scenario.diffusion()[self.is_mob]
+        self.fixed_volume = float(np.prod(self.h[:d]))
+        self.threshold_rel = fv.threshold
+        self.rk_c, self.rk_b = _RK[fv.reaction_integrator]
+        self.splitting = fv.splitting
+
+        x0 = _refined_initial(scenario, fv.refine)  # [ns, NZ, NY, NX]
+        mob0 = x0[self.is_mob]
+        self.fix = np.ascontiguousarray(x0[~self.is_mob])
+        top = float(mob0.max(initial=0.0))
+        self.threshold = fv.threshold * top
+        spread = math.sqrt(2.0 * float(self.D.max(initial=0.0)) * scenario.time.t_end)
+        self.off0 = np.zeros(3, dtype=np.int64)
+        nrob = np.ones(3, dtype=np.int64)
+        support = np.argwhere(mob0.sum(axis=0) > 0) if mob0.size else np.zeros((0, 3), dtype=np.int64)
+        for a in range(d):
+            ax = 2 - a  # array axis of spatial axis a
+            if self.mode[a] != 0:
+                nrob[a] = self.nfix[a]
+                continue
+            lo, hi = (support[:, ax].min(), support[:, ax].max() + 1) if len(support) else (0, 1)
+            m = int(math.ceil(fv.margin * spread / self.h[a])) + 2
+            self.off0[a] = lo - m
+            nrob[a] = hi - lo + 2 * m
+        self.nrob = nrob
+        self.rob = np.zeros((int(self.is_mob.sum()), nrob[2], nrob[1], nrob[0]))
+        src = [slice(None)] + [slice(None)] * 3
+        dst = [slice(None)] + [slice(None)] * 3
+        for a in range(3):
+            ax = 3 - a
+            lo = self.off0[a]
+            n = min(self.nfix[a], lo + nrob[a]) - max(0, lo)
+            src[ax] = slice(max(0, lo), max(0, lo) + n)
+            dst[ax] = slice(max(0, -lo), max(0, -lo) + n)
+        self.rob[tuple(dst)] = mob0[tuple(src)]
+        self.mass_lost = 0.0  # robot mass diffused off the robot grid's open edges
+        self.stationary_lost = np.zeros(self.fix.shape[0])
+        shape_r, shape_f = self.rob.shape, self.fix.shape
+        self.scratch_r = [np.zeros(shape_r) for _ in range(3)]
+        self.scratch_f = [np.zeros(shape_f) for _ in range(3)]
+        self.box_lo = np.zeros(3, dtype=np.int64)
+        self.box_hi = nrob.copy()
+        self._rebox(self.box_lo, self.box_hi)
+        self._kernels: dict[float, tuple] = {}
+        self.line = np.zeros(int(nrob.max()))
+        self.dt = p.dt_max
+        self.k = 0  # whole steps taken
+
+    # ---- geometry
+    def offset(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Robot cell i covers fixed cells n0 + i (fraction 1 - frac) and n0 + i + 1 (frac)."""
+        off = self.off0 + self.v * t / self.h
+        n0 = np.floor(off).astype(np.int64)
+        frac = off - n0
+        up = frac > 1.0 - _SNAP
+        n0[up] += 1
+        frac[up | (frac < _SNAP)] = 0.0
+        n0 = np.where(self.periodic == 1, n0 % self.nfix, n0)
+        return n0, frac
+
+    def _window(self, n0, frac) -> tuple[np.ndarray, np.ndarray]:
+        idx = []
+        for a in range(3):
+            if self.net.stat_rx.size:
+                ind = np.arange(self.nfix[a])
+            else:
+                ind = np.arange(n0[a] + self.box_lo[a], n0[a] + self.box_hi[a] + (1 if frac[a] > 0 else 0))
+                if self.periodic[a]:
+                    ind = np.arange(self.nfix[a]) if len(ind) >= self.nfix[a] else ind % self.nfix[a]
+                else:
+                    ind = ind[(ind >= 0) & (ind < self.nfix[a])]
+            idx.append(ind)
+        win = np.zeros((3, max(1, max(len(i) for i in idx))), dtype=np.int64)
+        for a in range(3):
+            win[a, : len(idx[a])] = idx[a]
+        return win, np.array([len(i) for i in idx], dtype=np.int64)
+
+    def _rebox(self, lo, hi):
+        out_lo, out_hi = np.zeros(3, dtype=np.int64), np.zeros(3, dtype=np.int64)
+        _k.active_box(self.rob, lo, hi, self.threshold, out_lo, out_hi)
+        self.box_lo, self.box_hi = out_lo, out_hi
+
+    # ---- operators
+    def _kernel_for(self, dt: float):
+        if dt not in self._kernels:
+            per_axis = []
+            for a in range(3):
+                kerns = [heat_kernel(D * dt / self.h[a] ** 2) if a < self.dim else np.ones(1) for D in self.D]
+                t_max = max((len(k) - 1) // 2 for k in kerns) if kerns else 0
+                table = np.zeros((len(kerns), 2 * t_max + 1))
+                taps = np.zeros(len(kerns), dtype=np.int64)
+                for s, kern in enumerate(kerns):
+                    t = (len(kern) - 1) // 2
+                    table[s, t_max - t: t_max + t + 1] = kern
+                    taps[s] = t
+                per_axis.append((table, taps, t_max))
+            self._kernels[dt] = per_axis
+        return self._kernels[dt]
+
+    def diffuse(self, dt: float) -> None:
+        if self.rob.shape[0] == 0 or not np.any(self.D > 0):
+            return
+        lo, hi = self.box_lo.copy(), self.box_hi.copy()
+        if np.any(hi <= lo):
+            return
+        for a, (table, taps, t_max) in enumerate(self._kernel_for(dt)):
+            if a >= self.dim or t_max == 0:
+                continue
+            perm = [(0, 1, 2, 3), (0, 1, 3, 2), (0, 3, 2, 1)][a]
+            order = [(0, 1, 2), (1, 0, 2), (2, 1, 0)][a]
+            view = self.rob.transpose(perm)
+            self.mass_lost += _k.diffuse_last_axis(view, lo[list(order)], hi[list(order)], table, taps,
+                                                   self.mode[a], self.line) * self.fixed_volume
+            if self.mode[a] == 0:
+                lo[a], hi[a] = max(0, lo[a] - t_max), min(self.nrob[a], hi[a] + t_max)
+            else:
+                lo[a], hi[a] = 0, self.nrob[a]
+        self._rebox(lo, hi)
+
+    def react(self, t: float, tau: float) -> None:
+        if self.net.k.size == 0 or tau <= 0:
+            return
+        if np.any(self.box_hi <= self.box_lo) and not self.net.stat_rx.size:
+            return
+        n0, frac = self.offset(t)
+        n = self.net
+        if not np.any(frac) and not n.stat_rx.size:
+            _k.react_cells_rk(self.rob, self.fix, self.stationary_lost, self.box_lo, self.box_hi, n0, self.nfix,
+                              self.periodic, tau, self.rk_c, self.rk_b, self.threshold, n.any_mobile_only, n.k,
+                              n.reactants, n.mob_rx, n.ptr, n.ent_s, n.ent_v, n.is_mob, n.local)
+            return
+        win, win_len = self._window(n0, frac)
+        sr, kr, ar = self.scratch_r
+        sf, kf, af = self.scratch_f
+        _k.react_rk(self.rob, self.fix, sr, sf, kr, kf, ar, af, self.stationary_lost, self.box_lo, self.box_hi,
+                    win, win_len, n0, frac, self.nfix, self.periodic, tau, self.rk_c, self.rk_b, self.threshold,
+                    n.any_mobile_only, n.k, n.reactants, n.mob_rx, n.stat_rx, n.ptr, n.ent_s, n.ent_v, n.is_mob,
+                    n.local)
+
+    # ---- output
+    def fields(self, t: float) -> np.ndarray:
+        """All species on the fixed grid [ns, NZ, NY, NX] (robots remapped conservatively)."""
+        n0, frac = self.offset(t)
+        out = np.zeros((len(self.is_mob),) + tuple(self.nfix[::-1]))
+        out[~self.is_mob] = self.fix
+        mob = np.zeros((self.rob.shape[0],) + tuple(self.nfix[::-1]))
+        for corner in np.ndindex(2, 2, 2):
+            w = np.prod([frac[a] if corner[a] else 1.0 - frac[a] for a in range(3)])
+            if w == 0.0:
+                continue
+            src, dst = [], []
+            for a in range(3):
+                tgt = n0[a] + corner[a] + np.arange(self.nrob[a])
+                if self.periodic[a]:
+                    tgt = tgt % self.nfix[a]
+                ok = (tgt >= 0) & (tgt < self.nfix[a])
+                src.append(np.flatnonzero(ok))
+                dst.append(tgt[ok])
+            piece = w * self.rob[(slice(None),) + np.ix_(src[2], src[1], src[0])]
+            mob[(slice(None),) + np.ix_(dst[2], dst[1], dst[0])] += piece
+        out[self.is_mob] = mob
+        return out
+
+    def masses(self) -> np.ndarray:
+        m = np.zeros(len(self.is_mob))
+        m[self.is_mob] = self.rob.reshape(self.rob.shape[0], -1).sum(axis=1) * self.fixed_volume
+        m[~self.is_mob] = self.fix.reshape(self.fix.shape[0], -1).sum(axis=1) * self.fixed_volume
+        return m
+
+    # ---- time stepping
+    def _state(self):
+        return (self.rob.copy(), self.fix.copy(), self.box_lo.copy(), self.box_hi.copy(), self.mass_lost,
+                self.stationary_lost.copy())
+
+    def _restore(self, state) -> None:
+        self.rob, self.fix, self.box_lo, self.box_hi, self.mass_lost, self.stationary_lost = state
+
+    def step_to(self, t: float, tick) -> None:
+        """Advance the main sequence to the last whole step at or before ``t``.
+
+        The main sequence holds the state just after the transport of step ``k`` (time
+        ``t_k = k dt``), before its reactions: Strang's two half steps of reactions between
+        transports are taken as one step of ``dt`` (the first as ``dt / 2``).
+        """
+        while (self.k + 1) * self.dt <= t + 1e-9 * self.dt:
+            strang = self.splitting == "strang"
+            tau = self.dt if self.k > 0 else (0.5 * self.dt if strang else 0.0)
+            self.react(self.k * self.dt, tau)
+            self.diffuse(self.dt)
+            self.k += 1
+            tick()
+
+    def output(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Concentrations on the output grid and masses at ``t`` (main state left untouched)."""
+        t_k = self.k * self.dt
+        tau = t - t_k
+        if tau < 1e-9 * self.dt:
+            tau = 0.0
+        saved = self._state()
+        strang = self.splitting == "strang"
+        if strang and self.k > 0:
+            self.react(t_k, 0.5 * self.dt)  # completes step k's Strang sequence
+        elif not strang and self.k > 0:
+            self.react(t_k, self.dt)
+        if tau > 0:  # one partial step from t_k to t
+            if strang:
+                self.react(t_k, 0.5 * tau)
+            self.diffuse(tau)
+            self.react(t, 0.5 * tau if strang else tau)
+        result = _block_mean(self.fields(t), self.refine, self.dim), self.masses()
+        self._restore(saved)
+        return result
+
+
+def _refined_initial(scenario, refine: int) -> np.ndarray:
+    """The output-grid initial concentrations copied onto the fine grid, [ns, NZ, NY, NX].
+
+    The scenario defines initial conditions cell by cell on its output grid (model.md 5.4), so the
+    refined field holds exactly the scenario's initial mass.
+    """
+    x0 = scenario.initial_concentration()
+    d = scenario.dim
+    for ax in range(1, d + 1):
+        x0 = np.repeat(x0, refine, axis=ax)
+    return x0.reshape((x0.shape[0],) + (1,) * (3 - d) + x0.shape[1:])
+
+
+def run(scenario, *, seed=None, progress=False, options) -> xr.Dataset:
+    """Solve eq. (7) for ``scenario`` by finite volumes; ``options`` is the MacroOptions object.
+
+    Returns a Result (``model="macro"``) whose attrs record the method, the scheme chosen and why,
+    the cell size, the steps and the mass that left the computational grids.
+    """
+    p = plan(scenario, options)
+    times = scenario.output_times()
+    n_steps = int(math.floor(scenario.time.t_end / p.dt_max + 1e-9))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_steps, desc="macro fv", unit="step")
+
+    def tick():
+        if bar is not None:
+            bar.update(1)
+
+    start = _time.perf_counter()
+    if p.scheme == "comoving":
+        solver = _Comoving(scenario, options.fv, p)
+    else:
+        from adrswarm.macro.finite_volume_flux import FluxSolver
+
+        solver = FluxSolver(scenario, options.fv, p)
+    conc, mass = [], []
+    for t in times:
+        solver.step_to(float(t), tick)
+        c, m = solver.output(float(t))
+        conc.append(c)
+        mass.append(m)
+    wall = _time.perf_counter() - start
+    if bar is not None:
+        bar.close()
+    attrs = {
+        "macro_method": "fv",
+        "fv_scheme": p.scheme,
+        "fv_scheme_reason": p.reason,
+        "fv_cell_size": list(p.cell_size),
+        "fv_dt_max": p.dt_max,
+        "fv_steps": int(n_steps),
+        "fv_mass_lost_off_grid": float(solver.mass_lost),
+        "fv_stationary_mass_created_outside": float(np.sum(solver.stationary_lost) * solver.fixed_volume),
+    }
+    return make_result(
+        scenario,
+        "macro",
+        times,
+        np.asarray(conc),
+        np.asarray(mass),
+        options=options.model_dump(),
+        seed=None,
+        wall_time=wall,
+        attrs=attrs,
+    )
