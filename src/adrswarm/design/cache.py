@@ -1,0 +1,83 @@
+r"""On-disk cache of model runs, so that an interrupted sweep resumes from its finished points.
+
+The key of a run is the sha256 of (scenario hash, model, options, seed): equal inputs give the
+same key on any machine. Each entry is one compressed NetCDF Result, written under a temporary
+name and renamed, so a killed process never leaves a half-written entry behind.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import threading
+from pathlib import Path
+
+import xarray as xr
+
+__all__ = ["ResultCache", "cache_key", "default_cache_dir"]
+
+_ENGINE = "h5netcdf"
+
+
+def default_cache_dir() -> Path:
+    """``$ADRSWARM_CACHE`` if set, else ``$XDG_CACHE_HOME/adrswarm/runs`` (``~/.cache/...``)."""
+    if os.environ.get("ADRSWARM_CACHE"):
+        return Path(os.environ["ADRSWARM_CACHE"])
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "adrswarm" / "runs"
+
+
+def cache_key(scenario_hash: str, model: str, options: dict | None, seed: int | None) -> str:
+    """sha256 hex of the run's inputs (options compared as sorted JSON)."""
+    blob = json.dumps(
+        {"scenario": scenario_hash, "model": model, "options": options or {}, "seed": seed},
+        sort_keys=True,
+        separators=(",", ":"),
+    )
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+class ResultCache:
+    """A directory of Results by key: ``get``, ``put``, ``in``, ``keys()``."""
+
+    def __init__(self, directory: str | os.PathLike):
+        self.directory = Path(directory)
+
+    def __repr__(self) -> str:
+        return f"ResultCache({str(self.directory)!r})"
+
+    def path(self, key: str) -> Path:
+        return self.directory / key[:2] / f"{key}.nc"
+
+    def __contains__(self, key: str) -> bool:
+        return self.path(key).exists()
+
+    def keys(self) -> list[str]:
+        return sorted(p.stem for p in self.directory.glob("*/*.nc"))
+
+    def get(self, key: str) -> xr.Dataset | None:
+        """The cached Result, fully loaded, or None."""
+        path = self.path(key)
+        if not path.exists():
+            return None
+        with xr.open_dataset(path, engine=_ENGINE) as ds:
+            ds = ds.load()
+        return ds.assign_coords(species=ds["species"].values.astype(str))
+
+    def put(self, key: str, result: xr.Dataset) -> Path:
+        """Store a Result (atomically); an existing entry is replaced by the same content."""
+        path = self.path(key)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        out = result.assign_coords(species=result["species"].values.astype(str))
+        encoding = {
+            name: {"zlib": True, "complevel": 4} for name, var in out.data_vars.items() if var.dtype.kind in "fiu"
+        }
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
+        try:
+            out.to_netcdf(tmp, engine=_ENGINE, encoding=encoding)
+            os.replace(tmp, path)
+        finally:
+            if tmp.exists():
+                tmp.unlink()
+        return path

@@ -1,0 +1,171 @@
+r"""Objectives: numbers computed from a Result that a design maximises or minimises.
+
+Built in (model.md 5.7, Fig. 6; computed by :mod:`adrswarm.metrics`), all from the
+``mass(time, species)`` variable at an output time ``t`` (default: the last output time):
+
+* ``eta_poll``  = (M_P1 + M_P2) / M_0, the pollinated fraction of the flowers;
+* ``eta_waste`` = M_W / M_0, unproductive visits per flower;
+* ``ratio``     = eta_poll / eta_waste (Fig. 6's metric);
+* ``pollinated`` = eta_poll at a deadline (the fraction of flowers pollinated by then);
+* ``robots_lost`` = 1 - (robot mass at t) / (robot mass at 0), the fraction of the swarm no
+  longer in the Result (robots that left an open domain);
+
+with ``M_0 = M_U1 + M_U2 + M_P1 + M_P2``. Any callable ``f(result) -> float`` is an objective too
+(:meth:`Objective.from_callable`), and on the command line ``module:function``.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import xarray as xr
+
+from adrswarm import metrics
+
+__all__ = [
+    "Objective",
+    "eta_poll",
+    "eta_waste",
+    "ratio",
+    "pollinated",
+    "robots_lost",
+    "parse_objective",
+    "BUILTIN_OBJECTIVES",
+]
+
+_TIME_RTOL = 1e-6
+
+
+def _at(metric, result, t):
+    return metric(result, time=result["time"].values[-1] if t is None else t)
+
+
+def _robots_lost(result, t, robots) -> float:
+    if robots is None:
+        from adrswarm.result import scenario_of
+
+        robots = scenario_of(result).mobile_species
+    start = metrics.species_mass(result, robots, float(result["time"].values[0]))
+    now = _at(functools.partial(metrics.species_mass, species=robots), result, t)
+    return 1.0 - now / start if start > 0 else math.nan
+
+
+@dataclass(frozen=True)
+class Objective:
+    """A named number of a Result. ``sense`` is ``"max"`` or ``"min"``; ``time`` [time] is the
+    output time it reads (checked against each scenario before any run), or None."""
+
+    name: str
+    func: Callable[[xr.Dataset], float]
+    sense: str = "max"
+    time: float | None = None
+
+    def __post_init__(self):
+        if self.sense not in ("max", "min"):
+            raise ValueError(f"objective {self.name}: sense must be 'max' or 'min', got {self.sense!r}")
+
+    @classmethod
+    def from_callable(cls, func, name: str | None = None, sense: str = "max") -> Objective:
+        """A user objective ``func(result) -> float``."""
+        return cls(name or getattr(func, "__name__", "objective"), func, sense)
+
+    def __call__(self, result: xr.Dataset) -> float:
+        return float(self.func(result))
+
+    def check(self, scenario) -> list[str]:
+        """Problems with reading this objective from a run of ``scenario`` (its time)."""
+        if self.time is None:
+            return []
+        times = scenario.output_times()
+        if np.min(np.abs(times - self.time)) > _TIME_RTOL * max(1.0, abs(self.time)):
+            return [
+                f"objective {self.name} reads t = {self.time:g}, which is not an output time of the scenario "
+                f"(t_end = {scenario.time.t_end:g}); set output times (e.g. the built-in's t_end or output_times)"
+            ]
+        return []
+
+    def signed(self, value: float) -> float:
+        """The value to minimise: ``-value`` for a maximised objective."""
+        return -value if self.sense == "max" else value
+
+
+def _named(name, t) -> str:
+    return name if t is None else f"{name}@{t:g}"
+
+
+def _builtin(name, metric, sense, t) -> Objective:
+    return Objective(_named(name, t), functools.partial(_at, metric, t=t), sense, t)
+
+
+def eta_poll(t: float | None = None) -> Objective:
+    """(M_P1 + M_P2) / M_0 at time t (maximised); :func:`adrswarm.metrics.eta_poll`."""
+    return _builtin("eta_poll", metrics.eta_poll, "max", t)
+
+
+def eta_waste(t: float | None = None) -> Objective:
+    """M_W / M_0 at time t (minimised); :func:`adrswarm.metrics.eta_waste`."""
+    return _builtin("eta_waste", metrics.eta_waste, "min", t)
+
+
+def ratio(t: float | None = None) -> Objective:
+    """eta_poll / eta_waste at time t (maximised; Fig. 6); :func:`adrswarm.metrics.pollination_ratio`."""
+    return _builtin("ratio", metrics.pollination_ratio, "max", t)
+
+
+def pollinated(deadline: float | None = None) -> Objective:
+    """Fraction of the flowers pollinated by ``deadline`` [time] (maximised)."""
+    return _builtin("pollinated", metrics.pollinated_fraction, "max", deadline)
+
+
+def robots_lost(t: float | None = None, robots=None) -> Objective:
+    """Fraction of the robot mass gone from the Result by time t (minimised); ``robots``:
+    species names (default: the scenario's mobile species)."""
+    return Objective(_named("robots_lost", t), functools.partial(_robots_lost, t=t, robots=robots), "min", t)
+
+
+BUILTIN_OBJECTIVES = {
+    "eta_poll": eta_poll,
+    "eta_waste": eta_waste,
+    "ratio": ratio,
+    "pollinated": pollinated,
+    "robots_lost": robots_lost,
+}
+
+
+def parse_objective(spec: str) -> Objective:
+    """An objective from text: ``NAME[@T]`` for a built-in (``ratio@6.2``, ``pollinated@4``) or
+    ``module:function[@T]`` for a user callable ``function(result)`` (``function(result, t)`` when
+    ``@T`` is given). A leading ``max:`` or ``min:`` sets the sense of a user objective."""
+    text = spec.strip()
+    sense = None
+    for prefix in ("max:", "min:"):
+        if text.startswith(prefix):
+            sense, text = prefix[:3], text[len(prefix) :]
+    name, _, t_text = text.partition("@")
+    t = None
+    if t_text:
+        try:
+            t = float(t_text)
+        except ValueError:
+            raise ValueError(f"objective {spec!r}: the time after @ must be a number, got {t_text!r}") from None
+    if name in BUILTIN_OBJECTIVES:
+        obj = BUILTIN_OBJECTIVES[name](t)
+        return obj if sense is None else Objective(obj.name, obj.func, sense, obj.time)
+    if ":" in name:
+        module, _, attr = name.partition(":")
+        try:
+            func = getattr(importlib.import_module(module), attr)
+        except (ImportError, AttributeError) as exc:
+            raise ValueError(f"objective {spec!r}: cannot import {module}:{attr} ({exc})") from None
+        if t is not None:
+            func = functools.partial(func, t=t)
+        return Objective(_named(attr, t), func, sense or "max", t)
+    raise ValueError(
+        f"unknown objective {spec!r}; built-ins: {', '.join(BUILTIN_OBJECTIVES)} (optionally NAME@TIME), "
+        "or module:function for your own"
+    )

@@ -1,0 +1,190 @@
+r"""Grid sweeps: every combination of the given values, run through Dask, as one xarray Dataset.
+
+    >>> from adrswarm.design import sweep, objectives
+    >>> ds = sweep("pollination", {"k": range(1, 16)}, [objectives.ratio(6.2)], model="macro")
+    >>> best(ds, "ratio@6.2")
+    {'k': 3.0, 'ratio@6.2': ...}
+
+The Dataset has one dimension per variable (coordinates: the values) and the data variables
+
+* one per objective (NaN where a point was infeasible or refused),
+* ``feasible`` (bool), ``reason`` (why not), ``from_cache`` (bool), ``run_time`` [s],
+* ``flight_speed`` [length/time] and ``D_<motion>`` [length^2/time] of each point,
+
+and attributes recording the model, options, seed, template, objectives and their senses, the
+scheduler, the number of points computed and loaded from the cache, and the wall time.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import re
+import time as _time
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+import xarray as xr
+
+from adrswarm.design.cache import ResultCache, default_cache_dir
+from adrswarm.design.evaluate import Evaluator, Outcome
+from adrswarm.design.executor import open_client
+from adrswarm.design.objectives import Objective
+from adrswarm.design.variables import as_template
+
+__all__ = ["sweep", "best", "parse_values", "outcomes_to_arrays", "make_cache", "var_name"]
+
+
+def make_cache(cache) -> ResultCache | None:
+    """``None``: the default directory; ``False``: no cache; a path or a ResultCache."""
+    if cache is False:
+        return None
+    if cache is None or cache is True:
+        return ResultCache(default_cache_dir())
+    return cache if isinstance(cache, ResultCache) else ResultCache(cache)
+
+
+def parse_values(text: str) -> list[float]:
+    """Values of a sweep axis: ``"1:15:1"`` (start:stop:step, stop included), ``"1:15:8j"``
+    (8 points from 1 to 15), or a list ``"1,2,5"``."""
+    text = text.strip()
+    try:
+        if ":" in text:
+            parts = text.split(":")
+            if len(parts) != 3:
+                raise ValueError
+            start, stop = float(parts[0]), float(parts[1])
+            if parts[2].endswith("j"):
+                n = int(parts[2][:-1])
+                if n < 1:
+                    raise ValueError
+                return [float(x) for x in np.linspace(start, stop, n)]
+            step = float(parts[2])
+            if step <= 0 or stop < start:
+                raise ValueError
+            n = int(math.floor((stop - start) / step + 1e-9)) + 1
+            return [float(round(start + i * step, 12)) for i in range(n)]
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise ValueError(
+            f"cannot read values {text!r}: use start:stop:step (stop included, step > 0), start:stop:Nj or a,b,c"
+        ) from None
+
+
+def var_name(name: str) -> str:
+    """A NetCDF-safe variable name for an objective or path (``ratio@6.2`` -> ``ratio_at_6.2``)."""
+    return re.sub(r"[^A-Za-z0-9_.\-]", "_", name.replace("@", "_at_"))
+
+
+def outcomes_to_arrays(outcomes: list[Outcome], objectives: Sequence[Objective], shape: tuple[int, ...]) -> dict:
+    """Stack outcomes (in C order over ``shape``) into named numpy arrays of that shape."""
+    arrays: dict[str, np.ndarray] = {}
+    for o in objectives:
+        arrays[o.name] = np.array([out.values.get(o.name, math.nan) for out in outcomes]).reshape(shape)
+    arrays["feasible"] = np.array([out.feasible for out in outcomes]).reshape(shape)
+    arrays["reason"] = np.array([out.reason for out in outcomes], dtype=object).reshape(shape)
+    arrays["from_cache"] = np.array([out.from_cache for out in outcomes]).reshape(shape)
+    arrays["run_time"] = np.array([out.run_time for out in outcomes]).reshape(shape)
+    derived = sorted({k for out in outcomes for k in out.derived})
+    for k in derived:
+        arrays[k] = np.array([out.derived.get(k, math.nan) for out in outcomes]).reshape(shape)
+    return arrays
+
+
+def sweep(
+    scenario,
+    vary: Mapping[str, Sequence[float]],
+    objectives: Sequence[Objective],
+    *,
+    model: str = "macro",
+    options: Mapping | None = None,
+    seed: int | None = None,
+    ties: Sequence = (),
+    constraints=None,
+    cache=None,
+    client=None,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    progress: bool = False,
+) -> xr.Dataset:
+    r"""Run ``model`` at every combination of the ``vary`` values and tabulate the objectives.
+
+    scenario : a Scenario, a :class:`ScenarioTemplate` or a built-in name.
+    vary : ``{name or path: values}``; see :mod:`adrswarm.design.variables` for names.
+    ties : e.g. ``[FlightSpeedTie(16.4)]``; constraints : :class:`adrswarm.policy.RobotConstraints`.
+    cache : None (default directory), False (off), a directory or a ResultCache; points found in
+        it are loaded, not run, so a killed sweep rerun computes only what is missing.
+    client / scheduler / workers : an existing Client, a scheduler address, or the size of the
+        LocalCluster started for this sweep (default 2 processes).
+    """
+    if not vary:
+        raise ValueError("vary must name at least one parameter")
+    template = as_template(scenario)
+    names = list(vary)
+    axes = [np.asarray(list(vary[n]), dtype=np.float64) for n in names]
+    for n, ax in zip(names, axes):
+        if ax.size == 0:
+            raise ValueError(f"vary[{n!r}] has no values")
+    problems = template.check_names(names)
+    if problems:
+        raise ValueError("; ".join(problems))
+    evaluator = Evaluator(
+        template, tuple(objectives), model, dict(options or {}), seed, tuple(ties), constraints, make_cache(cache)
+    )
+    points = [dict(zip(names, combo)) for combo in itertools.product(*[ax.tolist() for ax in axes])]
+    shape = tuple(len(ax) for ax in axes)
+    start = _time.perf_counter()
+    evaluator.prepare(points)  # every input error before a cluster is started
+    with open_client(client, scheduler, workers) as c:
+        address = c.scheduler.address if c.scheduler is not None else "?"
+        n_workers = len(c.scheduler_info().get("workers", {}))
+        outcomes = evaluator.evaluate(points, c, progress=progress, desc=f"sweep ({model})")
+    wall = _time.perf_counter() - start
+    arrays = outcomes_to_arrays(outcomes, evaluator.objectives, shape)
+    coords = {var_name(n): (var_name(n), ax, {"long_name": n}) for n, ax in zip(names, axes)}
+    dims = tuple(coords)
+    ds = xr.Dataset(
+        {var_name(k): (dims, v, {"long_name": k}) for k, v in arrays.items()},
+        coords=coords,
+    )
+    ds.attrs.update(
+        {
+            "kind": "sweep",
+            "model": model,
+            "options": json.dumps(dict(options or {}), sort_keys=True),
+            "seed": "none" if seed is None else int(seed),
+            "template": template.describe(),
+            "variables": json.dumps(names),
+            "objectives": json.dumps({o.name: o.sense for o in evaluator.objectives}),
+            "ties": json.dumps([repr(t) for t in ties]),
+            "constraints": "none" if constraints is None else constraints.model_dump_json(),
+            "scheduler": address,
+            "n_workers": n_workers,
+            "n_points": len(points),
+            "n_computed": sum(1 for o in outcomes if o.scenario_hash and not o.from_cache),
+            "n_cached": sum(1 for o in outcomes if o.from_cache),
+            "n_infeasible": sum(1 for o in outcomes if not o.feasible),
+            "wall_time_s": wall,
+            "cache": "none" if evaluator.cache is None else str(evaluator.cache.directory),
+        }
+    )
+    return ds
+
+
+def best(ds: xr.Dataset, objective: str | None = None) -> dict:
+    """The feasible point that optimises ``objective`` (default: the first), by its sense:
+    ``{variable: value, ..., objective: value}``."""
+    senses = json.loads(ds.attrs["objectives"])
+    name = objective or next(iter(senses))
+    if name not in senses:
+        raise KeyError(f"no objective {name!r} in the Dataset; it has {', '.join(senses)}")
+    da = ds[var_name(name)].where(ds["feasible"])
+    if bool(da.isnull().all()):
+        raise ValueError(f"no feasible point has a value of {name}")
+    flat = da.values.ravel()
+    i = int(np.nanargmax(flat) if senses[name] == "max" else np.nanargmin(flat))
+    idx = np.unravel_index(i, da.shape)
+    out = {ds[d].attrs.get("long_name", d): float(ds[d].values[j]) for d, j in zip(da.dims, idx)}
+    out[name] = float(flat[i])
+    return out

@@ -1,0 +1,522 @@
+r"""The broadcast control policy: what every robot runs, derived from a Scenario (model.md 2.4, 5.3).
+
+A supervisor turns the macro parameters of a scenario into per-step settings that it broadcasts
+to the swarm; each robot needs no knowledge of the population:
+
+* per **task** (mobile species): its velocity field (heading), the diffusion its controller adds,
+  ``D_act = D - D_inh`` [length^2/time] (``D_inh`` is the robot's inherent noise), and the flight
+  speed the motion demands, ``max |v| + 2 sigma / dt`` with ``sigma = sqrt(2 D dt)`` [length/time];
+* per **encounter** (bimolecular) reaction: the sensing radius ``r_e`` [length] and the decision
+  probability per step ``c_d dt = k m dt / V_e``, ``V_e`` the volume of the d-ball of radius ``r_e``
+  (eq. (6));
+* per **spontaneous** (unimolecular) reaction: the switching probability per step
+  ``1 - exp(-k dt)`` (model.md 7.2).
+
+Robot limits are data (:class:`RobotConstraints`); :func:`from_scenario` reports every violation
+at once in a :class:`PolicyError` and never clips. :func:`apply_policy` goes the other way: it
+writes a policy into a scenario so that its micro run with ``encounter="policy"`` executes exactly
+that policy. Policies are saved as JSON (:func:`save_policy`, :func:`load_policy`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+from pathlib import Path
+
+import click
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from adrswarm.network import Reaction
+from adrswarm.scenario import Scenario, ScenarioError
+
+__all__ = [
+    "RobotConstraints",
+    "TaskPolicy",
+    "EncounterPolicy",
+    "SwitchPolicy",
+    "Policy",
+    "PolicyError",
+    "from_scenario",
+    "policy_problems",
+    "apply_policy",
+    "save_policy",
+    "load_policy",
+    "ball_volume",
+    "max_speed",
+    "policy_cmd",
+]
+
+POLICY_FORMAT = "adrswarm-policy/1"
+# Relative slack on constraint checks, so that a design placed exactly on a limit (Table I's
+# v + 2 sigma / dt = 16.4 ft/s) is not refused for a rounding error.
+_RTOL = 1e-9
+
+
+class PolicyError(ValueError):
+    """A policy that cannot be realised; ``problems`` lists every reason, one per line."""
+
+    def __init__(self, problems: list[str]):
+        self.problems = list(problems)
+        n = len(self.problems)
+        super().__init__(f"{n} problem{'s' if n != 1 else ''} with the policy:\n  " + "\n  ".join(self.problems))
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class RobotConstraints(_Model):
+    """What the robots can do. ``None`` means no limit.
+
+    max_flight_speed : [length/time], bound on ``max |v| + 2 sigma / dt``.
+    r_e_min, r_e_max : [length], the sensing radii the robot's sensor supports.
+    D_inh : [length^2/time], the robot's inherent noise; ``None`` takes each motion's own ``D_inh``.
+    """
+
+    max_flight_speed: float | None = Field(None, gt=0)
+    r_e_min: float | None = Field(None, ge=0)
+    r_e_max: float | None = Field(None, gt=0)
+    D_inh: float | None = Field(None, ge=0)
+
+    @classmethod
+    def from_metadata(cls, metadata: dict) -> RobotConstraints:
+        """Constraints named in a scenario's ``[metadata]`` (``max_flight_speed``, ``r_e_min``,
+        ``r_e_max``, ``D_inh``, at top level or in a ``robot`` table); others are ignored."""
+        table = dict(metadata)
+        if isinstance(metadata.get("robot"), dict):
+            table.update(metadata["robot"])
+        return cls(**{k: table[k] for k in cls.model_fields if k in table})
+
+
+class TaskPolicy(_Model):
+    """The motion of one task (mobile species).
+
+    velocity : per axis, a number [length/time] or an expression of x, y, z, t.
+    D, D_inh, D_act : [length^2/time]; sigma = sqrt(2 D dt) [length];
+    flight_speed : max |v| + 2 sigma / dt [length/time] (max over the domain and the run).
+    switch_probability : probability per step that the robot switches spontaneously,
+        ``1 - exp(-K dt)`` with K the sum of its unimolecular rate constants.
+    """
+
+    species: str
+    velocity: tuple[float | str, ...]
+    heading: tuple[float, ...] | None
+    D: float
+    D_inh: float
+    D_act: float
+    sigma: float
+    flight_speed: float
+    switch_probability: float
+
+
+class EncounterPolicy(_Model):
+    """One bimolecular reaction as a robot runs it: sense within ``r_e``, decide with ``c_d dt``.
+
+    r_e [length]; V_e [length^d]; c_d [1/time]; decision_probability = c_d dt.
+    """
+
+    reaction: int
+    equation: str
+    robot: str
+    partner: str
+    partner_mobile: bool
+    k: float
+    r_e: float
+    V_e: float
+    c_d: float
+    decision_probability: float
+
+
+class SwitchPolicy(_Model):
+    """One unimolecular reaction: switch spontaneously with ``1 - exp(-k dt)`` per step."""
+
+    reaction: int
+    equation: str
+    robot: str
+    k: float
+    probability: float
+
+
+class Policy(_Model):
+    """The control policy broadcast to the swarm; ``dt`` [time] is the step the probabilities
+    are per. ``mass`` is the element mass m the decision probabilities were computed with."""
+
+    format: str = POLICY_FORMAT
+    scenario: str
+    scenario_hash: str
+    dim: int
+    dt: float
+    mass: float
+    units: dict[str, str]
+    tasks: list[TaskPolicy]
+    encounters: list[EncounterPolicy]
+    switches: list[SwitchPolicy]
+    constraints: RobotConstraints
+
+    def task(self, species: str) -> TaskPolicy:
+        for t in self.tasks:
+            if t.species == species:
+                return t
+        raise KeyError(f"no task {species!r} in the policy; tasks: {', '.join(t.species for t in self.tasks)}")
+
+    def summary(self) -> str:
+        L, T = self.units.get("length", ""), self.units.get("time", "")
+        lines = [f"policy for {self.scenario!r} (dt = {self.dt:g} {T}, m = {self.mass:.6g})"]
+        for t in self.tasks:
+            lines.append(
+                f"  task {t.species}: v = {list(t.velocity)}, D_act = {t.D_act:.6g} {L}^2/{T}, "
+                f"flight speed {t.flight_speed:.6g} {L}/{T}, switch p/step {t.switch_probability:.4g}"
+            )
+        for e in self.encounters:
+            lines.append(f"  [{e.reaction}] {e.equation}: r_e = {e.r_e:.4g} {L}, c_d dt = {e.decision_probability:.4g}")
+        for s in self.switches:
+            lines.append(f"  [{s.reaction}] {s.equation}: p/step = {s.probability:.4g}")
+        return "\n".join(lines)
+
+
+def ball_volume(r: float, d: int) -> float:
+    """Volume of the d-ball of radius r [length^d]: 2r, pi r^2, 4/3 pi r^3."""
+    return math.pi ** (d / 2) / math.gamma(d / 2 + 1) * r**d
+
+
+def _probe_points(scenario: Scenario) -> np.ndarray:
+    """Where a non-uniform velocity field is sampled for its top speed: the output cell centres
+    and the domain corners [n, d]."""
+    lo, hi = np.asarray(scenario.domain.lower), np.asarray(scenario.domain.upper)
+    d = scenario.dim
+    corners = np.array([[hi[a] if (i >> a) & 1 else lo[a] for a in range(d)] for i in range(2**d)])
+    return np.vstack([scenario.grid.centers(), corners])
+
+
+def max_speed(scenario: Scenario, motion) -> float:
+    """max |v| of a motion over the domain and the run [length/time] (exact for uniform fields,
+    sampled at cell centres, corners and output times otherwise)."""
+    field = motion.field
+    if field.is_uniform:
+        return float(np.linalg.norm(field.vector))
+    pts = _probe_points(scenario)
+    times = scenario.output_times() if field.is_time_dependent else [0.0]
+    return float(max(np.linalg.norm(field(pts, t), axis=1).max() for t in times))
+
+
+def _flight_speed(speed: float, D: float, dt: float) -> float:
+    return speed + 2.0 * math.sqrt(2.0 * D * dt) / dt
+
+
+def _equation_key(equation: str) -> str:
+    return Reaction.parse(equation, 0.0).equation
+
+
+def _build(scenario: Scenario, constraints: RobotConstraints, r_e: float | None) -> tuple[Policy, list[str]]:
+    """The policy of a scenario and the list of every constraint it breaks."""
+    problems: list[str] = []
+    dt, d, m = scenario.time.dt, scenario.dim, scenario.mass
+    L, T = scenario.units.length, scenario.units.time
+    rate_sum: dict[str, float] = {}
+    for rs in scenario.reactions:
+        rx = rs.reaction
+        if rx.order == 1:
+            rate_sum[rx.reactants[0]] = rate_sum.get(rx.reactants[0], 0.0) + rx.k
+
+    tasks = []
+    for name in scenario.mobile_species:
+        motion = scenario.motion_of(name)
+        D_inh = motion.D_inh if constraints.D_inh is None else constraints.D_inh
+        D = motion.D
+        D_act = D - D_inh
+        if D_act < -_RTOL * max(D, D_inh):
+            problems.append(
+                f"task {name}: D = {D:.6g} {L}^2/{T} is below the robot's inherent noise D_inh = {D_inh:.6g}, "
+                "so D_act = D - D_inh would be negative; raise D to at least D_inh"
+            )
+        D_act = max(D_act, 0.0)
+        speed = max_speed(scenario, motion)
+        fs = _flight_speed(speed, D, dt)
+        vmax = constraints.max_flight_speed
+        if vmax is not None and fs > vmax * (1 + _RTOL):
+            problems.append(
+                f"task {name}: flight speed max|v| + 2 sigma/dt = {speed:.6g} + {fs - speed:.6g} = {fs:.6g} {L}/{T} "
+                f"exceeds max_flight_speed = {vmax:.6g}; lower v or D (or dt)"
+            )
+        field = motion.field
+        heading = None
+        if field.is_uniform and speed > 0:
+            heading = tuple(float(c) for c in field.vector / speed)
+        tasks.append(
+            TaskPolicy(
+                species=name,
+                velocity=motion.velocity,
+                heading=heading,
+                D=D,
+                D_inh=D_inh,
+                D_act=D_act,
+                sigma=math.sqrt(2.0 * D * dt),
+                flight_speed=fs,
+                switch_probability=1.0 - math.exp(-rate_sum.get(name, 0.0) * dt),
+            )
+        )
+
+    encounters, switches = [], []
+    mobile = set(scenario.mobile_species)
+    default_r_e = scenario.options.micro.r_e if r_e is None else r_e
+    pair_total: dict[tuple[str, str], float] = {}
+    for i, rs in enumerate(scenario.reactions):
+        rx = rs.reaction
+        robots = [r for r in rx.reactants if r in mobile]
+        if not robots:
+            continue  # e.g. a flower that wilts: part of the scenario, not of what robots run
+        robot = robots[0]
+        if rx.order == 1:
+            switches.append(
+                SwitchPolicy(
+                    reaction=i, equation=rx.equation, robot=robot, k=rx.k, probability=1.0 - math.exp(-rx.k * dt)
+                )
+            )
+            continue
+        partner = rx.reactants[1] if rx.reactants[0] == robot else rx.reactants[0]
+        radius = default_r_e if default_r_e is not None else math.sqrt(2.0 * scenario.motion_of(robot).D * dt)
+        if radius <= 0:
+            problems.append(
+                f"reactions[{i}] ({rx.equation}): sensing radius r_e = sigma = 0 because D = 0; "
+                "set r_e explicitly (options.micro.r_e) or give the robot some noise"
+            )
+            continue
+        if constraints.r_e_min is not None and radius < constraints.r_e_min * (1 - _RTOL):
+            problems.append(
+                f"reactions[{i}] ({rx.equation}): r_e = {radius:.6g} {L} is below the sensor's "
+                f"r_e_min = {constraints.r_e_min:.6g}"
+            )
+        if constraints.r_e_max is not None and radius > constraints.r_e_max * (1 + _RTOL):
+            problems.append(
+                f"reactions[{i}] ({rx.equation}): r_e = {radius:.6g} {L} is above the sensor's "
+                f"r_e_max = {constraints.r_e_max:.6g}"
+            )
+        V_e = ball_volume(radius, d)
+        c_d = rx.k * m / V_e
+        p = c_d * dt
+        if p > 1 + _RTOL:
+            problems.append(
+                f"reactions[{i}] ({rx.equation}): decision probability c_d dt = k m dt / V_e = {p:.6g} > 1; "
+                f"lower k or dt, or raise r_e to at least {(rx.k * m * dt / ball_volume(1.0, d)) ** (1 / d):.6g} {L}"
+            )
+        key = (robot, partner)
+        pair_total[key] = pair_total.get(key, 0.0) + p
+        encounters.append(
+            EncounterPolicy(
+                reaction=i,
+                equation=rx.equation,
+                robot=robot,
+                partner=partner,
+                partner_mobile=partner in mobile,
+                k=rx.k,
+                r_e=radius,
+                V_e=V_e,
+                c_d=c_d,
+                decision_probability=p,
+            )
+        )
+    for (robot, partner), total in pair_total.items():
+        n = sum(1 for e in encounters if (e.robot, e.partner) == (robot, partner))
+        if n > 1 and total > 1 + _RTOL:
+            problems.append(
+                f"{robot} meeting {partner}: the {n} reactions' decision probabilities add up to {total:.6g} > 1"
+            )
+    policy = Policy(
+        scenario=scenario.name,
+        scenario_hash=scenario.hash,
+        dim=d,
+        dt=dt,
+        mass=m,
+        units={"length": L, "time": T},
+        tasks=tasks,
+        encounters=encounters,
+        switches=switches,
+        constraints=constraints,
+    )
+    return policy, problems
+
+
+def policy_problems(
+    scenario: Scenario, constraints: RobotConstraints | None = None, r_e: float | None = None
+) -> list[str]:
+    """Every reason the scenario's policy breaks the constraints (empty when it is realisable)."""
+    constraints = RobotConstraints.from_metadata(scenario.metadata) if constraints is None else constraints
+    return _build(scenario, constraints, r_e)[1]
+
+
+def from_scenario(scenario: Scenario, constraints: RobotConstraints | None = None, r_e: float | None = None) -> Policy:
+    r"""The control policy of ``scenario`` (model.md 2.4, 5.3).
+
+    constraints : robot limits; ``None`` reads them from the scenario's metadata
+        (:meth:`RobotConstraints.from_metadata`; the pollination scenario states
+        ``max_flight_speed = 16.4`` ft/s). Pass ``RobotConstraints()`` for no limits.
+    r_e : sensing radius [length] for every encounter; ``None`` takes ``options.micro.r_e`` and,
+        when that is unset, each robot's own ``sigma = sqrt(2 D dt)``.
+
+    Raises :class:`PolicyError` listing every violated constraint, including ``c_d dt > 1`` and
+    ``D < D_inh``; nothing is clipped.
+    """
+    constraints = RobotConstraints.from_metadata(scenario.metadata) if constraints is None else constraints
+    policy, problems = _build(scenario, constraints, r_e)
+    if problems:
+        raise PolicyError(problems)
+    return policy
+
+
+def apply_policy(scenario: Scenario, policy: Policy) -> Scenario:
+    r"""A copy of ``scenario`` whose micro run with ``encounter="policy"`` executes ``policy``.
+
+    The copy takes the policy's step ``dt``, each task's velocity, ``D_inh`` and ``D_act``, the
+    sensing radius (``options.micro.r_e``, ``encounter = "policy"``), and rate constants that
+    reproduce the broadcast probabilities with the scenario's own element mass m:
+    ``k = p V_e / (m dt)`` for encounters and ``k = -ln(1 - p) / dt`` for switches. Reactions are
+    matched by equation; a task or reaction present on one side only is an error, as is a policy
+    whose encounters use different sensing radii (the micro model has one ``r_e``).
+    """
+    problems: list[str] = []
+    if policy.dim != scenario.dim:
+        problems.append(f"the policy is {policy.dim}-D but the scenario is {scenario.dim}-D")
+    tasks = {t.species: t for t in policy.tasks}
+    mobile = scenario.mobile_species
+    for name in mobile:
+        if name not in tasks:
+            problems.append(f"scenario task {name!r} has no entry in the policy")
+    for name in tasks:
+        if name not in mobile:
+            problems.append(f"policy task {name!r} is not a mobile species of the scenario")
+    radii = sorted({e.r_e for e in policy.encounters})
+    if len(radii) > 1 and (radii[-1] - radii[0]) > _RTOL * radii[-1]:
+        problems.append(f"the policy's encounters use different sensing radii {radii}; the micro model takes one r_e")
+    by_eq = {_equation_key(e.equation): ("encounter", e) for e in policy.encounters}
+    by_eq.update({_equation_key(s.equation): ("switch", s) for s in policy.switches})
+    matched = set()
+    dt = policy.dt
+    data = scenario.to_dict()
+    d = scenario.dim
+    r_e = radii[-1] if radii else None
+    # Rate constants reproduce the per-step probabilities with this scenario's element mass.
+    for i, rs in enumerate(data.get("reactions", [])):
+        key = _equation_key(rs["equation"])
+        if not set(Reaction.parse(rs["equation"], 0.0).reactants) & set(mobile):
+            continue  # no robot takes part: not in the policy, kept as it is
+        if key not in by_eq:
+            problems.append(f"reactions[{i}] ({key}) has no entry in the policy")
+            continue
+        matched.add(key)
+        kind, entry = by_eq[key]
+        if kind == "encounter":
+            rs["k"] = entry.decision_probability * ball_volume(r_e, d) / (scenario.mass * dt)
+        else:
+            if entry.probability >= 1:
+                problems.append(f"reactions[{i}] ({key}): switching probability {entry.probability} must be < 1")
+                continue
+            rs["k"] = -math.log1p(-entry.probability) / dt
+    for key in by_eq:
+        if key not in matched:
+            problems.append(f"policy reaction {key} is not a reaction of the scenario")
+    if problems:
+        raise PolicyError(problems)
+
+    # One motion per distinct task motion; a scenario motion shared by tasks that the policy
+    # moves differently is split per species.
+    motions: dict[str, dict] = {}
+    species = data["species"]
+    groups: dict[str, list[str]] = {}
+    for sp in species:
+        if sp.get("motion") is not None:
+            groups.setdefault(sp["motion"], []).append(sp["name"])
+    for sp in species:
+        if sp.get("motion") is None:
+            continue
+        t = tasks[sp["name"]]
+        spec = {"velocity": list(t.velocity), "D_inh": t.D_inh, "D_act": t.D_act}
+        members = groups[sp["motion"]]
+        same = all(
+            (tasks[o].velocity, tasks[o].D_inh, tasks[o].D_act) == (t.velocity, t.D_inh, t.D_act) for o in members
+        )
+        name = sp["motion"] if same else f"{sp['motion']}_{sp['name']}"
+        motions[name] = spec
+        sp["motion"] = name
+    data["motions"] = motions
+    data["time"]["dt"] = dt
+    micro = dict(data.get("options", {}).get("micro", {}))
+    micro["encounter"] = "policy"
+    if r_e is not None:
+        micro["r_e"] = r_e
+    data.setdefault("options", {})["micro"] = micro
+    try:
+        return Scenario.from_dict(data)
+    except ScenarioError as exc:
+        raise PolicyError([f"applying the policy makes an invalid scenario: {p}" for p in exc.problems]) from None
+
+
+def save_policy(policy: Policy, path: str | os.PathLike, overwrite: bool = False) -> Path:
+    """Write a policy as JSON, atomically; refuses to replace a file unless ``overwrite``."""
+    path = Path(path)
+    if path.exists() and not overwrite:
+        raise FileExistsError(f"{path} exists; pass overwrite=True (CLI: --overwrite) to replace it")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(policy.model_dump_json(indent=2) + "\n")
+    os.replace(tmp, path)
+    return path
+
+
+def load_policy(path: str | os.PathLike) -> Policy:
+    """Read a policy written by :func:`save_policy` (validated; unknown keys are refused)."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise PolicyError([f"policy file not found: {path}"]) from None
+    except json.JSONDecodeError as exc:
+        raise PolicyError([f"{path} is not valid JSON: {exc}"]) from None
+    if data.get("format") != POLICY_FORMAT:
+        raise PolicyError([f"{path}: format must be {POLICY_FORMAT!r}, got {data.get('format')!r}"])
+    try:
+        return Policy.model_validate(data)
+    except Exception as exc:  # pydantic's ValidationError: report, don't trace back
+        raise PolicyError([f"{path}: {exc}"]) from None
+
+
+@click.command("policy")
+@click.argument("scenario")
+@click.option("--out", "-o", type=click.Path(dir_okay=False), required=True, help="Policy file (JSON).")
+@click.option("--param", "-p", multiple=True, help="Built-in scenario argument, KEY=VALUE.")
+@click.option(
+    "--max-flight-speed", type=float, default=None, help="Robot top speed [length/time] (default: scenario metadata)."
+)
+@click.option(
+    "--r-e", "r_e", type=float, default=None, help="Sensing radius [length] (default: options.micro.r_e, else sigma)."
+)
+@click.option("--r-e-min", type=float, default=None, help="Smallest sensing radius the sensor supports [length].")
+@click.option("--r-e-max", type=float, default=None, help="Largest sensing radius the sensor supports [length].")
+@click.option("--d-inh", "D_inh", type=float, default=None, help="Robot inherent noise D_inh [length^2/time].")
+@click.option("--overwrite", is_flag=True, help="Replace an existing output file.")
+def policy_cmd(scenario, out, param, max_flight_speed, r_e, r_e_min, r_e_max, D_inh, overwrite):
+    """Export the control policy of SCENARIO (TOML file or built-in) as JSON; exit 1 with every
+    reason when the robots cannot run it."""
+    from adrswarm.cli import scenario_from_arg
+
+    out = Path(out)
+    if out.exists() and not overwrite:
+        raise click.ClickException(f"{out} exists; pass --overwrite to replace it")
+    try:
+        sc = scenario_from_arg(scenario, param)
+    except ScenarioError as exc:
+        click.echo(str(exc), err=True)
+        sys.exit(1)
+    given = {"max_flight_speed": max_flight_speed, "r_e_min": r_e_min, "r_e_max": r_e_max, "D_inh": D_inh}
+    base = RobotConstraints.from_metadata(sc.metadata).model_dump()
+    constraints = RobotConstraints(**{**base, **{k: v for k, v in given.items() if v is not None}})
+    try:
+        policy = from_scenario(sc, constraints=constraints, r_e=r_e)
+    except PolicyError as exc:
+        click.echo(str(exc), err=True)
+        sys.exit(1)
+    save_policy(policy, out, overwrite=overwrite)
+    click.echo(policy.summary() + f"\n-> {out}")
