@@ -49,7 +49,7 @@ _RK = {"rk2": (np.array([0.0, 1.0]), np.array([0.5, 0.5])),
 _SNAP = 1e-9  # fractions of a cell closer than this to a face are put on it (a 1e-9 h shift)
 
 
-def heat_kernel(r: float, tol: float = 1e-13) -> np.ndarray:
+def heat_kernel(r: float, tol: float = 1e-9) -> np.ndarray:
     r"""Entries ``e^{-2r} I_n(2r)``, n = -T..T, of ``exp(r L)`` for the 3-point Laplacian L.
 
     r : D dt / h^2 [-]; T is the first n whose entry is below ``tol`` times the centre.
@@ -79,6 +79,18 @@ class _Network:
     is_mob: np.ndarray
     local: np.ndarray  # index of a species inside its grid's array
     any_mobile_only: bool
+
+    @property
+    def mobile_tuple(self) -> tuple:
+        """Kernel argument of :func:`react_cells_rk`."""
+        return (self.k, self.reactants, self.mob_rx, self.ptr, self.ent_s, self.ent_v, self.is_mob, self.local,
+                self.any_mobile_only)
+
+    @property
+    def fixed_tuple(self) -> tuple:
+        """Kernel argument of :func:`react_fixed_rk`."""
+        return (self.k, self.reactants, self.stat_rx, self.ptr, self.ent_s, self.ent_v, self.is_mob, self.local,
+                self.any_mobile_only)
 
 
 def _split_network(network, is_mob: np.ndarray) -> _Network:
@@ -281,9 +293,6 @@ class _Comoving:
         self.rob[tuple(dst)] = mob0[tuple(src)]
         self.mass_lost = 0.0  # robot mass diffused off the robot grid's open edges
         self.stationary_lost = np.zeros(self.fix.shape[0])
-        shape_r, shape_f = self.rob.shape, self.fix.shape
-        self.scratch_r = [np.zeros(shape_r) for _ in range(3)]
-        self.scratch_f = [np.zeros(shape_f) for _ in range(3)]
         self.box_lo = np.zeros(3, dtype=np.int64)
         self.box_hi = nrob.copy()
         self._rebox(self.box_lo, self.box_hi)
@@ -303,23 +312,6 @@ class _Comoving:
         frac[up | (frac < _SNAP)] = 0.0
         n0 = np.where(self.periodic == 1, n0 % self.nfix, n0)
         return n0, frac
-
-    def _window(self, n0, frac) -> tuple[np.ndarray, np.ndarray]:
-        idx = []
-        for a in range(3):
-            if self.net.stat_rx.size:
-                ind = np.arange(self.nfix[a])
-            else:
-                ind = np.arange(n0[a] + self.box_lo[a], n0[a] + self.box_hi[a] + (1 if frac[a] > 0 else 0))
-                if self.periodic[a]:
-                    ind = np.arange(self.nfix[a]) if len(ind) >= self.nfix[a] else ind % self.nfix[a]
-                else:
-                    ind = ind[(ind >= 0) & (ind < self.nfix[a])]
-            idx.append(ind)
-        win = np.zeros((3, max(1, max(len(i) for i in idx))), dtype=np.int64)
-        for a in range(3):
-            win[a, : len(idx[a])] = idx[a]
-        return win, np.array([len(i) for i in idx], dtype=np.int64)
 
     def _rebox(self, lo, hi):
         out_lo, out_hi = np.zeros(3, dtype=np.int64), np.zeros(3, dtype=np.int64)
@@ -364,48 +356,43 @@ class _Comoving:
         self._rebox(lo, hi)
 
     def react(self, t: float, tau: float) -> None:
+        """Reactions for ``tau`` [time] at the robot grid's position at time ``t``.
+
+        With the robot grid on whole cells each robot cell meets one fixed cell; otherwise the
+        overlaps of the 2^d corners are swept symmetrically (half steps forward, then back), which
+        keeps the step second order and every sweep cell by cell.
+        """
         if self.net.k.size == 0 or tau <= 0:
             return
-        if np.any(self.box_hi <= self.box_lo) and not self.net.stat_rx.size:
-            return
-        n0, frac = self.offset(t)
-        n = self.net
-        if not np.any(frac) and not n.stat_rx.size:
-            _k.react_cells_rk(self.rob, self.fix, self.stationary_lost, self.box_lo, self.box_hi, n0, self.nfix,
-                              self.periodic, tau, self.rk_c, self.rk_b, self.threshold, n.any_mobile_only, n.k,
-                              n.reactants, n.mob_rx, n.ptr, n.ent_s, n.ent_v, n.is_mob, n.local)
-            return
-        win, win_len = self._window(n0, frac)
-        sr, kr, ar = self.scratch_r
-        sf, kf, af = self.scratch_f
-        _k.react_rk(self.rob, self.fix, sr, sf, kr, kf, ar, af, self.stationary_lost, self.box_lo, self.box_hi,
-                    win, win_len, n0, frac, self.nfix, self.periodic, tau, self.rk_c, self.rk_b, self.threshold,
-                    n.any_mobile_only, n.k, n.reactants, n.mob_rx, n.stat_rx, n.ptr, n.ent_s, n.ent_v, n.is_mob,
-                    n.local)
+        if self.net.stat_rx.size:
+            _k.react_fixed_rk(self.fix, 0.5 * tau, self.rk_c, self.rk_b, self.net.fixed_tuple)
+        if self.net.mob_rx.size and np.all(self.box_hi > self.box_lo):
+            n0, frac = self.offset(t)
+            corners = []
+            for corner in np.ndindex(2, 2, 2):
+                w = float(np.prod([frac[a] if corner[a] else 1.0 - frac[a] for a in range(3)]))
+                if w > 0.0:
+                    corners.append((n0 + np.array(corner, dtype=np.int64), w))
+            sweep = [(c, w, 0.5 * tau) for c, w in corners[:-1]]
+            sweep = sweep + [(corners[-1][0], corners[-1][1], tau)] + sweep[::-1]
+            for shift, w, step in sweep:
+                _k.react_cells_rk(self.rob, self.fix, self.stationary_lost, self.box_lo, self.box_hi, shift,
+                                  self.nfix, self.periodic, step, w, self.rk_c, self.rk_b, self.threshold,
+                                  self.net.mobile_tuple)
+        if self.net.stat_rx.size:
+            _k.react_fixed_rk(self.fix, 0.5 * tau, self.rk_c, self.rk_b, self.net.fixed_tuple)
 
-    # ---- output
-    def fields(self, t: float) -> np.ndarray:
-        """All species on the fixed grid [ns, NZ, NY, NX] (robots remapped conservatively)."""
+    def output_fields(self, t: float) -> np.ndarray:
+        """All species on the output grid [ns, *grid.shape] (robots deposited conservatively)."""
         n0, frac = self.offset(t)
-        out = np.zeros((len(self.is_mob),) + tuple(self.nfix[::-1]))
-        out[~self.is_mob] = self.fix
-        mob = np.zeros((self.rob.shape[0],) + tuple(self.nfix[::-1]))
-        for corner in np.ndindex(2, 2, 2):
-            w = np.prod([frac[a] if corner[a] else 1.0 - frac[a] for a in range(3)])
-            if w == 0.0:
-                continue
-            src, dst = [], []
-            for a in range(3):
-                tgt = n0[a] + corner[a] + np.arange(self.nrob[a])
-                if self.periodic[a]:
-                    tgt = tgt % self.nfix[a]
-                ok = (tgt >= 0) & (tgt < self.nfix[a])
-                src.append(np.flatnonzero(ok))
-                dst.append(tgt[ok])
-            piece = w * self.rob[(slice(None),) + np.ix_(src[2], src[1], src[0])]
-            mob[(slice(None),) + np.ix_(dst[2], dst[1], dst[0])] += piece
+        per_axis = np.where(np.arange(3) < self.dim, self.refine, 1)
+        coarse = tuple(int(c) for c in (self.nfix // per_axis)[::-1])  # (nz, ny, nx)
+        out = np.empty((len(self.is_mob),) + coarse)
+        mob = np.zeros((self.rob.shape[0],) + coarse)
+        _k.deposit(self.rob, n0, frac, self.nfix, self.periodic, self.refine, mob)
         out[self.is_mob] = mob
-        return out
+        out[~self.is_mob] = _block_mean(self.fix, self.refine, self.dim).reshape((-1,) + coarse)
+        return out.reshape((len(self.is_mob),) + coarse[3 - self.dim :])
 
     def masses(self) -> np.ndarray:
         m = np.zeros(len(self.is_mob))
@@ -437,23 +424,23 @@ class _Comoving:
             tick()
 
     def output(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Concentrations on the output grid and masses at ``t`` (main state left untouched)."""
+        """Concentrations on the output grid and masses at ``t`` (main state left untouched).
+
+        From the main state at ``t_k <= t`` this completes step k's reactions and takes one split
+        step of ``tau = t - t_k`` on a copy, so the main sequence stays on whole-cell positions.
+        """
         t_k = self.k * self.dt
         tau = t - t_k
         if tau < 1e-9 * self.dt:
             tau = 0.0
         saved = self._state()
         strang = self.splitting == "strang"
-        if strang and self.k > 0:
-            self.react(t_k, 0.5 * self.dt)  # completes step k's Strang sequence
-        elif not strang and self.k > 0:
-            self.react(t_k, self.dt)
-        if tau > 0:  # one partial step from t_k to t
-            if strang:
-                self.react(t_k, 0.5 * tau)
+        tail = 0.0 if self.k == 0 else (0.5 * self.dt if strang else self.dt)
+        self.react(t_k, tail + (0.5 * tau if strang else 0.0))
+        if tau > 0:
             self.diffuse(tau)
             self.react(t, 0.5 * tau if strang else tau)
-        result = _block_mean(self.fields(t), self.refine, self.dim), self.masses()
+        result = self.output_fields(t), self.masses()
         self._restore(saved)
         return result
 

@@ -9,13 +9,17 @@ that leaves the array is dropped and returned), 1 periodic, 2 reflecting (mirror
 * :func:`diffuse_last_axis` applies, in place, the semi-discrete heat kernel
   ``exp(D dt L_h)`` (``L_h`` the 3-point Laplacian) along the last axis to the cells of a box;
   cells outside the box keep their value and receive what the box spreads into them.
-* :func:`react_rk` advances the reactions by one explicit Runge-Kutta step on the co-moving
-  robot grid and the fixed grid together. A robot cell at fractional offset ``frac`` overlaps up
-  to ``2^d`` fixed cells; each overlap ("piece", volume fraction ``w``) reacts with its own pair of
-  cell values, so the reaction terms are the exact integrals of the piecewise-constant fields and
-  every reaction conserves what its stoichiometry conserves.
-* :func:`flux_rhs` is the right-hand side of the fixed-grid scheme: MUSCL upwind advective
-  fluxes, central diffusive fluxes and local reactions.
+* :func:`react_cells_rk` advances the reactions by one explicit Runge-Kutta step between robot
+  cells and the fixed cells they are paired with. A robot cell at fractional offset ``frac``
+  overlaps up to ``2^d`` fixed cells; each overlap ("piece", volume fraction ``w``) reacts with
+  its own pair of cell values, so the reaction terms are the exact integrals of the
+  piecewise-constant fields and every reaction conserves what its stoichiometry conserves. The
+  pieces of one corner (the same offset for every robot cell) pair the cells one to one, so the
+  caller sweeps the corners symmetrically, each sweep cell by cell.
+* :func:`react_fixed_rk` does the same for reactions among stationary species alone.
+* :func:`deposit` adds the robot fields to the output grid through the same overlaps.
+* :func:`flux_last_axis` and :func:`add_reaction_rates` make the right-hand side of the
+  fixed-grid scheme: MUSCL upwind advective fluxes, central diffusive fluxes, local reactions.
 """
 
 from __future__ import annotations
@@ -24,7 +28,15 @@ import numpy as np
 
 from adrswarm._jit import jit
 
-__all__ = ["diffuse_last_axis", "active_box", "react_rk", "react_cells_rk"]
+__all__ = [
+    "diffuse_last_axis",
+    "active_box",
+    "react_cells_rk",
+    "react_fixed_rk",
+    "deposit",
+    "flux_last_axis",
+    "add_reaction_rates",
+]
 
 
 @jit
@@ -48,6 +60,7 @@ def diffuse_last_axis(field, lo, hi, kern, taps, mode, line):
     lo, hi : int64 [3], box in (last, middle, first spatial axis) order; kern : float64
     [ns, 2 T_max + 1], normalised kernel of each species centred at T_max; taps : int64 [ns],
     half-width T_s used; mode : boundary mode of this axis; line : float64 [n] scratch.
+    Cells outside the box keep their value and receive what the box spreads into them.
     Returns the mass (sum of values) that left through open ends.
     """
     ns = field.shape[0]
@@ -68,18 +81,31 @@ def diffuse_last_axis(field, lo, hi, kern, taps, mode, line):
             for j in range(lo[1], hi[1]):
                 row = field[s, k, j]
                 for i in range(glo, ghi):
+                    line[i] = 0.0
+                for i in range(glo, lo[0]):
+                    line[i] = row[i]
+                for i in range(hi[0], ghi):
                     line[i] = row[i]
                 for i in range(lo[0], hi[0]):
                     v = row[i]
                     if v == 0.0:
                         continue
-                    line[i] -= v
-                    for t in range(-t_s, t_s + 1):
-                        target = _wrap(i + t, n, mode)
-                        if target < 0:
-                            lost += kern[s, centre + t] * v
+                    t_lo = -t_s
+                    t_hi = t_s
+                    if i - t_s < 0 or i + t_s >= n:
+                        if mode == 0:
+                            t_lo = max(-t_s, -i)
+                            t_hi = min(t_s, n - 1 - i)
+                            for t in range(-t_s, t_lo):
+                                lost += kern[s, centre + t] * v
+                            for t in range(t_hi + 1, t_s + 1):
+                                lost += kern[s, centre + t] * v
                         else:
-                            line[target] += kern[s, centre + t] * v
+                            for t in range(-t_s, t_s + 1):
+                                line[_wrap(i + t, n, mode)] += kern[s, centre + t] * v
+                            continue
+                    for t in range(t_lo, t_hi + 1):
+                        line[i + t] += kern[s, centre + t] * v
                 for i in range(glo, ghi):
                     row[i] = line[i]
     return lost
@@ -134,185 +160,21 @@ def _rates_piece(xg, k, reactants, rx, ptr, ent_s, ent_v, out_w, out_s, n_out):
 
 
 @jit
-def _react_rhs(
-    rob, fix, krob, kfix, lost, lost_weight, box_lo, box_hi, win, win_len, n0, frac, nfix, periodic,
-    threshold, any_mobile_only, k, reactants, mob_rx, stat_rx, ptr, ent_s, ent_v, is_mob, local, xg, buf_w, buf_s,
-):
-    """Reaction rates d/dt of robot cells in the box (krob) and fixed cells of the window (kfix)."""
-    nsm = rob.shape[0]
-    nss = fix.shape[0]
-    for s in range(nsm):
-        for kz in range(box_lo[2], box_hi[2]):
-            for jy in range(box_lo[1], box_hi[1]):
-                for ix in range(box_lo[0], box_hi[0]):
-                    krob[s, kz, jy, ix] = 0.0
-    for s in range(nss):
-        for c in range(win_len[2]):
-            for b in range(win_len[1]):
-                for a in range(win_len[0]):
-                    kfix[s, win[2, c], win[1, b], win[0, a]] = 0.0
-    n_species = is_mob.shape[0]
-    ncz = 2 if frac[2] > 0.0 else 1
-    ncy = 2 if frac[1] > 0.0 else 1
-    ncx = 2 if frac[0] > 0.0 else 1
-    if mob_rx.shape[0] > 0:
-        for kz in range(box_lo[2], box_hi[2]):
-            for jy in range(box_lo[1], box_hi[1]):
-                for ix in range(box_lo[0], box_hi[0]):
-                    big = 0.0
-                    for s in range(nsm):
-                        big = max(big, rob[s, kz, jy, ix])
-                    if big <= threshold:
-                        continue
-                    for cz in range(ncz):
-                        wz = 1.0 - frac[2] if cz == 0 else frac[2]
-                        fz = n0[2] + kz + cz
-                        if periodic[2]:
-                            fz %= nfix[2]
-                        outz = fz < 0 or fz >= nfix[2]
-                        for cy in range(ncy):
-                            wy = 1.0 - frac[1] if cy == 0 else frac[1]
-                            fy = n0[1] + jy + cy
-                            if periodic[1]:
-                                fy %= nfix[1]
-                            outy = fy < 0 or fy >= nfix[1]
-                            for cx in range(ncx):
-                                wx = 1.0 - frac[0] if cx == 0 else frac[0]
-                                fx = n0[0] + ix + cx
-                                if periodic[0]:
-                                    fx %= nfix[0]
-                                outx = fx < 0 or fx >= nfix[0]
-                                inside = not (outx or outy or outz)
-                                w = wx * wy * wz
-                                any_stat = False
-                                for s in range(n_species):
-                                    if is_mob[s]:
-                                        xg[s] = rob[local[s], kz, jy, ix]
-                                    elif inside:
-                                        xg[s] = fix[local[s], fz, fy, fx]
-                                        if xg[s] != 0.0:
-                                            any_stat = True
-                                    else:
-                                        xg[s] = 0.0
-                                if not any_stat and not any_mobile_only:
-                                    continue
-                                n_out = _rates_piece(xg, k, reactants, mob_rx, ptr, ent_s, ent_v, buf_w, buf_s, 0)
-                                for e in range(n_out):
-                                    s = buf_s[e]
-                                    v = buf_w[e] * w
-                                    if is_mob[s]:
-                                        krob[local[s], kz, jy, ix] += v
-                                    elif inside:
-                                        kfix[local[s], fz, fy, fx] += v
-                                    else:
-                                        lost[local[s]] += v * lost_weight
-    if stat_rx.shape[0] > 0:
-        for c in range(win_len[2]):
-            for b in range(win_len[1]):
-                for a in range(win_len[0]):
-                    fz = win[2, c]
-                    fy = win[1, b]
-                    fx = win[0, a]
-                    for s in range(n_species):
-                        xg[s] = 0.0 if is_mob[s] else fix[local[s], fz, fy, fx]
-                    n_out = _rates_piece(xg, k, reactants, stat_rx, ptr, ent_s, ent_v, buf_w, buf_s, 0)
-                    for e in range(n_out):
-                        s = buf_s[e]
-                        kfix[local[s], fz, fy, fx] += buf_w[e]
+def react_cells_rk(rob, fix, lost, box_lo, box_hi, n0, nfix, periodic, tau, weight, stage_c, stage_b, threshold, net):
+    r"""One explicit RK step of length ``tau`` [time] of the reactions between matched cells.
 
-
-@jit
-def react_rk(
-    rob, fix, srob, sfix, krob, kfix, arob, afix, lost, box_lo, box_hi, win, win_len, n0, frac, nfix, periodic,
-    tau, stage_c, stage_b, threshold, any_mobile_only, k, reactants, mob_rx, stat_rx, ptr, ent_s, ent_v, is_mob, local,
-):
-    r"""One explicit RK step of length ``tau`` [time] of the reactions, in place on rob and fix.
-
-    rob : [nsm, ...] robot grid; fix : [nss, NZ, NY, NX] fixed grid; srob/sfix, krob/kfix,
-    arob/afix : scratch of the same shapes (stage state, stage rate, accumulated rate).
-    box : robot cells to react; win [3, m], win_len [3] : fixed-grid indices per axis (x, y, z)
-    that the box's pieces touch; n0 [3] int, frac [3] : robot cell i covers fixed cells
-    ``n0 + i`` (volume fraction 1 - frac) and ``n0 + i + 1`` (frac). The scheme is
-    ``y_i = y + c_i tau k_{i-1}``, ``y += tau sum b_i k_i`` (Heun and classical RK4 fit this form).
-    lost [nss] accumulates stationary products created outside the fixed grid [mass/volume].
+    Robot cell i (box ``box_lo..box_hi``, (x, y, z) order) is paired with fixed cell ``n0 + i``
+    (wrapped on periodic axes; none when outside the fixed grid ``nfix``), and the pair reacts as
+    a piece of volume fraction ``weight``: ``dx/dt = weight R(x_robot, x_fixed)``. The pairs are
+    disjoint, so the step is done cell by cell. ``y_i = y + c_i tau k_{i-1}``,
+    ``y += tau sum b_i k_i`` (Heun and classical RK4 fit this form). Robot cells whose every
+    concentration is <= ``threshold`` are skipped; stationary products made outside the fixed grid
+    are added to ``lost`` [nss] [mass/volume]. ``net`` = (k, reactants, rx, ptr, ent_s, ent_v,
+    is_mob, local, any_mobile_only): the reactions ``rx`` that have a mobile reactant.
     """
-    nsm = rob.shape[0]
-    nss = fix.shape[0]
-    n_species = is_mob.shape[0]
-    xg = np.zeros(n_species)
-    max_entries = ent_s.shape[0] + 1
-    buf_w = np.zeros(max_entries)
-    buf_s = np.zeros(max_entries, dtype=np.int64)
-    for s in range(nsm):
-        for kz in range(box_lo[2], box_hi[2]):
-            for jy in range(box_lo[1], box_hi[1]):
-                for ix in range(box_lo[0], box_hi[0]):
-                    arob[s, kz, jy, ix] = 0.0
-    for s in range(nss):
-        for c in range(win_len[2]):
-            for b in range(win_len[1]):
-                for a in range(win_len[0]):
-                    afix[s, win[2, c], win[1, b], win[0, a]] = 0.0
-    for stage in range(stage_c.shape[0]):
-        weight = stage_b[stage]
-        if stage == 0:
-            _react_rhs(rob, fix, krob, kfix, lost, weight * tau, box_lo, box_hi, win, win_len, n0, frac, nfix,
-                       periodic, threshold, any_mobile_only, k, reactants, mob_rx, stat_rx, ptr, ent_s, ent_v,
-                       is_mob, local, xg, buf_w, buf_s)
-        else:
-            step = stage_c[stage] * tau
-            for s in range(nsm):
-                for kz in range(box_lo[2], box_hi[2]):
-                    for jy in range(box_lo[1], box_hi[1]):
-                        for ix in range(box_lo[0], box_hi[0]):
-                            srob[s, kz, jy, ix] = rob[s, kz, jy, ix] + step * krob[s, kz, jy, ix]
-            for s in range(nss):
-                for c in range(win_len[2]):
-                    for b in range(win_len[1]):
-                        for a in range(win_len[0]):
-                            z, y, x = win[2, c], win[1, b], win[0, a]
-                            sfix[s, z, y, x] = fix[s, z, y, x] + step * kfix[s, z, y, x]
-            _react_rhs(srob, sfix, krob, kfix, lost, weight * tau, box_lo, box_hi, win, win_len, n0, frac, nfix,
-                       periodic, threshold, any_mobile_only, k, reactants, mob_rx, stat_rx, ptr, ent_s, ent_v,
-                       is_mob, local, xg, buf_w, buf_s)
-        for s in range(nsm):
-            for kz in range(box_lo[2], box_hi[2]):
-                for jy in range(box_lo[1], box_hi[1]):
-                    for ix in range(box_lo[0], box_hi[0]):
-                        arob[s, kz, jy, ix] += weight * krob[s, kz, jy, ix]
-        for s in range(nss):
-            for c in range(win_len[2]):
-                for b in range(win_len[1]):
-                    for a in range(win_len[0]):
-                        z, y, x = win[2, c], win[1, b], win[0, a]
-                        afix[s, z, y, x] += weight * kfix[s, z, y, x]
-    for s in range(nsm):
-        for kz in range(box_lo[2], box_hi[2]):
-            for jy in range(box_lo[1], box_hi[1]):
-                for ix in range(box_lo[0], box_hi[0]):
-                    rob[s, kz, jy, ix] += tau * arob[s, kz, jy, ix]
-    for s in range(nss):
-        for c in range(win_len[2]):
-            for b in range(win_len[1]):
-                for a in range(win_len[0]):
-                    z, y, x = win[2, c], win[1, b], win[0, a]
-                    fix[s, z, y, x] += tau * afix[s, z, y, x]
-
-
-@jit
-def react_cells_rk(
-    rob, fix, lost, box_lo, box_hi, n0, nfix, periodic, tau, stage_c, stage_b, threshold, any_mobile_only,
-    k, reactants, mob_rx, ptr, ent_s, ent_v, is_mob, local,
-):
-    r""":func:`react_rk` for a robot grid on whole fixed cells (frac = 0 on every axis).
-
-    Each robot cell then overlaps exactly one fixed cell and no fixed cell is shared, so the
-    Runge-Kutta step is done cell by cell; the result equals :func:`react_rk`'s. Reactions of
-    stationary species alone must be absent (they act where no robot cell is).
-    """
+    k, reactants, rx, ptr, ent_s, ent_v, is_mob, local, any_mobile_only = net
     n_species = is_mob.shape[0]
     nsm = rob.shape[0]
-    n_stage = stage_c.shape[0]
     max_entries = ent_s.shape[0] + 1
     buf_w = np.zeros(max_entries)
     buf_s = np.zeros(max_entries, dtype=np.int64)
@@ -352,22 +214,182 @@ def react_cells_rk(
                         y[s] = 0.0
                 if not any_stat and not any_mobile_only:
                     continue
-                for s in range(n_species):
-                    acc[s] = 0.0
-                for stage in range(n_stage):
-                    step = stage_c[stage] * tau
-                    for s in range(n_species):
-                        ys[s] = y[s] + step * kk[s] if stage > 0 else y[s]
-                        kk[s] = 0.0
-                    n_out = _rates_piece(ys, k, reactants, mob_rx, ptr, ent_s, ent_v, buf_w, buf_s, 0)
-                    for e in range(n_out):
-                        kk[buf_s[e]] += buf_w[e]
-                    for s in range(n_species):
-                        acc[s] += stage_b[stage] * kk[s]
+                _rk_local(y, ys, kk, acc, tau, weight, stage_c, stage_b, k, reactants, rx, ptr, ent_s, ent_v,
+                          buf_w, buf_s)
                 for s in range(n_species):
                     if is_mob[s]:
-                        rob[local[s], kz, jy, ix] = y[s] + tau * acc[s]
+                        rob[local[s], kz, jy, ix] = y[s]
                     elif inside:
-                        fix[local[s], fz, fy, fx] = y[s] + tau * acc[s]
+                        fix[local[s], fz, fy, fx] = y[s]
                     else:
-                        lost[local[s]] += tau * acc[s]
+                        lost[local[s]] += y[s]
+
+
+@jit
+def _rk_local(y, ys, kk, acc, tau, weight, stage_c, stage_b, k, reactants, rx, ptr, ent_s, ent_v, buf_w, buf_s):
+    """In place: y [n_species] advanced by one RK step of ``dy/dt = weight R(y)``."""
+    n = y.shape[0]
+    for s in range(n):
+        acc[s] = 0.0
+        kk[s] = 0.0
+    for stage in range(stage_c.shape[0]):
+        step = stage_c[stage] * tau
+        for s in range(n):
+            ys[s] = y[s] + step * kk[s]
+            kk[s] = 0.0
+        n_out = _rates_piece(ys, k, reactants, rx, ptr, ent_s, ent_v, buf_w, buf_s, 0)
+        for e in range(n_out):
+            kk[buf_s[e]] += weight * buf_w[e]
+        for s in range(n):
+            acc[s] += stage_b[stage] * kk[s]
+    for s in range(n):
+        y[s] += tau * acc[s]
+
+
+@jit
+def react_fixed_rk(fix, tau, stage_c, stage_b, net):
+    """One RK step of the reactions among stationary species alone, on every fixed cell.
+
+    ``net`` as in :func:`react_cells_rk` with ``rx`` the stationary-only reactions; ``fix`` is
+    [nss, NZ, NY, NX] and the species vectors are global (mobile entries stay 0).
+    """
+    k, reactants, rx, ptr, ent_s, ent_v, is_mob, local, _ = net
+    n_species = is_mob.shape[0]
+    max_entries = ent_s.shape[0] + 1
+    buf_w = np.zeros(max_entries)
+    buf_s = np.zeros(max_entries, dtype=np.int64)
+    y = np.zeros(n_species)
+    ys = np.zeros(n_species)
+    kk = np.zeros(n_species)
+    acc = np.zeros(n_species)
+    nss, nz, ny, nx = fix.shape
+    for kz in range(nz):
+        for jy in range(ny):
+            for ix in range(nx):
+                for s in range(n_species):
+                    y[s] = 0.0 if is_mob[s] else fix[local[s], kz, jy, ix]
+                _rk_local(y, ys, kk, acc, tau, 1.0, stage_c, stage_b, k, reactants, rx, ptr, ent_s, ent_v,
+                          buf_w, buf_s)
+                for s in range(n_species):
+                    if not is_mob[s]:
+                        fix[local[s], kz, jy, ix] = y[s]
+
+
+@jit
+def deposit(rob, n0, frac, nfix, periodic, refine, out):
+    """Add the robot grid's fields [nsm, nz, ny, nx] to the output grid ``out``
+    [nsm, NZ / rz, NY / ry, NX / refine] as cell averages (the overlaps of each robot cell with
+    the fixed cells, summed over output cells); mass that lies outside the domain is skipped."""
+    nsm, nz, ny, nx = rob.shape
+    rz = refine if nfix[2] > 1 else 1
+    ry = refine if nfix[1] > 1 else 1
+    scale = 1.0 / (refine * ry * rz)
+    ncz = 2 if frac[2] > 0.0 else 1
+    ncy = 2 if frac[1] > 0.0 else 1
+    ncx = 2 if frac[0] > 0.0 else 1
+    for kz in range(nz):
+        for cz in range(ncz):
+            wz = 1.0 - frac[2] if cz == 0 else frac[2]
+            fz = n0[2] + kz + cz
+            if periodic[2]:
+                fz %= nfix[2]
+            if fz < 0 or fz >= nfix[2]:
+                continue
+            for jy in range(ny):
+                for cy in range(ncy):
+                    wy = 1.0 - frac[1] if cy == 0 else frac[1]
+                    fy = n0[1] + jy + cy
+                    if periodic[1]:
+                        fy %= nfix[1]
+                    if fy < 0 or fy >= nfix[1]:
+                        continue
+                    for ix in range(nx):
+                        for cx in range(ncx):
+                            wx = 1.0 - frac[0] if cx == 0 else frac[0]
+                            fx = n0[0] + ix + cx
+                            if periodic[0]:
+                                fx %= nfix[0]
+                            if fx < 0 or fx >= nfix[0]:
+                                continue
+                            w = wx * wy * wz * scale
+                            for s in range(nsm):
+                                out[s, fz // rz, fy // ry, fx // refine] += w * rob[s, kz, jy, ix]
+
+
+@jit
+def _limited_slope(a, b, limiter):
+    """Slope from backward and forward differences: 0 upwind, 1 minmod, 2 van Leer."""
+    if limiter == 0 or a * b <= 0.0:
+        return 0.0
+    if limiter == 1:
+        return a if abs(a) < abs(b) else b
+    return 2.0 * a * b / (a + b)
+
+
+@jit
+def flux_last_axis(x, u, D, h, mode, limiter, out, cell):
+    r"""Add ``-(F_{i+1/2} - F_{i-1/2}) / h`` along the last axis of ``x`` [a, b, n] to ``out``.
+
+    F = u+ x_L + u- x_R - D (x_{i+1} - x_i) / h with MUSCL states ``x_L``, ``x_R`` (limited
+    slopes) and face velocities ``u`` [a, b, n + 1] (normal component [length/time]). Beyond the
+    ends: mode 0 (open) a zero concentration (elements that cross leave), 1 periodic,
+    2 reflecting (mirror values; the caller sets the wall velocities to 0). ``cell`` is float64
+    [n + 4] scratch. Returns the outflow through the ends, summed, divided by h [conc/time].
+    """
+    na, nb, n = x.shape
+    outflow = 0.0
+    for ia in range(na):
+        for ib in range(nb):
+            for i in range(-2, n + 2):
+                if 0 <= i < n:
+                    v = x[ia, ib, i]
+                elif mode == 0:
+                    v = 0.0
+                else:
+                    v = x[ia, ib, _wrap(i, n, mode)]
+                cell[i + 2] = v
+            prev = 0.0
+            for f in range(n + 1):
+                # face f lies between cells f - 1 and f (indices shifted by 2 in ``cell``)
+                c_m2 = cell[f]
+                c_m1 = cell[f + 1]
+                c_0 = cell[f + 2]
+                c_p1 = cell[f + 3]
+                left = c_m1 + 0.5 * _limited_slope(c_m1 - c_m2, c_0 - c_m1, limiter)
+                right = c_0 - 0.5 * _limited_slope(c_0 - c_m1, c_p1 - c_0, limiter)
+                vel = u[ia, ib, f]
+                flux = vel * left if vel > 0.0 else vel * right
+                if not ((f == 0 or f == n) and mode == 2):
+                    flux -= D * (c_0 - c_m1) / h
+                if f > 0:
+                    out[ia, ib, f - 1] -= (flux - prev) / h
+                if f == 0:
+                    if mode != 1:
+                        outflow -= flux / h
+                elif f == n:
+                    if mode != 1:
+                        outflow += flux / h
+                prev = flux
+    return outflow
+
+
+@jit
+def add_reaction_rates(x, out, net):
+    """Add the mass-action rates R(x) of the reactions in ``net`` to ``out`` (both [ns, NZ, NY,
+    NX], every species on one grid); ``net`` as in :func:`react_cells_rk` (``local`` unused)."""
+    k, reactants, rx, ptr, ent_s, ent_v, is_mob, local, _ = net
+    ns, nz, ny, nx = x.shape
+    for q in range(rx.shape[0]):
+        r = rx[q]
+        a = reactants[r, 0]
+        b = reactants[r, 1]
+        for kz in range(nz):
+            for jy in range(ny):
+                for ix in range(nx):
+                    rate = k[r] * x[a, kz, jy, ix]
+                    if b >= 0:
+                        rate *= x[b, kz, jy, ix]
+                    if rate == 0.0:
+                        continue
+                    for e in range(ptr[r], ptr[r + 1]):
+                        out[ent_s[e], kz, jy, ix] += ent_v[e] * rate

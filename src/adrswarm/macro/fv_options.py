@@ -40,7 +40,7 @@ class FiniteVolumeOptions(BaseModel):
     courant: float | None = Field(None, gt=0, le=64)
     dt: float | None = Field(None, gt=0)
     splitting: Literal["strang", "lie"] = "strang"
-    reaction_integrator: Literal["rk2", "rk4"] = "rk2"
+    reaction_integrator: Literal["rk2", "rk4"] = "rk4"
     limiter: Literal["vanleer", "minmod", "upwind"] = "vanleer"
     margin: float = Field(8.0, ge=1, le=50)
     threshold: float = Field(1e-12, ge=0, lt=1e-3)
