@@ -8,16 +8,39 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from adrswarm.macro.fv_options import FiniteVolumeOptions
 
-__all__ = ["MacroOptions"]
+__all__ = ["MacroOptions", "ParticleRegion", "STATIONARY"]
+
+#: Key of ``MacroOptions.particle_sets`` for the fixed set shared by every stationary species.
+STATIONARY = "stationary"
+
+
+class ParticleRegion(BaseModel):
+    """The box a particle set's lattice initially covers, both ends included [length].
+
+    The lattice is ``lower + dr * i`` for ``i = 0 .. floor((upper - lower) / dr)`` on each axis,
+    ``dr = h / h0``; so ``[-11, 15] x [0, 17]`` with ``dr = 0.5`` gives the paper's 53 x 35.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    lower: tuple[float, ...] = Field(min_length=1, max_length=3)
+    upper: tuple[float, ...] = Field(min_length=1, max_length=3)
 
 
 class MacroOptions(BaseModel):
     """Options of ``simulate(..., model="macro")``; the SPH defaults are the paper's (model.md 5.5).
 
-    method : "paper" (SPH exactly as the paper: h, h0, kappa as given, Euler, the scenario's dt),
-        "sph" (SPH with the settings below), "fv" (finite-volume backend, see ``fv``).
-    h : float [length], smoothing length; h0 : lattice spacing dr = h / h0; kappa : support kappa h.
+    method : "paper" (SPH exactly as the paper: h, h0, kappa as given, Euler, the scenario's dt;
+        ``integrator`` and ``dt`` must keep their defaults), "sph" (SPH with the settings below),
+        "fv" (finite-volume backend, see ``fv``).
+    h : float [length], smoothing length; h0 : lattice spacing dr = h / h0; kappa : the kernel's
+        support is kappa h (2 is eq. (22); other values stretch the same cubic spline).
     integrator : time-stepping scheme; dt : float or None [time], None uses the scenario's dt.
+    particle_sets : initial lattice region per motion name (the set of the species that follow
+        it) and for ``"stationary"`` (the fixed set of every stationary species). A set not
+        listed covers, for ``"stationary"``, the domain; for a motion, the bounding box of its
+        species' initial regions grown by ``kappa h + 4 sqrt(2 D t_end)`` (and the domain too if
+        one of its species can be created by a reaction with no reactant in the set).
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -28,4 +51,5 @@ class MacroOptions(BaseModel):
     kappa: float = Field(2.0, gt=0)
     integrator: Literal["euler", "rk2", "rk4"] = "euler"
     dt: float | None = Field(None, gt=0)
+    particle_sets: dict[str, ParticleRegion] = {}
     fv: FiniteVolumeOptions = FiniteVolumeOptions()

@@ -158,6 +158,20 @@ def pollination(
         "time": {"dt": dt, "t_end": float(t_end), "output_times": output_times, "output_every": output_every},
         "output": {"cells": [round(width / cell_size), round(height / cell_size)]},
         "metadata": {"params": key, "flowers_per_plant": int(flowers_per_plant), "max_flight_speed": MAX_FLIGHT_SPEED},
+        # The paper's SPH particle sets (model.md 5.5): set B, 26 ft x 17 ft centred on the hive
+        # ([-11, 15] x [0, 17] for the default hive: 53 x 35 particles at dr = 0.5 ft), and set F
+        # over the field ([0, 50] x [0, 18]: 101 x 37).
+        "options": {
+            "macro": {
+                "particle_sets": {
+                    "flight": {
+                        "lower": [(hive[0][0] + hive[1][0]) / 2 - 13.0, (hive[0][1] + hive[1][1]) / 2 - 8.5],
+                        "upper": [(hive[0][0] + hive[1][0]) / 2 + 13.0, (hive[0][1] + hive[1][1]) / 2 + 8.5],
+                    },
+                    "stationary": {"lower": [0.0, 0.0], "upper": [float(width), float(height)]},
+                }
+            }
+        },
     }
     data["time"] = {k_: val for k_, val in data["time"].items() if val is not None}
     return Scenario.from_dict(data)

@@ -1,0 +1,453 @@
+r"""Numba kernels of the SPH solver (model.md section 4); arrays and scalars only.
+
+Kernel contract
+---------------
+* Positions are ``float64 [n, d]``; a set's values are ``float64 [n, m]`` (particle-major, the
+  ``m`` species of the set contiguous, so the inner species loops vectorise).
+* The smoothing kernel is the cubic spline (22) with effective smoothing length ``hk`` (``hk = h``
+  for ``kappa = 2``; support ``2 hk``) and prefactor ``alpha = c_d / hk^d``.
+* Neighbour lists are CSR: the neighbours of particle ``i`` are ``idx[ptr[i]:ptr[i + 1]]`` (``i``
+  itself included), in the cell-list order of :mod:`adrswarm.neighbors`, so every sum runs in a
+  fixed order and results do not depend on threads.
+* Kernels write into ``out`` arrays given by the caller; ``out`` is added to (``+=``) unless the
+  docstring says it is overwritten. Overflowing a fixed buffer returns ``-1`` (the caller grows
+  the buffer and calls again), never raises.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from adrswarm._jit import jit
+from adrswarm.expression import eval_program
+from adrswarm.neighbors import query_radius
+
+#: Normalisation constants c_d of the cubic spline in 1, 2, 3 D: alpha_d = c_d / h^d (eq. (22)).
+SPLINE_NORM = (1.0, 15.0 / (7.0 * np.pi), 3.0 / (2.0 * np.pi))
+
+
+@jit
+def spline_w(r, hk, alpha):
+    """Cubic spline w(r) [1/length^d]; r >= 0 [length]."""
+    q = r / hk
+    if q < 1.0:
+        return alpha * (2.0 / 3.0 - q * q + 0.5 * q * q * q)
+    if q < 2.0:
+        t = 2.0 - q
+        return alpha * t * t * t / 6.0
+    return 0.0
+
+
+@jit
+def spline_dw(r, hk, alpha):
+    """dw/dr [1/length^(d+1)]."""
+    q = r / hk
+    if q < 1.0:
+        return alpha * (-2.0 * q + 1.5 * q * q) / hk
+    if q < 2.0:
+        t = 2.0 - q
+        return -alpha * 0.5 * t * t / hk
+    return 0.0
+
+
+@jit
+def spline_f(r, hk, alpha):
+    """F(r) = -w'(r) / r >= 0 [1/length^(d+2)], finite at r = 0 (eq. (16))."""
+    q = r / hk
+    if q < 1.0:
+        return alpha * (2.0 - 1.5 * q) / (hk * hk)
+    if q < 2.0:
+        t = 2.0 - q
+        return alpha * 0.5 * t * t / (q * hk * hk)
+    return 0.0
+
+
+@jit
+def distance(a, b, shift):
+    """|a - (b + shift)| for points a, b [d] and a shift [d]."""
+    s = 0.0
+    for k in range(a.shape[0]):
+        diff = a[k] - b[k] - shift[k]
+        s += diff * diff
+    return np.sqrt(s)
+
+
+@jit
+def neighbour_csr(points, starts, order, lower, cell_size, shape, radius):
+    """All pairs within ``radius`` (< cell_size) of each point, as CSR ``(ptr [n+1], idx, dist)``."""
+    n, d = points.shape
+    buf = np.empty(max(n, 1), dtype=np.int64)
+    counts = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        counts[i + 1] = query_radius(points, starts, order, lower, cell_size, shape, points[i], radius, buf)
+    ptr = np.cumsum(counts)
+    idx = np.empty(ptr[n], dtype=np.int64)
+    dist = np.empty(ptr[n], dtype=np.float64)
+    zero = np.zeros(d)
+    for i in range(n):
+        m = query_radius(points, starts, order, lower, cell_size, shape, points[i], radius, buf)
+        for p in range(m):
+            j = buf[p]
+            idx[ptr[i] + p] = j
+            dist[ptr[i] + p] = distance(points[i], points[j], zero)
+    return ptr, idx, dist
+
+
+@jit
+def number_density(ptr, dist, hk, alpha, out):
+    """n_i = sum_j w(r_ij) over the CSR list (eq. (12)); overwrites out [n] [1/length^d]."""
+    for i in range(out.shape[0]):
+        s = 0.0
+        for p in range(ptr[i], ptr[i + 1]):
+            s += spline_w(dist[p], hk, alpha)
+        out[i] = s
+
+
+@jit
+def laplacian_coefficients(ptr, idx, dist, n, hk, alpha, out):
+    """c_ij = (n_i + n_j) / (n_i n_j) F(r_ij) for each CSR entry, 0 for j = i (eq. (17));
+    overwrites out [nnz]; returns max_i sum_j c_ij [1/length^2]."""
+    worst = 0.0
+    for i in range(n.shape[0]):
+        row = 0.0
+        for p in range(ptr[i], ptr[i + 1]):
+            j = idx[p]
+            if j == i:
+                out[p] = 0.0
+            else:
+                out[p] = (n[i] + n[j]) / (n[i] * n[j]) * spline_f(dist[p], hk, alpha)
+                row += out[p]
+        worst = max(worst, row)
+    return worst
+
+
+@jit
+def half_pairs(ptr, idx, coef):
+    """The CSR entries with j > i as pair arrays ``(i [np], j [np], c [np])`` (c_ij = c_ji)."""
+    n = ptr.shape[0] - 1
+    count = 0
+    for i in range(n):
+        for p in range(ptr[i], ptr[i + 1]):
+            if idx[p] > i:
+                count += 1
+    pi = np.empty(count, dtype=np.int64)
+    pj = np.empty(count, dtype=np.int64)
+    pc = np.empty(count, dtype=np.float64)
+    k = 0
+    for i in range(n):
+        for p in range(ptr[i], ptr[i + 1]):
+            if idx[p] > i:
+                pi[k] = i
+                pj[k] = idx[p]
+                pc[k] = coef[p]
+                k += 1
+    return pi, pj, pc
+
+
+@jit
+def add_laplacian(pi, pj, pc, x, D, out):
+    """out[i, s] += D_s sum_j c_ij (x_js - x_is) (eq. (17)) over pairs i < j, each visited once
+    (the harmonic-mean coefficients are symmetric); x, out [n, m], D [m]."""
+    m = x.shape[1]
+    for p in range(pi.shape[0]):
+        i = pi[p]
+        j = pj[p]
+        c = pc[p]
+        for s in range(m):
+            f = c * D[s] * (x[j, s] - x[i, s])
+            out[i, s] += f
+            out[j, s] -= f
+
+
+@jit
+def cross_pairs(
+    p_pos,
+    p_shift,
+    p_active,
+    q_ref,
+    q_shift,
+    q_starts,
+    q_order,
+    q_lower,
+    cell_size,
+    q_shape,
+    q_mask,
+    radius,
+    hk,
+    alpha,
+    buf,
+    out_p,
+    out_q,
+    out_w,
+):
+    """Kernel-weighted pairs between particles ``p_active`` of set P and the masked particles of
+    set Q whose cell list was built over ``q_ref`` (Q's positions are ``q_ref + q_shift``).
+
+    Writes pair ``k`` as ``(out_p[k], out_q[k], out_w[k] = w(|r_p - r_q|))``; returns the number
+    of pairs, or -1 if ``buf`` or the out arrays are too small.
+    """
+    d = p_pos.shape[1]
+    q = np.empty(d)
+    n_pairs = 0
+    for a in range(p_active.shape[0]):
+        i = p_active[a]
+        for k in range(d):
+            q[k] = p_pos[i, k] + p_shift[k] - q_shift[k]
+        m = query_radius(q_ref, q_starts, q_order, q_lower, cell_size, q_shape, q, radius, buf)
+        if m < 0:
+            return -1
+        for b in range(m):
+            j = buf[b]
+            if not q_mask[j]:
+                continue
+            if n_pairs >= out_p.shape[0]:
+                return -1
+            s = 0.0
+            for k in range(d):
+                diff = q[k] - q_ref[j, k]
+                s += diff * diff
+            out_p[n_pairs] = i
+            out_q[n_pairs] = j
+            out_w[n_pairs] = spline_w(np.sqrt(s), hk, alpha)
+            n_pairs += 1
+    return n_pairs
+
+
+@jit
+def pair_weights(cand_p, cand_q, n_cand, p_ref, p_shift, q_ref, q_shift, hk, alpha, out_p, out_q, out_w):
+    """Kernel weights of candidate pairs at the current positions; keeps those inside the support.
+
+    Writes the kept pairs to ``out_p, out_q, out_w`` (arrays of length >= n_cand) and returns
+    their number.
+    """
+    d = p_ref.shape[1]
+    radius = 2.0 * hk
+    r2max = radius * radius
+    kept = 0
+    for k in range(n_cand):
+        i = cand_p[k]
+        j = cand_q[k]
+        s = 0.0
+        for a in range(d):
+            diff = p_ref[i, a] + p_shift[a] - q_ref[j, a] - q_shift[a]
+            s += diff * diff
+        if s < r2max:
+            out_p[kept] = i
+            out_q[kept] = j
+            out_w[kept] = spline_w(np.sqrt(s), hk, alpha)
+            kept += 1
+    return kept
+
+
+@jit
+def gather_pairs(pairs_to, pairs_from, w, n_pairs, x_src, src_cols, n_src, dst_cols, out):
+    """out[pairs_to[k], dst_cols[c]] += w[k] x_src[pairs_from[k], src_cols[c]] / n_src[pairs_from[k]]
+    (eq. (13))."""
+    nc = src_cols.shape[0]
+    for k in range(n_pairs):
+        i = pairs_to[k]
+        j = pairs_from[k]
+        wk = w[k] / n_src[j]
+        for c in range(nc):
+            out[i, dst_cols[c]] += wk * x_src[j, src_cols[c]]
+
+
+@jit
+def active_mask(x, cols_a, cols_b, out):
+    """out[i] = any x[i, c] != 0 for c in cols_a or cols_b; overwrites out [n]; returns the count."""
+    count = 0
+    for i in range(x.shape[0]):
+        hit = False
+        for c in cols_a:
+            if x[i, c] != 0.0:
+                hit = True
+                break
+        if not hit:
+            for c in cols_b:
+                if x[i, c] != 0.0:
+                    hit = True
+                    break
+        out[i] = hit
+        if hit:
+            count += 1
+    return count
+
+
+@jit
+def fill_columns(x, cols, out):
+    """out[:] = 0, then out[:, cols[c]] = x[:, c]."""
+    for i in range(out.shape[0]):
+        for c in range(out.shape[1]):
+            out[i, c] = 0.0
+        for c in range(cols.shape[0]):
+            out[i, cols[c]] = x[i, c]
+
+
+@jit
+def interpolate_at(points, ref, shift, starts, order, lower, cell_size, shape, radius, hk, alpha, src, buf, out):
+    """SPH interpolation (13) of src [n_src, m] (= x / n) at points [G, d]; overwrites out [G, m].
+
+    Returns -1 if buf is too small."""
+    g, d = points.shape
+    m = src.shape[1]
+    q = np.empty(d)
+    for a in range(g):
+        for k in range(d):
+            q[k] = points[a, k] - shift[k]
+        cnt = query_radius(ref, starts, order, lower, cell_size, shape, q, radius, buf)
+        if cnt < 0:
+            return -1
+        for s in range(m):
+            out[a, s] = 0.0
+        for b in range(cnt):
+            j = buf[b]
+            s2 = 0.0
+            for k in range(d):
+                diff = q[k] - ref[j, k]
+                s2 += diff * diff
+            wk = spline_w(np.sqrt(s2), hk, alpha)
+            for s in range(m):
+                out[a, s] += wk * src[j, s]
+    return 0
+
+
+@jit
+def coincident(points, ref, shift, starts, order, lower, cell_size, shape, tol, buf, out):
+    """out[a] = index of the particle within tol of points[a] (or -1); overwrites out [G]."""
+    g, d = points.shape
+    q = np.empty(d)
+    for a in range(g):
+        for k in range(d):
+            q[k] = points[a, k] - shift[k]
+        cnt = query_radius(ref, starts, order, lower, cell_size, shape, q, tol, buf)
+        out[a] = buf[0] if cnt > 0 else -1
+
+
+@jit
+def add_reactions(X, k, reactants, stoich_local, relevant, gate, out):
+    """Mass-action sources at each particle: out[i, s] += sum_r stoich[r, s] k_r x_a (x_b).
+
+    X [n, S] holds every species' concentration at the particles (own and interpolated);
+    stoich_local [n_r, m] restricts the stoichiometry to the set's m species; relevant [n_rel]
+    lists the reactions that change one of them; gate [n_g] are global species of which every
+    relevant reaction has one as reactant (empty: no such list), so a particle where all of them
+    are zero has no source and is skipped.
+    """
+    m = out.shape[1]
+    for i in range(X.shape[0]):
+        if gate.shape[0] > 0:
+            live = False
+            for g in gate:
+                if X[i, g] != 0.0:
+                    live = True
+                    break
+            if not live:
+                continue
+        for p in range(relevant.shape[0]):
+            r = relevant[p]
+            a = reactants[r, 0]
+            b = reactants[r, 1]
+            rate = k[r] * X[i, a]
+            if b >= 0:
+                rate *= X[i, b]
+            if rate != 0.0:
+                for s in range(m):
+                    out[i, s] += stoich_local[r, s] * rate
+
+
+@jit
+def eval_components(ops, args, consts, lengths, points, t, out):
+    """Evaluate a compiled field (one postfix program per row) at points [n, d]; overwrites out
+    [n, n_rows]."""
+    stack = np.empty(ops.shape[1] + 1)
+    for i in range(points.shape[0]):
+        for a in range(ops.shape[0]):
+            out[i, a] = eval_program(ops[a, : lengths[a]], args[a, : lengths[a]], consts[a], points[i], t, stack)
+
+
+@jit
+def add_divergence_term(x, div, out):
+    """out[i, s] -= x[i, s] div_i: the ``- x div v`` term of a divergent field."""
+    for i in range(x.shape[0]):
+        for s in range(x.shape[1]):
+            out[i, s] -= x[i, s] * div[i]
+
+
+@jit
+def mass_of(x, n, out):
+    """M_s = sum_j x_js / n_j (model.md 4); overwrites out [m]."""
+    for s in range(x.shape[1]):
+        acc = 0.0
+        for j in range(x.shape[0]):
+            acc += x[j, s] / n[j]
+        out[s] = acc
+
+
+@jit
+def lattice_stencil(frac, dr, hk, alpha, reach):
+    """Offsets k [n_st, d] and weights w(dr |frac - k|) [n_st] of the lattice points within the
+    support, for two lattices of spacing dr whose offset has fractional part ``frac`` [d]."""
+    d = frac.shape[0]
+    side = 2 * reach + 2
+    total = side**d
+    ks = np.empty((total, d), dtype=np.int64)
+    ws = np.empty(total)
+    kv = np.empty(d, dtype=np.int64)
+    count = 0
+    radius = 2.0 * hk
+    for m in range(total):
+        code = m
+        s = 0.0
+        for a in range(d):
+            kv[a] = code % side - reach
+            code //= side
+            diff = dr * (frac[a] - kv[a])
+            s += diff * diff
+        if s < radius * radius:
+            for a in range(d):
+                ks[count, a] = kv[a]
+            ws[count] = spline_w(np.sqrt(s), hk, alpha)
+            count += 1
+    return ks[:count].copy(), ws[:count].copy()
+
+
+@jit
+def lattice_pairs(
+    act_p, p_shape, q_shape, base, st_k, st_w, x_p, n_p, x_q, n_q, src_qp, dst_qp, X_p, src_pq, dst_pq, X_q
+):
+    """Cross-set interpolation (13) between two lattices of the same spacing in rigid relative
+    motion: particle ``i`` of P (lattice index ``I``) and particle ``J = I + base + k`` of Q, for
+    each stencil entry ``k``, are at distance ``dr |frac - k|`` with weight ``st_w``.
+
+    For each active ``i`` of P and each stencil entry inside Q's lattice:
+    ``X_p[i, dst_qp] += w x_q[J, src_qp] / n_q[J]`` and ``X_q[J, dst_pq] += w x_p[i, src_pq] / n_p[i]``.
+    """
+    d = p_shape.shape[0]
+    I = np.empty(d, dtype=np.int64)
+    for a_ in range(act_p.shape[0]):
+        i = act_p[a_]
+        code = i
+        for a in range(d):
+            I[a] = code % p_shape[a] + base[a]
+            code //= p_shape[a]
+        inv_np = 1.0 / n_p[i]
+        for s in range(st_w.shape[0]):
+            j = 0
+            stride = 1
+            inside = True
+            for a in range(d):
+                c = I[a] + st_k[s, a]
+                if c < 0 or c >= q_shape[a]:
+                    inside = False
+                    break
+                j += c * stride
+                stride *= q_shape[a]
+            if not inside:
+                continue
+            w = st_w[s]
+            wq = w / n_q[j]
+            for c in range(src_qp.shape[0]):
+                X_p[i, dst_qp[c]] += wq * x_q[j, src_qp[c]]
+            wp = w * inv_np
+            for c in range(src_pq.shape[0]):
+                X_q[j, dst_pq[c]] += wp * x_p[i, src_pq[c]]

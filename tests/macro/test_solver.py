@@ -1,0 +1,199 @@
+"""The macro model through ``adrswarm.simulate``: the paper's pollination setup, the well-mixed
+limit, Result schema, options and errors."""
+
+import functools
+import json
+import sys
+import types
+
+import numpy as np
+import pytest
+
+import adrswarm
+from adrswarm.scenario import Scenario, ScenarioError
+from adrswarm.scenarios import pollination
+
+ROBOTS = ["B0", "B1", "B2", "B3"]
+# (method, integrator, dt): the paper's Euler at the scenario's dt, and the RK schemes.
+SCHEMES = [("paper", "euler", None), ("sph", "rk2", 0.005), ("sph", "rk4", 0.02)]
+
+
+def _options(method, integrator, dt):
+    return {"method": method} if method == "paper" else {"method": method, "integrator": integrator, "dt": dt}
+
+
+@functools.cache
+def _flight(scheme):
+    sc = pollination("par1", output_every=0.5)
+    return sc, adrswarm.simulate(sc, model="macro", **_options(*scheme))
+
+
+@pytest.fixture(scope="module", params=SCHEMES, ids=[s[1] for s in SCHEMES])
+def flight(request):
+    return _flight(request.param)
+
+
+def test_pollination_uses_the_paper_particle_sets(flight):
+    sc, res = flight
+    sets = json.loads(res.attrs["particle_sets"])
+    assert sets["flight"]["particles"] == 53 * 35 and sets["stationary"]["particles"] == 101 * 37
+    assert sets["flight"]["region"] == [[-11.0, 0.0], [15.0, 17.0]]
+    assert sets["flight"]["rigid"] and not sets["stationary"]["moving"]
+    # Hive: 4 x 6 B particles of volume ~1/4 ft^2 at x_B0 = 1 -> robot mass 6 (model.md 5.5);
+    # the lattice-sum error of n in 2-D (< 2e-4) is the only difference.
+    assert float(res["mass"].sel(species="B0").isel(time=0)) == pytest.approx(6.0, rel=2e-4)
+    assert float(res["mass"].sel(species="U1").isel(time=0)) == pytest.approx(36.0, rel=2e-3)
+    assert res.attrs["model"] == "macro" and res.attrs["n_particles"] == 53 * 35 + 101 * 37
+    stab = json.loads(res.attrs["stability"])
+    assert stab["dt_max"] > res.attrs["dt"]
+
+
+def test_pollination_conserves_robots_and_flowers(flight):
+    sc, res = flight
+    m = res["mass"]
+    robots = m.sel(species=ROBOTS).sum("species").values
+    # Reactions conserve B0+..+B3 pointwise; diffusion conserves mass where n is uniform, and the
+    # robots stay > 4 h from the edges of set B, so only round-off (measured 1.2e-11) is left.
+    np.testing.assert_allclose(robots, robots[0], rtol=1e-9)
+    for k in (1, 2):
+        total = (m.sel(species=f"U{k}") + m.sel(species=f"P{k}")).values
+        np.testing.assert_allclose(total, total[0], rtol=1e-12)
+    final = m.isel(time=-1)
+    assert float(final.sel(species="P1")) > 0 and float(final.sel(species="P2")) > float(final.sel(species="P1"))
+    assert float(final.sel(species="W")) > 0 and np.all(m.values >= -1e-12)
+
+
+def test_output_grid_takes_f_particle_values_on_cell_centres(flight):
+    sc, res = flight
+    # Every cell centre (0.5 + i, 0.5 + j) is an F particle (dr = 0.5 from 0), so the flower
+    # fields on the grid are the particle values: at t = 0, exactly the initial 0.375 and 0.
+    u1 = res["concentration"].sel(species="U1").isel(time=0).values
+    np.testing.assert_array_equal(u1, sc.initial_concentration()[sc.species_names.index("U1")])
+    assert np.isclose(u1.max(), 0.375)
+
+
+def test_schemes_agree():
+    # The whole flight with rk4 at dt = 0.02 against rk2 at dt = 0.005: both far below Euler's
+    # O(dt) error (0.2 %), so the final masses agree to 2e-4 (measured 4e-5); Euler to 1 %.
+    (_, euler), (_, rk2), (_, rk4) = (_flight(s) for s in SCHEMES)
+    for s in ("P1", "P2", "W", "B3"):
+        ref = float(rk4["mass"].sel(species=s)[-1])
+        assert float(rk2["mass"].sel(species=s)[-1]) == pytest.approx(ref, rel=2e-4)
+        assert float(euler["mass"].sel(species=s)[-1]) == pytest.approx(ref, rel=1e-2)
+
+
+def _uniform_scenario():
+    """Mobile A, B (uniform drift, D = 0) and stationary S, P, uniform over the whole domain."""
+    everywhere = {"shape": "rectangle", "lower": [0.0, 0.0], "upper": [20.0, 20.0]}
+    return Scenario(
+        domain={"lower": [0.0, 0.0], "upper": [20.0, 20.0]},
+        motions={"drift": {"velocity": [0.5, 0.25]}},
+        species=[{"name": "A", "motion": "drift"}, {"name": "B", "motion": "drift"}, {"name": "S"}, {"name": "P"}],
+        reactions=[
+            {"equation": "A + S -> B + S", "k": 0.3},
+            {"equation": "B -> A", "k": 0.1},
+            {"equation": "B + S -> P", "k": 0.2},
+        ],
+        initial=[
+            {"species": "A", "region": everywhere, "concentration": 1.0},
+            {"species": "S", "region": everywhere, "concentration": 0.5},
+        ],
+        population={"mass": 1e-3},
+        time={"dt": 0.01, "t_end": 2.0, "output_every": 1.0},
+        output={"cells": [20, 20]},
+    )
+
+
+@pytest.mark.parametrize(
+    "method, integrator, dt, tol",
+    [
+        # Euler's global error ~ dt/2 * T * max|x''| ~ 1e-3 (measured 3.2e-4); the RK schemes leave
+        # the lattice-sum error of the cross-set interpolation (n is off by < 2e-4; measured 1.3e-5).
+        ("paper", "euler", None, 1e-3),
+        ("sph", "rk2", 0.01, 1e-4),
+        ("sph", "rk4", 0.05, 1e-4),
+    ],
+)
+def test_no_diffusion_uniform_fields_reproduce_well_mixed(method, integrator, dt, tol):
+    sc = _uniform_scenario()
+    macro = adrswarm.simulate(sc, model="macro", **_options(method, integrator, dt))
+    wm = adrswarm.simulate(sc, model="wellmixed")
+    # Cells whose centre is > 2 supports + the drift (1.1 ft) from the edges of the initial block.
+    inner = dict(x=slice(6, 14), y=slice(6, 14))
+    c = macro["concentration"].sel(**inner)
+    ref = wm["concentration"].sel(**inner)
+    np.testing.assert_allclose(c.values, ref.values, rtol=0, atol=tol)  # values are O(1)
+    diff = adrswarm.compare(macro, wm)  # same output grid and times: the Result schema matches
+    assert set(diff["species"].values) == {"A", "B", "S", "P"}
+
+
+def test_boundary_kinds_other_than_open_are_refused():
+    with pytest.raises(ScenarioError, match="'reflecting' on the lower side of axis 0 is not implemented"):
+        adrswarm.simulate(pollination(boundary="reflecting"), model="macro")
+
+
+def test_stability_bound_is_enforced_and_named():
+    sc = pollination("par1", t_end=1.0)
+    bound = r"dt = 0.5 exceeds the stable step 0.18\d* of integrator 'rk4'.*reaction bound"
+    with pytest.raises(ScenarioError, match=bound):
+        adrswarm.simulate(sc, model="macro", method="sph", integrator="rk4", dt=0.5)
+    fast = _uniform_scenario().replace(motions={"drift": {"velocity": [0.5, 0.25], "D_act": 50.0}})
+    with pytest.raises(ScenarioError, match="diffusion bound"):
+        adrswarm.simulate(fast, model="macro", method="sph", integrator="euler", dt=0.05)
+
+
+def test_option_errors():
+    sc = pollination("par1", t_end=0.1)
+    with pytest.raises(ScenarioError, match="integrator must be 'euler' with method='paper'"):
+        adrswarm.simulate(sc, model="macro", integrator="rk4")
+    with pytest.raises(ScenarioError, match="dt must be unset with method='paper'"):
+        adrswarm.simulate(sc, model="macro", dt=0.001)
+    with pytest.raises(ScenarioError, match="particle_sets.wind: not a motion name"):
+        adrswarm.simulate(sc, model="macro", particle_sets={"wind": {"lower": [0, 0], "upper": [1, 1]}})
+    with pytest.raises(ScenarioError, match="must have 2 components"):
+        adrswarm.simulate(sc, model="macro", particle_sets={"flight": {"lower": [0], "upper": [1]}})
+
+
+def test_default_regions_cover_initial_conditions_with_margin():
+    from adrswarm.macro.options import MacroOptions
+    from adrswarm.macro.solver import particle_regions
+
+    sc = pollination("par1")
+    regions = particle_regions(sc, MacroOptions())
+    lo, hi = regions["flight"]
+    # Hive [1, 3] x [7, 10] grown by kappa h + 4 sqrt(2 D t_end) = 2 + 1.8 ft, snapped to dr.
+    np.testing.assert_allclose(lo, [-3.0, 3.0])
+    np.testing.assert_allclose(hi, [7.0, 14.0])
+    np.testing.assert_allclose(regions["stationary"][0], [0, 0])
+    np.testing.assert_allclose(regions["stationary"][1], [50, 18])
+
+
+def test_default_sets_give_the_same_flight_as_the_paper_sets():
+    # The smaller default set B ends 4 ft from the hive (1.8 ft of margin past the kernel), which
+    # cuts only the SPH diffusion tails where they reach the lower plants: the masses differ by
+    # 1.1e-6 (measured); 1e-5 bounds it.
+    sc = pollination("par1", t_end=2.0, output_every=1.0)
+    paper = adrswarm.simulate(sc, model="macro")
+    default = adrswarm.simulate(sc.with_options("macro", particle_sets={}), model="macro")
+    np.testing.assert_allclose(default["mass"].values, paper["mass"].values, rtol=1e-5, atol=1e-12)
+
+
+def test_fv_method_is_dispatched(monkeypatch):
+    calls = {}
+    fake = types.ModuleType("adrswarm.macro.finite_volume")
+
+    def run(scenario, *, seed, progress, options):
+        calls["method"] = options.method
+        return "fv-result"
+
+    fake.run = run
+    monkeypatch.setitem(sys.modules, "adrswarm.macro.finite_volume", fake)
+    from adrswarm.macro import solver
+
+    out = solver.run(
+        pollination(t_end=0.1),
+        seed=None,
+        progress=False,
+        options=pollination().options.macro.model_copy(update={"method": "fv"}),
+    )
+    assert out == "fv-result" and calls["method"] == "fv"

@@ -1,0 +1,144 @@
+"""The semi-discrete SPH system on array inputs: advection-diffusion of a Gaussian pulse against
+the exact solution, divergent fields, and the lattice fast path against the pair search."""
+
+import numpy as np
+import pytest
+
+from adrswarm.macro.kernel import CubicSpline
+from adrswarm.macro.particles import ParticleSet
+from adrswarm.macro.system import SPHSystem
+from adrswarm.motion import VelocityField
+from adrswarm.network import compile_network
+
+INTEGRATORS = ["euler", "rk2", "rk4"]
+
+
+def gaussian(points, t, D, v=8.2, s0=2.0):
+    """Exact solution of dc/dt + v dc/dx = D lap c for a unit-mass Gaussian of std s0 [ft]."""
+    dim = points.shape[1]
+    s2 = s0**2 + 2 * D * t
+    centre = np.zeros(dim)
+    centre[0] = v * t
+    r2 = ((points - centre) ** 2).sum(axis=1)
+    return np.exp(-r2 / (2 * s2)) / (2 * np.pi * s2) ** (dim / 2)
+
+
+def pulse_error(dim, D, h, integrator, dt, T=5.0, h0=2.0):
+    """Relative L1 error at the particles after T [s] with smoothing length h [ft]."""
+    L = 5 * np.sqrt(4.0 + 2 * D * T) + 2 * h
+    field = VelocityField.from_spec([8.2] + [0.0] * (dim - 1))
+    ps = ParticleSet.on_lattice(
+        "flow", [0], np.full(dim, -L), np.full(dim, L), h / h0, lambda p: gaussian(p, 0.0, D)[:, None], [D], field
+    )
+    system = SPHSystem([ps], CubicSpline(h, dim), compile_network(["A"], [True], []))
+    state = system.advance(system.initial_state(), 0.0, T, dt, integrator)
+    exact = gaussian(system.world_positions(state, 0), T, D)
+    return np.abs(state[0][0][:, 0] - exact).sum() / exact.sum()
+
+
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+@pytest.mark.parametrize("D", [0.1, 1.0])
+def test_gaussian_pulse_1d_matches_and_converges_as_h_squared(integrator, D):
+    # dt ~ h^2 keeps the time error (Euler: ~ dt D^2 T / s^4 < 2e-4) well below the O(h^2) space
+    # error, so the ratio measures the spatial order.
+    e1 = pulse_error(1, D, 1.0, integrator, 0.01)
+    e2 = pulse_error(1, D, 0.5, integrator, 0.0025)
+    assert e1 < 0.02
+    assert 3.0 < e1 / e2 < 5.0  # second order: 4
+
+
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+@pytest.mark.parametrize("D", [0.1, 1.0])
+def test_gaussian_pulse_2d_within_two_percent(integrator, D):
+    assert pulse_error(2, D, 1.0, integrator, 0.02) < 0.02
+
+
+@pytest.mark.slow
+def test_gaussian_pulse_2d_converges_as_h_squared():
+    e1 = pulse_error(2, 1.0, 1.0, "rk2", 0.01, T=2.0)
+    e2 = pulse_error(2, 1.0, 0.5, "rk2", 0.0025, T=2.0)
+    assert 3.0 < e1 / e2 < 5.0
+
+
+def _expanding(D=0.0, a=0.2):
+    """A Gaussian blob in the divergent field v = (a x, 0): div v = a."""
+    field = VelocityField.from_spec([f"{a} * x", 0.0])
+    c0 = lambda p: np.exp(-((p[:, 0] - 1.0) ** 2 + p[:, 1] ** 2) / 2.0)[:, None]  # noqa: E731
+    ps = ParticleSet.on_lattice("flow", [0], (-9.0, -8.0), (11.0, 8.0), 0.5, c0, [D], field)
+    return SPHSystem([ps], CubicSpline(1.0, 2), compile_network(["A"], [True], [])), c0
+
+
+@pytest.mark.parametrize("integrator, tol", [("euler", 1e-3), ("rk2", 1e-5), ("rk4", 1e-9)])
+def test_divergent_field_follows_characteristics_and_conserves_mass(integrator, tol):
+    a, T = 0.2, 2.0
+    system, c0 = _expanding(a=a)
+    s0 = system.initial_state()
+    m0 = system.masses(s0)[0]
+    state = system.advance(s0, 0.0, T, 0.01, integrator)
+    # Along x(t) = x0 e^{a t} the PDE with D = 0 reduces to dc/dt = -a c: c = c0(x0) e^{-a T}.
+    # Euler's global error is ~ (a dt / 2) a T = 4e-4 of the value; rk2 ~ (a dt)^2 a T / 6.
+    x0 = system.sets[0].points
+    pos = system.world_positions(state, 0)
+    np.testing.assert_allclose(pos[:, 0], x0[:, 0] * np.exp(a * T), rtol=tol, atol=tol)
+    np.testing.assert_allclose(state[0][0][:, 0], c0(x0)[:, 0] * np.exp(-a * T), rtol=tol, atol=1e-12)
+    # Mass sum x / n with n from the stretched lattice: conserved up to the lattice-sum error of
+    # n at spacing 0.5 -> 0.75 h in x (n V - 1 = 5e-4 measured in the blob; mass off by 5.5e-4
+    # with rk4) plus Euler's 4e-4 on c and on the volumes; 3e-3 bounds both.
+    assert system.masses(state)[0] == pytest.approx(m0, rel=3e-3)
+
+
+def test_uniform_field_without_divergence_term_is_rigid():
+    system, _ = _expanding(a=0.0)
+    assert system.sets[0].rigid and not system.sets[0].divergent
+    sys2, _ = _expanding(a=0.3)
+    assert not sys2.sets[0].rigid and sys2.sets[0].divergent
+
+
+def _two_sets(use_lattice):
+    """Mobile A, B over stationary S, W: A + S -> B + S + W, B -> A; lattices of one spacing."""
+    net = compile_network(["A", "B", "S", "W"], [True, True, False, False], [r for r in _reactions()])
+    field = VelocityField.from_spec([1.3, 0.4])
+    bump = lambda p: np.exp(-((p - 2.0) ** 2).sum(axis=1) / 3.0)  # noqa: E731
+    mob = ParticleSet.on_lattice(
+        "m",
+        [0, 1],
+        (-9.0, -9.0),
+        (13.0, 13.0),
+        0.5,
+        lambda p: np.stack([bump(p), 0 * bump(p)], axis=1),
+        [0.05, 0.02],
+        field,
+    )
+    sta = ParticleSet.on_lattice(
+        "stationary",
+        [2, 3],
+        (0.0, 0.0),
+        (12.0, 9.0),
+        0.5,
+        lambda p: np.stack([(p[:, 0] > 4) * 0.7, 0 * p[:, 0]], axis=1),
+        [0.0, 0.0],
+    )
+    return SPHSystem([sta, mob], CubicSpline(1.0, 2), net, use_lattice=use_lattice)
+
+
+def _reactions():
+    from adrswarm.network import Reaction
+
+    return [Reaction.parse("A + S -> B + S + W", 2.0), Reaction.parse("B -> A", 0.5)]
+
+
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+def test_lattice_stencil_equals_pair_search(integrator):
+    fast, slow = _two_sets(True), _two_sets(False)
+    assert fast.pairs[0].lattice and not slow.pairs[0].lattice
+    sf = fast.advance(fast.initial_state(), 0.0, 3.0, 0.02, integrator)
+    ss = slow.advance(slow.initial_state(), 0.0, 3.0, 0.02, integrator)
+    for (xf, _), (xs, _) in zip(sf, ss):
+        np.testing.assert_allclose(xf, xs, rtol=1e-10, atol=1e-14)
+    assert slow.rebuilds > 1  # the sets moved past the skin, so the pair search ran again
+    # Mass: A + B is conserved by the reactions (pointwise) and by diffusion where n is uniform;
+    # the lattice is wide enough that the edges (where the harmonic-mean Laplacian is not
+    # conservative) see < 1e-9 of the mass (measured drift 1e-11). S is untouched; W grows.
+    m0, m1 = fast.masses(fast.initial_state()), fast.masses(sf)
+    assert m1[0] + m1[1] == pytest.approx(m0[0] + m0[1], rel=1e-9)
+    assert m1[2] == pytest.approx(m0[2], rel=1e-14) and m1[3] > 0
