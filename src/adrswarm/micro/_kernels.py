@@ -1,0 +1,462 @@
+r"""Numba kernels of the micro model: one time step of every element, and binning.
+
+Kernel contract (arrays only; nothing here imports the friendly API)
+--------------------------------------------------------------------
+Robot state, structure of arrays over n robots: ``pos`` float64 [n, d] [length], ``spc`` int8
+[n] species index, ``status`` uint8 [n] (ACTIVE, LEFT through an open side, CONSUMED by a
+reaction), and per-step scratch ``choice`` int32 [n] (reaction chosen, -1 none) and ``target``
+int32 [n] (stationary element chosen, -1 for a unimolecular switch).
+Stationary state over n_st elements: ``spos`` float64 [n_st, d], ``sspc`` int8 [n_st] (-1:
+consumed), in the cell list of
+:mod:`adrswarm.neighbors` built once. Created inert products: ``created_counts`` int64
+[n_s, n_cells] on the output grid.
+
+One step (``advance``), in this order:
+
+1. stationary unimolecular switches (sequential, only if the network has any);
+2. robots in parallel: each reads only its own state and the stationary species, draws its
+   random numbers from its own counter-based stream (:mod:`adrswarm.micro.random`, draw order:
+   one uniform, then the normals), moves and chooses at most one reaction;
+3. choices resolved sequentially in increasing robot index. **Conflict rule:** a later robot
+   sees the species an earlier robot left its chosen element in (details in ``resolve``), so no
+   result depends on the number of threads.
+
+Errors inside kernels are not raised: ``err`` int64 [3] gets ``(code, robot, step)`` and
+``err_value`` float64 [1] the offending total probability; the caller raises.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from adrswarm._jit import jit, prange
+from adrswarm.expression import eval_program
+from adrswarm.micro.random import mix64, next_normal, next_uniform, step_key, stream_start
+
+ACTIVE, LEFT, CONSUMED = 0, 1, 2
+OPEN, REFLECTING, PERIODIC = 0, 1, 2
+ERR_PROBABILITY = 1
+_STATIC_STREAM = np.uint64(0x5DEECE66DA3B1F27)
+
+
+@jit(inline=True)
+def apply_boundaries(q, lower, upper, kind_lo, kind_hi):
+    """Fold q [d] back into the box through its reflecting and periodic sides, in place.
+
+    Returns False if q crossed an open side (q is then left where it is).
+    """
+    for a in range(q.shape[0]):
+        lo, hi = lower[a], upper[a]
+        x = q[a]
+        for _ in range(64):
+            if x < lo:
+                if kind_lo[a] == OPEN:
+                    return False
+                x = 2.0 * lo - x if kind_lo[a] == REFLECTING else lo + (x - lo) % (hi - lo)
+            elif x >= hi:
+                if kind_hi[a] == OPEN:
+                    return False
+                x = 2.0 * hi - x if kind_hi[a] == REFLECTING else lo + (x - lo) % (hi - lo)
+            else:
+                break
+        # A point exactly on the upper side (or a pathological step) is put just inside.
+        if x >= hi:
+            x = np.nextafter(hi, lo)
+        elif x < lo:
+            x = lo
+        q[a] = x
+    return True
+
+
+@jit(inline=True)
+def drift(s, q, t, motion_id, vdt, mot_uniform, ops, args, consts, lengths, dt, qt, stack):
+    """qt [d] = q + v_s(q, t) dt, the deterministic part of eq. (1)."""
+    m = motion_id[s]
+    if mot_uniform[m]:
+        for a in range(q.shape[0]):
+            qt[a] = q[a] + vdt[s, a]
+    else:
+        for a in range(q.shape[0]):
+            n = lengths[m, a]
+            v = eval_program(ops[m, a, :n], args[m, a, :n], consts[m, a], q, t, stack)
+            qt[a] = q[a] + v * dt
+
+
+@jit(inline=True)
+def encounters(s, center, u, cum, r_sel, j_sel, sspc, spos, clo, csize, cshape, nb_start, nb_list, pair_start,
+               pair_reac, pair_coef, inv_2s2, radius, lower, upper, kind_lo, any_periodic, qimg):
+    """Add to ``cum`` the probability of every (reactant, reaction) pair near ``center`` [d].
+
+    Pairs are visited in a fixed order (periodic image, then the cell's stencil list, then
+    reaction order); the first whose cumulative interval contains ``u`` is selected. Returns
+    ``(r_sel, j_sel, cum)``.
+    """
+    d = center.shape[0]
+    n_s = inv_2s2.shape[0]
+    r = radius[s]
+    g = inv_2s2[s]
+    r2 = r * r
+    n_img = 3**d if any_periodic else 1
+    for img in range(n_img):
+        code = img
+        ok = True
+        for a in range(d):
+            c = code % 3
+            code //= 3
+            qimg[a] = center[a]
+            if c == 0:
+                continue
+            if kind_lo[a] != PERIODIC:
+                ok = False
+            elif c == 1 and upper[a] - center[a] < r:
+                qimg[a] = center[a] - (upper[a] - lower[a])
+            elif c == 2 and center[a] - lower[a] < r:
+                qimg[a] = center[a] + (upper[a] - lower[a])
+            else:
+                ok = False
+        if not ok:
+            continue
+        # The cell as in neighbors.cell_coords/flat_cell, written out: a call with array
+        # arguments per robot costs more than the rest of its step.
+        flat = 0
+        stride = 1
+        for a in range(d):
+            ca = int(math.floor((qimg[a] - clo[a]) / csize))
+            ca = min(max(ca, 0), cshape[a] - 1)
+            flat += ca * stride
+            stride *= cshape[a]
+        for p in range(nb_start[flat], nb_start[flat + 1]):
+            j = nb_list[p]
+            sj = sspc[j]
+            if sj < 0:
+                continue
+            key = s * n_s + sj
+            if pair_start[key] == pair_start[key + 1]:
+                continue
+            dist2 = 0.0
+            for a in range(d):
+                diff = spos[j, a] - qimg[a]
+                dist2 += diff * diff
+            if dist2 >= r2:
+                continue
+            w = math.exp(-dist2 * g) if g > 0.0 else 1.0
+            for e in range(pair_start[key], pair_start[key + 1]):
+                cum += pair_coef[e] * w
+                if r_sel < 0 and u < cum:
+                    r_sel = pair_reac[e]
+                    j_sel = j
+    return r_sel, j_sel, cum
+
+
+@jit(inline=True)
+def diffuse(i, s, qt, kstep, sigma, zx, zr):
+    """qt [d] += sigma_s Z with robot i's normals of this step (drawn after its one uniform);
+    returns the stream position after the normals."""
+    st = stream_start(kstep, i)
+    _, st = next_uniform(st)
+    for a in range(qt.shape[0]):
+        z, st = next_normal(st, zx, zr)
+        qt[a] += sigma[s] * z
+    return st
+
+
+@jit
+def robot_chunk(lo, hi, step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni, cells, box,
+                any_periodic, shortcut, zx, zr, stack_size, err, err_value):
+    """Phase 2 of a step for robots ``lo .. hi - 1`` (see the module docstring)."""
+    # Tuples are unpacked once here: unpacking them per robot costs reference counting.
+    d = pos.shape[1]
+    motion_id, sigma, vdt, mot_uniform, ops, args, consts, lengths, dt = motion
+    t = step * dt
+    uni_start, uni_reac, uni_p = uni
+    pair_start, pair_reac, pair_coef, inv_2s2, radius = reactions
+    spos, clo, csize, cshape, nb_start, nb_list = cells
+    lower, upper, kind_lo, kind_hi = box
+    kstep = step_key(key, step)
+    q = np.empty(d)
+    qt = np.empty(d)
+    qimg = np.empty(d)
+    stack = np.empty(stack_size)
+    for i in range(lo, hi):
+        choice[i] = -1
+        if status[i] != ACTIVE:
+            continue
+        s = np.int64(spc[i])
+        st = stream_start(kstep, i)
+        u, st = next_uniform(st)
+        for a in range(d):
+            q[a] = pos[i, a]
+        drift(s, q, t, motion_id, vdt, mot_uniform, ops, args, consts, lengths, dt, qt, stack)
+        r_sel = -1
+        j_sel = -1
+        cum = 0.0
+        for e in range(uni_start[s], uni_start[s + 1]):
+            cum += uni_p[e]
+            if r_sel < 0 and u < cum:
+                r_sel = uni_reac[e]
+        if not shortcut:
+            for a in range(d):
+                z, st = next_normal(st, zx, zr)
+                qt[a] += sigma[s] * z
+            if not apply_boundaries(qt, lower, upper, kind_lo, kind_hi):
+                status[i] = LEFT
+                for a in range(d):
+                    pos[i, a] = qt[a]
+                continue
+        if radius[s] > 0.0:
+            r_sel, j_sel, cum = encounters(
+                s, qt, u, cum, r_sel, j_sel, sspc, spos, clo, csize, cshape, nb_start, nb_list,
+                pair_start, pair_reac, pair_coef, inv_2s2, radius, lower, upper, kind_lo, any_periodic,
+                qimg,
+            )
+        if cum > 1.0:
+            err[0] = ERR_PROBABILITY
+            err[1] = i
+            err[2] = step
+            err_value[0] = cum
+        choice[i] = r_sel
+        target[i] = j_sel
+        if shortcut and j_sel < 0:
+            for a in range(d):
+                z, st = next_normal(st, zx, zr)
+                qt[a] += sigma[s] * z
+            if not apply_boundaries(qt, lower, upper, kind_lo, kind_hi):
+                status[i] = LEFT
+                choice[i] = -1
+        for a in range(d):
+            pos[i, a] = qt[a]
+
+
+@jit(parallel=True)
+def robot_phase_parallel(step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni, cells, box,
+                         any_periodic, shortcut, zx, zr, chunk, stack_size, err, err_value):
+    """Phase 2 over chunks of ``chunk`` robots in parallel (the partition does not change results)."""
+    n = pos.shape[0]
+    n_chunks = (n + chunk - 1) // chunk
+    for c in prange(n_chunks):
+        robot_chunk(c * chunk, min(n, (c + 1) * chunk), step, key, pos, spc, status, choice, target, sspc, motion,
+                    reactions, uni, cells, box, any_periodic, shortcut, zx, zr, stack_size, err, err_value)
+
+
+@jit(inline=True)
+def grid_cell(q, grid):
+    """Flat output-grid cell of q [d] (x fastest, C order of ``[nz, ny, nx]``), clipped to the grid."""
+    glo, gsp, gcells = grid
+    flat = 0
+    stride = 1
+    for a in range(q.shape[0]):
+        c = int(math.floor((q[a] - glo[a]) / gsp[a]))
+        c = min(max(c, 0), gcells[a] - 1)
+        flat += c * stride
+        stride *= gcells[a]
+    return flat
+
+
+@jit(inline=True)
+def create_products(r, q, outcome, grid, created_counts):
+    """Count the inert products created by reaction r at q [d]."""
+    created_start, created = outcome[2], outcome[3]
+    if created_start[r] == created_start[r + 1]:
+        return
+    cell = grid_cell(q, grid)
+    for e in range(created_start[r], created_start[r + 1]):
+        created_counts[created[e], cell] += 1
+
+
+@jit
+def resolve(step, key, pos, spc, status, choice, target, sspc, spos, outcome, pairs, grid, created_counts,
+            box, sigma, shortcut, zx, zr):
+    """Phase 3: apply the chosen reactions in robot-index order; returns the conflicts met.
+
+    A conflict is a robot whose chosen stationary element was changed earlier in this step by a
+    robot of lower index. It sees the element's new species: it fires reaction r' of (its
+    species, the new species) with probability k_r' / k_r (one more uniform from its stream, after
+    its normals), which is exact when the rates are equal, as in the pollination network;
+    otherwise, or if the element was consumed, it does not react and moves as if it had chosen
+    nothing.
+    """
+    new_mobile, new_static, static_of, k = outcome[0], outcome[1], outcome[4], outcome[5]
+    pair_start, pair_reac = pairs
+    n_s = sigma.shape[0]
+    lower, upper, kind_lo, kind_hi = box
+    kstep = step_key(key, step)
+    d = pos.shape[1]
+    qt = np.empty(d)
+    conflicts = 0
+    for i in range(pos.shape[0]):
+        r = choice[i]
+        if r < 0:
+            continue
+        j = target[i]
+        s = np.int64(spc[i])
+        if j >= 0:
+            cur = np.int64(sspc[j])
+            if cur != static_of[r]:
+                conflicts += 1
+                for a in range(d):
+                    qt[a] = pos[i, a]
+                st = diffuse(i, s, qt, kstep, sigma, zx, zr)
+                r_new = -1
+                if cur >= 0:
+                    u2, st = next_uniform(st)
+                    cum = 0.0
+                    key_sc = s * n_s + cur
+                    for e in range(pair_start[key_sc], pair_start[key_sc + 1]):
+                        cum += k[pair_reac[e]] / k[r]
+                        if u2 < cum:
+                            r_new = pair_reac[e]
+                            break
+                if r_new < 0:
+                    if shortcut:
+                        if not apply_boundaries(qt, lower, upper, kind_lo, kind_hi):
+                            status[i] = LEFT
+                        for a in range(d):
+                            pos[i, a] = qt[a]
+                    continue
+                r = r_new
+            sspc[j] = new_static[r]
+            if shortcut:
+                for a in range(d):
+                    pos[i, a] = spos[j, a]
+            create_products(r, spos[j], outcome, grid, created_counts)
+        else:
+            create_products(r, pos[i], outcome, grid, created_counts)
+        if new_mobile[r] < 0:
+            status[i] = CONSUMED
+        else:
+            spc[i] = new_mobile[r]
+    return conflicts
+
+
+@jit
+def static_phase(step, key, sspc, spos, uni, outcome, grid, created_counts):
+    """Phase 1: unimolecular switches of stationary elements, in element order."""
+    uni_start, uni_reac, uni_p = uni
+    new_static = outcome[1]
+    kstep = step_key(mix64(key ^ _STATIC_STREAM), step)
+    for j in range(sspc.shape[0]):
+        s = np.int64(sspc[j])
+        if s < 0 or uni_start[s] == uni_start[s + 1]:
+            continue
+        u, _ = next_uniform(stream_start(kstep, j))
+        cum = 0.0
+        for e in range(uni_start[s], uni_start[s + 1]):
+            cum += uni_p[e]
+            if u < cum:
+                r = uni_reac[e]
+                sspc[j] = new_static[r]
+                create_products(r, spos[j], outcome, grid, created_counts)
+                break
+
+
+@jit
+def advance(first_step, n_steps, key, pos, spc, status, choice, target, sspc, spos, motion, reactions,
+            uni, outcome, cells, box, grid, created_counts, any_periodic, static_uni, shortcut, zx, zr, chunk,
+            parallel, stack_size, err, err_value):
+    """Run steps ``first_step .. first_step + n_steps - 1``; returns the conflicts met (see resolve).
+
+    Stops after the step in which ``err`` is set.
+    """
+    sigma = motion[1]
+    conflicts = 0
+    for step in range(first_step, first_step + n_steps):
+        if static_uni:
+            static_phase(step, key, sspc, spos, uni, outcome, grid, created_counts)
+        # One parallel region per step costs microseconds of thread wake-up: small runs stay serial.
+        if parallel:
+            robot_phase_parallel(step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni, cells,
+                                 box, any_periodic, shortcut, zx, zr, chunk, stack_size, err, err_value)
+        else:
+            robot_chunk(0, pos.shape[0], step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni,
+                        cells, box, any_periodic, shortcut, zx, zr, stack_size, err, err_value)
+        if err[0] != 0:
+            return conflicts
+        pairs = (reactions[0], reactions[1])
+        conflicts += resolve(step, key, pos, spc, status, choice, target, sspc, spos, outcome, pairs, grid,
+                             created_counts, box, sigma, shortcut, zx, zr)
+    return conflicts
+
+
+@jit
+def bin_elements(pos, spc, status, sspc, spos, grid, counts, left):
+    """Add active robots and stationary elements to counts int64 [n_s, n_cells]; robots that
+    left through an open side to left int64 [n_s]."""
+    for i in range(pos.shape[0]):
+        if status[i] == ACTIVE:
+            counts[spc[i], grid_cell(pos[i], grid)] += 1
+        elif status[i] == LEFT:
+            left[spc[i]] += 1
+    for j in range(sspc.shape[0]):
+        if sspc[j] >= 0:
+            counts[sspc[j], grid_cell(spos[j], grid)] += 1
+
+
+@jit
+def place_uniform(counts, grid, key, first, pos):
+    """Put counts[c] elements uniformly in each output cell c, into pos [sum(counts), d].
+
+    Element ``first + e`` draws its d uniforms from its own stream under ``key``.
+    """
+    glo, gsp, gcells = grid
+    d = pos.shape[1]
+    e = 0
+    for c in range(counts.shape[0]):
+        rest = c
+        for _ in range(counts[c]):
+            st = stream_start(key, first + e)
+            rest = c
+            for a in range(d):
+                ia = rest % gcells[a]
+                rest //= gcells[a]
+                u, st = next_uniform(st)
+                pos[e, a] = glo[a] + (ia + u) * gsp[a]
+            e += 1
+
+
+@jit
+def stencil_lists(starts, order, shape):
+    """For every cell of a cell list (see :mod:`adrswarm.neighbors`), the points of its 3^d
+    neighbourhood concatenated in a fixed order: ``(nb_start int64 [n_cells + 1], nb_list int32)``.
+
+    Stationary elements never move, so these lists are built once and a robot's candidate search
+    is one contiguous loop.
+    """
+    d = shape.shape[0]
+    n_cells = starts.shape[0] - 1
+    nb_start = np.zeros(n_cells + 1, dtype=np.int64)
+    ijk = np.empty(d, dtype=np.int64)
+    for fill in range(2):
+        if fill == 1:
+            nb_start = np.cumsum(nb_start)
+            nb_list = np.empty(nb_start[-1], dtype=np.int32)
+        else:
+            nb_list = np.empty(0, dtype=np.int32)
+        for c in range(n_cells):
+            rest = c
+            for a in range(d):
+                ijk[a] = rest % shape[a]
+                rest //= shape[a]
+            w = nb_start[c]
+            for m in range(3**d):
+                code = m
+                cell = 0
+                stride = 1
+                inside = True
+                for a in range(d):
+                    k = ijk[a] + code % 3 - 1
+                    code //= 3
+                    if k < 0 or k >= shape[a]:
+                        inside = False
+                    cell += k * stride
+                    stride *= shape[a]
+                if not inside:
+                    continue
+                if fill == 0:
+                    nb_start[c + 1] += starts[cell + 1] - starts[cell]
+                else:
+                    for p in range(starts[cell], starts[cell + 1]):
+                        nb_list[w] = order[p]
+                        w += 1
+    return nb_start, nb_list

@@ -1,0 +1,164 @@
+r"""The micro model's state: every element as structure-of-arrays, its initial placement, and
+checkpoints.
+
+Memory per robot: ``pos`` 8 d bytes, ``spc`` 1, ``status`` 1, ``choice`` 4, ``target`` 4
+(26 bytes in 2-D). Stationary elements (flowers) take 8 d + 1 + 8 bytes each and sit in a cell
+list of :mod:`adrswarm.neighbors` built once; ``near`` marks the cells with a stationary element
+in their 3^d neighbourhood, so robots far from every reactant skip the search.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from adrswarm.micro._kernels import place_uniform, stencil_lists
+from adrswarm.micro.random import mix64, seed_key, step_key
+from adrswarm.neighbors import CellList
+
+__all__ = ["MicroState", "initial_state", "CellArrays", "build_cells", "save_checkpoint", "load_checkpoint"]
+
+_PLACE_ROBOTS = -2
+_PLACE_STATIC = -3
+MAX_LIST_CELLS = 1 << 22  # bounds the cell list's memory (32 MB of starts) for tiny radii
+
+
+@dataclass
+class MicroState:
+    """Mutable state of a run (shapes: n robots, n_st stationary elements, d axes).
+
+    pos float64 [n, d]; spc int8 [n]; status uint8 [n]; choice, target int32 [n] (scratch);
+    spos float64 [n_st, d]; sspc int8 [n_st]; created int64 [n_s, n_cells];
+    step : the next step to run; conflicts : conflicts met so far (see ``_kernels``).
+    """
+
+    pos: np.ndarray
+    spc: np.ndarray
+    status: np.ndarray
+    choice: np.ndarray
+    target: np.ndarray
+    spos: np.ndarray
+    sspc: np.ndarray
+    created: np.ndarray
+    step: int = 0
+    conflicts: int = 0
+
+
+def grid_arrays(grid) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The output grid as the kernels' ``(lower [d], spacing [d], cells int64 [d])``."""
+    return (
+        np.asarray(grid.lower, dtype=np.float64),
+        np.asarray(grid.spacing, dtype=np.float64),
+        np.asarray(grid.cells, dtype=np.int64),
+    )
+
+
+def _place(counts: np.ndarray, grid_tuple, key) -> np.ndarray:
+    pos = np.empty((int(counts.sum()), len(grid_tuple[2])))
+    place_uniform(counts.astype(np.int64), grid_tuple, key, 0, pos)
+    return pos
+
+
+def initial_state(scenario, plan, seed: int) -> MicroState:
+    """Place ``scenario.initial_counts()`` elements uniformly in their cells (model.md 2.5).
+
+    Robots come first by species then cell; each group draws from its own counter-based streams.
+    """
+    counts = scenario.initial_counts().reshape(plan.n_species, -1)
+    gt = grid_arrays(scenario.grid)
+    key = seed_key(seed)
+    robots = [s for s in range(plan.n_species) if plan.mobile[s]]
+    statics = [s for s in range(plan.n_species) if not plan.mobile[s]]
+    n = int(counts[robots].sum()) if robots else 0
+    n_st = int(counts[statics].sum()) if statics else 0
+    if n_st >= 2**31 or n >= 2**62:
+        raise ValueError(f"too many elements for the micro model: {n} robots, {n_st} stationary")
+    d = scenario.dim
+    pos = np.empty((n, d))
+    spc = np.empty(n, dtype=np.int8)
+    spos = np.empty((n_st, d))
+    sspc = np.empty(n_st, dtype=np.int8)
+    for group, p_out, s_out, code in ((robots, pos, spc, _PLACE_ROBOTS), (statics, spos, sspc, _PLACE_STATIC)):
+        start = 0
+        for s in group:
+            c = counts[s]
+            stop = start + int(c.sum())
+            group_key = np.uint64(step_key(np.uint64(mix64(key)), np.uint64(2**32 + code * 97 + s)))
+            p_out[start:stop] = _place(c, gt, group_key)
+            s_out[start:stop] = s
+            start = stop
+    return MicroState(
+        pos=pos,
+        spc=spc,
+        status=np.zeros(n, dtype=np.uint8),
+        choice=np.full(n, -1, dtype=np.int32),
+        target=np.full(n, -1, dtype=np.int32),
+        spos=spos,
+        sspc=sspc,
+        created=np.zeros((plan.n_species, scenario.grid.n_cells), dtype=np.int64),
+    )
+
+
+@dataclass(frozen=True)
+class CellArrays:
+    """The stationary elements' cell list as kernel arrays ``(spos, lower, cell_size, shape,
+    nb_start, nb_list)``; see ``_kernels.stencil_lists``."""
+
+    arrays: tuple
+
+
+def build_cells(state: MicroState, plan) -> CellArrays:
+    """Cell list of the stationary elements with cells of edge >= the largest search radius."""
+    d = plan.dim
+    if plan.max_radius <= 0 or len(state.spos) == 0:
+        empty = (np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int32))
+        return CellArrays((state.spos, np.zeros(d), 1.0, np.ones(d, dtype=np.int64)) + empty)
+    volume = float(np.prod(plan.upper - plan.lower))
+    size = max(plan.max_radius, (volume / MAX_LIST_CELLS) ** (1.0 / d))
+    cl = CellList(state.spos, size, lower=plan.lower, upper=plan.upper)
+    nb_start, nb_list = stencil_lists(cl.starts, cl.order, cl.shape)
+    return CellArrays((cl.points, cl.lower, cl.cell_size, cl.shape, nb_start, nb_list))
+
+
+_STATE_FIELDS = ("pos", "spc", "status", "spos", "sspc", "created")
+
+
+def save_checkpoint(path: str | os.PathLike, state: MicroState, outputs: dict, meta: dict) -> None:
+    """Write state, the outputs so far and identifying ``meta`` atomically to ``path`` (npz)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays = {f: getattr(state, f) for f in _STATE_FIELDS}
+    arrays.update({f"out_{k}": np.asarray(v) for k, v in outputs.items()})
+    arrays["scalars"] = np.array([state.step, state.conflicts], dtype=np.int64)
+    arrays["meta"] = np.array(json.dumps(meta, sort_keys=True))
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_bytes(buffer.getvalue())
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: str | os.PathLike) -> tuple[MicroState, dict, dict]:
+    """Read a checkpoint: ``(state, outputs, meta)``."""
+    with np.load(path, allow_pickle=False) as z:
+        fields = {f: z[f].copy() for f in _STATE_FIELDS}
+        outputs = {k[4:]: z[k].copy() for k in z.files if k.startswith("out_")}
+        step, conflicts = (int(v) for v in z["scalars"])
+        meta = json.loads(str(z["meta"]))
+    n = len(fields["pos"])
+    state = MicroState(
+        choice=np.full(n, -1, dtype=np.int32), target=np.full(n, -1, dtype=np.int32), step=step, conflicts=conflicts,
+        **fields
+    )
+    return state, outputs, meta
+
+
+def n_bytes_per_robot(dim: int) -> int:
+    """Bytes of state per robot (see the module docstring)."""
+    return 8 * dim + 1 + 1 + 4 + 4
+
