@@ -112,24 +112,50 @@ def _fail_on_scenario_error(func):
 @click.option("--option", "-O", "options", multiple=True, help="Model option, KEY=VALUE (e.g. encounter=\"policy\").")
 @click.option("--overwrite", is_flag=True, help="Replace an existing output file.")
 @click.option("--progress/--no-progress", default=None, help="Progress bar (default: on in a terminal).")
+@click.option("--checkpoint-every", type=click.IntRange(min=1), default=None,
+              help="Micro model: write OUT.ckpt.npz every N steps (and on Ctrl-C).")
+@click.option("--resume", is_flag=True, help="Micro model: continue from OUT.ckpt.npz if it exists.")
 @_fail_on_scenario_error
-def run_cmd(scenario, model, out, seed, param, options, overwrite, progress):
-    """Run MODEL on SCENARIO (a TOML file or a built-in name such as 'pollination')."""
+def run_cmd(scenario, model, out, seed, param, options, overwrite, progress, checkpoint_every, resume):
+    """Run MODEL on SCENARIO (a TOML file or a built-in name such as 'pollination').
+
+    Ctrl-C during a micro run saves the outputs so far to OUT (and the checkpoint, with
+    --checkpoint-every or --resume); rerun with --resume to finish it.
+    """
     from adrswarm.result import save_result
     from adrswarm.simulate import simulate
 
     out = Path(out)
-    if out.exists() and not overwrite:
+    if out.exists() and not (overwrite or resume):
         raise click.ClickException(f"{out} exists; pass --overwrite to replace it")
     sc = scenario_from_arg(scenario, param)
     opts = parse_assignments(options, "--option")
     if progress is None:
         progress = sys.stderr.isatty()
+    control = {}
+    checkpoint = out.with_name(out.name + ".ckpt.npz")
+    if model == "micro":
+        # The checkpoint path is always given so that Ctrl-C leaves a state to --resume from.
+        control = {"checkpoint": checkpoint, "checkpoint_every": checkpoint_every, "resume": resume}
+    elif checkpoint_every is not None or resume:
+        raise click.UsageError("--checkpoint-every and --resume apply to --model micro only")
     start = time.perf_counter()
-    result = simulate(sc, model=model, seed=seed, progress=progress, **opts)
+    try:
+        result = simulate(sc, model=model, seed=seed, progress=progress, **control, **opts)
+    except KeyboardInterrupt as exc:
+        partial = getattr(exc, "result", None)
+        if partial is None:
+            raise
+        save_result(partial, out, overwrite=True)
+        last = float(partial["time"][-1]) if partial.sizes["time"] else float("nan")
+        click.echo(f"interrupted: outputs up to t = {last:g} saved to {out}; "
+                   f"finish with --resume (checkpoint {checkpoint})", err=True)
+        sys.exit(130)
     wall = time.perf_counter() - start
+    if control and checkpoint.exists():
+        checkpoint.unlink()
     result.attrs["command"] = " ".join(sys.argv)
-    save_result(result, out, overwrite=overwrite)
+    save_result(result, out, overwrite=overwrite or resume)
     record = {
         "command": sys.argv,
         "model": model,
