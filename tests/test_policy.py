@@ -186,3 +186,39 @@ def test_policy_command_writes_json_and_refuses_an_unflyable_design(tmp_path):
         main, ["policy", "pollination", "-p", "v=9.0", "--max-flight-speed", "20", "--out", str(tmp_path / "ok.json")]
     )
     assert looser.exit_code == 0, looser.output
+
+
+def _model_available(module: str) -> bool:
+    import importlib
+
+    try:
+        importlib.import_module(module)
+    except ImportError:
+        return False
+    return True
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(
+    not (_model_available("adrswarm.micro.simulator") and _model_available("adrswarm.macro.solver")),
+    reason="needs both the micro and the macro model",
+)
+def test_micro_run_from_a_policy_file_reproduces_the_macro_prediction(tmp_path):
+    from adrswarm import simulate
+    from adrswarm.design import ensemble, objectives
+
+    # 2000 robots and 2000 flowers per plant keep the flower-to-robot mass ratio of the paper, so
+    # the macro prediction is the paper's; r_e = 2 sigma keeps every step's total probability < 1.
+    sc = scenarios.pollination(n_robots=2000, flowers_per_plant=2000, output_times=[0.0, 3.0, 6.2])
+    sigma = math.sqrt(2 * 0.01681 * 0.002)
+    path = save_policy(from_scenario(sc, r_e=2 * sigma), tmp_path / "policy.json")
+    run = apply_policy(sc, load_policy(path))
+    assert run.options.micro.encounter == "policy"
+    objective = objectives.eta_poll(6.2)
+    ens = ensemble(run, [objective], n=4, seed=5, model="micro", cache=False)
+    macro = objective(simulate(sc, model="macro"))
+    mean = float(ens["eta_poll_at_6.2_mean"])
+    se = float(ens["eta_poll_at_6.2_std"]) / math.sqrt(4)
+    # Tolerance: 5 standard errors of the 4-member mean, plus 5 % for the model difference that
+    # remains at any N (SPH discretisation at h = 1 ft; measured 3 % at N = 1e4).
+    assert abs(mean - macro) <= 5 * se + 0.05 * macro, (mean, se, macro)

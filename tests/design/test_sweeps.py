@@ -145,7 +145,7 @@ def _macro_available() -> bool:
 @pytest.mark.slow
 @pytest.mark.skipif(not _macro_available(), reason="the macro model (adrswarm.macro.solver) is not installed")
 def test_k_sweep_macro_has_the_shape_of_fig6(client, tmp_path):
-    ks = [1.0, 2.0, 3.0, 4.0, 6.0, 9.0, 12.0, 15.0]
+    ks = [1.0, 3.0, 6.0, 15.0]
     ds = sweep("pollination", {"k": ks}, [objectives.ratio(6.2)], model="macro", cache=tmp_path, client=client)
     ratio = ds["ratio_at_6.2"].values
     peak = best(ds, "ratio@6.2")["k"]

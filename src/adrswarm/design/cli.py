@@ -292,15 +292,17 @@ def optimize_cmd(
 ):
     """Optimize the first --objective of SCENARIO over the --var bounds and save every evaluation.
 
-    With --verify N the optimum is rerun N times with the micro model and each objective's mean
-    and 95 % interval are printed (and saved beside OUT as .verify.nc); --policy writes the
-    optimum's per-robot policy.
+    --policy writes the optimum's per-robot policy; with --verify N that policy is flown N times
+    in the micro model (encounter="policy") and each objective's mean and 95 % interval are
+    printed (and saved beside OUT as .verify.nc).
     """
     from adrswarm.cli import parse_assignments
     from adrswarm.design.ensemble import ensemble
+    from adrswarm.design.evaluate import Evaluator
     from adrswarm.design.executor import open_client
     from adrswarm.design.optimize import best_point, optimize
-    from adrswarm.policy import from_scenario, save_policy
+    from adrswarm.design.sweep import var_name
+    from adrswarm.policy import apply_policy, from_scenario, save_policy
 
     s = _setup(
         scenario,
@@ -350,17 +352,19 @@ def optimize_cmd(
             raise click.ClickException(str(exc)) from None
         click.echo(f"optimum: {json.dumps(optimum)}  -> {s['out']}")
         assignment = {t: optimum[v.name] for v in variables for t in v.targets}
+        evaluator = Evaluator(s["template"], tuple(s["objectives"]), model, s["options"], None, tuple(s["ties"]))
+        policy = from_scenario(evaluator.scenario(assignment), constraints=s["constraints"])
+        if policy_out:
+            click.echo(f"policy of the optimum -> {save_policy(policy, policy_out, overwrite=overwrite)}")
         if verify:
+            # Verification runs what the robots would run: the exported policy, in the micro model.
+            flown = apply_policy(evaluator.scenario(assignment), policy)
             ens = ensemble(
-                s["template"],
+                flown,
                 s["objectives"],
                 n=verify,
                 seed=verify_seed,
-                assignment=assignment,
                 model="micro",
-                options=s["options"] if model == "micro" else {},
-                ties=s["ties"],
-                constraints=s["constraints"],
                 cache=s["cache"],
                 client=client,
                 progress=s["progress"],
@@ -368,18 +372,8 @@ def optimize_cmd(
             path = s["out"].with_suffix(".verify.nc")
             _save(ens, path, overwrite)
             for o in s["objectives"]:
-                from adrswarm.design.sweep import var_name
-
                 k = var_name(o.name)
                 click.echo(
-                    f"micro x{verify}: {o.name} = {float(ens[k + '_mean']):.6g} "
+                    f"micro x{verify} (policy): {o.name} = {float(ens[k + '_mean']):.6g} "
                     f"[{float(ens[k + '_low']):.6g}, {float(ens[k + '_high']):.6g}] (95 %) -> {path}"
                 )
-    if policy_out:
-        from adrswarm.design.evaluate import Evaluator
-
-        sc = Evaluator(s["template"], tuple(s["objectives"]), model, s["options"], None, tuple(s["ties"])).scenario(
-            assignment
-        )
-        path = save_policy(from_scenario(sc, constraints=s["constraints"]), policy_out, overwrite=overwrite)
-        click.echo(f"policy of the optimum -> {path}")

@@ -44,7 +44,8 @@ class RunSpec:
 def run_one(spec: RunSpec) -> dict:
     """Run (or load from the cache) one model evaluation and compute its objectives.
 
-    Returns ``{"values": {name: float}, "from_cache": bool, "run_time": s, "error": str | None}``.
+    Returns ``{"values": {name: float}, "from_cache": bool, "run_time": s, "error": str | None,
+    "worker": address}``.
     A model that refuses the scenario (ScenarioError/ValueError, e.g. a stability bound) gives an
     ``error`` instead of values; anything else propagates.
     """
@@ -60,17 +61,40 @@ def run_one(spec: RunSpec) -> dict:
         try:
             result = simulate(scenario, model=spec.model, seed=spec.seed)
         except (ScenarioError, ValueError) as exc:
-            return {"values": {}, "from_cache": False, "run_time": _time.perf_counter() - start, "error": str(exc)}
+            elapsed = _time.perf_counter() - start
+            return {
+                "values": {},
+                "from_cache": False,
+                "run_time": elapsed,
+                "error": str(exc),
+                "worker": _worker_address(),
+            }
         if cache is not None:
             cache.put(key, result)
     values = {o.name: o(result) for o in spec.objectives}
-    return {"values": values, "from_cache": from_cache, "run_time": _time.perf_counter() - start, "error": None}
+    return {
+        "values": values,
+        "from_cache": from_cache,
+        "run_time": _time.perf_counter() - start,
+        "error": None,
+        "worker": _worker_address(),
+    }
+
+
+def _worker_address() -> str:
+    try:
+        from distributed import get_worker
+
+        return get_worker().address
+    except (ImportError, ValueError):
+        return ""
 
 
 @dataclass
 class Outcome:
     """The evaluation of one point: objective values (NaN when not run), feasibility and reasons,
-    derived quantities (``flight_speed`` [length/time], ``D_<motion>`` [length^2/time])."""
+    derived quantities (``flight_speed`` [length/time], ``D_<motion>`` [length^2/time]) and the
+    address of the Dask worker that ran it."""
 
     assignment: dict
     values: dict
@@ -80,6 +104,7 @@ class Outcome:
     from_cache: bool = False
     run_time: float = math.nan
     scenario_hash: str = ""
+    worker: str = ""
 
 
 @dataclass
@@ -185,7 +210,7 @@ class Evaluator:
         results = run_all(run_one, [specs[i] for i in todo], client, progress=progress, desc=desc)
         for i, res in zip(todo, results):
             out = outcomes[i]
-            out.from_cache, out.run_time = res["from_cache"], res["run_time"]
+            out.from_cache, out.run_time, out.worker = res["from_cache"], res["run_time"], res["worker"]
             if res["error"] is not None:
                 out.feasible, out.reason = False, f"{self.model} model refused the run: {res['error']}"
             else:

@@ -7,8 +7,8 @@ Built in (model.md 5.7, Fig. 6; computed by :mod:`adrswarm.metrics`), all from t
 * ``eta_waste`` = M_W / M_0, unproductive visits per flower;
 * ``ratio``     = eta_poll / eta_waste (Fig. 6's metric);
 * ``pollinated`` = eta_poll at a deadline (the fraction of flowers pollinated by then);
-* ``robots_lost`` = 1 - (robot mass at t) / (robot mass at 0), the fraction of the swarm no
-  longer in the Result (robots that left an open domain);
+* ``robots_lost`` = 1 - (robot mass on the output grid at t) / (the same at 0), the fraction of
+  the swarm that has left the domain;
 
 with ``M_0 = M_U1 + M_U2 + M_P1 + M_P2``. Any callable ``f(result) -> float`` is an objective too
 (:meth:`Objective.from_callable`), and on the command line ``module:function``.
@@ -46,13 +46,16 @@ def _at(metric, result, t):
 
 
 def _robots_lost(result, t, robots) -> float:
+    # Mass on the output grid, not the ``mass`` variable: models differ in whether ``mass`` counts
+    # robots that left an open domain (the macro model keeps them, the micro model does not).
     if robots is None:
         from adrswarm.result import scenario_of
 
-        robots = scenario_of(result).mobile_species
-    start = metrics.species_mass(result, robots, float(result["time"].values[0]))
-    now = _at(functools.partial(metrics.species_mass, species=robots), result, t)
-    return 1.0 - now / start if start > 0 else math.nan
+        robots = list(scenario_of(result).mobile_species)
+    conc = result["concentration"].sel(species=list(robots)).sum("species")
+    on_grid = conc.sum([d for d in conc.dims if d != "time"]).values * float(result.attrs["cell_volume"])
+    i = len(on_grid) - 1 if t is None else metrics.time_index(result, t)
+    return 1.0 - on_grid[i] / on_grid[0] if on_grid[0] > 0 else math.nan
 
 
 @dataclass(frozen=True)
@@ -123,7 +126,7 @@ def pollinated(deadline: float | None = None) -> Objective:
 
 
 def robots_lost(t: float | None = None, robots=None) -> Objective:
-    """Fraction of the robot mass gone from the Result by time t (minimised); ``robots``:
+    """Fraction of the robot mass no longer on the output grid at time t (minimised); ``robots``:
     species names (default: the scenario's mobile species)."""
     return Objective(_named("robots_lost", t), functools.partial(_robots_lost, t=t, robots=robots), "min", t)
 

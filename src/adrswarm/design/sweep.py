@@ -8,7 +8,7 @@ r"""Grid sweeps: every combination of the given values, run through Dask, as one
 The Dataset has one dimension per variable (coordinates: the values) and the data variables
 
 * one per objective (NaN where a point was infeasible or refused),
-* ``feasible`` (bool), ``reason`` (why not), ``from_cache`` (bool), ``run_time`` [s],
+* ``feasible`` (bool), ``reason`` (why not), ``from_cache`` (bool), ``run_time`` [s], ``worker``,
 * ``flight_speed`` [length/time] and ``D_<motion>`` [length^2/time] of each point,
 
 and attributes recording the model, options, seed, template, objectives and their senses, the
@@ -86,6 +86,7 @@ def outcomes_to_arrays(outcomes: list[Outcome], objectives: Sequence[Objective],
     arrays["reason"] = np.array([out.reason for out in outcomes], dtype=object).reshape(shape)
     arrays["from_cache"] = np.array([out.from_cache for out in outcomes]).reshape(shape)
     arrays["run_time"] = np.array([out.run_time for out in outcomes]).reshape(shape)
+    arrays["worker"] = np.array([out.worker for out in outcomes], dtype=object).reshape(shape)
     derived = sorted({k for out in outcomes for k in out.derived})
     for k in derived:
         arrays[k] = np.array([out.derived.get(k, math.nan) for out in outcomes]).reshape(shape)

@@ -81,8 +81,10 @@ class Variable:
         """Inverse of :meth:`to_unit`, clipped into the bounds."""
         u = min(max(float(u), 0.0), 1.0)
         if self.log:
-            return math.exp(math.log(self.lower) + u * (math.log(self.upper) - math.log(self.lower)))
-        return self.lower + u * (self.upper - self.lower)
+            value = math.exp(math.log(self.lower) + u * (math.log(self.upper) - math.log(self.lower)))
+        else:
+            value = self.lower + u * (self.upper - self.lower)
+        return min(max(value, self.lower), self.upper)  # rounding must never step outside the bounds
 
 
 def parse_path(path: str) -> list[str | int]:
