@@ -115,12 +115,16 @@ def _fail_on_scenario_error(func):
 @click.option("--checkpoint-every", type=click.IntRange(min=1), default=None,
               help="Micro model: write OUT.ckpt.npz every N steps (and on Ctrl-C).")
 @click.option("--resume", is_flag=True, help="Micro model: continue from OUT.ckpt.npz if it exists.")
+@click.option("--policy", "policy_file", type=click.Path(exists=True, dir_okay=False), default=None,
+              help="Run the robots under this control policy (JSON from 'adrswarm policy').")
 @_fail_on_scenario_error
-def run_cmd(scenario, model, out, seed, param, options, overwrite, progress, checkpoint_every, resume):
+def run_cmd(scenario, model, out, seed, param, options, overwrite, progress, checkpoint_every, resume, policy_file):
     """Run MODEL on SCENARIO (a TOML file or a built-in name such as 'pollination').
 
     Ctrl-C during a micro run saves the outputs so far to OUT (and the checkpoint, with
-    --checkpoint-every or --resume); rerun with --resume to finish it.
+    --checkpoint-every or --resume); rerun with --resume to finish it. With --policy, the
+    motion, switching and sensing settings come from a policy file, so a micro run executes
+    exactly what the robots were sent.
     """
     from adrswarm.result import save_result
     from adrswarm.simulate import simulate
@@ -129,6 +133,13 @@ def run_cmd(scenario, model, out, seed, param, options, overwrite, progress, che
     if out.exists() and not (overwrite or resume):
         raise click.ClickException(f"{out} exists; pass --overwrite to replace it")
     sc = scenario_from_arg(scenario, param)
+    if policy_file is not None:
+        from adrswarm.policy import PolicyError, apply_policy, load_policy
+
+        try:
+            sc = apply_policy(sc, load_policy(policy_file))
+        except PolicyError as exc:
+            raise click.ClickException(str(exc)) from None
     opts = parse_assignments(options, "--option")
     if progress is None:
         progress = sys.stderr.isatty()
