@@ -64,6 +64,7 @@ class Geometry:
 
     @classmethod
     def build(cls, points: np.ndarray, kernel: CubicSpline) -> Geometry:
+        """Neighbours, densities and Laplacian coefficients of ``points`` [n, d]."""
         points = np.ascontiguousarray(points, dtype=np.float64)
         cells = CellList(points, kernel.radius)
         ptr, idx, dist = K.neighbour_csr(
@@ -87,8 +88,12 @@ class Geometry:
         x = np.ascontiguousarray(np.asarray(x, dtype=np.float64).reshape(len(self.n), -1))
         D = np.ones(x.shape[1]) if D is None else np.asarray(D, dtype=np.float64)
         out = np.zeros_like(x)
-        K.add_laplacian(self.pi, self.pj, self.pc, x, D, out)
+        self.add_laplacian(x, D, out)
         return out
+
+    def add_laplacian(self, x: np.ndarray, D: np.ndarray, out: np.ndarray) -> None:
+        """out += D lap x (x, out [n, m], D [m])."""
+        K.add_laplacian(self.pi, self.pj, self.pc, x, D, out)
 
 
 @dataclass

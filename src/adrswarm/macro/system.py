@@ -227,8 +227,7 @@ class SPHSystem:
                     X[si], net.k, net.reactants, self.stoich_local[si], self.relevant[si], self.reaction_gate[si], dx
                 )
             if self._diffusive[si]:
-                g = geos[si]
-                K.add_laplacian(g.pi, g.pj, g.pc, x, s.D, dx)
+                geos[si].add_laplacian(x, s.D, dx)
             dmotion = None
             if s.moving:
                 ref, shift = self.positions(si, motion)
@@ -305,31 +304,26 @@ class SPHSystem:
         u0 = (op + sp - oq - sq) / dr
         base = np.floor(u0)
         kern = self.kernel
-        st_k, st_w = K.lattice_stencil(u0 - base, dr, kern.hk, kern.alpha, int(np.ceil(kern.radius / dr)) + 1)
+        rows = K.lattice_stencil(u0 - base, dr, kern.hk, kern.alpha, int(np.ceil(kern.radius / dr)) + 1)
         act = np.flatnonzero(pair.now_a if p == a else pair.now_b)
-        # need_xy: species of y interpolated at x; src columns are local to y, dst global.
+        # need_xy: species of y interpolated at x; *_src columns are local to y, need_xy global.
         if p == a:
             src_qp, dst_qp, src_pq, dst_pq = pair.need_ab_src, pair.need_ab, pair.need_ba_src, pair.need_ba
         else:
             src_qp, dst_qp, src_pq, dst_pq = pair.need_ba_src, pair.need_ba, pair.need_ab_src, pair.need_ab
-        K.lattice_pairs(
-            act,
-            shp,
-            shq,
-            base.astype(np.int64),
-            st_k,
-            st_w,
-            state[p][0],
-            geos[p].n,
-            state[q][0],
-            geos[q].n,
-            src_qp,
-            dst_qp,
-            X[p],
-            src_pq,
-            dst_pq,
-            X[q],
-        )
+        xp, xq = state[p][0], state[q][0]
+        # Widths up to 4 are padded to 4 with zero columns: the kernel has an unrolled path.
+        cq, cp = len(src_qp), len(src_pq)
+        if cq <= 4 and cp <= 4:
+            cq = cp = 4
+        xqn = np.empty((len(xq), cq))
+        K.scaled_columns(xq, src_qp, geos[q].n, xqn)
+        xpn = np.empty((len(xp), cp))
+        K.scaled_columns(xp, src_pq, geos[p].n, xpn)
+        acc_q = np.zeros((len(xq), cp))
+        K.lattice_pairs(act, shp, shq, base.astype(np.int64), *rows, xqn, xpn, dst_qp, X[p], acc_q)
+        if len(dst_pq):
+            K.add_columns(acc_q, dst_pq, X[q])
 
     def _stale(self, pair: _Pair, mask_a, mask_b, rel_shift) -> bool:
         """Whether the candidate list (pairs within support + skin) must be rebuilt: never built,
@@ -419,6 +413,9 @@ class SPHSystem:
     # ---------------------------------------------------------------- stepping
     def step(self, t: float, state: list, dt: float, tableau: Tableau) -> list:
         """One explicit RK step of size dt [time]; returns the new state (``state`` untouched)."""
+        if tableau.stages == 1:
+            k = self.rhs(t, state)
+            return [[None if y is None else y + dt * dy for y, dy in zip(st, ks)] for st, ks in zip(state, k)]
         ks = []
         for i in range(tableau.stages):
             if i == 0:
@@ -490,6 +487,23 @@ class SPHSystem:
             cells = g.cells
             buf = np.empty(max(len(ref), 1), dtype=np.int64)
             vals = np.empty((len(points), s.m))
+            hit = np.full(len(points), -1, dtype=np.int64)
+            if use_coincident:
+                K.coincident(
+                    points,
+                    ref,
+                    shift,
+                    cells.starts,
+                    cells.order,
+                    cells.lower,
+                    cells.cell_size,
+                    cells.shape,
+                    1e-6 * kern.radius,
+                    buf,
+                    hit,
+                )
+            on = hit >= 0
+            vals[on] = x[hit[on]]
             src = np.ascontiguousarray(x / g.n[:, None])
             K.interpolate_at(
                 points,
@@ -504,25 +518,9 @@ class SPHSystem:
                 kern.hk,
                 kern.alpha,
                 src,
+                on,
                 buf,
                 vals,
             )
-            if use_coincident:
-                hit = np.empty(len(points), dtype=np.int64)
-                K.coincident(
-                    points,
-                    ref,
-                    shift,
-                    cells.starts,
-                    cells.order,
-                    cells.lower,
-                    cells.cell_size,
-                    cells.shape,
-                    1e-6 * kern.radius,
-                    buf,
-                    hit,
-                )
-                on = hit >= 0
-                vals[on] = x[hit[on]]
             out[s.species] = vals.T
         return out
