@@ -52,15 +52,16 @@ _SNAP = 1e-9  # fractions of a cell closer than this to a face are put on it (a 
 def heat_kernel(r: float, tol: float = 1e-9) -> np.ndarray:
     r"""Entries ``e^{-2r} I_n(2r)``, n = -T..T, of ``exp(r L)`` for the 3-point Laplacian L.
 
-    r : D dt / h^2 [-]; T is the first n whose entry is below ``tol`` times the centre.
-    Returns float64 [2T + 1], renormalised to sum to 1 exactly (the truncated tail is < tol).
+    r : D dt / h^2 [-]; T is the first n whose entry is below ``tol`` times the centre (that entry
+    is kept: the dropped tail's share of the variance 2 r is then below ~1e-7 for any r).
+    Returns float64 [2T + 1], renormalised to sum to 1 exactly.
     """
     if r <= 0:
         return np.ones(1)
     values = [float(ive(0, 2.0 * r))]
     while values[-1] >= tol * values[0]:
         values.append(float(ive(len(values), 2.0 * r)))
-    half = np.array(values[:-1] if len(values) > 2 else values)
+    half = np.array(values)
     kern = np.concatenate([half[:0:-1], half])
     return kern / kern.sum()
 
@@ -178,7 +179,7 @@ def plan(scenario, options) -> Plan:
             raise ValueError("the flux scheme needs the same boundary kind on both sides of each axis")
         reason = reason if fv.advection == "auto" else "requested"
 
-    courant = fv.courant if fv.courant is not None else (1.0 if scheme == "comoving" else 0.4)
+    courant = fv.courant if fv.courant is not None else (2.0 if scheme == "comoving" else 0.4)
     speeds = _max_speeds(scenario, scheme, v)
     limits = [h[a] / speeds[a] for a in range(scenario.dim) if speeds[a] > 0]
     if scheme == "flux":
@@ -190,7 +191,7 @@ def plan(scenario, options) -> Plan:
     dt_max = courant * min(limits) if limits else scenario.time.dt
     if fv.dt is not None:
         dt_max = min(dt_max, fv.dt) if scheme == "flux" else fv.dt
-    _check_reaction_step(scenario, dt_max)
+    _check_reaction_step(scenario, dt_max, fv.reaction_integrator)
     return Plan(scheme, reason, h, float(dt_max), v if scheme == "comoving" else None)
 
 
@@ -208,12 +209,16 @@ def _max_speeds(scenario, scheme, v) -> np.ndarray:
     return speeds
 
 
-def _check_reaction_step(scenario, dt: float) -> None:
-    """Refuse steps whose explicit reaction update is unstable for the initial concentrations.
+_STABLE = {"rk2": 2.0, "rk4": 2.78}  # |z| of the RK stability interval on the negative real axis
 
-    The loss rate of a species is at most ``lambda = sum_r k_r x_other`` over its reactions, with
-    ``x_other`` the largest initial concentration of the partner (1 for a unimolecular one);
-    ``lambda dt <= 1`` keeps Heun and RK4 stable and the update free of sign changes.
+
+def _check_reaction_step(scenario, dt: float, integrator: str) -> None:
+    """Refuse steps past the explicit reaction update's stability bound (initial concentrations).
+
+    The loss rate of a species is estimated as ``lambda = sum_r k_r x_other`` over its reactions,
+    with ``x_other`` the largest initial concentration of the partner (1 for a unimolecular one);
+    Heun is stable for ``lambda dt <= 2``, classical RK4 for ``lambda dt <= 2.78``, and both keep
+    a decaying species positive there.
     """
     net = scenario.network
     x0 = scenario.initial_concentration()
@@ -225,20 +230,23 @@ def _check_reaction_step(scenario, dt: float) -> None:
         if b >= 0:
             lam[b] += net.k[r] * top[a]
     worst = float(lam.max(initial=0.0)) * dt
-    if worst > 1.0:
+    if worst > _STABLE[integrator]:
         raise ValueError(
-            f"the finite-volume step {dt:.4g} is too long for the reaction rates (lambda dt = {worst:.3g} > 1); "
-            "set options.macro.fv.dt or courant smaller"
+            f"the finite-volume step {dt:.4g} is too long for the reaction rates (lambda dt = {worst:.3g} > "
+            f"{_STABLE[integrator]} for {integrator}); set options.macro.fv.dt or courant smaller"
         )
 
 
-def _block_mean(field: np.ndarray, refine: int, dim: int) -> np.ndarray:
-    """Average fine cells [ns, nz, ny, nx] onto the output grid, returned as [ns, *grid.shape]."""
-    ns, nz, ny, nx = field.shape
-    rz = refine if dim == 3 else 1
-    ry = refine if dim >= 2 else 1
-    coarse = field.reshape(ns, nz // rz, rz, ny // ry, ry, nx // refine, refine).mean(axis=(2, 4, 6))
-    return coarse.reshape((ns,) + coarse.shape[1:][3 - dim:])
+def block_mean(field: np.ndarray, refine: int, dim: int, shift=(0, 0, 0), weight: float = 1.0, out=None):
+    """Average fine cells [ns, NZ, NY, NX] (cell i placed on fine cell ``shift + i``) onto the
+    output grid, adding ``weight`` times it to ``out`` [ns, nz, ny, nx] (new zeros if None)."""
+    if out is None:
+        coarse = [field.shape[3 - a] // (refine if a < dim else 1) for a in range(3)]
+        out = np.zeros((field.shape[0], coarse[2], coarse[1], coarse[0]))
+    per_axis = np.where(np.arange(3) < dim, refine, 1)
+    nfix = np.array([out.shape[3], out.shape[2], out.shape[1]], dtype=np.int64) * per_axis
+    _k.deposit(field, np.asarray(shift, dtype=np.int64), weight, nfix, np.zeros(3, dtype=np.int64), refine, out)
+    return out
 
 
 class _Comoving:
@@ -277,7 +285,10 @@ class _Comoving:
                 nrob[a] = self.nfix[a]
                 continue
             lo, hi = (support[:, ax].min(), support[:, ax].max() + 1) if len(support) else (0, 1)
-            m = int(math.ceil(fv.margin * spread / self.h[a])) + 2
+            # On coarse cells the discrete kernel's tail is heavier than the Gaussian's: also reach
+            # where exp(D t_end L_h), the whole run's diffusion, falls below 1e-16.
+            whole_run = heat_kernel(float(self.D.max(initial=0.0)) * scenario.time.t_end / self.h[a] ** 2, 1e-16)
+            m = max(int(math.ceil(fv.margin * spread / self.h[a])), (len(whole_run) - 1) // 2) + 2
             self.off0[a] = lo - m
             nrob[a] = hi - lo + 2 * m
         self.nrob = nrob
@@ -298,6 +309,7 @@ class _Comoving:
         self._rebox(self.box_lo, self.box_hi)
         self._kernels: dict[float, tuple] = {}
         self.line = np.zeros(int(nrob.max()))
+        self.slab = np.zeros((nrob[1], nrob[0]))
         self.dt = p.dt_max
         self.k = 0  # whole steps taken
 
@@ -312,6 +324,19 @@ class _Comoving:
         frac[up | (frac < _SNAP)] = 0.0
         n0 = np.where(self.periodic == 1, n0 % self.nfix, n0)
         return n0, frac
+
+    def corners(self, t: float) -> list[tuple[np.ndarray, float]]:
+        """The overlaps at time ``t`` as (shift [3], volume fraction): robot cell i meets fixed
+        cell ``shift + i`` for each of the up to 2^d corners of nonzero fraction."""
+        n0, frac = self.offset(t)
+        out = []
+        for corner in np.ndindex(2, 2, 2):
+            w = 1.0
+            for a in range(3):
+                w *= float(frac[a]) if corner[a] else 1.0 - float(frac[a])
+            if w > 0.0:
+                out.append((n0 + np.array(corner, dtype=np.int64), w))
+        return out
 
     def _rebox(self, lo, hi):
         out_lo, out_hi = np.zeros(3, dtype=np.int64), np.zeros(3, dtype=np.int64)
@@ -344,11 +369,14 @@ class _Comoving:
         for a, (table, taps, t_max) in enumerate(self._kernel_for(dt)):
             if a >= self.dim or t_max == 0:
                 continue
-            perm = [(0, 1, 2, 3), (0, 1, 3, 2), (0, 3, 2, 1)][a]
-            order = [(0, 1, 2), (1, 0, 2), (2, 1, 0)][a]
-            view = self.rob.transpose(perm)
-            self.mass_lost += _k.diffuse_last_axis(view, lo[list(order)], hi[list(order)], table, taps,
-                                                   self.mode[a], self.line) * self.fixed_volume
+            if a == 1:  # rows of x at a time: unit stride
+                lost = _k.diffuse_y(self.rob, lo, hi, table, taps, self.mode[a], self.slab)
+            else:
+                perm = (0, 1, 2, 3) if a == 0 else (0, 3, 2, 1)
+                order = [0, 1, 2] if a == 0 else [2, 1, 0]
+                view = self.rob.transpose(perm)
+                lost = _k.diffuse_last_axis(view, lo[order], hi[order], table, taps, self.mode[a], self.line)
+            self.mass_lost += lost * self.fixed_volume
             if self.mode[a] == 0:
                 lo[a], hi[a] = max(0, lo[a] - t_max), min(self.nrob[a], hi[a] + t_max)
             else:
@@ -367,12 +395,7 @@ class _Comoving:
         if self.net.stat_rx.size:
             _k.react_fixed_rk(self.fix, 0.5 * tau, self.rk_c, self.rk_b, self.net.fixed_tuple)
         if self.net.mob_rx.size and np.all(self.box_hi > self.box_lo):
-            n0, frac = self.offset(t)
-            corners = []
-            for corner in np.ndindex(2, 2, 2):
-                w = float(np.prod([frac[a] if corner[a] else 1.0 - frac[a] for a in range(3)]))
-                if w > 0.0:
-                    corners.append((n0 + np.array(corner, dtype=np.int64), w))
+            corners = self.corners(t)
             sweep = [(c, w, 0.5 * tau) for c, w in corners[:-1]]
             sweep = sweep + [(corners[-1][0], corners[-1][1], tau)] + sweep[::-1]
             for shift, w, step in sweep:
@@ -384,20 +407,20 @@ class _Comoving:
 
     def output_fields(self, t: float) -> np.ndarray:
         """All species on the output grid [ns, *grid.shape] (robots deposited conservatively)."""
-        n0, frac = self.offset(t)
-        per_axis = np.where(np.arange(3) < self.dim, self.refine, 1)
-        coarse = tuple(int(c) for c in (self.nfix // per_axis)[::-1])  # (nz, ny, nx)
-        out = np.empty((len(self.is_mob),) + coarse)
+        fixed = block_mean(self.fix, self.refine, self.dim)
+        coarse = fixed.shape[1:]
         mob = np.zeros((self.rob.shape[0],) + coarse)
-        _k.deposit(self.rob, n0, frac, self.nfix, self.periodic, self.refine, mob)
+        for shift, w in self.corners(t):
+            _k.deposit(self.rob, shift, w, self.nfix, self.periodic, self.refine, mob)
+        out = np.empty((len(self.is_mob),) + coarse)
         out[self.is_mob] = mob
-        out[~self.is_mob] = _block_mean(self.fix, self.refine, self.dim).reshape((-1,) + coarse)
+        out[~self.is_mob] = fixed
         return out.reshape((len(self.is_mob),) + coarse[3 - self.dim :])
 
     def masses(self) -> np.ndarray:
         m = np.zeros(len(self.is_mob))
-        m[self.is_mob] = self.rob.reshape(self.rob.shape[0], -1).sum(axis=1) * self.fixed_volume
-        m[~self.is_mob] = self.fix.reshape(self.fix.shape[0], -1).sum(axis=1) * self.fixed_volume
+        m[self.is_mob] = self.rob.sum(axis=(1, 2, 3)) * self.fixed_volume
+        m[~self.is_mob] = self.fix.sum(axis=(1, 2, 3)) * self.fixed_volume
         return m
 
     # ---- time stepping

@@ -30,9 +30,9 @@ class FluxSolver:
     """State and steps of the flux scheme; ``plan`` is the :class:`~.finite_volume.Plan`."""
 
     def __init__(self, scenario, fv, plan):
-        from adrswarm.macro.finite_volume import _MODES, _RK, _block_mean, _pad3, _refined_initial, _split_network
+        from adrswarm.macro.finite_volume import _MODES, _RK, _pad3, _refined_initial, _split_network, block_mean
 
-        self._block_mean = _block_mean
+        self._block_mean = block_mean
         self.dim = d = scenario.dim
         self.refine = fv.refine
         names = scenario.species_names
@@ -138,4 +138,5 @@ class FluxSolver:
 
     def output(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         mass = self.x.reshape(self.x.shape[0], -1).sum(axis=1) * self.volume
-        return self._block_mean(self.x, self.refine, self.dim), mass
+        coarse = self._block_mean(self.x, self.refine, self.dim)
+        return coarse.reshape((coarse.shape[0],) + coarse.shape[4 - self.dim :]), mass

@@ -30,6 +30,7 @@ from adrswarm._jit import jit
 
 __all__ = [
     "diffuse_last_axis",
+    "diffuse_y",
     "active_box",
     "react_cells_rk",
     "react_fixed_rk",
@@ -112,6 +113,51 @@ def diffuse_last_axis(field, lo, hi, kern, taps, mode, line):
 
 
 @jit
+def diffuse_y(field, lo, hi, kern, taps, mode, slab):
+    """:func:`diffuse_last_axis` along y (axis 2 of ``field`` [ns, nz, ny, nx]) with unit-stride
+    inner loops over x; lo, hi : int64 [3] box in (x, y, z) order; slab : float64 [ny, nx]."""
+    ns = field.shape[0]
+    n = field.shape[2]
+    centre = (kern.shape[1] - 1) // 2
+    lost = 0.0
+    for s in range(ns):
+        t_s = taps[s]
+        if t_s == 0:
+            continue
+        glo = max(0, lo[1] - t_s) if mode == 0 else 0
+        ghi = min(n, hi[1] + t_s) if mode == 0 else n
+        for k in range(lo[2], hi[2]):
+            plane = field[s, k]
+            for j in range(glo, ghi):
+                inside = lo[1] <= j < hi[1]
+                for i in range(lo[0], hi[0]):
+                    slab[j, i] = 0.0 if inside else plane[j, i]
+            for j in range(lo[1], hi[1]):
+                for t in range(-t_s, t_s + 1):
+                    target = _wrap(j + t, n, mode)
+                    w = kern[s, centre + t]
+                    if target < 0:
+                        for i in range(lo[0], hi[0]):
+                            lost += w * plane[j, i]
+                    else:
+                        for i in range(lo[0], hi[0]):
+                            slab[target, i] += w * plane[j, i]
+            for j in range(glo, ghi):
+                for i in range(lo[0], hi[0]):
+                    plane[j, i] = slab[j, i]
+    return lost
+
+
+@jit
+def _fixed_index(i, shift, n, periodic):
+    """Fixed-grid index of robot index ``i`` paired at ``shift``; -1 outside an open grid."""
+    f = shift + i
+    if periodic:
+        return f % n
+    return f if 0 <= f < n else -1
+
+
+@jit
 def active_box(field, lo, hi, threshold, out_lo, out_hi):
     """Bounding box (into out_lo, out_hi) of the cells in ``lo..hi`` where some species of
     ``field`` [ns, nz, ny, nx] exceeds ``threshold``; an empty box has out_lo == out_hi."""
@@ -183,25 +229,17 @@ def react_cells_rk(rob, fix, lost, box_lo, box_hi, n0, nfix, periodic, tau, weig
     kk = np.zeros(n_species)
     acc = np.zeros(n_species)
     for kz in range(box_lo[2], box_hi[2]):
-        fz = n0[2] + kz
-        if periodic[2]:
-            fz %= nfix[2]
-        outz = fz < 0 or fz >= nfix[2]
+        fz = _fixed_index(kz, n0[2], nfix[2], periodic[2])
         for jy in range(box_lo[1], box_hi[1]):
-            fy = n0[1] + jy
-            if periodic[1]:
-                fy %= nfix[1]
-            outy = fy < 0 or fy >= nfix[1]
+            fy = _fixed_index(jy, n0[1], nfix[1], periodic[1])
             for ix in range(box_lo[0], box_hi[0]):
                 big = 0.0
                 for s in range(nsm):
                     big = max(big, rob[s, kz, jy, ix])
                 if big <= threshold:
                     continue
-                fx = n0[0] + ix
-                if periodic[0]:
-                    fx %= nfix[0]
-                inside = not (outz or outy or fx < 0 or fx >= nfix[0])
+                fx = _fixed_index(ix, n0[0], nfix[0], periodic[0])
+                inside = fz >= 0 and fy >= 0 and fx >= 0
                 any_stat = False
                 for s in range(n_species):
                     if is_mob[s]:
@@ -276,44 +314,28 @@ def react_fixed_rk(fix, tau, stage_c, stage_b, net):
 
 
 @jit
-def deposit(rob, n0, frac, nfix, periodic, refine, out):
-    """Add the robot grid's fields [nsm, nz, ny, nx] to the output grid ``out``
-    [nsm, NZ / rz, NY / ry, NX / refine] as cell averages (the overlaps of each robot cell with
-    the fixed cells, summed over output cells); mass that lies outside the domain is skipped."""
+def deposit(rob, shift, weight, nfix, periodic, refine, out):
+    """Add ``weight`` times the robot fields [nsm, nz, ny, nx], each robot cell i put on fixed
+    cell ``shift + i`` (one corner of the overlaps), to the output-grid averages ``out``
+    [nsm, NZ / rz, NY / ry, NX / refine]; what lies outside the fixed grid is skipped."""
     nsm, nz, ny, nx = rob.shape
     rz = refine if nfix[2] > 1 else 1
     ry = refine if nfix[1] > 1 else 1
-    scale = 1.0 / (refine * ry * rz)
-    ncz = 2 if frac[2] > 0.0 else 1
-    ncy = 2 if frac[1] > 0.0 else 1
-    ncx = 2 if frac[0] > 0.0 else 1
+    w = weight / (refine * ry * rz)
     for kz in range(nz):
-        for cz in range(ncz):
-            wz = 1.0 - frac[2] if cz == 0 else frac[2]
-            fz = n0[2] + kz + cz
-            if periodic[2]:
-                fz %= nfix[2]
-            if fz < 0 or fz >= nfix[2]:
+        fz = _fixed_index(kz, shift[2], nfix[2], periodic[2])
+        if fz < 0:
+            continue
+        for jy in range(ny):
+            fy = _fixed_index(jy, shift[1], nfix[1], periodic[1])
+            if fy < 0:
                 continue
-            for jy in range(ny):
-                for cy in range(ncy):
-                    wy = 1.0 - frac[1] if cy == 0 else frac[1]
-                    fy = n0[1] + jy + cy
-                    if periodic[1]:
-                        fy %= nfix[1]
-                    if fy < 0 or fy >= nfix[1]:
-                        continue
-                    for ix in range(nx):
-                        for cx in range(ncx):
-                            wx = 1.0 - frac[0] if cx == 0 else frac[0]
-                            fx = n0[0] + ix + cx
-                            if periodic[0]:
-                                fx %= nfix[0]
-                            if fx < 0 or fx >= nfix[0]:
-                                continue
-                            w = wx * wy * wz * scale
-                            for s in range(nsm):
-                                out[s, fz // rz, fy // ry, fx // refine] += w * rob[s, kz, jy, ix]
+            for ix in range(nx):
+                fx = _fixed_index(ix, shift[0], nfix[0], periodic[0])
+                if fx < 0:
+                    continue
+                for s in range(nsm):
+                    out[s, fz // rz, fy // ry, fx // refine] += w * rob[s, kz, jy, ix]
 
 
 @jit

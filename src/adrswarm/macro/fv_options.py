@@ -18,10 +18,11 @@ class FiniteVolumeOptions(BaseModel):
         and no reflecting wall lies across it, else flux), "comoving" (robot grid moves with the
         flow: advection is an exact shift, possibly by a fraction of a cell), "flux" (fixed grid,
         conservative MUSCL upwind fluxes of ``v x``, which carry the ``x div v`` term).
-    courant : float or None, |v| dt / h; None: 1.0 for comoving (a one-cell shift per step), 0.4
-        for flux (which requires courant <= 1).
-    dt : float or None [time], an upper bound on the step that overrides ``courant``. Steps are
-        shortened so that every output time is hit exactly.
+    courant : float or None, |v| dt / h; None: 2.0 for comoving (a two-cell shift per step: whole
+        cells, so reactions pair cells one to one), 0.4 for flux (which requires courant <= 1).
+    dt : float or None [time], the step, overriding ``courant`` (for flux: an upper bound on it).
+        Co-moving outputs that fall between steps take one partial step on a copy of the state;
+        the flux scheme shortens its steps to land on every output time.
     splitting : "strang" (reaction half steps around the transport step, 2nd order) or "lie".
     reaction_integrator : "rk2" (Heun) or "rk4" (classical), for the reaction sub-steps of the
         co-moving scheme and for the whole semi-discrete system of the flux scheme.

@@ -1,0 +1,207 @@
+"""The finite-volume macro backend against exact results (issue 7)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.special import erf
+
+from adrswarm import Scenario
+from adrswarm.macro.finite_volume import heat_kernel, plan, run
+from adrswarm.macro.options import MacroOptions
+from adrswarm.options import WellMixedOptions
+from adrswarm.scenarios import pollination
+from adrswarm.wellmixed import run as run_wellmixed
+
+
+def fv_options(**fv) -> MacroOptions:
+    return MacroOptions(method="fv", fv=fv)
+
+
+def line_scenario(v=1.5, D=0.02, t_end=2.0, cells=50, boundary="open", velocity=None, box=(2.0, 3.0)):
+    """1-D [0, 10]: one species A, concentration 1 on ``box``, drift v, diffusion D."""
+    return Scenario.from_dict(
+        {
+            "domain": {"lower": [0.0], "upper": [10.0], "boundary": boundary},
+            "motions": {"m": {"velocity": [velocity if velocity is not None else v], "D_act": D}},
+            "species": [{"name": "A", "motion": "m"}],
+            "initial": [
+                {"species": "A", "region": {"shape": "rectangle", "lower": [box[0]], "upper": [box[1]]},
+                 "concentration": 1.0}
+            ],
+            "population": {"mass": 1.0},
+            "time": {"dt": 0.01, "t_end": t_end, "output_times": [0.0, t_end / 3, t_end]},
+            "output": {"cells": [cells]},
+        }
+    )
+
+
+def exact_box_cell_averages(edges, a, b, v, D, t):
+    """Cell averages over ``edges`` of the box [a, b) (value 1) advected by v, diffused by D.
+
+    c = (erf((x - a - v t) / s) - erf((x - b - v t) / s)) / 2, s = sqrt(4 D t); the average uses
+    the antiderivative of erf, G(z) = z erf(z) + exp(-z^2) / sqrt(pi).
+    """
+    s = math.sqrt(4.0 * D * t)
+
+    def integral(shift):
+        z = (edges - shift) / s
+        g = z * erf(z) + np.exp(-(z**2)) / math.sqrt(math.pi)
+        return s * np.diff(g)
+
+    return 0.5 * (integral(a + v * t) - integral(b + v * t)) / np.diff(edges)
+
+
+def test_heat_kernel_is_the_semi_discrete_heat_kernel():
+    for r in (0.0, 0.01, 0.3, 2.5):
+        kern = heat_kernel(r)
+        n = np.arange(len(kern)) - (len(kern) - 1) // 2
+        assert kern.sum() == pytest.approx(1.0, abs=1e-15)
+        np.testing.assert_allclose(kern, kern[::-1], atol=1e-18)
+        # exp(r L) of the 3-point Laplacian has variance exactly 2 r (the discrete random walk)
+        assert (kern * n**2).sum() == pytest.approx(2.0 * r, rel=1e-7, abs=1e-12)
+        assert np.all(kern >= 0)
+
+
+@pytest.mark.parametrize("courant", [1.0, 0.7])
+def test_box_pulse_matches_the_analytic_solution_with_second_order(courant):
+    sc = line_scenario()
+    errors = []
+    for refine in (1, 2, 4):
+        ds = run(sc, options=fv_options(refine=refine, courant=courant))
+        edges = np.linspace(0.0, 10.0, 51)
+        t = float(ds["time"][-1])
+        exact = exact_box_cell_averages(edges, 2.0, 3.0, 1.5, 0.02, t)
+        got = ds["concentration"].sel(species="A").isel(time=-1).values
+        errors.append(np.abs(got - exact).sum() * 0.2)
+        # mass is exact: the pulse never reaches the ends
+        np.testing.assert_allclose(ds["mass"].sel(species="A").values, 1.0, rtol=1e-12)
+    order = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert errors[-1] < 2e-3
+    assert np.all(order > 1.8), (errors, order)
+
+
+def test_flux_scheme_converges_to_the_same_analytic_solution():
+    sc = line_scenario(t_end=1.0)
+    edges = np.linspace(0.0, 10.0, 51)
+    errors = []
+    for refine in (2, 4, 8):
+        ds = run(sc, options=fv_options(refine=refine, advection="flux"))
+        assert ds.attrs["fv_scheme"] == "flux"
+        exact = exact_box_cell_averages(edges, 2.0, 3.0, 1.5, 0.02, 1.0)
+        errors.append(np.abs(ds["concentration"].sel(species="A").isel(time=-1).values - exact).sum() * 0.2)
+        np.testing.assert_allclose(ds["mass"].sel(species="A").values, 1.0, rtol=1e-12)
+    assert errors[-1] < 0.25 * errors[0], errors  # MUSCL with a limiter: between first and second order
+
+
+def test_flux_scheme_keeps_the_divergence_term():
+    # v = a x, D = 0: the box [1, 2) of value 1 becomes exp(-a t) on [e^{a t}, 2 e^{a t});
+    # mass is conserved and the first moment grows as e^{a t} (the - x div v term at work).
+    a, t_end = 0.4, 1.5
+    sc = line_scenario(velocity=f"{a} * x", D=0.0, t_end=t_end, box=(1.0, 2.0))
+    ds = run(sc, options=fv_options(refine=8, advection="flux"))
+    x = ds["x"].values
+    c = ds["concentration"].sel(species="A").isel(time=-1).values
+    np.testing.assert_allclose(ds["mass"].sel(species="A").values, 1.0, rtol=1e-12)
+    moment = (x * c).sum() * 0.2
+    assert moment == pytest.approx(1.5 * math.exp(a * t_end), rel=2e-3)
+    inside = (x > math.exp(a * t_end) + 0.3) & (x < 2 * math.exp(a * t_end) - 0.3)
+    np.testing.assert_allclose(c[inside], math.exp(-a * t_end), rtol=0.02)
+
+
+def test_reflecting_walls_conserve_mass_and_both_schemes_agree():
+    sc = Scenario.from_dict(
+        {
+            "domain": {"lower": [0.0, 0.0], "upper": [8.0, 2.0], "boundary": ["open", "reflecting"]},
+            "motions": {"m": {"velocity": [2.0, 0.0], "D_act": 0.05}},
+            "species": [{"name": "A", "motion": "m"}],
+            "initial": [{"species": "A", "region": {"shape": "rectangle", "lower": [1.0, 0.0], "upper": [2.0, 0.5]},
+                         "concentration": 1.0}],
+            "population": {"mass": 1.0},
+            "time": {"dt": 0.01, "t_end": 1.5, "output_every": 0.5},
+            "output": {"cells": [16, 4]},
+        }
+    )
+    co = run(sc, options=fv_options(refine=8))
+    fl = run(sc, options=fv_options(refine=8, advection="flux"))
+    assert co.attrs["fv_scheme"] == "comoving"
+    np.testing.assert_allclose(co["mass"].sel(species="A").values, 0.5, rtol=1e-12)
+    # the flux scheme's open ends absorb: what is left plus what left is the initial mass
+    final = float(fl["mass"].sel(species="A").isel(time=-1))
+    assert final + fl.attrs["fv_mass_lost_off_grid"] == pytest.approx(0.5, rel=1e-12)
+    # Across the flow only diffusion acts: the x-integrated profile is the box [0, 0.5) between
+    # mirrors at y = 0 and y = 2, i.e. the boxes [4j - 0.5, 4j + 0.5) of the method of images.
+    edges = np.linspace(0.0, 2.0, 5)
+    exact = sum(exact_box_cell_averages(edges, 4 * j - 0.5, 4 * j + 0.5, 0.0, 0.05, 1.5) for j in range(-2, 3))
+    for ds in (co, fl):
+        profile = ds["concentration"].sel(species="A").isel(time=-1).sum("x").values * 0.5
+        # second-order discretisation error at h = 1/16 against sigma = 0.39: about 1e-3
+        np.testing.assert_allclose(profile, exact, atol=1.5e-3)
+
+
+def uniform_periodic_scenario(t_end=2.0):
+    """Everything uniform on a periodic box: the PDE solution is the well-mixed ODE solution."""
+    everywhere = {"shape": "rectangle", "lower": [0.0, 0.0], "upper": [2.0, 1.0]}
+    return Scenario.from_dict(
+        {
+            "domain": {"lower": [0.0, 0.0], "upper": [2.0, 1.0], "boundary": "periodic"},
+            "motions": {"m": {"velocity": [0.7, 0.3], "D_act": 0.0}},
+            "species": [{"name": "A", "motion": "m"}, {"name": "B", "motion": "m"}, {"name": "U"}, {"name": "P"}],
+            "reactions": [
+                {"equation": "A + U -> B + P", "k": 2.0},
+                {"equation": "B -> A", "k": 0.5},
+                {"equation": "P -> U", "k": 0.3},
+            ],
+            "initial": [
+                {"species": "A", "region": everywhere, "concentration": 1.0},
+                {"species": "U", "region": everywhere, "concentration": 0.8},
+            ],
+            "population": {"mass": 1.0},
+            "time": {"dt": 0.01, "t_end": t_end, "output_every": 0.25},
+            "output": {"cells": [8, 4]},
+        }
+    )
+
+
+@pytest.mark.parametrize("advection", ["comoving", "flux"])
+@pytest.mark.parametrize("integrator", ["rk2", "rk4"])
+def test_well_mixed_limit(advection, integrator):
+    sc = uniform_periodic_scenario()
+    ds = run(sc, options=fv_options(refine=2, advection=advection, reaction_integrator=integrator, dt=0.01))
+    ref = run_wellmixed(sc, options=WellMixedOptions(rtol=1e-10, atol=1e-13))
+    # RK global error ~ (k x dt)^p: 1e-4 (Heun) and 1e-8 (RK4) at dt = 0.01, k x <= 1.6; the
+    # co-moving scheme also splits P -> U (stationary only) from the rest: Strang, O(dt^2) ~ 1e-5
+    if integrator == "rk2":
+        rtol = 2e-4
+    else:
+        rtol = 2e-5 if advection == "comoving" else 1e-7
+    np.testing.assert_allclose(ds["mass"].values, ref["mass"].values, rtol=rtol, atol=1e-12)
+
+
+def test_pollination_conserves_robots_and_flowers():
+    sc = pollination("par1", t_end=2.5)
+    ds = run(sc, options=fv_options(refine=2))
+    m = ds["mass"]
+    robots = m.sel(species=["B0", "B1", "B2", "B3"]).sum("species").values
+    np.testing.assert_allclose(robots, 6.0, rtol=1e-12)
+    for k in (1, 2):
+        np.testing.assert_allclose((m.sel(species=f"U{k}") + m.sel(species=f"P{k}")).values, 36.0, rtol=1e-12)
+    assert float(ds["concentration"].min()) >= -1e-14
+    assert ds.attrs["fv_mass_lost_off_grid"] < 1e-12
+    assert ds.attrs["macro_method"] == "fv" and ds.attrs["fv_scheme"] == "comoving"
+    assert '"refine": 2' in ds.attrs["options"]
+
+
+def test_bad_configurations_are_refused_before_work():
+    sc = line_scenario(velocity="0.5 * x")
+    with pytest.raises(ValueError, match="advection = 'comoving' is not possible"):
+        plan(sc, fv_options(advection="comoving"))
+    with pytest.raises(ValueError, match="courant must be <= 1 for the flux scheme"):
+        plan(sc, fv_options(courant=2.0))
+    fast = pollination("par1", t_end=1.0, k=1e4)
+    with pytest.raises(ValueError, match="too long for the reaction rates"):
+        plan(fast, fv_options())
+    with pytest.raises(Exception, match="refine"):
+        fv_options(refine=0)
