@@ -1,8 +1,8 @@
 """Speed of the macro (SPH) model on the paper's pollination setup (model.md 5.5).
 
 Prints a table and a JSON line with:
-- JIT warm-up: the first build + step in a fresh process, twice (the second process must load the
-  numba cache, not recompile);
+- JIT warm-up: imports + build + first step in a fresh process with an empty numba cache
+  directory, then in a second process (which must load the cache: 0 functions compiled);
 - the time per explicit Euler step at dt = 0.002 s (53 x 35 + 101 x 37 particles), best and
   median of repeated blocks, wall clock and CPU time of this process (the machine is shared);
 - the whole 6.2 s flight through ``adrswarm.simulate`` with Euler (the paper) and with RK4 at a
@@ -18,6 +18,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
@@ -38,9 +39,13 @@ print(time.perf_counter() - t0)
 """
 
 
-def warmup_seconds() -> float:
-    out = subprocess.run([sys.executable, "-c", WARMUP], capture_output=True, text=True, check=True)
-    return float(out.stdout.strip().splitlines()[-1])
+def warmup(cache_dir: str) -> tuple[float, int]:
+    """Seconds for imports + build + first step in a fresh process with numba's cache in
+    cache_dir, and how many functions that process compiled (numba's "data saved" lines)."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir, NUMBA_DEBUG_CACHE="1")
+    out = subprocess.run([sys.executable, "-c", WARMUP], capture_output=True, text=True, check=True, env=env)
+    compiled = sum("data saved" in line for line in (out.stdout + out.stderr).splitlines())
+    return float(out.stdout.strip().splitlines()[-1]), compiled
 
 
 def per_step(steps: int, repeats: int) -> dict:
@@ -98,8 +103,10 @@ def main(argv=None) -> int:
 
     numba.set_num_threads(1)
     report = {"threads": numba.get_num_threads()}
-    report["warmup_first_process_s"] = warmup_seconds()
-    report["warmup_second_process_s"] = warmup_seconds()
+    with tempfile.TemporaryDirectory() as cache:
+        # A fresh cache directory: the first process compiles everything, the second loads it.
+        report["warmup_first_process_s"], report["compiled_first_process"] = warmup(cache)
+        report["warmup_second_process_s"], report["compiled_second_process"] = warmup(cache)
     report["euler_step"] = per_step(args.steps, args.repeats)
     report["flight_euler"], euler = flight()
     report["flight_rk4_dt0.02"], rk4 = flight(method="sph", integrator="rk4", dt=0.02)
@@ -116,8 +123,14 @@ def main(argv=None) -> int:
 
     step = report["euler_step"]
     print(f"macro SPH benchmark (pollination par1, particles {step['particles']}, threads {report['threads']})")
-    print(f"  JIT warm-up, 1st process   {report['warmup_first_process_s']:8.3f} s")
-    print(f"  JIT warm-up, 2nd process   {report['warmup_second_process_s']:8.3f} s")
+    print(
+        f"  JIT warm-up, 1st process   {report['warmup_first_process_s']:8.3f} s "
+        f"(empty cache: {report['compiled_first_process']} functions compiled)"
+    )
+    print(
+        f"  JIT warm-up, 2nd process   {report['warmup_second_process_s']:8.3f} s "
+        f"({report['compiled_second_process']} compiled: cache loaded)"
+    )
     print(
         f"  Euler step (dt = 0.002 s)  {step['wall_best_ms']:8.3f} ms best, {step['wall_median_ms']:.3f} ms median "
         f"(CPU {step['cpu_best_ms']:.3f} / {step['cpu_median_ms']:.3f} ms)   target <= 1 ms"

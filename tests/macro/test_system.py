@@ -142,3 +142,23 @@ def test_lattice_stencil_equals_pair_search(integrator):
     m0, m1 = fast.masses(fast.initial_state()), fast.masses(sf)
     assert m1[0] + m1[1] == pytest.approx(m0[0] + m0[1], rel=1e-9)
     assert m1[2] == pytest.approx(m0[2], rel=1e-14) and m1[3] > 0
+
+
+def test_sampling_takes_particle_values_where_they_sit_and_interpolates_elsewhere():
+    system = _two_sets(True)
+    state = system.advance(system.initial_state(), 0.0, 0.5, 0.05, "rk2")
+    shift = state[1][1]
+    on_mobile = system.world_positions(state, 1)[[40, 700]]  # two particles of the moving set
+    off = on_mobile + 0.2
+    pts = np.vstack([on_mobile, off])
+    got = system.sample(state, pts)
+    np.testing.assert_array_equal(got[[0, 1], :2], state[1][0][[40, 700]].T)
+    # Off the lattice: eq. (13) summed directly with numpy over the moving set.
+    g = system.geometry[1]
+    r = np.linalg.norm(system.sets[1].points[None, :, :] + shift - off[:, None, :], axis=2)
+    expected = (system.kernel.w(r) / g.n) @ state[1][0]
+    np.testing.assert_allclose(got[[0, 1], 2:].T, expected, rtol=1e-12)
+    # The general cell-list path agrees with the lattice shortcut.
+    slow = _two_sets(False)
+    slow.sets[1].grid = None
+    np.testing.assert_allclose(slow.sample(state, pts), got, rtol=1e-12, atol=1e-15)

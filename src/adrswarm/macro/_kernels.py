@@ -273,8 +273,9 @@ def gather_pairs(pairs_to, pairs_from, w, n_pairs, x_src, src_cols, n_src, dst_c
 
 
 @jit
-def active_mask(x, cols_a, cols_b, out):
-    """out[i] = any x[i, c] != 0 for c in cols_a or cols_b; overwrites out [n]; returns the count."""
+def active_mask(x, cols_a, cols_b, out, idx):
+    """out[i] = any x[i, c] != 0 for c in cols_a or cols_b; overwrites out [n] and writes the
+    indices of the True entries to the start of idx [n]; returns their count."""
     count = 0
     for i in range(x.shape[0]):
         hit = False
@@ -283,7 +284,9 @@ def active_mask(x, cols_a, cols_b, out):
         for c in range(cols_b.shape[0]):
             hit |= x[i, cols_b[c]] != 0.0
         out[i] = hit
-        count += hit
+        if hit:
+            idx[count] = i
+            count += 1
     return count
 
 
@@ -336,6 +339,26 @@ def coincident(points, ref, shift, starts, order, lower, cell_size, shape, tol, 
             q[k] = points[a, k] - shift[k]
         cnt = query_radius(ref, starts, order, lower, cell_size, shape, q, tol, buf)
         out[a] = buf[0] if cnt > 0 else -1
+
+
+@jit
+def lattice_coincident(points, origin, shift, dr, shape, tol, out):
+    """out[a] = index of the lattice point ``origin + shift + dr * I`` within tol [length] of
+    points[a] on every axis, or -1; overwrites out [G]."""
+    g, d = points.shape
+    for a in range(g):
+        flat = 0
+        stride = 1
+        hit = True
+        for k in range(d):
+            u = (points[a, k] - origin[k] - shift[k]) / dr
+            r = np.floor(u + 0.5)
+            if abs(u - r) * dr > tol or r < 0 or r >= shape[k]:
+                hit = False
+                break
+            flat += int(r) * stride
+            stride *= shape[k]
+        out[a] = flat if hit else -1
 
 
 @jit

@@ -165,6 +165,8 @@ class SPHSystem:
                 if len(pair.need_ab) or len(pair.need_ba):
                     pair.now_a = np.zeros(self.sets[a].n, dtype=np.bool_)
                     pair.now_b = np.zeros(self.sets[b].n, dtype=np.bool_)
+                    pair.idx_a = np.empty(self.sets[a].n, dtype=np.int64)
+                    pair.idx_b = np.empty(self.sets[b].n, dtype=np.int64)
                     self.pairs.append(pair)
         self.reaction_gate = []
         for si in range(len(self.sets)):
@@ -246,20 +248,24 @@ class SPHSystem:
             out.append([dx, dmotion])
         return out
 
-    def _mask(self, x: np.ndarray, gate: np.ndarray, gate_all: bool, need_src: np.ndarray, out: np.ndarray) -> int:
+    def _mask(self, x, gate, gate_all: bool, need_src, out, idx) -> int:
+        """Fill the activity mask ``out`` [n] and the active indices ``idx[:count]``; return count."""
         if gate_all:
             out[:] = True
+            idx[:] = np.arange(len(out))
             return len(out)
-        return K.active_mask(x, gate, need_src, out)
+        return K.active_mask(x, gate, need_src, out, idx)
 
     def _cross(self, pair: _Pair, state, geos, X):
         a, b = pair.a, pair.b
         xa, xb = state[a][0], state[b][0]
         # A particle of a matters as a target (gate) or as a source for b (need_ba species).
         mask_a, mask_b = pair.now_a, pair.now_b
-        if self._mask(xa, pair.gate_ab, pair.gate_ab_all, pair.need_ba_src, mask_a) == 0:
+        pair.count_a = self._mask(xa, pair.gate_ab, pair.gate_ab_all, pair.need_ba_src, mask_a, pair.idx_a)
+        if pair.count_a == 0:
             return
-        if self._mask(xb, pair.gate_ba, pair.gate_ba_all, pair.need_ab_src, mask_b) == 0:
+        pair.count_b = self._mask(xb, pair.gate_ba, pair.gate_ba_all, pair.need_ab_src, mask_b, pair.idx_b)
+        if pair.count_b == 0:
             return
         ref_a, shift_a = self.positions(a, state[a][1])
         ref_b, shift_b = self.positions(b, state[b][1])
@@ -297,15 +303,14 @@ class SPHSystem:
     def _cross_lattice(self, pair: _Pair, state, geos, X, shift_a, shift_b):
         """The same sums over a stencil, for two equal-spacing lattices in rigid relative motion."""
         a, b = pair.a, pair.b
-        n_a, n_b = int(np.count_nonzero(pair.now_a)), int(np.count_nonzero(pair.now_b))
-        p, q = (a, b) if n_a <= n_b else (b, a)
+        p, q = (a, b) if pair.count_a <= pair.count_b else (b, a)
         (op, shp, dr), (oq, shq, _) = self.sets[p].grid, self.sets[q].grid
         sp, sq = (shift_a, shift_b) if p == a else (shift_b, shift_a)
         u0 = (op + sp - oq - sq) / dr
         base = np.floor(u0)
         kern = self.kernel
         rows = K.lattice_stencil(u0 - base, dr, kern.hk, kern.alpha, int(np.ceil(kern.radius / dr)) + 1)
-        act = np.flatnonzero(pair.now_a if p == a else pair.now_b)
+        act = pair.idx_a[: pair.count_a] if p == a else pair.idx_b[: pair.count_b]
         # need_xy: species of y interpolated at x; *_src columns are local to y, need_xy global.
         if p == a:
             src_qp, dst_qp, src_pq, dst_pq = pair.need_ab_src, pair.need_ab, pair.need_ba_src, pair.need_ba
@@ -488,7 +493,10 @@ class SPHSystem:
             buf = np.empty(max(len(ref), 1), dtype=np.int64)
             vals = np.empty((len(points), s.m))
             hit = np.full(len(points), -1, dtype=np.int64)
-            if use_coincident:
+            tol = 1e-6 * kern.radius
+            if use_coincident and s.grid is not None and s.rigid:
+                K.lattice_coincident(points, s.grid[0], shift, s.grid[2], s.grid[1], tol, hit)
+            elif use_coincident:
                 K.coincident(
                     points,
                     ref,
@@ -498,7 +506,7 @@ class SPHSystem:
                     cells.lower,
                     cells.cell_size,
                     cells.shape,
-                    1e-6 * kern.radius,
+                    tol,
                     buf,
                     hit,
                 )
