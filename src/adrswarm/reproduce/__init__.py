@@ -1,0 +1,204 @@
+r"""Reproduce the paper's results with one command: ``adrswarm reproduce {fig2,...,all} --out DIR``.
+
+Steps (one module each): ``fig2``, ``fig3`` (:mod:`.fields`), ``fig4`` (:mod:`.accuracy`), ``fig5``
+(:mod:`.cost`), ``fig6`` (:mod:`.efficiency`), ``variability``, ``sensitivity``. Every step
+declares its runs; all runs of the requested steps are executed once (shared between steps, in a
+process pool, cached on disk in ``DIR/results``), then each step analyses them into a section
+(figures in ``DIR/figures``, tables in ``DIR/sections/<id>.json``), and ``DIR/reproduction.md``
+is written from the sections. Timings (Fig. 5) run last and alone.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import click
+
+__all__ = ["reproduce", "reproduce_cmd", "STEPS"]
+
+#: step -> (module, runs function, analyse function)
+STEPS = {
+    "fig2": ("fields", "runs", "analyse_fig2"),
+    "fig3": ("fields", "runs", "analyse_fig3"),
+    "fig4": ("accuracy", "runs", "analyse"),
+    "fig5": ("cost", "runs", "measure_and_analyse"),
+    "fig6": ("efficiency", "runs", "analyse"),
+    "variability": ("variability", "runs", "analyse"),
+    "sensitivity": ("sensitivity", "runs", "analyse"),
+}
+#: Steps whose analysis times code: they run after everything else, with no pool alive.
+_TIMING = ("fig5",)
+
+
+def _step(name: str):
+    import importlib
+
+    module, runs, analyse = STEPS[name]
+    mod = importlib.import_module(f"adrswarm.reproduce.{module}")
+    return getattr(mod, runs), getattr(mod, analyse)
+
+
+def reproduce(
+    targets: list[str],
+    out: str | Path,
+    *,
+    quick: bool = False,
+    workers: int | None = None,
+    progress: bool = True,
+    docs: str | Path | None = None,
+    command: str | None = None,
+    stand_in: dict[str, str] | None = None,
+    scheduler: str | None = None,
+) -> tuple[Path, dict[str, str]]:
+    """Run the steps ``targets`` (names of :data:`STEPS`, or ``["all"]``) into ``out``.
+
+    Returns the report's path and ``{step: error}`` for steps that could not complete. With
+    ``docs``, the report and its figures are also written to ``docs/reproduction.md`` and
+    ``docs/figures``. ``scheduler``: a Dask scheduler address for the simulations (default: a
+    LocalCluster of ``workers`` processes). ``stand_in`` (development only) maps a model to the one run in its place,
+    e.g. ``{"micro": "wellmixed"}``; the report's header then says its numbers are not the models'.
+    """
+    from adrswarm import __version__
+    from adrswarm.reproduce.common import Context
+    from adrswarm.reproduce.plan import plan_for
+    from adrswarm.reproduce.report import load_sections, write_report
+    from adrswarm.reproduce.runs import execute
+
+    names = list(STEPS) if "all" in targets else list(dict.fromkeys(targets))
+    unknown = [n for n in names if n not in STEPS]
+    if unknown:
+        raise ValueError(f"unknown steps {unknown}; choose from {', '.join(STEPS)} or all")
+    plan = plan_for(quick)
+    if workers is not None:
+        if workers < 1:
+            raise ValueError(f"workers must be >= 1, got {workers}")
+        plan = plan.with_(workers=workers)
+    out = Path(out)
+    ctx = Context(out=out, plan=plan, progress=progress, stand_in=dict(stand_in or {}))
+    for d in (ctx.results, ctx.figures, ctx.sections):
+        d.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    runs = [r for n in names for r in _step(n)[0](plan)]
+    _say(progress, f"[reproduce] {len(names)} steps, {len({r.key for r in runs})} distinct runs, plan '{plan.name}'")
+    ctx.paths = execute(
+        runs,
+        ctx.results,
+        workers=plan.workers,
+        progress=progress,
+        failures=ctx.failures,
+        stand_in=stand_in,
+        scheduler=scheduler,
+    )
+    sim_wall = time.perf_counter() - start
+    failed: dict[str, str] = {}
+    ordered = [n for n in names if n not in _TIMING] + [n for n in names if n in _TIMING]
+    for n in ordered:
+        _say(progress, f"[reproduce] analysing {n}")
+        t0 = time.perf_counter()
+        try:
+            section = _step(n)[1](ctx)
+        except KeyError as exc:  # a run it needs failed
+            failed[n] = f"a run failed: {exc}; " + "; ".join(f"{k}: {v}" for k, v in ctx.failures.items())
+            continue
+        except Exception as exc:  # one broken step must not lose the others' report
+            failed[n] = f"{type(exc).__name__}: {exc}"
+            _say(progress, f"[reproduce] {n} failed: {failed[n]}")
+            continue
+        section.wall_s = time.perf_counter() - t0
+        (ctx.sections / f"{n}.json").write_text(section.to_json())
+    total = time.perf_counter() - start
+    header = {
+        "command": command or f"adrswarm reproduce {' '.join(targets)} --out {out}" + (" --quick" if quick else ""),
+        "plan": f"{plan.name} ({plan.n_robots} robots, {plan.seeds} seeds per ensemble, {plan.workers} workers)",
+        "steps this run": ", ".join(names),
+        "wall time": f"{total:.0f} s in all, of which {sim_wall:.0f} s simulations in the pool",
+        "machine": f"{platform.machine()}, {_cores()} cores, Python {platform.python_version()}",
+        "adrswarm": __version__,
+        "models": "micro, macro"
+        if not stand_in
+        else "STAND-INS, not the real models: " + ", ".join(f"{k} -> {v}" for k, v in stand_in.items()),
+        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+    }
+    sections = load_sections(ctx.sections)
+    report = write_report(sections, out / "reproduction.md", header=header, figures_from=ctx.figures, failed=failed)
+    if docs is not None:
+        write_report(sections, Path(docs) / "reproduction.md", header=header, figures_from=ctx.figures, failed=failed)
+    (out / "reproduce.json").write_text(
+        json.dumps({"argv": sys.argv, "header": header, "failed": failed, "run_failures": ctx.failures}, indent=2)
+    )
+    _say(progress, f"[reproduce] done in {total:.0f} s -> {report}")
+    return report, failed
+
+
+def _cores() -> int:
+    import os
+
+    return os.cpu_count() or 1
+
+
+def _say(progress: bool, text: str) -> None:
+    if progress:
+        click.echo(text, err=True)
+
+
+@click.command("reproduce")
+@click.argument("targets", nargs=-1, required=True, type=click.Choice([*STEPS, "all"]))
+@click.option(
+    "--out",
+    "-o",
+    type=click.Path(file_okay=False),
+    required=True,
+    help="Folder for results/, figures/, sections/ and reproduction.md.",
+)
+@click.option("--quick", is_flag=True, help="Reduced sizes (tiny N, few seeds): the CI smoke test.")
+@click.option("--workers", type=int, default=None, help="Worker processes for the simulations (default 2).")
+@click.option("--scheduler", default=None, help="Address of a running Dask scheduler (default: a LocalCluster).")
+@click.option(
+    "--docs",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="Also write DOCS/reproduction.md and DOCS/figures/ (e.g. --docs docs).",
+)
+@click.option("--progress/--no-progress", default=True, help="Progress bars and stage messages on stderr.")
+@click.option(
+    "--stand-in",
+    "stand_in",
+    multiple=True,
+    metavar="MODEL=OTHER",
+    help="Development only: run OTHER in place of MODEL (e.g. micro=wellmixed); the report says so.",
+)
+def reproduce_cmd(targets, out, quick, workers, scheduler, docs, progress, stand_in):
+    """Reproduce the paper's TARGETS (fig2 fig3 fig4 fig5 fig6 variability sensitivity, or all).
+
+    Runs are cached in OUT/results, so an interrupted reproduction resumes where it stopped.
+    """
+    subs = {}
+    for pair in stand_in:
+        model, _, other = pair.partition("=")
+        if model not in ("micro", "macro") or other not in ("micro", "macro", "wellmixed"):
+            raise click.BadParameter(
+                f"{pair!r}: expected micro=OTHER or macro=OTHER, OTHER in micro, macro, wellmixed",
+                param_hint="--stand-in",
+            )
+        subs[model] = other
+    try:
+        report, failed = reproduce(
+            list(targets),
+            out,
+            quick=quick,
+            workers=workers,
+            progress=progress,
+            docs=docs,
+            command="adrswarm reproduce " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else None,
+            stand_in=subs or None,
+            scheduler=scheduler,
+        )
+    except ValueError as exc:
+        raise click.BadParameter(str(exc)) from None
+    click.echo(f"report: {report}")
+    if failed:
+        raise click.ClickException("steps failed: " + "; ".join(f"{k}: {v}" for k, v in failed.items()))

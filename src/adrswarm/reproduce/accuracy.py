@@ -1,0 +1,270 @@
+r"""Fig. 4: how close the micro and macro models are, and what limits the agreement.
+
+1. ``eps_P1(t)``, ``eps_P2(t)`` (model.md 5.7) for Par 1-4 with ``plan.n_robots`` robots until
+   ``v t`` is just past 50 ft, with the paper's ``r_sim = 2 sigma`` and with the default 3 sigma.
+2. eps at one time (Par 1, ``plan.eps_time``) against N: the micro model's sampling noise makes
+   eps fall as ``N^(-1/2)`` until it meets a floor, the distance between the micro model's mean
+   and the SPH solution. The floor is estimated by fitting ``eps^2 = a/N + f^2``.
+3. That floor against the SPH smoothing length h (dr = h/2): eps of the largest micro run against
+   macro runs at several h, and each macro run against the finest one (its discretisation error).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from adrswarm.compare import compare
+from adrswarm.metrics import time_index
+from adrswarm.reproduce.common import Check, Context, Section, Table, number, power_fit, sci
+from adrswarm.reproduce.plan import SETS, population
+from adrswarm.reproduce.runs import Run, run_spec
+
+__all__ = ["runs", "analyse", "eps_runs", "sweep_runs", "floor_runs", "R_SIMS"]
+
+#: r_sim [sigma] of the comparison: the paper's 2 and the default 3 (options {} = default).
+R_SIMS = {2.0: {"r_sim": 2.0}, 3.0: {}}
+
+
+def eps_runs(plan, params: str, layout: dict | None = None, tag: str = "fields") -> dict[str, Run]:
+    """Macro and micro (one per r_sim) runs of one set; the default r_sim one is Fig. 2/3's."""
+    layout = layout or {}
+    out = {"macro": run_spec("macro", params=params, **layout)}
+    for r_sim, opts in R_SIMS.items():
+        out[r_sim] = run_spec("micro", seed=0, options=opts, params=params, **population(plan.n_robots), **layout)
+    return out
+
+
+def sweep_runs(plan) -> dict[int, list[Run]]:
+    """Micro runs of Par 1 over N (one seed for the largest N)."""
+    out = {}
+    for n in plan.n_sweep:
+        seeds = 1 if n == max(plan.n_sweep) else plan.n_sweep_seeds
+        out[n] = [run_spec("micro", seed=s, params="par1", **population(n)) for s in range(seeds)]
+    return out
+
+
+def floor_runs(plan) -> dict[float, Run]:
+    """Macro runs of Par 1 at each smoothing length h [ft] (SPH method, dr = h / h0, h0 = 2)."""
+    return {h: run_spec("macro", params="par1", options={"method": "sph", "h": h}) for h in plan.h_values}
+
+
+def runs(plan) -> list[Run]:
+    out = [r for p in SETS for r in eps_runs(plan, p).values()]
+    out += [r for rs in sweep_runs(plan).values() for r in rs]
+    out += list(floor_runs(plan).values())
+    return out
+
+
+def _captured(ds) -> str:
+    keys = [k for k in ds.attrs if "captur" in k.lower()]
+    return "; ".join(f"{k} = {ds.attrs[k]}" for k in keys) or "not recorded"
+
+
+def analyse(ctx: Context) -> Section:
+    plan = ctx.plan
+    sec = Section(
+        "fig4",
+        "Fig. 4: micro-macro error eps(t), its decay with N, and its floor against h",
+        intro=(
+            "eps_s(t) = (1/G) ||x_s^micro - x_s^macro||_1 over the G = 900 cells (model.md 5.7); the "
+            "macro field is taken on the cell centres, where the paper's F particles sit."
+        ),
+    )
+    # ---- 1. eps(t) for the four sets and both r_sim
+    fig = Figure(figsize=(10, 4.2), layout="constrained")
+    axes = fig.subplots(1, 2)
+    rows, worst = [], {}
+    for i, params in enumerate(SETS):
+        rs = eps_runs(plan, params)
+        macro = ctx.get(rs["macro"])
+        for r_sim in R_SIMS:
+            micro = ctx.get(rs[r_sim])
+            cmp = compare(micro, macro)
+            t = cmp["time"].values
+            row = [params, r_sim]
+            for ax, s in zip(axes, ("P1", "P2")):
+                e = cmp["eps"].sel(species=s).values
+                ax.plot(t, e, "-" if r_sim == 3.0 else "--", color=f"C{i}", label=f"{params}, r_sim = {r_sim:g} sigma")
+                row += [number(e.max()), number(e[-1])]
+                worst[(params, r_sim, s)] = float(e.max())
+            row.append(float(t[-1]))
+            rows.append(row)
+            if r_sim == 2.0:
+                sec.notes.append(f"{params}, r_sim = 2 sigma: micro Result records {_captured(micro)}.")
+    for ax, s in zip(axes, ("P1", "P2")):
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel(f"eps_{s} [mass/ft^2]")
+        ax.set_title(f"eps_{s}(t), {plan.n_robots} robots")
+        ax.legend(fontsize=7)
+    sec.figures.append(
+        (
+            ctx.save(fig, "fig4_eps_time.png"),
+            "eps_P1(t), eps_P2(t): solid r_sim = 3 sigma (default), dashed 2 sigma (paper).",
+        )
+    )
+    sec.tables.append(
+        Table(
+            caption=f"eps over the flight ({plan.n_robots} robots, seed 0). Paper (Fig. 4, read off its axes): "
+            "eps_P1 below 4e-4 and eps_P2 below 8e-4 for all sets, 'of order 1e-4'.",
+            columns=["set", "r_sim [sigma]", "max eps_P1", "final eps_P1", "max eps_P2", "final eps_P2", "t_end [s]"],
+            rows=rows,
+        )
+    )
+    worst_all = max(worst.values())
+    sec.checks.append(
+        Check(
+            claim=f"eps_P1, eps_P2 stay of order 1e-4 for all four sets ({plan.n_robots} robots)",
+            paper="eps_P1 <= 4e-4, eps_P2 <= 8e-4 (axis ranges of Fig. 4)",
+            measured=f"largest eps over sets, r_sim and time: {worst_all:.3g}",
+            matched=bool(all(v <= (4e-4 if s == "P1" else 8e-4) * 1.5 for (_, _, s), v in worst.items())),
+            why="Within 1.5x of the paper's axis range counts as matched: the orchard layout of Fig. 1 "
+            "and the micro seed are unknown, and eps at 1e4 robots is dominated by sampling noise.",
+        )
+    )
+    pairs = [(worst[(p, 2.0, s)], worst[(p, 3.0, s)]) for p in SETS for s in ("P1", "P2")]
+    ratio = float(np.mean([a / b for a, b in pairs if b > 0])) if any(b > 0 for _, b in pairs) else 0.0
+    sec.notes.append(
+        f"Mean ratio of max eps with r_sim = 2 sigma to that with 3 sigma: {ratio:.3g}. The 2 sigma "
+        "truncation keeps 86.5 % of the encounter Gaussian in 2-D (3 sigma: 98.9 %), so the paper's "
+        "setting under-reacts by about 13 % against the macro model."
+    )
+
+    # ---- 2. eps at one time against N
+    t_eps = plan.eps_time
+    macro1 = ctx.get(eps_runs(plan, "par1")["macro"])
+    sweep = sweep_runs(plan)
+    ns = np.array(sorted(sweep), dtype=float)
+    means, sds, nrows = {s: [] for s in ("P1", "P2")}, {s: [] for s in ("P1", "P2")}, []
+    for n in sorted(sweep):
+        vals = {s: [] for s in ("P1", "P2")}
+        for r in sweep[n]:
+            cmp = compare(ctx.get(r), macro1)
+            for s in vals:
+                vals[s].append(float(cmp["eps"].isel(time=time_index(cmp, t_eps)).sel(species=s)))
+        row = [int(n), len(sweep[n])]
+        for s in vals:
+            v = np.array(vals[s])
+            means[s].append(v.mean())
+            sds[s].append(v.std(ddof=1) if len(v) > 1 else 0.0)
+            row += [number(v.mean()), number(sds[s][-1])]
+        nrows.append(row)
+    fits = {}
+    fig = Figure(figsize=(10, 4.2), layout="constrained")
+    axes = fig.subplots(1, 2)
+    for ax, s in zip(axes, ("P1", "P2")):
+        m = np.array(means[s])
+        a, f = _noise_floor(ns, m)
+        p, c = power_fit(ns[: max(2, len(ns) - 1)], m[: max(2, len(ns) - 1)])
+        fits[s] = (p, a, f)
+        ax.errorbar(ns, m, yerr=sds[s], fmt="o", color="C0", label="micro vs macro (h = 1 ft), mean +- sd")
+        grid = np.geomspace(ns[0], ns[-1] * 3, 50)
+        ax.plot(grid, np.sqrt(a / grid + f**2), "-", color="C1", label="fit sqrt(a/N + floor^2)")
+        ax.plot(grid, np.sqrt(a / grid), ":", color="C2", label="a^(1/2) N^(-1/2)")
+        if f > 0:
+            ax.axhline(f, color="C3", ls="--", label=f"floor {f:.2g}")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("robots N")
+        ax.set_ylabel(f"eps_{s} at t = {t_eps:g} s [mass/ft^2]")
+        ax.legend(fontsize=7)
+    sec.figures.append(
+        (ctx.save(fig, "fig4_eps_vs_N.png"), f"eps at t = {t_eps:g} s (Par 1) against the number of robots.")
+    )
+    sec.tables.append(
+        Table(
+            caption=f"eps at t = {t_eps:g} s against N (Par 1, r_sim = 3 sigma, macro at the paper's h = 1 ft)",
+            columns=["N", "seeds", "mean eps_P1", "sd eps_P1", "mean eps_P2", "sd eps_P2"],
+            rows=nrows,
+        )
+    )
+    sec.tables.append(
+        Table(
+            caption="Fits: slope p of log eps against log N (all but the largest N), and eps^2 = a/N + floor^2",
+            columns=["species", "slope p", "a", "floor [mass/ft^2]"],
+            rows=[[s, fits[s][0], fits[s][1], fits[s][2]] for s in ("P1", "P2")],
+        )
+    )
+    sec.checks.append(
+        Check(
+            claim="eps decays like N^(-1/2) (sampling noise) down to a floor",
+            paper="not shown in the paper (it ran 1e4 robots only)",
+            measured="slopes "
+            + ", ".join(f"{s}: {fits[s][0]:.2f}" for s in fits)
+            + "; floors "
+            + ", ".join(f"{s}: {sci(fits[s][2])}" for s in fits),
+            matched=None,
+        )
+    )
+
+    # ---- 3. floor against h
+    floor = floor_runs(plan)
+    hs = sorted(floor)
+    finest = ctx.get(floor[hs[0]])
+    largest = ctx.get(sweep[max(sweep)][0])
+    hrows = []
+    for h in hs:
+        mac = ctx.get(floor[h])
+        e_micro = compare(largest, mac)
+        e_micro = e_micro.isel(time=time_index(e_micro, t_eps))
+        e_fine = compare(mac, finest)
+        e_fine = e_fine.isel(time=time_index(e_fine, t_eps))
+        hrows.append(
+            [
+                h,
+                h / 2,
+                *(number(e_micro["eps"].sel(species=s)) for s in ("P1", "P2")),
+                *(number(e_fine["eps"].sel(species=s)) for s in ("P1", "P2")),
+            ]
+        )
+    fig = Figure(figsize=(6, 4.2), layout="constrained")
+    ax = fig.subplots()
+    arr = np.array([r[2:] for r in hrows], dtype=float)
+    for j, (lab, sty) in enumerate(
+        [
+            (f"eps_P1, micro N = {max(sweep)} vs macro(h)", "o-"),
+            (f"eps_P2, micro N = {max(sweep)} vs macro(h)", "s-"),
+            (f"eps_P1, macro(h) vs macro(h = {hs[0]:g})", "o--"),
+            (f"eps_P2, macro(h) vs macro(h = {hs[0]:g})", "s--"),
+        ]
+    ):
+        ax.plot(hs, arr[:, j], sty, label=lab)
+    ax.set_xlabel("SPH smoothing length h [ft] (dr = h/2)")
+    ax.set_ylabel(f"eps at t = {t_eps:g} s [mass/ft^2]")
+    ax.set_yscale("log")
+    ax.legend(fontsize=7)
+    sec.figures.append(
+        (
+            ctx.save(fig, "fig4_floor_vs_h.png"),
+            "The floor against h: the largest micro run and the finest macro run as references.",
+        )
+    )
+    sec.tables.append(
+        Table(
+            caption=f"eps at t = {t_eps:g} s against the SPH smoothing length (Par 1)",
+            columns=[
+                "h [ft]",
+                "dr [ft]",
+                f"eps_P1 vs micro N={max(sweep)}",
+                f"eps_P2 vs micro N={max(sweep)}",
+                f"eps_P1 vs macro h={hs[0]:g}",
+                f"eps_P2 vs macro h={hs[0]:g}",
+            ],
+            rows=hrows,
+        )
+    )
+    return sec
+
+
+def _noise_floor(n: np.ndarray, eps: np.ndarray) -> tuple[float, float]:
+    """Least squares of ``eps^2 = a / N + f^2`` in relative terms (each point weighted by
+    ``1/eps^2``, so the small-N points do not drown the floor), a, f^2 >= 0: returns (a, f)."""
+    w = 1.0 / eps**2
+    A = np.column_stack([1.0 / n, np.ones_like(n)]) * w[:, None]
+    coef, *_ = np.linalg.lstsq(A, eps**2 * w, rcond=None)
+    a, f2 = coef
+    if f2 < 0:  # no floor visible in this range: pure noise
+        a, f2 = float(np.sum(eps**2 / n) / np.sum(1.0 / n**2)), 0.0
+    if a < 0:
+        a, f2 = 0.0, float(np.mean(eps**2))
+    return float(a), float(np.sqrt(f2))
