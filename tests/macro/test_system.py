@@ -162,3 +162,42 @@ def test_sampling_takes_particle_values_where_they_sit_and_interpolates_elsewher
     slow = _two_sets(False)
     slow.sets[1].grid = None
     np.testing.assert_allclose(slow.sample(state, pts), got, rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("integrator, tol", [("euler", 5e-2), ("rk2", 5e-4), ("rk4", 1e-7)])
+def test_time_dependent_uniform_field_moves_the_set_rigidly(integrator, tol):
+    # v = (cos t, 0): a rigid set whose shift is integrated by the scheme; exact: sin(T).
+    field = VelocityField.from_spec(["cos(t)", 0.0])
+    ps = ParticleSet.on_lattice("flow", [0], (0.0, 0.0), (3.0, 3.0), 0.5, lambda p: p[:, :1] * 0 + 1.0, [0.0], field)
+    system = SPHSystem([ps], CubicSpline(1.0, 2), compile_network(["A"], [True], []))
+    assert system.sets[0].rigid
+    T, dt = 2.0, 0.05
+    state = system.advance(system.initial_state(), 0.0, T, dt, integrator)
+    # Global error bounds: Euler dt/2 * T * max|v'| = 0.05 (measured 0.035); rk2 (Heun)
+    # dt^2 T / 6 * max|v''| = 8e-4 (measured 1.9e-4); rk4 ~ dt^4 T max|v| / 120 (measured 2e-9).
+    assert abs(state[0][1][0] - np.sin(T)) < tol
+    np.testing.assert_array_equal(state[0][0], 1.0)
+
+
+def test_product_of_a_mobile_species_appears_on_the_stationary_set():
+    # A (mobile) -> W (stationary): no reactant of the reaction lives on the stationary set, so
+    # every stationary particle interpolates A. W gains what A loses, up to the lattice-sum
+    # error of the interpolation (< 2e-4 in 2-D, see the number density test).
+    net = compile_network(["A", "W"], [True, False], [_reaction("A -> W", 0.7)])
+    bump = lambda p: np.exp(-((p - 5.0) ** 2).sum(axis=1))[:, None]  # noqa: E731
+    mob = ParticleSet.on_lattice(
+        "m", [0], (-1.0, -1.0), (11.0, 11.0), 0.5, bump, [0.0], VelocityField.from_spec([1.0, 0.0])
+    )
+    sta = ParticleSet.on_lattice("stationary", [1], (-2.0, -2.0), (16.0, 12.0), 0.5, lambda p: 0 * p[:, :1], [0.0])
+    system = SPHSystem([sta, mob], CubicSpline(1.0, 2), net)
+    assert system.pairs[0].gate_ab_all
+    state = system.advance(system.initial_state(), 0.0, 2.0, 0.01, "rk4")
+    m0, m1 = system.masses(system.initial_state()), system.masses(state)
+    assert m1[0] == pytest.approx(m0[0] * np.exp(-1.4), rel=1e-8)
+    assert m1[1] == pytest.approx(m0[0] - m1[0], rel=2e-4)
+
+
+def _reaction(eq, k):
+    from adrswarm.network import Reaction
+
+    return Reaction.parse(eq, k)

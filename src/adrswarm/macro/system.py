@@ -489,7 +489,8 @@ class SPHSystem:
             ref, shift = self.positions(si, motion)
             if s.moving and not s.rigid:
                 ref = g.points
-            cells = g.cells
+            c = g.cells
+            cl = (ref, shift, c.starts, c.order, c.lower, c.cell_size, c.shape)  # the set's cell list
             buf = np.empty(max(len(ref), 1), dtype=np.int64)
             vals = np.empty((len(points), s.m))
             hit = np.full(len(points), -1, dtype=np.int64)
@@ -497,38 +498,10 @@ class SPHSystem:
             if use_coincident and s.grid is not None and s.rigid:
                 K.lattice_coincident(points, s.grid[0], shift, s.grid[2], s.grid[1], tol, hit)
             elif use_coincident:
-                K.coincident(
-                    points,
-                    ref,
-                    shift,
-                    cells.starts,
-                    cells.order,
-                    cells.lower,
-                    cells.cell_size,
-                    cells.shape,
-                    tol,
-                    buf,
-                    hit,
-                )
+                K.coincident(points, *cl, tol, buf, hit)
             on = hit >= 0
             vals[on] = x[hit[on]]
             src = np.ascontiguousarray(x / g.n[:, None])
-            K.interpolate_at(
-                points,
-                ref,
-                shift,
-                cells.starts,
-                cells.order,
-                cells.lower,
-                cells.cell_size,
-                cells.shape,
-                kern.radius,
-                kern.hk,
-                kern.alpha,
-                src,
-                on,
-                buf,
-                vals,
-            )
+            K.interpolate_at(points, *cl, kern.radius, kern.hk, kern.alpha, src, on, buf, vals)
             out[s.species] = vals.T
         return out
