@@ -504,12 +504,22 @@ def lattice_pairs(act_p, p_shape, q_shape, base, row_k, row_lo, row_len, row_off
     I = np.empty(d, dtype=np.int64)
     acc = np.empty(max(cq, 1))
     nxq = q_shape[0]
+    reach = 0
+    for r in range(row_lo.shape[0]):
+        reach = max(reach, -row_lo[r], row_lo[r] + row_len[r] - 1)
+        for a in range(d - 1):
+            reach = max(reach, abs(row_k[r, a]))
     for a_ in range(act_p.shape[0]):
         i = act_p[a_]
         code = i
+        far = False
         for a in range(d):
             I[a] = code % p_shape[a] + base[a]
             code //= p_shape[a]
+            if I[a] + reach < 0 or I[a] - reach >= q_shape[a]:
+                far = True
+        if far:
+            continue  # no particle of Q within reach
         for c in range(cq):
             acc[c] = 0.0
         for r in range(row_lo.shape[0]):

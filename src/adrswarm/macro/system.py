@@ -168,16 +168,24 @@ class SPHSystem:
                     pair.idx_a = np.empty(self.sets[a].n, dtype=np.int64)
                     pair.idx_b = np.empty(self.sets[b].n, dtype=np.int64)
                     self.pairs.append(pair)
+        # Gate of each set's reactions: species of which every relevant reaction has one as a
+        # reactant, so that a particle where all are zero has no source. Prefer species of other
+        # sets (interpolated, zero wherever the other set's active particles do not reach).
         self.reaction_gate = []
         for si in range(len(self.sets)):
-            gate: set[int] = set()
-            for r in self.relevant[si]:
-                mine = [x for x in reac[r] if x >= 0 and self.owner[x] == si]
-                if not mine:
-                    gate = set()
-                    break
-                gate.update(mine)
-            self.reaction_gate.append(np.array(sorted(gate), dtype=np.int64))
+            choice = np.empty(0, dtype=np.int64)
+            for foreign in (True, False):
+                gate: set[int] = set()
+                for r in self.relevant[si]:
+                    pick = [x for x in reac[r] if x >= 0 and (self.owner[x] != si) == foreign]
+                    if not pick:
+                        break
+                    gate.update(pick)
+                else:
+                    if len(self.relevant[si]):
+                        choice = np.array(sorted(gate), dtype=np.int64)
+                        break
+            self.reaction_gate.append(choice)
         self._X = [np.zeros((s.n, self.n_species)) for s in self.sets]
         self._diffusive = [bool(np.any(s.D > 0)) for s in self.sets]
 
