@@ -85,48 +85,65 @@ def drift(s, q, t, motion_id, vdt, mot_uniform, ops, args, consts, lengths, dt, 
 
 
 @jit(inline=True)
+def image_cell(img, center, r, lower, upper, kind_lo, clo, csize, cshape, qimg):
+    """Periodic image ``img`` (base-3 code per axis: 0 itself, 1 shifted down, 2 up) of center
+    into qimg [d], and its flat cell; -1 if that image cannot have a neighbour within r."""
+    d = center.shape[0]
+    code = img
+    for a in range(d):
+        c = code % 3
+        code //= 3
+        qimg[a] = center[a]
+        if c == 0:
+            continue
+        if kind_lo[a] != PERIODIC:
+            return -1
+        if c == 1 and upper[a] - center[a] < r:
+            qimg[a] = center[a] - (upper[a] - lower[a])
+        elif c == 2 and center[a] - lower[a] < r:
+            qimg[a] = center[a] + (upper[a] - lower[a])
+        else:
+            return -1
+    # The cell as in neighbors.cell_coords/flat_cell, written out: a call with array arguments
+    # per robot costs more than the rest of its step.
+    flat = 0
+    stride = 1
+    for a in range(d):
+        ca = int(math.floor((qimg[a] - clo[a]) / csize))
+        ca = min(max(ca, 0), cshape[a] - 1)
+        flat += ca * stride
+        stride *= cshape[a]
+    return flat
+
+
+@jit(inline=True)
 def encounters(s, center, u, cum, r_sel, j_sel, sspc, spos, clo, csize, cshape, nb_start, nb_list, pair_start,
-               pair_reac, pair_coef, inv_2s2, radius, lower, upper, kind_lo, any_periodic, qimg):
+               pair_reac, pair_coef, coef_max, inv_2s2, radius, lower, upper, kind_lo, any_periodic, qimg):
     """Add to ``cum`` the probability of every (reactant, reaction) pair near ``center`` [d].
 
     Pairs are visited in a fixed order (periodic image, then the cell's stencil list, then
     reaction order); the first whose cumulative interval contains ``u`` is selected. Returns
-    ``(r_sel, j_sel, cum)``.
+    ``(r_sel, j_sel, cum)``. Most robots draw a ``u`` above ``cum + (candidates) * coef_max[s]``,
+    a bound on the total: then nothing can be selected nor exceed 1, so the pairs are skipped
+    (same choice as visiting them; the returned ``cum`` is then only known to be <= 1).
     """
-    d = center.shape[0]
     n_s = inv_2s2.shape[0]
     r = radius[s]
     g = inv_2s2[s]
     r2 = r * r
-    n_img = 3**d if any_periodic else 1
+    n_img = 3 ** center.shape[0] if any_periodic else 1
+    n_cand = 0
     for img in range(n_img):
-        code = img
-        ok = True
-        for a in range(d):
-            c = code % 3
-            code //= 3
-            qimg[a] = center[a]
-            if c == 0:
-                continue
-            if kind_lo[a] != PERIODIC:
-                ok = False
-            elif c == 1 and upper[a] - center[a] < r:
-                qimg[a] = center[a] - (upper[a] - lower[a])
-            elif c == 2 and center[a] - lower[a] < r:
-                qimg[a] = center[a] + (upper[a] - lower[a])
-            else:
-                ok = False
-        if not ok:
+        flat = image_cell(img, center, r, lower, upper, kind_lo, clo, csize, cshape, qimg)
+        if flat >= 0:
+            n_cand += nb_start[flat + 1] - nb_start[flat]
+    bound = cum + n_cand * coef_max[s]
+    if bound <= 1.0 and (r_sel >= 0 or u >= bound):
+        return r_sel, j_sel, cum
+    for img in range(n_img):
+        flat = image_cell(img, center, r, lower, upper, kind_lo, clo, csize, cshape, qimg)
+        if flat < 0:
             continue
-        # The cell as in neighbors.cell_coords/flat_cell, written out: a call with array
-        # arguments per robot costs more than the rest of its step.
-        flat = 0
-        stride = 1
-        for a in range(d):
-            ca = int(math.floor((qimg[a] - clo[a]) / csize))
-            ca = min(max(ca, 0), cshape[a] - 1)
-            flat += ca * stride
-            stride *= cshape[a]
         for p in range(nb_start[flat], nb_start[flat + 1]):
             j = nb_list[p]
             sj = sspc[j]
@@ -136,7 +153,7 @@ def encounters(s, center, u, cum, r_sel, j_sel, sspc, spos, clo, csize, cshape, 
             if pair_start[key] == pair_start[key + 1]:
                 continue
             dist2 = 0.0
-            for a in range(d):
+            for a in range(center.shape[0]):
                 diff = spos[j, a] - qimg[a]
                 dist2 += diff * diff
             if dist2 >= r2:
@@ -162,16 +179,21 @@ def diffuse(i, s, qt, kstep, sigma, zx, zr):
     return st
 
 
-@jit
-def robot_chunk(lo, hi, step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni, cells, box,
+@jit(parallel=True)
+def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni, cells, box,
                 any_periodic, shortcut, zx, zr, stack_size, err, err_value):
-    """Phase 2 of a step for robots ``lo .. hi - 1`` (see the module docstring)."""
+    """Phase 2 of a step for robots ``lo .. hi - 1``, in the calling thread (see the module docstring).
+
+    Compiled with ``parallel=True`` although it has no parallel loop: numba's parallel pipeline
+    makes this loop several times faster (measured: ~30 against ~270 ns per robot-step),
+    without waking any thread.
+    """
     # Tuples are unpacked once here: unpacking them per robot costs reference counting.
     d = pos.shape[1]
     motion_id, sigma, vdt, mot_uniform, ops, args, consts, lengths, dt = motion
     t = step * dt
     uni_start, uni_reac, uni_p = uni
-    pair_start, pair_reac, pair_coef, inv_2s2, radius = reactions
+    pair_start, pair_reac, pair_coef, inv_2s2, radius, coef_max = reactions
     spos, clo, csize, cshape, nb_start, nb_list = cells
     lower, upper, kind_lo, kind_hi = box
     kstep = step_key(key, step)
@@ -208,8 +230,8 @@ def robot_chunk(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
         if radius[s] > 0.0:
             r_sel, j_sel, cum = encounters(
                 s, qt, u, cum, r_sel, j_sel, sspc, spos, clo, csize, cshape, nb_start, nb_list,
-                pair_start, pair_reac, pair_coef, inv_2s2, radius, lower, upper, kind_lo, any_periodic,
-                qimg,
+                pair_start, pair_reac, pair_coef, coef_max, inv_2s2, radius, lower, upper, kind_lo,
+                any_periodic, qimg,
             )
         if cum > 1.0:
             err[0] = ERR_PROBABILITY
@@ -236,7 +258,7 @@ def robot_phase_parallel(step, key, pos, spc, status, choice, target, sspc, moti
     n = pos.shape[0]
     n_chunks = (n + chunk - 1) // chunk
     for c in prange(n_chunks):
-        robot_chunk(c * chunk, min(n, (c + 1) * chunk), step, key, pos, spc, status, choice, target, sspc, motion,
+        robot_range(c * chunk, min(n, (c + 1) * chunk), step, key, pos, spc, status, choice, target, sspc, motion,
                     reactions, uni, cells, box, any_periodic, shortcut, zx, zr, stack_size, err, err_value)
 
 
@@ -364,12 +386,12 @@ def advance(first_step, n_steps, key, pos, spc, status, choice, target, sspc, sp
     for step in range(first_step, first_step + n_steps):
         if static_uni:
             static_phase(step, key, sspc, spos, uni, outcome, grid, created_counts)
-        # One parallel region per step costs microseconds of thread wake-up: small runs stay serial.
+        # Small runs stay serial: waking every thread each step costs more than their work.
         if parallel:
             robot_phase_parallel(step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni, cells,
                                  box, any_periodic, shortcut, zx, zr, chunk, stack_size, err, err_value)
         else:
-            robot_chunk(0, pos.shape[0], step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni,
+            robot_range(0, pos.shape[0], step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni,
                         cells, box, any_periodic, shortcut, zx, zr, stack_size, err, err_value)
         if err[0] != 0:
             return conflicts

@@ -53,7 +53,8 @@ class Plan:
     step probability of each reaction, ``(1 - exp(-K dt)) k_r / K``).
     Bimolecular CSR by ``robot * n_s + stationary`` species: ``pair_start`` [n_s^2 + 1],
     ``pair_reac``, ``pair_coef`` (``k m dt / V_e`` for the policy, ``k m dt (2 pi sigma^2)^(-d/2)``
-    for the shortcut, to be multiplied by ``exp(-r^2 / (2 sigma^2))``).
+    for the shortcut, to be multiplied by ``exp(-r^2 / (2 sigma^2))``); ``coef_max`` float64
+    [n_s], the most one candidate can add to a robot species' step probability.
     Outcomes per reaction: ``new_mobile``, ``new_static`` int64 [n_r] (-1: consumed) and created
     products in CSR ``created_start`` [n_r + 1], ``created``; ``static_of`` int64 [n_r] the
     stationary reactant (-1 if none) and ``k`` float64 [n_r] the rate constants.
@@ -81,6 +82,7 @@ class Plan:
     pair_start: np.ndarray
     pair_reac: np.ndarray
     pair_coef: np.ndarray
+    coef_max: np.ndarray
     new_mobile: np.ndarray
     new_static: np.ndarray
     created_start: np.ndarray
@@ -252,6 +254,10 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
         pair_reac.extend(pairs.get((key // n_s, key % n_s), []))
         pair_start[key + 1] = len(pair_reac)
     pair_reac = np.array(pair_reac, dtype=np.int64)
+    # Largest probability one candidate can add for a robot of each species (all its reactions).
+    coef_max = np.zeros(n_s)
+    for (a, _b), rs in pairs.items():
+        coef_max[a] = max(coef_max[a], float(sum(coef[r] for r in rs)))
 
     if problems:
         raise ScenarioError(problems)
@@ -290,6 +296,7 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
         pair_start=pair_start,
         pair_reac=pair_reac,
         pair_coef=coef[pair_reac] if len(pair_reac) else np.zeros(0),
+        coef_max=coef_max,
         new_mobile=new_mobile,
         new_static=new_static,
         created_start=created_start,

@@ -19,10 +19,12 @@ import secrets
 import signal
 import threading
 import time as _time
+import warnings
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
+from numba.core.errors import NumbaPerformanceWarning
 
 from adrswarm._jit import get_threads, set_threads
 from adrswarm.micro import _kernels as K
@@ -84,7 +86,7 @@ def _kernel_tuples(plan: Plan, scenario):
     motion = (plan.motion_id, plan.sigma, plan.vdt, plan.mot_uniform, plan.ops, plan.args, plan.consts,
               plan.lengths, float(plan.dt))
     reactions = (plan.pair_start, plan.pair_reac, plan.pair_coef, plan.inv_2s2 if plan.shortcut else
-                 np.zeros_like(plan.inv_2s2), plan.radius)
+                 np.zeros_like(plan.inv_2s2), plan.radius, plan.coef_max)
     uni = (plan.uni_start, plan.uni_reac, plan.uni_p)
     outcome = (plan.new_mobile, plan.new_static, plan.created_start, plan.created, plan.static_of, plan.k)
     box = (plan.lower, plan.upper, plan.kind_lo, plan.kind_hi)
@@ -127,12 +129,16 @@ class Simulation:
         """Run ``n_steps`` steps from ``state.step``; raises ScenarioError on a probability > 1."""
         st, plan = self.state, self.plan
         motion, reactions, uni, outcome, box, grid = self.tuples
-        st.conflicts += K.advance(
-            st.step, int(n_steps), self.key, st.pos, st.spc, st.status, st.choice, st.target, st.sspc, st.spos,
-            motion, reactions, uni, outcome, self.cells.arrays, box, grid, st.created, plan.any_periodic,
-            plan.static_unimolecular, plan.shortcut, self.zx, self.zr, self.options.chunk, self.parallel,
-            plan.stack_size, self.err, self.err_value,
-        )
+        with warnings.catch_warnings():
+            # The serial robot phase is compiled with parallel=True on purpose (it is faster so)
+            # and numba warns, at compile time only, that it found nothing to parallelize.
+            warnings.simplefilter("ignore", NumbaPerformanceWarning)
+            st.conflicts += K.advance(
+                st.step, int(n_steps), self.key, st.pos, st.spc, st.status, st.choice, st.target, st.sspc,
+                st.spos, motion, reactions, uni, outcome, self.cells.arrays, box, grid, st.created,
+                plan.any_periodic, plan.static_unimolecular, plan.shortcut, self.zx, self.zr, self.options.chunk,
+                self.parallel, plan.stack_size, self.err, self.err_value,
+            )
         if self.err[0] != 0:
             raise _probability_error(self.scenario, plan, st, self.err, self.err_value)
         st.step += int(n_steps)

@@ -1,0 +1,216 @@
+"""Speed and memory of the micro model on the pollination scenario (Par 1, 1e4 flowers per plant).
+
+Prints a table and writes JSON (``--json``). Figures:
+
+* ns per robot-step at N = 1e3 .. 1e6 on 1 thread and on all cores, for a swarm flying over a
+  row of plants (every robot searches for flowers: the costly case) and over the gap between
+  rows; ``flight`` weights them as a flight does (canopies cover 4 ft of every 12 ft).
+  Motion, encounters and binning at every output time (0.1 s) are included; setup is not.
+  ``wall`` is elapsed time, ``cpu`` the process CPU time (robust when other jobs share the machine).
+* the JIT warm-up: the first run in a fresh process with an empty numba cache (compilation) and
+  with the cache filled (a second process must not recompile);
+* peak memory per robot: the growth of the peak RSS from 1e6 to 1e7 robots, over 9e6;
+* a 1e7-robot run of 100 steps (all cores), and ns per normal draw, ziggurat against Box-Muller
+  over the same counter-based generator.
+
+Usage: ``python benchmarks/micro.py [--quick] [--json out.json]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+STEPS = 250  # 0.5 s of flight at dt = 0.002
+ROW_HIVE = ((4.0, 7.0), (6.0, 10.0))  # robots start just before the first row (x = 5..9)
+GAP_HIVE = ((10.0, 7.0), (12.0, 10.0))  # robots fly between rows 1 and 2 for 0.5 s
+
+
+def scenario(n_robots: int, hive, t_end: float):
+    from adrswarm.scenarios import pollination
+
+    return pollination("par1", n_robots=n_robots, flowers_per_plant=10_000, hive=hive, t_end=t_end, output_every=0.1)
+
+
+def time_run(n_robots: int, threads: int, hive, steps: int = STEPS, encounter: str = "shortcut") -> dict:
+    """Run ``steps`` steps (binning every 50) and return wall and CPU ns per robot-step."""
+    from adrswarm._jit import get_threads, set_threads
+    from adrswarm.micro.options import MicroOptions
+    from adrswarm.micro.simulator import Simulation
+
+    before = get_threads()
+    set_threads(threads)
+    try:
+        sc = scenario(n_robots, hive, steps * 0.002)
+        sim = Simulation(sc, MicroOptions(encounter=encounter, threads=threads), seed=1)
+        sim.advance(1)  # first call of this process's kernels outside the timing
+        wall0, cpu0 = time.perf_counter(), time.process_time()
+        done = 1
+        while done < steps:
+            n = min(50, steps - done)
+            sim.advance(n)
+            sim.bin()
+            done += n
+        wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    finally:
+        set_threads(before)
+    work = n_robots * (steps - 1)
+    return {"wall_ns": wall / work * 1e9, "cpu_ns": cpu / work * 1e9}
+
+
+def sampler_speed(n: int = 20_000_000) -> dict:
+    """ns per N(0,1) draw: ziggurat vs Box-Muller, both over the counter-based splitmix stream."""
+    from adrswarm._jit import jit
+    from adrswarm.micro.random import next_normal, next_uniform, step_key, stream_start, ziggurat_tables
+
+    @jit(cache=False)
+    def ziggurat(n, key, zx, zr):
+        total = 0.0
+        k = step_key(key, 7)
+        for i in range(n // 2):
+            st = stream_start(k, i)
+            z, st = next_normal(st, zx, zr)
+            total += z
+            z, st = next_normal(st, zx, zr)
+            total += z
+        return total
+
+    @jit(cache=False)
+    def box_muller(n, key):
+        total = 0.0
+        k = step_key(key, 7)
+        for i in range(n // 2):
+            st = stream_start(k, i)
+            u1, st = next_uniform(st)
+            u2, st = next_uniform(st)
+            rad = math.sqrt(-2.0 * math.log(1.0 - u1))
+            total += rad * math.cos(2.0 * math.pi * u2) + rad * math.sin(2.0 * math.pi * u2)
+        return total
+
+    zx, zr = ziggurat_tables()
+    key = np.uint64(3)
+    ziggurat(10, key, zx, zr)
+    box_muller(10, key)
+    out = {}
+    for name, call in (("ziggurat", lambda: ziggurat(n, key, zx, zr)), ("box_muller", lambda: box_muller(n, key))):
+        t0 = time.process_time()
+        call()
+        out[name] = (time.process_time() - t0) / n * 1e9
+    return out
+
+
+def _child(code: str, env: dict | None = None) -> dict:
+    """Run ``code`` in a fresh interpreter; it prints one JSON line last."""
+    full = dict(os.environ, **(env or {}))
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=full, check=True)
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+_WARMUP = """
+import json, time
+t0 = time.perf_counter()
+import adrswarm
+from adrswarm.scenarios import pollination
+sc = pollination("par1", n_robots=1000, flowers_per_plant=1000, t_end=0.01, output_every=0.01)
+t1 = time.perf_counter()
+adrswarm.simulate(sc, model="micro", seed=1)
+t2 = time.perf_counter()
+adrswarm.simulate(sc, model="micro", seed=1)
+t3 = time.perf_counter()
+print(json.dumps({"import_s": t1 - t0, "first_run_s": t2 - t1, "second_run_s": t3 - t2}))
+"""
+
+_MEMORY = """
+import json, resource, sys, time
+sys.path.insert(0, {here!r})
+from micro import scenario, GAP_HIVE
+from adrswarm.micro.options import MicroOptions
+from adrswarm.micro.simulator import Simulation
+n = {n}
+sc = scenario(n, GAP_HIVE, 0.2)
+t0 = time.perf_counter()
+sim = Simulation(sc, MicroOptions(), seed=1)
+t1 = time.perf_counter()
+for _ in range(2):
+    sim.advance(50)
+    sim.bin()
+t2 = time.perf_counter()
+print(json.dumps({{"n": n, "maxrss_kb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+                  "setup_s": t1 - t0, "run_100_steps_s": t2 - t1}}))
+"""
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="N up to 1e5 and no 1e7 run")
+    parser.add_argument("--json", help="write the figures to this file")
+    args = parser.parse_args(argv)
+    import numba
+
+    cores = numba.config.NUMBA_NUM_THREADS
+    sizes = [1_000, 10_000, 100_000] + ([] if args.quick else [1_000_000])
+    report = {"cores": cores, "steps": STEPS, "load_average": os.getloadavg(), "speed": []}
+
+    here = os.path.dirname(os.path.abspath(__file__))
+    with tempfile.TemporaryDirectory() as cache:
+        cold = _child(_WARMUP, {"NUMBA_CACHE_DIR": cache})
+        warm = _child(_WARMUP, {"NUMBA_CACHE_DIR": cache})
+    report["jit"] = {"cold_first_run_s": cold["first_run_s"], "cached_first_run_s": warm["first_run_s"],
+                     "compiled_second_run_s": warm["second_run_s"]}
+
+    for n in sizes:
+        for threads in sorted({1, cores}):
+            row = time_run(n, threads, ROW_HIVE)
+            gap = time_run(n, threads, GAP_HIVE)
+            flight = {k: (row[k] + 2 * gap[k]) / 3 for k in row}
+            report["speed"].append({"n": n, "threads": threads, "row": row, "gap": gap, "flight": flight})
+            print(f"N={n:>9,} threads={threads}: row {row['wall_ns']:7.1f} ns wall ({row['cpu_ns']:6.1f} cpu), "
+                  f"gap {gap['wall_ns']:7.1f} ({gap['cpu_ns']:6.1f}), flight {flight['wall_ns']:7.1f} "
+                  f"({flight['cpu_ns']:6.1f})", flush=True)
+
+    report["sampler_ns"] = sampler_speed()
+    if not args.quick:
+        small = _child(_MEMORY.format(here=here, n=1_000_000))
+        big = _child(_MEMORY.format(here=here, n=10_000_000))
+        per_robot = (big["maxrss_kb"] - small["maxrss_kb"]) * 1024 / 9e6
+        report["memory"] = {"maxrss_1e6_kb": small["maxrss_kb"], "maxrss_1e7_kb": big["maxrss_kb"],
+                            "bytes_per_robot": per_robot, "run_1e7_100_steps_s": big["run_100_steps_s"],
+                            "setup_1e7_s": big["setup_s"]}
+
+    _print_table(report)
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(report, fh, indent=2)
+    return report
+
+
+def _print_table(r: dict) -> None:
+    print(f"\nmicro model, pollination Par 1, 1e4 flowers/plant, {r['steps']} steps; "
+          f"{r['cores']} cores, load average {r['load_average'][0]:.1f}")
+    print("ns per robot-step (wall / cpu):")
+    print(f"{'N':>10} {'threads':>7} {'over a row':>17} {'between rows':>17} {'flight mean':>17}")
+    for s in r["speed"]:
+        cells = [f"{s[k]['wall_ns']:7.1f} / {s[k]['cpu_ns']:6.1f}" for k in ("row", "gap", "flight")]
+        print(f"{s['n']:>10,} {s['threads']:>7} " + " ".join(f"{c:>17}" for c in cells))
+    j = r["jit"]
+    print(f"JIT warm-up: first run {j['cold_first_run_s']:.1f} s with an empty cache, "
+          f"{j['cached_first_run_s']:.2f} s in a second process (cache), {j['compiled_second_run_s']:.3f} s after")
+    z = r["sampler_ns"]
+    print(f"normal sampler: ziggurat {z['ziggurat']:.2f} ns, Box-Muller {z['box_muller']:.2f} ns per draw (1 thread)")
+    if "memory" in r:
+        m = r["memory"]
+        print(f"peak memory: {m['bytes_per_robot']:.1f} bytes per robot (RSS 1e6: {m['maxrss_1e6_kb'] / 1024:.0f} MB, "
+              f"1e7: {m['maxrss_1e7_kb'] / 1024:.0f} MB); 1e7 robots x 100 steps: {m['run_1e7_100_steps_s']:.1f} s "
+              f"(setup {m['setup_1e7_s']:.1f} s)")
+
+
+if __name__ == "__main__":
+    main()
