@@ -161,21 +161,21 @@ def test_default_regions_cover_initial_conditions_with_margin():
     sc = pollination("par1")
     regions = particle_regions(sc, MacroOptions())
     lo, hi = regions["flight"]
-    # Hive [1, 3] x [7, 10] grown by kappa h + 4 sqrt(2 D t_end) = 2 + 1.8 ft, snapped to dr.
-    np.testing.assert_allclose(lo, [-3.0, 3.0])
-    np.testing.assert_allclose(hi, [7.0, 14.0])
+    # Hive [1, 3] x [7, 10] grown by 2 kappa h + 4 sqrt(2 D t_end) = 4 + 1.8 ft, snapped to dr.
+    np.testing.assert_allclose(lo, [-5.0, 1.0])
+    np.testing.assert_allclose(hi, [9.0, 16.0])
     np.testing.assert_allclose(regions["stationary"][0], [0, 0])
     np.testing.assert_allclose(regions["stationary"][1], [50, 18])
 
 
 def test_default_sets_give_the_same_flight_as_the_paper_sets():
-    # The smaller default set B ends 4 ft from the hive (1.8 ft of margin past the kernel), which
-    # cuts only the SPH diffusion tails where they reach the lower plants: the masses differ by
-    # 1.1e-6 (measured); 1e-5 bounds it.
+    # The smaller default set B ends 6 ft from the hive (1.8 ft of margin past two supports),
+    # which cuts only far SPH diffusion tails: the masses differ by < 1e-10 relative (measured
+    # 1.1e-10; tiny masses such as P1 ~ 1e-20 by < 1e-19 absolute).
     sc = pollination("par1", t_end=2.0, output_every=1.0)
     paper = adrswarm.simulate(sc, model="macro")
     default = adrswarm.simulate(sc.with_options("macro", particle_sets={}), model="macro")
-    np.testing.assert_allclose(default["mass"].values, paper["mass"].values, rtol=1e-5, atol=1e-12)
+    np.testing.assert_allclose(default["mass"].values, paper["mass"].values, rtol=1e-8, atol=1e-12)
 
 
 def test_fv_method_is_dispatched(monkeypatch):
@@ -197,3 +197,35 @@ def test_fv_method_is_dispatched(monkeypatch):
         options=pollination().options.macro.model_copy(update={"method": "fv"}),
     )
     assert out == "fv-result" and calls["method"] == "fv"
+
+
+@pytest.mark.parametrize("dim", [1, 3])
+def test_one_and_three_dimensional_scenarios(dim):
+    # A drifting, diffusing swarm A over a stationary target S: A + S -> B + S, B -> A.
+    # A + B is conserved pointwise by the reactions and by diffusion away from the set's edges
+    # (the default set keeps two supports of margin: drift measured 1e-9 in 1-D).
+    L = 12.0 if dim == 1 else 6.0
+    box = {"shape": "rectangle", "lower": [1.0] * dim, "upper": [3.0] * dim}
+    target = {"shape": "rectangle", "lower": [3.0] * dim, "upper": [5.0] * dim}
+    sc = Scenario(
+        domain={"lower": [0.0] * dim, "upper": [L] * dim},
+        motions={"m": {"velocity": [1.0] + [0.0] * (dim - 1), "D_act": 0.05}},
+        species=[{"name": "A", "motion": "m"}, {"name": "B", "motion": "m"}, {"name": "S"}],
+        reactions=[{"equation": "A + S -> B + S", "k": 2.0}, {"equation": "B -> A", "k": 0.3}],
+        initial=[
+            {"species": "A", "region": box, "concentration": 1.0},
+            {"species": "S", "region": target, "concentration": 0.5},
+        ],
+        population={"mass": 1e-3},
+        time={"dt": 0.01, "t_end": 2.0, "output_every": 1.0},
+        output={"cells": [int(L)] * dim},
+    )
+    # In 3-D a coarser lattice (h0 = 1.5: dr = 2/3 ft) keeps the test cheap.
+    h0 = 2.0 if dim == 1 else 1.5
+    res = adrswarm.simulate(sc, model="macro", method="sph", integrator="rk2", dt=0.02, h0=h0)
+    assert res["concentration"].shape == (3, 3) + (int(L),) * dim
+    m = res["mass"]
+    robots = (m.sel(species="A") + m.sel(species="B")).values
+    np.testing.assert_allclose(robots, robots[0], rtol=1e-8)
+    assert float(m.sel(species="B")[-1]) > 0
+    np.testing.assert_allclose(m.sel(species="S").values, float(m.sel(species="S")[0]), rtol=1e-14)

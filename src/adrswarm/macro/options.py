@@ -39,7 +39,7 @@ class MacroOptions(BaseModel):
     particle_sets : initial lattice region per motion name (the set of the species that follow
         it) and for ``"stationary"`` (the fixed set of every stationary species). A set not
         listed covers, for ``"stationary"``, the domain; for a motion, the bounding box of its
-        species' initial regions grown by ``kappa h + 4 sqrt(2 D t_end)`` (and the domain too if
+        species' initial regions grown by ``2 kappa h + 4 sqrt(2 D t_end)`` (and the domain too if
         one of its species can be created by a reaction with no reactant in the set).
     """
 

@@ -109,7 +109,9 @@ def particle_regions(scenario, options: MacroOptions) -> dict[str, tuple[np.ndar
         if not np.all(np.isfinite(lo)) or created_elsewhere:
             lo, hi = np.minimum(lo, lower_dom), np.maximum(hi, upper_dom)
         D = max(scenario.motions[m].D for m in motions)
-        margin = options.kappa * options.h + 4.0 * math.sqrt(2.0 * D * scenario.time.t_end)
+        # Two supports: the Laplacian conserves mass only where n is uniform, i.e. one support
+        # inside the lattice for a particle and all its neighbours.
+        margin = 2.0 * options.kappa * options.h + 4.0 * math.sqrt(2.0 * D * scenario.time.t_end)
         # Snap to the lattice through the domain's lower corner so lattices of all sets line up.
         lo = lower_dom + dr * np.floor((lo - margin - lower_dom) / dr + 1e-9)
         hi = lower_dom + dr * np.ceil((hi + margin - lower_dom) / dr - 1e-9)
