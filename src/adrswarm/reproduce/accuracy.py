@@ -36,11 +36,11 @@ def eps_runs(plan, params: str, layout: dict | None = None, tag: str = "fields")
 
 
 def sweep_runs(plan) -> dict[int, list[Run]]:
-    """Micro runs of Par 1 over N (one seed for the largest N)."""
+    """Micro runs of Par 1 over N to ``plan.eps_time`` (one seed for the largest N)."""
     out = {}
     for n in plan.n_sweep:
         seeds = 1 if n == max(plan.n_sweep) else plan.n_sweep_seeds
-        out[n] = [run_spec("micro", seed=s, params="par1", **population(n)) for s in range(seeds)]
+        out[n] = [run_spec("micro", seed=s, params="par1", t_end=plan.eps_time, **population(n)) for s in range(seeds)]
     return out
 
 

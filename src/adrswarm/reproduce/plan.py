@@ -50,7 +50,8 @@ class Plan:
 
     n_robots : robots of the Fig. 2-4 and Fig. 6 micro runs; seeds : micro seeds per ensemble;
     n_sweep : robot counts of the eps-against-N study, with ``n_sweep_seeds`` seeds each (the
-    largest N gets one); eps_time [s] : the time of that study (Par 1); h_values [ft] : macro
+    largest N gets one); eps_time [s] : the time of that study and the end of its runs (Par 1;
+    4.5 s: after the third row, so P1 and P2 both exist, at 73 % of a flight's cost); h_values [ft] : macro
     smoothing lengths of the floor study (dr = h / 2); k_macro, k_micro : Fig. 6 rate constants;
     timing_n : robot counts of Fig. 5; timing_repeats : repeats per timing (the minimum is kept);
     macro_steps : (integrator, dt [s]) candidates for the best accurate macro step; layouts :
@@ -61,13 +62,13 @@ class Plan:
     name: str
     n_robots: int = 10_000
     seeds: int = 5
-    n_sweep: tuple[int, ...] = (1_000, 3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000)
-    n_sweep_seeds: int = 3
-    eps_time: float = 6.0
+    n_sweep: tuple[int, ...] = (1_000, 3_000, 10_000, 30_000, 100_000)
+    n_sweep_seeds: int = 2
+    eps_time: float = 4.5
     h_values: tuple[float, ...] = (2.0, 1.0, 0.5)
     k_macro: tuple[float, ...] = tuple(float(k) for k in range(1, 16))
-    k_micro: tuple[float, ...] = (1.0, 3.0, 6.0, 10.0, 15.0)
-    timing_n: tuple[int, ...] = (1_000, 2_000, 5_000, 10_000, 20_000, 50_000, 100_000)
+    k_micro: tuple[float, ...] = (1.0, 3.0, 10.0, 15.0)
+    timing_n: tuple[int, ...] = (1_000, 2_000, 5_000, 10_000, 20_000, 50_000)
     timing_repeats: int = 2
     macro_steps: tuple[tuple[str, float], ...] = (
         ("euler", 0.005),
@@ -81,8 +82,8 @@ class Plan:
     macro_reference: tuple[str, float] = ("rk4", 0.001)
     step_tolerance: float = 0.01
     sensitivity_layouts: tuple[str, ...] = tuple(LAYOUTS)
-    sensitivity_k: tuple[float, ...] = tuple(float(k) for k in range(1, 16))
-    sensitivity_sets: tuple[str, ...] = SETS
+    sensitivity_k: tuple[float, ...] = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 12.0, 15.0)
+    sensitivity_sets: tuple[str, ...] = ("par1", "par2")
     workers: int = 2
     extra: dict = field(default_factory=dict)
 
@@ -98,6 +99,7 @@ QUICK = Plan(
     seeds=2,
     n_sweep=(2_000, 4_000),
     n_sweep_seeds=2,
+    eps_time=4.5,
     h_values=(2.0, 1.0),
     k_macro=(1.0, 3.0, 6.0, 10.0, 15.0),
     k_micro=(3.0, 10.0),
