@@ -5,8 +5,8 @@ Prints a table and a JSON line with:
   directory, then in a second process (which must load the cache: 0 functions compiled);
 - the time per explicit Euler step at dt = 0.002 s (53 x 35 + 101 x 37 particles), best and
   median of repeated blocks, wall clock and CPU time of this process (the machine is shared);
-- the whole 6.2 s flight through ``adrswarm.simulate`` with Euler (the paper) and with RK4 at a
-  large step, and how far the RK4 masses are from a fine-step RK4 reference.
+- the whole 6.2 s flight through ``adrswarm.simulate`` with Euler (the paper) and with RK4 at
+  dt = 0.02 and 0.05 s, and how far each one's final masses are from RK4 at dt = 0.005 s.
 
 Run: ``python benchmarks/macro.py [--repeats N] [--steps N] [--quick]`` (one thread).
 """
@@ -110,11 +110,12 @@ def main(argv=None) -> int:
     report["euler_step"] = per_step(args.steps, args.repeats)
     report["flight_euler"], euler = flight()
     report["flight_rk4_dt0.02"], rk4 = flight(method="sph", integrator="rk4", dt=0.02)
+    report["flight_rk4_dt0.05"], rk4_coarse = flight(method="sph", integrator="rk4", dt=0.05)
     species = ["B3", "P1", "P2", "W"]
     final = {s: float(rk4["mass"].sel(species=s)[-1]) for s in species}
     if not args.quick:
         _, ref = flight(method="sph", integrator="rk4", dt=0.005)
-        for name, res in (("euler", euler), ("rk4_dt0.02", rk4)):
+        for name, res in (("euler", euler), ("rk4_dt0.02", rk4), ("rk4_dt0.05", rk4_coarse)):
             report[f"max_rel_mass_error_{name}"] = max(
                 abs(float(res["mass"].sel(species=s)[-1]) / float(ref["mass"].sel(species=s)[-1]) - 1) for s in species
             )
@@ -135,13 +136,18 @@ def main(argv=None) -> int:
         f"  Euler step (dt = 0.002 s)  {step['wall_best_ms']:8.3f} ms best, {step['wall_median_ms']:.3f} ms median "
         f"(CPU {step['cpu_best_ms']:.3f} / {step['cpu_median_ms']:.3f} ms)   target <= 1 ms"
     )
-    for key, label in (("flight_euler", "flight 6.2 s, Euler 0.002"), ("flight_rk4_dt0.02", "flight 6.2 s, RK4 0.02")):
+    flights = (
+        ("flight_euler", "flight 6.2 s, Euler 0.002"),
+        ("flight_rk4_dt0.02", "flight 6.2 s, RK4 0.02"),
+        ("flight_rk4_dt0.05", "flight 6.2 s, RK4 0.05"),
+    )
+    for key, label in flights:
         f = report[key]
         print(
             f"  {label:<26} {f['wall_s']:8.3f} s wall ({f['cpu_s']:.3f} s CPU, {f['steps']} steps, "
             f"stepping {f['stepping_s']:.3f} s)   target <= 2 s"
         )
-    for name in ("euler", "rk4_dt0.02"):
+    for name in ("euler", "rk4_dt0.02", "rk4_dt0.05"):
         if f"max_rel_mass_error_{name}" in report:
             print(
                 f"  max rel. error of final B3/P1/P2/W masses vs RK4 dt=0.005, {name}: "
