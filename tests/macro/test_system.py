@@ -94,10 +94,10 @@ def test_uniform_field_without_divergence_term_is_rigid():
     assert not sys2.sets[0].rigid and sys2.sets[0].divergent
 
 
-def _two_sets(use_lattice):
+def _two_sets(use_lattice, velocity=(1.3, 0.4)):
     """Mobile A, B over stationary S, W: A + S -> B + S + W, B -> A; lattices of one spacing."""
     net = compile_network(["A", "B", "S", "W"], [True, True, False, False], [r for r in _reactions()])
-    field = VelocityField.from_spec([1.3, 0.4])
+    field = VelocityField.from_spec(list(velocity))
     bump = lambda p: np.exp(-((p - 2.0) ** 2).sum(axis=1) / 3.0)  # noqa: E731
     mob = ParticleSet.on_lattice(
         "m",
@@ -119,6 +119,22 @@ def _two_sets(use_lattice):
         [0.0, 0.0],
     )
     return SPHSystem([sta, mob], CubicSpline(1.0, 2), net, use_lattice=use_lattice)
+
+
+@pytest.mark.parametrize("integrator", ["euler", "rk4"])
+def test_remeshed_set_matches_rigid_set(integrator):
+    # "1.3 + x - x" is numerically the uniform 1.3 but depends on x, so the set takes the general
+    # path: positions integrated per particle, neighbours, densities and cross-set pairs found
+    # again at every stage. It must give the rigid result up to round-off.
+    rigid = _two_sets(True)
+    moved = _two_sets(True, ("1.3 + x - x", 0.4))
+    assert not moved.sets[1].rigid and not moved.pairs[0].lattice
+    sr = rigid.advance(rigid.initial_state(), 0.0, 1.0, 0.05, integrator)
+    sm = moved.advance(moved.initial_state(), 0.0, 1.0, 0.05, integrator)
+    np.testing.assert_allclose(moved.world_positions(sm, 1), rigid.world_positions(sr, 1), atol=1e-12)
+    for (xm, _), (xr, _) in zip(sm, sr):
+        np.testing.assert_allclose(xm, xr, rtol=1e-9, atol=1e-13)
+    assert moved.rebuilds >= 20 * (1 if integrator == "euler" else 4)
 
 
 def _reactions():
