@@ -117,7 +117,7 @@ def reproduce(
         "steps this run": ", ".join(names),
         "wall time": f"{total:.0f} s in all, of which {sim_wall:.0f} s simulations in the pool",
         "machine": f"{platform.machine()}, {_cores()} cores, Python {platform.python_version()}",
-        "adrswarm": __version__,
+        "adrswarm": f"{__version__} ({_revision()})",
         "models": "micro, macro"
         if not stand_in
         else "STAND-INS, not the real models: " + ", ".join(f"{k} -> {v}" for k, v in stand_in.items()),
@@ -132,6 +132,29 @@ def reproduce(
     )
     _say(progress, f"[reproduce] done in {total:.0f} s -> {report}")
     return report, failed
+
+
+def _revision() -> str:
+    """The git commit of the package source, if it is a checkout (provenance of the numbers)."""
+    import subprocess
+
+    here = Path(__file__).resolve().parent
+    try:
+        rev = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=here, capture_output=True, text=True, timeout=10
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no", "--", "."],
+            cwd=here.parent,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "not a git checkout"
+    if not rev:
+        return "not a git checkout"
+    return f"commit {rev}" + (", with uncommitted changes" if dirty else "")
 
 
 def _cores() -> int:

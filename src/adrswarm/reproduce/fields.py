@@ -14,6 +14,7 @@ from adrswarm.plot import plot_fields
 from adrswarm.reproduce.common import Check, Context, Section, Table, number
 from adrswarm.reproduce.plan import population
 from adrswarm.reproduce.runs import Run, run_spec
+from adrswarm.scenarios import PARAMETER_SETS
 
 __all__ = ["PANELS", "runs", "pair", "analyse_fig2", "analyse_fig3"]
 
@@ -74,27 +75,28 @@ def _figure(ctx: Context, params: str, name: str) -> tuple[str, str]:
     return ctx.save(fig, name), f"{params}: fields of the paper's panels, micro left, macro right."
 
 
-def analyse_fig2(ctx: Context) -> Section:
+def _section(ctx: Context, fig: str, params: str) -> Section:
+    """The section of one set: its panels drawn and tabulated, and the first-row check."""
+    (b3, t_b3), (_, t_p) = PANELS[params][:2]
+    preset = PARAMETER_SETS[params]
     sec = Section(
-        "fig2",
-        "Fig. 2: Par 1 fields, micro beside macro",
-        intro="B3 at t = 3 s and P1, P2, W at t = 6 s (Par 1: v = 8.20 ft/s, D = 0.01681 ft^2/s, k = 10).",
+        fig,
+        f"Fig. {fig[-1]}: {params} fields, micro beside macro",
+        intro=f"{b3} at t = {t_b3:g} s and P1, P2, W at t = {t_p:g} s ({params}: v = {preset['v']:.2f} ft/s, "
+        f"D = {preset['D']} ft^2/s, k = {preset['k']:g}).",
     )
-    sec.figures.append(_figure(ctx, "par1", "fig2_par1_fields.png"))
-    sec.tables.append(_panel_table(ctx, "par1"))
-    sec.checks.append(_first_row_check(ctx, "par1", 6.0))
+    sec.figures.append(_figure(ctx, params, f"{fig}_{params}_fields.png"))
+    sec.tables.append(_panel_table(ctx, params))
+    sec.checks.append(_first_row_check(ctx, params, t_p))
     return sec
 
 
+def analyse_fig2(ctx: Context) -> Section:
+    return _section(ctx, "fig2", "par1")
+
+
 def analyse_fig3(ctx: Context) -> Section:
-    sec = Section(
-        "fig3",
-        "Fig. 3: Par 2 fields, micro beside macro",
-        intro="B3 at t = 7.5 s and P1, P2, W at t = 15 s (Par 2: v = 3.28 ft/s, D = 0.04303 ft^2/s, k = 10).",
-    )
-    sec.figures.append(_figure(ctx, "par2", "fig3_par2_fields.png"))
-    sec.tables.append(_panel_table(ctx, "par2"))
-    sec.checks.append(_first_row_check(ctx, "par2", 15.0))
+    sec = _section(ctx, "fig3", "par2")
     table, checks = _broader(ctx)
     sec.tables.append(table)
     sec.checks.extend(checks)
