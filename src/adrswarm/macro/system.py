@@ -427,8 +427,14 @@ class SPHSystem:
     def step(self, t: float, state: list, dt: float, tableau: Tableau) -> list:
         """One explicit RK step of size dt [time]; returns the new state (``state`` untouched)."""
         if tableau.stages == 1:
+            # Euler: the derivative arrays are fresh, so they become the new state in place.
             k = self.rhs(t, state)
-            return [[None if y is None else y + dt * dy for y, dy in zip(st, ks)] for st, ks in zip(state, k)]
+            for st, ks in zip(state, k):
+                for part in range(2):
+                    if ks[part] is not None:
+                        ks[part] *= dt
+                        ks[part] += st[part]
+            return k
         ks = []
         for i in range(tableau.stages):
             if i == 0:
