@@ -60,8 +60,14 @@ def configurations(quick: bool, sph_fine: bool) -> list[dict]:
 
 
 def is_default(options: dict) -> bool:
-    """Whether macro ``options`` are the finite-volume defaults."""
-    return options.get("method") == "fv" and FiniteVolumeOptions(**options.get("fv", {})) == DEFAULT_FV
+    """Whether macro ``options`` run the finite-volume defaults (courant None is 2 when co-moving)."""
+    if options.get("method") != "fv":
+        return False
+    settings = FiniteVolumeOptions(**options.get("fv", {})).model_dump()
+    defaults = DEFAULT_FV.model_dump()
+    for d in (settings, defaults):
+        d["courant"] = 2.0 if d["courant"] is None else d["courant"]
+    return settings == defaults
 
 
 def key_of(case: str, config: dict) -> str:
@@ -185,19 +191,19 @@ def plot(report: dict, path: str) -> None:
         for row in data["runs"]:
             families.setdefault(row["family"], []).append(row)
         for family, rows in families.items():
-            rows = sorted(rows, key=lambda r: r["wall_s"])
+            rows = sorted(rows, key=lambda r: r["cpu_s"])
             marker, colour = styles.get(family, ("x", "k"))
             err = [max(r["design_error"], 1e-6) for r in rows]
-            ax.loglog([r["wall_s"] for r in rows], err, marker=marker, color=colour, label=family)
+            ax.loglog([r["cpu_s"] for r in rows], err, marker=marker, color=colour, label=family)
             for r, e in zip(rows, err):
                 if r["options"].get("method") == "paper":
-                    ax.plot([r["wall_s"]], [e], "s", ms=10, mfc="none", color="C3", label="paper")
+                    ax.plot([r["cpu_s"]], [e], "s", ms=10, mfc="none", color="C3", label="paper")
                 if is_default(r["options"]):
-                    ax.plot([r["wall_s"]], [e], "*", ms=14, mfc="none", color="k", label="default")
-                ax.annotate(f"{r['level']:g}", (r["wall_s"], e), textcoords="offset points", xytext=(4, 4), fontsize=7)
+                    ax.plot([r["cpu_s"]], [e], "*", ms=14, mfc="none", color="k", label="default")
+                ax.annotate(f"{r['level']:g}", (r["cpu_s"], e), textcoords="offset points", xytext=(4, 4), fontsize=7)
         ax.axhline(0.01, color="grey", lw=0.8, ls="--")
         ax.set_title(f"{case}, t = {data['t_end']:g} s")
-        ax.set_xlabel("wall time [s] (one thread)")
+        ax.set_xlabel("run time on one thread [s] (CPU time of the run)")
         ax.grid(True, which="both", alpha=0.3)
     np.atleast_1d(axes)[0].set_ylabel("max relative error of P1, P2, W")
     np.atleast_1d(axes)[0].legend(fontsize=8)
@@ -217,7 +223,14 @@ def main() -> None:
     parser.add_argument("--fresh", action="store_true", help="ignore cached results")
     parser.add_argument("--plot", default=None, help="write the error-vs-wall-time figure (PNG) here")
     parser.add_argument("--no-flight", action="store_true", help="skip timing the whole 6.2 s Par 1 flight")
+    parser.add_argument("--report-only", action="store_true", help="print and plot the report in --json, run nothing")
     args = parser.parse_args()
+    if args.report_only:
+        report = json.loads(Path(args.json).read_text())
+        print_report(report)
+        if args.plot:
+            plot(report, args.plot)
+        return
     set_threads(1)
     report = study(args)
     if not args.no_flight:

@@ -44,8 +44,10 @@ from adrswarm.result import make_result
 __all__ = ["run", "plan", "heat_kernel"]
 
 _MODES = {"open": 0, "periodic": 1, "reflecting": 2}
-_RK = {"rk2": (np.array([0.0, 1.0]), np.array([0.5, 0.5])),
-       "rk4": (np.array([0.0, 0.5, 0.5, 1.0]), np.array([1.0, 2.0, 2.0, 1.0]) / 6.0)}
+_RK = {
+    "rk2": (np.array([0.0, 1.0]), np.array([0.5, 0.5])),
+    "rk4": (np.array([0.0, 0.5, 0.5, 1.0]), np.array([1.0, 2.0, 2.0, 1.0]) / 6.0),
+}
 _SNAP = 1e-9  # fractions of a cell closer than this to a face are put on it (a 1e-9 h shift)
 
 
@@ -84,14 +86,32 @@ class _Network:
     @property
     def mobile_tuple(self) -> tuple:
         """Kernel argument of :func:`react_cells_rk`."""
-        return (self.k, self.reactants, self.mob_rx, self.ptr, self.ent_s, self.ent_v, self.is_mob, self.local,
-                self.any_mobile_only)
+        return (
+            self.k,
+            self.reactants,
+            self.mob_rx,
+            self.ptr,
+            self.ent_s,
+            self.ent_v,
+            self.is_mob,
+            self.local,
+            self.any_mobile_only,
+        )
 
     @property
     def fixed_tuple(self) -> tuple:
         """Kernel argument of :func:`react_fixed_rk`."""
-        return (self.k, self.reactants, self.stat_rx, self.ptr, self.ent_s, self.ent_v, self.is_mob, self.local,
-                self.any_mobile_only)
+        return (
+            self.k,
+            self.reactants,
+            self.stat_rx,
+            self.ptr,
+            self.ent_s,
+            self.ent_v,
+            self.is_mob,
+            self.local,
+            self.any_mobile_only,
+        )
 
 
 def _split_network(network, is_mob: np.ndarray) -> _Network:
@@ -134,7 +154,7 @@ class Plan:
     scheme: str  # "comoving" or "flux"
     reason: str
     cell_size: tuple[float, ...]  # [length] per axis
-    dt_max: float  # [time], largest step; steps are shortened to hit output times
+    dt_max: float  # [time], the step (comoving) or its upper bound (flux)
     velocity: tuple[float, ...] | None  # the shared uniform velocity (comoving)
 
 
@@ -354,7 +374,7 @@ class _Comoving:
                 taps = np.zeros(len(kerns), dtype=np.int64)
                 for s, kern in enumerate(kerns):
                     t = (len(kern) - 1) // 2
-                    table[s, t_max - t: t_max + t + 1] = kern
+                    table[s, t_max - t : t_max + t + 1] = kern
                     taps[s] = t
                 per_axis.append((table, taps, t_max))
             self._kernels[dt] = per_axis
@@ -399,9 +419,22 @@ class _Comoving:
             sweep = [(c, w, 0.5 * tau) for c, w in corners[:-1]]
             sweep = sweep + [(corners[-1][0], corners[-1][1], tau)] + sweep[::-1]
             for shift, w, step in sweep:
-                _k.react_cells_rk(self.rob, self.fix, self.stationary_lost, self.box_lo, self.box_hi, shift,
-                                  self.nfix, self.periodic, step, w, self.rk_c, self.rk_b, self.threshold,
-                                  self.net.mobile_tuple)
+                _k.react_cells_rk(
+                    self.rob,
+                    self.fix,
+                    self.stationary_lost,
+                    self.box_lo,
+                    self.box_hi,
+                    shift,
+                    self.nfix,
+                    self.periodic,
+                    step,
+                    w,
+                    self.rk_c,
+                    self.rk_b,
+                    self.threshold,
+                    self.net.mobile_tuple,
+                )
         if self.net.stat_rx.size:
             _k.react_fixed_rk(self.fix, 0.5 * tau, self.rk_c, self.rk_b, self.net.fixed_tuple)
 
@@ -425,8 +458,14 @@ class _Comoving:
 
     # ---- time stepping
     def _state(self):
-        return (self.rob.copy(), self.fix.copy(), self.box_lo.copy(), self.box_hi.copy(), self.mass_lost,
-                self.stationary_lost.copy())
+        return (
+            self.rob.copy(),
+            self.fix.copy(),
+            self.box_lo.copy(),
+            self.box_hi.copy(),
+            self.mass_lost,
+            self.stationary_lost.copy(),
+        )
 
     def _restore(self, state) -> None:
         self.rob, self.fix, self.box_lo, self.box_hi, self.mass_lost, self.stationary_lost = state
