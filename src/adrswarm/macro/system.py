@@ -3,10 +3,16 @@ r"""The semi-discrete SPH system (18) of several particle sets, and its time ste
 State: for each set, its concentrations ``x`` [n, m] and, if it moves, either its block
 translation ``shift`` [d] (rigid sets) or its positions [n, d]. The right-hand side at each
 particle is ``D_s lap(x_s) + R_s(x) - x_s div v`` (eqs. (17)-(18)); concentrations of species of
-another set are interpolated from it by (13). Cross-set pairs are found at every stage with the
-cell list of the other set, and only between particles where they can matter: a target
-particle whose own reactant concentrations are all zero, or a source particle whose needed
-species are all zero, adds nothing (exactly), so it is skipped.
+another set are interpolated from it by (13).
+
+Cross-set pairs change at every stage. Between two rigid sets on lattices of one spacing (the
+paper's B and F) every pair at a given lattice offset has the same weight, so the sums run over
+that stencil, recomputed from the sets' relative shift at each stage. Otherwise pairs come from
+the other set's cell list, searched with a Verlet skin: the candidate list (support + skin) is
+searched again when two rigid sets have moved by more than the skin relative to each other, a
+particle became active, or a set is re-meshed. Either way only particles where a pair can
+matter take part: a target whose own reactant concentrations are all zero, or a source whose
+needed species are all zero, adds exactly nothing, so it is skipped.
 """
 
 from __future__ import annotations
@@ -79,7 +85,15 @@ class StabilityBounds:
 
 
 class _Pair:
-    """What two sets need from each other: species columns, target gates, pair buffers."""
+    """What sets ``a`` and ``b`` need from each other, and the state of their pair search.
+
+    ``need_ab`` : global species of b interpolated at a's particles (``need_ab_src`` their
+    columns in b); ``gate_ab`` : a's local columns of which every coupling reaction at a has one
+    as reactant (``gate_ab_all``: some has none, so every particle of a is a target); the same
+    with ``ba``. ``now_a/now_b`` and ``idx_a/idx_b`` : activity masks and active indices;
+    ``lattice`` : whether the stencil path applies; ``cand_p, cand_q, n_cand`` : Verlet
+    candidates of the cell-list path (``n_cand = -1``: not built yet).
+    """
 
     def __init__(self, a: int, b: int):
         self.a, self.b = a, b
