@@ -205,3 +205,33 @@ def test_bad_configurations_are_refused_before_work():
         plan(fast, fv_options())
     with pytest.raises(Exception, match="refine"):
         fv_options(refine=0)
+
+
+def test_three_dimensional_pulse_with_fractional_shifts():
+    # v has x and y components that are not whole cells per step: the overlap corners of two
+    # axes are exercised; the exact solution is the product of three 1-D box solutions.
+    v, D, t_end = (0.9, 0.35, 0.0), 0.01, 1.0
+    box = {"shape": "rectangle", "lower": [1.0, 1.0, 1.5], "upper": [2.0, 2.0, 2.5]}
+    sc = Scenario.from_dict(
+        {
+            "domain": {"lower": [0.0, 0.0, 0.0], "upper": [4.0, 4.0, 4.0]},
+            "motions": {"m": {"velocity": list(v), "D_act": D}},
+            "species": [{"name": "A", "motion": "m"}],
+            "initial": [{"species": "A", "region": box, "concentration": 1.0}],
+            "population": {"mass": 1.0},
+            "time": {"dt": 0.01, "t_end": t_end, "output_times": [0.0, 0.37, t_end]},
+            "output": {"cells": [8, 8, 8]},
+        }
+    )
+    edges = np.linspace(0.0, 4.0, 9)
+    errors = []
+    for refine in (4, 8):
+        ds = run(sc, options=fv_options(refine=refine, courant=0.6))
+        assert ds["concentration"].dims == ("time", "species", "z", "y", "x")
+        np.testing.assert_allclose(ds["mass"].sel(species="A").values, 1.0, rtol=1e-12)
+        ex = [exact_box_cell_averages(edges, box["lower"][a], box["upper"][a], v[a], D, t_end) for a in range(3)]
+        exact = ex[2][:, None, None] * ex[1][None, :, None] * ex[0][None, None, :]
+        got = ds["concentration"].sel(species="A").isel(time=-1).values
+        errors.append(np.abs(got - exact).sum() * 0.125)  # L1 error, relative to the unit mass
+    # second order: cells of 1/8 and 1/16 are coarse against sigma = 0.14, so allow order >= 1.6
+    assert errors[1] < 0.01 and errors[0] / errors[1] > 3.0, errors
