@@ -229,3 +229,16 @@ def test_one_and_three_dimensional_scenarios(dim):
     np.testing.assert_allclose(robots, robots[0], rtol=1e-8)
     assert float(m.sel(species="B")[-1]) > 0
     np.testing.assert_allclose(m.sel(species="S").values, float(m.sel(species="S")[0]), rtol=1e-14)
+
+
+def test_paper_initial_particles():
+    from adrswarm.macro.solver import build_system
+
+    sc = pollination("par1")
+    system = build_system(sc, sc.options.macro)
+    sta, fly = system.sets
+    assert (sta.name, fly.name) == ("stationary", "flight")
+    b0 = fly.values[:, list(fly.species).index(sc.species_names.index("B0"))]
+    assert np.count_nonzero(b0 == 1.0) == 24 and np.count_nonzero(b0) == 24  # 4 x 6 in the hive
+    u1 = sta.values[:, list(sta.species).index(sc.species_names.index("U1"))]
+    assert np.count_nonzero(u1) == 6 * 64 and np.allclose(u1[u1 > 0], 0.375)  # 8 x 8 per canopy

@@ -40,9 +40,11 @@ def _velocity_key(motion) -> tuple:
     return tuple(c.text if not c.is_constant else repr(float(c.constant)) for c in motion.field.components)
 
 
-def _groups(scenario) -> list[tuple[str, list[int], object]]:
-    """Species grouped by velocity field: ``[(name, species indices, VelocityField | None)]``;
-    the stationary group (and any motion with v = 0) first."""
+def _groups(scenario) -> list[tuple[str, list[int], object, set[str]]]:
+    """Species grouped by velocity field, one group per particle set:
+    ``[(set name, species indices, VelocityField | None, motion names)]``; the stationary group
+    (stationary species and any motion with v = 0) first. Motions with the same velocity
+    expressions share a set, whatever their D; the set is named after the first one."""
     names = scenario.species_names
     groups: dict[tuple, list] = {}
     for i, name in enumerate(names):
