@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 import pytest
 
@@ -189,6 +190,7 @@ def small_pollination(n_robots=25_000, t_end=0.6):
                        hive=((4.0, 7.0), (6.0, 10.0)), row_x=(7.0, 11.0, 31.0, 43.0), row_cultivars=(2, 1, 2, 1))
 
 
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 numba threads")
 def test_same_seed_is_bit_identical_on_1_and_2_threads_and_any_chunking():
     sc = small_pollination()
     one = adrswarm.simulate(sc, model="micro", seed=11, threads=1)

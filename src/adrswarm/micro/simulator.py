@@ -22,6 +22,7 @@ import time as _time
 import warnings
 from pathlib import Path
 
+import numba
 import numpy as np
 import xarray as xr
 from numba.core.errors import NumbaPerformanceWarning
@@ -179,6 +180,9 @@ def run(
     if resume and checkpoint is None:
         raise ValueError("resume=True needs a checkpoint path")
     make_plan(scenario, options)  # every scenario problem is reported before any work
+    max_threads = numba.config.NUMBA_NUM_THREADS
+    if options.threads is not None and options.threads > max_threads:
+        raise ScenarioError([f"option threads must be in [1, {max_threads}] on this machine, got {options.threads}"])
     times = scenario.output_times()
     out_steps = np.rint(times / scenario.time.dt).astype(np.int64)
     n_steps = scenario.time.n_steps
@@ -213,7 +217,7 @@ def run(
 
     threads_before = get_threads()
     if options.threads is not None:
-        set_threads(min(options.threads, threads_before))
+        set_threads(options.threads)
     start = _time.perf_counter()
     bar = _progress_bar(progress, n_steps, state.step)
     try:
