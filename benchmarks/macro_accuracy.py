@@ -48,14 +48,32 @@ def configurations(quick: bool, sph_fine: bool) -> list[dict]:
         out.append({"family": "sph", "level": h, "label": f"SPH h={h:g}", "options": {"method": "sph", "h": h}})
     fv_levels = [2, 4, 8] if quick else [2, 4, 8, 16, 32]
     for r in fv_levels:
-        out.append({"family": "fv", "level": r, "label": f"FV refine={r} courant=1 rk4",
-                    "options": {"method": "fv", "fv": {"refine": r, "courant": 1.0, "reaction_integrator": "rk4"}}})
+        out.append(
+            {
+                "family": "fv",
+                "level": r,
+                "label": f"FV refine={r} courant=1 rk4",
+                "options": {"method": "fv", "fv": {"refine": r, "courant": 1.0, "reaction_integrator": "rk4"}},
+            }
+        )
     for r in [4, 8] if quick else [4, 6, 8, 16]:
-        out.append({"family": "fv-c2", "level": r, "label": f"FV refine={r} courant=2 rk4",
-                    "options": {"method": "fv", "fv": {"refine": r, "courant": 2.0, "reaction_integrator": "rk4"}}})
+        out.append(
+            {
+                "family": "fv-c2",
+                "level": r,
+                "label": f"FV refine={r} courant=2 rk4",
+                "options": {"method": "fv", "fv": {"refine": r, "courant": 2.0, "reaction_integrator": "rk4"}},
+            }
+        )
     for r in [4, 8] if quick else [4, 8, 16]:
-        out.append({"family": "fv-rk2", "level": r, "label": f"FV refine={r} courant=1 rk2",
-                    "options": {"method": "fv", "fv": {"refine": r, "courant": 1.0, "reaction_integrator": "rk2"}}})
+        out.append(
+            {
+                "family": "fv-rk2",
+                "level": r,
+                "label": f"FV refine={r} courant=1 rk2",
+                "options": {"method": "fv", "fv": {"refine": r, "courant": 1.0, "reaction_integrator": "rk2"}},
+            }
+        )
     return out
 
 
@@ -132,7 +150,7 @@ def study(args) -> dict:
             families.setdefault(row["family"], []).append(row)
         reference, orders = {}, {}
         for family, members in families.items():
-            members.sort(key=lambda r: (r["level"] if family.startswith("fv") else -r["level"]))
+            members.sort(key=lambda r: r["level"] if family.startswith("fv") else -r["level"])
             if len(members) < 3:
                 continue
             orders[family] = {}
@@ -183,8 +201,7 @@ def plot(report: dict, path: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    styles = {"sph": ("D", "C1"), "fv": ("o", "C0"), "fv-c2": ("^", "C2"),
-              "fv-rk2": ("v", "C4")}
+    styles = {"sph": ("D", "C1"), "fv": ("o", "C0"), "fv-c2": ("^", "C2"), "fv-rk2": ("v", "C4")}
     fig, axes = plt.subplots(1, len(report["cases"]), figsize=(11, 4.4), sharey=True)
     for ax, (case, data) in zip(np.atleast_1d(axes), report["cases"].items()):
         families: dict[str, list[dict]] = {}
@@ -207,8 +224,10 @@ def plot(report: dict, path: str) -> None:
         ax.grid(True, which="both", alpha=0.3)
     np.atleast_1d(axes)[0].set_ylabel("max relative error of P1, P2, W")
     np.atleast_1d(axes)[0].legend(fontsize=8)
-    fig.suptitle("Macro pollination masses against the Richardson-extrapolated PDE solution "
-                 "(labels: SPH h [ft], FV refine)", fontsize=9)
+    fig.suptitle(
+        "Macro pollination masses against the Richardson-extrapolated PDE solution (labels: SPH h [ft], FV refine)",
+        fontsize=9,
+    )
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=130)
@@ -235,8 +254,12 @@ def main() -> None:
     report = study(args)
     if not args.no_flight:
         report["flight"] = flight_timing(args.repeat)
-    report["machine"] = {"python": platform.python_version(), "cpus": os.cpu_count(),
-                         "load_average": os.getloadavg(), "fv_default": DEFAULT_FV.model_dump()}
+    report["machine"] = {
+        "python": platform.python_version(),
+        "cpus": os.cpu_count(),
+        "load_average": os.getloadavg(),
+        "fv_default": DEFAULT_FV.model_dump(),
+    }
     print_report(report)
     Path(args.json).write_text(json.dumps(report, indent=1))
     if args.plot:

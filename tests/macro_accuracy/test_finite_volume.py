@@ -28,8 +28,11 @@ def line_scenario(v=1.5, D=0.02, t_end=2.0, cells=50, boundary="open", velocity=
             "motions": {"m": {"velocity": [velocity if velocity is not None else v], "D_act": D}},
             "species": [{"name": "A", "motion": "m"}],
             "initial": [
-                {"species": "A", "region": {"shape": "rectangle", "lower": [box[0]], "upper": [box[1]]},
-                 "concentration": 1.0}
+                {
+                    "species": "A",
+                    "region": {"shape": "rectangle", "lower": [box[0]], "upper": [box[1]]},
+                    "concentration": 1.0,
+                }
             ],
             "population": {"mass": 1.0},
             "time": {"dt": 0.01, "t_end": t_end, "output_times": [0.0, t_end / 3, t_end]},
@@ -117,8 +120,13 @@ def test_reflecting_walls_conserve_mass_and_both_schemes_agree():
             "domain": {"lower": [0.0, 0.0], "upper": [8.0, 2.0], "boundary": ["open", "reflecting"]},
             "motions": {"m": {"velocity": [2.0, 0.0], "D_act": 0.05}},
             "species": [{"name": "A", "motion": "m"}],
-            "initial": [{"species": "A", "region": {"shape": "rectangle", "lower": [1.0, 0.0], "upper": [2.0, 0.5]},
-                         "concentration": 1.0}],
+            "initial": [
+                {
+                    "species": "A",
+                    "region": {"shape": "rectangle", "lower": [1.0, 0.0], "upper": [2.0, 0.5]},
+                    "concentration": 1.0,
+                }
+            ],
             "population": {"mass": 1.0},
             "time": {"dt": 0.01, "t_end": 1.5, "output_every": 0.5},
             "output": {"cells": [16, 4]},

@@ -83,13 +83,12 @@ class _Network:
     local: np.ndarray  # index of a species inside its grid's array
     any_mobile_only: bool
 
-    @property
-    def mobile_tuple(self) -> tuple:
-        """Kernel argument of :func:`react_cells_rk`."""
+    def kernel_args(self, rx: np.ndarray) -> tuple:
+        """The ``net`` argument of the reaction kernels for the reactions ``rx``."""
         return (
             self.k,
             self.reactants,
-            self.mob_rx,
+            rx,
             self.ptr,
             self.ent_s,
             self.ent_v,
@@ -99,19 +98,14 @@ class _Network:
         )
 
     @property
+    def mobile_tuple(self) -> tuple:
+        """Kernel argument of :func:`react_cells_rk`: the reactions with a mobile reactant."""
+        return self.kernel_args(self.mob_rx)
+
+    @property
     def fixed_tuple(self) -> tuple:
-        """Kernel argument of :func:`react_fixed_rk`."""
-        return (
-            self.k,
-            self.reactants,
-            self.stat_rx,
-            self.ptr,
-            self.ent_s,
-            self.ent_v,
-            self.is_mob,
-            self.local,
-            self.any_mobile_only,
-        )
+        """Kernel argument of :func:`react_fixed_rk`: the reactions of stationary species alone."""
+        return self.kernel_args(self.stat_rx)
 
 
 def _split_network(network, is_mob: np.ndarray) -> _Network:
@@ -329,7 +323,7 @@ class _Comoving:
         self._rebox(self.box_lo, self.box_hi)
         self._kernels: dict[float, tuple] = {}
         self.line = np.zeros(int(nrob.max()))
-        self.slab = np.zeros((nrob[1], nrob[0]))
+        self.slab = np.zeros((max(nrob[1], nrob[2]), nrob[0]))
         self.dt = p.dt_max
         self.k = 0  # whole steps taken
 
@@ -389,13 +383,13 @@ class _Comoving:
         for a, (table, taps, t_max) in enumerate(self._kernel_for(dt)):
             if a >= self.dim or t_max == 0:
                 continue
-            if a == 1:  # rows of x at a time: unit stride
+            if a == 0:
+                lost = _k.diffuse_x(self.rob, lo, hi, table, taps, self.mode[a], self.line)
+            elif a == 1:  # whole rows of x at a time: unit stride
                 lost = _k.diffuse_y(self.rob, lo, hi, table, taps, self.mode[a], self.slab)
-            else:
-                perm = (0, 1, 2, 3) if a == 0 else (0, 3, 2, 1)
-                order = [0, 1, 2] if a == 0 else [2, 1, 0]
-                view = self.rob.transpose(perm)
-                lost = _k.diffuse_last_axis(view, lo[order], hi[order], table, taps, self.mode[a], self.line)
+            else:  # z as the y of the view (x, z, y): rows of x again
+                view = self.rob.transpose(0, 2, 1, 3)
+                lost = _k.diffuse_y(view, lo[[0, 2, 1]], hi[[0, 2, 1]], table, taps, self.mode[a], self.slab)
             self.mass_lost += lost * self.fixed_volume
             if self.mode[a] == 0:
                 lo[a], hi[a] = max(0, lo[a] - t_max), min(self.nrob[a], hi[a] + t_max)

@@ -104,8 +104,14 @@ class FluxSolver:
                 u = velocities[a].transpose(perm)
                 for s in members:
                     outflow += _k.flux_last_axis(
-                        x[s].transpose(perm), u, self.D[s], self.h[a], self.mode[a], self.limiter,
-                        out[s].transpose(perm), self.line,
+                        x[s].transpose(perm),
+                        u,
+                        self.D[s],
+                        self.h[a],
+                        self.mode[a],
+                        self.limiter,
+                        out[s].transpose(perm),
+                        self.line,
                     )
         if self.net.k.size:
             _k.add_reaction_rates(x, out, self.net.fixed_tuple)

@@ -6,8 +6,8 @@ Fields are float64 ``[n_species, nz, ny, nx]`` (1-D and 2-D problems use size-1 
 int64 ``[3]`` in (x, y, z) order, half-open ``[lo, hi)``. Boundary modes per axis: 0 open (mass
 that leaves the array is dropped and returned), 1 periodic, 2 reflecting (mirror).
 
-* :func:`diffuse_last_axis` applies, in place, the semi-discrete heat kernel
-  ``exp(D dt L_h)`` (``L_h`` the 3-point Laplacian) along the last axis to the cells of a box;
+* :func:`diffuse_x` and :func:`diffuse_y` apply, in place, the semi-discrete heat kernel
+  ``exp(D dt L_h)`` (``L_h`` the 3-point Laplacian) along x or y to the cells of a box;
   cells outside the box keep their value and receive what the box spreads into them.
 * :func:`react_cells_rk` advances the reactions by one explicit Runge-Kutta step between robot
   cells and the fixed cells they are paired with. A robot cell at fractional offset ``frac``
@@ -29,7 +29,7 @@ import numpy as np
 from adrswarm._jit import jit
 
 __all__ = [
-    "diffuse_last_axis",
+    "diffuse_x",
     "diffuse_y",
     "active_box",
     "react_cells_rk",
@@ -55,10 +55,18 @@ def _wrap(i, n, mode):
 
 
 @jit
-def diffuse_last_axis(field, lo, hi, kern, taps, mode, line):
-    """Diffuse ``field`` [ns, a, b, n] along its last axis for the cells of box ``lo..hi``.
+def _grown(lo, hi, taps, n, mode):
+    """The range a box [lo, hi) spreads into with ``taps`` on each side (all of a wrapped axis)."""
+    if mode == 0:
+        return max(0, lo - taps), min(n, hi + taps)
+    return 0, n
 
-    lo, hi : int64 [3], box in (last, middle, first spatial axis) order; kern : float64
+
+@jit
+def diffuse_x(field, lo, hi, kern, taps, mode, line):
+    """Diffuse ``field`` [ns, nz, ny, nx] along x for the cells of box ``lo..hi``.
+
+    lo, hi : int64 [3], box in (x, y, z) order; kern : float64
     [ns, 2 T_max + 1], normalised kernel of each species centred at T_max; taps : int64 [ns],
     half-width T_s used; mode : boundary mode of this axis; line : float64 [n] scratch.
     Cells outside the box keep their value and receive what the box spreads into them.
@@ -72,12 +80,7 @@ def diffuse_last_axis(field, lo, hi, kern, taps, mode, line):
         t_s = taps[s]
         if t_s == 0:
             continue
-        if mode == 0:
-            glo = max(0, lo[0] - t_s)
-            ghi = min(n, hi[0] + t_s)
-        else:
-            glo = 0
-            ghi = n
+        glo, ghi = _grown(lo[0], hi[0], t_s, n, mode)
         for k in range(lo[2], hi[2]):
             for j in range(lo[1], hi[1]):
                 row = field[s, k, j]
@@ -114,8 +117,8 @@ def diffuse_last_axis(field, lo, hi, kern, taps, mode, line):
 
 @jit
 def diffuse_y(field, lo, hi, kern, taps, mode, slab):
-    """:func:`diffuse_last_axis` along y (axis 2 of ``field`` [ns, nz, ny, nx]) with unit-stride
-    inner loops over x; lo, hi : int64 [3] box in (x, y, z) order; slab : float64 [ny, nx]."""
+    """:func:`diffuse_x` along y (axis 2 of ``field`` [ns, nz, ny, nx]) with unit-stride inner
+    loops over x; lo, hi : int64 [3] box in (x, y, z) order; slab : float64 [>= ny, nx]."""
     ns = field.shape[0]
     n = field.shape[2]
     centre = (kern.shape[1] - 1) // 2
@@ -124,8 +127,7 @@ def diffuse_y(field, lo, hi, kern, taps, mode, slab):
         t_s = taps[s]
         if t_s == 0:
             continue
-        glo = max(0, lo[1] - t_s) if mode == 0 else 0
-        ghi = min(n, hi[1] + t_s) if mode == 0 else n
+        glo, ghi = _grown(lo[1], hi[1], t_s, n, mode)
         for k in range(lo[2], hi[2]):
             plane = field[s, k]
             for j in range(glo, ghi):
@@ -252,8 +254,9 @@ def react_cells_rk(rob, fix, lost, box_lo, box_hi, n0, nfix, periodic, tau, weig
                         y[s] = 0.0
                 if not any_stat and not any_mobile_only:
                     continue
-                _rk_local(y, ys, kk, acc, tau, weight, stage_c, stage_b, k, reactants, rx, ptr, ent_s, ent_v,
-                          buf_w, buf_s)
+                _rk_local(
+                    y, ys, kk, acc, tau, weight, stage_c, stage_b, k, reactants, rx, ptr, ent_s, ent_v, buf_w, buf_s
+                )
                 for s in range(n_species):
                     if is_mob[s]:
                         rob[local[s], kz, jy, ix] = y[s]
@@ -306,8 +309,7 @@ def react_fixed_rk(fix, tau, stage_c, stage_b, net):
             for ix in range(nx):
                 for s in range(n_species):
                     y[s] = 0.0 if is_mob[s] else fix[local[s], kz, jy, ix]
-                _rk_local(y, ys, kk, acc, tau, 1.0, stage_c, stage_b, k, reactants, rx, ptr, ent_s, ent_v,
-                          buf_w, buf_s)
+                _rk_local(y, ys, kk, acc, tau, 1.0, stage_c, stage_b, k, reactants, rx, ptr, ent_s, ent_v, buf_w, buf_s)
                 for s in range(n_species):
                     if not is_mob[s]:
                         fix[local[s], kz, jy, ix] = y[s]
