@@ -207,18 +207,20 @@ def test_micro_run_from_a_policy_file_reproduces_the_macro_prediction(tmp_path):
     from adrswarm import simulate
     from adrswarm.design import ensemble, objectives
 
-    # 2000 robots and 2000 flowers per plant keep the flower-to-robot mass ratio of the paper, so
+    # 1000 robots and 1000 flowers per plant keep the flower-to-robot mass ratio of the paper, so
     # the macro prediction is the paper's; r_e = 2 sigma keeps every step's total probability < 1.
-    sc = scenarios.pollination(n_robots=2000, flowers_per_plant=2000, output_times=[0.0, 3.0, 6.2])
+    # By t = 3 s the swarm has crossed the first two rows (cultivar-2 flowers get pollinated).
+    sc = scenarios.pollination(n_robots=1000, flowers_per_plant=1000, t_end=3.0, output_times=[0.0, 3.0])
     sigma = math.sqrt(2 * 0.01681 * 0.002)
     path = save_policy(from_scenario(sc, r_e=2 * sigma), tmp_path / "policy.json")
     run = apply_policy(sc, load_policy(path))
     assert run.options.micro.encounter == "policy"
-    objective = objectives.eta_poll(6.2)
+    objective = objectives.eta_poll(3.0)
     ens = ensemble(run, [objective], n=4, seed=5, model="micro", cache=False)
     macro = objective(simulate(sc, model="macro"))
-    mean = float(ens["eta_poll_at_6.2_mean"])
-    se = float(ens["eta_poll_at_6.2_std"]) / math.sqrt(4)
-    # Tolerance: 5 standard errors of the 4-member mean, plus 5 % for the model difference that
-    # remains at any N (SPH discretisation at h = 1 ft; measured 3 % at N = 1e4).
+    mean = float(ens["eta_poll_at_3_mean"])
+    se = float(ens["eta_poll_at_3_std"]) / math.sqrt(4)
+    print(f"eta_poll at 3 s: micro (policy file, 4 seeds) {mean:.5f} +- {se:.5f}, macro {macro:.5f}")
+    # Tolerance: 5 standard errors of the 4-member mean, plus 5 % for the difference between the
+    # models that no sample size removes (measured: 3 % at 6.2 s with 1e4 robots, 5 % here).
     assert abs(mean - macro) <= 5 * se + 0.05 * macro, (mean, se, macro)

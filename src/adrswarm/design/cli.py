@@ -254,6 +254,13 @@ def _parse_variable(text: str):
 )
 @click.option("--verify-seed", type=int, default=0, show_default=True, help="Seed of the verification ensemble.")
 @click.option(
+    "--r-e",
+    "r_e",
+    type=float,
+    default=None,
+    help="Sensing radius of the exported and verified policy [length] (default: options.micro.r_e, else sigma).",
+)
+@click.option(
     "--policy",
     "policy_out",
     type=click.Path(dir_okay=False),
@@ -275,6 +282,7 @@ def optimize_cmd(
     run_seed,
     verify,
     verify_seed,
+    r_e,
     policy_out,
     objectives,
     model,
@@ -353,7 +361,7 @@ def optimize_cmd(
         click.echo(f"optimum: {json.dumps(optimum)}  -> {s['out']}")
         assignment = {t: optimum[v.name] for v in variables for t in v.targets}
         evaluator = Evaluator(s["template"], tuple(s["objectives"]), model, s["options"], None, tuple(s["ties"]))
-        policy = from_scenario(evaluator.scenario(assignment), constraints=s["constraints"])
+        policy = from_scenario(evaluator.scenario(assignment), constraints=s["constraints"], r_e=r_e)
         if policy_out:
             click.echo(f"policy of the optimum -> {save_policy(policy, policy_out, overwrite=overwrite)}")
         if verify:
