@@ -193,18 +193,16 @@ def cross_pairs(
     q_shape,
     q_mask,
     radius,
-    hk,
-    alpha,
     buf,
     out_p,
     out_q,
-    out_w,
 ):
-    """Kernel-weighted pairs between particles ``p_active`` of set P and the masked particles of
-    set Q whose cell list was built over ``q_ref`` (Q's positions are ``q_ref + q_shift``).
+    """Pairs closer than ``radius`` between particles ``p_active`` of set P (positions ``p_pos +
+    p_shift``) and the masked particles of set Q, whose cell list was built over ``q_ref`` (Q's
+    positions are ``q_ref + q_shift``).
 
-    Writes pair ``k`` as ``(out_p[k], out_q[k], out_w[k] = w(|r_p - r_q|))``; returns the number
-    of pairs, or -1 if ``buf`` or the out arrays are too small.
+    Writes pair ``k`` as ``(out_p[k], out_q[k])``; returns the number of pairs, or -1 if ``buf``
+    or the out arrays are too small.
     """
     d = p_pos.shape[1]
     q = np.empty(d)
@@ -222,13 +220,8 @@ def cross_pairs(
                 continue
             if n_pairs >= out_p.shape[0]:
                 return -1
-            s = 0.0
-            for k in range(d):
-                diff = q[k] - q_ref[j, k]
-                s += diff * diff
             out_p[n_pairs] = i
             out_q[n_pairs] = j
-            out_w[n_pairs] = spline_w(np.sqrt(s), hk, alpha)
             n_pairs += 1
     return n_pairs
 

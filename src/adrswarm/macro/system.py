@@ -371,15 +371,13 @@ class SPHSystem:
             p, act_p, pos_p, q, mask_q, pos_q = pair.a, act_a, pos_a, pair.b, mask_b, pos_b
         else:
             p, act_p, pos_p, q, mask_q, pos_q = pair.b, act_b, pos_b, pair.a, mask_a, pos_a
-        kern = self.kernel
-        radius = kern.radius + self.skin
+        radius = self.kernel.radius + self.skin
         cells = geos[q].wide_cells(radius)
         buf = np.empty(len(pos_q[0]), dtype=np.int64)
         capacity = max(pair.cand_p.shape[0], 64 * len(act_p), 16)
         while True:
             cand_p = np.empty(capacity, dtype=np.int64)
             cand_q = np.empty(capacity, dtype=np.int64)
-            scratch = np.empty(capacity)
             n = K.cross_pairs(
                 pos_p[0],
                 pos_p[1],
@@ -393,12 +391,9 @@ class SPHSystem:
                 cells.shape,
                 mask_q,
                 radius,
-                kern.hk,
-                kern.alpha,
                 buf,
                 cand_p,
                 cand_q,
-                scratch,
             )
             if n >= 0:
                 break
