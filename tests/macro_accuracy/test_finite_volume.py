@@ -215,6 +215,32 @@ def test_bad_configurations_are_refused_before_work():
         fv_options(refine=0)
 
 
+def test_robots_released_by_a_stationary_source_use_the_flux_scheme():
+    # H -> H + A: a stationary hive releases mobile A at rate k H; A's mass grows as k M_H t.
+    sc = Scenario.from_dict(
+        {
+            "domain": {"lower": [0.0], "upper": [10.0]},
+            "motions": {"m": {"velocity": [1.0], "D_act": 0.01}},
+            "species": [{"name": "A", "motion": "m"}, {"name": "H"}],
+            "reactions": [{"equation": "H -> H + A", "k": 0.5}],
+            "initial": [
+                {"species": "H", "region": {"shape": "rectangle", "lower": [1.0], "upper": [2.0]}, "concentration": 1.0}
+            ],
+            "population": {"mass": 1.0},
+            "time": {"dt": 0.01, "t_end": 2.0, "output_every": 0.5},
+            "output": {"cells": [20]},
+        }
+    )
+    p = plan(sc, fv_options())
+    assert p.scheme == "flux" and "mobile species from stationary" in p.reason
+    with pytest.raises(ValueError, match="'comoving' is not possible"):
+        plan(sc, fv_options(advection="comoving"))
+    ds = run(sc, options=fv_options(refine=2))
+    # what is left plus what diffused out through the open upstream end (~1e-9)
+    made = float(ds["mass"].sel(species="A").isel(time=-1)) + ds.attrs["fv_mass_lost_off_grid"]
+    assert made == pytest.approx(0.5 * 2.0, rel=1e-12)
+
+
 def test_three_dimensional_pulse_with_fractional_shifts():
     # v has x and y components that are not whole cells per step: the overlap corners of two
     # axes are exercised; the exact solution is the product of three 1-D box solutions.

@@ -183,6 +183,14 @@ def plan(scenario, options) -> Plan:
                 comoving_ok, reason = False, f"axis {a} has different boundary kinds on its two sides"
             elif lo == "reflecting" and v[a] != 0.0:
                 comoving_ok, reason = False, f"a reflecting wall lies across the flow on axis {a}"
+    net = scenario.network
+    for r in range(net.n_reactions):
+        reactants = [q for q in net.reactants[r] if q >= 0]
+        products = [q for q in net.products[r] if q >= 0]
+        if not any(net.mobile[q] for q in reactants) and any(net.mobile[q] for q in products):
+            # the robot grid covers only where robots are; such a source may lie anywhere
+            comoving_ok = False
+            reason = f"reaction {r} makes a mobile species from stationary ones"
     scheme = fv.advection
     if scheme == "auto":
         scheme = "comoving" if comoving_ok else "flux"
