@@ -15,11 +15,14 @@ overlaps: a robot cell covers fixed cells with volume fractions ``1 - f`` and ``
 each overlap reacts with its own pair of cell values, so reaction terms are exact integrals of the
 piecewise-constant fields and every conservation law of the stoichiometry holds to rounding.
 Transport (shift + diffusion) and reactions are split (Strang by default); reactions are
-integrated by Heun (RK2) or classical RK4. Open axes are free space: the robot grid reaches
-``margin`` standard deviations of the total spread beyond the initial robots, robots may leave
-the domain (they keep their mass, and there are no stationary species out there).
+integrated by Heun (RK2) or classical RK4. An output time between two steps gets one partial
+step taken on a copy of the state. Open axes are free space: the robot grid reaches ``margin``
+standard deviations of the total spread beyond the initial robots (and as far as the discrete
+kernel's tail), robots may leave the domain (they keep their mass, and there are no stationary
+species out there). Reflecting walls are allowed across axes the flow does not move along.
 
-**Flux** (any velocity field). Every species on the fixed grid; conservative MUSCL upwind fluxes
+**Flux** (any velocity field, and networks in which stationary species create mobile ones).
+Every species on the fixed grid; conservative MUSCL upwind fluxes
 ``v.n x`` at cell faces (so the ``- x div v`` part of ``div(v x)`` is carried exactly), central
 diffusive fluxes, local reactions, all integrated together by Heun or RK4 under a Courant limit.
 
@@ -288,7 +291,6 @@ class _Comoving:
         self.periodic = (self.mode == 1).astype(np.int64)
         self.D = scenario.diffusion()[self.is_mob]
         self.fixed_volume = float(np.prod(self.h[:d]))
-        self.threshold_rel = fv.threshold
         self.rk_c, self.rk_b = _RK[fv.reaction_integrator]
         self.splitting = fv.splitting
 
