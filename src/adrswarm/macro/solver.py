@@ -249,7 +249,7 @@ def run(scenario, *, seed=None, progress=False, options: MacroOptions):
         for s in system.sets
     }
     config = {
-        **options.model_dump(mode="json"),
+        **options.model_dump(mode="json", exclude={"fv"}),  # the FV table does not apply to SPH
         "integrator_used": integrator,
         "dt_used": dt,
         "dr": options.h / options.h0,
