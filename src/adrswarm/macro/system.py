@@ -139,7 +139,7 @@ class SPHSystem:
     def _plan(self):
         net = self.network
         reac = net.reactants
-        self.relevant, self.stoich_local, self.own_cols = [], [], []
+        self.relevant, self.stoich_local = [], []
         for s in self.sets:
             st = np.ascontiguousarray(net.stoich[:, s.species])
             self.stoich_local.append(st)
