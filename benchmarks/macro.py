@@ -3,8 +3,9 @@
 Prints a table and a JSON line with:
 - JIT warm-up: imports + build + first step in a fresh process with an empty numba cache
   directory, then in a second process (which must load the cache: 0 functions compiled);
-- the time per explicit Euler step at dt = 0.002 s (53 x 35 + 101 x 37 particles), best and
-  median of repeated blocks, wall clock and CPU time of this process (the machine is shared);
+- the time per explicit Euler step at dt = 0.002 s (53 x 35 + 101 x 37 particles) over the
+  paper's Fig. 5 window (201 iterations from t = 1.6 s), best and median of repeated blocks,
+  wall clock and CPU time of this process (the machine is shared);
 - the whole 6.2 s flight through ``adrswarm.simulate`` with Euler (the paper) and with RK4 at
   dt = 0.02 and 0.05 s, and how far each one's final masses are from RK4 at dt = 0.005 s.
 
@@ -49,6 +50,8 @@ def warmup(cache_dir: str) -> tuple[float, int]:
 
 
 def per_step(steps: int, repeats: int) -> dict:
+    """Time per Euler step over the paper's Fig. 5 window: ``steps`` (default 201) iterations
+    from t = 1.6 s, repeated from the same state."""
     from adrswarm.macro import solver
     from adrswarm.macro.integrators import TABLEAUX
     from adrswarm.scenarios import pollination
@@ -56,13 +59,13 @@ def per_step(steps: int, repeats: int) -> dict:
     sc = pollination("par1")
     system = solver.build_system(sc, sc.options.macro)
     tab = TABLEAUX["euler"]
-    state, t, dt = system.initial_state(), 0.0, 0.002
-    # Start in the middle of the flight (t = 1.6 s, the paper's Fig. 5 window), robots among flowers.
-    for _ in range(800):
-        state = system.step(t, state, dt, tab)
-        t += dt
+    start, t0, dt = system.initial_state(), 0.0, 0.002
+    for _ in range(800):  # to t = 1.6 s: the robots are among the first flowers
+        start = system.step(t0, start, dt, tab)
+        t0 += dt
     wall, cpu = [], []
     for _ in range(repeats):
+        state, t = start, t0
         w0, c0 = time.perf_counter(), time.process_time()
         for _ in range(steps):
             state = system.step(t, state, dt, tab)
@@ -71,6 +74,7 @@ def per_step(steps: int, repeats: int) -> dict:
         cpu.append((time.process_time() - c0) / steps)
     return {
         "particles": [s.n for s in system.sets],
+        "steps": steps,
         "wall_best_ms": 1e3 * min(wall),
         "wall_median_ms": 1e3 * float(np.median(wall)),
         "cpu_best_ms": 1e3 * min(cpu),
@@ -96,7 +100,7 @@ def flight(**options) -> tuple[dict, object]:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=7)
-    parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--steps", type=int, default=201, help="Euler steps per timed block (Fig. 5: 201)")
     parser.add_argument("--quick", action="store_true", help="skip the fine-step RK4 reference")
     args = parser.parse_args(argv)
     import numba
