@@ -253,3 +253,29 @@ def test_pollination_par1_conserves_robot_mass_and_flowers_per_cell():
         np.testing.assert_allclose(flowers, np.broadcast_to(flowers[0], flowers.shape), rtol=1e-12)
     assert float(res["mass"].sel(species="P1")[-1]) > 0 and float(res["mass"].sel(species="P2")[-1]) > 0
     assert res.attrs["captured_gaussian_fraction"] == pytest.approx(1 - 0.011109, abs=1e-6)
+
+
+@pytest.mark.parametrize("dim", [1, 3])
+@pytest.mark.parametrize("encounter", ["policy", "shortcut"])
+def test_mass_action_rate_in_1d_and_3d(dim, encounter):
+    """As in 2-D: E[W] = f k x_U dt N n, f the chi_d fraction within r_sim (shortcut) or 1."""
+    n_rob, n_u, dt, n, mass = 2000, 5000, 0.01, 40, 1e-3
+    D = 0.002 if dim == 1 else 0.125  # a few reactants within sigma in either dimension
+    box = {"shape": "rectangle", "lower": [0.0] * dim, "upper": [1.0] * dim}
+    x_u = mass * n_u
+    k = 0.2 / (x_u * dt)
+    sc = Scenario.from_dict({
+        "domain": {"lower": [0.0] * dim, "upper": [1.0] * dim, "boundary": "periodic"},
+        "motions": {"m": {"velocity": [0.1] * dim, "D_act": D}},
+        "species": [{"name": "A", "motion": "m"}, {"name": "U"}, {"name": "W"}],
+        "reactions": [{"equation": "A + U -> A + U + W", "k": k}],
+        "initial": [{"species": "A", "region": box, "count": n_rob}, {"species": "U", "region": box, "count": n_u}],
+        "population": {"mass": mass},
+        "time": {"dt": dt, "t_end": n * dt},
+        "output": {"cells": [4] * dim},
+    })
+    res = adrswarm.simulate(sc, model="micro", seed=8, encounter=encounter)
+    fraction = captured_fraction(3.0, dim) if encounter == "shortcut" else 1.0
+    expected = fraction * 0.2 * n_rob * n
+    events = int(res["count"].sel(species="W").values[-1])
+    assert abs(events - expected) < 5 * math.sqrt(expected)  # Poisson count, 5 sigma
