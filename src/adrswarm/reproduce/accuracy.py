@@ -6,7 +6,8 @@ r"""Fig. 4: how close the micro and macro models are, and what limits the agreem
    eps fall as ``N^(-1/2)`` until it meets a floor, the distance between the micro model's mean
    and the SPH solution. The floor is estimated by fitting ``eps^2 = a/N + f^2``.
 3. That floor against the SPH smoothing length h (dr = h/2): eps of the largest micro run against
-   macro runs at several h, and each macro run against the finest one (its discretisation error).
+   macro runs at several h, and each SPH run against the finite-volume solution of the same PDE
+   (``method = "fv"``, the accurate reference): the SPH discretisation error.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from adrswarm.reproduce.common import Check, Context, Section, Table, number, po
 from adrswarm.reproduce.plan import SETS, population
 from adrswarm.reproduce.runs import Run, run_spec
 
-__all__ = ["runs", "analyse", "eps_runs", "sweep_runs", "floor_runs", "R_SIMS"]
+__all__ = ["runs", "analyse", "eps_runs", "sweep_runs", "floor_runs", "fv_run", "R_SIMS"]
 
 #: r_sim [sigma] of the comparison: the paper's 2 and the default 3 (options {} = default).
 R_SIMS = {2.0: {"r_sim": 2.0}, 3.0: {}}
@@ -53,6 +54,7 @@ def runs(plan) -> list[Run]:
     out = [r for p in SETS for r in eps_runs(plan, p).values()]
     out += [r for rs in sweep_runs(plan).values() for r in rs]
     out += list(floor_runs(plan).values())
+    out.append(fv_run())
     return out
 
 
@@ -126,134 +128,166 @@ def analyse(ctx: Context) -> Section:
     ratio = float(np.mean([a / b for a, b in pairs if b > 0])) if any(b > 0 for _, b in pairs) else 0.0
     sec.notes.append(
         f"Mean ratio of max eps with r_sim = 2 sigma to that with 3 sigma: {ratio:.3g}. The 2 sigma "
-        "truncation keeps 86.5 % of the encounter Gaussian in 2-D (3 sigma: 98.9 %), so the paper's "
-        "setting under-reacts by about 13 % against the macro model."
+        "truncation keeps 86.5 % of the encounter Gaussian in 2-D (3 sigma: 98.9 %), so with it the micro "
+        "model under-reacts by about 13 % against the PDE; a ratio below 1 means that bias partly "
+        "cancels the SPH model's own error (see the variability section for the signs)."
     )
 
     # ---- 2. eps at one time against N
     t_eps = plan.eps_time
-    macro1 = ctx.get(eps_runs(plan, "par1")["macro"])
+    refs = {"SPH h = 1 ft (paper)": ctx.get(eps_runs(plan, "par1")["macro"]), "FV (PDE reference)": ctx.get(fv_run())}
     sweep = sweep_runs(plan)
     ns = np.array(sorted(sweep), dtype=float)
-    means, sds, nrows = {s: [] for s in ("P1", "P2")}, {s: [] for s in ("P1", "P2")}, []
+    species = ("P1", "P2")
+    means = {(ref, s): [] for ref in refs for s in species}
+    noise = {s: [] for s in species}
+    nrows = []
     for n in sorted(sweep):
-        vals = {s: [] for s in ("P1", "P2")}
-        for r in sweep[n]:
-            cmp = compare(ctx.get(r), macro1)
-            for s in vals:
-                vals[s].append(float(cmp["eps"].isel(time=time_index(cmp, t_eps)).sel(species=s)))
-        row = [int(n), len(sweep[n])]
-        for s in vals:
-            v = np.array(vals[s])
-            means[s].append(v.mean())
-            sds[s].append(v.std(ddof=1) if len(v) > 1 else 0.0)
-            row += [number(v.mean()), number(sds[s][-1])]
+        results = [ctx.get(r) for r in sweep[n]]
+        row = [int(n), len(results)]
+        for ref, mac in refs.items():
+            for s in species:
+                v = np.array([_eps_at(r, mac, s, t_eps) for r in results])
+                means[(ref, s)].append(float(v.mean()))
+                row.append(float(v.mean()))
+        for s in species:
+            # two seeds differ by sqrt(2) times one run's sampling noise
+            nz = _eps_at(results[0], results[1], s, t_eps) / np.sqrt(2) if len(results) > 1 else np.nan
+            noise[s].append(nz)
+            row.append(float(nz) if np.isfinite(nz) else "one seed")
         nrows.append(row)
-    fits = {}
+    fits = []
     fig = Figure(figsize=(10, 4.2), layout="constrained")
     axes = fig.subplots(1, 2)
-    for ax, s in zip(axes, ("P1", "P2")):
-        m = np.array(means[s])
-        a, f = _noise_floor(ns, m)
-        p, c = power_fit(ns[: max(2, len(ns) - 1)], m[: max(2, len(ns) - 1)])
-        fits[s] = (p, a, f)
-        ax.errorbar(ns, m, yerr=sds[s], fmt="o", color="C0", label="micro vs macro (h = 1 ft), mean +- sd")
-        grid = np.geomspace(ns[0], ns[-1] * 3, 50)
-        ax.plot(grid, np.sqrt(a / grid + f**2), "-", color="C1", label="fit sqrt(a/N + floor^2)")
-        ax.plot(grid, np.sqrt(a / grid), ":", color="C2", label="a^(1/2) N^(-1/2)")
-        if f > 0:
-            ax.axhline(f, color="C3", ls="--", label=f"floor {f:.2g}")
+    grid = np.geomspace(ns[0], ns[-1] * 3, 50)
+    for ax, s in zip(axes, species):
+        for c, ref in enumerate(refs):
+            m = np.array(means[(ref, s)])
+            a, f = _noise_floor(ns, m)
+            fits.append([s, f"micro vs {ref}", power_fit(ns, m)[0], a, f])
+            ax.plot(ns, m, "o", color=f"C{c}", label=f"micro vs {ref}")
+            ax.plot(
+                grid,
+                np.sqrt(a / grid + f**2),
+                "-",
+                color=f"C{c}",
+                lw=0.8,
+                label=f"fit sqrt(a/N + floor^2), floor {f:.2g}",
+            )
+        nz = np.array(noise[s])
+        ok = np.isfinite(nz)
+        if ok.sum() >= 2:
+            p, c0 = power_fit(ns[ok], nz[ok])
+            fits.append([s, "seed 0 vs seed 1, / sqrt(2)", p, c0**2 if abs(p + 0.5) < 0.25 else "not N^-1/2", 0.0])
+            ax.plot(ns[ok], nz[ok], "s", color="C2", label="sampling noise: eps(seed 0, seed 1) / sqrt(2)")
+            ax.plot(grid, c0 * grid**p, ":", color="C2", label=f"fit N^{p:.2f}")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("robots N")
         ax.set_ylabel(f"eps_{s} at t = {t_eps:g} s [mass/ft^2]")
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=6)
     sec.figures.append(
         (ctx.save(fig, "fig4_eps_vs_N.png"), f"eps at t = {t_eps:g} s (Par 1) against the number of robots.")
     )
     sec.tables.append(
         Table(
-            caption=f"eps at t = {t_eps:g} s against N (Par 1, r_sim = 3 sigma, macro at the paper's h = 1 ft)",
-            columns=["N", "seeds", "mean eps_P1", "sd eps_P1", "mean eps_P2", "sd eps_P2"],
+            caption=f"Mean eps at t = {t_eps:g} s against N (Par 1, r_sim = 3 sigma, flowers per plant = N), "
+            "against the paper's SPH and against the finite-volume solution of the same PDE, and the "
+            "micro model's own sampling noise",
+            columns=["N", "seeds"]
+            + [f"eps_{s} vs {ref.split(' (')[0]}" for ref in refs for s in species]
+            + [f"noise {s}" for s in species],
             rows=nrows,
         )
     )
     sec.tables.append(
         Table(
-            caption="Fits: slope p of log eps against log N (all but the largest N), and eps^2 = a/N + floor^2",
-            columns=["species", "slope p", "a", "floor [mass/ft^2]"],
-            rows=[[s, fits[s][0], fits[s][1], fits[s][2]] for s in ("P1", "P2")],
+            caption="Fits over N: slope of log eps against log N, and eps^2 = a/N + floor^2",
+            columns=["species", "what", "slope", "a", "floor [mass/ft^2]"],
+            rows=fits,
         )
     )
+    floors = {(r[0], r[1]): r[4] for r in fits}
+    slopes = [r[2] for r in fits if r[1].startswith("seed")]
     sec.checks.append(
         Check(
             claim="eps decays like N^(-1/2) (sampling noise) down to a floor",
             paper="not shown in the paper (it ran 1e4 robots only)",
-            measured="slopes "
-            + ", ".join(f"{s}: {fits[s][0]:.2f}" for s in fits)
-            + "; floors "
-            + ", ".join(f"{s}: {sci(fits[s][2])}" for s in fits),
+            measured="noise slopes "
+            + ", ".join(f"{p:.2f}" for p in slopes)
+            + "; floors against SPH h = 1: "
+            + ", ".join(f"{s} {sci(floors[(s, 'micro vs ' + next(iter(refs)))])}" for s in species)
+            + "; against FV: "
+            + ", ".join(f"{s} {sci(floors[(s, 'micro vs ' + list(refs)[1])])}" for s in species),
             matched=None,
+            why="The floor is the distance between the micro model's mean and the macro solution; it drops "
+            "when the reference is an accurate solution of the PDE, so most of it is the SPH discretisation.",
         )
     )
 
     # ---- 3. floor against h
     floor = floor_runs(plan)
     hs = sorted(floor)
-    finest = ctx.get(floor[hs[0]])
+    fv = ctx.get(fv_run())
     largest = ctx.get(sweep[max(sweep)][0])
     hrows = []
     for h in hs:
         mac = ctx.get(floor[h])
-        e_micro = compare(largest, mac)
-        e_micro = e_micro.isel(time=time_index(e_micro, t_eps))
-        e_fine = compare(mac, finest)
-        e_fine = e_fine.isel(time=time_index(e_fine, t_eps))
         hrows.append(
-            [
-                h,
-                h / 2,
-                *(number(e_micro["eps"].sel(species=s)) for s in ("P1", "P2")),
-                *(number(e_fine["eps"].sel(species=s)) for s in ("P1", "P2")),
-            ]
+            [f"SPH h = {h:g} ft, dr = {h / 2:g} ft"]
+            + [_eps_at(largest, mac, s, t_eps) for s in species]
+            + [_eps_at(mac, fv, s, t_eps) for s in species]
         )
+    hrows.append(["FV (refine 8)"] + [_eps_at(largest, fv, s, t_eps) for s in species] + [0.0, 0.0])
     fig = Figure(figsize=(6, 4.2), layout="constrained")
     ax = fig.subplots()
-    arr = np.array([r[2:] for r in hrows], dtype=float)
+    arr = np.array([r[1:] for r in hrows[:-1]], dtype=float)
     for j, (lab, sty) in enumerate(
         [
-            (f"eps_P1, micro N = {max(sweep)} vs macro(h)", "o-"),
-            (f"eps_P2, micro N = {max(sweep)} vs macro(h)", "s-"),
-            (f"eps_P1, macro(h) vs macro(h = {hs[0]:g})", "o--"),
-            (f"eps_P2, macro(h) vs macro(h = {hs[0]:g})", "s--"),
+            (f"eps_P1: micro N = {max(sweep)} vs SPH(h)", "o-"),
+            (f"eps_P2: micro N = {max(sweep)} vs SPH(h)", "s-"),
+            ("eps_P1: SPH(h) vs FV", "o--"),
+            ("eps_P2: SPH(h) vs FV", "s--"),
         ]
     ):
-        ax.plot(hs, arr[:, j], sty, label=lab)
+        ax.plot(hs, arr[:, j], sty, color=f"C{j}", label=lab)
+    for j, s in enumerate(species):
+        ax.axhline(hrows[-1][1 + j], color=f"C{j}", ls=":", lw=0.8, label=f"eps_{s}: micro N = {max(sweep)} vs FV")
     ax.set_xlabel("SPH smoothing length h [ft] (dr = h/2)")
     ax.set_ylabel(f"eps at t = {t_eps:g} s [mass/ft^2]")
     ax.set_yscale("log")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=6)
     sec.figures.append(
         (
             ctx.save(fig, "fig4_floor_vs_h.png"),
-            "The floor against h: the largest micro run and the finest macro run as references.",
+            "The floor against h, with the finite-volume solution as the PDE reference.",
         )
     )
     sec.tables.append(
         Table(
-            caption=f"eps at t = {t_eps:g} s against the SPH smoothing length (Par 1)",
+            caption=f"eps at t = {t_eps:g} s against the macro discretisation (Par 1)",
             columns=[
-                "h [ft]",
-                "dr [ft]",
+                "macro",
                 f"eps_P1 vs micro N={max(sweep)}",
                 f"eps_P2 vs micro N={max(sweep)}",
-                f"eps_P1 vs macro h={hs[0]:g}",
-                f"eps_P2 vs macro h={hs[0]:g}",
+                "eps_P1 vs FV",
+                "eps_P2 vs FV",
             ],
             rows=hrows,
         )
     )
     return sec
+
+
+def fv_run(params: str = "par1", layout: dict | None = None, **scenario) -> Run:
+    """The finite-volume macro run (``method = "fv"``), an accurate solution of the same PDE
+    that serves as the reference the SPH and micro results are measured against."""
+    return run_spec("macro", params=params, options={"method": "fv"}, **(layout or {}), **scenario)
+
+
+def _eps_at(a, b, species: str, t: float) -> float:
+    cmp = compare(a, b)
+    return float(cmp["eps"].isel(time=time_index(cmp, t)).sel(species=species))
 
 
 def _noise_floor(n: np.ndarray, eps: np.ndarray) -> tuple[float, float]:

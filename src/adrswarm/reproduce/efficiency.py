@@ -22,24 +22,35 @@ T_EVAL = 6.2
 PAPER_PEAK_K = 3.0
 PAPER_BELOW_ONE_K = 9.0
 _PRESET_K = 10.0
+#: Options of the finite-volume macro backend, the accurate PDE reference.
+FV = {"method": "fv"}
 
 
-def k_run(model: str, k: float, *, n_robots: int = 10_000, seed: int | None = None, layout: dict | None = None) -> Run:
+def k_run(
+    model: str,
+    k: float,
+    *,
+    n_robots: int = 10_000,
+    seed: int | None = None,
+    layout: dict | None = None,
+    options: dict | None = None,
+) -> Run:
     """Par 1 with rate constant k (the preset's k = 10 is not restated, so Fig. 2/4 runs are reused)."""
     kw = {} if float(k) == _PRESET_K else {"k": float(k)}
     pop = population(n_robots) if model == "micro" else {}
-    return run_spec(model, seed=seed, params="par1", **pop, **kw, **(layout or {}))
+    return run_spec(model, seed=seed, options=options, params="par1", **pop, **kw, **(layout or {}))
 
 
 def runs(plan) -> list[Run]:
     out = [k_run("macro", k) for k in plan.k_macro]
+    out += [k_run("macro", k, options=FV) for k in plan.k_macro]
     out += [k_run("micro", k, n_robots=plan.n_robots, seed=s) for k in plan.k_micro for s in range(plan.seeds)]
     return out
 
 
-def curve(ctx: Context, ks, layout: dict | None = None) -> dict[str, np.ndarray]:
-    """Macro eta_poll, eta_waste and ratio at T_EVAL over ``ks``."""
-    res = [ctx.get(k_run("macro", k, layout=layout)) for k in ks]
+def curve(ctx: Context, ks, layout: dict | None = None, options: dict | None = None) -> dict[str, np.ndarray]:
+    """Macro eta_poll, eta_waste and ratio at T_EVAL over ``ks`` (``options``: macro options)."""
+    res = [ctx.get(k_run("macro", k, layout=layout, options=options)) for k in ks]
     return {
         "k": np.asarray(ks, float),
         "eta_poll": np.array([eta_poll(r, T_EVAL) for r in res]),
@@ -64,6 +75,8 @@ def analyse(ctx: Context) -> Section:
     )
     c = curve(ctx, plan.k_macro)
     kp, rp, k1 = summary(c)
+    cf = curve(ctx, plan.k_macro, options=FV)
+    kpf, rpf, k1f = summary(cf)
     micro = {}
     for k in plan.k_micro:
         ens = [ctx.get(k_run("micro", k, n_robots=plan.n_robots, seed=s)) for s in range(plan.seeds)]
@@ -74,6 +87,9 @@ def analyse(ctx: Context) -> Section:
     ax1.plot(c["k"], c["eta_poll"], "-", color="C0", label="eta_poll, macro")
     ax1.plot(c["k"], c["eta_waste"], "-", color="C1", label="eta_waste, macro")
     ax2.plot(c["k"], c["ratio"], "-", color="C2", label="eta_poll / eta_waste, macro")
+    ax1.plot(cf["k"], cf["eta_poll"], ":", color="C0", label="eta_poll, FV (PDE reference)")
+    ax1.plot(cf["k"], cf["eta_waste"], ":", color="C1", label="eta_waste, FV (PDE reference)")
+    ax2.plot(cf["k"], cf["ratio"], ":", color="C2", label="eta_poll / eta_waste, FV (PDE reference)")
     mk = np.array(sorted(micro))
     mean = np.array([micro[k][0] for k in mk])
     sd = np.array([micro[k][1] for k in mk])
@@ -91,11 +107,13 @@ def analyse(ctx: Context) -> Section:
     sec.figures.append((ctx.save(fig, "fig6_efficiency.png"), "Pollination metrics at t = 6.2 s against k."))
     sec.tables.append(
         Table(
-            caption="Macro model at t = 6.2 s",
-            columns=["k", "eta_poll", "eta_waste", "eta_poll / eta_waste"],
+            caption="Macro model at t = 6.2 s: the paper's SPH (h = 1 ft, Euler) and the finite-volume PDE reference",
+            columns=["k", "eta_poll SPH", "eta_waste SPH", "ratio SPH", "eta_poll FV", "eta_waste FV", "ratio FV"],
             rows=[
-                [float(k), float(a), float(b), float(r)]
-                for k, a, b, r in zip(c["k"], c["eta_poll"], c["eta_waste"], c["ratio"])
+                [float(v) for v in row]
+                for row in zip(
+                    c["k"], c["eta_poll"], c["eta_waste"], c["ratio"], cf["eta_poll"], cf["eta_waste"], cf["ratio"]
+                )
             ],
         )
     )
@@ -113,7 +131,13 @@ def analyse(ctx: Context) -> Section:
             columns=["source", "k of peak", "peak ratio", "k where ratio < 1"],
             rows=[
                 ["paper", PAPER_PEAK_K, "not stated", f"> {PAPER_BELOW_ONE_K:g}"],
-                ["macro, measured", kp, rp, sci(k1) if k1 is not None else f"not below 1 up to k = {c['k'][-1]:g}"],
+                ["macro SPH, measured", kp, rp, sci(k1) if k1 is not None else f"not below 1 up to k = {c['k'][-1]:g}"],
+                [
+                    "macro FV, measured",
+                    kpf,
+                    rpf,
+                    sci(k1f) if k1f is not None else f"not below 1 up to k = {cf['k'][-1]:g}",
+                ],
                 [
                     "micro means, measured (grid of k)",
                     micro_peak,
@@ -127,8 +151,8 @@ def analyse(ctx: Context) -> Section:
         Check(
             claim="eta_poll / eta_waste peaks at k = 3",
             paper="k = 3",
-            measured=f"macro peak at k = {kp:.2f} (ratio {rp:.3g}); micro means peak at k = {micro_peak:g} "
-            f"of {[float(k) for k in mk]}",
+            measured=f"macro peak at k = {kp:.2f} (SPH, ratio {rp:.3g}), {kpf:.2f} (FV); micro means peak at "
+            f"k = {micro_peak:g} of {[float(k) for k in mk]}",
             matched=bool(abs(kp - PAPER_PEAK_K) <= 1.0),
             why="Matched within one grid step of the paper's integer k. The peak depends on how long robots "
             "fly inside canopies, i.e. on the unrecoverable canopy size and hive position (see the sensitivity "
@@ -139,7 +163,7 @@ def analyse(ctx: Context) -> Section:
         Check(
             claim="eta_poll / eta_waste falls below 1 for k > 9",
             paper="k > 9",
-            measured=f"macro: below 1 from k = {sci(k1)}",
+            measured=f"macro: below 1 from k = {sci(k1)} (SPH), {sci(k1f)} (FV)",
             matched=None if k1 is None else bool(abs(k1 - PAPER_BELOW_ONE_K) <= 1.5),
             why="The crossing moves with the layout as the peak does.",
         )

@@ -15,8 +15,9 @@ import numpy as np
 import xarray as xr
 
 from adrswarm.compare import compare
-from adrswarm.metrics import eta_poll, eta_waste, time_index
+from adrswarm.metrics import eta_poll, eta_waste, species_mass, time_index
 from adrswarm.plot import plot_mass_bands
+from adrswarm.reproduce.accuracy import fv_run
 from adrswarm.reproduce.common import Check, Context, Section, Table
 from adrswarm.reproduce.plan import population
 from adrswarm.reproduce.runs import Run, run_spec
@@ -36,7 +37,7 @@ def runs(plan) -> list[Run]:
     out = []
     for params in END:
         micro, macro = ensemble_runs(plan, params)
-        out += [*micro, macro]
+        out += [*micro, macro, fv_run(params)]
     return out
 
 
@@ -49,41 +50,29 @@ def analyse(ctx: Context) -> Section:
         intro=f"{n} micro runs ({plan.n_robots} robots) per set; the macro model gives one curve.",
     )
     rows, frows = [], []
-    worst_z = 0.0
+    worst_z = worst_z_fv = 0.0
     for params, t_end in END.items():
         micro_runs, macro_run = ensemble_runs(plan, params)
         ens = [ctx.get(r) for r in micro_runs]
         macro = ctx.get(macro_run)
+        fv = ctx.get(fv_run(params))
         fig = plot_mass_bands(
             ens, SPECIES, reference=macro, title=f"{params}: micro ensemble (band: mean +- sd) and macro (dashed)"
         )
         sec.figures.append((ctx.save(fig, f"variability_{params}.png"), f"{params}: masses of P1, P2, W over time."))
-        quantities = {
-            s: (
-                np.array([float(r["mass"].isel(time=time_index(r, t_end)).sel(species=s)) for r in ens]),
-                float(macro["mass"].isel(time=time_index(macro, t_end)).sel(species=s)),
-            )
-            for s in SPECIES
-        }
-        quantities["eta_poll"] = (np.array([eta_poll(r, t_end) for r in ens]), eta_poll(macro, t_end))
-        quantities["eta_waste"] = (np.array([eta_waste(r, t_end) for r in ens]), eta_waste(macro, t_end))
-        for name, (vals, mac) in quantities.items():
+        metrics = {s: (lambda r, t, s=s: species_mass(r, s, t)) for s in SPECIES}
+        metrics.update({"eta_poll": eta_poll, "eta_waste": eta_waste})
+        for name, f in metrics.items():
+            vals = np.array([f(r, t_end) for r in ens])
             mean, sd = vals.mean(), vals.std(ddof=1)
-            z = (mac - mean) / (sd / np.sqrt(n)) if sd > 0 else 0.0
-            worst_z = max(worst_z, abs(z))
-            rows.append(
-                [
-                    params,
-                    name,
-                    t_end,
-                    float(mean),
-                    float(sd),
-                    float(sd / abs(mean)) if mean else 0.0,
-                    float(mac),
-                    float((mac - mean) / sd) if sd > 0 else 0.0,
-                    float(z),
-                ]
-            )
+            row = [params, name, t_end, float(mean), float(sd), float(sd / abs(mean)) if mean else 0.0]
+            zs = []
+            for ref in (macro, fv):
+                value = float(f(ref, t_end))
+                zs.append((value - mean) / (sd / np.sqrt(n)) if sd > 0 else 0.0)
+                row += [value, float(zs[-1])]
+            worst_z, worst_z_fv = max(worst_z, abs(zs[0])), max(worst_z_fv, abs(zs[1]))
+            rows.append(row)
         mean_field = xr.concat(ens, dim="seed").mean("seed")
         mean_field.attrs = ens[0].attrs
         single = compare(ens[0], macro)
@@ -121,7 +110,7 @@ def analyse(ctx: Context) -> Section:
         Check(
             claim="the macro model predicts the micro model's mean but not its variability",
             paper="stated in the conclusions, not quantified",
-            measured=f"largest |z| of the macro value against the ensemble mean: {worst_z:.2f} ({n} seeds)",
+            measured=f"largest |z| against the ensemble mean ({n} seeds): SPH {worst_z:.1f}, FV {worst_z_fv:.1f}",
             matched=None,
             why="|z| <= 3 means the macro prediction lies within sampling noise of the micro mean; larger |z| "
             "is a systematic micro-macro difference (SPH discretisation, r_sim truncation).",
