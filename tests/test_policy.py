@@ -115,7 +115,19 @@ def test_decision_probability_above_one_is_refused_not_clipped():
         from_scenario(sc)
     assert "c_d dt = k m dt / V_e = 1.13" in str(exc.value)
     assert "raise r_e to at least" in str(exc.value)
-    assert from_scenario(sc, r_e=0.01).encounters[0].decision_probability < 1
+    assert from_scenario(sc, r_e=0.05).encounters[0].decision_probability < 1
+
+
+def test_crowded_canopies_are_refused_when_a_step_could_exceed_probability_one():
+    # 1000 robots and 1000 flowers per plant: m = 6e-3, so c_d dt = 0.568 at r_e = sigma and two
+    # flowers within r_e already exceed 1. In the canopy (x = 0.375) lambda = x pi sigma^2 / m =
+    # 0.0132 flowers are expected within r_e, P(N >= 2) = 8.6e-5 per step, times 1000 robots x 3100
+    # steps: 268 refused steps at most (the micro model does refuse such a run).
+    sc = scenarios.pollination(n_robots=1000, flowers_per_plant=1000)
+    problems = policy_problems(sc)
+    assert len(problems) == 4 and "2 partners (P1, P2, U1, U2) within r_e = 0.0082" in problems[0]
+    assert "up to 268 steps of the run would be refused" in problems[0]
+    assert policy_problems(sc, r_e=2 * 0.0082) == []  # c_d dt = 0.142: 8 flowers needed, never seen
 
 
 def test_constraints_from_scenario_metadata():
@@ -216,7 +228,8 @@ def test_micro_run_from_a_policy_file_reproduces_the_macro_prediction(tmp_path):
     run = apply_policy(sc, load_policy(path))
     assert run.options.micro.encounter == "policy"
     objective = objectives.eta_poll(3.0)
-    ens = ensemble(run, [objective], n=4, seed=5, model="micro", cache=False)
+    # One worker process: it compiles the micro kernels once (numba's disk cache serves the rest).
+    ens = ensemble(run, [objective], n=4, seed=5, model="micro", cache=False, workers=1)
     macro = objective(simulate(sc, model="macro"))
     mean = float(ens["eta_poll_at_3_mean"])
     se = float(ens["eta_poll_at_3_std"]) / math.sqrt(4)

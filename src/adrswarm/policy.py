@@ -325,6 +325,7 @@ def _build(scenario: Scenario, constraints: RobotConstraints, r_e: float | None)
             problems.append(
                 f"{robot} meeting {partner}: the {n} reactions' decision probabilities add up to {total:.6g} > 1"
             )
+    problems.extend(_crowding_problems(scenario, encounters))
     policy = Policy(
         scenario=scenario.name,
         scenario_hash=scenario.hash,
@@ -338,6 +339,47 @@ def _build(scenario: Scenario, constraints: RobotConstraints, r_e: float | None)
         constraints=constraints,
     )
     return policy, problems
+
+
+def _crowding_problems(scenario: Scenario, encounters: list[EncounterPolicy]) -> list[str]:
+    r"""Steps the micro model would refuse: a robot with more stationary partners within r_e
+    than ``1 / (c_d dt)`` has a total probability above 1 in that step (model.md 2.4).
+
+    Partners are Poisson-distributed with mean ``lambda = x V_e / m`` at concentration x; the
+    densest place is bounded by the largest initial total concentration of the robot's partner
+    species in one cell (visits conserve U_k + P_k per cell). The expected number of refused
+    steps is bounded by ``P(N > floor(1 / p)) * robots * steps``; one or more is a problem.
+    """
+    from scipy.stats import poisson
+
+    problems = []
+    if not encounters:
+        return problems
+    x0 = scenario.initial_concentration()
+    names = scenario.species_names
+    robots = float(sum(scenario.initial_counts()[names.index(s)].sum() for s in scenario.mobile_species))
+    steps = scenario.time.n_steps
+    for robot in sorted({e.robot for e in encounters}):
+        mine = [e for e in encounters if e.robot == robot and not e.partner_mobile]
+        if not mine:
+            continue
+        partners = sorted({e.partner for e in mine})
+        density = float(x0[[names.index(q) for q in partners]].sum(axis=0).max())
+        p = max(e.decision_probability for e in mine)
+        r_e, V_e = mine[0].r_e, mine[0].V_e
+        lam = density * V_e / scenario.mass
+        crowd = math.floor(1.0 / p) if p > 0 else math.inf
+        if not math.isfinite(crowd) or lam == 0:
+            continue
+        expected = float(poisson.sf(crowd, lam)) * robots * steps
+        if expected >= 1:
+            problems.append(
+                f"task {robot}: with c_d dt = {p:.4g}, {crowd + 1} partners ({', '.join(partners)}) within "
+                f"r_e = {r_e:.4g} make a step's total probability exceed 1; at the densest place "
+                f"{lam:.3g} are expected within r_e, so up to {expected:.3g} steps of the run would be refused; "
+                "raise r_e (a larger sensing radius lowers c_d dt)"
+            )
+    return problems
 
 
 def policy_problems(

@@ -361,6 +361,9 @@ def optimize_cmd(
         click.echo(f"optimum: {json.dumps(optimum)}  -> {s['out']}")
         assignment = {t: optimum[v.name] for v in variables for t in v.targets}
         evaluator = Evaluator(s["template"], tuple(s["objectives"]), model, s["options"], None, tuple(s["ties"]))
+        if not (policy_out or verify):
+            return
+        # The optimum's policy; an unflyable one stops here with every reason (the Dataset is saved).
         policy = from_scenario(evaluator.scenario(assignment), constraints=s["constraints"], r_e=r_e)
         if policy_out:
             click.echo(f"policy of the optimum -> {save_policy(policy, policy_out, overwrite=overwrite)}")

@@ -50,6 +50,9 @@ def open_client(
         threads_per_worker=1,
         processes=processes,
         dashboard_address=None,
+        # The scheduler serves /health on an HTTP port even without a dashboard: take a free one,
+        # not 8787, which another cluster on the machine may hold.
+        scheduler_kwargs={"dashboard_address": ":0"},
         silence_logs=logging.ERROR,
         **kwargs,
     )
