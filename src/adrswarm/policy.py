@@ -47,6 +47,7 @@ __all__ = [
     "load_policy",
     "ball_volume",
     "max_speed",
+    "flight_speed",
     "policy_cmd",
 ]
 
@@ -203,8 +204,10 @@ def max_speed(scenario: Scenario, motion) -> float:
     return float(max(np.linalg.norm(field(pts, t), axis=1).max() for t in times))
 
 
-def _flight_speed(speed: float, D: float, dt: float) -> float:
-    return speed + 2.0 * math.sqrt(2.0 * D * dt) / dt
+def flight_speed(scenario: Scenario, motion) -> float:
+    """``max|v| + 2 sigma / dt`` of a motion, ``sigma = sqrt(2 D dt)`` [length/time] (model.md 5.3)."""
+    dt = scenario.time.dt
+    return max_speed(scenario, motion) + 2.0 * math.sqrt(2.0 * motion.D * dt) / dt
 
 
 def _equation_key(equation: str) -> str:
@@ -235,7 +238,7 @@ def _build(scenario: Scenario, constraints: RobotConstraints, r_e: float | None)
             )
         D_act = max(D_act, 0.0)
         speed = max_speed(scenario, motion)
-        fs = _flight_speed(speed, D, dt)
+        fs = flight_speed(scenario, motion)
         vmax = constraints.max_flight_speed
         if vmax is not None and fs > vmax * (1 + _RTOL):
             problems.append(

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from adrswarm.design.cache import ResultCache, cache_key
 from adrswarm.design.objectives import Objective
 from adrswarm.design.variables import InfeasibleDesign, ScenarioTemplate
-from adrswarm.policy import RobotConstraints, max_speed, policy_problems
+from adrswarm.policy import RobotConstraints, flight_speed, policy_problems
 from adrswarm.scenario import Scenario, ScenarioError
 
 __all__ = ["Evaluator", "Outcome", "RunSpec", "run_one"]
@@ -155,12 +155,10 @@ class Evaluator:
         return scenario
 
     def _derived(self, scenario: Scenario) -> dict:
-        dt = scenario.time.dt
         out = {"flight_speed": 0.0}
         for name, motion in scenario.motions.items():
             out[f"D_{name}"] = motion.D
-            speed = max_speed(scenario, motion) + 2.0 * math.sqrt(2.0 * motion.D * dt) / dt
-            out["flight_speed"] = max(out["flight_speed"], speed)
+            out["flight_speed"] = max(out["flight_speed"], flight_speed(scenario, motion))
         return out
 
     def prepare(
