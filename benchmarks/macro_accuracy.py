@@ -74,6 +74,15 @@ def configurations(quick: bool, sph_fine: bool) -> list[dict]:
                 "options": {"method": "fv", "fv": {"refine": r, "courant": 1.0, "reaction_integrator": "rk2"}},
             }
         )
+    for r in [2] if quick else [2, 4]:  # the fixed-grid scheme for general fields, for comparison
+        out.append(
+            {
+                "family": "fv-flux",
+                "level": r,
+                "label": f"FV flux refine={r} rk4",
+                "options": {"method": "fv", "fv": {"refine": r, "advection": "flux"}},
+            }
+        )
     return out
 
 
@@ -201,7 +210,13 @@ def plot(report: dict, path: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    styles = {"sph": ("D", "C1"), "fv": ("o", "C0"), "fv-c2": ("^", "C2"), "fv-rk2": ("v", "C4")}
+    styles = {
+        "sph": ("D", "C1"),
+        "fv": ("o", "C0"),
+        "fv-c2": ("^", "C2"),
+        "fv-rk2": ("v", "C4"),
+        "fv-flux": ("P", "C5"),
+    }
     fig, axes = plt.subplots(1, len(report["cases"]), figsize=(11, 4.4), sharey=True)
     for ax, (case, data) in zip(np.atleast_1d(axes), report["cases"].items()):
         families: dict[str, list[dict]] = {}
