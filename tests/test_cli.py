@@ -40,14 +40,14 @@ def test_run_under_an_exported_policy(tmp_path):
     policy = tmp_path / "policy.json"
     # The policy fixes per-robot probabilities c_d dt = k m dt / V_e; the same population (so
     # the same m) must give back the same k.
-    res = CliRunner().invoke(main, ["policy", "pollination", "--out", str(policy), "-p", "k=4", "-p", "n_robots=300"])
+    res = CliRunner().invoke(main, ["policy", "pollination", "--out", str(policy), "-p", "k=4"])
     assert res.exit_code == 0, res.output
     out = tmp_path / "micro.nc"
     args = ["run", "pollination", "--model", "micro", "--out", str(out), "--seed", "1", "--policy", str(policy)]
-    res = CliRunner().invoke(main, args + ["-p", "n_robots=300", "-p", "t_end=0.1"])
+    res = CliRunner().invoke(main, args + ["-p", "t_end=0.1"])
     assert res.exit_code == 0, res.output
     ds = load_result(out)
     sc = scenario_of(ds)
     assert sc.options.micro.encounter == "policy"
     assert [r.k for r in sc.reactions] == pytest.approx([4.0] * 16, rel=1e-12)
-    assert int(ds["count"].sel(species=["B0", "B1", "B2", "B3"]).isel(time=-1).sum()) == 300
+    assert int(ds["count"].sel(species=["B0", "B1", "B2", "B3"]).isel(time=-1).sum()) == 10_000
