@@ -63,7 +63,7 @@ def reproduce(
     e.g. ``{"micro": "wellmixed"}``; the report's header then says its numbers are not the models'.
     """
     from adrswarm import __version__
-    from adrswarm.reproduce.common import Context
+    from adrswarm.reproduce.common import Context, MissingRun
     from adrswarm.reproduce.plan import plan_for
     from adrswarm.reproduce.report import load_sections, write_report
     from adrswarm.reproduce.runs import execute
@@ -101,8 +101,9 @@ def reproduce(
         t0 = time.perf_counter()
         try:
             section = _step(n)[1](ctx)
-        except KeyError as exc:  # a run it needs failed
-            failed[n] = f"a run failed: {exc}; " + "; ".join(f"{k}: {v}" for k, v in ctx.failures.items())
+        except MissingRun as exc:  # a run it needs failed
+            failed[n] = str(exc)
+            _say(progress, f"[reproduce] {n} failed: {failed[n]}")
             continue
         except Exception as exc:  # one broken step must not lose the others' report
             failed[n] = f"{type(exc).__name__}: {exc}"
@@ -135,9 +136,13 @@ def reproduce(
 
 
 def _revision() -> str:
-    """The git commit of the package source, if it is a checkout (provenance of the numbers)."""
+    """The git commit of the package source, if it is a checkout (provenance of the numbers);
+    ``ADRSWARM_REVISION`` names it for a source tree exported from git (``git archive``)."""
+    import os
     import subprocess
 
+    if os.environ.get("ADRSWARM_REVISION"):
+        return f"commit {os.environ['ADRSWARM_REVISION']} (exported tree)"
     here = Path(__file__).resolve().parent
     try:
         rev = subprocess.run(

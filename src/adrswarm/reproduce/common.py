@@ -20,7 +20,18 @@ from adrswarm.plot import save_figure
 from adrswarm.reproduce.plan import Plan
 from adrswarm.reproduce.runs import Run, load
 
-__all__ = ["Context", "Section", "Table", "Check", "peak", "crossing", "power_fit", "sci", "number"]
+__all__ = ["Context", "Section", "Table", "Check", "MissingRun", "peak", "crossing", "power_fit", "sci", "number"]
+
+
+class MissingRun(KeyError):
+    """A step needs a run that was not executed or failed; ``key`` names it."""
+
+    def __init__(self, key: str, reason: str):
+        super().__init__(key)
+        self.key, self.reason = key, reason
+
+    def __str__(self) -> str:
+        return f"run {self.key} is missing: {self.reason}"
 
 
 @dataclass
@@ -104,7 +115,7 @@ class Context:
     def get(self, run: Run) -> xr.Dataset:
         """The saved Result of ``run`` (it must have been executed)."""
         if run.key not in self.paths:
-            raise KeyError(f"run {run.key} was not executed")
+            raise MissingRun(run.key, self.failures.get(run.key, "not executed"))
         return load(self.paths[run.key])
 
     def save(self, fig, name: str) -> str:
