@@ -127,9 +127,42 @@ def test_no_diffusion_uniform_fields_reproduce_well_mixed(method, integrator, dt
     assert set(diff["species"].values) == {"A", "B", "S", "P"}
 
 
-def test_boundary_kinds_other_than_open_are_refused():
+def test_reflecting_boundaries_are_refused():
     with pytest.raises(ScenarioError, match="'reflecting' on the lower side of axis 0 is not implemented"):
         adrswarm.simulate(pollination(boundary="reflecting"), model="macro")
+
+
+def test_periodic_pollination_conserves_and_wraps():
+    # Periodic in x and y: the sets tile the field (100 x 36 each), the swarm flies out on the
+    # right and back in on the left. n is the same at every particle of a periodic lattice, so
+    # the harmonic-mean Laplacian conserves mass exactly (round-off only).
+    sc = pollination("par1", boundary="periodic", t_end=8.0, output_every=2.0).with_options("macro", particle_sets={})
+    res = adrswarm.simulate(sc, model="macro", method="sph", integrator="rk4", dt=0.02)
+    sets = json.loads(res.attrs["particle_sets"])
+    assert sets["flight"]["particles"] == 100 * 36 and sets["flight"]["region"] == [[0.0, 0.0], [49.5, 17.5]]
+    m = res["mass"]
+    robots = m.sel(species=ROBOTS).sum("species").values
+    np.testing.assert_allclose(robots, robots[0], rtol=1e-12)
+    for k in (1, 2):
+        total = (m.sel(species=f"U{k}") + m.sel(species=f"P{k}")).values
+        np.testing.assert_allclose(total, total[0], rtol=1e-12)
+    # At t = 8 s the swarm (hive x = 1..3, v t = 65.6 ft) has wrapped once: it sits near x = 17.
+    b = res["concentration"].sel(species=ROBOTS).sum("species").isel(time=-1).sum("y")
+    assert 15.0 < float(b["x"][int(np.argmax(b.values))]) < 20.0
+
+
+def test_periodic_errors():
+    with pytest.raises(ScenarioError, match="must span \\[0, 49.5\\]"):
+        adrswarm.simulate(pollination(boundary="periodic", t_end=0.1), model="macro")
+    odd = pollination(boundary="periodic", t_end=0.1, field_size=(50.25, 18.0)).with_options("macro", particle_sets={})
+    with pytest.raises(ScenarioError, match="whole number of lattice spacings"):
+        adrswarm.simulate(odd, model="macro")
+    swirl = _uniform_scenario().replace(
+        domain={"lower": [0.0, 0.0], "upper": [20.0, 20.0], "boundary": "periodic"},
+        motions={"drift": {"velocity": ["0.1 * y", 0.0]}},
+    )
+    with pytest.raises(ScenarioError, match="does not depend on position"):
+        adrswarm.simulate(swirl, model="macro")
 
 
 def test_stability_bound_is_enforced_and_named():

@@ -217,3 +217,109 @@ def _reaction(eq, k):
     from adrswarm.network import Reaction
 
     return Reaction.parse(eq, k)
+
+
+def periodic_gaussian(points, t, D, L, v=8.2, s0=2.0, centre=10.0):
+    """Exact periodic solution on [0, L)^d: the sum of the images of the Gaussian pulse."""
+    out = np.ones(len(points))
+    s2 = s0**2 + 2 * D * t
+    for a in range(points.shape[1]):
+        x = points[:, a] - centre - (v * t if a == 0 else 0.0)
+        out *= sum(np.exp(-((x + m * L) ** 2) / (2 * s2)) for m in range(-6, 7)) / np.sqrt(2 * np.pi * s2)
+    return out
+
+
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+@pytest.mark.parametrize("dim", [1, 2])
+def test_periodic_pulse_matches_and_conserves_mass_exactly(dim, integrator):
+    # The pulse crosses the 20 ft period twice in 5 s.
+    L, D = 20.0, 0.5
+    field = VelocityField.from_spec([8.2] + [0.0] * (dim - 1))
+    ps = ParticleSet.on_lattice(
+        "flow",
+        [0],
+        np.zeros(dim),
+        np.full(dim, L - 0.5),
+        0.5,
+        lambda p: periodic_gaussian(p, 0.0, D, L)[:, None],
+        [D],
+        field,
+    )
+    period = (np.zeros(dim), np.full(dim, L))
+    system = SPHSystem([ps], CubicSpline(1.0, dim), compile_network(["A"], [True], []), period=period)
+    assert np.ptp(system.geometry[0].n) < 1e-12 * system.geometry[0].n[0]  # no edges: one n
+    s0 = system.initial_state()
+    state = system.advance(s0, 0.0, 5.0, 0.01, integrator)
+    exact = periodic_gaussian(system.world_positions(state, 0), 5.0, D, L)
+    # Measured 0.7 % (1-D) and 1.2 % (2-D), as in the open-space pulse tests.
+    assert np.abs(state[0][0][:, 0] - exact).sum() / exact.sum() < 0.02
+    # Uniform n: the harmonic-mean Laplacian conserves sum x / n exactly (round-off only).
+    assert system.masses(state)[0] == pytest.approx(system.masses(s0)[0], rel=1e-13)
+    # Sampling near the box's ends sees the images: the field is continuous across x = 0 = L.
+    ends = system.sample(state, np.array([[1e-9] * dim, [L - 1e-9] * dim]))[0]
+    assert ends[0] == pytest.approx(ends[1], rel=1e-6)
+
+
+def test_periodic_cross_set_matches_a_wide_open_system():
+    # A stationary target S on [0, 12) (periodic in x) and a swarm drifting in +x: the same as an
+    # open system that repeats swarm and target three times along x, in its middle copy (the
+    # outer copies' far edges are > 2 supports away and cut only negligible numerical tails).
+    def build(periodic):
+        net = compile_network(["A", "B", "S", "W"], [True, True, False, False], list(_reactions()))
+        field = VelocityField.from_spec([1.3, 0.0])
+        bump = lambda p: sum(  # noqa: E731
+            np.exp(-((p[:, 0] - 4.0 - c) ** 2 + (p[:, 1] - 4.5) ** 2) / 2.0) for c in (-12.0, 0.0, 12.0)
+        )
+        stripe = lambda p: (np.mod(p[:, 0], 12.0) > 6.0) * 0.7  # noqa: E731
+        if periodic:
+            mob = ParticleSet.on_lattice(
+                "m",
+                [0, 1],
+                (0.0, -6.0),
+                (11.5, 15.0),
+                0.5,
+                lambda p: np.stack([bump(p), 0 * bump(p)], axis=1),
+                [0.05, 0.02],
+                field,
+            )
+            sta = ParticleSet.on_lattice(
+                "stationary",
+                [2, 3],
+                (0.0, -6.0),
+                (11.5, 15.0),
+                0.5,
+                lambda p: np.stack([stripe(p), 0 * p[:, 0]], axis=1),
+                [0.0, 0.0],
+            )
+            period = ((0.0, -6.0), (12.0, 0.0))
+            return SPHSystem([sta, mob], CubicSpline(1.0, 2), net, period=period)
+        mob = ParticleSet.on_lattice(
+            "m",
+            [0, 1],
+            (-12.0, -6.0),
+            (23.5, 15.0),
+            0.5,
+            lambda p: np.stack([bump(p), 0 * bump(p)], axis=1),
+            [0.05, 0.02],
+            field,
+        )
+        sta = ParticleSet.on_lattice(
+            "stationary",
+            [2, 3],
+            (-12.0, -6.0),
+            (23.5, 15.0),
+            0.5,
+            lambda p: np.stack([stripe(p), 0 * p[:, 0]], axis=1),
+            [0.0, 0.0],
+        )
+        return SPHSystem([sta, mob], CubicSpline(1.0, 2), net)
+
+    per, wide = build(True), build(False)
+    sp = per.advance(per.initial_state(), 0.0, 3.0, 0.02, "rk4")
+    sw = wide.advance(wide.initial_state(), 0.0, 3.0, 0.02, "rk4")
+    # Compare the periodic particles with the middle copy [0, 12) of the wide system.
+    for si in range(2):
+        xw = sw[si][0]
+        pw = wide.sets[si].points
+        middle = (pw[:, 0] >= -1e-9) & (pw[:, 0] < 12.0 - 1e-9)
+        np.testing.assert_allclose(sp[si][0], xw[middle], rtol=1e-7, atol=1e-9)

@@ -73,23 +73,24 @@ def distance(a, b, shift):
 
 
 @jit
-def neighbour_csr(points, starts, order, lower, cell_size, shape, radius):
-    """All pairs within ``radius`` (< cell_size) of each point, as CSR ``(ptr [n+1], idx, dist)``."""
-    n, d = points.shape
-    buf = np.empty(max(n, 1), dtype=np.int64)
-    counts = np.zeros(n + 1, dtype=np.int64)
-    for i in range(n):
-        counts[i + 1] = query_radius(points, starts, order, lower, cell_size, shape, points[i], radius, buf)
+def neighbour_csr(queries, points, starts, order, lower, cell_size, shape, radius):
+    """For each query point, the points within ``radius`` (<= cell_size) as CSR
+    ``(ptr [nq+1], idx, dist)``; ``points`` is what the cell list was built over."""
+    nq, d = queries.shape
+    buf = np.empty(max(points.shape[0], 1), dtype=np.int64)
+    counts = np.zeros(nq + 1, dtype=np.int64)
+    for i in range(nq):
+        counts[i + 1] = query_radius(points, starts, order, lower, cell_size, shape, queries[i], radius, buf)
     ptr = np.cumsum(counts)
-    idx = np.empty(ptr[n], dtype=np.int64)
-    dist = np.empty(ptr[n], dtype=np.float64)
+    idx = np.empty(ptr[nq], dtype=np.int64)
+    dist = np.empty(ptr[nq], dtype=np.float64)
     zero = np.zeros(d)
-    for i in range(n):
-        m = query_radius(points, starts, order, lower, cell_size, shape, points[i], radius, buf)
+    for i in range(nq):
+        m = query_radius(points, starts, order, lower, cell_size, shape, queries[i], radius, buf)
         for p in range(m):
             j = buf[p]
             idx[ptr[i] + p] = j
-            dist[ptr[i] + p] = distance(points[i], points[j], zero)
+            dist[ptr[i] + p] = distance(queries[i], points[j], zero)
     return ptr, idx, dist
 
 
@@ -335,9 +336,10 @@ def coincident(points, ref, shift, starts, order, lower, cell_size, shape, tol, 
 
 
 @jit
-def lattice_coincident(points, origin, shift, dr, shape, tol, out):
+def lattice_coincident(points, origin, shift, dr, shape, tol, wrap, out):
     """out[a] = index of the lattice point ``origin + shift + dr * I`` within tol [length] of
-    points[a] on every axis, or -1; overwrites out [G]."""
+    points[a] on every axis, or -1 (``I`` modulo the lattice on axes with ``wrap``); overwrites
+    out [G]."""
     g, d = points.shape
     for a in range(g):
         flat = 0
@@ -346,7 +348,10 @@ def lattice_coincident(points, origin, shift, dr, shape, tol, out):
         for k in range(d):
             u = (points[a, k] - origin[k] - shift[k]) / dr
             r = np.floor(u + 0.5)
-            if abs(u - r) * dr > tol or r < 0 or r >= shape[k]:
+            close = abs(u - r) * dr <= tol
+            if wrap[k]:
+                r = r % shape[k]
+            if not close or r < 0 or r >= shape[k]:
                 hit = False
                 break
             flat += int(r) * stride
@@ -482,14 +487,17 @@ def add_columns(acc, cols, out):
 
 
 @jit
-def lattice_pairs(act_p, p_shape, q_shape, base, row_k, row_lo, row_len, row_off, row_w, xqn, xpn, dst_p, X_p, acc_q):
+def lattice_pairs(
+    act_p, p_shape, q_shape, base, row_k, row_lo, row_len, row_off, row_w, xqn, xpn, dst_p, X_p, acc_q, wrap
+):
     """Cross-set interpolation (13) between two lattices of the same spacing in rigid relative
     motion. Particle ``i`` of P (lattice index ``I``) and ``J = I + base + k`` of Q are at
     distance ``dr |frac - k|``; the stencil rows of :func:`lattice_stencil` give the weights.
 
     For each active ``i`` of P and each stencil entry inside Q's lattice:
     ``X_p[i, dst_p] += w xqn[J]`` (xqn = Q's needed values / n_q) and
-    ``acc_q[J] += w xpn[i]`` (xpn = P's values needed by Q, / n_p).
+    ``acc_q[J] += w xpn[i]`` (xpn = P's values needed by Q, / n_p). On axes with ``wrap[a]``
+    (periodic, both lattices spanning the period) ``J`` is taken modulo Q's lattice.
     """
     d = p_shape.shape[0]
     cq = xqn.shape[1]
@@ -509,7 +517,7 @@ def lattice_pairs(act_p, p_shape, q_shape, base, row_k, row_lo, row_len, row_off
         for a in range(d):
             I[a] = code % p_shape[a] + base[a]
             code //= p_shape[a]
-            if I[a] + reach < 0 or I[a] - reach >= q_shape[a]:
+            if not wrap[a] and (I[a] + reach < 0 or I[a] - reach >= q_shape[a]):
                 far = True
         if far:
             continue  # no particle of Q within reach
@@ -521,7 +529,9 @@ def lattice_pairs(act_p, p_shape, q_shape, base, row_k, row_lo, row_len, row_off
             inside = True
             for a in range(1, d):
                 c_ = I[a] + row_k[r, a - 1]
-                if c_ < 0 or c_ >= q_shape[a]:
+                if wrap[a]:
+                    c_ %= q_shape[a]
+                elif c_ < 0 or c_ >= q_shape[a]:
                     inside = False
                     break
                 rest += c_ * stride
@@ -530,6 +540,15 @@ def lattice_pairs(act_p, p_shape, q_shape, base, row_k, row_lo, row_len, row_off
                 continue
             lo = row_lo[r]
             hi = lo + row_len[r] - 1
+            if wrap[0]:
+                for kx in range(lo, hi + 1):
+                    j = rest + (I[0] + kx) % nxq
+                    w = row_w[row_off[r] - lo + kx]
+                    for c in range(cq):
+                        acc[c] += w * xqn[j, c]
+                    for c in range(cp):
+                        acc_q[j, c] += w * xpn[i, c]
+                continue
             k0 = max(lo, -I[0])
             k1 = min(hi, nxq - 1 - I[0])
             off = row_off[r] - lo

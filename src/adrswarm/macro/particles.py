@@ -40,6 +40,24 @@ def lattice(lower, upper, dr: float) -> np.ndarray:
     return np.stack([m.ravel() for m in reversed(mesh)], axis=1)
 
 
+def periodic_images(points: np.ndarray, lower, length, reach: float) -> tuple[np.ndarray, np.ndarray]:
+    """The points followed by their copies shifted by one period along each periodic axis
+    (``length > 0``) that fall within ``reach`` of the box; corners come from applying the axes
+    in turn. Returns ``(images [N, d], owner [N])`` with ``owner[:n] = arange(n)``."""
+    pts = np.asarray(points, dtype=np.float64)
+    owner = np.arange(len(pts))
+    lower = np.asarray(lower, dtype=np.float64)
+    length = np.asarray(length, dtype=np.float64)
+    for a in np.flatnonzero(length > 0):
+        lo, L = lower[a], length[a]
+        up = pts[:, a] < lo + reach
+        down = pts[:, a] >= lo + L - reach
+        add = [pts, pts[up] + L * np.eye(len(lower))[a], pts[down] - L * np.eye(len(lower))[a]]
+        owner = np.concatenate([owner, owner[up], owner[down]])
+        pts = np.concatenate(add)
+    return np.ascontiguousarray(pts), owner
+
+
 @dataclass
 class Geometry:
     """Neighbour structure of a set at given positions.
@@ -60,22 +78,34 @@ class Geometry:
     pi: np.ndarray
     pj: np.ndarray
     pc: np.ndarray
+    owner: np.ndarray | None = None
     _wide: dict = field(default_factory=dict, repr=False)
 
     @classmethod
-    def build(cls, points: np.ndarray, kernel: CubicSpline) -> Geometry:
-        """Neighbours, densities and Laplacian coefficients of ``points`` [n, d]."""
+    def build(cls, points: np.ndarray, kernel: CubicSpline, period=None) -> Geometry:
+        """Neighbours, densities and Laplacian coefficients of ``points`` [n, d].
+
+        period : ``(lower [d], length [d])`` of a periodic box (length 0 on open axes), or None.
+        Points must then lie in ``[lower, lower + length)`` on the periodic axes; ``cells`` is
+        built over the points and their periodic images within the support of the box, and
+        ``owner`` [n_images] maps those back to particle indices.
+        """
         points = np.ascontiguousarray(points, dtype=np.float64)
-        cells = CellList(points, kernel.radius)
+        images, owner = points, None
+        if period is not None:
+            images, owner = periodic_images(points, period[0], period[1], kernel.radius)
+        cells = CellList(images, kernel.radius)
         ptr, idx, dist = K.neighbour_csr(
-            points, cells.starts, cells.order, cells.lower, cells.cell_size, cells.shape, kernel.radius
+            points, images, cells.starts, cells.order, cells.lower, cells.cell_size, cells.shape, kernel.radius
         )
+        if owner is not None:
+            idx = np.ascontiguousarray(owner[idx])
         n = np.empty(len(points))
         K.number_density(ptr, dist, kernel.hk, kernel.alpha, n)
         coef = np.empty(len(idx))
         row_max = K.laplacian_coefficients(ptr, idx, dist, n, kernel.hk, kernel.alpha, coef)
         pi, pj, pc = K.half_pairs(ptr, idx, coef)
-        return cls(points, cells, ptr, idx, dist, n, coef, float(row_max), pi, pj, pc)
+        return cls(images, cells, ptr, idx, dist, n, coef, float(row_max), pi, pj, pc, owner)
 
     def wide_cells(self, cell_size: float) -> CellList:
         """A cell list over the same points with larger cells (for searches with a skin)."""

@@ -5,12 +5,16 @@ spacing ``dr = h / h0``, explicit Euler at the scenario's dt); ``"sph"`` is the 
 discretisation with the chosen ``integrator`` and ``dt``; ``"fv"`` hands over to the
 finite-volume backend :mod:`adrswarm.macro.finite_volume`.
 
-Boundaries. The particles are a Lagrangian discretisation of the problem on the whole space: a
-set's particles follow their field wherever it takes them and keep their mass; the domain only
-fixes the output grid (and the default lattices). This is what ``open`` means here (robots fly
-on past the field; masses are totals over the particle sets, including mass that has left the
-domain). ``reflecting`` and ``periodic`` boundaries are not implemented for SPH (they need
-mirror or ghost particles): a scenario with either raises :class:`ScenarioError`.
+Boundaries. ``open``: the particles are a Lagrangian discretisation of the problem on the
+whole space: a set's particles follow their field wherever it takes them and keep their mass;
+the domain only fixes the output grid (and the default lattices). Robots fly on past the field,
+and masses are totals over the particle sets, including mass that has left the domain.
+``periodic`` (both sides of an axis): every set's lattice tiles the period on that axis
+(``[lower, upper - dr]``, so ``upper - lower`` must be a whole number of ``dr``), positions are
+taken modulo the period, and neighbours, cross-set sums and outputs see the periodic images;
+fields that depend on position (re-meshed sets) are refused there. ``reflecting`` is not
+implemented for SPH (it needs mirror particles): a scenario with it raises
+:class:`ScenarioError`.
 
 Output: at each output time, each species is sampled at the output cell centres from its set by
 SPH interpolation (13), except at cells whose centre carries a particle of the set, which take
@@ -93,7 +97,7 @@ def particle_regions(scenario, options: MacroOptions) -> dict[str, tuple[np.ndar
         if problems:
             continue
         if given:
-            out[label] = (np.asarray(given[0].lower, float), np.asarray(given[0].upper, float))
+            out[label] = (np.array(given[0].lower, dtype=float), np.array(given[0].upper, dtype=float))
             continue
         if field is None:
             out[label] = (lower_dom.copy(), upper_dom.copy())
@@ -118,9 +122,35 @@ def particle_regions(scenario, options: MacroOptions) -> dict[str, tuple[np.ndar
         lo = lower_dom + dr * np.floor((lo - margin - lower_dom) / dr + 1e-9)
         hi = lower_dom + dr * np.ceil((hi + margin - lower_dom) / dr - 1e-9)
         out[label] = (lo, hi)
+    # Periodic axes: every set tiles the period, [lower, upper - dr] (upper is lower's image).
+    periodic = _periodic_axes(scenario)
+    for a in np.flatnonzero(periodic):
+        length = upper_dom[a] - lower_dom[a]
+        if abs(length / dr - round(length / dr)) > 1e-9 * length / dr:
+            problems.append(
+                f"domain: the periodic axis {a} (length {length:g}) must hold a whole number of lattice "
+                f"spacings h / h0 = {dr:g}"
+            )
+            continue
+        for label in out:
+            user = options.particle_sets.get(label)
+            if user is not None and not (
+                np.isclose(user.lower[a], lower_dom[a]) and np.isclose(user.upper[a], upper_dom[a] - dr)
+            ):
+                problems.append(
+                    f"options.macro.particle_sets.{label}: on the periodic axis {a} a set must span "
+                    f"[{lower_dom[a]:g}, {upper_dom[a] - dr:g}] (the period less one spacing), got "
+                    f"[{user.lower[a]:g}, {user.upper[a]:g}]"
+                )
+            out[label][0][a], out[label][1][a] = lower_dom[a], upper_dom[a] - dr
     if problems:
         raise ScenarioError(problems)
     return out
+
+
+def _periodic_axes(scenario) -> np.ndarray:
+    """bool [d]: axes whose boundary is periodic (the scenario enforces both sides)."""
+    return np.array([lo == "periodic" for lo, _ in scenario.domain.boundaries()])
 
 
 def build_system(scenario, options: MacroOptions) -> SPHSystem:
@@ -144,7 +174,15 @@ def build_system(scenario, options: MacroOptions) -> SPHSystem:
                 field,
             )
         )
-    return SPHSystem(sets, kernel, scenario.network)
+    periodic = _periodic_axes(scenario)
+    period = None
+    if periodic.any():
+        lower = np.asarray(scenario.domain.lower, dtype=np.float64)
+        period = (lower, np.where(periodic, np.asarray(scenario.domain.upper) - lower, 0.0))
+    try:
+        return SPHSystem(sets, kernel, scenario.network, period=period)
+    except ValueError as exc:
+        raise ScenarioError([f"domain.boundary: {exc}"]) from None
 
 
 def step_plan(times: np.ndarray, dt: float) -> list[tuple[int, float]]:
@@ -167,10 +205,10 @@ def _check(scenario, options: MacroOptions) -> list[str]:
     problems = []
     for a, (lo, hi) in enumerate(scenario.domain.boundaries()):
         for side, kind in (("lower", lo), ("upper", hi)):
-            if kind != "open":
+            if kind == "reflecting":
                 problems.append(
-                    f"domain.boundary: {kind!r} on the {side} side of axis {a} is not implemented by the SPH "
-                    "solver (only 'open': particles discretise the unbounded problem); use method='fv' or 'open'"
+                    f"domain.boundary: 'reflecting' on the {side} side of axis {a} is not implemented by the SPH "
+                    "solver (it needs mirror particles); use 'open' or 'periodic', or method='fv'"
                 )
     if options.method == "paper":
         if options.integrator != "euler":

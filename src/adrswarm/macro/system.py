@@ -109,13 +109,29 @@ class SPHSystem:
     cross-set candidate pairs (default a quarter of the support), so that the cell-list search
     runs again only when two rigid sets have moved by more than the skin relative to each other;
     use_lattice : when two rigid sets lie on lattices of one spacing, sum over the fixed stencil of
-    lattice offsets instead of searching pairs (the same sums; False forces the pair search).
+    lattice offsets instead of searching pairs (the same sums; False forces the pair search);
+    period : ``(lower [d], length [d])`` of a periodic box, length 0 on open axes, or None: then
+    every set must be a rigid lattice that tiles each period (``lattice(lower, lower + length -
+    dr, dr)`` on that axis), neighbours are found among periodic images and cross-set lattice
+    indices wrap.
     """
 
     def __init__(
-        self, sets: list[ParticleSet], kernel: CubicSpline, network, skin: float | None = None, use_lattice: bool = True
+        self,
+        sets: list[ParticleSet],
+        kernel: CubicSpline,
+        network,
+        skin: float | None = None,
+        use_lattice: bool = True,
+        period=None,
     ):
         self.sets = sets
+        self.dim = sets[0].points.shape[1]
+        self.period = None if period is None else tuple(np.asarray(v, dtype=np.float64) for v in period)
+        self.periodic = self.period is not None and bool(np.any(self.period[1] > 0))
+        self.wrap = np.zeros(self.dim, dtype=np.int64) if not self.periodic else (self.period[1] > 0).astype(np.int64)
+        if self.periodic:
+            self._check_periodic()
         self.use_lattice = bool(use_lattice)
         #: Verlet skin [length] of the cross-set candidate lists; rebuilt when sets move by more.
         self.skin = 0.25 * kernel.radius if skin is None else float(skin)
@@ -131,9 +147,27 @@ class SPHSystem:
         if np.any(owner < 0):
             raise ValueError("every species must belong to a particle set")
         self.owner = owner
-        self.dim = sets[0].points.shape[1]
-        self.geometry = [Geometry.build(s.points, kernel) for s in sets]
+        period = self.period if self.periodic else None
+        self.geometry = [Geometry.build(s.points, kernel, period) for s in sets]
         self._plan()
+        if self.periodic and not all(p.lattice for p in self.pairs):
+            raise ValueError("periodic boundaries need every pair of particle sets on lattices of one spacing")
+
+    def _check_periodic(self):
+        """Periodic axes: every set a rigid lattice that tiles the period from the box's lower end."""
+        lower, length = self.period
+        for s in self.sets:
+            if s.moving and not s.rigid:
+                raise ValueError(f"set {s.name!r}: periodic boundaries need a field that does not depend on position")
+            if s.grid is None:
+                raise ValueError(f"set {s.name!r}: periodic boundaries need a particle set on a lattice")
+            origin, shape, dr = s.grid
+            for a in np.flatnonzero(length > 0):
+                if abs(origin[a] - lower[a]) > 1e-9 * dr or abs(shape[a] * dr - length[a]) > 1e-9 * length[a]:
+                    raise ValueError(
+                        f"set {s.name!r}: on periodic axis {a} the lattice must start at {lower[a]} and tile the "
+                        f"period {length[a]} with spacing {dr} (got origin {origin[a]}, {shape[a]} points)"
+                    )
 
     # ---------------------------------------------------------------- planning
     def _plan(self):
@@ -348,7 +382,7 @@ class SPHSystem:
         xpn = np.empty((len(xp), cp))
         K.scaled_columns(xp, src_pq, geos[p].n, xpn)
         acc_q = np.zeros((len(xq), cp))
-        K.lattice_pairs(act, shp, shq, base.astype(np.int64), *rows, xqn, xpn, dst_qp, X[p], acc_q)
+        K.lattice_pairs(act, shp, shq, base.astype(np.int64), *rows, xqn, xpn, dst_qp, X[p], acc_q, self.wrap)
         if len(dst_pq):
             K.add_columns(acc_q, dst_pq, X[q])
 
@@ -469,9 +503,19 @@ class SPHSystem:
         return state
 
     def world_positions(self, state: list, si: int) -> np.ndarray:
-        """Current positions of set si [n, d] [length]."""
+        """Current positions of set si [n, d] [length] (in the box on periodic axes)."""
         ref, shift = self.positions(si, state[si][1])
-        return ref + shift
+        return self.wrap_positions(ref + shift)
+
+    def wrap_positions(self, points: np.ndarray) -> np.ndarray:
+        """Points [n, d] moved by whole periods into ``[lower, lower + length)`` on periodic axes."""
+        if not self.periodic:
+            return points
+        lower, length = self.period
+        out = np.array(points, dtype=np.float64)
+        for a in np.flatnonzero(length > 0):
+            out[:, a] = lower[a] + np.mod(out[:, a] - lower[a], length[a])
+        return np.ascontiguousarray(out)
 
     @staticmethod
     def _combine(state, ks, coeffs, dt, j):
@@ -510,8 +554,14 @@ class SPHSystem:
         for si, (s, (x, motion)) in enumerate(zip(self.sets, state)):
             g = self.geometry_at(si, motion)
             ref, shift = self.positions(si, motion)
+            pts, src = points, x / g.n[:, None]
             if s.moving and not s.rigid:
                 ref = g.points
+            if self.periodic:
+                # Query the particles and their images (g.points) with points moved into the box.
+                pts, ref, shift = self.wrap_positions(points - shift), g.points, np.zeros(self.dim)
+                src = src[g.owner]
+            src = np.ascontiguousarray(src)
             c = g.cells
             cl = (ref, shift, c.starts, c.order, c.lower, c.cell_size, c.shape)  # the set's cell list
             buf = np.empty(max(len(ref), 1), dtype=np.int64)
@@ -519,12 +569,13 @@ class SPHSystem:
             hit = np.full(len(points), -1, dtype=np.int64)
             tol = 1e-6 * kern.radius
             if use_coincident and s.grid is not None and s.rigid:
-                K.lattice_coincident(points, s.grid[0], shift, s.grid[2], s.grid[1], tol, hit)
+                K.lattice_coincident(pts, s.grid[0], shift, s.grid[2], s.grid[1], tol, self.wrap, hit)
             elif use_coincident:
-                K.coincident(points, *cl, tol, buf, hit)
+                K.coincident(pts, *cl, tol, buf, hit)
+                if g.owner is not None:
+                    hit = np.where(hit >= 0, g.owner[np.maximum(hit, 0)], -1)
             on = hit >= 0
             vals[on] = x[hit[on]]
-            src = np.ascontiguousarray(x / g.n[:, None])
-            K.interpolate_at(points, *cl, kern.radius, kern.hk, kern.alpha, src, on, buf, vals)
+            K.interpolate_at(pts, *cl, kern.radius, kern.hk, kern.alpha, src, on, buf, vals)
             out[s.species] = vals.T
         return out
