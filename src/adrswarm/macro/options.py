@@ -40,7 +40,8 @@ class MacroOptions(BaseModel):
         it) and for ``"stationary"`` (the fixed set of every stationary species). A set not
         listed covers, for ``"stationary"``, the domain; for a motion, the bounding box of its
         species' initial regions grown by ``2 kappa h + 4 sqrt(2 D t_end)`` (and the domain too if
-        one of its species can be created by a reaction with no reactant in the set).
+        one of its species can be created by a reaction with no reactant in the set). On a
+        periodic axis every set spans ``[lower, upper - dr]`` (it tiles the period).
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
