@@ -7,14 +7,15 @@ Robot state, structure of arrays over n robots: ``pos`` float64 [n, d] [length],
 reaction), and per-step scratch ``choice`` int32 [n] (reaction chosen, -1 none) and ``target``
 int32 [n] (stationary element chosen, -1 for a unimolecular switch).
 Stationary state over n_st elements: ``spos`` float64 [n_st, d], ``sspc`` int8 [n_st] (-1:
-consumed), in the cell list of
-:mod:`adrswarm.neighbors` built once. Created inert products: ``created_counts`` int64
+consumed), in the cell list of :mod:`adrswarm.neighbors` built once, with each cell's
+neighbourhood listed by ``stencil_lists``. Created inert products: ``created_counts`` int64
 [n_s, n_cells] on the output grid.
 
 One step (``advance``), in this order:
 
 1. stationary unimolecular switches (sequential, only if the network has any);
-2. robots in parallel: each reads only its own state and the stationary species, draws its
+2. robots in parallel chunks (runs of fewer than 20 000 robots stay serial; see the
+   simulator): each reads only its own state and the stationary species, draws its
    random numbers from its own counter-based stream (:mod:`adrswarm.micro.random`, draw order:
    one uniform, then the normals), moves and chooses at most one reaction;
 3. choices resolved sequentially in increasing robot index. **Conflict rule:** a later robot

@@ -2,9 +2,10 @@ r"""The micro model's state: every element as structure-of-arrays, its initial p
 checkpoints.
 
 Memory per robot: ``pos`` 8 d bytes, ``spc`` 1, ``status`` 1, ``choice`` 4, ``target`` 4
-(26 bytes in 2-D). Stationary elements (flowers) take 8 d + 1 + 8 bytes each and sit in a cell
-list of :mod:`adrswarm.neighbors` built once; ``near`` marks the cells with a stationary element
-in their 3^d neighbourhood, so robots far from every reactant skip the search.
+(26 bytes in 2-D). Stationary elements (flowers) sit in a cell list of :mod:`adrswarm.neighbors`
+built once, with each cell's 3^d-neighbourhood candidates listed contiguously
+(``_kernels.stencil_lists``), so a robot's search is one loop and robots far from every
+reactant find an empty list.
 """
 
 from __future__ import annotations
@@ -156,9 +157,4 @@ def load_checkpoint(path: str | os.PathLike) -> tuple[MicroState, dict, dict]:
         **fields
     )
     return state, outputs, meta
-
-
-def n_bytes_per_robot(dim: int) -> int:
-    """Bytes of state per robot (see the module docstring)."""
-    return 8 * dim + 1 + 1 + 4 + 4
 
