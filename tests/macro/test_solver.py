@@ -136,7 +136,7 @@ def test_periodic_pollination_conserves_and_wraps():
     # Periodic in x and y: the sets tile the field (100 x 36 each), the swarm flies out on the
     # right and back in on the left. n is the same at every particle of a periodic lattice, so
     # the harmonic-mean Laplacian conserves mass exactly (round-off only).
-    sc = pollination("par1", boundary="periodic", t_end=8.0, output_every=2.0).with_options("macro", particle_sets={})
+    sc = pollination("par1", boundary="periodic", t_end=8.0, output_every=2.0)  # default sets
     res = adrswarm.simulate(sc, model="macro", method="sph", integrator="rk4", dt=0.02)
     sets = json.loads(res.attrs["particle_sets"])
     assert sets["flight"]["particles"] == 100 * 36 and sets["flight"]["region"] == [[0.0, 0.0], [49.5, 17.5]]
@@ -152,9 +152,10 @@ def test_periodic_pollination_conserves_and_wraps():
 
 
 def test_periodic_errors():
+    paper_sets = pollination().options.macro.particle_sets
     with pytest.raises(ScenarioError, match="must span \\[0, 49.5\\]"):
-        adrswarm.simulate(pollination(boundary="periodic", t_end=0.1), model="macro")
-    odd = pollination(boundary="periodic", t_end=0.1, field_size=(50.25, 18.0)).with_options("macro", particle_sets={})
+        adrswarm.simulate(pollination(boundary="periodic", t_end=0.1), model="macro", particle_sets=paper_sets)
+    odd = pollination(boundary="periodic", t_end=0.1, field_size=(50.25, 18.0))
     with pytest.raises(ScenarioError, match="whole number of lattice spacings"):
         adrswarm.simulate(odd, model="macro")
     swirl = _uniform_scenario().replace(

@@ -74,6 +74,14 @@ def constrained_D(v: float, dt: float, max_speed: float = MAX_FLIGHT_SPEED) -> f
     return sigma**2 / (2.0 * dt)
 
 
+def _paper_particle_sets(hive, width: float, height: float) -> dict:
+    cx, cy = (hive[0][0] + hive[1][0]) / 2, (hive[0][1] + hive[1][1]) / 2
+    return {
+        "flight": {"lower": [cx - 13.0, cy - 8.5], "upper": [cx + 13.0, cy + 8.5]},
+        "stationary": {"lower": [0.0, 0.0], "upper": [float(width), float(height)]},
+    }
+
+
 def pollination(
     params: str = "par1",
     n_robots: int = 10_000,
@@ -160,18 +168,11 @@ def pollination(
         "metadata": {"params": key, "flowers_per_plant": int(flowers_per_plant), "max_flight_speed": MAX_FLIGHT_SPEED},
         # The paper's SPH particle sets (model.md 5.5): set B, 26 ft x 17 ft centred on the hive
         # ([-11, 15] x [0, 17] for the default hive: 53 x 35 particles at dr = 0.5 ft), and set F
-        # over the field ([0, 50] x [0, 18]: 101 x 37).
-        "options": {
-            "macro": {
-                "particle_sets": {
-                    "flight": {
-                        "lower": [(hive[0][0] + hive[1][0]) / 2 - 13.0, (hive[0][1] + hive[1][1]) / 2 - 8.5],
-                        "upper": [(hive[0][0] + hive[1][0]) / 2 + 13.0, (hive[0][1] + hive[1][1]) / 2 + 8.5],
-                    },
-                    "stationary": {"lower": [0.0, 0.0], "upper": [float(width), float(height)]},
-                }
-            }
-        },
+        # over the field ([0, 50] x [0, 18]: 101 x 37). Other boundaries use the solver's
+        # defaults (periodic sets must tile the field).
+        "options": {"macro": {"particle_sets": _paper_particle_sets(hive, width, height)}}
+        if boundary == "open"
+        else {},
     }
     data["time"] = {k_: val for k_, val in data["time"].items() if val is not None}
     return Scenario.from_dict(data)
