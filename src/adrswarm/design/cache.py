@@ -1,8 +1,10 @@
 r"""On-disk cache of model runs, so that an interrupted sweep resumes from its finished points.
 
-The key of a run is the sha256 of (scenario hash, model, options, seed): equal inputs give the
-same key on any machine. Each entry is one compressed NetCDF Result, written under a temporary
-name and renamed, so a killed process never leaves a half-written entry behind.
+The key of a run is the sha256 of (scenario hash, model, options, seed, adrswarm version): equal
+inputs give the same key on any machine. The key does not see unreleased code changes: after
+editing a model, use a new cache directory (or delete the old one). Each entry is one compressed
+NetCDF Result, written under a temporary name and renamed, so a killed process never leaves a
+half-written entry behind.
 """
 
 from __future__ import annotations
@@ -29,9 +31,11 @@ def default_cache_dir() -> Path:
 
 
 def cache_key(scenario_hash: str, model: str, options: dict | None, seed: int | None) -> str:
-    """sha256 hex of the run's inputs (options compared as sorted JSON)."""
+    """sha256 hex of the run's inputs and the package version (options compared as sorted JSON)."""
+    from adrswarm import __version__
+
     blob = json.dumps(
-        {"scenario": scenario_hash, "model": model, "options": options or {}, "seed": seed},
+        {"scenario": scenario_hash, "model": model, "options": options or {}, "seed": seed, "version": __version__},
         sort_keys=True,
         separators=(",", ":"),
     )
