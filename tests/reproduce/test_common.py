@@ -7,7 +7,7 @@ import pytest
 
 from adrswarm.reproduce.accuracy import _noise_floor
 from adrswarm.reproduce.common import Check, Section, Table, crossing, peak, power_fit
-from adrswarm.reproduce.report import format_cell, non_finite_cells
+from adrswarm.reproduce.report import format_cell, malformed_rows, non_finite_cells
 
 
 def test_peak_is_exact_for_a_parabola_and_falls_back_at_the_ends():
@@ -54,6 +54,9 @@ def test_section_round_trips_and_non_finite_cells_are_found():
     back = Section.from_json(sec.to_json())
     assert back.checks[0].matched is True and back.figures == [("f.png", "cap")]
     assert non_finite_cells([back]) == ["x/t/1/a"]
+    assert malformed_rows([back]) == []
+    back.tables[0].rows.append([1.0])
+    assert malformed_rows([back]) == ["x/t/2"]
 
 
 def test_format_cell():

@@ -14,7 +14,7 @@ from click.testing import CliRunner
 from adrswarm.cli import main
 from adrswarm.reproduce import STEPS, reproduce
 from adrswarm.reproduce.plan import QUICK
-from adrswarm.reproduce.report import load_sections, non_finite_cells
+from adrswarm.reproduce.report import load_sections, malformed_rows, non_finite_cells
 from adrswarm.result import load_result
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -53,7 +53,9 @@ def test_every_result_file_is_a_complete_result(quick):
 
 @pytest.mark.slow
 def test_report_numbers_are_finite_and_its_figures_exist(quick):
-    assert non_finite_cells(load_sections(quick / "sections")) == []
+    sections = load_sections(quick / "sections")
+    assert non_finite_cells(sections) == []
+    assert malformed_rows(sections) == []
     text = (quick / "reproduction.md").read_text()
     links = re.findall(r"!\[[^\]]*\]\((figures/[^)]+)\)", text)
     assert links and all((quick / link).exists() for link in links)

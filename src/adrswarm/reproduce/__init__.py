@@ -84,6 +84,8 @@ def reproduce(
     start = time.perf_counter()
     runs = [r for n in names for r in _step(n)[0](plan)]
     _say(progress, f"[reproduce] {len(names)} steps, {len({r.key for r in runs})} distinct runs, plan '{plan.name}'")
+    keys = {r.key for r in runs}
+    reused = sum((ctx.results / f"{k}.nc").exists() for k in keys)
     ctx.paths = execute(
         runs,
         ctx.results,
@@ -116,7 +118,8 @@ def reproduce(
         "command": command or f"adrswarm reproduce {' '.join(targets)} --out {out}" + (" --quick" if quick else ""),
         "plan": f"{plan.name} ({plan.n_robots} robots, {plan.seeds} seeds per ensemble, {plan.workers} workers)",
         "steps this run": ", ".join(names),
-        "wall time": f"{total:.0f} s in all, of which {sim_wall:.0f} s simulations in the pool",
+        "wall time": f"{total:.0f} s in all, of which {sim_wall:.0f} s simulations in the pool "
+        f"({len(keys)} runs, {reused} of them found already saved in {ctx.results} and reused)",
         "machine": f"{platform.machine()}, {_cores()} cores, Python {platform.python_version()}",
         "adrswarm": f"{__version__} ({_revision()})",
         "models": "micro, macro"

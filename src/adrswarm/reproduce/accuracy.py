@@ -121,7 +121,8 @@ def analyse(ctx: Context) -> Section:
             measured=f"largest eps over sets, r_sim and time: {worst_all:.3g}",
             matched=bool(all(v <= (4e-4 if s == "P1" else 8e-4) * 1.5 for (_, _, s), v in worst.items())),
             why="Within 1.5x of the paper's axis range counts as matched: the orchard layout of Fig. 1 "
-            "and the micro seed are unknown, and eps at 1e4 robots is dominated by sampling noise.",
+            "and the micro seed are unknown. At 1e4 robots eps against the SPH is mostly the SPH "
+            "discretisation error, sampling noise second (see eps against N below).",
         )
     )
     pairs = [(worst[(p, 2.0, s)], worst[(p, 3.0, s)]) for p in SETS for s in ("P1", "P2")]

@@ -165,7 +165,9 @@ def analyse(ctx: Context) -> Section:
             paper="k > 9",
             measured=f"macro: below 1 from k = {sci(k1)} (SPH), {sci(k1f)} (FV)",
             matched=None if k1 is None else bool(abs(k1 - PAPER_BELOW_ONE_K) <= 1.5),
-            why="The crossing moves with the layout as the peak does.",
+            why="It depends on the layout (see the sensitivity section), which Fig. 1 fixes and the text does "
+            "not; the accurate FV solution moves it lower, not higher, and the micro means agree with FV, so "
+            "the SPH discretisation does not explain the gap.",
         )
     )
     return sec

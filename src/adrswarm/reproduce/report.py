@@ -12,7 +12,7 @@ from pathlib import Path
 
 from adrswarm.reproduce.common import Section
 
-__all__ = ["write_report", "load_sections", "format_cell", "ORDER"]
+__all__ = ["write_report", "load_sections", "format_cell", "non_finite_cells", "malformed_rows", "ORDER"]
 
 ORDER = ("fig2", "fig3", "fig4", "fig5", "fig6", "variability", "sensitivity")
 
@@ -121,3 +121,14 @@ def non_finite_cells(sections: list[Section]) -> list[str]:
                     if isinstance(cell, (int, float)) and not isinstance(cell, bool) and not math.isfinite(cell):
                         bad.append(f"{s.id}/{t.caption[:40]}/{i}/{t.columns[j]}")
     return bad
+
+
+def malformed_rows(sections: list[Section]) -> list[str]:
+    """Every table row whose length differs from its table's columns, as 'section/table/row'."""
+    return [
+        f"{s.id}/{t.caption[:40]}/{i}"
+        for s in sections
+        for t in s.tables
+        for i, row in enumerate(t.rows)
+        if len(row) != len(t.columns)
+    ]

@@ -92,9 +92,20 @@ def analyse(ctx: Context) -> Section:
             )
     sec.tables.append(
         Table(
-            caption=f"End-of-flight masses and metrics over {n} seeds: mean, sd, coefficient of variation, "
-            "macro value, (macro - mean)/sd and z = (macro - mean)/(sd/sqrt(n))",
-            columns=["set", "quantity", "t [s]", "micro mean", "micro sd", "CV", "macro", "(macro-mean)/sd", "z"],
+            caption=f"End-of-flight masses and metrics over {n} seeds: micro mean, sd, coefficient of variation; "
+            "the paper's SPH and the finite-volume PDE solution, each with z = (value - mean)/(sd/sqrt(n))",
+            columns=[
+                "set",
+                "quantity",
+                "t [s]",
+                "micro mean",
+                "micro sd",
+                "CV",
+                "SPH (paper)",
+                "z SPH",
+                "FV (PDE)",
+                "z FV",
+            ],
             rows=rows,
         )
     )
@@ -113,7 +124,8 @@ def analyse(ctx: Context) -> Section:
             measured=f"largest |z| against the ensemble mean ({n} seeds): SPH {worst_z:.1f}, FV {worst_z_fv:.1f}",
             matched=None,
             why="|z| <= 3 means the macro prediction lies within sampling noise of the micro mean; larger |z| "
-            "is a systematic micro-macro difference (SPH discretisation, r_sim truncation).",
+            "is a systematic difference: the SPH discretisation at the paper's h = 1 ft, and the micro "
+            "shortcut's truncated Gaussian (r_sim = 3 sigma captures 98.9 %, so it under-reacts by about 1 %).",
         )
     )
     sec.notes.append(
