@@ -31,6 +31,18 @@ __all__ = [
 ]
 
 
+_LAZY_SUBMODULES = ("policy", "design", "metrics", "plot", "reproduce", "micro", "macro", "wellmixed")
+
+
+def __getattr__(name: str):
+    # Heavier submodules load on first use, so `import adrswarm` stays fast.
+    if name in _LAZY_SUBMODULES:
+        import importlib
+
+        return importlib.import_module(f"adrswarm.{name}")
+    raise AttributeError(f"module 'adrswarm' has no attribute {name!r}")
+
+
 def environment() -> str:
     """Versions, threads and numba settings, for bug reports (also ``adrswarm info``)."""
     from adrswarm.info import environment_report
