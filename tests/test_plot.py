@@ -16,9 +16,7 @@ def pair():
     """Two Results on one grid whose fields differ by a known factor of 2."""
     sc = pollination("par1", n_robots=1000, t_end=1.0, output_every=0.5)
     a = simulate(sc, model="wellmixed")
-    b = make_result(
-        sc, "scaled", a["time"].values, 2 * a["concentration"].values, 2 * a["mass"].values
-    )
+    b = make_result(sc, "scaled", a["time"].values, 2 * a["concentration"].values, 2 * a["mass"].values)
     return a, b
 
 
@@ -58,17 +56,13 @@ def test_masses_and_bands_draw_every_line(pair):
     lines = band.axes[0].get_lines()
     assert len(lines) == 2
     # the band's mean line is the mean of the two Results
-    np.testing.assert_allclose(
-        lines[0].get_ydata(), 1.5 * a["mass"].sel(species="P1").values, rtol=1e-12
-    )
+    np.testing.assert_allclose(lines[0].get_ydata(), 1.5 * a["mass"].sel(species="P1").values, rtol=1e-12)
 
 
 def test_plot_command_writes_pngs(pair, tmp_path):
     a, b = pair
     pa, pb = save_result(a, tmp_path / "a.nc"), save_result(b, tmp_path / "b.nc")
-    res = CliRunner().invoke(
-        main, ["plot", str(pa), str(pb), "-s", "U1", "-s", "P1", "-t", "0.5", "-t", "1"]
-    )
+    res = CliRunner().invoke(main, ["plot", str(pa), str(pb), "-s", "U1", "-s", "P1", "-t", "0.5", "-t", "1"])
     assert res.exit_code == 0, res.output
     for name in ("a_fields.png", "a_masses.png"):
         data = (tmp_path / name).read_bytes()

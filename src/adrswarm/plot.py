@@ -61,15 +61,9 @@ def plot_fields(
         raise ValueError("plot_fields needs at least one Result and one (species, time) panel")
     if shared not in ("row", "all"):
         raise ValueError(f"shared must be 'row' or 'all', got {shared!r}")
-    labels = (
-        list(labels)
-        if labels is not None
-        else [_label(r, f"result {i}") for i, r in enumerate(results)]
-    )
+    labels = list(labels) if labels is not None else [_label(r, f"result {i}") for i, r in enumerate(results)]
     if len(labels) != len(results):
-        raise ValueError(
-            f"labels must have one entry per Result ({len(results)}), got {len(labels)}"
-        )
+        raise ValueError(f"labels must have one entry per Result ({len(results)}), got {len(labels)}")
     fields = [[_field(r, s, t) for r in results] for s, t in panels]
     ref = results[0]
     x, y = ref["x"].values, ref["y"].values
@@ -81,9 +75,7 @@ def plot_fields(
     units_t = ref["time"].attrs.get("units", "")
     n_rows, n_cols = len(panels), len(results)
     aspect = (extent[3] - extent[2]) / max(extent[1] - extent[0], 1e-12)
-    fig = Figure(
-        figsize=(4.2 * n_cols + 1.0, (4.2 * aspect + 0.9) * n_rows + 0.4), layout="constrained"
-    )
+    fig = Figure(figsize=(4.2 * n_cols + 1.0, (4.2 * aspect + 0.9) * n_rows + 0.4), layout="constrained")
     axes = np.atleast_2d(fig.subplots(n_rows, n_cols, squeeze=False))
     vmax_all = max(float(np.nanmax(f)) for row in fields for f in row)
     for i, ((s, t), row) in enumerate(zip(panels, fields)):
@@ -120,11 +112,7 @@ def plot_masses(
     if isinstance(results, xr.Dataset):
         results = [results]
     results = list(results)
-    labels = (
-        list(labels)
-        if labels is not None
-        else [_label(r, f"result {i}") for i, r in enumerate(results)]
-    )
+    labels = list(labels) if labels is not None else [_label(r, f"result {i}") for i, r in enumerate(results)]
     names = list(species) if species is not None else list(results[0]["species"].values.astype(str))
     fig = Figure(figsize=(7.0, 4.5), layout="constrained")
     ax = fig.subplots()
@@ -194,9 +182,7 @@ def save_figure(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
 
 @click.command("plot")
 @click.argument("results", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
-@click.option(
-    "--species", "-s", multiple=True, help="Species to draw (default: every species with mass)."
-)
+@click.option("--species", "-s", multiple=True, help="Species to draw (default: every species with mass).")
 @click.option(
     "--time",
     "-t",
@@ -230,9 +216,7 @@ def plot_cmd(results, species, times, out, shared, masses):
     data = [load_result(p) for p in results]
     labels = [f"{Path(p).stem} ({d.attrs.get('model', '?')})" for p, d in zip(results, data)]
     names = list(species) or [
-        s
-        for s in data[0]["species"].values.astype(str)
-        if float(np.abs(data[0]["mass"].sel(species=s)).max()) > 0
+        s for s in data[0]["species"].values.astype(str) if float(np.abs(data[0]["mass"].sel(species=s)).max()) > 0
     ]
     chosen = list(times) or [float(data[0]["time"].values[-1])]
     prefix = Path(out) if out else Path(results[0]).with_suffix("")
