@@ -62,7 +62,7 @@ class Plan:
     name: str
     n_robots: int = 10_000
     seeds: int = 5
-    n_sweep: tuple[int, ...] = (1_000, 3_000, 10_000, 30_000, 100_000)
+    n_sweep: tuple[int, ...] = (1_000, 3_000, 10_000, 30_000, 100_000, 1_000_000)
     n_sweep_seeds: int = 2
     eps_time: float = 4.5
     h_values: tuple[float, ...] = (2.0, 1.0, 0.5)
