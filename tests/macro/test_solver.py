@@ -129,7 +129,7 @@ def test_no_diffusion_uniform_fields_reproduce_well_mixed(method, integrator, dt
 
 def test_reflecting_boundaries_are_refused():
     with pytest.raises(ScenarioError, match="'reflecting' on the lower side of axis 0 is not implemented"):
-        adrswarm.simulate(pollination(boundary="reflecting"), model="macro")
+        adrswarm.simulate(pollination(boundary="reflecting"), model="macro", method="paper")
 
 
 def test_periodic_pollination_conserves_and_wraps():
@@ -154,16 +154,18 @@ def test_periodic_pollination_conserves_and_wraps():
 def test_periodic_errors():
     paper_sets = pollination().options.macro.particle_sets
     with pytest.raises(ScenarioError, match="must span \\[0, 49.5\\]"):
-        adrswarm.simulate(pollination(boundary="periodic", t_end=0.1), model="macro", particle_sets=paper_sets)
+        adrswarm.simulate(
+            pollination(boundary="periodic", t_end=0.1), model="macro", method="paper", particle_sets=paper_sets
+        )
     odd = pollination(boundary="periodic", t_end=0.1, field_size=(50.25, 18.0))
     with pytest.raises(ScenarioError, match="whole number of lattice spacings"):
-        adrswarm.simulate(odd, model="macro")
+        adrswarm.simulate(odd, model="macro", method="paper")
     swirl = _uniform_scenario().replace(
         domain={"lower": [0.0, 0.0], "upper": [20.0, 20.0], "boundary": "periodic"},
         motions={"drift": {"velocity": ["0.1 * y", 0.0]}},
     )
     with pytest.raises(ScenarioError, match="does not depend on position"):
-        adrswarm.simulate(swirl, model="macro")
+        adrswarm.simulate(swirl, model="macro", method="paper")
 
 
 def test_stability_bound_is_enforced_and_named():
@@ -179,13 +181,13 @@ def test_stability_bound_is_enforced_and_named():
 def test_option_errors():
     sc = pollination("par1", t_end=0.1)
     with pytest.raises(ScenarioError, match="integrator must be 'euler' with method='paper'"):
-        adrswarm.simulate(sc, model="macro", integrator="rk4")
+        adrswarm.simulate(sc, model="macro", method="paper", integrator="rk4")
     with pytest.raises(ScenarioError, match="dt must be unset with method='paper'"):
-        adrswarm.simulate(sc, model="macro", dt=0.001)
+        adrswarm.simulate(sc, model="macro", method="paper", dt=0.001)
     with pytest.raises(ScenarioError, match="particle_sets.wind: not a motion name"):
-        adrswarm.simulate(sc, model="macro", particle_sets={"wind": {"lower": [0, 0], "upper": [1, 1]}})
+        adrswarm.simulate(sc, model="macro", method="paper", particle_sets={"wind": {"lower": [0, 0], "upper": [1, 1]}})
     with pytest.raises(ScenarioError, match="must have 2 components"):
-        adrswarm.simulate(sc, model="macro", particle_sets={"flight": {"lower": [0], "upper": [1]}})
+        adrswarm.simulate(sc, model="macro", method="paper", particle_sets={"flight": {"lower": [0], "upper": [1]}})
 
 
 def test_default_regions_cover_initial_conditions_with_margin():
@@ -207,8 +209,8 @@ def test_default_sets_give_the_same_flight_as_the_paper_sets():
     # which cuts only far SPH diffusion tails: the masses differ by < 1e-10 relative (measured
     # 1.1e-10; tiny masses such as P1 ~ 1e-20 by < 1e-19 absolute).
     sc = pollination("par1", t_end=2.0, output_every=1.0)
-    paper = adrswarm.simulate(sc, model="macro")
-    default = adrswarm.simulate(sc.with_options("macro", particle_sets={}), model="macro")
+    paper = adrswarm.simulate(sc, model="macro", method="paper")
+    default = adrswarm.simulate(sc.with_options("macro", particle_sets={}), model="macro", method="paper")
     np.testing.assert_allclose(default["mass"].values, paper["mass"].values, rtol=1e-8, atol=1e-12)
 
 

@@ -28,11 +28,12 @@ class ParticleRegion(BaseModel):
 
 
 class MacroOptions(BaseModel):
-    """Options of ``simulate(..., model="macro")``; the SPH defaults are the paper's (model.md 5.5).
+    """Options of ``simulate(..., model="macro")``; the SPH settings default to the paper's (model.md 5.5).
 
-    method : "paper" (SPH exactly as the paper: h, h0, kappa as given, Euler, the scenario's dt;
-        ``integrator`` and ``dt`` must keep their defaults), "sph" (SPH with the settings below),
-        "fv" (finite-volume backend, see ``fv``).
+    method : "fv" (default: the finite-volume backend, see ``fv``; within 1 % of the converged
+        PDE on pollination, docs/accuracy.md), "paper" (SPH exactly as the paper: h, h0, kappa as
+        given, Euler, the scenario's dt; ``integrator`` and ``dt`` must keep their defaults),
+        "sph" (SPH with the settings below).
     h : float [length], smoothing length; h0 : lattice spacing dr = h / h0; kappa : the kernel's
         support is kappa h (2 is eq. (22); other values stretch the same cubic spline).
     integrator : time-stepping scheme; dt : float or None [time], None uses the scenario's dt.
@@ -46,7 +47,7 @@ class MacroOptions(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    method: Literal["paper", "sph", "fv"] = "paper"
+    method: Literal["paper", "sph", "fv"] = "fv"
     h: float = Field(1.0, gt=0)
     h0: float = Field(2.0, gt=0)
     kappa: float = Field(2.0, gt=0)

@@ -77,7 +77,13 @@ class Run:
 
 
 def run_spec(model: str, *, seed: int | None = None, options: Mapping | None = None, **scenario) -> Run:
-    """A :class:`Run` of ``pollination(**scenario)``; keyword order does not matter."""
+    """A :class:`Run` of ``pollination(**scenario)``; keyword order does not matter.
+
+    A macro run names its method: the paper's SPH unless ``options`` say otherwise, so the
+    reproduction does not change when the package's default method does.
+    """
+    if model == "macro":
+        options = {"method": "paper", **(options or {})}
     return Run(
         model=model,
         scenario=tuple(sorted((k, _freeze(v)) for k, v in scenario.items())),
