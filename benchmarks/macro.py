@@ -112,7 +112,7 @@ def main(argv=None) -> int:
         report["warmup_first_process_s"], report["compiled_first_process"] = warmup(cache)
         report["warmup_second_process_s"], report["compiled_second_process"] = warmup(cache)
     report["euler_step"] = per_step(args.steps, args.repeats)
-    report["flight_euler"], euler = flight()
+    report["flight_euler"], euler = flight(method="paper")
     report["flight_rk4_dt0.02"], rk4 = flight(method="sph", integrator="rk4", dt=0.02)
     report["flight_rk4_dt0.05"], rk4_coarse = flight(method="sph", integrator="rk4", dt=0.05)
     species = ["B3", "P1", "P2", "W"]
