@@ -69,17 +69,17 @@ def time_run(n_robots: int, threads: int, hive, steps: int = STEPS, encounter: s
 def sampler_speed(n: int = 20_000_000) -> dict:
     """ns per N(0,1) draw: ziggurat vs Box-Muller, both over the counter-based splitmix stream."""
     from adrswarm._jit import jit
-    from adrswarm.micro.random import next_normal, next_uniform, step_key, stream_start, ziggurat_tables
+    from adrswarm.micro.random import next_normal, next_uniform, step_key, stream_start
 
     @jit(cache=False)
-    def ziggurat(n, key, zx, zr):
+    def ziggurat(n, key):
         total = 0.0
         k = step_key(key, 7)
         for i in range(n // 2):
             st = stream_start(k, i)
-            z, st = next_normal(st, zx, zr)
+            z, st = next_normal(st)
             total += z
-            z, st = next_normal(st, zx, zr)
+            z, st = next_normal(st)
             total += z
         return total
 
@@ -95,12 +95,11 @@ def sampler_speed(n: int = 20_000_000) -> dict:
             total += rad * math.cos(2.0 * math.pi * u2) + rad * math.sin(2.0 * math.pi * u2)
         return total
 
-    zx, zr = ziggurat_tables()
     key = np.uint64(3)
-    ziggurat(10, key, zx, zr)
+    ziggurat(10, key)
     box_muller(10, key)
     out = {}
-    for name, call in (("ziggurat", lambda: ziggurat(n, key, zx, zr)), ("box_muller", lambda: box_muller(n, key))):
+    for name, call in (("ziggurat", lambda: ziggurat(n, key)), ("box_muller", lambda: box_muller(n, key))):
         t0 = time.process_time()
         call()
         out[name] = (time.process_time() - t0) / n * 1e9

@@ -19,7 +19,7 @@ from adrswarm.micro.random import (
 
 
 @jit(cache=False)
-def _draws(n, key, step, zx, zr):
+def _draws(n, key, step):
     """Per element: one uniform then two normals, as the robot kernel draws them."""
     u = np.empty(n)
     z = np.empty((n, 2))
@@ -27,8 +27,8 @@ def _draws(n, key, step, zx, zr):
     for i in range(n):
         st = stream_start(k, i)
         u[i], st = next_uniform(st)
-        z[i, 0], st = next_normal(st, zx, zr)
-        z[i, 1], st = next_normal(st, zx, zr)
+        z[i, 0], st = next_normal(st)
+        z[i, 1], st = next_normal(st)
     return u, z
 
 
@@ -44,8 +44,7 @@ def test_ziggurat_tables_close_at_zero():
 
 def test_normals_are_standard_normal_and_uniforms_uniform():
     n = 400_000
-    zx, zr = ziggurat_tables()
-    u, z = _draws(n, np.uint64(12345), 3, zx, zr)
+    u, z = _draws(n, np.uint64(12345), 3)
     flat = z.ravel()
     m = len(flat)
     # moments: 5 standard errors (mean 1/sqrt(m), variance sqrt(2/m), 4th moment sqrt(96/m))
@@ -64,11 +63,10 @@ def test_normals_are_standard_normal_and_uniforms_uniform():
 
 
 def test_streams_depend_on_seed_step_and_element_only():
-    zx, zr = ziggurat_tables()
-    u1, z1 = _draws(1000, np.uint64(7), 5, zx, zr)
-    u2, z2 = _draws(10, np.uint64(7), 5, zx, zr)
+    u1, z1 = _draws(1000, np.uint64(7), 5)
+    u2, z2 = _draws(10, np.uint64(7), 5)
     np.testing.assert_array_equal(u1[:10], u2)  # element i's numbers do not depend on n
     np.testing.assert_array_equal(z1[:10], z2)
-    u3, _ = _draws(1000, np.uint64(7), 6, zx, zr)
-    u4, _ = _draws(1000, np.uint64(8), 5, zx, zr)
+    u3, _ = _draws(1000, np.uint64(7), 6)
+    u4, _ = _draws(1000, np.uint64(8), 5)
     assert not np.any(u1 == u3) and not np.any(u1 == u4)

@@ -43,84 +43,150 @@ _STATIC_STREAM = np.uint64(0x5DEECE66DA3B1F27)
 
 
 @jit(inline=True)
-def apply_boundaries(q, lower, upper, kind_lo, kind_hi):
-    """Fold q [d] back into the box through its reflecting and periodic sides, in place.
+def fold(x, lo, hi, kind_lo, kind_hi):
+    """One coordinate folded back into ``[lo, hi)`` through reflecting and periodic sides:
+    ``(x', True)``; ``(x, False)`` (x unchanged) if it crosses an open side."""
+    if lo <= x < hi:
+        return x, True
+    return _fold_outside(x, lo, hi, kind_lo, kind_hi)
 
-    Returns False if q crossed an open side (q is then left where it is).
-    """
+
+@jit
+def _fold_outside(x, lo, hi, kind_lo, kind_hi):
+    """:func:`fold` for a coordinate outside ``[lo, hi)`` (a call: it is rare and long)."""
+    x0 = x
+    for _ in range(64):
+        if x < lo:
+            if kind_lo == OPEN:
+                return x0, False
+            x = 2.0 * lo - x if kind_lo == REFLECTING else lo + (x - lo) % (hi - lo)
+        elif x >= hi:
+            if kind_hi == OPEN:
+                return x0, False
+            x = 2.0 * hi - x if kind_hi == REFLECTING else lo + (x - lo) % (hi - lo)
+        else:
+            break
+    # A point exactly on the upper side (or a pathological step) is put just inside.
+    if x >= hi:
+        x = np.nextafter(hi, lo)
+    elif x < lo:
+        x = lo
+    return x, True
+
+
+@jit(inline=True)
+def apply_boundaries(q, lower, upper, kind_lo, kind_hi):
+    """Fold q [d] back into the box, in place; False if q crossed an open side (the axes from
+    that one on are then left where they are)."""
     for a in range(q.shape[0]):
-        lo, hi = lower[a], upper[a]
-        x = q[a]
-        for _ in range(64):
-            if x < lo:
-                if kind_lo[a] == OPEN:
-                    return False
-                x = 2.0 * lo - x if kind_lo[a] == REFLECTING else lo + (x - lo) % (hi - lo)
-            elif x >= hi:
-                if kind_hi[a] == OPEN:
-                    return False
-                x = 2.0 * hi - x if kind_hi[a] == REFLECTING else lo + (x - lo) % (hi - lo)
-            else:
-                break
-        # A point exactly on the upper side (or a pathological step) is put just inside.
-        if x >= hi:
-            x = np.nextafter(hi, lo)
-        elif x < lo:
-            x = lo
+        x, inside = fold(q[a], lower[a], upper[a], kind_lo[a], kind_hi[a])
+        if not inside:
+            return False
         q[a] = x
     return True
 
 
+# The robot loop keeps a position in three scalars (x0, x1, x2) with d = 1, 2 or 3 of them in
+# use, not in a small array: LLVM keeps scalars in registers, while the per-robot loads and
+# stores of scratch arrays made a step 29 instead of 21 ns (Par 1, 1e6 robots, one thread).
+# Branches on d are the same for every robot and cost nothing. Rare, long paths (a coordinate
+# outside the box, a ziggurat rejection) are calls, not inlined: that keeps compilation short.
+
+
 @jit(inline=True)
-def drift(s, q, t, motion_id, vdt, mot_uniform, ops, args, consts, lengths, dt, qt, stack):
-    """qt [d] = q + v_s(q, t) dt, the deterministic part of eq. (1)."""
+def fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi):
+    """``(x0, x1, x2, inside)`` folded axis by axis as :func:`apply_boundaries` does."""
+    x0, inside = fold(x0, lower[0], upper[0], kind_lo[0], kind_hi[0])
+    if inside and d > 1:
+        x1, inside = fold(x1, lower[1], upper[1], kind_lo[1], kind_hi[1])
+    if inside and d > 2:
+        x2, inside = fold(x2, lower[2], upper[2], kind_lo[2], kind_hi[2])
+    return x0, x1, x2, inside
+
+
+@jit(inline=True)
+def add_noise(d, x0, x1, x2, sig, st):
+    """``(x + sig Z, stream)``: one normal per axis, in axis order, from stream position st."""
+    for a in range(d):
+        z, st = next_normal(st)
+        if a == 0:
+            x0 += sig * z
+        elif a == 1:
+            x1 += sig * z
+        else:
+            x2 += sig * z
+    return x0, x1, x2, st
+
+
+@jit(inline=True)
+def drift(s, d, x0, x1, x2, t, motion_id, vdt, mot_uniform, ops, args, consts, lengths, dt, q, stack):
+    """``x + v_s(x, t) dt``, the deterministic part of eq. (1); q [d] is scratch for fields."""
     m = motion_id[s]
     if mot_uniform[m]:
-        for a in range(q.shape[0]):
-            qt[a] = q[a] + vdt[s, a]
-    else:
-        for a in range(q.shape[0]):
-            n = lengths[m, a]
-            v = eval_program(ops[m, a, :n], args[m, a, :n], consts[m, a], q, t, stack)
-            qt[a] = q[a] + v * dt
+        x0 += vdt[s, 0]
+        if d > 1:
+            x1 += vdt[s, 1]
+        if d > 2:
+            x2 += vdt[s, 2]
+        return x0, x1, x2
+    q[0] = x0
+    if d > 1:
+        q[1] = x1
+    if d > 2:
+        q[2] = x2
+    n = lengths[m, 0]
+    v0 = eval_program(ops[m, 0, :n], args[m, 0, :n], consts[m, 0], q, t, stack)
+    v1 = v2 = 0.0
+    if d > 1:
+        n = lengths[m, 1]
+        v1 = eval_program(ops[m, 1, :n], args[m, 1, :n], consts[m, 1], q, t, stack)
+    if d > 2:
+        n = lengths[m, 2]
+        v2 = eval_program(ops[m, 2, :n], args[m, 2, :n], consts[m, 2], q, t, stack)
+    return x0 + v0 * dt, x1 + v1 * dt, x2 + v2 * dt
 
 
 @jit(inline=True)
-def image_cell(img, center, r, lower, upper, kind_lo, clo, csize, cshape, qimg):
-    """Periodic image ``img`` (base-3 code per axis: 0 itself, 1 shifted down, 2 up) of center
-    into qimg [d], and its flat cell; -1 if that image cannot have a neighbour within r."""
-    d = center.shape[0]
-    code = img
-    for a in range(d):
-        c = code % 3
-        code //= 3
-        qimg[a] = center[a]
-        if c == 0:
-            continue
-        if kind_lo[a] != PERIODIC:
-            return -1
-        if c == 1 and upper[a] - center[a] < r:
-            qimg[a] = center[a] - (upper[a] - lower[a])
-        elif c == 2 and center[a] - lower[a] < r:
-            qimg[a] = center[a] + (upper[a] - lower[a])
-        else:
-            return -1
-    # The cell as in neighbors.cell_coords/flat_cell, written out: a call with array arguments
-    # per robot costs more than the rest of its step.
-    flat = 0
-    stride = 1
-    for a in range(d):
-        ca = int(math.floor((qimg[a] - clo[a]) / csize))
-        ca = min(max(ca, 0), cshape[a] - 1)
-        flat += ca * stride
-        stride *= cshape[a]
-    return flat
+def image_axis(c, x, r, lo, hi, periodic):
+    """Coordinate of image c (0: x itself, 1: shifted down, 2: up) of x on a periodic axis, and
+    whether that image can have a neighbour within r."""
+    if c == 0:
+        return x, True
+    if periodic and c == 1 and hi - x < r:
+        return x - (hi - lo), True
+    if periodic and c == 2 and x - lo < r:
+        return x + (hi - lo), True
+    return x, False
 
 
 @jit(inline=True)
-def encounters(s, center, u, cum, r_sel, j_sel, sspc, spos, clo, csize, cshape, nb_start, nb_list, pair_start,
-               pair_reac, pair_coef, coef_max, inv_2s2, radius, lower, upper, kind_lo, any_periodic, qimg):
-    """Add to ``cum`` the probability of every (reactant, reaction) pair near ``center`` [d].
+def axis_cell(x, lo, inv_size, n):
+    """Cell index of coordinate x on an axis of n cells, clipped to the grid."""
+    return min(max(int(math.floor((x - lo) * inv_size)), 0), n - 1)
+
+
+@jit(inline=True)
+def image_cell(img, d, x0, x1, x2, r, lower, upper, kind_lo, clo, inv_size, cshape):
+    """Periodic image ``img`` (base-3 code, axis 0 first; see :func:`image_axis`) of x:
+    ``(flat cell, y0, y1, y2)``; flat cell -1 if that image cannot have a neighbour within r."""
+    y0, ok0 = image_axis(img % 3, x0, r, lower[0], upper[0], kind_lo[0] == PERIODIC)
+    flat = axis_cell(y0, clo[0], inv_size, cshape[0])
+    y1, ok1, y2, ok2 = x1, True, x2, True
+    if d > 1:
+        y1, ok1 = image_axis((img // 3) % 3, x1, r, lower[1], upper[1], kind_lo[1] == PERIODIC)
+        flat += cshape[0] * axis_cell(y1, clo[1], inv_size, cshape[1])
+    if d > 2:
+        y2, ok2 = image_axis(img // 9, x2, r, lower[2], upper[2], kind_lo[2] == PERIODIC)
+        flat += cshape[0] * cshape[1] * axis_cell(y2, clo[2], inv_size, cshape[2])
+    if not (ok0 and ok1 and ok2):
+        flat = -1
+    return flat, y0, y1, y2
+
+
+@jit(inline=True)
+def encounters(s, d, x0, x1, x2, u, cum, r_sel, j_sel, sspc, spos, clo, inv_size, cshape, nb_start, nb_list,
+               pair_start, pair_reac, pair_coef, coef_max, inv_2s2, radius, lower, upper, kind_lo, any_periodic):
+    """Add to ``cum`` the probability of every (reactant, reaction) pair near x.
 
     Pairs are visited in a fixed order (periodic image, then the cell's stencil list, then
     reaction order); the first whose cumulative interval contains ``u`` is selected. Returns
@@ -132,17 +198,17 @@ def encounters(s, center, u, cum, r_sel, j_sel, sspc, spos, clo, csize, cshape, 
     r = radius[s]
     g = inv_2s2[s]
     r2 = r * r
-    n_img = 3 ** center.shape[0] if any_periodic else 1
+    n_img = 3**d if any_periodic else 1
     n_cand = 0
     for img in range(n_img):
-        flat = image_cell(img, center, r, lower, upper, kind_lo, clo, csize, cshape, qimg)
+        flat, _, _, _ = image_cell(img, d, x0, x1, x2, r, lower, upper, kind_lo, clo, inv_size, cshape)
         if flat >= 0:
             n_cand += nb_start[flat + 1] - nb_start[flat]
     bound = cum + n_cand * coef_max[s]
     if bound <= 1.0 and (r_sel >= 0 or u >= bound):
         return r_sel, j_sel, cum
     for img in range(n_img):
-        flat = image_cell(img, center, r, lower, upper, kind_lo, clo, csize, cshape, qimg)
+        flat, y0, y1, y2 = image_cell(img, d, x0, x1, x2, r, lower, upper, kind_lo, clo, inv_size, cshape)
         if flat < 0:
             continue
         for p in range(nb_start[flat], nb_start[flat + 1]):
@@ -153,9 +219,13 @@ def encounters(s, center, u, cum, r_sel, j_sel, sspc, spos, clo, csize, cshape, 
             key = s * n_s + sj
             if pair_start[key] == pair_start[key + 1]:
                 continue
-            dist2 = 0.0
-            for a in range(center.shape[0]):
-                diff = spos[j, a] - qimg[a]
+            diff = spos[j, 0] - y0
+            dist2 = diff * diff
+            if d > 1:
+                diff = spos[j, 1] - y1
+                dist2 += diff * diff
+            if d > 2:
+                diff = spos[j, 2] - y2
                 dist2 += diff * diff
             if dist2 >= r2:
                 continue
@@ -169,25 +239,25 @@ def encounters(s, center, u, cum, r_sel, j_sel, sspc, spos, clo, csize, cshape, 
 
 
 @jit(inline=True)
-def diffuse(i, s, qt, kstep, sigma, zx, zr):
+def diffuse(i, s, qt, kstep, sigma):
     """qt [d] += sigma_s Z with robot i's normals of this step (drawn after its one uniform);
     returns the stream position after the normals."""
     st = stream_start(kstep, i)
     _, st = next_uniform(st)
     for a in range(qt.shape[0]):
-        z, st = next_normal(st, zx, zr)
+        z, st = next_normal(st)
         qt[a] += sigma[s] * z
     return st
 
 
 @jit(parallel=True)
 def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni, cells, box,
-                any_periodic, shortcut, zx, zr, stack_size, err, err_value):
+                any_periodic, shortcut, stack_size, err, err_value):
     """Phase 2 of a step for robots ``lo .. hi - 1``, in the calling thread (see the module docstring).
 
     Compiled with ``parallel=True`` although it has no parallel loop: numba's parallel pipeline
-    makes this loop several times faster (measured: ~30 against ~270 ns per robot-step),
-    without waking any thread.
+    makes this loop many times faster (measured: 21 against 380 ns per robot-step), without
+    waking any thread.
     """
     # Tuples are unpacked once here: unpacking them per robot costs reference counting.
     d = pos.shape[1]
@@ -196,11 +266,12 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
     uni_start, uni_reac, uni_p = uni
     pair_start, pair_reac, pair_coef, inv_2s2, radius, coef_max = reactions
     spos, clo, csize, cshape, nb_start, nb_list = cells
+    # A product, not a division, per robot; the cell list's cells are a little larger than the
+    # search radius (see state.build_cells), so rounding at a cell edge cannot hide a reactant.
+    inv_size = 1.0 / csize
     lower, upper, kind_lo, kind_hi = box
     kstep = step_key(key, step)
     q = np.empty(d)
-    qt = np.empty(d)
-    qimg = np.empty(d)
     stack = np.empty(stack_size)
     for i in range(lo, hi):
         choice[i] = -1
@@ -209,9 +280,11 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
         s = np.int64(spc[i])
         st = stream_start(kstep, i)
         u, st = next_uniform(st)
-        for a in range(d):
-            q[a] = pos[i, a]
-        drift(s, q, t, motion_id, vdt, mot_uniform, ops, args, consts, lengths, dt, qt, stack)
+        x0 = pos[i, 0]
+        x1 = pos[i, 1] if d > 1 else 0.0
+        x2 = pos[i, 2] if d > 2 else 0.0
+        x0, x1, x2 = drift(s, d, x0, x1, x2, t, motion_id, vdt, mot_uniform, ops, args, consts, lengths, dt, q,
+                           stack)
         r_sel = -1
         j_sel = -1
         cum = 0.0
@@ -219,48 +292,47 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
             cum += uni_p[e]
             if r_sel < 0 and u < cum:
                 r_sel = uni_reac[e]
+        inside = True
         if not shortcut:
-            for a in range(d):
-                z, st = next_normal(st, zx, zr)
-                qt[a] += sigma[s] * z
-            if not apply_boundaries(qt, lower, upper, kind_lo, kind_hi):
-                status[i] = LEFT
-                for a in range(d):
-                    pos[i, a] = qt[a]
-                continue
-        if radius[s] > 0.0:
+            x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
+            x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
+        if inside and radius[s] > 0.0:
             r_sel, j_sel, cum = encounters(
-                s, qt, u, cum, r_sel, j_sel, sspc, spos, clo, csize, cshape, nb_start, nb_list,
-                pair_start, pair_reac, pair_coef, coef_max, inv_2s2, radius, lower, upper, kind_lo,
-                any_periodic, qimg,
+                s, d, x0, x1, x2, u, cum, r_sel, j_sel, sspc, spos, clo, inv_size, cshape, nb_start, nb_list,
+                pair_start, pair_reac, pair_coef, coef_max, inv_2s2, radius, lower, upper, kind_lo, any_periodic,
             )
-        if cum > 1.0:
-            err[0] = ERR_PROBABILITY
-            err[1] = i
-            err[2] = step
-            err_value[0] = cum
-        choice[i] = r_sel
-        target[i] = j_sel
-        if shortcut and j_sel < 0:
-            for a in range(d):
-                z, st = next_normal(st, zx, zr)
-                qt[a] += sigma[s] * z
-            if not apply_boundaries(qt, lower, upper, kind_lo, kind_hi):
-                status[i] = LEFT
-                choice[i] = -1
-        for a in range(d):
-            pos[i, a] = qt[a]
+        if not inside:
+            status[i] = LEFT
+        else:
+            if cum > 1.0:
+                err[0] = ERR_PROBABILITY
+                err[1] = i
+                err[2] = step
+                err_value[0] = cum
+            choice[i] = r_sel
+            target[i] = j_sel
+            if shortcut and j_sel < 0:
+                x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
+                x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
+                if not inside:
+                    status[i] = LEFT
+                    choice[i] = -1
+        pos[i, 0] = x0
+        if d > 1:
+            pos[i, 1] = x1
+        if d > 2:
+            pos[i, 2] = x2
 
 
 @jit(parallel=True)
 def robot_phase_parallel(step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni, cells, box,
-                         any_periodic, shortcut, zx, zr, chunk, stack_size, err, err_value):
+                         any_periodic, shortcut, chunk, stack_size, err, err_value):
     """Phase 2 over chunks of ``chunk`` robots in parallel (the partition does not change results)."""
     n = pos.shape[0]
     n_chunks = (n + chunk - 1) // chunk
     for c in prange(n_chunks):
         robot_range(c * chunk, min(n, (c + 1) * chunk), step, key, pos, spc, status, choice, target, sspc, motion,
-                    reactions, uni, cells, box, any_periodic, shortcut, zx, zr, stack_size, err, err_value)
+                    reactions, uni, cells, box, any_periodic, shortcut, stack_size, err, err_value)
 
 
 @jit(inline=True)
@@ -290,7 +362,7 @@ def create_products(r, q, outcome, grid, created_counts):
 
 @jit
 def resolve(step, key, pos, spc, status, choice, target, sspc, spos, outcome, pairs, grid, created_counts,
-            box, sigma, shortcut, zx, zr):
+            box, sigma, shortcut):
     """Phase 3: apply the chosen reactions in robot-index order; returns the conflicts met.
 
     A conflict is a robot whose chosen stationary element was changed earlier in this step by a
@@ -320,7 +392,7 @@ def resolve(step, key, pos, spc, status, choice, target, sspc, spos, outcome, pa
                 conflicts += 1
                 for a in range(d):
                     qt[a] = pos[i, a]
-                st = diffuse(i, s, qt, kstep, sigma, zx, zr)
+                st = diffuse(i, s, qt, kstep, sigma)
                 r_new = -1
                 if cur >= 0:
                     u2, st = next_uniform(st)
@@ -376,7 +448,7 @@ def static_phase(step, key, sspc, spos, uni, outcome, grid, created_counts):
 
 @jit
 def advance(first_step, n_steps, key, pos, spc, status, choice, target, sspc, spos, motion, reactions,
-            uni, outcome, cells, box, grid, created_counts, any_periodic, static_uni, shortcut, zx, zr, chunk,
+            uni, outcome, cells, box, grid, created_counts, any_periodic, static_uni, shortcut, chunk,
             parallel, stack_size, err, err_value):
     """Run steps ``first_step .. first_step + n_steps - 1``; returns the conflicts met (see resolve).
 
@@ -390,15 +462,15 @@ def advance(first_step, n_steps, key, pos, spc, status, choice, target, sspc, sp
         # Small runs stay serial: waking every thread each step costs more than their work.
         if parallel:
             robot_phase_parallel(step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni, cells,
-                                 box, any_periodic, shortcut, zx, zr, chunk, stack_size, err, err_value)
+                                 box, any_periodic, shortcut, chunk, stack_size, err, err_value)
         else:
             robot_range(0, pos.shape[0], step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni,
-                        cells, box, any_periodic, shortcut, zx, zr, stack_size, err, err_value)
+                        cells, box, any_periodic, shortcut, stack_size, err, err_value)
         if err[0] != 0:
             return conflicts
         pairs = (reactions[0], reactions[1])
         conflicts += resolve(step, key, pos, spc, status, choice, target, sspc, spos, outcome, pairs, grid,
-                             created_counts, box, sigma, shortcut, zx, zr)
+                             created_counts, box, sigma, shortcut)
     return conflicts
 
 

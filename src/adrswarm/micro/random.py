@@ -62,6 +62,12 @@ def ziggurat_tables() -> tuple[np.ndarray, np.ndarray]:
     return x, x[1:] / x[:-1]
 
 
+#: The tables the samplers read. Module globals, not arguments: numba compiles them in as
+#: constants, and array arguments to the (rarely called) rejection path would cost reference
+#: counting on every draw in kernels outside numba's parallel pipeline (measured: 25 ns a draw).
+_ZX, _ZR = ziggurat_tables()
+
+
 def seed_key(seed: int) -> np.uint64:
     """The 64-bit key of a non-negative integer seed."""
     if not 0 <= int(seed) < 2**64:
@@ -104,14 +110,25 @@ def next_uniform(state):
 
 
 @jit(inline=True)
-def next_normal(state, zx, zr):
-    """``(z ~ N(0, 1), new state)`` by the ziggurat; zx, zr from :func:`ziggurat_tables`."""
+def next_normal(state):
+    """``(z ~ N(0, 1), new state)`` by the ziggurat of :func:`ziggurat_tables`.
+
+    Only the common case (a point inside its layer's rectangle) is inlined into callers; the
+    rest is a call, which keeps kernels with several draws quick to compile.
+    """
+    bits, state = next_u64(state)
+    i = int(bits & _LAYER)
+    u = 2.0 * (float(bits >> _S11) * _TWO_M53) - 1.0
+    if abs(u) < _ZR[i]:
+        return u * _ZX[i], state
+    return _normal_rejected(i, u, state)
+
+
+@jit
+def _normal_rejected(i, u, state):
+    """The ziggurat from a draw ``(i, u)`` outside its rectangle: the tail or the wedge test,
+    and new draws until one is accepted."""
     while True:
-        bits, state = next_u64(state)
-        i = int(bits & _LAYER)
-        u = 2.0 * (float(bits >> _S11) * _TWO_M53) - 1.0
-        if abs(u) < zr[i]:
-            return u * zx[i], state
         if i == 0:
             # Base layer beyond R: Marsaglia's exponential-rejection tail.
             while True:
@@ -122,9 +139,14 @@ def next_normal(state, zx, zr):
                 if 2.0 * yt > xt * xt:
                     break
             return (ZIGGURAT_R + xt) if u > 0.0 else -(ZIGGURAT_R + xt), state
-        x = u * zx[i]
-        f0 = math.exp(-0.5 * (zx[i] * zx[i] - x * x))
-        f1 = math.exp(-0.5 * (zx[i + 1] * zx[i + 1] - x * x))
+        x = u * _ZX[i]
+        f0 = math.exp(-0.5 * (_ZX[i] * _ZX[i] - x * x))
+        f1 = math.exp(-0.5 * (_ZX[i + 1] * _ZX[i + 1] - x * x))
         c, state = next_uniform(state)
         if f1 + c * (f0 - f1) < 1.0:
             return x, state
+        bits, state = next_u64(state)
+        i = int(bits & _LAYER)
+        u = 2.0 * (float(bits >> _S11) * _TWO_M53) - 1.0
+        if abs(u) < _ZR[i]:
+            return u * _ZX[i], state

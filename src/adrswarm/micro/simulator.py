@@ -31,7 +31,7 @@ from adrswarm._jit import get_threads, set_threads
 from adrswarm.micro import _kernels as K
 from adrswarm.micro.options import MicroOptions
 from adrswarm.micro.plan import Plan, make_plan
-from adrswarm.micro.random import seed_key, ziggurat_tables
+from adrswarm.micro.random import seed_key
 from adrswarm.micro.state import (
     MicroState,
     build_cells,
@@ -120,7 +120,6 @@ class Simulation:
         self.key = seed_key(self.seed)
         self.cells = build_cells(self.state, self.plan)
         self.tuples = _kernel_tuples(self.plan, scenario)
-        self.zx, self.zr = ziggurat_tables()
         self.err = np.zeros(3, dtype=np.int64)
         self.err_value = np.zeros(1)
         n = len(self.state.pos)
@@ -137,7 +136,7 @@ class Simulation:
             st.conflicts += K.advance(
                 st.step, int(n_steps), self.key, st.pos, st.spc, st.status, st.choice, st.target, st.sspc,
                 st.spos, motion, reactions, uni, outcome, self.cells.arrays, box, grid, st.created,
-                plan.any_periodic, plan.static_unimolecular, plan.shortcut, self.zx, self.zr, self.options.chunk,
+                plan.any_periodic, plan.static_unimolecular, plan.shortcut, self.options.chunk,
                 self.parallel, plan.stack_size, self.err, self.err_value,
             )
         if self.err[0] != 0:

@@ -120,7 +120,11 @@ def build_cells(state: MicroState, plan) -> CellArrays:
         empty = (np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int32))
         return CellArrays((state.spos, np.zeros(d), 1.0, np.ones(d, dtype=np.int64)) + empty)
     volume = float(np.prod(plan.upper - plan.lower))
-    size = max(plan.max_radius, (volume / MAX_LIST_CELLS) ** (1.0 / d))
+    # 1e-6 wider than the radius: the robot kernel finds its cell with a product by 1 / size,
+    # a few ulps from the division used here, and the slack keeps every reactant within the
+    # radius inside the robot's 3^d neighbourhood (cell coordinates stay below 2^22 so an
+    # ulp is < 1e-9 of a cell).
+    size = max(plan.max_radius * (1.0 + 1e-6), (volume / MAX_LIST_CELLS) ** (1.0 / d))
     cl = CellList(state.spos, size, lower=plan.lower, upper=plan.upper)
     nb_start, nb_list = stencil_lists(cl.starts, cl.order, cl.shape)
     return CellArrays((cl.points, cl.lower, cl.cell_size, cl.shape, nb_start, nb_list))
