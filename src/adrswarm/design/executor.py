@@ -9,14 +9,21 @@ Results come back in submission order; a tqdm bar shows progress as they finish.
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import os
 from collections.abc import Callable, Iterator, Sequence
 
-__all__ = ["open_client", "run_all", "DEFAULT_WORKERS"]
+__all__ = ["open_client", "run_all", "DEFAULT_WORKERS", "THREADS_VARIABLE"]
 
 #: Worker processes of the default LocalCluster.
 DEFAULT_WORKERS = 2
+
+#: Environment variable read by every task: the numba threads it may use (unset: all of them).
+#: Not NUMBA_NUM_THREADS itself: numba compares that variable with its thread pool at every
+#: compilation and refuses to compile once they differ, which a worker's environment set after
+#: its start made happen (seen in full reproductions).
+THREADS_VARIABLE = "ADRSWARM_NUMBA_THREADS"
 
 
 @contextlib.contextmanager
@@ -26,8 +33,8 @@ def open_client(
     """A ``distributed.Client``: ``client`` as given, one connected to ``scheduler``, or a new
     LocalCluster of ``workers`` (default 2) single-threaded worker processes that is closed on exit.
 
-    Local workers get ``NUMBA_NUM_THREADS = cores // workers`` so that parallel kernels in several
-    workers do not oversubscribe the machine.
+    Local workers get ``ADRSWARM_NUMBA_THREADS = cores // workers`` so that parallel kernels in
+    several workers do not oversubscribe the machine (workers of another cluster may set it too).
     """
     if client is not None and scheduler is not None:
         raise ValueError("give a client or a scheduler address, not both")
@@ -44,7 +51,7 @@ def open_client(
     if n < 1:
         raise ValueError(f"workers must be >= 1, got {n}")
     threads = str(max(1, (os.cpu_count() or 1) // n))
-    kwargs = {"env": {"NUMBA_NUM_THREADS": threads, "OMP_NUM_THREADS": "1"}} if processes else {}
+    kwargs = {"env": {THREADS_VARIABLE: threads, "OMP_NUM_THREADS": "1"}} if processes else {}
     cluster = LocalCluster(
         n_workers=n,
         threads_per_worker=1,
@@ -73,7 +80,7 @@ def run_all(func: Callable, items: Sequence, client, *, progress: bool = False, 
 
     if not items:
         return []
-    futures = client.map(func, list(items), pure=False)
+    futures = client.map(functools.partial(_call_with_threads, func), list(items), pure=False)
     index = {f.key: i for i, f in enumerate(futures)}
     out: list = [None] * len(futures)
     try:
@@ -85,3 +92,15 @@ def run_all(func: Callable, items: Sequence, client, *, progress: bool = False, 
         client.cancel(futures)
         raise
     return out
+
+
+def _call_with_threads(func: Callable, item):
+    """``func(item)`` with numba's thread count for this task from :data:`THREADS_VARIABLE`."""
+    value = os.environ.get(THREADS_VARIABLE)
+    if value:
+        import numba
+
+        from adrswarm._jit import set_threads
+
+        set_threads(max(1, min(int(value), numba.config.NUMBA_NUM_THREADS)))
+    return func(item)

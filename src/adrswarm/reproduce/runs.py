@@ -181,9 +181,9 @@ def execute(
 
         with open_client(scheduler=scheduler, workers=workers) as client:
             outcomes = run_all(_execute_safe, jobs, client, progress=progress, desc=desc)
-        # A run that failed on a worker is retried once here: a worker-side fault (seen: numba
-        # refusing a thread-count change inside a Dask worker) must not lose the run, and a real
-        # problem of the run fails again, with the same message.
+        # A run that failed on a worker is retried once here: a worker-side fault (a lost worker,
+        # say) must not lose the run, and a real problem of the run fails again, with the same
+        # message.
         by_key = {job[0].key: job for job in jobs}
         outcomes = [(key, error) if error is None else _execute_safe(by_key[key]) for key, error in outcomes]
     failed = {key: error for key, error in outcomes if error is not None}
