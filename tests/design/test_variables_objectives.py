@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from adrswarm import scenarios, simulate
 from adrswarm.design import FlightSpeedTie, InfeasibleDesign, ResultCache, ScenarioTemplate, Variable, parse_objective
-from adrswarm.design.cache import cache_key
+from adrswarm.design.cache import cache_key, source_fingerprint
 from adrswarm.design.objectives import robots_lost
 from adrswarm.design.variables import parse_path, set_path
 from adrswarm.scenarios.pollination import constrained_D
@@ -110,3 +111,26 @@ def test_cache_round_trip_and_key(tmp_path):
     np.testing.assert_array_equal(back["concentration"].values, r["concentration"].values)
     assert back.attrs["scenario_hash"] == sc.hash and cache.keys() == [key]
     assert not list(tmp_path.glob("**/*.tmp"))
+
+
+def test_an_edit_to_the_sources_changes_every_cache_key(tmp_path, monkeypatch):
+    import shutil
+
+    import adrswarm
+    from adrswarm.design import cache as cache_module
+
+    copy = tmp_path / "pkg"
+    shutil.copytree(Path(adrswarm.__file__).parent, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    before = source_fingerprint(copy)
+    assert before == source_fingerprint(Path(adrswarm.__file__).parent)  # names and contents only
+    model = copy / "wellmixed.py"
+    model.write_text(model.read_text() + "\n# an edit\n")
+    assert source_fingerprint.__wrapped__(copy) != before
+    (copy / "wellmixed.py").rename(copy / "well_mixed.py")  # a rename is an edit too
+    renamed = source_fingerprint.__wrapped__(copy)
+    assert renamed not in (before, source_fingerprint.__wrapped__(copy / "macro"))
+
+    sc = scenarios.pollination()
+    key = cache_key(sc.hash, "wellmixed", None, None)
+    monkeypatch.setattr(cache_module, "source_fingerprint", lambda: renamed)
+    assert cache_key(sc.hash, "wellmixed", None, None) != key

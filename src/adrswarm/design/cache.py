@@ -1,14 +1,16 @@
 r"""On-disk cache of model runs, so that an interrupted sweep resumes from its finished points.
 
-The key of a run is the sha256 of (scenario hash, model, options, seed, adrswarm version): equal
-inputs give the same key on any machine. The key does not see unreleased code changes: after
-editing a model, use a new cache directory (or delete the old one). Each entry is one compressed
+The key of a run is the sha256 of (scenario hash, model, options, seed, adrswarm version and a
+fingerprint of its Python sources): equal inputs and code give the same key on any machine, and
+editing any module of the package (a model, say) makes every earlier entry a miss, never a stale
+hit. Each entry is one compressed
 NetCDF Result, written under a temporary name and renamed, so a killed process never leaves a
 half-written entry behind.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -17,7 +19,7 @@ from pathlib import Path
 
 import xarray as xr
 
-__all__ = ["ResultCache", "cache_key", "default_cache_dir"]
+__all__ = ["ResultCache", "cache_key", "default_cache_dir", "source_fingerprint"]
 
 _ENGINE = "h5netcdf"
 
@@ -30,12 +32,28 @@ def default_cache_dir() -> Path:
     return Path(base) / "adrswarm" / "runs"
 
 
+@functools.lru_cache(maxsize=8)
+def source_fingerprint(root: str | os.PathLike | None = None) -> str:
+    """sha256 hex of every ``*.py`` file under ``root`` (default: the installed adrswarm package),
+    names and contents, in sorted order. Computed once per process (about 1 ms)."""
+    import adrswarm
+
+    root = Path(adrswarm.__file__).parent if root is None else Path(root)
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        digest.update(path.relative_to(root).as_posix().encode() + b"\0")
+        digest.update(path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
 def cache_key(scenario_hash: str, model: str, options: dict | None, seed: int | None) -> str:
-    """sha256 hex of the run's inputs and the package version (options compared as sorted JSON)."""
+    """sha256 hex of the run's inputs, the package version and :func:`source_fingerprint`
+    (options compared as sorted JSON)."""
     from adrswarm import __version__
 
     blob = json.dumps(
-        {"scenario": scenario_hash, "model": model, "options": options or {}, "seed": seed, "version": __version__},
+        {"scenario": scenario_hash, "model": model, "options": options or {}, "seed": seed, "version": __version__,
+         "code": source_fingerprint()},
         sort_keys=True,
         separators=(",", ":"),
     )
