@@ -40,3 +40,20 @@ def test_failed_runs_are_reported_by_name(tmp_path):
     assert "method" in failures[bad.key]
     with pytest.raises(RuntimeError, match=bad.key):
         execute([bad], tmp_path, workers=1, progress=False)
+
+
+def test_fig5_times_the_macro_model_with_the_papers_scheme(monkeypatch, tmp_path):
+    """The macro default is the finite-volume method; Fig. 5's tau_macro must be the paper's SPH."""
+    import importlib
+
+    from adrswarm.reproduce import cost
+
+    simulate_module = importlib.import_module("adrswarm.simulate")  # the module, not the function
+
+    calls = []
+    monkeypatch.setattr(simulate_module, "simulate", lambda sc, model, seed, **o: calls.append((model, o)))
+    ctx = cost.Context(out=tmp_path, plan=None)
+    cost._tau(ctx, "macro", 1000, 1)
+    cost._tau(ctx, "micro", 1000, 1)
+    assert calls[:2] == [("macro", {"method": "paper"})] * 2
+    assert calls[2:] == [("micro", {})] * 2

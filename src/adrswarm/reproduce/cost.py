@@ -34,6 +34,9 @@ WINDOW = (1.6, 2.0)
 PAPER_TAU_MACRO = 1.42
 DT = 0.002
 T_FLIGHT = 6.2
+#: Options of the macro model as the paper ran it (the package default is the finite-volume
+#: method, which is not what Fig. 5 times).
+PAPER_MACRO = {"method": "paper"}
 
 
 def _step_options(integrator: str, dt: float | None) -> dict:
@@ -71,10 +74,12 @@ def _timed(ctx: Context, model: str, n_robots: int, t_end: float, repeats: int, 
 
 
 def _tau(ctx: Context, model: str, n_robots: int, repeats: int) -> float:
-    """Wall time per iteration [s] over the window (difference of two runs)."""
+    """CPU time per iteration [s] over the window (difference of two runs); the macro model
+    runs the paper's scheme."""
     steps = round((WINDOW[1] - WINDOW[0]) / DT)
-    long = _timed(ctx, model, n_robots, WINDOW[1], repeats)
-    short = _timed(ctx, model, n_robots, WINDOW[0], repeats)
+    options = PAPER_MACRO if model == "macro" else None
+    long = _timed(ctx, model, n_robots, WINDOW[1], repeats, options)
+    short = _timed(ctx, model, n_robots, WINDOW[0], repeats, options)
     return max(long - short, 0.0) / steps
 
 
@@ -137,7 +142,7 @@ def measure_and_analyse(ctx: Context) -> Section:
     try:
         # warm the JIT caches so compilation is not timed
         _timed(ctx, "micro", 2_000, 0.02, 1)
-        _timed(ctx, "macro", 2_000, 0.02, 1)
+        _timed(ctx, "macro", 2_000, 0.02, 1, PAPER_MACRO)
         tau_macro = _tau(ctx, "macro", plan.n_robots, max(plan.timing_repeats, 3))
         ns, tau_micro = [], []
         for n in plan.timing_n:
