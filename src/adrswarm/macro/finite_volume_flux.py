@@ -72,7 +72,7 @@ class FluxSolver:
                 faces.append((points, tuple(face_shape)))
             cached = None if field.is_time_dependent else self._face_velocities(field, faces, 0.0)
             self.motions.append((np.array(members), field, faces, cached))
-        self.line = np.zeros(int(max(shape)) + 4)
+        self.line_outflow = np.zeros(int(np.prod(shape)))  # per-line scratch of flux_last_axis
 
     def _face_velocities(self, field, faces, t):
         out = []
@@ -111,7 +111,7 @@ class FluxSolver:
                         self.mode[a],
                         self.limiter,
                         out[s].transpose(perm),
-                        self.line,
+                        self.line_outflow,
                     )
         if self.net.k.size:
             _k.add_reaction_rates(x, out, self.net.fixed_tuple)
@@ -121,12 +121,16 @@ class FluxSolver:
         """One explicit RK step of the whole system."""
         acc = np.zeros_like(self.x)
         kk = np.zeros_like(self.x)
+        stage = np.empty_like(self.x)
         lost = 0.0
         for c, b in zip(self.rk_c, self.rk_b):
-            stage = self.x if c == 0.0 else self.x + (c * dt) * kk
+            if c == 0.0:
+                stage[:] = self.x
+            else:
+                _k.add_scaled(stage, self.x, c * dt, kk)
             lost += b * self.rhs(stage, self.t + c * dt, kk)
-            acc += b * kk
-        self.x += dt * acc
+            _k.add_scaled(acc, acc, b, kk)
+        _k.add_scaled(self.x, self.x, dt, acc)
         self.mass_lost += dt * lost
         self.t += dt
 

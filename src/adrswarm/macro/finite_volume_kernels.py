@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from adrswarm._jit import jit
+from adrswarm._jit import jit, prange
 
 __all__ = [
     "diffuse_x",
@@ -350,70 +350,90 @@ def _limited_slope(a, b, limiter):
     return 2.0 * a * b / (a + b)
 
 
-@jit
-def flux_last_axis(x, u, D, h, mode, limiter, out, cell):
+@jit(parallel=True)
+def flux_last_axis(x, u, D, h, mode, limiter, out, line_outflow):
     r"""Add ``-(F_{i+1/2} - F_{i-1/2}) / h`` along the last axis of ``x`` [a, b, n] to ``out``.
 
     F = u+ x_L + u- x_R - D (x_{i+1} - x_i) / h with MUSCL states ``x_L``, ``x_R`` (limited
     slopes) and face velocities ``u`` [a, b, n + 1] (normal component [length/time]). Beyond the
     ends: mode 0 (open) a zero concentration (elements that cross leave), 1 periodic,
-    2 reflecting (mirror values; the caller sets the wall velocities to 0). ``cell`` is float64
-    [n + 4] scratch. Returns the outflow through the ends, summed, divided by h [conc/time].
+    2 reflecting (mirror values; the caller sets the wall velocities to 0). Lines run in
+    parallel; ``line_outflow`` float64 [>= a * b] is scratch. Returns the outflow through the
+    ends, summed line by line in order (the same on any number of threads), divided by h
+    [conc/time].
     """
     na, nb, n = x.shape
+    for line in prange(na * nb):
+        ia = line // nb
+        ib = line % nb
+        cell = np.empty(n + 4)
+        for i in range(-2, n + 2):
+            if 0 <= i < n:
+                v = x[ia, ib, i]
+            elif mode == 0:
+                v = 0.0
+            else:
+                v = x[ia, ib, _wrap(i, n, mode)]
+            cell[i + 2] = v
+        # limited slope of cells -1 .. n (slope[i + 1]), each used by its two faces
+        slope = np.empty(n + 2)
+        for i in range(n + 2):
+            slope[i] = _limited_slope(cell[i + 1] - cell[i], cell[i + 2] - cell[i + 1], limiter)
+        prev = 0.0
+        lost = 0.0
+        for f in range(n + 1):
+            # face f lies between cells f - 1 and f (indices shifted by 2 in ``cell``)
+            c_m1 = cell[f + 1]
+            c_0 = cell[f + 2]
+            left = c_m1 + 0.5 * slope[f]
+            right = c_0 - 0.5 * slope[f + 1]
+            vel = u[ia, ib, f]
+            flux = vel * left if vel > 0.0 else vel * right
+            if not ((f == 0 or f == n) and mode == 2):
+                flux -= D * (c_0 - c_m1) / h
+            if f > 0:
+                out[ia, ib, f - 1] -= (flux - prev) / h
+            if f == 0:
+                if mode != 1:
+                    lost -= flux / h
+            elif f == n:
+                if mode != 1:
+                    lost += flux / h
+            prev = flux
+        line_outflow[line] = lost
     outflow = 0.0
-    for ia in range(na):
-        for ib in range(nb):
-            for i in range(-2, n + 2):
-                if 0 <= i < n:
-                    v = x[ia, ib, i]
-                elif mode == 0:
-                    v = 0.0
-                else:
-                    v = x[ia, ib, _wrap(i, n, mode)]
-                cell[i + 2] = v
-            prev = 0.0
-            for f in range(n + 1):
-                # face f lies between cells f - 1 and f (indices shifted by 2 in ``cell``)
-                c_m2 = cell[f]
-                c_m1 = cell[f + 1]
-                c_0 = cell[f + 2]
-                c_p1 = cell[f + 3]
-                left = c_m1 + 0.5 * _limited_slope(c_m1 - c_m2, c_0 - c_m1, limiter)
-                right = c_0 - 0.5 * _limited_slope(c_0 - c_m1, c_p1 - c_0, limiter)
-                vel = u[ia, ib, f]
-                flux = vel * left if vel > 0.0 else vel * right
-                if not ((f == 0 or f == n) and mode == 2):
-                    flux -= D * (c_0 - c_m1) / h
-                if f > 0:
-                    out[ia, ib, f - 1] -= (flux - prev) / h
-                if f == 0:
-                    if mode != 1:
-                        outflow -= flux / h
-                elif f == n:
-                    if mode != 1:
-                        outflow += flux / h
-                prev = flux
+    for line in range(na * nb):
+        outflow += line_outflow[line]
     return outflow
 
 
-@jit
+@jit(parallel=True)
+def add_scaled(out, x, a, y):
+    """out = x + a y, element by element (arrays of one shape; out may be x)."""
+    o, xf, yf = out.ravel(), x.ravel(), y.ravel()
+    for i in prange(o.shape[0]):
+        o[i] = xf[i] + a * yf[i]
+
+
+@jit(parallel=True)
 def add_reaction_rates(x, out, net):
     """Add the mass-action rates R(x) of the reactions in ``net`` to ``out`` (both [ns, NZ, NY,
     NX], every species on one grid); ``net`` as in :func:`react_cells_rk` (``local`` unused)."""
     k, reactants, rx, ptr, ent_s, ent_v, is_mob, local, _ = net
     ns, nz, ny, nx = x.shape
-    for q in range(rx.shape[0]):
-        r = rx[q]
-        a = reactants[r, 0]
-        b = reactants[r, 1]
-        for kz in range(nz):
-            for jy in range(ny):
-                for ix in range(nx):
-                    rate = k[r] * x[a, kz, jy, ix]
-                    if b >= 0:
-                        rate *= x[b, kz, jy, ix]
-                    if rate == 0.0:
-                        continue
-                    for e in range(ptr[r], ptr[r + 1]):
-                        out[ent_s[e], kz, jy, ix] += ent_v[e] * rate
+    # Rows in parallel, reactions in order within each cell: the same sums on any thread count.
+    for row in prange(nz * ny):
+        kz = row // ny
+        jy = row % ny
+        for q in range(rx.shape[0]):
+            r = rx[q]
+            a = reactants[r, 0]
+            b = reactants[r, 1]
+            for ix in range(nx):
+                rate = k[r] * x[a, kz, jy, ix]
+                if b >= 0:
+                    rate *= x[b, kz, jy, ix]
+                if rate == 0.0:
+                    continue
+                for e in range(ptr[r], ptr[r + 1]):
+                    out[ent_s[e], kz, jy, ix] += ent_v[e] * rate
