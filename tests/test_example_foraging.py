@@ -1,0 +1,64 @@
+"""The foraging example (examples/foraging.toml): a swarm unlike the built-in one (two spatially
+varying motions, one divergent; reflecting walls; a reaction that consumes its stationary
+reactant; a unimolecular switch that creates an inert product) runs in both models, keeps its
+conservation laws and the macro model predicts the micro model's masses."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import adrswarm
+from adrswarm.micro.plan import captured_fraction
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "foraging.toml"
+T_END = 5.0
+SEEDS = 4
+
+
+@pytest.fixture(scope="module")
+def runs():
+    sc = adrswarm.load_scenario(EXAMPLE).replace(time={"dt": 0.01, "t_end": T_END, "output_every": 1.0})
+    micro = [adrswarm.simulate(sc, model="micro", seed=s, progress=False) for s in range(SEEDS)]
+    macro = adrswarm.simulate(sc, model="macro", fv={"refine": 2})
+    return sc, micro, macro
+
+
+def test_the_example_file_is_valid_and_round_trips(tmp_path):
+    sc = adrswarm.load_scenario(EXAMPLE)
+    sc.to_toml(tmp_path / "again.toml")
+    assert adrswarm.load_scenario(tmp_path / "again.toml").hash == sc.hash
+    assert [m.field.is_uniform for m in sc.motions.values()] == [False, False]
+
+
+def test_robots_and_items_are_conserved_in_both_models(runs):
+    sc, micro, macro = runs
+    for r in micro:
+        n = r["count"].values  # [time, species]: S, C, I, D
+        assert np.all(n[:, 0] + n[:, 1] == sc.population.n_robots)
+        assert np.all(n[:, 1] + n[:, 2] + n[:, 3] == n[0, 2])  # every item: lying, carried or dropped
+    m = macro["mass"].values
+    np.testing.assert_allclose(m[:, 0] + m[:, 1], m[0, 0], rtol=1e-9)
+    np.testing.assert_allclose(m[:, 1] + m[:, 2] + m[:, 3], m[0, 2], rtol=1e-9)
+
+
+@pytest.mark.parametrize("species", ["C", "I", "D"])
+def test_the_macro_model_predicts_the_micro_masses(runs, species):
+    """Counts of events (pick-ups, drops) and of carriers are close to Poisson, so the mean of
+    SEEDS runs has standard error m sqrt(n / SEEDS) for n events; allowed: 5 of them, plus the
+    shortcut's known under-reaction (it keeps the captured fraction f of the encounter
+    Gaussian, 98.9 % at 3 sigma in 2-D) applied to every pick-up so far."""
+    sc, micro, macro = runs
+    m = micro[0].attrs["element_mass"]
+    i = list(macro.species.values).index(species)
+    mean = np.mean([r["mass"].values[-1, i] for r in micro])
+    picked = float(micro[0]["count"].sel(species="I").values[0]) - np.mean(
+        [r["count"].sel(species="I").values[-1] for r in micro]
+    )
+    events = picked if species == "I" else np.mean([r["count"].sel(species=species).values[-1] for r in micro])
+    bias = (1.0 - captured_fraction(3.0, 2)) * picked * m
+    tolerance = 5.0 * m * math.sqrt(events / SEEDS) + bias
+    assert abs(mean - float(macro["mass"].values[-1, i])) < tolerance
