@@ -28,6 +28,17 @@ def test_run_reports_bad_option_without_writing(tmp_path):
     assert not out.exists()
 
 
+def test_dotted_option_keys_name_nested_options():
+    import click
+
+    from adrswarm.cli import parse_assignments
+
+    got = parse_assignments(("fv.refine=4", "fv.limiter=minmod", "h=0.5", 'encounter="policy"'), "--option")
+    assert got == {"fv": {"refine": 4, "limiter": "minmod"}, "h": 0.5, "encounter": "policy"}
+    with pytest.raises(click.BadParameter, match="both as a value and as a table"):
+        parse_assignments(("fv=1", "fv.refine=4"), "--option")
+
+
 def test_info_and_help():
     res = CliRunner().invoke(main, ["info"])
     assert res.exit_code == 0 and "numba threads" in res.output

@@ -144,6 +144,13 @@ def test_toml_round_trip_is_lossless(tmp_path):
     assert again.options.micro.r_e == 0.05
 
 
+def test_with_options_changes_only_the_nested_keys_it_names():
+    sc = Scenario.from_dict(BASE).with_options("macro", fv={"refine": 4, "limiter": "minmod"})
+    again = sc.with_options("macro", fv={"refine": 2}, h=0.5)
+    assert again.options.macro.fv.refine == 2 and again.options.macro.fv.limiter == "minmod"
+    assert again.options.macro.h == 0.5
+
+
 def test_scenario_is_inert_and_replace_validates():
     sc = Scenario.from_dict(BASE)
     with pytest.raises(ValidationError, match="frozen"):

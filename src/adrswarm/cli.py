@@ -59,7 +59,8 @@ def main():
 
 
 def parse_assignments(pairs: tuple[str, ...], what: str) -> dict:
-    """``("k=3", "encounter=policy")`` to ``{"k": 3, "encounter": "policy"}`` (values as TOML)."""
+    """``("k=3", "encounter=policy", "fv.refine=4")`` to ``{"k": 3, "encounter": "policy",
+    "fv": {"refine": 4}}`` (values as TOML; a dotted key names a nested option)."""
     import tomllib
 
     out = {}
@@ -71,7 +72,13 @@ def parse_assignments(pairs: tuple[str, ...], what: str) -> dict:
             value = tomllib.loads(f"v = {raw}")["v"]
         except tomllib.TOMLDecodeError:
             value = raw
-        out[key.strip()] = value
+        *parents, leaf = [part.strip() for part in key.split(".")]
+        target = out
+        for part in parents:
+            target = target.setdefault(part, {})
+            if not isinstance(target, dict):
+                raise click.BadParameter(f"{pair!r}: {part} is given both as a value and as a table", param_hint=what)
+        target[leaf] = value
     return out
 
 

@@ -306,9 +306,10 @@ class Scenario(_Model):
         return Scenario(**data)
 
     def with_options(self, model: str, **options) -> Scenario:
-        """A copy whose ``options.<model>`` has the given entries changed."""
+        """A copy whose ``options.<model>`` has the given entries changed; a dict value changes
+        only the keys it names (``fv={"refine": 4}`` keeps the other ``fv`` settings)."""
         current = self.options.model_dump()
-        current[model] = {**current[model], **options}
+        current[model] = _merged(current[model], options)
         return self.replace(options=current)
 
     @property
@@ -508,6 +509,17 @@ def _format_validation_error(exc: ValidationError) -> list[str]:
             seen.add(msg)
             problems.append(msg)
     return problems
+
+
+def _merged(base: dict, changes: dict) -> dict:
+    """``base`` with ``changes`` applied, nested dicts merged key by key."""
+    out = dict(base)
+    for key, value in changes.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merged(out[key], value)
+        else:
+            out[key] = value
+    return out
 
 
 def _dimension_problem(where: str, vector, dim: int) -> str | None:

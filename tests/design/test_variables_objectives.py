@@ -87,6 +87,22 @@ def test_objectives_from_text_and_their_values():
     assert parse_objective("ratio@7").check(scenarios.pollination())[0].startswith("objective ratio@7 reads t = 7")
 
 
+def test_mass_objectives_read_any_species_of_any_scenario():
+    r = simulate(scenarios.pollination(k=3.0), model="wellmixed")
+    m = r["mass"].sel(time=6.2, method="nearest")
+    both = parse_objective("mass[P1 + P2]@6.2")
+    assert both.name == "mass[P1+P2]@6.2" and both.sense == "max" and both.species == ("P1", "P2")
+    assert both(r) == pytest.approx(float(m.sel(species=["P1", "P2"]).sum()), rel=1e-12)
+    assert parse_objective("min:mass[W]").sense == "min"
+    assert parse_objective("mass[W]")(r) == pytest.approx(float(r["mass"].sel(species="W")[-1]), rel=1e-12)
+    assert parse_objective("mass[W]@6.2").check(scenarios.pollination()) == []
+    problems = parse_objective("mass[D]@7").check(scenarios.pollination())
+    assert problems[0].startswith("objective mass[D]@7 reads species 'D', which the scenario does not have")
+    assert "reads t = 7" in problems[1]
+    with pytest.raises(ValueError, match="inside mass"):
+        parse_objective("mass[]")
+
+
 def test_robots_lost_counts_robot_mass_that_left_the_grid():
     r = simulate(scenarios.pollination(), model="wellmixed")
     assert robots_lost(6.2)(r) == pytest.approx(0.0, abs=1e-12)

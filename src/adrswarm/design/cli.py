@@ -29,7 +29,8 @@ def _study_options(func):
             "objectives",
             multiple=True,
             required=True,
-            help="NAME[@T] (eta_poll, eta_waste, ratio, pollinated, robots_lost) or module:function[@T].",
+            help="NAME[@T] (eta_poll, eta_waste, ratio, pollinated, robots_lost, mass[A+B]; min:/max: prefix) "
+            "or module:function[@T].",
         ),
         click.option(
             "--model", "-m", type=click.Choice(["macro", "micro", "wellmixed"]), default="macro", show_default=True

@@ -9,6 +9,8 @@ Built in (model.md 5.7, Fig. 6; computed by :mod:`adrswarm.metrics`), all from t
 * ``pollinated`` = eta_poll at a deadline (the fraction of flowers pollinated by then);
 * ``robots_lost`` = 1 - (robot mass on the output grid at t) / (the same at 0), the fraction of
   the swarm that has left the domain;
+* ``mass[A+B]`` = M_A + M_B, the summed mass of any species of any scenario (maximised; prefix
+  ``min:`` to minimise), for example ``mass[D]@20`` for the items delivered by t = 20;
 
 with ``M_0 = M_U1 + M_U2 + M_P1 + M_P2``. Any callable ``f(result) -> float`` is an objective too
 (:meth:`Objective.from_callable`), and on the command line ``module:function``.
@@ -19,6 +21,7 @@ from __future__ import annotations
 import functools
 import importlib
 import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -34,6 +37,7 @@ __all__ = [
     "ratio",
     "pollinated",
     "robots_lost",
+    "mass_of",
     "parse_objective",
     "BUILTIN_OBJECTIVES",
 ]
@@ -67,6 +71,7 @@ class Objective:
     func: Callable[[xr.Dataset], float]
     sense: str = "max"
     time: float | None = None
+    species: tuple[str, ...] = ()  # species it reads, checked against each scenario
 
     def __post_init__(self):
         if self.sense not in ("max", "min"):
@@ -81,16 +86,22 @@ class Objective:
         return float(self.func(result))
 
     def check(self, scenario) -> list[str]:
-        """Problems with reading this objective from a run of ``scenario`` (its time)."""
+        """Problems with reading this objective from a run of ``scenario`` (its species, its time)."""
+        problems = [
+            f"objective {self.name} reads species {s!r}, which the scenario does not have "
+            f"(it has {', '.join(scenario.species_names)})"
+            for s in self.species
+            if s not in scenario.species_names
+        ]
         if self.time is None:
-            return []
+            return problems
         times = scenario.output_times()
         if np.min(np.abs(times - self.time)) > _TIME_RTOL * max(1.0, abs(self.time)):
-            return [
+            problems.append(
                 f"objective {self.name} reads t = {self.time:g}, which is not an output time of the scenario "
                 f"(t_end = {scenario.time.t_end:g}); set output times (e.g. the built-in's t_end or output_times)"
-            ]
-        return []
+            )
+        return problems
 
     def signed(self, value: float) -> float:
         """The value to minimise: ``-value`` for a maximised objective."""
@@ -131,6 +142,21 @@ def robots_lost(t: float | None = None, robots=None) -> Objective:
     return Objective(_named("robots_lost", t), functools.partial(_robots_lost, t=t, robots=robots), "min", t)
 
 
+def _mass(result, t, species) -> float:
+    return metrics.species_mass(result, list(species), result["time"].values[-1] if t is None else t)
+
+
+def mass_of(species, t: float | None = None, sense: str = "max") -> Objective:
+    """Summed mass of ``species`` (a name or names) at time t, of any scenario."""
+    names = (species,) if isinstance(species, str) else tuple(species)
+    if not names:
+        raise ValueError("mass_of needs at least one species")
+    label = _named(f"mass[{'+'.join(names)}]", t)
+    return Objective(label, functools.partial(_mass, t=t, species=names), sense, t, names)
+
+
+_MASS = re.compile(r"^mass\[([^\]]*)\]$")
+
 BUILTIN_OBJECTIVES = {
     "eta_poll": eta_poll,
     "eta_waste": eta_waste,
@@ -159,6 +185,11 @@ def parse_objective(spec: str) -> Objective:
     if name in BUILTIN_OBJECTIVES:
         obj = BUILTIN_OBJECTIVES[name](t)
         return obj if sense is None else Objective(obj.name, obj.func, sense, obj.time)
+    if (match := _MASS.match(name)) is not None:
+        names = [n.strip() for n in match.group(1).split("+")]
+        if not all(names):
+            raise ValueError(f"objective {spec!r}: give species names inside mass[...], joined by +, e.g. mass[C+D]")
+        return mass_of(names, t, sense or "max")
     if ":" in name:
         module, _, attr = name.partition(":")
         try:
@@ -169,6 +200,6 @@ def parse_objective(spec: str) -> Objective:
             func = functools.partial(func, t=t)
         return Objective(_named(attr, t), func, sense or "max", t)
     raise ValueError(
-        f"unknown objective {spec!r}; built-ins: {', '.join(BUILTIN_OBJECTIVES)} (optionally NAME@TIME), "
-        "or module:function for your own"
+        f"unknown objective {spec!r}; built-ins: {', '.join(BUILTIN_OBJECTIVES)}, mass[SPECIES+...] "
+        "(optionally NAME@TIME), or module:function for your own"
     )
