@@ -62,3 +62,17 @@ def test_the_macro_model_predicts_the_micro_masses(runs, species):
     bias = (1.0 - captured_fraction(3.0, 2)) * picked * m
     tolerance = 5.0 * m * math.sqrt(events / SEEDS) + bias
     assert abs(mean - float(macro["mass"].values[-1, i])) < tolerance
+
+
+def test_the_flux_scheme_is_stable_with_either_integrator():
+    """Its step bounds diffusion and advection together: Heun, whose real stability interval is
+    2 (not RK4's 2.78), diverged at the default courant when they were bounded apart."""
+    sc = adrswarm.load_scenario(EXAMPLE).replace(time={"dt": 0.01, "t_end": 4.0, "output_every": 1.0})
+    heun, rk4 = (
+        adrswarm.simulate(sc, model="macro", fv={"refine": 2, "reaction_integrator": i}) for i in ("rk2", "rk4")
+    )
+    assert heun.attrs["fv_dt_max"] < rk4.attrs["fv_dt_max"]
+    for r in (heun, rk4):
+        assert np.all(np.isfinite(r["concentration"].values)) and float(r["concentration"].min()) > -1e-9
+    # The same spatial scheme: the two differ only by their time-stepping errors.
+    np.testing.assert_allclose(heun["mass"].values, rk4["mass"].values, rtol=1e-3, atol=1e-6)

@@ -211,8 +211,13 @@ def plan(scenario, options) -> Plan:
         if courant > 1.0:
             raise ValueError(f"options.macro.fv.courant must be <= 1 for the flux scheme, got {courant}")
         D = float(np.max(scenario.diffusion(), initial=0.0))
-        if D > 0:  # explicit central diffusion: sum_a 2 D dt / h_a^2 <= 1 (with a 0.9 safety)
-            limits.append(0.9 / (2.0 * D * sum(1.0 / ha**2 for ha in h)) / courant)
+        # Diffusion and advection together: the most negative eigenvalue of the semi-discrete
+        # operator is about -(4 D sum 1/h_a^2 + 2 sum |v_a| / h_a) (central diffusion, upwinded
+        # advection), and it must lie within the integrator's real stability interval (with a
+        # 0.9 safety). Bounding the two terms apart let Heun's steps diverge.
+        rate = 4.0 * D * sum(1.0 / ha**2 for ha in h) + 2.0 * sum(speeds[a] / h[a] for a in range(scenario.dim))
+        if rate > 0:
+            limits.append(0.9 * _STABLE[fv.reaction_integrator] / rate / courant)
     dt_max = courant * min(limits) if limits else scenario.time.dt
     if fv.dt is not None:
         dt_max = min(dt_max, fv.dt) if scheme == "flux" else fv.dt
