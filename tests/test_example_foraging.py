@@ -65,11 +65,13 @@ def test_the_macro_model_predicts_the_micro_masses(runs, species):
 
 
 def test_the_flux_scheme_is_stable_with_either_integrator():
-    """Its step bounds diffusion and advection together: Heun, whose real stability interval is
-    2 (not RK4's 2.78), diverged at the default courant when they were bounded apart."""
+    """With diffusion coupled into the explicit step, the step bounds diffusion and advection
+    together: Heun, whose real stability interval is 2 (not RK4's 2.78), diverged at the default
+    courant when they were bounded apart."""
     sc = adrswarm.load_scenario(EXAMPLE).replace(time={"dt": 0.01, "t_end": 4.0, "output_every": 1.0})
     heun, rk4 = (
-        adrswarm.simulate(sc, model="macro", fv={"refine": 2, "reaction_integrator": i}) for i in ("rk2", "rk4")
+        adrswarm.simulate(sc, model="macro", fv={"refine": 2, "reaction_integrator": i, "diffusion": "coupled"})
+        for i in ("rk2", "rk4")
     )
     assert heun.attrs["fv_dt_max"] < rk4.attrs["fv_dt_max"]
     for r in (heun, rk4):

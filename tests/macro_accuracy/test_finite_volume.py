@@ -269,3 +269,33 @@ def test_three_dimensional_pulse_with_fractional_shifts():
         errors.append(np.abs(got - exact).sum() * 0.125)  # L1 error, relative to the unit mass
     # second order: cells of 1/8 and 1/16 are coarse against sigma = 0.14, so allow order >= 1.6
     assert errors[1] < 0.01 and errors[0] / errors[1] > 3.0, errors
+
+
+@pytest.mark.parametrize("v, D", [(1.5, 0.02), (0.3, 0.2)])
+def test_split_diffusion_converges_to_the_analytic_solution(v, D):
+    """The flux scheme with diffusion split off (exact lattice heat kernel, Strang half steps)
+    against the exact box pulse, advection- and diffusion-dominated, as refine doubles."""
+    sc = line_scenario(v=v, D=D, t_end=1.0, box=(4.0, 5.0))
+    edges = np.linspace(0.0, 10.0, 51)
+    exact = exact_box_cell_averages(edges, 4.0, 5.0, v, D, 1.0)
+    errors = {}
+    for mode in ("split", "coupled"):
+        errors[mode] = []
+        for refine in (2, 4, 8):
+            ds = run(sc, options=fv_options(refine=refine, advection="flux", diffusion=mode))
+            got = ds["concentration"].sel(species="A").isel(time=-1).values
+            errors[mode].append(np.abs(got - exact).sum() * 0.2)
+            np.testing.assert_allclose(ds["mass"].sel(species="A").values, 1.0, rtol=1e-9)
+    split, coupled = np.array(errors["split"]), np.array(errors["coupled"])
+    assert split[-1] < 0.25 * split[0], errors
+    # Splitting adds an O(dt^2) error on top of the same spatial scheme: no worse than coupled + 50 %.
+    assert np.all(split < 1.5 * coupled + 1e-6), errors
+
+
+def test_auto_splits_diffusion_only_where_it_would_limit_the_step():
+    diffusive = plan(line_scenario(v=0.3, D=0.5), fv_options(refine=4, advection="flux"))
+    advective = plan(line_scenario(v=1.5, D=0.02), fv_options(refine=4, advection="flux"))
+    assert diffusive.split_diffusion and not advective.split_diffusion
+    coupled = plan(line_scenario(v=0.3, D=0.5), fv_options(refine=4, advection="flux", diffusion="coupled"))
+    assert not coupled.split_diffusion and coupled.dt_max < diffusive.dt_max
+    assert not plan(pollination(), fv_options()).split_diffusion  # the co-moving scheme never splits this way

@@ -71,6 +71,58 @@ def heat_kernel(r: float, tol: float = 1e-9) -> np.ndarray:
     return kern / kern.sum()
 
 
+class ExactDiffusion:
+    """``exp(dt D_s L)`` of the 3-point Laplacian, axis by axis (:func:`heat_kernel`), on fields
+    [ns, nz, ny, nx] of grid ``n`` = (nx, ny, nz) cells of size ``h`` [length, (x, y, z)], one
+    boundary ``mode`` per axis (0 open: what spreads past the ends is lost, 1 periodic,
+    2 reflecting); ``D`` [length^2/time] per field species. Kernel tables are cached per dt."""
+
+    def __init__(self, D, h, dim: int, mode, n):
+        self.D, self.h, self.dim = np.asarray(D, dtype=np.float64), h, dim
+        self.mode, self.n = mode, np.asarray(n, dtype=np.int64)
+        self._kernels: dict[float, list] = {}
+        self.line = np.zeros(int(self.n.max()))
+        self.slab = np.zeros((max(self.n[1], self.n[2]), self.n[0]))
+
+    def kernels(self, dt: float) -> list:
+        """Per axis: ``(table [ns, 2 T + 1], taps int64 [ns], T)``, kernels centred at T."""
+        if dt not in self._kernels:
+            per_axis = []
+            for a in range(3):
+                kerns = [heat_kernel(D * dt / self.h[a] ** 2) if a < self.dim else np.ones(1) for D in self.D]
+                t_max = max((len(k) - 1) // 2 for k in kerns) if kerns else 0
+                table = np.zeros((len(kerns), 2 * t_max + 1))
+                taps = np.zeros(len(kerns), dtype=np.int64)
+                for s, kern in enumerate(kerns):
+                    t = (len(kern) - 1) // 2
+                    table[s, t_max - t : t_max + t + 1] = kern
+                    taps[s] = t
+                per_axis.append((table, taps, t_max))
+            self._kernels[dt] = per_axis
+        return self._kernels[dt]
+
+    def apply(self, field: np.ndarray, lo: np.ndarray, hi: np.ndarray, dt: float) -> float:
+        """Diffuse ``field`` for dt, in place, where box ``lo..hi`` (int64 [3], (x, y, z); grown
+        in place to what the fields spread into) holds the nonzero values; returns the summed
+        concentration lost through open ends."""
+        lost = 0.0
+        for a, (table, taps, t_max) in enumerate(self.kernels(dt)):
+            if a >= self.dim or t_max == 0:
+                continue
+            if a == 0:
+                lost += _k.diffuse_x(field, lo, hi, table, taps, self.mode[a], self.line)
+            elif a == 1:  # whole rows of x at a time: unit stride
+                lost += _k.diffuse_y(field, lo, hi, table, taps, self.mode[a], self.slab)
+            else:  # z as the y of the view (x, z, y): rows of x again
+                view = field.transpose(0, 2, 1, 3)
+                lost += _k.diffuse_y(view, lo[[0, 2, 1]], hi[[0, 2, 1]], table, taps, self.mode[a], self.slab)
+            if self.mode[a] == 0:
+                lo[a], hi[a] = max(0, lo[a] - t_max), min(self.n[a], hi[a] + t_max)
+            else:
+                lo[a], hi[a] = 0, self.n[a]
+        return lost
+
+
 @dataclass(frozen=True)
 class _Network:
     """The reaction network split for the kernels (species indices are global)."""
@@ -153,6 +205,7 @@ class Plan:
     cell_size: tuple[float, ...]  # [length] per axis
     dt_max: float  # [time], the step (comoving) or its upper bound (flux)
     velocity: tuple[float, ...] | None  # the shared uniform velocity (comoving)
+    split_diffusion: bool = False  # flux scheme: diffusion by exact Strang half steps
 
 
 def _uniform_velocity(scenario):
@@ -207,6 +260,7 @@ def plan(scenario, options) -> Plan:
     courant = fv.courant if fv.courant is not None else (2.0 if scheme == "comoving" else 0.4)
     speeds = _max_speeds(scenario, scheme, v)
     limits = [h[a] / speeds[a] for a in range(scenario.dim) if speeds[a] > 0]
+    split = False
     if scheme == "flux":
         if courant > 1.0:
             raise ValueError(f"options.macro.fv.courant must be <= 1 for the flux scheme, got {courant}")
@@ -215,14 +269,18 @@ def plan(scenario, options) -> Plan:
         # operator is about -(4 D sum 1/h_a^2 + 2 sum |v_a| / h_a) (central diffusion, upwinded
         # advection), and it must lie within the integrator's real stability interval (with a
         # 0.9 safety). Bounding the two terms apart let Heun's steps diverge.
-        rate = 4.0 * D * sum(1.0 / ha**2 for ha in h) + 2.0 * sum(speeds[a] / h[a] for a in range(scenario.dim))
+        # With diffusion split off (solved exactly, any step is stable) only advection bounds it.
+        diffusive = 4.0 * D * sum(1.0 / ha**2 for ha in h)
+        advective = 2.0 * sum(speeds[a] / h[a] for a in range(scenario.dim))
+        split = fv.diffusion == "split" or (fv.diffusion == "auto" and diffusive > advective)
+        rate = advective + (0.0 if split else diffusive)
         if rate > 0:
             limits.append(0.9 * _STABLE[fv.reaction_integrator] / rate / courant)
     dt_max = courant * min(limits) if limits else scenario.time.dt
     if fv.dt is not None:
         dt_max = min(dt_max, fv.dt) if scheme == "flux" else fv.dt
     _check_reaction_step(scenario, dt_max, fv.reaction_integrator)
-    return Plan(scheme, reason, h, float(dt_max), v if scheme == "comoving" else None)
+    return Plan(scheme, reason, h, float(dt_max), v if scheme == "comoving" else None, split)
 
 
 def _max_speeds(scenario, scheme, v) -> np.ndarray:
@@ -336,9 +394,7 @@ class _Comoving:
         self.box_lo = np.zeros(3, dtype=np.int64)
         self.box_hi = nrob.copy()
         self._rebox(self.box_lo, self.box_hi)
-        self._kernels: dict[float, tuple] = {}
-        self.line = np.zeros(int(nrob.max()))
-        self.slab = np.zeros((max(nrob[1], nrob[2]), nrob[0]))
+        self.diffusion = ExactDiffusion(self.D, self.h, d, self.mode, nrob)
         self.dt = p.dt_max
         self.k = 0  # whole steps taken
 
@@ -373,43 +429,13 @@ class _Comoving:
         self.box_lo, self.box_hi = out_lo, out_hi
 
     # ---- operators
-    def _kernel_for(self, dt: float):
-        if dt not in self._kernels:
-            per_axis = []
-            for a in range(3):
-                kerns = [heat_kernel(D * dt / self.h[a] ** 2) if a < self.dim else np.ones(1) for D in self.D]
-                t_max = max((len(k) - 1) // 2 for k in kerns) if kerns else 0
-                table = np.zeros((len(kerns), 2 * t_max + 1))
-                taps = np.zeros(len(kerns), dtype=np.int64)
-                for s, kern in enumerate(kerns):
-                    t = (len(kern) - 1) // 2
-                    table[s, t_max - t : t_max + t + 1] = kern
-                    taps[s] = t
-                per_axis.append((table, taps, t_max))
-            self._kernels[dt] = per_axis
-        return self._kernels[dt]
-
     def diffuse(self, dt: float) -> None:
         if self.rob.shape[0] == 0 or not np.any(self.D > 0):
             return
         lo, hi = self.box_lo.copy(), self.box_hi.copy()
         if np.any(hi <= lo):
             return
-        for a, (table, taps, t_max) in enumerate(self._kernel_for(dt)):
-            if a >= self.dim or t_max == 0:
-                continue
-            if a == 0:
-                lost = _k.diffuse_x(self.rob, lo, hi, table, taps, self.mode[a], self.line)
-            elif a == 1:  # whole rows of x at a time: unit stride
-                lost = _k.diffuse_y(self.rob, lo, hi, table, taps, self.mode[a], self.slab)
-            else:  # z as the y of the view (x, z, y): rows of x again
-                view = self.rob.transpose(0, 2, 1, 3)
-                lost = _k.diffuse_y(view, lo[[0, 2, 1]], hi[[0, 2, 1]], table, taps, self.mode[a], self.slab)
-            self.mass_lost += lost * self.fixed_volume
-            if self.mode[a] == 0:
-                lo[a], hi[a] = max(0, lo[a] - t_max), min(self.nrob[a], hi[a] + t_max)
-            else:
-                lo[a], hi[a] = 0, self.nrob[a]
+        self.mass_lost += self.diffusion.apply(self.rob, lo, hi, dt) * self.fixed_volume
         self._rebox(lo, hi)
 
     def react(self, t: float, tau: float) -> None:

@@ -7,7 +7,9 @@ Every species lives on one grid of cell size ``h``. The semi-discrete system is
 with the advective flux upwinded from MUSCL states (slope limiter ``limiter``) and the face
 velocity ``v.n`` evaluated at the face centre; being the divergence of ``v x``, it contains the
 ``- x div v`` term of eq. (7) exactly. It is integrated as a whole by Heun or classical RK4 under
-the Courant limit checked by :func:`adrswarm.macro.finite_volume.plan`. Open boundaries absorb
+the step limit checked by :func:`adrswarm.macro.finite_volume.plan`; when diffusion would set
+that limit, it is split off instead (option ``diffusion``) and solved exactly by the lattice heat
+kernel in two half steps around each advection-reaction step (Strang). Open boundaries absorb
 (elements that cross them leave, as in the micro model; the mass that left is recorded),
 reflecting ones carry no flux, periodic ones wrap.
 """
@@ -30,7 +32,15 @@ class FluxSolver:
     """State and steps of the flux scheme; ``plan`` is the :class:`~.finite_volume.Plan`."""
 
     def __init__(self, scenario, fv, plan):
-        from adrswarm.macro.finite_volume import _MODES, _RK, _pad3, _refined_initial, _split_network, block_mean
+        from adrswarm.macro.finite_volume import (
+            _MODES,
+            _RK,
+            ExactDiffusion,
+            _pad3,
+            _refined_initial,
+            _split_network,
+            block_mean,
+        )
 
         self._block_mean = block_mean
         self.dim = d = scenario.dim
@@ -73,6 +83,9 @@ class FluxSolver:
             cached = None if field.is_time_dependent else self._face_velocities(field, faces, 0.0)
             self.motions.append((np.array(members), field, faces, cached))
         self.line_outflow = np.zeros(int(np.prod(shape)))  # per-line scratch of flux_last_axis
+        self.split = plan.split_diffusion
+        self.grid_n = np.array(shape[::-1], dtype=np.int64)  # (nx, ny, nz)
+        self.diffusion = ExactDiffusion(self.D, self.h, d, self.mode, self.grid_n) if self.split else None
 
     def _face_velocities(self, field, faces, t):
         out = []
@@ -106,7 +119,7 @@ class FluxSolver:
                     outflow += _k.flux_last_axis(
                         x[s].transpose(perm),
                         u,
-                        self.D[s],
+                        0.0 if self.split else self.D[s],
                         self.h[a],
                         self.mode[a],
                         self.limiter,
@@ -117,8 +130,13 @@ class FluxSolver:
             _k.add_reaction_rates(x, out, self.net.fixed_tuple)
         return outflow * self.volume
 
+    def _diffuse(self, dt: float) -> None:
+        lo, hi = np.zeros(3, dtype=np.int64), self.grid_n.copy()
+        self.mass_lost += self.diffusion.apply(self.x, lo, hi, dt) * self.volume
+
     def step(self, dt: float) -> None:
-        """One explicit RK step of the whole system."""
+        """One explicit RK step of advection and reactions (and of diffusion when it is not
+        split off)."""
         acc = np.zeros_like(self.x)
         kk = np.zeros_like(self.x)
         stage = np.empty_like(self.x)
@@ -141,8 +159,14 @@ class FluxSolver:
             return
         n = max(1, math.ceil(remaining / self.dt_max - 1e-9))
         dt = remaining / n
-        for _ in range(n):
+        # Split diffusion: D(dt/2) R D(dt/2) per step, with the inner half steps of neighbouring
+        # steps taken as one whole step (the lattice heat kernels compose exactly).
+        if self.split:
+            self._diffuse(0.5 * dt)
+        for i in range(n):
             self.step(dt)
+            if self.split:
+                self._diffuse(dt if i < n - 1 else 0.5 * dt)
             tick()
         self.t = t
 

@@ -27,6 +27,10 @@ class FiniteVolumeOptions(BaseModel):
     reaction_integrator : "rk2" (Heun) or "rk4" (classical), for the reaction sub-steps of the
         co-moving scheme and for the whole semi-discrete system of the flux scheme.
     limiter : slope limiter of the flux scheme: "vanleer", "minmod" or "upwind" (first order).
+    diffusion : how the flux scheme treats diffusion: "coupled" (central differences inside the
+        explicit step, which then obeys the diffusive step limit), "split" (exactly, by the
+        lattice heat kernel, in Strang half steps around the advection-reaction step), or "auto"
+        (split when diffusion, not advection, would limit the step).
     margin : float [standard deviations of the total spread sqrt(2 D t_end)], how far the
         co-moving robot grid reaches beyond the initial robots on open axes.
     threshold : float, robot cells whose every mobile concentration is below ``threshold`` times
@@ -43,5 +47,6 @@ class FiniteVolumeOptions(BaseModel):
     splitting: Literal["strang", "lie"] = "strang"
     reaction_integrator: Literal["rk2", "rk4"] = "rk4"
     limiter: Literal["vanleer", "minmod", "upwind"] = "vanleer"
+    diffusion: Literal["auto", "coupled", "split"] = "auto"
     margin: float = Field(8.0, ge=1, le=50)
     threshold: float = Field(1e-12, ge=0, lt=1e-3)
