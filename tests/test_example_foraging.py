@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numba
 import numpy as np
 import pytest
 
@@ -78,3 +79,21 @@ def test_the_flux_scheme_is_stable_with_either_integrator():
         assert np.all(np.isfinite(r["concentration"].values)) and float(r["concentration"].min()) > -1e-9
     # The same spatial scheme: the two differ only by their time-stepping errors.
     np.testing.assert_allclose(heun["mass"].values, rk4["mass"].values, rtol=1e-3, atol=1e-6)
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 numba threads")
+def test_the_macro_model_gives_the_same_result_on_one_and_two_threads():
+    """Its parallel kernels split work by lines and rows and add partial sums in a fixed order."""
+    from adrswarm._jit import get_threads, set_threads
+
+    sc = adrswarm.load_scenario(EXAMPLE).replace(time={"dt": 0.01, "t_end": 1.0, "output_every": 0.5})
+    before = get_threads()
+    results = []
+    try:
+        for threads in (1, 2):
+            set_threads(threads)
+            results.append(adrswarm.simulate(sc, model="macro", fv={"refine": 2}))
+    finally:
+        set_threads(before)
+    np.testing.assert_array_equal(results[0]["concentration"].values, results[1]["concentration"].values)
+    np.testing.assert_array_equal(results[0]["mass"].values, results[1]["mass"].values)

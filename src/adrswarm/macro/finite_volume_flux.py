@@ -50,6 +50,7 @@ class FluxSolver:
         # One grid for everything: treat every species as "stationary" in the kernel's sense.
         self.net = _split_network(scenario.network, np.zeros(len(names), dtype=bool))
         self.x = np.ascontiguousarray(_refined_initial(scenario, fv.refine))
+        self._buffers = tuple(np.empty_like(self.x) for _ in range(3))  # RK sums, rates, stage: reused
         self.h = _pad3(plan.cell_size, 1.0)
         self.volume = float(np.prod(self.h[:d]))
         self.mode = [_MODES[lo] for lo, _ in scenario.domain.boundaries()] + [0] * (3 - d)
@@ -137,9 +138,8 @@ class FluxSolver:
     def step(self, dt: float) -> None:
         """One explicit RK step of advection and reactions (and of diffusion when it is not
         split off)."""
-        acc = np.zeros_like(self.x)
-        kk = np.zeros_like(self.x)
-        stage = np.empty_like(self.x)
+        acc, kk, stage = self._buffers
+        acc[:] = 0.0
         lost = 0.0
         for c, b in zip(self.rk_c, self.rk_b):
             if c == 0.0:

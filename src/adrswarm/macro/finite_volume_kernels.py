@@ -62,66 +62,78 @@ def _grown(lo, hi, taps, n, mode):
     return 0, n
 
 
-@jit
+@jit(parallel=True)
 def diffuse_x(field, lo, hi, kern, taps, mode, line):
     """Diffuse ``field`` [ns, nz, ny, nx] along x for the cells of box ``lo..hi``.
 
     lo, hi : int64 [3], box in (x, y, z) order; kern : float64
     [ns, 2 T_max + 1], normalised kernel of each species centred at T_max; taps : int64 [ns],
-    half-width T_s used; mode : boundary mode of this axis; line : float64 [n] scratch.
-    Cells outside the box keep their value and receive what the box spreads into them.
-    Returns the mass (sum of values) that left through open ends.
+    half-width T_s used; mode : boundary mode of this axis; line : unused (kept for the call
+    signature; each row has its own scratch). Rows run in parallel; cells outside the box keep
+    their value and receive what the box spreads into them.
+    Returns the mass (sum of values) that left through open ends, summed row by row in order.
     """
     ns = field.shape[0]
     n = field.shape[3]
     centre = (kern.shape[1] - 1) // 2
+    ny = hi[1] - lo[1]
+    rows = (hi[2] - lo[2]) * ny
     lost = 0.0
+    row_lost = np.zeros(max(rows, 0))
     for s in range(ns):
         t_s = taps[s]
         if t_s == 0:
             continue
         glo, ghi = _grown(lo[0], hi[0], t_s, n, mode)
-        for k in range(lo[2], hi[2]):
-            for j in range(lo[1], hi[1]):
-                row = field[s, k, j]
-                for i in range(glo, ghi):
-                    line[i] = 0.0
-                for i in range(glo, lo[0]):
-                    line[i] = row[i]
-                for i in range(hi[0], ghi):
-                    line[i] = row[i]
-                for i in range(lo[0], hi[0]):
-                    v = row[i]
-                    if v == 0.0:
+        for q in prange(rows):
+            k = lo[2] + q // ny
+            j = lo[1] + q % ny
+            row = field[s, k, j]
+            buf = np.zeros(n)
+            for i in range(glo, lo[0]):
+                buf[i] = row[i]
+            for i in range(hi[0], ghi):
+                buf[i] = row[i]
+            gone = 0.0
+            for i in range(lo[0], hi[0]):
+                v = row[i]
+                if v == 0.0:
+                    continue
+                t_lo = -t_s
+                t_hi = t_s
+                if i - t_s < 0 or i + t_s >= n:
+                    if mode == 0:
+                        t_lo = max(-t_s, -i)
+                        t_hi = min(t_s, n - 1 - i)
+                        for t in range(-t_s, t_lo):
+                            gone += kern[s, centre + t] * v
+                        for t in range(t_hi + 1, t_s + 1):
+                            gone += kern[s, centre + t] * v
+                    else:
+                        for t in range(-t_s, t_s + 1):
+                            buf[_wrap(i + t, n, mode)] += kern[s, centre + t] * v
                         continue
-                    t_lo = -t_s
-                    t_hi = t_s
-                    if i - t_s < 0 or i + t_s >= n:
-                        if mode == 0:
-                            t_lo = max(-t_s, -i)
-                            t_hi = min(t_s, n - 1 - i)
-                            for t in range(-t_s, t_lo):
-                                lost += kern[s, centre + t] * v
-                            for t in range(t_hi + 1, t_s + 1):
-                                lost += kern[s, centre + t] * v
-                        else:
-                            for t in range(-t_s, t_s + 1):
-                                line[_wrap(i + t, n, mode)] += kern[s, centre + t] * v
-                            continue
-                    for t in range(t_lo, t_hi + 1):
-                        line[i + t] += kern[s, centre + t] * v
-                for i in range(glo, ghi):
-                    row[i] = line[i]
+                for t in range(t_lo, t_hi + 1):
+                    buf[i + t] += kern[s, centre + t] * v
+            for i in range(glo, ghi):
+                row[i] = buf[i]
+            row_lost[q] = gone
+        for q in range(rows):
+            lost += row_lost[q]
     return lost
 
 
-@jit
+@jit(parallel=True)
 def diffuse_y(field, lo, hi, kern, taps, mode, slab):
     """:func:`diffuse_x` along y (axis 2 of ``field`` [ns, nz, ny, nx]) with unit-stride inner
-    loops over x; lo, hi : int64 [3] box in (x, y, z) order; slab : float64 [>= ny, nx]."""
+    loops over x, in parallel over blocks of x; lo, hi : int64 [3] box in (x, y, z) order;
+    slab : float64 [>= ny, nx]."""
     ns = field.shape[0]
     n = field.shape[2]
     centre = (kern.shape[1] - 1) // 2
+    width = hi[0] - lo[0]
+    n_blocks = max(1, min(64, width // 16))
+    block_lost = np.zeros(n_blocks)
     lost = 0.0
     for s in range(ns):
         t_s = taps[s]
@@ -130,23 +142,30 @@ def diffuse_y(field, lo, hi, kern, taps, mode, slab):
         glo, ghi = _grown(lo[1], hi[1], t_s, n, mode)
         for k in range(lo[2], hi[2]):
             plane = field[s, k]
-            for j in range(glo, ghi):
-                inside = lo[1] <= j < hi[1]
-                for i in range(lo[0], hi[0]):
-                    slab[j, i] = 0.0 if inside else plane[j, i]
-            for j in range(lo[1], hi[1]):
-                for t in range(-t_s, t_s + 1):
-                    target = _wrap(j + t, n, mode)
-                    w = kern[s, centre + t]
-                    if target < 0:
-                        for i in range(lo[0], hi[0]):
-                            lost += w * plane[j, i]
-                    else:
-                        for i in range(lo[0], hi[0]):
-                            slab[target, i] += w * plane[j, i]
-            for j in range(glo, ghi):
-                for i in range(lo[0], hi[0]):
-                    plane[j, i] = slab[j, i]
+            for b in prange(n_blocks):
+                i0 = lo[0] + b * width // n_blocks
+                i1 = lo[0] + (b + 1) * width // n_blocks
+                gone = 0.0
+                for j in range(glo, ghi):
+                    inside = lo[1] <= j < hi[1]
+                    for i in range(i0, i1):
+                        slab[j, i] = 0.0 if inside else plane[j, i]
+                for j in range(lo[1], hi[1]):
+                    for t in range(-t_s, t_s + 1):
+                        target = _wrap(j + t, n, mode)
+                        w = kern[s, centre + t]
+                        if target < 0:
+                            for i in range(i0, i1):
+                                gone += w * plane[j, i]
+                        else:
+                            for i in range(i0, i1):
+                                slab[target, i] += w * plane[j, i]
+                for j in range(glo, ghi):
+                    for i in range(i0, i1):
+                        plane[j, i] = slab[j, i]
+                block_lost[b] = gone
+            for b in range(n_blocks):
+                lost += block_lost[b]
     return lost
 
 
