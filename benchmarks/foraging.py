@@ -55,14 +55,13 @@ def main(argv=None) -> None:
     cases = [(r, m) for r in (2, 4, 8) for m in ("split", "coupled") if args.full or (r, m) != (8, "coupled")]
     runs = {}
     for refine, mode in cases:
-        wall, res = _timed(
-            lambda: adrswarm.simulate(sc, model="macro", fv={"refine": refine, "diffusion": mode}), args.repeats
-        )
+        fv = {"refine": refine, "diffusion": mode}
+        wall, res = _timed(lambda fv=fv: adrswarm.simulate(sc, model="macro", fv=fv), args.repeats)
         runs[refine, mode] = (wall, res)
         print(f"macro refine {refine} {mode:>7}: {wall:7.2f} s, dt = {res.attrs['fv_dt_max']:.5f} s", flush=True)
     reference = runs[8, "split"][1]
     print("\nworst relative L1 of each field over the output times, against refine 8 split:")
-    for (refine, mode), (wall, res) in runs.items():
+    for (refine, mode), (_, res) in runs.items():
         if (refine, mode) == (8, "split"):
             continue
         errors = _field_error(res, reference)
