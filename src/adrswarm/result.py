@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import threading
 import time as _time
 from pathlib import Path
 
@@ -104,21 +105,27 @@ def make_result(
     return ds
 
 
-def save_result(ds: xr.Dataset, path: str | os.PathLike, overwrite: bool = False) -> Path:
+def save_result(ds: xr.Dataset, path: str | os.PathLike, overwrite: bool = False, compress: bool = False) -> Path:
     """Write a Result to NetCDF atomically (temporary name, then rename).
 
-    Refuses to replace an existing file unless ``overwrite``.
+    Refuses to replace an existing file unless ``overwrite``. ``compress``: zlib (level 4) on
+    the numeric variables. The temporary name is unique per process and thread.
     """
     path = Path(path)
     if path.exists() and not overwrite:
         raise FileExistsError(f"{path} exists; pass overwrite=True (CLI: --overwrite) to replace it")
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
     out = ds.copy()
     if "species" in out.coords:
         out = out.assign_coords(species=out["species"].values.astype(str))
+    encoding = (
+        {name: {"zlib": True, "complevel": 4} for name, var in out.data_vars.items() if var.dtype.kind in "fiu"}
+        if compress
+        else None
+    )
     try:
-        out.to_netcdf(tmp, engine=ENGINE, invalid_netcdf=False)
+        out.to_netcdf(tmp, engine=ENGINE, invalid_netcdf=False, encoding=encoding)
         os.replace(tmp, path)
     finally:
         if tmp.exists():

@@ -14,14 +14,13 @@ import functools
 import hashlib
 import json
 import os
-import threading
 from pathlib import Path
 
 import xarray as xr
 
-__all__ = ["ResultCache", "cache_key", "default_cache_dir", "source_fingerprint"]
+from adrswarm.result import load_result, save_result
 
-_ENGINE = "h5netcdf"
+__all__ = ["ResultCache", "cache_key", "default_cache_dir", "source_fingerprint"]
 
 
 def default_cache_dir() -> Path:
@@ -81,25 +80,8 @@ class ResultCache:
     def get(self, key: str) -> xr.Dataset | None:
         """The cached Result, fully loaded, or None."""
         path = self.path(key)
-        if not path.exists():
-            return None
-        with xr.open_dataset(path, engine=_ENGINE) as ds:
-            ds = ds.load()
-        return ds.assign_coords(species=ds["species"].values.astype(str))
+        return load_result(path) if path.exists() else None
 
     def put(self, key: str, result: xr.Dataset) -> Path:
-        """Store a Result (atomically); an existing entry is replaced by the same content."""
-        path = self.path(key)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        out = result.assign_coords(species=result["species"].values.astype(str))
-        encoding = {
-            name: {"zlib": True, "complevel": 4} for name, var in out.data_vars.items() if var.dtype.kind in "fiu"
-        }
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
-        try:
-            out.to_netcdf(tmp, engine=_ENGINE, encoding=encoding)
-            os.replace(tmp, path)
-        finally:
-            if tmp.exists():
-                tmp.unlink()
-        return path
+        """Store a Result (atomically, compressed); an existing entry is replaced by the same content."""
+        return save_result(result, self.path(key), overwrite=True, compress=True)
