@@ -74,18 +74,6 @@ def _fold_outside(x, lo, hi, kind_lo, kind_hi):
     return x, True
 
 
-@jit(inline=True)
-def apply_boundaries(q, lower, upper, kind_lo, kind_hi):
-    """Fold q [d] back into the box, in place; False if q crossed an open side (the axes from
-    that one on are then left where they are)."""
-    for a in range(q.shape[0]):
-        x, inside = fold(q[a], lower[a], upper[a], kind_lo[a], kind_hi[a])
-        if not inside:
-            return False
-        q[a] = x
-    return True
-
-
 # The robot loop keeps a position in three scalars (x0, x1, x2) with d = 1, 2 or 3 of them in
 # use, not in a small array: LLVM keeps scalars in registers, while the per-robot loads and
 # stores of scratch arrays made a step 29 instead of 21 ns (Par 1, 1e6 robots, one thread).
@@ -94,8 +82,25 @@ def apply_boundaries(q, lower, upper, kind_lo, kind_hi):
 
 
 @jit(inline=True)
+def load_point(pos, i, d):
+    """``(x0, x1, x2)``: row i of pos [n, d], zeros beyond d."""
+    return pos[i, 0], pos[i, 1] if d > 1 else 0.0, pos[i, 2] if d > 2 else 0.0
+
+
+@jit(inline=True)
+def store_point(pos, i, d, x0, x1, x2):
+    """Row i of pos [n, d] = the first d of (x0, x1, x2)."""
+    pos[i, 0] = x0
+    if d > 1:
+        pos[i, 1] = x1
+    if d > 2:
+        pos[i, 2] = x2
+
+
+@jit(inline=True)
 def fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi):
-    """``(x0, x1, x2, inside)`` folded axis by axis as :func:`apply_boundaries` does."""
+    """``(x0, x1, x2, inside)``: the point folded back into the box axis by axis; inside is
+    False if it crossed an open side (the axes from that one on are then left as they were)."""
     x0, inside = fold(x0, lower[0], upper[0], kind_lo[0], kind_hi[0])
     if inside and d > 1:
         x1, inside = fold(x1, lower[1], upper[1], kind_lo[1], kind_hi[1])
@@ -238,18 +243,6 @@ def encounters(s, d, x0, x1, x2, u, cum, r_sel, j_sel, sspc, spos, clo, inv_size
     return r_sel, j_sel, cum
 
 
-@jit(inline=True)
-def diffuse(i, s, qt, kstep, sigma):
-    """qt [d] += sigma_s Z with robot i's normals of this step (drawn after its one uniform);
-    returns the stream position after the normals."""
-    st = stream_start(kstep, i)
-    _, st = next_uniform(st)
-    for a in range(qt.shape[0]):
-        z, st = next_normal(st)
-        qt[a] += sigma[s] * z
-    return st
-
-
 @jit(parallel=True)
 def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni, cells, box,
                 any_periodic, shortcut, stack_size, err, err_value):
@@ -280,9 +273,7 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
         s = np.int64(spc[i])
         st = stream_start(kstep, i)
         u, st = next_uniform(st)
-        x0 = pos[i, 0]
-        x1 = pos[i, 1] if d > 1 else 0.0
-        x2 = pos[i, 2] if d > 2 else 0.0
+        x0, x1, x2 = load_point(pos, i, d)
         x0, x1, x2 = drift(s, d, x0, x1, x2, t, motion_id, vdt, mot_uniform, ops, args, consts, lengths, dt, q,
                            stack)
         r_sel = -1
@@ -317,11 +308,7 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
                 if not inside:
                     status[i] = LEFT
                     choice[i] = -1
-        pos[i, 0] = x0
-        if d > 1:
-            pos[i, 1] = x1
-        if d > 2:
-            pos[i, 2] = x2
+        store_point(pos, i, d, x0, x1, x2)
 
 
 @jit(parallel=True)
@@ -378,7 +365,6 @@ def resolve(step, key, pos, spc, status, choice, target, sspc, spos, outcome, pa
     lower, upper, kind_lo, kind_hi = box
     kstep = step_key(key, step)
     d = pos.shape[1]
-    qt = np.empty(d)
     conflicts = 0
     for i in range(pos.shape[0]):
         r = choice[i]
@@ -390,9 +376,10 @@ def resolve(step, key, pos, spc, status, choice, target, sspc, spos, outcome, pa
             cur = np.int64(sspc[j])
             if cur != static_of[r]:
                 conflicts += 1
-                for a in range(d):
-                    qt[a] = pos[i, a]
-                st = diffuse(i, s, qt, kstep, sigma)
+                # its diffusive step: the normals after its one uniform
+                x0, x1, x2 = load_point(pos, i, d)
+                _, st = next_uniform(stream_start(kstep, i))
+                x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
                 r_new = -1
                 if cur >= 0:
                     u2, st = next_uniform(st)
@@ -405,10 +392,10 @@ def resolve(step, key, pos, spc, status, choice, target, sspc, spos, outcome, pa
                             break
                 if r_new < 0:
                     if shortcut:
-                        if not apply_boundaries(qt, lower, upper, kind_lo, kind_hi):
+                        x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
+                        if not inside:
                             status[i] = LEFT
-                        for a in range(d):
-                            pos[i, a] = qt[a]
+                        store_point(pos, i, d, x0, x1, x2)
                     continue
                 r = r_new
             sspc[j] = new_static[r]

@@ -116,12 +116,17 @@ def next_normal(state):
     Only the common case (a point inside its layer's rectangle) is inlined into callers; the
     rest is a call, which keeps kernels with several draws quick to compile.
     """
-    bits, state = next_u64(state)
-    i = int(bits & _LAYER)
-    u = 2.0 * (float(bits >> _S11) * _TWO_M53) - 1.0
+    i, u, state = _layer_draw(state)
     if abs(u) < _ZR[i]:
         return u * _ZX[i], state
     return _normal_rejected(i, u, state)
+
+
+@jit(inline=True)
+def _layer_draw(state):
+    """``(layer i, u ~ U(-1, 1) with 53 bits, new state)`` from one 64-bit word."""
+    bits, state = next_u64(state)
+    return int(bits & _LAYER), 2.0 * (float(bits >> _S11) * _TWO_M53) - 1.0, state
 
 
 @jit
@@ -145,8 +150,6 @@ def _normal_rejected(i, u, state):
         c, state = next_uniform(state)
         if f1 + c * (f0 - f1) < 1.0:
             return x, state
-        bits, state = next_u64(state)
-        i = int(bits & _LAYER)
-        u = 2.0 * (float(bits >> _S11) * _TWO_M53) - 1.0
+        i, u, state = _layer_draw(state)
         if abs(u) < _ZR[i]:
             return u * _ZX[i], state
