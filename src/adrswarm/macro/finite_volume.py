@@ -81,7 +81,6 @@ class ExactDiffusion:
         self.D, self.h, self.dim = np.asarray(D, dtype=np.float64), h, dim
         self.mode, self.n = mode, np.asarray(n, dtype=np.int64)
         self._kernels: dict[float, list] = {}
-        self.line = np.zeros(int(self.n.max()))
         self.slab = np.zeros((max(self.n[1], self.n[2]), self.n[0]))
 
     def kernels(self, dt: float) -> list:
@@ -110,7 +109,7 @@ class ExactDiffusion:
             if a >= self.dim or t_max == 0:
                 continue
             if a == 0:
-                lost += _k.diffuse_x(field, lo, hi, table, taps, self.mode[a], self.line)
+                lost += _k.diffuse_x(field, lo, hi, table, taps, self.mode[a])
             elif a == 1:  # whole rows of x at a time: unit stride
                 lost += _k.diffuse_y(field, lo, hi, table, taps, self.mode[a], self.slab)
             else:  # z as the y of the view (x, z, y): rows of x again

@@ -63,14 +63,14 @@ def _grown(lo, hi, taps, n, mode):
 
 
 @jit(parallel=True)
-def diffuse_x(field, lo, hi, kern, taps, mode, line):
+def diffuse_x(field, lo, hi, kern, taps, mode):
     """Diffuse ``field`` [ns, nz, ny, nx] along x for the cells of box ``lo..hi``.
 
     lo, hi : int64 [3], box in (x, y, z) order; kern : float64
     [ns, 2 T_max + 1], normalised kernel of each species centred at T_max; taps : int64 [ns],
-    half-width T_s used; mode : boundary mode of this axis; line : unused (kept for the call
-    signature; each row has its own scratch). Rows run in parallel; cells outside the box keep
-    their value and receive what the box spreads into them.
+    half-width T_s used; mode : boundary mode of this axis. Rows run in parallel, each with its
+    own scratch; cells outside the box keep their value and receive what the box spreads into
+    them.
     Returns the mass (sum of values) that left through open ends, summed row by row in order.
     """
     ns = field.shape[0]
