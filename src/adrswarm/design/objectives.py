@@ -142,17 +142,13 @@ def robots_lost(t: float | None = None, robots=None) -> Objective:
     return Objective(_named("robots_lost", t), functools.partial(_robots_lost, t=t, robots=robots), "min", t)
 
 
-def _mass(result, t, species) -> float:
-    return metrics.species_mass(result, list(species), result["time"].values[-1] if t is None else t)
-
-
 def mass_of(species, t: float | None = None, sense: str = "max") -> Objective:
     """Summed mass of ``species`` (a name or names) at time t, of any scenario."""
     names = (species,) if isinstance(species, str) else tuple(species)
     if not names:
         raise ValueError("mass_of needs at least one species")
-    label = _named(f"mass[{'+'.join(names)}]", t)
-    return Objective(label, functools.partial(_mass, t=t, species=names), sense, t, names)
+    metric = functools.partial(metrics.species_mass, species=list(names))
+    return Objective(_named(f"mass[{'+'.join(names)}]", t), functools.partial(_at, metric, t=t), sense, t, names)
 
 
 _MASS = re.compile(r"^mass\[([^\]]*)\]$")
