@@ -25,7 +25,7 @@ from adrswarm.compare import compare
 from adrswarm.metrics import species_mass
 from adrswarm.reproduce.common import Check, Context, Section, Table, crossing, number, sci
 from adrswarm.reproduce.plan import population
-from adrswarm.reproduce.runs import Run, run_spec
+from adrswarm.reproduce.runs import PAPER_MACRO, Run, run_spec
 
 __all__ = ["runs", "step_runs", "measure_and_analyse", "WINDOW", "PAPER_TAU_MACRO"]
 
@@ -34,9 +34,6 @@ WINDOW = (1.6, 2.0)
 PAPER_TAU_MACRO = 1.42
 DT = 0.002
 T_FLIGHT = 6.2
-#: Options of the macro model as the paper ran it (the package default is the finite-volume
-#: method, which is not what Fig. 5 times).
-PAPER_MACRO = {"method": "paper"}
 
 
 def _step_options(integrator: str, dt: float | None) -> dict:

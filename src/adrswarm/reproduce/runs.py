@@ -21,7 +21,7 @@ from pathlib import Path
 
 import xarray as xr
 
-__all__ = ["Run", "run_spec", "execute", "load", "RUN_ID_ATTR"]
+__all__ = ["Run", "run_spec", "execute", "load", "RUN_ID_ATTR", "PAPER_MACRO"]
 
 RUN_ID_ATTR = "reproduce_run_id"
 
@@ -76,6 +76,10 @@ class Run:
         return pollination(**dict(self.scenario))
 
 
+#: Options of a macro run as the paper made it (the package default is the finite-volume method).
+PAPER_MACRO = {"method": "paper"}
+
+
 def run_spec(model: str, *, seed: int | None = None, options: Mapping | None = None, **scenario) -> Run:
     """A :class:`Run` of ``pollination(**scenario)``; keyword order does not matter.
 
@@ -83,7 +87,7 @@ def run_spec(model: str, *, seed: int | None = None, options: Mapping | None = N
     reproduction does not change when the package's default method does.
     """
     if model == "macro":
-        options = {"method": "paper", **(options or {})}
+        options = {**PAPER_MACRO, **(options or {})}
     return Run(
         model=model,
         scenario=tuple(sorted((k, _freeze(v)) for k, v in scenario.items())),
