@@ -1,10 +1,14 @@
 import json
+import re
 
 import numpy as np
 import pytest
+import xarray as xr
 
-from adrswarm import compare, load_result, save_result, simulate
-from adrswarm.result import scenario_of
+from adrswarm import __version__, compare, load_result, save_result, simulate
+from adrswarm.result import length_power, make_result, scenario_of
+from adrswarm.scenarios import pollination
+from cf_conventions import cf_problems, udunits_problem
 
 
 def test_result_schema_and_provenance(make_box):
@@ -50,3 +54,101 @@ def test_compare_is_zero_against_itself_and_sees_a_difference(make_box):
     np.testing.assert_allclose(
         cmp["eps"].sel(species="A").values, np.abs(np.exp(-t) - np.exp(-2 * t)), rtol=1e-5, atol=1e-12
     )
+
+
+# --------------------------------------------------------------------------- CF conventions
+SHORT = {"dt": 0.01, "t_end": 0.2, "output_every": 0.1}
+
+
+def _cf_round_trip(ds, tmp_path, compress=False):
+    assert cf_problems(ds) == []
+    back = load_result(save_result(ds, tmp_path / f"{ds.attrs['model']}.nc", overwrite=True, compress=compress))
+    assert cf_problems(back) == []
+    assert set(back.data_vars) == set(ds.data_vars) and set(back.coords) == set(ds.coords)
+    for name in ds.variables:
+        assert back[name].attrs == ds[name].attrs, name
+    for a in ("x", "y", "z"):
+        if a in ds.coords:
+            np.testing.assert_array_equal(back[f"{a}_bnds"].values, ds[f"{a}_bnds"].values)
+    return back
+
+
+@pytest.fixture(scope="module")
+def short_pollination():
+    return pollination("par1", n_robots=1000, t_end=1.0, output_every=0.5)
+
+
+@pytest.mark.parametrize("model", ["macro", "micro", "wellmixed"])
+def test_pollination_results_follow_cf(tmp_path, short_pollination, model):
+    r = simulate(short_pollination, model=model, seed=3 if model == "micro" else None)
+    back = _cf_round_trip(r, tmp_path)
+    assert r.attrs["Conventions"] == "CF-1.10"
+    assert r.attrs["source"] == f"adrswarm {__version__}, model {model}"
+    assert re.match(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ adrswarm ", r.attrs["history"]) and model in r.attrs["history"]
+    assert r["concentration"].attrs["units"] == "ft-2" and r["mass"].attrs["units"] == "1"
+    assert r["x"].attrs["units"] == "ft" and r["time"].attrs["units"] == "s"
+    assert (r["x"].attrs["axis"], r["y"].attrs["axis"], r["time"].attrs["axis"]) == ("X", "Y", "T")
+    assert r["x"].attrs["bounds"] == "x_bnds" and r["x_bnds"].dims == ("x", "nv")
+    grid = short_pollination.grid
+    for a, name in enumerate(("x", "y")):
+        edges = grid.lower[a] + grid.spacing[a] * np.arange(grid.cells[a] + 1)
+        np.testing.assert_allclose(r[f"{name}_bnds"].values[:, 0], edges[:-1], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(r[f"{name}_bnds"].values[:, 1], edges[1:], rtol=0, atol=1e-12)
+    # bounds are coordinates, so data_vars is the model output only
+    expected = {"concentration", "mass"} | ({"count", "left"} if model == "micro" else set())
+    assert set(r.data_vars) == set(back.data_vars) == expected
+    if model == "micro":
+        assert r["count"].dtype.kind == "i" and r["count"].attrs["units"] == "1"
+        assert r["left"].attrs["long_name"]
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+@pytest.mark.parametrize("model", ["macro", "sph", "micro", "wellmixed"])
+def test_box_results_follow_cf_in_every_dimension(tmp_path, make_box, dim, model):
+    sc = make_box(dim=dim, time=SHORT)
+    options = {"method": "sph"} if model == "sph" else {}
+    r = simulate(sc, model="macro" if model == "sph" else model, seed=1 if model == "micro" else None, **options)
+    _cf_round_trip(r, tmp_path, compress=dim == 2)  # the design cache saves compressed
+    assert r["concentration"].attrs["units"] == f"m-{dim}"
+    assert [r[a].attrs["axis"] for a in ("x", "y", "z")[:dim]] == ["X", "Y", "Z"][:dim]
+    if dim == 3:
+        assert r["z"].attrs["positive"] == "up" and r["z_bnds"].shape == (10, 2)
+
+
+def test_extra_variables_get_a_long_name_but_no_invented_units(make_box):
+    sc = make_box(time=SHORT)
+    times = np.array([0.0, 0.1])
+    shape = (2, 1) + sc.grid.shape
+    named = xr.DataArray(np.ones((2, 1)), dims=("time", "species"), attrs={"units": "1"})
+    r = make_result(
+        sc, "test", times, np.zeros(shape), np.zeros((2, 1)), extra_vars={"lost_mass": named, "other": named}
+    )
+    assert r["lost_mass"].attrs == {"units": "1", "long_name": "lost mass"}
+    assert named.attrs == {"units": "1"}  # the caller's DataArray is left alone
+    bare = xr.DataArray(np.ones((2, 1)), dims=("time", "species"))
+    r = make_result(sc, "test", times, np.zeros(shape), np.zeros((2, 1)), extra_vars={"bare": bare})
+    assert "units" not in r["bare"].attrs
+    assert cf_problems(r) == ["bare: no units"]
+
+
+def test_length_power_is_udunits():
+    assert [length_power("ft", -d) for d in (1, 2, 3)] == ["ft-1", "ft-2", "ft-3"]
+    assert length_power("0.3048 m", -2) == "(0.3048 m)-2"
+    for units in ("ft-2", "m-1", "(0.3048 m)-2", "1", "s"):
+        assert udunits_problem(units) is None, units
+    assert udunits_problem("mass/ft^2") is not None and udunits_problem("unknown") is not None
+
+
+def test_cf_checker_sees_problems(make_box):
+    r = simulate(make_box(), model="wellmixed")
+    assert cf_problems(r) == []
+    bad = r.copy()
+    bad.attrs = {k: v for k, v in r.attrs.items() if k != "Conventions"}
+    bad["mass"] = bad["mass"].assign_attrs(units="mass")
+    bad["x"] = bad["x"].assign_attrs(bounds="nowhere")
+    bad["y_bnds"] = bad["y_bnds"] + 1.0
+    found = cf_problems(bad)
+    assert any("Conventions" in p for p in found)
+    assert any(p.startswith("mass: units 'mass'") for p in found)
+    assert "x: bounds variable 'nowhere' does not exist" in found
+    assert "y_bnds: rows do not bracket the y centres" in found
