@@ -30,8 +30,8 @@ WARMUP = r"""
 import time
 t0 = time.perf_counter()
 from adrswarm.scenarios import pollination
-from adrswarm.macro import solver
-from adrswarm.macro.integrators import TABLEAUX
+from adrswarm.macro.sph import run as solver
+from adrswarm.numerics import TABLEAUX
 sc = pollination("par1")
 system = solver.build_system(sc, sc.options.macro)
 state = system.step(0.0, system.initial_state(), 0.002, TABLEAUX["euler"])
@@ -52,8 +52,8 @@ def warmup(cache_dir: str) -> tuple[float, int]:
 def per_step(steps: int, repeats: int) -> dict:
     """Time per Euler step over the paper's Fig. 5 window: ``steps`` (default 201) iterations
     from t = 1.6 s, repeated from the same state."""
-    from adrswarm.macro import solver
-    from adrswarm.macro.integrators import TABLEAUX
+    from adrswarm.macro.sph import run as solver
+    from adrswarm.numerics import TABLEAUX
     from adrswarm.scenarios import pollination
 
     sc = pollination("par1")

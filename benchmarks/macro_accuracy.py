@@ -31,7 +31,7 @@ import numpy as np
 
 from adrswarm import simulate
 from adrswarm._jit import set_threads
-from adrswarm.macro.fv_options import FiniteVolumeOptions
+from adrswarm.options import FiniteVolumeOptions
 from adrswarm.scenarios import pollination
 
 SPECIES = ("B1", "B2", "B3", "P1", "P2", "W")

@@ -43,8 +43,8 @@ def scenario(n_robots: int, hive, t_end: float):
 def time_run(n_robots: int, threads: int, hive, steps: int = STEPS, encounter: str = "shortcut") -> dict:
     """Run ``steps`` steps (binning every 50) and return wall and CPU ns per robot-step."""
     from adrswarm._jit import get_threads, set_threads
-    from adrswarm.micro.options import MicroOptions
-    from adrswarm.micro.simulator import Simulation
+    from adrswarm.micro.run import Simulation
+    from adrswarm.options import MicroOptions
 
     before = get_threads()
     set_threads(threads)
@@ -131,8 +131,8 @@ _MEMORY = """
 import json, resource, sys, time
 sys.path.insert(0, {here!r})
 from micro import scenario, GAP_HIVE
-from adrswarm.micro.options import MicroOptions
-from adrswarm.micro.simulator import Simulation
+from adrswarm.options import MicroOptions
+from adrswarm.micro.run import Simulation
 n = {n}
 sc = scenario(n, GAP_HIVE, 0.2)
 t0 = time.perf_counter()

@@ -29,13 +29,12 @@ def test_run_reports_bad_option_without_writing(tmp_path):
 
 
 def test_dotted_option_keys_name_nested_options():
-    import click
-
-    from adrswarm.cli import parse_assignments
+    from adrswarm import ScenarioError
+    from adrswarm.scenarios import parse_assignments
 
     got = parse_assignments(("fv.refine=4", "fv.limiter=minmod", "h=0.5", 'encounter="policy"'), "--option")
     assert got == {"fv": {"refine": 4, "limiter": "minmod"}, "h": 0.5, "encounter": "policy"}
-    with pytest.raises(click.BadParameter, match="both as a value and as a table"):
+    with pytest.raises(ScenarioError, match="both as a value and as a table"):
         parse_assignments(("fv=1", "fv.refine=4"), "--option")
 
 

@@ -6,9 +6,8 @@
 >>> result["mass"].sel(species="P1").values[-1]
 """
 
-__version__ = "0.1.0"
-
 from adrswarm import scenarios
+from adrswarm._version import __version__
 from adrswarm.compare import compare
 from adrswarm.network import Reaction, compile_network
 from adrswarm.result import load_result, save_result

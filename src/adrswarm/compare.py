@@ -1,4 +1,4 @@
-r"""Error metrics between two Results on the same output grid (model.md 5.7).
+r"""Error metrics between two Results on the same output grid (docs/model.md 5.7).
 
 ``eps_s(t) = (1/G) || x_s^a - x_s^b ||_1`` over the G cell centres is the paper's metric (Fig. 4).
 """

@@ -15,7 +15,7 @@ def environment_report() -> str:
     import scipy
     import xarray
 
-    from adrswarm import __version__
+    from adrswarm._version import __version__
 
     lines = [
         f"adrswarm   {__version__}",

@@ -1,4 +1,4 @@
-r"""Pollination metrics of a Result (model.md 5.7, the paper's Fig. 6).
+r"""Pollination metrics of a Result (docs/model.md 5.7, the paper's Fig. 6).
 
 With ``M_s(t)`` the total mass of species ``s`` (the Result's ``mass`` variable):
 

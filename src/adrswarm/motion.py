@@ -1,4 +1,4 @@
-r"""Velocity fields and diffusion: the motion a species follows (model.md 2.1, eq. (1)).
+r"""Velocity fields and diffusion: the motion a species follows (docs/model.md 2.1, eq. (1)).
 
 A field is given per axis as numbers or safe expressions of ``x, y, z, t``
 (see :mod:`adrswarm.expression`). :class:`VelocityField` evaluates it and its divergence on

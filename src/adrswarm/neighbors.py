@@ -16,7 +16,11 @@ import numpy as np
 
 from adrswarm._jit import jit
 
-__all__ = ["CellList", "build_cell_list", "cell_coords", "flat_cell", "query_radius"]
+__all__ = ["BUFFER_OVERFLOW", "CellList", "build_cell_list", "cell_coords", "flat_cell", "query_radius"]
+
+#: What a kernel returns instead of a count when its fixed output buffer is too small: the
+#: caller grows the buffer and calls again (kernels never raise).
+BUFFER_OVERFLOW = -1
 
 
 @jit
@@ -71,7 +75,7 @@ def build_cell_list(points, lower, cell_size, shape):
 def query_radius(points, starts, order, lower, cell_size, shape, q, r, out):
     """Write into out the indices of points within r (<= cell_size) of q; return how many.
 
-    Returns -1 if out is too small (fixed buffer with an overflow flag, not an exception).
+    Returns BUFFER_OVERFLOW if out is too small (a fixed buffer with a flag, not an exception).
     """
     d = q.shape[0]
     base = np.empty(d, dtype=np.int64)
@@ -99,7 +103,7 @@ def query_radius(points, starts, order, lower, cell_size, shape, q, r, out):
                 dist2 += diff * diff
             if dist2 < r2:
                 if n_found >= out.shape[0]:
-                    return -1
+                    return BUFFER_OVERFLOW
                 out[n_found] = j
                 n_found += 1
     return n_found

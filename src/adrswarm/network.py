@@ -1,6 +1,6 @@
 r"""Reaction networks: species, reactions parsed from text, compiled arrays, mass-action rates.
 
-A task switch of a robot is written as a chemical reaction (model.md section 1)::
+A task switch of a robot is written as a chemical reaction (docs/model.md section 1)::
 
     "B2 + U1 -> B3 + P1"      bimolecular: a B2 robot meeting a U1 flower
     "B1 + U1 -> B1 + U1 + W"  W appears on the right only: created where the reaction happens
@@ -124,13 +124,6 @@ class CompiledNetwork:
 
     def index(self, name: str) -> int:
         return self.species.index(name)
-
-    def with_rates(self, k: np.ndarray) -> CompiledNetwork:
-        """The same network with other rate constants, shape [n_r]."""
-        k = np.asarray(k, dtype=np.float64)
-        if k.shape != self.k.shape:
-            raise ValueError(f"k must have shape {self.k.shape}, got {k.shape}")
-        return CompiledNetwork(self.species, self.mobile, k, self.reactants, self.products, self.stoich, self.order)
 
     def reaction_rates(self, x: np.ndarray) -> np.ndarray:
         r"""Mass-action rate of every reaction, ``k_r x_A (x_B)``.

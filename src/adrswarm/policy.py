@@ -1,4 +1,4 @@
-r"""The broadcast control policy: what every robot runs, derived from a Scenario (model.md 2.4, 5.3).
+r"""The broadcast control policy: what every robot runs, derived from a Scenario (docs/model.md 2.4, 5.3).
 
 A supervisor turns the macro parameters of a scenario into per-step settings that it broadcasts
 to the swarm; each robot needs no knowledge of the population:
@@ -10,7 +10,7 @@ to the swarm; each robot needs no knowledge of the population:
   probability per step ``c_d dt = k m dt / V_e``, ``V_e`` the volume of the d-ball of radius ``r_e``
   (eq. (6));
 * per **spontaneous** (unimolecular) reaction: the switching probability per step
-  ``1 - exp(-k dt)`` (model.md 7.2).
+  ``1 - exp(-k dt)`` (docs/model.md 7.2).
 
 Robot limits are data (:class:`RobotConstraints`); :func:`from_scenario` reports every violation
 at once in a :class:`PolicyError` and never clips. :func:`apply_policy` goes the other way: it
@@ -23,14 +23,12 @@ from __future__ import annotations
 import json
 import math
 import os
-import sys
 from pathlib import Path
 
-import click
-import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from adrswarm.network import Reaction
+from adrswarm.numerics import ball_volume, max_speed, min_sensing_radius
 from adrswarm.scenario import Scenario, ScenarioError
 
 __all__ = [
@@ -45,10 +43,7 @@ __all__ = [
     "apply_policy",
     "save_policy",
     "load_policy",
-    "ball_volume",
-    "max_speed",
     "flight_speed",
-    "policy_cmd",
 ]
 
 POLICY_FORMAT = "adrswarm-policy/1"
@@ -179,33 +174,8 @@ class Policy(_Model):
         return "\n".join(lines)
 
 
-def ball_volume(r: float, d: int) -> float:
-    """Volume of the d-ball of radius r [length^d]: 2r, pi r^2, 4/3 pi r^3."""
-    return math.pi ** (d / 2) / math.gamma(d / 2 + 1) * r**d
-
-
-def _probe_points(scenario: Scenario) -> np.ndarray:
-    """Where a non-uniform velocity field is sampled for its top speed: the output cell centres
-    and the domain corners [n, d]."""
-    lo, hi = np.asarray(scenario.domain.lower), np.asarray(scenario.domain.upper)
-    d = scenario.dim
-    corners = np.array([[hi[a] if (i >> a) & 1 else lo[a] for a in range(d)] for i in range(2**d)])
-    return np.vstack([scenario.grid.centers(), corners])
-
-
-def max_speed(scenario: Scenario, motion) -> float:
-    """max |v| of a motion over the domain and the run [length/time] (exact for uniform fields,
-    sampled at cell centres, corners and output times otherwise)."""
-    field = motion.field
-    if field.is_uniform:
-        return float(np.linalg.norm(field.vector))
-    pts = _probe_points(scenario)
-    times = scenario.output_times() if field.is_time_dependent else [0.0]
-    return float(max(np.linalg.norm(field(pts, t), axis=1).max() for t in times))
-
-
 def flight_speed(scenario: Scenario, motion) -> float:
-    """``max|v| + 2 sigma / dt`` of a motion, ``sigma = sqrt(2 D dt)`` [length/time] (model.md 5.3)."""
+    """``max|v| + 2 sigma / dt`` of a motion, ``sigma = sqrt(2 D dt)`` [length/time] (docs/model.md 5.3)."""
     dt = scenario.time.dt
     return max_speed(scenario, motion) + 2.0 * math.sqrt(2.0 * motion.D * dt) / dt
 
@@ -304,7 +274,7 @@ def _build(scenario: Scenario, constraints: RobotConstraints, r_e: float | None)
         if p > 1 + _RTOL:
             problems.append(
                 f"reactions[{i}] ({rx.equation}): decision probability c_d dt = k m dt / V_e = {p:.6g} > 1; "
-                f"lower k or dt, or raise r_e to at least {(rx.k * m * dt / ball_volume(1.0, d)) ** (1 / d):.6g} {L}"
+                f"lower k or dt, or raise r_e to at least {min_sensing_radius(rx.k, m, dt, d):.6g} {L}"
             )
         key = (robot, partner)
         pair_total[key] = pair_total.get(key, 0.0) + p
@@ -346,7 +316,7 @@ def _build(scenario: Scenario, constraints: RobotConstraints, r_e: float | None)
 
 def _crowding_problems(scenario: Scenario, encounters: list[EncounterPolicy]) -> list[str]:
     r"""Steps the micro model would refuse: a robot with more stationary partners within r_e
-    than ``1 / (c_d dt)`` has a total probability above 1 in that step (model.md 2.4).
+    than ``1 / (c_d dt)`` has a total probability above 1 in that step (docs/model.md 2.4).
 
     Partners are Poisson-distributed with mean ``lambda = x V_e / m`` at concentration x; the
     densest place is bounded by the largest initial total concentration of the robot's partner
@@ -394,7 +364,7 @@ def policy_problems(
 
 
 def from_scenario(scenario: Scenario, constraints: RobotConstraints | None = None, r_e: float | None = None) -> Policy:
-    r"""The control policy of ``scenario`` (model.md 2.4, 5.3).
+    r"""The control policy of ``scenario`` (docs/model.md 2.4, 5.3).
 
     constraints : robot limits; ``None`` reads them from the scenario's metadata
         (:meth:`RobotConstraints.from_metadata`; the pollination scenario states
@@ -526,42 +496,3 @@ def load_policy(path: str | os.PathLike) -> Policy:
         return Policy.model_validate(data)
     except Exception as exc:  # pydantic's ValidationError: report, don't trace back
         raise PolicyError([f"{path}: {exc}"]) from None
-
-
-@click.command("policy")
-@click.argument("scenario")
-@click.option("--out", "-o", type=click.Path(dir_okay=False), required=True, help="Policy file (JSON).")
-@click.option("--param", "-p", multiple=True, help="Built-in scenario argument, KEY=VALUE.")
-@click.option(
-    "--max-flight-speed", type=float, default=None, help="Robot top speed [length/time] (default: scenario metadata)."
-)
-@click.option(
-    "--r-e", "r_e", type=float, default=None, help="Sensing radius [length] (default: options.micro.r_e, else sigma)."
-)
-@click.option("--r-e-min", type=float, default=None, help="Smallest sensing radius the sensor supports [length].")
-@click.option("--r-e-max", type=float, default=None, help="Largest sensing radius the sensor supports [length].")
-@click.option("--d-inh", "D_inh", type=float, default=None, help="Robot inherent noise D_inh [length^2/time].")
-@click.option("--overwrite", is_flag=True, help="Replace an existing output file.")
-def policy_cmd(scenario, out, param, max_flight_speed, r_e, r_e_min, r_e_max, D_inh, overwrite):
-    """Export the control policy of SCENARIO (TOML file or built-in) as JSON; exit 1 with every
-    reason when the robots cannot run it."""
-    from adrswarm.cli import scenario_from_arg
-
-    out = Path(out)
-    if out.exists() and not overwrite:
-        raise click.ClickException(f"{out} exists; pass --overwrite to replace it")
-    try:
-        sc = scenario_from_arg(scenario, param)
-    except ScenarioError as exc:
-        click.echo(str(exc), err=True)
-        sys.exit(1)
-    given = {"max_flight_speed": max_flight_speed, "r_e_min": r_e_min, "r_e_max": r_e_max, "D_inh": D_inh}
-    base = RobotConstraints.from_metadata(sc.metadata).model_dump()
-    constraints = RobotConstraints(**{**base, **{k: v for k, v in given.items() if v is not None}})
-    try:
-        policy = from_scenario(sc, constraints=constraints, r_e=r_e)
-    except PolicyError as exc:
-        click.echo(str(exc), err=True)
-        sys.exit(1)
-    save_policy(policy, out, overwrite=overwrite)
-    click.echo(policy.summary() + f"\n-> {out}")

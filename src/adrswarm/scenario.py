@@ -6,7 +6,7 @@ before any model runs, and every problem is reported at once with its location, 
 ``reactions[3].k must be >= 0, got -1.0``. Running a model never changes a scenario.
 
 Units are the scenario's own (``units.length``, ``units.time``): concentrations are mass per
-``length^d``, with the element mass ``m`` of model.md 5.4.
+``length^d``, with the element mass ``m`` of docs/model.md 5.4.
 """
 
 from __future__ import annotations
@@ -176,7 +176,7 @@ class InitialCondition(_Model):
 
     Give exactly one of ``concentration`` [mass/length^d], set at every output cell (and SPH
     particle) whose centre lies in the region, or ``count`` [elements], spread evenly over the
-    region's output cells as ``m count / (V_c G)`` (model.md 5.4).
+    region's output cells as ``m count / (V_c G)`` (docs/model.md 5.4).
     """
 
     species: str
@@ -197,7 +197,7 @@ class InitialCondition(_Model):
 
 class Population(_Model):
     """Fixes the element mass ``m``: either the number of robots placed by concentration
-    (``m = initial robot mass / n_robots``, model.md 5.4) or ``mass`` directly."""
+    (``m = initial robot mass / n_robots``, docs/model.md 5.4) or ``mass`` directly."""
 
     n_robots: int | None = Field(None, ge=1)
     mass: float | None = Field(None, gt=0)
@@ -218,7 +218,9 @@ class TimeSpec(_Model):
         if self.output_every is not None:
             n = int(math.floor(self.t_end / self.output_every + 1e-9))
             times = self.output_every * np.arange(n + 1)
-            if not math.isclose(times[-1], self.t_end):
+            if math.isclose(times[-1], self.t_end):
+                times[-1] = self.t_end  # 3 * 0.2 is 0.6000000000000001: end exactly at t_end
+            else:
                 times = np.append(times, self.t_end)
             return times
         return np.array([0.0, self.t_end])
@@ -331,10 +333,6 @@ class Scenario(_Model):
     def mobile_species(self) -> tuple[str, ...]:
         return tuple(s.name for s in self.species if s.mobile)
 
-    @property
-    def stationary_species(self) -> tuple[str, ...]:
-        return tuple(s.name for s in self.species if not s.mobile)
-
     @cached_property
     def network(self) -> CompiledNetwork:
         return compile_network(
@@ -361,7 +359,7 @@ class Scenario(_Model):
 
     @cached_property
     def mass(self) -> float:
-        """Element mass m [mass]; model.md 5.4."""
+        """Element mass m [mass]; docs/model.md 5.4."""
         if self.population.mass is not None:
             return float(self.population.mass)
         robot_mass, counted = 0.0, 0
@@ -392,7 +390,7 @@ class Scenario(_Model):
         return out.reshape((len(names),) + self.grid.shape) if on_grid else out
 
     def initial_counts(self) -> np.ndarray:
-        """Elements per output cell (model.md 2.5): int64 [n_s, *grid.shape].
+        """Elements per output cell (docs/model.md 2.5): int64 [n_s, *grid.shape].
 
         Each cell gets ``x V_c / m`` rounded, except that rounding is done by largest remainder
         so each species' total is its exact total rounded (1e4 robots give 10 000 robots, not the

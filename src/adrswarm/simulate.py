@@ -1,18 +1,66 @@
-"""The one entry point: ``simulate(scenario, model=...)`` runs any model and returns a Result."""
+"""The one entry point: ``simulate(scenario, model=...)`` checks, then runs any model.
+
+Every model is a module with ``check(scenario, options) -> list[str]`` (every reason it cannot
+run, empty when it can) and ``run(scenario, *, seed, progress, options, ...) -> Result``.
+:data:`MODELS` maps each model name to a function that imports its module on first use.
+"""
 
 from __future__ import annotations
 
-import importlib
-
 import xarray as xr
 
-from adrswarm.options import MODEL_NAMES
 from adrswarm.scenario import Scenario, ScenarioError
 
-__all__ = ["simulate"]
+__all__ = ["simulate", "MODELS", "model_module", "check"]
 
-# Each model module exposes ``run(scenario, *, seed, progress, options) -> xr.Dataset``.
-_RUNNERS = {"micro": "adrswarm.micro.simulator", "macro": "adrswarm.macro.solver", "wellmixed": "adrswarm.wellmixed"}
+
+def _micro():
+    from adrswarm.micro import run as module
+
+    return module
+
+
+def _macro():
+    from adrswarm.macro import run as module
+
+    return module
+
+
+def _wellmixed():
+    from adrswarm import wellmixed as module
+
+    return module
+
+
+#: model name -> loader of the module that implements it (``check`` and ``run``)
+MODELS = {"micro": _micro, "macro": _macro, "wellmixed": _wellmixed}
+
+
+def model_module(model: str):
+    """The module of ``model`` ("micro", "macro" or "wellmixed")."""
+    if model not in MODELS:
+        raise ValueError(f"model must be one of {', '.join(MODELS)}, got {model!r}")
+    return MODELS[model]()
+
+
+def check(scenario: Scenario, model: str = "macro", **options) -> list[str]:
+    """Every reason ``model`` cannot run ``scenario`` with ``options`` (empty: it can)."""
+    try:
+        scenario = _with_options(scenario, model, options)
+    except ScenarioError as exc:
+        return exc.problems
+    return model_module(model).check(scenario, scenario.options.for_model(model))
+
+
+def _with_options(scenario: Scenario, model: str, options: dict) -> Scenario:
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"scenario must be an adrswarm Scenario, got {type(scenario).__name__}")
+    if not options:
+        return scenario
+    try:
+        return scenario.with_options(model, **options)
+    except ScenarioError as exc:
+        raise ScenarioError([p.replace("options.", "option ", 1) for p in exc.problems]) from None
 
 
 def simulate(
@@ -28,27 +76,24 @@ def simulate(
 ) -> xr.Dataset:
     """Run ``model`` ("micro", "macro" or "wellmixed") on ``scenario``.
 
-    ``options`` override the scenario's ``[options.<model>]`` table for this run; unknown or
-    out-of-range options raise :class:`ScenarioError` before any work starts. The scenario is
-    never modified. Returns the Result Dataset described in :mod:`adrswarm.result`.
+    ``options`` override the scenario's ``[options.<model>]`` table for this run. The model's
+    ``check`` runs first: every problem (unknown or out-of-range options, a configuration the
+    model cannot run) is raised together as one :class:`ScenarioError` before any work starts.
+    The scenario is never modified. Returns the Result Dataset described in :mod:`adrswarm.result`.
 
     Run control (micro model only; not numerical options, so not part of the scenario):
     ``checkpoint`` a file path, ``checkpoint_every`` steps between checkpoints, ``resume`` to
     continue from the checkpoint to the same Result as an uninterrupted run.
     """
-    if model not in MODEL_NAMES:
-        raise ValueError(f"model must be one of {', '.join(MODEL_NAMES)}, got {model!r}")
-    if not isinstance(scenario, Scenario):
-        raise TypeError(f"scenario must be an adrswarm Scenario, got {type(scenario).__name__}")
-    if options:
-        try:
-            scenario = scenario.with_options(model, **options)
-        except ScenarioError as exc:
-            raise ScenarioError([p.replace("options.", "option ", 1) for p in exc.problems]) from None
+    module = model_module(model)
+    scenario = _with_options(scenario, model, options)
     control = {}
     if checkpoint is not None or checkpoint_every is not None or resume:
         if model != "micro":
             raise ValueError(f"checkpoint, checkpoint_every and resume apply to the micro model only, not {model!r}")
         control = {"checkpoint": checkpoint, "checkpoint_every": checkpoint_every, "resume": resume}
-    runner = importlib.import_module(_RUNNERS[model])
-    return runner.run(scenario, seed=seed, progress=progress, options=scenario.options.for_model(model), **control)
+    model_options = scenario.options.for_model(model)
+    problems = module.check(scenario, model_options)
+    if problems:
+        raise ScenarioError(problems)
+    return module.run(scenario, seed=seed, progress=progress, options=model_options, **control)

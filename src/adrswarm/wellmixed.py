@@ -9,12 +9,13 @@ from __future__ import annotations
 import time as _time
 
 import numpy as np
+import xarray as xr
 from scipy.integrate import solve_ivp
 
-from adrswarm.options import WellMixedOptions
+from adrswarm.options.wellmixed import WellMixedOptions
 from adrswarm.result import make_result
 
-__all__ = ["run", "initial_state"]
+__all__ = ["check", "run", "initial_state"]
 
 
 def initial_state(scenario) -> np.ndarray:
@@ -24,7 +25,12 @@ def initial_state(scenario) -> np.ndarray:
     return mass / scenario.domain.volume
 
 
-def run(scenario, *, seed=None, progress=False, options: WellMixedOptions) -> xr.Dataset:  # noqa: F821
+def check(scenario, options: WellMixedOptions) -> list[str]:
+    """Every reason the well-mixed model cannot run ``scenario`` (none: any valid scenario runs)."""
+    return []
+
+
+def run(scenario, *, seed=None, progress=False, options: WellMixedOptions) -> xr.Dataset:
     """Integrate the well-mixed ODEs and return a Result on the scenario's output grid."""
     network = scenario.network
     times = scenario.output_times()

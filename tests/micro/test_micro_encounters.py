@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 
 from adrswarm import Scenario
-from adrswarm.micro import _kernels as K
-from adrswarm.micro.options import MicroOptions
-from adrswarm.micro.simulator import Simulation
+from adrswarm.micro import compiled as K
+from adrswarm.micro.run import Simulation
+from adrswarm.options import MicroOptions
 
 
 @numba.njit
@@ -53,7 +53,7 @@ def _simulation(dim, boundary, n_static=3000, seed=4):
 
 def _edge_points(sim, rng, n=60):
     """Robots on cell edges of the cell list, one ulp either side of them, and at random."""
-    spos, clo, csize, cshape, _, _ = sim.cells.arrays
+    spos, clo, csize, cshape, _, _ = sim.cells
     d = len(cshape)
     pts = []
     for _ in range(n):
@@ -73,7 +73,7 @@ def _edge_points(sim, rng, n=60):
 def test_candidate_search_equals_brute_force(dim, boundary):
     sim = _simulation(dim, boundary)
     plan, st = sim.plan, sim.state
-    reactions, box = sim.tuples[1], sim.tuples[4]
+    reactions, box = sim.tuples.reactions, sim.tuples.box
     s = 0  # species A
     r, g = plan.radius[s], reactions[3][s]
     coef = plan.pair_coef[plan.pair_start[s * plan.n_species + 1]]  # the one (A, U) reaction
@@ -86,7 +86,7 @@ def test_candidate_search_equals_brute_force(dim, boundary):
         dist2 = (diff**2).sum(axis=1)
         near = dist2 < r * r
         expected = coef * np.exp(-dist2[near] * g).sum()
-        got = _total_probability(s, q, st.sspc, sim.cells.arrays, reactions, box, plan.any_periodic)
+        got = _total_probability(s, q, st.sspc, sim.cells, reactions, box, plan.any_periodic)
         # Sums of the same terms in another order: equal to rounding.
         assert got == pytest.approx(expected, rel=1e-12, abs=1e-300), (q, int(near.sum()))
     assert math.isfinite(r) and r > 0

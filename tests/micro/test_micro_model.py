@@ -13,9 +13,9 @@ import pytest
 
 import adrswarm
 from adrswarm import Scenario, ScenarioError
-from adrswarm.micro.options import MicroOptions
 from adrswarm.micro.plan import captured_fraction
-from adrswarm.micro.simulator import Simulation
+from adrswarm.micro.run import Simulation
+from adrswarm.options import MicroOptions
 from adrswarm.scenarios import pollination
 
 
@@ -203,7 +203,7 @@ def test_same_seed_is_bit_identical_on_1_and_2_threads_and_any_chunking():
 
 
 def test_checkpoint_and_resume_reach_the_uninterrupted_result(tmp_path, monkeypatch):
-    from adrswarm.micro import simulator
+    from adrswarm.micro import run as simulator
 
     original = simulator._Interrupt
     sc = small_pollination(n_robots=3000, t_end=0.3)

@@ -48,7 +48,7 @@ def source_fingerprint(root: str | os.PathLike | None = None) -> str:
 def cache_key(scenario_hash: str, model: str, options: dict | None, seed: int | None) -> str:
     """sha256 hex of the run's inputs, the package version and :func:`source_fingerprint`
     (options compared as sorted JSON)."""
-    from adrswarm import __version__
+    from adrswarm._version import __version__
 
     blob = json.dumps(
         {"scenario": scenario_hash, "model": model, "options": options or {}, "seed": seed, "version": __version__,

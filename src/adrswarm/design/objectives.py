@@ -1,6 +1,6 @@
 r"""Objectives: numbers computed from a Result that a design maximises or minimises.
 
-Built in (model.md 5.7, Fig. 6; computed by :mod:`adrswarm.metrics`), all from the
+Built in (docs/model.md 5.7, Fig. 6; computed by :mod:`adrswarm.metrics`), all from the
 ``mass(time, species)`` variable at an output time ``t`` (default: the last output time):
 
 * ``eta_poll``  = (M_P1 + M_P2) / M_0, the pollinated fraction of the flowers;

@@ -7,7 +7,7 @@ path addresses any value of the scenario's TOML form, with ``[i]`` for a list en
 ``motions.flight.velocity[0]``. :class:`ScenarioTemplate` turns an assignment
 ``{name: value}`` into a validated Scenario.
 
-The flight-speed constraint of model.md 5.3, ``max|v| + 2 sigma / dt = v_max`` with
+The flight-speed constraint of docs/model.md 5.3, ``max|v| + 2 sigma / dt = v_max`` with
 ``sigma = sqrt(2 D dt)``, ties ``D`` to ``v``: :class:`FlightSpeedTie` sets each motion's
 ``D_act`` so that the robots fly exactly at ``v_max`` (inequality constraints on the policy are
 checked by :mod:`adrswarm.policy`).
@@ -174,8 +174,7 @@ class ScenarioTemplate:
         """From a CLI argument: a built-in name (``--param`` values fixed) or a TOML file."""
         from pathlib import Path
 
-        from adrswarm.cli import parse_assignments, scenario_from_arg
-        from adrswarm.scenarios import BUILTINS
+        from adrswarm.scenarios import BUILTINS, parse_assignments, scenario_from_arg
 
         if spec in BUILTINS and not Path(spec).exists():
             template = cls(builtin=spec, arguments=parse_assignments(params, "--param"))
@@ -265,7 +264,7 @@ def as_template(scenario) -> ScenarioTemplate:
 
 @dataclass(frozen=True)
 class FlightSpeedTie:
-    r"""Set ``D_act`` of each motion so that ``max|v| + 2 sigma / dt = max_speed`` (model.md 5.3).
+    r"""Set ``D_act`` of each motion so that ``max|v| + 2 sigma / dt = max_speed`` (docs/model.md 5.3).
 
     ``sigma = (max_speed - max|v|) dt / 2`` and ``D = sigma^2 / (2 dt)``; ``D_act = D - D_inh``.
     A motion faster than ``max_speed``, or whose ``D`` would fall below ``D_inh``, makes the point
@@ -280,7 +279,7 @@ class FlightSpeedTie:
             raise ValueError(f"max_speed must be > 0, got {self.max_speed}")
 
     def apply(self, scenario: Scenario) -> Scenario:
-        from adrswarm.policy import max_speed
+        from adrswarm.numerics import max_speed
 
         names = tuple(scenario.motions) if self.motions is None else self.motions
         reasons = []

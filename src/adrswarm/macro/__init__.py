@@ -1,5 +1,7 @@
-"""The macro-continuous model: the ADR PDEs solved by SPH (model.md sections 3-4)."""
+"""The macro-continuous model: the ADR PDEs (7) of docs/model.md section 3, whose cost does not
+depend on the number of robots.
 
-from adrswarm.macro.options import MacroOptions
-
-__all__ = ["MacroOptions"]
+Two methods, chosen by ``options.macro.method``: ``"fv"`` (the default; finite volumes on grids,
+:mod:`adrswarm.macro.fv`) and ``"paper"`` / ``"sph"`` (smoothed particle hydrodynamics,
+:mod:`adrswarm.macro.sph`). :mod:`adrswarm.macro.run` dispatches ``check`` and ``run`` to them.
+"""

@@ -6,7 +6,7 @@ candidate with ``P > 1`` (shortcut), a zero search radius, and the reactions out
 scope (two mobile reactants, two stationary reactants, products that would have to join the
 robots or the stationary cell list mid-run).
 
-How products map onto reactants (model.md 2.4): the robot (mobile reactant) becomes the mobile
+How products map onto reactants (docs/model.md 2.4): the robot (mobile reactant) becomes the mobile
 product (the one of its own species if listed, else the first mobile one; none: the robot is
 consumed); the stationary reactant likewise becomes a stationary product (none: consumed). Every
 other product is *created* where the reaction happens; created products must be stationary and
@@ -21,18 +21,14 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import gammainc
 
-from adrswarm.micro.options import MicroOptions
+from adrswarm.numerics import PERIODIC, ball_volume, boundary_codes, min_sensing_radius
+from adrswarm.options.micro import MicroOptions
 from adrswarm.scenario import ScenarioError
 
-__all__ = ["Plan", "make_plan", "ball_volume", "captured_fraction", "BOUNDARY_CODES"]
+__all__ = ["Plan", "make_plan", "captured_fraction"]
 
-BOUNDARY_CODES = {"open": 0, "reflecting": 1, "periodic": 2}
 MAX_SPECIES = 127  # species are stored as int8
 
-
-def ball_volume(r: float, d: int) -> float:
-    """Volume of the d-ball of radius r [length^d]."""
-    return math.pi ** (d / 2) / math.gamma(d / 2 + 1) * r**d
 
 
 def captured_fraction(r_sim: float, d: int) -> float:
@@ -243,7 +239,7 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
                         f"(2 pi sigma^2)^(d/2) = {coef[r]:.3g} > 1; the step is too coarse: reduce time.dt"
                     )
                 else:
-                    need = (net.k[r] * m * dt / ball_volume(1.0, d)) ** (1 / d)
+                    need = min_sensing_radius(net.k[r], m, dt, d)
                     problems.append(
                         f"reactions[{r}] ({eq!r}): c_d dt = k m dt / V_e = {coef[r]:.3g} > 1, so the policy "
                         f"is not realizable; use r_e >= {need:.3g} or reduce time.dt"
@@ -269,8 +265,8 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
         created_start[r + 1] = len(flat_created)
 
     bounds = scenario.domain.boundaries()
-    kind_lo = np.array([BOUNDARY_CODES[lo] for lo, _ in bounds], dtype=np.int64)
-    kind_hi = np.array([BOUNDARY_CODES[hi] for _, hi in bounds], dtype=np.int64)
+    kind_lo = boundary_codes([lo for lo, _ in bounds])
+    kind_hi = boundary_codes([hi for _, hi in bounds])
     with np.errstate(divide="ignore"):
         inv_2s2 = np.where(sigma > 0, 1.0 / (2.0 * sigma**2), 0.0)
     return Plan(
@@ -307,7 +303,7 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
         upper=np.asarray(scenario.domain.upper, dtype=np.float64),
         kind_lo=kind_lo,
         kind_hi=kind_hi,
-        any_periodic=bool(np.any(kind_lo == 2)),
+        any_periodic=bool(np.any(kind_lo == PERIODIC)),
         static_unimolecular=any(uni[s] for s in range(n_s) if not mobile[s]),
         max_radius=float(radius.max()) if n_s else 0.0,
         captured=captured_fraction(options.r_sim, d) if shortcut else 1.0,

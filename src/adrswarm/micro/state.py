@@ -18,11 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
-from adrswarm.micro._kernels import place_uniform, stencil_lists
+from adrswarm.micro.compiled import OutputGrid, StationaryCells, place_uniform, stencil_lists
 from adrswarm.micro.random import mix64, seed_key, step_key
 from adrswarm.neighbors import CellList
 
-__all__ = ["MicroState", "initial_state", "CellArrays", "build_cells", "save_checkpoint", "load_checkpoint"]
+__all__ = ["MicroState", "initial_state", "grid_arrays", "build_cells", "save_checkpoint", "load_checkpoint"]
 
 _PLACE_ROBOTS = -2
 _PLACE_STATIC = -3
@@ -50,12 +50,12 @@ class MicroState:
     conflicts: int = 0
 
 
-def grid_arrays(grid) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The output grid as the kernels' ``(lower [d], spacing [d], cells int64 [d])``."""
-    return (
-        np.asarray(grid.lower, dtype=np.float64),
-        np.asarray(grid.spacing, dtype=np.float64),
-        np.asarray(grid.cells, dtype=np.int64),
+def grid_arrays(grid) -> OutputGrid:
+    """The output grid as the kernels read it (:class:`~adrswarm.micro.compiled.OutputGrid`)."""
+    return OutputGrid(
+        lower=np.asarray(grid.lower, dtype=np.float64),
+        spacing=np.asarray(grid.spacing, dtype=np.float64),
+        cells=np.asarray(grid.cells, dtype=np.int64),
     )
 
 
@@ -66,7 +66,7 @@ def _place(counts: np.ndarray, grid_tuple, key) -> np.ndarray:
 
 
 def initial_state(scenario, plan, seed: int) -> MicroState:
-    """Place ``scenario.initial_counts()`` elements uniformly in their cells (model.md 2.5).
+    """Place ``scenario.initial_counts()`` elements uniformly in their cells (docs/model.md 2.5).
 
     Robots come first by species then cell; each group draws from its own counter-based streams.
     """
@@ -105,20 +105,18 @@ def initial_state(scenario, plan, seed: int) -> MicroState:
     )
 
 
-@dataclass(frozen=True)
-class CellArrays:
-    """The stationary elements' cell list as kernel arrays ``(spos, lower, cell_size, shape,
-    nb_start, nb_list)``; see ``_kernels.stencil_lists``."""
-
-    arrays: tuple
-
-
-def build_cells(state: MicroState, plan) -> CellArrays:
+def build_cells(state: MicroState, plan) -> StationaryCells:
     """Cell list of the stationary elements with cells of edge >= the largest search radius."""
     d = plan.dim
     if plan.max_radius <= 0 or len(state.spos) == 0:
-        empty = (np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int32))
-        return CellArrays((state.spos, np.zeros(d), 1.0, np.ones(d, dtype=np.int64)) + empty)
+        return StationaryCells(
+            spos=state.spos,
+            lower=np.zeros(d),
+            cell_size=1.0,
+            shape=np.ones(d, dtype=np.int64),
+            nb_start=np.zeros(2, dtype=np.int64),
+            nb_list=np.zeros(0, dtype=np.int32),
+        )
     volume = float(np.prod(plan.upper - plan.lower))
     # 1e-6 wider than the radius: the robot kernel finds its cell with a product by 1 / size,
     # a few ulps from the division used here, and the slack keeps every reactant within the
@@ -127,7 +125,9 @@ def build_cells(state: MicroState, plan) -> CellArrays:
     size = max(plan.max_radius * (1.0 + 1e-6), (volume / MAX_LIST_CELLS) ** (1.0 / d))
     cl = CellList(state.spos, size, lower=plan.lower, upper=plan.upper)
     nb_start, nb_list = stencil_lists(cl.starts, cl.order, cl.shape)
-    return CellArrays((cl.points, cl.lower, cl.cell_size, cl.shape, nb_start, nb_list))
+    return StationaryCells(
+        spos=cl.points, lower=cl.lower, cell_size=cl.cell_size, shape=cl.shape, nb_start=nb_start, nb_list=nb_list
+    )
 
 
 _STATE_FIELDS = ("pos", "spc", "status", "spos", "sspc", "created")

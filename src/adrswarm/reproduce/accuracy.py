@@ -1,6 +1,6 @@
 r"""Fig. 4: how close the micro and macro models are, and what limits the agreement.
 
-1. ``eps_P1(t)``, ``eps_P2(t)`` (model.md 5.7) for Par 1-4 with ``plan.n_robots`` robots until
+1. ``eps_P1(t)``, ``eps_P2(t)`` (docs/model.md 5.7) for Par 1-4 with ``plan.n_robots`` robots until
    ``v t`` is just past 50 ft, with the paper's ``r_sim = 2 sigma`` and with the default 3 sigma.
 2. eps at one time (Par 1, ``plan.eps_time``) against N: the micro model's sampling noise makes
    eps fall as ``N^(-1/2)`` until it meets a floor, the distance between the micro model's mean
@@ -69,7 +69,7 @@ def analyse(ctx: Context) -> Section:
         "fig4",
         "Fig. 4: micro-macro error eps(t), its decay with N, and its floor against h",
         intro=(
-            "eps_s(t) = (1/G) ||x_s^micro - x_s^macro||_1 over the G = 900 cells (model.md 5.7); the "
+            "eps_s(t) = (1/G) ||x_s^micro - x_s^macro||_1 over the G = 900 cells (docs/model.md 5.7); the "
             "macro field is taken on the cell centres, where the paper's F particles sit."
         ),
     )

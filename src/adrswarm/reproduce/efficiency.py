@@ -1,6 +1,6 @@
 r"""Fig. 6: pollination efficiency against the visit rate constant k (Par 1 motion, t = 6.2 s).
 
-``eta_poll``, ``eta_waste`` and their ratio (model.md 5.7, :mod:`adrswarm.metrics`) from the
+``eta_poll``, ``eta_waste`` and their ratio (docs/model.md 5.7, :mod:`adrswarm.metrics`) from the
 macro model over ``plan.k_macro``, with micro ensembles (mean and standard deviation over
 ``plan.seeds`` seeds) at ``plan.k_micro``. Reported: the k of the ratio's peak and the k where
 the ratio falls below 1; the paper has the peak at k = 3 and the ratio below 1 for k > 9.
@@ -71,7 +71,7 @@ def analyse(ctx: Context) -> Section:
         "fig6",
         "Fig. 6: pollination metrics against k (Par 1 motion, t = 6.2 s)",
         intro="eta_poll = (M_P1 + M_P2)/M_0, eta_waste = M_W/M_0, M_0 = M_U1 + M_U2 + M_P1 + M_P2 "
-        "(model.md 5.7); macro over k, micro ensembles at a few k.",
+        "(docs/model.md 5.7); macro over k, micro ensembles at a few k.",
     )
     c = curve(ctx, plan.k_macro)
     kp, rp, k1 = summary(c)

@@ -1,4 +1,4 @@
-r"""Fig. 2 and Fig. 3: micro (1e4 robots) beside macro fields of B3, P1, P2 and W (model.md 5.7).
+r"""Fig. 2 and Fig. 3: micro (1e4 robots) beside macro fields of B3, P1, P2 and W (docs/model.md 5.7).
 
 Fig. 2 is Par 1 (B3 at 3 s; P1, P2, W at 6 s), Fig. 3 Par 2 (B3 at 7.5 s; the rest at 15 s).
 Besides the fields, the paper states two things these runs can check: raising sigma/(v dt)

@@ -17,7 +17,7 @@ PAPER_N = 10_000
 def population(n_robots: int) -> dict:
     """Scenario arguments for ``n_robots`` robots at the paper's concentrations.
 
-    Flowers carry the robots' mass m = 6 / N (model.md 5.4), so the flower concentrations stay
+    Flowers carry the robots' mass m = 6 / N (docs/model.md 5.4), so the flower concentrations stay
     the paper's (x0_Uk = 0.375) only if the flowers per plant scale with N: 1e4 robots, 1e4 per
     plant. With that, the macro problem is the same for every N and only the micro sampling
     changes.
@@ -29,7 +29,7 @@ def population(n_robots: int) -> dict:
 #: Table I parameter sets, in the paper's order.
 SETS = ("par1", "par2", "par3", "par4")
 
-#: Orchard layouts: the documented default (model.md 5.1) and two other plausible readings of
+#: Orchard layouts: the documented default (docs/model.md 5.1) and two other plausible readings of
 #: Fig. 1 (canopy size and hive position are not recoverable from the text).
 LAYOUTS: dict[str, dict] = {
     "default": {},

@@ -101,7 +101,7 @@ def analyse(ctx: Context) -> Section:
             paper="one layout (Fig. 1), peak at k = 3",
             measured="peak k by layout: " + ", ".join(f"{n}: {k:.2f}" for n, k in zip(plan.sensitivity_layouts, peaks)),
             matched=None,
-            why="The orchard coordinates are documented defaults (model.md 5.1), not the paper's.",
+            why="The orchard coordinates are documented defaults (docs/model.md 5.1), not the paper's.",
         )
     )
     return sec

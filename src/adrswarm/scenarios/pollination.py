@@ -1,4 +1,4 @@
-r"""Robotic-bee pollination of a rabbiteye blueberry orchard (model.md section 5).
+r"""Robotic-bee pollination of a rabbiteye blueberry orchard (docs/model.md section 5).
 
 Robots ``B0..B3`` leave a hive and fly in +x with speed ``v`` and diffusion ``D`` over four rows of
 three plants; rows alternate cultivars 1 and 2. A visit (rate constant ``k``, the same for every
@@ -25,7 +25,7 @@ PARAMETER_SETS = {
     "par4": {"v": 3.28, "D": 0.04303, "k": 5.0},
 }
 
-#: The robots' top speed: ``v + 2 sigma / dt`` [ft/s] (model.md 5.3).
+#: The robots' top speed: ``v + 2 sigma / dt`` [ft/s] (docs/model.md 5.3).
 MAX_FLIGHT_SPEED = 16.4
 
 #: Reactions (19): every visit has the same rate constant k.
@@ -166,7 +166,7 @@ def pollination(
         "time": {"dt": dt, "t_end": float(t_end), "output_times": output_times, "output_every": output_every},
         "output": {"cells": [round(width / cell_size), round(height / cell_size)]},
         "metadata": {"params": key, "flowers_per_plant": int(flowers_per_plant), "max_flight_speed": MAX_FLIGHT_SPEED},
-        # The paper's SPH particle sets (model.md 5.5): set B, 26 ft x 17 ft centred on the hive
+        # The paper's SPH particle sets (docs/model.md 5.5): set B, 26 ft x 17 ft centred on the hive
         # ([-11, 15] x [0, 17] for the default hive: 53 x 35 particles at dr = 0.5 ft), and set F
         # over the field ([0, 50] x [0, 18]: 101 x 37). Other boundaries use the solver's
         # defaults (periodic sets must tile the field).

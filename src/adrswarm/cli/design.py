@@ -1,0 +1,375 @@
+r"""``adrswarm sweep`` and ``adrswarm optimize``: design studies from the command line.
+
+    adrswarm sweep pollination --vary k=1:15:1 --objective ratio@6.2 --out sweep.nc
+    adrswarm optimize pollination -p t_end=6.2 --var v=2:14 --var k=1:15 --tie-flight-speed 16.4 \
+        --objective ratio@6.2 --method cma --budget 60 --out opt.nc --verify 8 --policy best.json
+
+Both run through Dask (a LocalCluster of ``--workers`` processes, or ``--scheduler ADDRESS``),
+cache every run in ``--cache DIR`` (so a killed study rerun resumes), show progress bars and save
+one NetCDF Dataset.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from adrswarm.cli.errors import fail_cleanly
+
+__all__ = ["sweep_cmd", "optimize_cmd"]
+
+
+def _study_options(func):
+    """Options shared by every study command (same names everywhere)."""
+    options = [
+        click.option(
+            "--objective",
+            "objectives",
+            multiple=True,
+            required=True,
+            help="NAME[@T] (eta_poll, eta_waste, ratio, pollinated, robots_lost, mass[A+B]; min:/max: prefix) "
+            "or module:function[@T].",
+        ),
+        click.option(
+            "--model", "-m", type=click.Choice(["macro", "micro", "wellmixed"]), default="macro", show_default=True
+        ),
+        click.option("--param", "-p", multiple=True, help="Built-in scenario argument fixed for the study, KEY=VALUE."),
+        click.option("--option", "-O", "options", multiple=True, help="Model option, KEY=VALUE."),
+        click.option(
+            "--tie-flight-speed",
+            type=float,
+            default=None,
+            help="Set D from v so that max|v| + 2 sigma/dt equals this top speed [length/time].",
+        ),
+        click.option(
+            "--max-flight-speed",
+            type=float,
+            default=None,
+            help="Refuse points whose policy needs a faster flight [length/time].",
+        ),
+        click.option(
+            "--scheduler", default=None, help="Address of a running Dask scheduler (default: a LocalCluster)."
+        ),
+        click.option(
+            "--workers", type=click.IntRange(min=1), default=None, help="LocalCluster worker processes [default: 2]."
+        ),
+        click.option(
+            "--cache",
+            "cache_dir",
+            type=click.Path(file_okay=False),
+            default=None,
+            help="Run cache directory (default: $ADRSWARM_CACHE or ~/.cache/adrswarm/runs).",
+        ),
+        click.option("--no-cache", is_flag=True, help="Do not read or write the run cache."),
+        click.option("--out", "-o", type=click.Path(dir_okay=False), required=True, help="Dataset file (NetCDF)."),
+        click.option("--overwrite", is_flag=True, help="Replace an existing output file."),
+        click.option("--progress/--no-progress", default=None, help="Progress bar (default: on in a terminal)."),
+    ]
+    for option in reversed(options):
+        func = option(func)
+    return func
+
+
+def _setup(
+    scenario,
+    param,
+    options,
+    objectives,
+    tie_flight_speed,
+    max_flight_speed,
+    out,
+    overwrite,
+    progress,
+    cache_dir,
+    no_cache,
+):
+    from adrswarm.design.objectives import parse_objective
+    from adrswarm.design.variables import FlightSpeedTie, ScenarioTemplate
+    from adrswarm.policy import RobotConstraints
+    from adrswarm.scenarios import parse_assignments
+
+    out = Path(out)
+    if out.exists() and not overwrite:
+        raise click.ClickException(f"{out} exists; pass --overwrite to replace it")
+    template = ScenarioTemplate.from_arg(scenario, param)
+    objs = [parse_objective(o) for o in objectives]
+    ties = [FlightSpeedTie(tie_flight_speed)] if tie_flight_speed is not None else []
+    constraints = RobotConstraints(max_flight_speed=max_flight_speed) if max_flight_speed is not None else None
+    cache = False if no_cache else cache_dir
+    return {
+        "out": out,
+        "template": template,
+        "objectives": objs,
+        "options": parse_assignments(options, "--option"),
+        "ties": ties,
+        "constraints": constraints,
+        "cache": cache,
+        "progress": sys.stderr.isatty() if progress is None else progress,
+    }
+
+
+def _save(ds, out: Path, overwrite: bool) -> None:
+    from adrswarm.result import save_result
+
+    ds.attrs["command"] = " ".join(sys.argv)
+    for name in [v for v in ds.data_vars if ds[v].dtype == object]:
+        ds[name] = ds[name].astype(str)
+    save_result(ds, out, overwrite=overwrite)
+
+
+@click.command("sweep")
+@click.argument("scenario")
+@click.option(
+    "--vary",
+    multiple=True,
+    required=True,
+    help="NAME=VALUES: start:stop:step (stop included), start:stop:Nj, or a,b,c. Repeat for a grid.",
+)
+@click.option("--seed", type=int, default=None, help="Seed of every run (micro model).")
+@_study_options
+@fail_cleanly(also=(ValueError, KeyError), prefix="error: ")
+def sweep_cmd(
+    scenario,
+    vary,
+    seed,
+    objectives,
+    model,
+    param,
+    options,
+    tie_flight_speed,
+    max_flight_speed,
+    scheduler,
+    workers,
+    cache_dir,
+    no_cache,
+    out,
+    overwrite,
+    progress,
+):
+    """Run MODEL over a grid of parameter values of SCENARIO and save the objectives as a Dataset.
+
+    Names are built-in scenario arguments (k, v, D, ...) or dotted paths into a scenario file
+    (reactions[*].k, motions.flight.D_act).
+    """
+    from adrswarm.design.sweep import best, parse_values, sweep
+
+    s = _setup(
+        scenario,
+        param,
+        options,
+        objectives,
+        tie_flight_speed,
+        max_flight_speed,
+        out,
+        overwrite,
+        progress,
+        cache_dir,
+        no_cache,
+    )
+    grid = {}
+    for item in vary:
+        if "=" not in item:
+            raise click.BadParameter(f"{item!r} must look like NAME=VALUES", param_hint="--vary")
+        name, values = item.split("=", 1)
+        grid[name.strip()] = parse_values(values)
+    ds = sweep(
+        s["template"],
+        grid,
+        s["objectives"],
+        model=model,
+        options=s["options"],
+        seed=seed,
+        ties=s["ties"],
+        constraints=s["constraints"],
+        cache=s["cache"],
+        scheduler=scheduler,
+        workers=workers,
+        progress=s["progress"],
+    )
+    _save(ds, s["out"], overwrite)
+    click.echo(
+        f"{ds.attrs['n_points']} points ({ds.attrs['n_computed']} computed, {ds.attrs['n_cached']} from the cache, "
+        f"{ds.attrs['n_infeasible']} infeasible) on {ds.attrs['n_workers']} workers "
+        f"in {ds.attrs['wall_time_s']:.2f} s -> {s['out']}"
+    )
+    for o in s["objectives"]:
+        try:
+            click.echo(f"best {o.name} ({o.sense}): {json.dumps(best(ds, o.name))}")
+        except ValueError as exc:
+            click.echo(f"best {o.name}: {exc}")
+
+
+def _parse_variable(text: str):
+    from adrswarm.design.variables import Variable
+
+    if "=" not in text:
+        raise click.BadParameter(f"{text!r} must look like NAME=LOW:HIGH[:log]", param_hint="--var")
+    name, spec = text.split("=", 1)
+    parts = spec.split(":")
+    if len(parts) not in (2, 3) or (len(parts) == 3 and parts[2] != "log"):
+        raise click.BadParameter(f"{text!r} must look like NAME=LOW:HIGH[:log]", param_hint="--var")
+    try:
+        low, high = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise click.BadParameter(f"{text!r}: bounds must be numbers", param_hint="--var") from None
+    return Variable(name.strip(), low, high, log=len(parts) == 3)
+
+
+@click.command("optimize")
+@click.argument("scenario")
+@click.option("--var", "variables", multiple=True, required=True, help="NAME=LOW:HIGH[:log], a decision variable.")
+@click.option(
+    "--method",
+    type=click.Choice(["cma", "L-BFGS-B", "Nelder-Mead", "Powell", "bounded"]),
+    default="cma",
+    show_default=True,
+)
+@click.option("--budget", type=click.IntRange(min=1), default=60, show_default=True, help="Most model evaluations.")
+@click.option("--popsize", type=click.IntRange(min=2), default=None, help="CMA-ES population (default: cma's).")
+@click.option("--sigma0", type=float, default=0.3, show_default=True, help="CMA-ES initial step (unit cube).")
+@click.option("--tol", type=float, default=1e-6, show_default=True, help="Stopping tolerance.")
+@click.option("--x0", "x0", multiple=True, help="Start value, NAME=VALUE (default: the centre of the bounds).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Optimizer seed (CMA-ES).")
+@click.option("--run-seed", type=int, default=None, help="Seed of every model run (micro model).")
+@click.option(
+    "--verify", type=click.IntRange(min=0), default=0, help="Micro-model ensemble size to verify the optimum."
+)
+@click.option("--verify-seed", type=int, default=0, show_default=True, help="Seed of the verification ensemble.")
+@click.option(
+    "--r-e",
+    "r_e",
+    type=float,
+    default=None,
+    help="Sensing radius of the exported and verified policy [length] (default: options.micro.r_e, else sigma).",
+)
+@click.option(
+    "--policy",
+    "policy_out",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Write the optimum's control policy (JSON).",
+)
+@_study_options
+@fail_cleanly(also=(ValueError, KeyError), prefix="error: ")
+def optimize_cmd(
+    scenario,
+    variables,
+    method,
+    budget,
+    popsize,
+    sigma0,
+    tol,
+    x0,
+    seed,
+    run_seed,
+    verify,
+    verify_seed,
+    r_e,
+    policy_out,
+    objectives,
+    model,
+    param,
+    options,
+    tie_flight_speed,
+    max_flight_speed,
+    scheduler,
+    workers,
+    cache_dir,
+    no_cache,
+    out,
+    overwrite,
+    progress,
+):
+    """Optimize the first --objective of SCENARIO over the --var bounds and save every evaluation.
+
+    --policy writes the optimum's per-robot policy; with --verify N that policy is flown N times
+    in the micro model (encounter="policy") and each objective's mean and 95 % interval are
+    printed (and saved beside OUT as .verify.nc).
+    """
+    from adrswarm.design.ensemble import ensemble
+    from adrswarm.design.evaluate import Evaluator
+    from adrswarm.design.executor import open_client
+    from adrswarm.design.optimize import best_point, optimize
+    from adrswarm.design.sweep import var_name
+    from adrswarm.policy import apply_policy, from_scenario, save_policy
+    from adrswarm.scenarios import parse_assignments
+
+    s = _setup(
+        scenario,
+        param,
+        options,
+        objectives,
+        tie_flight_speed,
+        max_flight_speed,
+        out,
+        overwrite,
+        progress,
+        cache_dir,
+        no_cache,
+    )
+    variables = [_parse_variable(v) for v in variables]
+    start = {k: float(v) for k, v in parse_assignments(x0, "--x0").items()}
+    with open_client(None, scheduler, workers) as client:
+        ds = optimize(
+            s["template"],
+            variables,
+            s["objectives"][0],
+            method=method,
+            x0=start,
+            budget=budget,
+            popsize=popsize,
+            sigma0=sigma0,
+            tol=tol,
+            seed=seed,
+            also=s["objectives"][1:],
+            model=model,
+            options=s["options"],
+            run_seed=run_seed,
+            ties=s["ties"],
+            constraints=s["constraints"],
+            cache=s["cache"],
+            client=client,
+            progress=s["progress"],
+        )
+        _save(ds, s["out"], overwrite)
+        click.echo(
+            f"{method}: {ds.attrs['n_evaluations']} evaluations ({ds.attrs['n_cached']} from the cache) in "
+            f"{ds.attrs['wall_time_s']:.2f} s; {ds.attrs['message']}"
+        )
+        try:
+            optimum = best_point(ds)
+        except ValueError as exc:
+            raise click.ClickException(str(exc)) from None
+        click.echo(f"optimum: {json.dumps(optimum)}  -> {s['out']}")
+        assignment = {t: optimum[v.name] for v in variables for t in v.targets}
+        evaluator = Evaluator(s["template"], tuple(s["objectives"]), model, s["options"], None, tuple(s["ties"]))
+        if not (policy_out or verify):
+            return
+        # The optimum's policy; an unflyable one stops here with every reason (the Dataset is saved).
+        policy = from_scenario(evaluator.scenario(assignment), constraints=s["constraints"], r_e=r_e)
+        if policy_out:
+            click.echo(f"policy of the optimum -> {save_policy(policy, policy_out, overwrite=overwrite)}")
+        if verify:
+            # Verification runs what the robots would run: the exported policy, in the micro model.
+            flown = apply_policy(evaluator.scenario(assignment), policy)
+            ens = ensemble(
+                flown,
+                s["objectives"],
+                n=verify,
+                seed=verify_seed,
+                model="micro",
+                cache=s["cache"],
+                client=client,
+                progress=s["progress"],
+            )
+            path = s["out"].with_suffix(".verify.nc")
+            _save(ens, path, overwrite)
+            for o in s["objectives"]:
+                k = var_name(o.name)
+                click.echo(
+                    f"micro x{verify} (policy): {o.name} = {float(ens[k + '_mean']):.6g} "
+                    f"[{float(ens[k + '_low']):.6g}, {float(ens[k + '_high']):.6g}] (95 %) -> {path}"
+                )

@@ -1,0 +1,138 @@
+"""``adrswarm run``, ``validate``, ``info`` and ``compare``: run a model, check files, report."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import click
+
+from adrswarm.cli.errors import fail_cleanly
+
+__all__ = ["run_cmd", "validate_cmd", "info_cmd", "compare_cmd"]
+
+
+@click.command("run")
+@click.argument("scenario")
+@click.option("--model", "-m", type=click.Choice(["micro", "macro", "wellmixed"]), default="macro", show_default=True)
+@click.option("--out", "-o", type=click.Path(dir_okay=False), required=True, help="Result file (NetCDF).")
+@click.option("--seed", type=int, default=None, help="Random seed (micro model).")
+@click.option("--param", "-p", multiple=True, help="Built-in scenario argument, KEY=VALUE (e.g. params=\"par2\", k=3).")
+@click.option("--option", "-O", "options", multiple=True, help="Model option, KEY=VALUE (e.g. encounter=\"policy\").")
+@click.option("--overwrite", is_flag=True, help="Replace an existing output file.")
+@click.option("--progress/--no-progress", default=None, help="Progress bar (default: on in a terminal).")
+@click.option("--checkpoint-every", type=click.IntRange(min=1), default=None,
+              help="Micro model: write OUT.ckpt.npz every N steps (and on Ctrl-C).")
+@click.option("--resume", is_flag=True, help="Micro model: continue from OUT.ckpt.npz if it exists.")
+@click.option("--policy", "policy_file", type=click.Path(exists=True, dir_okay=False), default=None,
+              help="Run the robots under this control policy (JSON from 'adrswarm policy').")
+@fail_cleanly
+def run_cmd(scenario, model, out, seed, param, options, overwrite, progress, checkpoint_every, resume, policy_file):
+    """Run MODEL on SCENARIO (a TOML file or a built-in name such as 'pollination').
+
+    Ctrl-C during a micro run saves the outputs so far to OUT (and the checkpoint, with
+    --checkpoint-every or --resume); rerun with --resume to finish it. With --policy, the
+    motion, switching and sensing settings come from a policy file, so a micro run executes
+    exactly what the robots were sent.
+    """
+    from adrswarm.result import save_result
+    from adrswarm.scenarios import parse_assignments, scenario_from_arg
+    from adrswarm.simulate import simulate
+
+    out = Path(out)
+    if out.exists() and not (overwrite or resume):
+        raise click.ClickException(f"{out} exists; pass --overwrite to replace it")
+    sc = scenario_from_arg(scenario, param)
+    if policy_file is not None:
+        from adrswarm.policy import PolicyError, apply_policy, load_policy
+
+        try:
+            sc = apply_policy(sc, load_policy(policy_file))
+        except PolicyError as exc:
+            raise click.ClickException(str(exc)) from None
+    opts = parse_assignments(options, "--option")
+    if progress is None:
+        progress = sys.stderr.isatty()
+    control = {}
+    checkpoint = out.with_name(out.name + ".ckpt.npz")
+    if model == "micro":
+        # The checkpoint path is always given so that Ctrl-C leaves a state to --resume from.
+        control = {"checkpoint": checkpoint, "checkpoint_every": checkpoint_every, "resume": resume}
+    elif checkpoint_every is not None or resume:
+        raise click.UsageError("--checkpoint-every and --resume apply to --model micro only")
+    start = time.perf_counter()
+    try:
+        result = simulate(sc, model=model, seed=seed, progress=progress, **control, **opts)
+    except KeyboardInterrupt as exc:
+        partial = getattr(exc, "result", None)
+        if partial is None:
+            raise
+        save_result(partial, out, overwrite=True)
+        last = float(partial["time"][-1]) if partial.sizes["time"] else float("nan")
+        click.echo(f"interrupted: outputs up to t = {last:g} saved to {out}; "
+                   f"finish with --resume (checkpoint {checkpoint})", err=True)
+        sys.exit(130)
+    wall = time.perf_counter() - start
+    if control and checkpoint.exists():
+        checkpoint.unlink()
+    result.attrs["command"] = " ".join(sys.argv)
+    save_result(result, out, overwrite=overwrite or resume)
+    record = {
+        "command": sys.argv,
+        "model": model,
+        "seed": seed,
+        "options": opts,
+        "scenario_hash": sc.hash,
+        "wall_time_s": wall,
+        "versions": result.attrs.get("adrswarm_version"),
+    }
+    out.with_suffix(out.suffix + ".json").write_text(json.dumps(record, indent=2))
+    masses = result["mass"].isel(time=-1)
+    summary = ", ".join(f"{s}={float(masses.sel(species=s)):.4g}" for s in result["species"].values)
+    click.echo(f"{model} run of {sc.name!r} finished in {wall:.2f} s -> {out}\nfinal masses: {summary}")
+
+
+@click.command("validate")
+@click.argument("files", nargs=-1, required=True, type=click.Path(dir_okay=False))
+def validate_cmd(files):
+    """Check scenario FILES; print every problem and exit 1 if any file is invalid."""
+    from adrswarm.scenario import ScenarioError, load_scenario
+
+    bad = 0
+    for path in files:
+        try:
+            sc = load_scenario(path)
+        except ScenarioError as exc:
+            bad += 1
+            click.echo(str(exc), err=True)
+        else:
+            click.echo(f"{path}: valid\n{sc.summary()}")
+    sys.exit(1 if bad else 0)
+
+
+@click.command("info")
+def info_cmd():
+    """Print versions, threads and numba settings."""
+    from adrswarm.info import environment_report
+
+    click.echo(environment_report())
+
+
+@click.command("compare")
+@click.argument("a", type=click.Path(exists=True, dir_okay=False))
+@click.argument("b", type=click.Path(exists=True, dir_okay=False))
+@click.option("--species", "-s", multiple=True, help="Species to report (default: all).")
+def compare_cmd(a, b, species):
+    """Compare Result A against reference B: eps per species at the last common time."""
+    from adrswarm.compare import compare
+    from adrswarm.result import load_result
+
+    cmp = compare(load_result(a), load_result(b))
+    names = list(species) or list(cmp["species"].values)
+    last = cmp.isel(time=-1)
+    click.echo(f"t = {float(last['time']):g}: species, eps, rel_l1, mass_rel_diff")
+    for s in names:
+        row = last.sel(species=s)
+        click.echo(f"  {s:>6}  {float(row['eps']):.4e}  {float(row['rel_l1']):.4e}  {float(row['mass_rel_diff']):+.4e}")

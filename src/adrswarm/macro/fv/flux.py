@@ -1,0 +1,167 @@
+r"""The fixed-grid flux scheme of the finite-volume backend, for any velocity field.
+
+Every species lives on one grid of cell size ``h``. The semi-discrete system is
+
+    dx_c/dt = -(1/V_c) sum_faces F.n A + R(x_c),      F = v x - D grad x,
+
+with the advective flux upwinded from MUSCL states (slope limiter ``limiter``) and the face
+velocity ``v.n`` evaluated at the face centre; being the divergence of ``v x``, it contains the
+``- x div v`` term of eq. (7) exactly. It is integrated as a whole by Heun or classical RK4 under
+the step limit checked by :func:`adrswarm.macro.fv.plan.plan`; when diffusion would set
+that limit, it is split off instead (option ``diffusion``) and solved exactly by the lattice heat
+kernel in two half steps around each advection-reaction step (Strang). Open boundaries absorb
+(elements that cross them leave, as in the micro model; the mass that left is recorded),
+reflecting ones carry no flux, periodic ones wrap.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from adrswarm.macro.fv import compiled as _k
+from adrswarm.macro.fv.diffusion import ExactDiffusion
+from adrswarm.macro.fv.grid import block_mean, pad3, refined_initial
+from adrswarm.macro.fv.reactions import split_network
+from adrswarm.numerics import PERIODIC, REFLECTING, TABLEAUX, boundary_codes, steps_to_cover
+
+__all__ = ["FluxSolver"]
+
+_LIMITERS = {"upwind": 0, "minmod": 1, "vanleer": 2}
+_PERMS = [(0, 1, 2), (0, 2, 1), (2, 1, 0)]  # array axes (z, y, x) -> spatial axis last
+
+
+class FluxSolver:
+    """State and steps of the flux scheme; ``plan`` is the :class:`~adrswarm.macro.fv.plan.Plan`."""
+
+    def __init__(self, scenario, fv, plan):
+        self.dim = d = scenario.dim
+        self.refine = fv.refine
+        names = scenario.species_names
+        is_mob = np.array([scenario.motion_of(s) is not None for s in names], dtype=bool)
+        # One grid for everything: treat every species as "stationary" in the kernel's sense.
+        self.net = split_network(scenario.network, np.zeros(len(names), dtype=bool))
+        self.x = np.ascontiguousarray(refined_initial(scenario, fv.refine))
+        self._buffers = tuple(np.empty_like(self.x) for _ in range(3))  # RK sums, rates, stage: reused
+        self.h = pad3(plan.cell_size, 1.0)
+        self.volume = float(np.prod(self.h[:d]))
+        self.mode = boundary_codes([lo for lo, _ in scenario.domain.boundaries()], pad_to=3)
+        self.limiter = _LIMITERS[fv.limiter]
+        self.rk_c, self.rk_b = TABLEAUX[fv.reaction_integrator].arrays()
+        self.dt_max = plan.dt_max
+        self.t = 0.0
+        self.mass_lost = 0.0
+        self.stationary_lost = np.zeros(1)
+        self.fixed_volume = self.volume
+        self.D = scenario.diffusion()
+        lower = np.asarray(scenario.domain.lower, dtype=np.float64)
+        shape = self.x.shape[1:]  # (NZ, NY, NX)
+        self.motions = []  # (species indices, field, face points per axis)
+        groups: dict[str, list[int]] = {}
+        for s in np.flatnonzero(is_mob):
+            groups.setdefault(scenario.species[s].motion, []).append(int(s))
+        for motion, members in groups.items():
+            field = scenario.motions[motion].field
+            faces = []
+            for a in range(d):
+                coords = [
+                    lower[b] + self.h[b] * (np.arange(shape[2 - b] + (b == a)) + (0.0 if b == a else 0.5))
+                    for b in range(d)
+                ]
+                mesh = np.meshgrid(*coords[::-1], indexing="ij")
+                points = np.stack([m.ravel() for m in mesh[::-1]], axis=1)
+                face_shape = list(shape)
+                face_shape[2 - a] += 1
+                faces.append((points, tuple(face_shape)))
+            cached = None if field.is_time_dependent else self._face_velocities(field, faces, 0.0)
+            self.motions.append((np.array(members), field, faces, cached))
+        self.line_outflow = np.zeros(int(np.prod(shape)))  # per-line scratch of flux_last_axis
+        self.split = plan.split_diffusion
+        self.grid_n = np.array(shape[::-1], dtype=np.int64)  # (nx, ny, nz)
+        self.diffusion = ExactDiffusion(self.D, self.h, d, self.mode, self.grid_n) if self.split else None
+
+    def _face_velocities(self, field, faces, t):
+        out = []
+        for a, (pts, face_shape) in enumerate(faces):
+            u = np.ascontiguousarray(field(pts, t)[:, a].reshape(face_shape))
+            ax = 2 - a
+            if self.mode[a] == REFLECTING:  # no flow through a wall
+                idx = [slice(None)] * 3
+                idx[ax] = 0
+                u[tuple(idx)] = 0.0
+                idx[ax] = -1
+                u[tuple(idx)] = 0.0
+            elif self.mode[a] == PERIODIC:  # the two ends are one face
+                lo = [slice(None)] * 3
+                hi = [slice(None)] * 3
+                lo[ax], hi[ax] = 0, -1
+                u[tuple(hi)] = u[tuple(lo)]
+            out.append(u)
+        return out
+
+    def rhs(self, x, t, out) -> float:
+        """d x / dt into ``out``; returns the outflow rate through open boundaries [mass/time]."""
+        out[:] = 0.0
+        outflow = 0.0
+        for members, field, faces, cached in self.motions:
+            velocities = cached if cached is not None else self._face_velocities(field, faces, t)
+            for a in range(self.dim):
+                perm = _PERMS[a]
+                u = velocities[a].transpose(perm)
+                for s in members:
+                    outflow += _k.flux_last_axis(
+                        x[s].transpose(perm),
+                        u,
+                        0.0 if self.split else self.D[s],
+                        self.h[a],
+                        self.mode[a],
+                        self.limiter,
+                        out[s].transpose(perm),
+                        self.line_outflow,
+                    )
+        if self.net.n_reactions:
+            _k.add_reaction_rates(x, out, self.net.fixed)
+        return outflow * self.volume
+
+    def _diffuse(self, dt: float) -> None:
+        lo, hi = np.zeros(3, dtype=np.int64), self.grid_n.copy()
+        self.mass_lost += self.diffusion.apply(self.x, lo, hi, dt) * self.volume
+
+    def step(self, dt: float) -> None:
+        """One explicit RK step of advection and reactions (and of diffusion when it is not
+        split off)."""
+        acc, kk, stage = self._buffers
+        acc[:] = 0.0
+        lost = 0.0
+        for c, b in zip(self.rk_c, self.rk_b):
+            if c == 0.0:
+                stage[:] = self.x
+            else:
+                _k.add_scaled(stage, self.x, c * dt, kk)
+            lost += b * self.rhs(stage, self.t + c * dt, kk)
+            _k.add_scaled(acc, acc, b, kk)
+        _k.add_scaled(self.x, self.x, dt, acc)
+        self.mass_lost += dt * lost
+        self.t += dt
+
+    def step_to(self, t: float, tick) -> None:
+        """Steps of at most ``dt_max`` that land exactly on ``t``."""
+        remaining = t - self.t
+        if remaining <= 1e-12 * max(1.0, abs(t)):
+            return
+        n = max(1, steps_to_cover(remaining, self.dt_max))
+        dt = remaining / n
+        # Split diffusion: D(dt/2) R D(dt/2) per step, with the inner half steps of neighbouring
+        # steps taken as one whole step (the lattice heat kernels compose exactly).
+        if self.split:
+            self._diffuse(0.5 * dt)
+        for i in range(n):
+            self.step(dt)
+            if self.split:
+                self._diffuse(dt if i < n - 1 else 0.5 * dt)
+            tick()
+        self.t = t
+
+    def output(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        mass = self.x.reshape(self.x.shape[0], -1).sum(axis=1) * self.volume
+        coarse = block_mean(self.x, self.refine, self.dim)
+        return coarse.reshape((coarse.shape[0],) + coarse.shape[4 - self.dim :]), mass

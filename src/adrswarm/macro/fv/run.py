@@ -1,0 +1,59 @@
+"""Driver of the finite-volume method: ``check`` then ``run`` (see :mod:`adrswarm.macro.fv`)."""
+
+from __future__ import annotations
+
+import time as _time
+
+import numpy as np
+import xarray as xr
+
+from adrswarm.macro.fv.comoving import ComovingSolver
+from adrswarm.macro.fv.flux import FluxSolver
+from adrswarm.macro.fv.plan import check, plan
+from adrswarm.numerics import whole_steps
+from adrswarm.progress import progress_bar
+from adrswarm.result import make_result
+
+__all__ = ["check", "run"]
+
+
+def run(scenario, *, seed=None, progress=False, options) -> xr.Dataset:
+    """Solve eq. (7) for ``scenario`` by finite volumes; ``options`` is the MacroOptions object.
+
+    Returns a Result (``model="macro"``) whose attrs record the method, the scheme chosen and why,
+    the cell size, the steps and the mass that left the computational grids.
+    """
+    p = plan(scenario, options)
+    times = scenario.output_times()
+    n_steps = whole_steps(scenario.time.t_end, p.dt_max)
+    start = _time.perf_counter()
+    solver = (ComovingSolver if p.scheme == "comoving" else FluxSolver)(scenario, options.fv, p)
+    conc, mass = [], []
+    with progress_bar(progress, n_steps, "macro fv") as bar:
+        for t in times:
+            solver.step_to(float(t), lambda: bar.update(1))
+            c, m = solver.output(float(t))
+            conc.append(c)
+            mass.append(m)
+    wall = _time.perf_counter() - start
+    attrs = {
+        "macro_method": "fv",
+        "fv_scheme": p.scheme,
+        "fv_scheme_reason": p.reason,
+        "fv_cell_size": list(p.cell_size),
+        "fv_dt_max": p.dt_max,
+        "fv_steps": int(n_steps),
+        "fv_mass_lost_off_grid": float(solver.mass_lost),
+        "fv_stationary_mass_created_outside": float(np.sum(solver.stationary_lost) * solver.fixed_volume),
+    }
+    return make_result(
+        scenario,
+        "macro",
+        times,
+        np.asarray(conc),
+        np.asarray(mass),
+        options=options.model_dump(),
+        seed=None,
+        wall_time=wall,
+        attrs=attrs,
+    )

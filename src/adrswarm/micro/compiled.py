@@ -1,0 +1,663 @@
+r"""The micro model's numba-compiled code: one time step of every element, and binning.
+
+Kernel contract (arrays only; nothing here imports the friendly API)
+--------------------------------------------------------------------
+Robot state, structure of arrays over n robots: ``pos`` float64 [n, d] [length], ``spc`` int8
+[n] species index, ``status`` uint8 [n] (ACTIVE, LEFT through an open side, CONSUMED by a
+reaction), and per-step scratch ``choice`` int32 [n] (reaction chosen, -1 none) and ``target``
+int32 [n] (stationary element chosen, -1 for a unimolecular switch).
+Stationary state over n_st elements: ``spos`` float64 [n_st, d], ``sspc`` int8 [n_st] (-1:
+consumed), in the cell list of :mod:`adrswarm.neighbors` built once, with each cell's
+neighbourhood listed by ``stencil_lists``. Created inert products: ``created_counts`` int64
+[n_s, n_cells] on the output grid.
+
+One step (``advance``), in this order:
+
+1. stationary unimolecular switches (sequential, only if the network has any);
+2. robots in parallel chunks (runs of fewer than 20 000 robots stay serial; see the
+   simulator): each reads only its own state and the stationary species, draws its
+   random numbers from its own counter-based stream (:mod:`adrswarm.micro.random`, draw order:
+   one uniform, then the normals), moves and chooses at most one reaction;
+3. choices resolved sequentially in increasing robot index. **Conflict rule:** a later robot
+   sees the species an earlier robot left its chosen element in (details in ``resolve``), so no
+   result depends on the number of threads.
+
+Kernel arguments are grouped in named tuples (below), built by keyword in
+:mod:`adrswarm.micro.run`. Errors inside kernels are not raised: ``Errors.code`` int64 [3] gets
+``(code, robot, step)`` and ``Errors.value`` float64 [1] the offending total probability; the
+caller raises.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from adrswarm._jit import jit, prange
+from adrswarm.expression import eval_program
+from adrswarm.micro.random import mix64, next_normal, next_uniform, step_key, stream_start
+from adrswarm.numerics import OPEN, PERIODIC, REFLECTING
+
+ACTIVE, LEFT, CONSUMED = 0, 1, 2
+ERR_PROBABILITY = 1
+
+
+class Robots(NamedTuple):
+    """The robots' state (see the module docstring for shapes)."""
+
+    pos: np.ndarray
+    spc: np.ndarray
+    status: np.ndarray
+    choice: np.ndarray
+    target: np.ndarray
+
+
+class Stationary(NamedTuple):
+    """Stationary elements: species ``sspc`` int8 [n_st] (-1 consumed), positions ``spos`` [n_st, d]."""
+
+    sspc: np.ndarray
+    spos: np.ndarray
+
+
+class Motion(NamedTuple):
+    """Per robot species: motion index, sigma [length], drift of a uniform motion v dt [n_s, d];
+    per motion: uniform flag and the postfix programs of its velocity; the step dt [time]."""
+
+    motion_id: np.ndarray
+    sigma: np.ndarray
+    vdt: np.ndarray
+    mot_uniform: np.ndarray
+    ops: np.ndarray
+    args: np.ndarray
+    consts: np.ndarray
+    lengths: np.ndarray
+    dt: float
+
+
+class Encounters(NamedTuple):
+    """Bimolecular reactions by (robot species, stationary species) pair ``pair_start``/``pair_reac``;
+    per reaction the probability factor, the Gaussian's 1 / (2 sigma^2) (shortcut), the search
+    radius, and the largest single-candidate probability."""
+
+    pair_start: np.ndarray
+    pair_reac: np.ndarray
+    pair_coef: np.ndarray
+    inv_2s2: np.ndarray
+    radius: np.ndarray
+    coef_max: np.ndarray
+
+
+class Switches(NamedTuple):
+    """Unimolecular reactions per species: ``uni_start`` ranges of ``uni_reac`` and ``uni_p``
+    (cumulative-ready per-step probabilities)."""
+
+    uni_start: np.ndarray
+    uni_reac: np.ndarray
+    uni_p: np.ndarray
+
+
+class Outcomes(NamedTuple):
+    """What each reaction does: the robot's new species, the stationary reactant's new species,
+    created inert products (``created_start`` ranges of ``created``), the stationary partner's
+    species, and the rate constants."""
+
+    new_mobile: np.ndarray
+    new_static: np.ndarray
+    created_start: np.ndarray
+    created: np.ndarray
+    static_of: np.ndarray
+    k: np.ndarray
+
+
+class Box(NamedTuple):
+    """The domain: ``lower``, ``upper`` [d] and the boundary codes of each side."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    kind_lo: np.ndarray
+    kind_hi: np.ndarray
+
+
+class OutputGrid(NamedTuple):
+    """The output grid: ``lower`` [d], ``spacing`` [d], ``cells`` int64 [d]."""
+
+    lower: np.ndarray
+    spacing: np.ndarray
+    cells: np.ndarray
+
+
+class StationaryCells(NamedTuple):
+    """The stationary elements' cell list: positions, lower corner, cell size, shape, and each
+    cell's 3^d neighbourhood (``nb_start`` ranges of ``nb_list``)."""
+
+    spos: np.ndarray
+    lower: np.ndarray
+    cell_size: float
+    shape: np.ndarray
+    nb_start: np.ndarray
+    nb_list: np.ndarray
+
+
+class Settings(NamedTuple):
+    """Per-run switches of :func:`advance`."""
+
+    any_periodic: bool
+    static_unimolecular: bool
+    shortcut: bool
+    chunk: int
+    parallel: bool
+    stack_size: int
+
+
+class Errors(NamedTuple):
+    """Error flag ``code`` int64 [3] = (code, robot, step) and ``value`` float64 [1]."""
+
+    code: np.ndarray
+    value: np.ndarray
+_STATIC_STREAM = np.uint64(0x5DEECE66DA3B1F27)
+
+
+@jit(inline=True)
+def fold(x, lo, hi, kind_lo, kind_hi):
+    """One coordinate folded back into ``[lo, hi)`` through reflecting and periodic sides:
+    ``(x', True)``; ``(x, False)`` (x unchanged) if it crosses an open side."""
+    if lo <= x < hi:
+        return x, True
+    return _fold_outside(x, lo, hi, kind_lo, kind_hi)
+
+
+@jit
+def _fold_outside(x, lo, hi, kind_lo, kind_hi):
+    """:func:`fold` for a coordinate outside ``[lo, hi)`` (a call: it is rare and long)."""
+    x0 = x
+    for _ in range(64):
+        if x < lo:
+            if kind_lo == OPEN:
+                return x0, False
+            x = 2.0 * lo - x if kind_lo == REFLECTING else lo + (x - lo) % (hi - lo)
+        elif x >= hi:
+            if kind_hi == OPEN:
+                return x0, False
+            x = 2.0 * hi - x if kind_hi == REFLECTING else lo + (x - lo) % (hi - lo)
+        else:
+            break
+    # A point exactly on the upper side (or a pathological step) is put just inside.
+    if x >= hi:
+        x = np.nextafter(hi, lo)
+    elif x < lo:
+        x = lo
+    return x, True
+
+
+# The robot loop keeps a position in three scalars (x0, x1, x2) with d = 1, 2 or 3 of them in
+# use, not in a small array: LLVM keeps scalars in registers, while the per-robot loads and
+# stores of scratch arrays made a step 29 instead of 21 ns (Par 1, 1e6 robots, one thread).
+# Branches on d are the same for every robot and cost nothing. Rare, long paths (a coordinate
+# outside the box, a ziggurat rejection) are calls, not inlined: that keeps compilation short.
+
+
+@jit(inline=True)
+def load_point(pos, i, d):
+    """``(x0, x1, x2)``: row i of pos [n, d], zeros beyond d."""
+    return pos[i, 0], pos[i, 1] if d > 1 else 0.0, pos[i, 2] if d > 2 else 0.0
+
+
+@jit(inline=True)
+def store_point(pos, i, d, x0, x1, x2):
+    """Row i of pos [n, d] = the first d of (x0, x1, x2)."""
+    pos[i, 0] = x0
+    if d > 1:
+        pos[i, 1] = x1
+    if d > 2:
+        pos[i, 2] = x2
+
+
+@jit(inline=True)
+def fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi):
+    """``(x0, x1, x2, inside)``: the point folded back into the box axis by axis; inside is
+    False if it crossed an open side (the axes from that one on are then left as they were)."""
+    x0, inside = fold(x0, lower[0], upper[0], kind_lo[0], kind_hi[0])
+    if inside and d > 1:
+        x1, inside = fold(x1, lower[1], upper[1], kind_lo[1], kind_hi[1])
+    if inside and d > 2:
+        x2, inside = fold(x2, lower[2], upper[2], kind_lo[2], kind_hi[2])
+    return x0, x1, x2, inside
+
+
+@jit(inline=True)
+def add_noise(d, x0, x1, x2, sig, st):
+    """``(x + sig Z, stream)``: one normal per axis, in axis order, from stream position st."""
+    for a in range(d):
+        z, st = next_normal(st)
+        if a == 0:
+            x0 += sig * z
+        elif a == 1:
+            x1 += sig * z
+        else:
+            x2 += sig * z
+    return x0, x1, x2, st
+
+
+@jit(inline=True)
+def drift(s, d, x0, x1, x2, t, motion_id, vdt, mot_uniform, ops, args, consts, lengths, dt, q, stack):
+    """``x + v_s(x, t) dt``, the deterministic part of eq. (1); q [d] is scratch for fields."""
+    m = motion_id[s]
+    if mot_uniform[m]:
+        x0 += vdt[s, 0]
+        if d > 1:
+            x1 += vdt[s, 1]
+        if d > 2:
+            x2 += vdt[s, 2]
+        return x0, x1, x2
+    q[0] = x0
+    if d > 1:
+        q[1] = x1
+    if d > 2:
+        q[2] = x2
+    n = lengths[m, 0]
+    v0 = eval_program(ops[m, 0, :n], args[m, 0, :n], consts[m, 0], q, t, stack)
+    v1 = v2 = 0.0
+    if d > 1:
+        n = lengths[m, 1]
+        v1 = eval_program(ops[m, 1, :n], args[m, 1, :n], consts[m, 1], q, t, stack)
+    if d > 2:
+        n = lengths[m, 2]
+        v2 = eval_program(ops[m, 2, :n], args[m, 2, :n], consts[m, 2], q, t, stack)
+    return x0 + v0 * dt, x1 + v1 * dt, x2 + v2 * dt
+
+
+@jit(inline=True)
+def image_axis(c, x, r, lo, hi, periodic):
+    """Coordinate of image c (0: x itself, 1: shifted down, 2: up) of x on a periodic axis, and
+    whether that image can have a neighbour within r."""
+    if c == 0:
+        return x, True
+    if periodic and c == 1 and hi - x < r:
+        return x - (hi - lo), True
+    if periodic and c == 2 and x - lo < r:
+        return x + (hi - lo), True
+    return x, False
+
+
+@jit(inline=True)
+def axis_cell(x, lo, inv_size, n):
+    """Cell index of coordinate x on an axis of n cells, clipped to the grid."""
+    return min(max(int(math.floor((x - lo) * inv_size)), 0), n - 1)
+
+
+@jit(inline=True)
+def image_cell(img, d, x0, x1, x2, r, lower, upper, kind_lo, clo, inv_size, cshape):
+    """Periodic image ``img`` (base-3 code, axis 0 first; see :func:`image_axis`) of x:
+    ``(flat cell, y0, y1, y2)``; flat cell -1 if that image cannot have a neighbour within r."""
+    y0, ok0 = image_axis(img % 3, x0, r, lower[0], upper[0], kind_lo[0] == PERIODIC)
+    flat = axis_cell(y0, clo[0], inv_size, cshape[0])
+    y1, ok1, y2, ok2 = x1, True, x2, True
+    if d > 1:
+        y1, ok1 = image_axis((img // 3) % 3, x1, r, lower[1], upper[1], kind_lo[1] == PERIODIC)
+        flat += cshape[0] * axis_cell(y1, clo[1], inv_size, cshape[1])
+    if d > 2:
+        y2, ok2 = image_axis(img // 9, x2, r, lower[2], upper[2], kind_lo[2] == PERIODIC)
+        flat += cshape[0] * cshape[1] * axis_cell(y2, clo[2], inv_size, cshape[2])
+    if not (ok0 and ok1 and ok2):
+        flat = -1
+    return flat, y0, y1, y2
+
+
+@jit(inline=True)
+def encounters(s, d, x0, x1, x2, u, cum, r_sel, j_sel, sspc, spos, clo, inv_size, cshape, nb_start, nb_list,
+               pair_start, pair_reac, pair_coef, coef_max, inv_2s2, radius, lower, upper, kind_lo, any_periodic):
+    """Add to ``cum`` the probability of every (reactant, reaction) pair near x.
+
+    Pairs are visited in a fixed order (periodic image, then the cell's stencil list, then
+    reaction order); the first whose cumulative interval contains ``u`` is selected. Returns
+    ``(r_sel, j_sel, cum)``. Most robots draw a ``u`` above ``cum + (candidates) * coef_max[s]``,
+    a bound on the total: then nothing can be selected nor exceed 1, so the pairs are skipped
+    (same choice as visiting them; the returned ``cum`` is then only known to be <= 1).
+    """
+    n_s = inv_2s2.shape[0]
+    r = radius[s]
+    g = inv_2s2[s]
+    r2 = r * r
+    n_img = 3**d if any_periodic else 1
+    n_cand = 0
+    for img in range(n_img):
+        flat, _, _, _ = image_cell(img, d, x0, x1, x2, r, lower, upper, kind_lo, clo, inv_size, cshape)
+        if flat >= 0:
+            n_cand += nb_start[flat + 1] - nb_start[flat]
+    bound = cum + n_cand * coef_max[s]
+    if bound <= 1.0 and (r_sel >= 0 or u >= bound):
+        return r_sel, j_sel, cum
+    for img in range(n_img):
+        flat, y0, y1, y2 = image_cell(img, d, x0, x1, x2, r, lower, upper, kind_lo, clo, inv_size, cshape)
+        if flat < 0:
+            continue
+        for p in range(nb_start[flat], nb_start[flat + 1]):
+            j = nb_list[p]
+            sj = sspc[j]
+            if sj < 0:
+                continue
+            key = s * n_s + sj
+            if pair_start[key] == pair_start[key + 1]:
+                continue
+            diff = spos[j, 0] - y0
+            dist2 = diff * diff
+            if d > 1:
+                diff = spos[j, 1] - y1
+                dist2 += diff * diff
+            if d > 2:
+                diff = spos[j, 2] - y2
+                dist2 += diff * diff
+            if dist2 >= r2:
+                continue
+            w = math.exp(-dist2 * g) if g > 0.0 else 1.0
+            for e in range(pair_start[key], pair_start[key + 1]):
+                cum += pair_coef[e] * w
+                if r_sel < 0 and u < cum:
+                    r_sel = pair_reac[e]
+                    j_sel = j
+    return r_sel, j_sel, cum
+
+
+@jit(parallel=True)
+def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni, cells, box,
+                any_periodic, shortcut, stack_size, err, err_value):
+    """Phase 2 of a step for robots ``lo .. hi - 1``, in the calling thread (see the module docstring).
+
+    Compiled with ``parallel=True`` although it has no parallel loop: numba's parallel pipeline
+    makes this loop many times faster (measured: 21 against 380 ns per robot-step), without
+    waking any thread.
+    """
+    # Tuples are unpacked once here: unpacking them per robot costs reference counting.
+    d = pos.shape[1]
+    motion_id, sigma, vdt, mot_uniform, ops, args, consts, lengths, dt = motion
+    t = step * dt
+    uni_start, uni_reac, uni_p = uni
+    pair_start, pair_reac, pair_coef, inv_2s2, radius, coef_max = reactions
+    spos, clo, csize, cshape, nb_start, nb_list = cells
+    # A product, not a division, per robot; the cell list's cells are a little larger than the
+    # search radius (see state.build_cells), so rounding at a cell edge cannot hide a reactant.
+    inv_size = 1.0 / csize
+    lower, upper, kind_lo, kind_hi = box
+    kstep = step_key(key, step)
+    q = np.empty(d)
+    stack = np.empty(stack_size)
+    for i in range(lo, hi):
+        choice[i] = -1
+        if status[i] != ACTIVE:
+            continue
+        s = np.int64(spc[i])
+        st = stream_start(kstep, i)
+        u, st = next_uniform(st)
+        x0, x1, x2 = load_point(pos, i, d)
+        x0, x1, x2 = drift(s, d, x0, x1, x2, t, motion_id, vdt, mot_uniform, ops, args, consts, lengths, dt, q,
+                           stack)
+        r_sel = -1
+        j_sel = -1
+        cum = 0.0
+        for e in range(uni_start[s], uni_start[s + 1]):
+            cum += uni_p[e]
+            if r_sel < 0 and u < cum:
+                r_sel = uni_reac[e]
+        inside = True
+        if not shortcut:
+            x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
+            x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
+        if inside and radius[s] > 0.0:
+            r_sel, j_sel, cum = encounters(
+                s, d, x0, x1, x2, u, cum, r_sel, j_sel, sspc, spos, clo, inv_size, cshape, nb_start, nb_list,
+                pair_start, pair_reac, pair_coef, coef_max, inv_2s2, radius, lower, upper, kind_lo, any_periodic,
+            )
+        if not inside:
+            status[i] = LEFT
+        else:
+            if cum > 1.0:
+                err[0] = ERR_PROBABILITY
+                err[1] = i
+                err[2] = step
+                err_value[0] = cum
+            choice[i] = r_sel
+            target[i] = j_sel
+            if shortcut and j_sel < 0:
+                x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
+                x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
+                if not inside:
+                    status[i] = LEFT
+                    choice[i] = -1
+        store_point(pos, i, d, x0, x1, x2)
+
+
+@jit(parallel=True)
+def robot_phase_parallel(step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni, cells, box,
+                         any_periodic, shortcut, chunk, stack_size, err, err_value):
+    """Phase 2 over chunks of ``chunk`` robots in parallel (the partition does not change results)."""
+    n = pos.shape[0]
+    n_chunks = (n + chunk - 1) // chunk
+    for c in prange(n_chunks):
+        robot_range(c * chunk, min(n, (c + 1) * chunk), step, key, pos, spc, status, choice, target, sspc, motion,
+                    reactions, uni, cells, box, any_periodic, shortcut, stack_size, err, err_value)
+
+
+@jit(inline=True)
+def grid_cell(q, grid):
+    """Flat output-grid cell of q [d] (x fastest, C order of ``[nz, ny, nx]``), clipped to the grid."""
+    glo, gsp, gcells = grid
+    flat = 0
+    stride = 1
+    for a in range(q.shape[0]):
+        c = int(math.floor((q[a] - glo[a]) / gsp[a]))
+        c = min(max(c, 0), gcells[a] - 1)
+        flat += c * stride
+        stride *= gcells[a]
+    return flat
+
+
+@jit(inline=True)
+def create_products(r, q, outcome, grid, created_counts):
+    """Count the inert products created by reaction r at q [d]."""
+    created_start, created = outcome.created_start, outcome.created
+    if created_start[r] == created_start[r + 1]:
+        return
+    cell = grid_cell(q, grid)
+    for e in range(created_start[r], created_start[r + 1]):
+        created_counts[created[e], cell] += 1
+
+
+@jit
+def resolve(step, key, pos, spc, status, choice, target, sspc, spos, outcome, reactions, grid, created_counts,
+            box, sigma, shortcut):
+    """Phase 3: apply the chosen reactions in robot-index order; returns the conflicts met.
+
+    A conflict is a robot whose chosen stationary element was changed earlier in this step by a
+    robot of lower index. It sees the element's new species: it fires reaction r' of (its
+    species, the new species) with probability k_r' / k_r (one more uniform from its stream, after
+    its normals), which is exact when the rates are equal, as in the pollination network;
+    otherwise, or if the element was consumed, it does not react and moves as if it had chosen
+    nothing.
+    """
+    new_mobile, new_static, static_of, k = outcome.new_mobile, outcome.new_static, outcome.static_of, outcome.k
+    pair_start, pair_reac = reactions.pair_start, reactions.pair_reac
+    n_s = sigma.shape[0]
+    lower, upper, kind_lo, kind_hi = box
+    kstep = step_key(key, step)
+    d = pos.shape[1]
+    conflicts = 0
+    for i in range(pos.shape[0]):
+        r = choice[i]
+        if r < 0:
+            continue
+        j = target[i]
+        s = np.int64(spc[i])
+        if j >= 0:
+            cur = np.int64(sspc[j])
+            if cur != static_of[r]:
+                conflicts += 1
+                # its diffusive step: the normals after its one uniform
+                x0, x1, x2 = load_point(pos, i, d)
+                _, st = next_uniform(stream_start(kstep, i))
+                x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
+                r_new = -1
+                if cur >= 0:
+                    u2, st = next_uniform(st)
+                    cum = 0.0
+                    key_sc = s * n_s + cur
+                    for e in range(pair_start[key_sc], pair_start[key_sc + 1]):
+                        cum += k[pair_reac[e]] / k[r]
+                        if u2 < cum:
+                            r_new = pair_reac[e]
+                            break
+                if r_new < 0:
+                    if shortcut:
+                        x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
+                        if not inside:
+                            status[i] = LEFT
+                        store_point(pos, i, d, x0, x1, x2)
+                    continue
+                r = r_new
+            sspc[j] = new_static[r]
+            if shortcut:
+                for a in range(d):
+                    pos[i, a] = spos[j, a]
+            create_products(r, spos[j], outcome, grid, created_counts)
+        else:
+            create_products(r, pos[i], outcome, grid, created_counts)
+        if new_mobile[r] < 0:
+            status[i] = CONSUMED
+        else:
+            spc[i] = new_mobile[r]
+    return conflicts
+
+
+@jit
+def static_phase(step, key, sspc, spos, uni, outcome, grid, created_counts):
+    """Phase 1: unimolecular switches of stationary elements, in element order."""
+    uni_start, uni_reac, uni_p = uni
+    new_static = outcome.new_static
+    kstep = step_key(mix64(key ^ _STATIC_STREAM), step)
+    for j in range(sspc.shape[0]):
+        s = np.int64(sspc[j])
+        if s < 0 or uni_start[s] == uni_start[s + 1]:
+            continue
+        u, _ = next_uniform(stream_start(kstep, j))
+        cum = 0.0
+        for e in range(uni_start[s], uni_start[s + 1]):
+            cum += uni_p[e]
+            if u < cum:
+                r = uni_reac[e]
+                sspc[j] = new_static[r]
+                create_products(r, spos[j], outcome, grid, created_counts)
+                break
+
+
+@jit
+def advance(first_step, n_steps, key, robots, stationary, motion, reactions, uni, outcome, cells, box, grid,
+            created_counts, settings, errors):
+    """Run steps ``first_step .. first_step + n_steps - 1``; returns the conflicts met (see resolve).
+
+    Arguments are the named tuples above; stops after the step in which ``errors.code`` is set.
+    """
+    pos, spc, status, choice, target = robots.pos, robots.spc, robots.status, robots.choice, robots.target
+    sspc, spos = stationary.sspc, stationary.spos
+    err, err_value = errors.code, errors.value
+    any_periodic, shortcut, stack_size = settings.any_periodic, settings.shortcut, settings.stack_size
+    sigma = motion.sigma
+    conflicts = 0
+    for step in range(first_step, first_step + n_steps):
+        if settings.static_unimolecular:
+            static_phase(step, key, sspc, spos, uni, outcome, grid, created_counts)
+        # Small runs stay serial: waking every thread each step costs more than their work.
+        if settings.parallel:
+            robot_phase_parallel(step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni, cells,
+                                 box, any_periodic, shortcut, settings.chunk, stack_size, err, err_value)
+        else:
+            robot_range(0, pos.shape[0], step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni,
+                        cells, box, any_periodic, shortcut, stack_size, err, err_value)
+        if err[0] != 0:
+            return conflicts
+        conflicts += resolve(step, key, pos, spc, status, choice, target, sspc, spos, outcome, reactions, grid,
+                             created_counts, box, sigma, shortcut)
+    return conflicts
+
+
+@jit
+def bin_elements(pos, spc, status, sspc, spos, grid, counts, left):
+    """Add active robots and stationary elements to counts int64 [n_s, n_cells]; robots that
+    left through an open side to left int64 [n_s]."""
+    for i in range(pos.shape[0]):
+        if status[i] == ACTIVE:
+            counts[spc[i], grid_cell(pos[i], grid)] += 1
+        elif status[i] == LEFT:
+            left[spc[i]] += 1
+    for j in range(sspc.shape[0]):
+        if sspc[j] >= 0:
+            counts[sspc[j], grid_cell(spos[j], grid)] += 1
+
+
+@jit
+def place_uniform(counts, grid, key, first, pos):
+    """Put counts[c] elements uniformly in each output cell c, into pos [sum(counts), d].
+
+    Element ``first + e`` draws its d uniforms from its own stream under ``key``.
+    """
+    glo, gsp, gcells = grid
+    d = pos.shape[1]
+    e = 0
+    for c in range(counts.shape[0]):
+        rest = c
+        for _ in range(counts[c]):
+            st = stream_start(key, first + e)
+            rest = c
+            for a in range(d):
+                ia = rest % gcells[a]
+                rest //= gcells[a]
+                u, st = next_uniform(st)
+                pos[e, a] = glo[a] + (ia + u) * gsp[a]
+            e += 1
+
+
+@jit
+def stencil_lists(starts, order, shape):
+    """For every cell of a cell list (see :mod:`adrswarm.neighbors`), the points of its 3^d
+    neighbourhood concatenated in a fixed order: ``(nb_start int64 [n_cells + 1], nb_list int32)``.
+
+    Stationary elements never move, so these lists are built once and a robot's candidate search
+    is one contiguous loop.
+    """
+    d = shape.shape[0]
+    n_cells = starts.shape[0] - 1
+    nb_start = np.zeros(n_cells + 1, dtype=np.int64)
+    ijk = np.empty(d, dtype=np.int64)
+    for fill in range(2):
+        if fill == 1:
+            nb_start = np.cumsum(nb_start)
+            nb_list = np.empty(nb_start[-1], dtype=np.int32)
+        else:
+            nb_list = np.empty(0, dtype=np.int32)
+        for c in range(n_cells):
+            rest = c
+            for a in range(d):
+                ijk[a] = rest % shape[a]
+                rest //= shape[a]
+            w = nb_start[c]
+            for m in range(3**d):
+                code = m
+                cell = 0
+                stride = 1
+                inside = True
+                for a in range(d):
+                    k = ijk[a] + code % 3 - 1
+                    code //= 3
+                    if k < 0 or k >= shape[a]:
+                        inside = False
+                    cell += k * stride
+                    stride *= shape[a]
+                if not inside:
+                    continue
+                if fill == 0:
+                    nb_start[c + 1] += starts[cell + 1] - starts[cell]
+                else:
+                    for p in range(starts[cell], starts[cell + 1]):
+                        nb_list[w] = order[p]
+                        w += 1
+    return nb_start, nb_list

@@ -1,0 +1,328 @@
+r"""The micro-continuous model's driver: ``check`` and ``run`` (docs/model.md section 2).
+
+Every robot moves by Euler-Maruyama (eq. (1)) and switches task by the unimolecular rule (2.3)
+and one of the two encounter implementations of 2.4 (``encounter="policy"`` or ``"shortcut"``);
+stationary elements (flowers) sit in a cell list built once. Elements are binned onto the output
+grid at the output times (2.2). The same seed gives bit-identical Results whatever the number of
+threads (counter-based random numbers, a fixed conflict rule: see :mod:`adrswarm.micro.compiled`).
+
+Long runs: a progress bar, checkpoints every ``checkpoint_every`` steps to ``checkpoint`` (npz),
+``resume=True`` to continue from it to the same Result as an uninterrupted run, and Ctrl-C, which
+stops at the next step boundary, writes the checkpoint (if one is configured) and raises
+:class:`RunInterrupted` carrying the Result of the outputs written so far.
+"""
+
+from __future__ import annotations
+
+import json
+import secrets
+import signal
+import threading
+import time as _time
+import warnings
+from pathlib import Path
+from typing import NamedTuple
+
+import numba
+import numpy as np
+import xarray as xr
+from numba.core.errors import NumbaPerformanceWarning
+
+from adrswarm._jit import get_threads, set_threads
+from adrswarm.micro import compiled as K
+from adrswarm.micro.plan import Plan, make_plan
+from adrswarm.micro.random import seed_key
+from adrswarm.micro.state import (
+    MicroState,
+    build_cells,
+    grid_arrays,
+    initial_state,
+    load_checkpoint,
+    save_checkpoint,
+)
+from adrswarm.options.micro import MicroOptions
+from adrswarm.progress import progress_bar
+from adrswarm.result import make_result
+from adrswarm.scenario import ScenarioError
+
+__all__ = ["check", "run", "Simulation", "RunInterrupted", "CONFLICT_RULE", "KernelArguments", "kernel_arguments"]
+
+CONFLICT_RULE = (
+    "robots' choices are applied in increasing robot index; a robot whose chosen stationary element "
+    "was changed earlier in the step sees its new species and fires the matching reaction with "
+    "probability k_new / k_chosen (exact for equal rates), else does not react"
+)
+_ROBOT_STEPS_PER_CALL = 1 << 22  # bounds the time between progress updates and Ctrl-C checks
+_PARALLEL_FROM = 20_000  # fewer robots run serially: waking threads every step costs more
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a micro run; ``result`` holds the outputs written so far (a valid Result)."""
+
+    def __init__(self, result: xr.Dataset, checkpoint: str | None):
+        super().__init__("micro run interrupted" + (f"; checkpoint written to {checkpoint}" if checkpoint else ""))
+        self.result = result
+        self.checkpoint = checkpoint
+
+
+class _Interrupt:
+    """Turns SIGINT into a flag checked between kernel calls (main thread only)."""
+
+    def __init__(self):
+        self.hit = False
+        self._old = None
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        self.hit = True
+
+    def __exit__(self, *exc):
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+
+
+class KernelArguments(NamedTuple):
+    """The plan's arrays grouped as :func:`adrswarm.micro.compiled.advance` reads them."""
+
+    motion: K.Motion
+    reactions: K.Encounters
+    uni: K.Switches
+    outcome: K.Outcomes
+    box: K.Box
+    grid: K.OutputGrid
+
+
+def kernel_arguments(plan: Plan, scenario) -> KernelArguments:
+    """The named kernel tuples of a plan (built once per run)."""
+    return KernelArguments(
+        motion=K.Motion(
+            motion_id=plan.motion_id, sigma=plan.sigma, vdt=plan.vdt, mot_uniform=plan.mot_uniform, ops=plan.ops,
+            args=plan.args, consts=plan.consts, lengths=plan.lengths, dt=float(plan.dt),
+        ),
+        reactions=K.Encounters(
+            pair_start=plan.pair_start, pair_reac=plan.pair_reac, pair_coef=plan.pair_coef,
+            inv_2s2=plan.inv_2s2 if plan.shortcut else np.zeros_like(plan.inv_2s2), radius=plan.radius,
+            coef_max=plan.coef_max,
+        ),
+        uni=K.Switches(uni_start=plan.uni_start, uni_reac=plan.uni_reac, uni_p=plan.uni_p),
+        outcome=K.Outcomes(
+            new_mobile=plan.new_mobile, new_static=plan.new_static, created_start=plan.created_start,
+            created=plan.created, static_of=plan.static_of, k=plan.k,
+        ),
+        box=K.Box(lower=plan.lower, upper=plan.upper, kind_lo=plan.kind_lo, kind_hi=plan.kind_hi),
+        grid=grid_arrays(scenario.grid),
+    )
+
+
+def _probability_error(scenario, plan: Plan, state: MicroState, err, err_value) -> ScenarioError:
+    i, step = int(err[1]), int(err[2])
+    species = scenario.species_names[int(state.spc[i])]
+    fix = "reduce time.dt" + (" or increase the option r_e" if not plan.shortcut else "")
+    return ScenarioError([
+        f"at t = {step * plan.dt:g}, robot {i} ({species}) has a total reaction probability of "
+        f"{float(err_value[0]):.3g} > 1 in one step (its candidate reactants are too many or too "
+        f"close); the step is too coarse: {fix}"
+    ])
+
+
+class Simulation:
+    """A micro run's compiled arrays and mutable state; ``advance(n)`` runs n steps.
+
+    ``run`` drives it; tests and diagnostics use it to read positions (``state.pos``) directly.
+    """
+
+    def __init__(self, scenario, options: MicroOptions, seed: int, state: MicroState | None = None,
+                 plan: Plan | None = None):
+        self.scenario = scenario
+        self.options = options
+        self.seed = int(seed)
+        self.plan = make_plan(scenario, options) if plan is None else plan
+        self.state = initial_state(scenario, self.plan, self.seed) if state is None else state
+        self.key = seed_key(self.seed)
+        self.cells = build_cells(self.state, self.plan)
+        self.tuples = kernel_arguments(self.plan, scenario)
+        self.errors = K.Errors(code=np.zeros(3, dtype=np.int64), value=np.zeros(1))
+        n = len(self.state.pos)
+        self.parallel = n >= _PARALLEL_FROM and (options.threads or get_threads()) > 1
+
+    def advance(self, n_steps: int) -> None:
+        """Run ``n_steps`` steps from ``state.step``; raises ScenarioError on a probability > 1."""
+        st, plan, a = self.state, self.plan, self.tuples
+        settings = K.Settings(
+            any_periodic=plan.any_periodic, static_unimolecular=plan.static_unimolecular, shortcut=plan.shortcut,
+            chunk=self.options.chunk, parallel=self.parallel, stack_size=plan.stack_size,
+        )
+        with warnings.catch_warnings():
+            # The serial robot phase is compiled with parallel=True on purpose (it is faster so)
+            # and numba warns, at compile time only, that it found nothing to parallelize.
+            warnings.simplefilter("ignore", NumbaPerformanceWarning)
+            st.conflicts += K.advance(
+                st.step, int(n_steps), self.key,
+                K.Robots(pos=st.pos, spc=st.spc, status=st.status, choice=st.choice, target=st.target),
+                K.Stationary(sspc=st.sspc, spos=st.spos),
+                a.motion, a.reactions, a.uni, a.outcome, self.cells, a.box, a.grid, st.created, settings, self.errors,
+            )
+        if self.errors.code[0] != 0:
+            raise _probability_error(self.scenario, plan, st, self.errors.code, self.errors.value)
+        st.step += int(n_steps)
+
+    def bin(self) -> tuple[np.ndarray, np.ndarray]:
+        """Elements per species and output cell, int64 [n_s, n_cells] (created products included),
+        and elements that left through open sides, int64 [n_s]."""
+        st = self.state
+        counts = np.zeros((self.plan.n_species, self.scenario.grid.n_cells), dtype=np.int64)
+        left = np.zeros(self.plan.n_species, dtype=np.int64)
+        K.bin_elements(st.pos, st.spc, st.status, st.sspc, st.spos, self.tuples.grid, counts, left)
+        return counts + st.created, left
+
+
+def _thread_problems(options: MicroOptions) -> list[str]:
+    max_threads = numba.config.NUMBA_NUM_THREADS
+    if options.threads is not None and options.threads > max_threads:
+        return [f"option threads must be in [1, {max_threads}] on this machine, got {options.threads}"]
+    return []
+
+
+def check(scenario, options: MicroOptions) -> list[str]:
+    """Every reason the micro model cannot run ``scenario`` with ``options`` (empty: it can)."""
+    problems = _thread_problems(options)
+    try:
+        make_plan(scenario, options)
+    except ScenarioError as exc:
+        problems += exc.problems
+    return problems
+
+
+def run(
+    scenario,
+    *,
+    seed: int | None = None,
+    progress: bool = False,
+    options: MicroOptions,
+    checkpoint: str | Path | None = None,
+    checkpoint_every: int | None = None,
+    resume: bool = False,
+) -> xr.Dataset:
+    """Simulate every element of ``scenario`` and return the Result.
+
+    seed : int or None (a fresh seed is drawn and recorded in the Result's ``seed`` attribute).
+    checkpoint : npz path for checkpoints; checkpoint_every : steps between checkpoints (needs
+        ``checkpoint``); resume : continue from ``checkpoint`` if it exists (it must come from
+        the same scenario, options and seed), else start afresh.
+    Extra Result content: ``left(time, species)`` elements that left through open sides by each
+    output time (they are frozen there and no longer interact; ``mass`` and ``count`` cover the
+    elements inside); attrs ``captured_gaussian_fraction``, ``conflicts``, ``conflict_rule``.
+    """
+    if checkpoint_every is not None and (checkpoint is None or int(checkpoint_every) < 1):
+        raise ValueError(f"checkpoint_every must be a positive number of steps with a checkpoint path, got "
+                         f"{checkpoint_every!r} (checkpoint={checkpoint!r})")
+    if resume and checkpoint is None:
+        raise ValueError("resume=True needs a checkpoint path")
+    problems = _thread_problems(options)
+    if problems:
+        raise ScenarioError(problems)
+    plan = make_plan(scenario, options)  # every scenario problem is reported before any work
+    times = scenario.output_times()
+    out_steps = np.rint(times / scenario.time.dt).astype(np.int64)
+    n_steps = scenario.time.n_steps
+
+    state, out_counts, out_left = None, [], []
+    if resume and Path(checkpoint).exists():
+        state, saved, meta = load_checkpoint(checkpoint)
+        seed = meta["seed"] if seed is None else seed
+        expect = {"scenario_hash": scenario.hash, "options": options.model_dump(), "seed": int(seed)}
+        for key, value in expect.items():
+            if meta.get(key) != value:
+                raise ValueError(f"checkpoint {checkpoint} was made with another {key} "
+                                 f"({meta.get(key)!r}, this run: {value!r}); it cannot be resumed")
+        out_counts, out_left = list(saved["counts"]), list(saved["left"])
+    seed = secrets.randbits(63) if seed is None else int(seed)
+    meta = {"scenario_hash": scenario.hash, "options": options.model_dump(), "seed": seed}
+    sim = Simulation(scenario, options, seed, state, plan=plan)
+    state = sim.state
+    n_s, n_cells = sim.plan.n_species, scenario.grid.n_cells
+    per_call = max(1, _ROBOT_STEPS_PER_CALL // max(1, len(state.pos)))
+
+    def bin_now():
+        counts, left = sim.bin()
+        out_counts.append(counts)
+        out_left.append(left)
+
+    def outputs():
+        return {"counts": np.array(out_counts).reshape(-1, n_s, n_cells), "left": np.array(out_left).reshape(-1, n_s)}
+
+    def result(wall):
+        return _make(scenario, sim.plan, options, seed, times[: len(out_counts)], outputs(), state, wall)
+
+    threads_before = get_threads()
+    if options.threads is not None:
+        set_threads(options.threads)
+    start = _time.perf_counter()
+    try:
+        bar_options = {"initial": state.step, "leave": False}
+        with _Interrupt() as interrupt, progress_bar(progress, n_steps, "micro", **bar_options) as bar:
+            k_out = len(out_counts)
+            every = None if checkpoint_every is None else int(checkpoint_every)
+            next_ckpt = None if every is None else (state.step // every + 1) * every
+            while k_out < len(times):
+                stop = min(out_steps[k_out], state.step + per_call)
+                if next_ckpt is not None:
+                    stop = min(stop, next_ckpt)
+                if stop > state.step:
+                    n = int(stop - state.step)
+                    sim.advance(n)
+                    bar.update(n)
+                while k_out < len(times) and out_steps[k_out] == state.step:
+                    bin_now()
+                    k_out += 1
+                if next_ckpt is not None and state.step >= next_ckpt:
+                    save_checkpoint(checkpoint, state, outputs(), meta)
+                    next_ckpt += every
+                if interrupt.hit:
+                    if checkpoint is not None:
+                        save_checkpoint(checkpoint, state, outputs(), meta)
+                    raise RunInterrupted(result(_time.perf_counter() - start), checkpoint and str(checkpoint))
+    finally:
+        if options.threads is not None:
+            set_threads(threads_before)
+    return result(_time.perf_counter() - start)
+
+
+
+def _make(scenario, plan: Plan, options, seed, times, outputs, state, wall) -> xr.Dataset:
+    counts = outputs["counts"]
+    n_t, n_s = counts.shape[0], plan.n_species
+    m, vc = plan.mass, scenario.grid.cell_volume
+    count = counts.sum(axis=2)
+    concentration = (counts * (m / vc)).reshape((n_t, n_s) + scenario.grid.shape)
+    left = xr.DataArray(
+        outputs["left"],
+        dims=("time", "species"),
+        attrs={"long_name": "elements that left through open boundaries (frozen, no longer interacting)", "units": "1"},
+    )
+    return make_result(
+        scenario,
+        "micro",
+        times,
+        concentration,
+        count * m,
+        count=count,
+        options=options.model_dump(),
+        seed=seed,
+        wall_time=wall,
+        extra_vars={"left": left},
+        attrs={
+            "captured_gaussian_fraction": float(plan.captured),
+            "encounter": options.encounter,
+            "sensing_radius": json.dumps(list(plan.r_e)),
+            "conflict_rule": CONFLICT_RULE,
+            "conflicts": int(state.conflicts),
+            "n_robots": int(len(state.pos)),
+            "n_stationary": int(len(state.spos)),
+            "steps_run": int(state.step),
+        },
+    )

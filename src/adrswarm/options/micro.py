@@ -1,0 +1,32 @@
+"""Numerical options of the micro-continuous (agent-based) model."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+__all__ = ["MicroOptions"]
+
+
+class MicroOptions(BaseModel):
+    """Options of ``simulate(..., model="micro")`` (docs/model.md section 2.4).
+
+    encounter : "policy" (sensing radius r_e, decision probability c_d dt; what a robot runs) or
+        "shortcut" (the paper's simulation shortcut with truncation radius r_sim).
+    r_sim : float [units of sigma], truncation radius of the shortcut's Gaussian. The default 3
+        keeps 98.9 % of the Gaussian in 2-D; the paper's 2 keeps only 1 - exp(-2) = 86.5 %, so
+        the shortcut then under-reacts by that factor against the macro model.
+    r_e : float or None [length], sensing radius of the policy; None means each robot species'
+        own sigma = sqrt(2 D dt).
+    threads : int or None, numba threads; None uses all cores. Results do not depend on it.
+    chunk : int, robots per parallel work item (a tuning knob; results do not depend on it).
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    encounter: Literal["policy", "shortcut"] = "shortcut"
+    r_sim: float = Field(3.0, gt=0)
+    r_e: float | None = Field(None, gt=0)
+    threads: int | None = Field(None, ge=1)
+    chunk: int = Field(4096, ge=1)
