@@ -1,0 +1,143 @@
+"""The package's layout rules, checked on its source: no import cycles, no upward imports.
+
+Imports are read with ``ast`` from every module of ``src/adrswarm``, including imports inside
+functions (a lazy import still ties two modules together). ``from package import name`` counts
+as an import of ``package.name`` when that is a module, else of ``package``.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+SRC = Path(__file__).resolve().parent.parent / "src"
+PACKAGE = SRC / "adrswarm"
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(SRC).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts = parts[:-1]
+    return ".".join(parts)
+
+
+MODULES = {_module_name(p): p for p in PACKAGE.rglob("*.py")}
+
+
+def _imports(name: str, path: Path) -> set[str]:
+    tree = ast.parse(path.read_text())
+    is_package = path.name == "__init__.py"
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out.update(alias.name for alias in node.names if alias.name.startswith("adrswarm"))
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:  # relative: resolve against this module's package
+                base = name.split(".") if is_package else name.split(".")[:-1]
+                base = base[: len(base) - node.level + 1]
+                module = ".".join(base + ([node.module] if node.module else []))
+            else:
+                module = node.module or ""
+            if not module.startswith("adrswarm"):
+                continue
+            for alias in node.names:
+                sub = f"{module}.{alias.name}"
+                out.add(sub if sub in MODULES else module)
+    out.discard(name)
+    return {m for m in out if m in MODULES}
+
+
+GRAPH = {name: _imports(name, path) for name, path in MODULES.items()}
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan)."""
+    index, low, stack, on_stack, out = {}, {}, [], set(), []
+    counter = [0]
+
+    def visit(v):
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_the_checker_finds_a_cycle():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert _cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_no_import_cycles():
+    assert _cycles(GRAPH) == []
+
+
+def _importers_of(prefix: str) -> set[str]:
+    return {m for m, deps in GRAPH.items() if any(d == prefix or d.startswith(prefix + ".") for d in deps)}
+
+
+#: module (or package prefix) -> the adrswarm modules it may import, by prefix
+LOWER_LAYERS = {
+    "adrswarm.options": ("adrswarm.options",),
+    "adrswarm.numerics": (),
+    "adrswarm._jit": (),
+    "adrswarm.expression": ("adrswarm._jit",),
+    "adrswarm.neighbors": ("adrswarm._jit",),
+    "adrswarm.micro.random": ("adrswarm._jit",),
+}
+#: the numba modules: arrays and scalars only, never the friendly API
+COMPILED = ("adrswarm.micro.compiled", "adrswarm.macro.sph.compiled", "adrswarm.macro.fv.compiled")
+KERNEL_DEPENDENCIES = ("adrswarm._jit", "adrswarm.numerics", "adrswarm.expression", "adrswarm.neighbors",
+                       "adrswarm.micro.random")
+
+
+def _allowed(dep: str, prefixes) -> bool:
+    return any(dep == p or dep.startswith(p + ".") for p in prefixes)
+
+
+@pytest.mark.parametrize("layer", sorted(LOWER_LAYERS))
+def test_lower_layers_import_nothing_above_them(layer):
+    members = [m for m in GRAPH if m == layer or m.startswith(layer + ".")]
+    assert members, layer
+    bad = {m: sorted(d for d in GRAPH[m] if not _allowed(d, LOWER_LAYERS[layer])) for m in members}
+    assert not any(bad.values()), bad
+
+
+@pytest.mark.parametrize("module", COMPILED)
+def test_compiled_code_never_imports_the_api(module):
+    assert not [d for d in GRAPH[module] if not _allowed(d, KERNEL_DEPENDENCIES)]
+
+
+def test_scenario_imports_no_model():
+    models = ("adrswarm.micro", "adrswarm.macro", "adrswarm.wellmixed", "adrswarm.simulate", "adrswarm.design",
+              "adrswarm.policy", "adrswarm.cli", "adrswarm.result")
+    assert not [d for d in GRAPH["adrswarm.scenario"] if _allowed(d, models)]
+
+
+def test_only_the_command_line_imports_cli_and_click():
+    # ``python -m adrswarm`` is the command line too
+    assert {m for m in _importers_of("adrswarm.cli") if not m.startswith("adrswarm.cli")} == {"adrswarm.__main__"}
+    uses_click = {m for m, p in MODULES.items() if "import click" in p.read_text()}
+    assert {m for m in uses_click if not m.startswith("adrswarm.cli")} == set()
