@@ -200,21 +200,8 @@ def test_policy_command_writes_json_and_refuses_an_unflyable_design(tmp_path):
     assert looser.exit_code == 0, looser.output
 
 
-def _model_available(module: str) -> bool:
-    import importlib
-
-    try:
-        importlib.import_module(module)
-    except ImportError:
-        return False
-    return True
-
 
 @pytest.mark.slow
-@pytest.mark.skipif(
-    not (_model_available("adrswarm.micro.simulator") and _model_available("adrswarm.macro.solver")),
-    reason="needs both the micro and the macro model",
-)
 def test_micro_run_from_a_policy_file_reproduces_the_macro_prediction(tmp_path):
     from adrswarm import simulate
     from adrswarm.design import ensemble, objectives

@@ -134,16 +134,8 @@ def test_k_sweep_wellmixed_equals_direct_runs(client, tmp_path):
     assert best(ds, "ratio@6.2")["k"] == 11.0
 
 
-def _macro_available() -> bool:
-    try:
-        import adrswarm.macro.solver  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
 
 @pytest.mark.slow
-@pytest.mark.skipif(not _macro_available(), reason="the macro model (adrswarm.macro.solver) is not installed")
 def test_k_sweep_macro_has_the_shape_of_fig6(client, tmp_path):
     ks = [1.0, 3.0, 6.0, 15.0]
     ds = sweep("pollination", {"k": ks}, [objectives.ratio(6.2)], model="macro", cache=tmp_path, client=client)
