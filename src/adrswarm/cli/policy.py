@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import click
 
-from adrswarm.policy import PolicyError, RobotConstraints, from_scenario, save_policy
-from adrswarm.scenario import ScenarioError
+from adrswarm.cli.errors import fail_cleanly
+from adrswarm.policy import RobotConstraints, from_scenario, save_policy
 
 __all__ = ["policy_cmd"]
 
@@ -27,6 +26,7 @@ __all__ = ["policy_cmd"]
 @click.option("--r-e-max", type=float, default=None, help="Largest sensing radius the sensor supports [length].")
 @click.option("--d-inh", "D_inh", type=float, default=None, help="Robot inherent noise D_inh [length^2/time].")
 @click.option("--overwrite", is_flag=True, help="Replace an existing output file.")
+@fail_cleanly
 def policy_cmd(scenario, out, param, max_flight_speed, r_e, r_e_min, r_e_max, D_inh, overwrite):
     """Export the control policy of SCENARIO (TOML file or built-in) as JSON; exit 1 with every
     reason when the robots cannot run it."""
@@ -35,18 +35,10 @@ def policy_cmd(scenario, out, param, max_flight_speed, r_e, r_e_min, r_e_max, D_
     out = Path(out)
     if out.exists() and not overwrite:
         raise click.ClickException(f"{out} exists; pass --overwrite to replace it")
-    try:
-        sc = scenario_from_arg(scenario, param)
-    except ScenarioError as exc:
-        click.echo(str(exc), err=True)
-        sys.exit(1)
+    sc = scenario_from_arg(scenario, param)
     given = {"max_flight_speed": max_flight_speed, "r_e_min": r_e_min, "r_e_max": r_e_max, "D_inh": D_inh}
     base = RobotConstraints.from_metadata(sc.metadata).model_dump()
     constraints = RobotConstraints(**{**base, **{k: v for k, v in given.items() if v is not None}})
-    try:
-        policy = from_scenario(sc, constraints=constraints, r_e=r_e)
-    except PolicyError as exc:
-        click.echo(str(exc), err=True)
-        sys.exit(1)
+    policy = from_scenario(sc, constraints=constraints, r_e=r_e)
     save_policy(policy, out, overwrite=overwrite)
     click.echo(policy.summary() + f"\n-> {out}")
