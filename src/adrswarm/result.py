@@ -237,3 +237,14 @@ def scenario_of(ds: xr.Dataset):
     from adrswarm.scenario import Scenario
 
     return Scenario.from_dict(tomllib.loads(ds.attrs["scenario_toml"]))
+
+
+def left_variable(left: np.ndarray) -> xr.DataArray:
+    """The Result variable ``left(time, species)``: mass [same units as ``mass``] that has left
+    through open sides by each output time. Every model fills it the same way: what crosses an
+    open side stops interacting, leaves ``mass`` and is counted here (docs/model.md 10)."""
+    return xr.DataArray(
+        np.asarray(left, dtype=np.float64),
+        dims=("time", "species"),
+        attrs={"units": "1", "long_name": "mass that left through open boundaries"},
+    )
