@@ -28,3 +28,28 @@ def test_cell_list_matches_brute_force_in_1_2_3_d():
         for q in rng.uniform(-0.5, 5.5, size=(20, d)):
             ref = np.flatnonzero(((pts - q) ** 2).sum(1) < 0.7**2)
             np.testing.assert_array_equal(cl.neighbours(q, 0.7), ref)
+
+
+def test_cell_counts_match_the_membership_masks_without_building_centres():
+    """count_in_rectangle / count_in_disc give exactly what in_rectangle / in_disc count on the
+    cell centres, in 1-3 D, with region edges on cell centres and on cell faces."""
+    rng = np.random.default_rng(3)
+    for d in (1, 2, 3):
+        for _ in range(40):
+            cells = tuple(int(c) for c in rng.integers(1, 14, size=d))
+            g = Grid((0.0,) * d, tuple(float(c) * 0.5 for c in cells), cells)
+            centres = g.centers()
+            # snapped to quarter cells so edges fall exactly on centres and faces
+            lo = np.round(rng.uniform(-1, 4, size=d) * 4) / 4
+            hi = lo + np.round(rng.uniform(0.25, 5, size=d) * 4) / 4
+            assert g.count_in_rectangle(lo, hi) == np.count_nonzero(in_rectangle(centres, lo, hi))
+            c = np.round(rng.uniform(-1, 7, size=d) * 4) / 4
+            r = float(np.round(rng.uniform(0.1, 4) * 4) / 4)
+            assert g.count_in_disc(c, r) == np.count_nonzero(in_disc(centres, c, r)), (cells, c, r)
+
+
+def test_counting_a_huge_grid_allocates_no_field():
+    g = Grid((0.0, 0.0), (1.0, 1.0), (100_000, 100_000))  # centres would take 160 GB
+    assert g.count_in_rectangle((0.0, 0.0), (0.5, 0.25)) == 50_000 * 25_000
+    # a disc of radius 0.5 holds about pi / 4 of the cells
+    assert abs(g.count_in_disc((0.5, 0.5), 0.5) / 1e10 - np.pi / 4) < 1e-4

@@ -23,7 +23,8 @@ def test_parse_coefficients_and_empty_side():
         ("A + B + C -> D", "3 reactants"),
         ("A => B", "exactly one '->'"),
         ("A + x.y -> B", "cannot parse"),
-        ("A + 0 B -> C", "must be >= 1"),
+        ("A + 0 B -> C", "must be between 1 and 16, got 0"),
+        ("99999999999 B0 -> B1", "must be between 1 and 16, got 99999999999"),
         ("-> A", "0 reactants"),
     ],
 )

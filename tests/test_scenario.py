@@ -69,7 +69,7 @@ BAD = [
     (mutate("initial[0].species", "Z"), "initial[0].species 'Z' is not a declared species"),
     (mutate("initial[0].count", 10), "initial[0] must give exactly one of concentration or count"),
     (mutate("domain.lower", [5.0, 0.0]), "domain.lower[0] must be < domain.upper[0]"),
-    (mutate("output.cells", [8, 0]), "output.cells: value error, every entry must be >= 1, got 0"),
+    (mutate("output.cells", [8, 0]), "output.cells[1] must be >= 1, got 0"),
     (mutate("motions.m.velocity", [1.0, "z"]), "motions.m.velocity[1] uses z, not a coordinate of a 2-D domain"),
     (mutate("reactions[0].equation", "A => B"), "must contain exactly one '->'"),
     (mutate("time", None), "time is required but missing"),

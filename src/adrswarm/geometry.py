@@ -9,6 +9,7 @@ disc (interval, ball) when ``|q - center| < radius``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -92,3 +93,106 @@ class Grid:
             flat += ij[:, a] * stride
             stride *= self.cells[a]
         return np.where(inside, flat, -1)
+
+    # ---- counting cells without building their centres (validation must not allocate a field)
+    def axis_centre(self, axis: int, index) -> np.ndarray:
+        """Centre coordinate of cell ``index`` along ``axis``: the same floats as :meth:`axis_centers`."""
+        return self.lower[axis] + self.spacing[axis] * (np.asarray(index, dtype=np.float64) + 0.5)
+
+    def first_centre_at_least(self, axis: int, value: float) -> int:
+        """The smallest index ``i`` along ``axis`` whose centre is ``>= value`` (``cells[axis]`` if none)."""
+        n = self.cells[axis]
+        with np.errstate(all="ignore"):
+            guess = (value - self.lower[axis]) / self.spacing[axis] - 0.5
+        i = int(min(max(math.ceil(guess), 0), n)) if math.isfinite(guess) else (0 if guess < 0 else n)
+        while i > 0 and self.axis_centre(axis, i - 1) >= value:
+            i -= 1
+        while i < n and self.axis_centre(axis, i) < value:
+            i += 1
+        return i
+
+    def axis_range(self, axis: int, lower: float, upper: float) -> tuple[int, int]:
+        """Indices ``[start, stop)`` of the cells along ``axis`` with ``lower <= centre < upper``."""
+        start = self.first_centre_at_least(axis, lower)
+        return start, max(start, self.first_centre_at_least(axis, upper))
+
+    def count_in_rectangle(self, lower, upper) -> int:
+        """Cells whose centre lies in the half-open box ``[lower, upper)``, as ``in_rectangle`` counts them."""
+        count = 1
+        for a in range(self.dim):
+            start, stop = self.axis_range(a, float(lower[a]), float(upper[a]))
+            count *= stop - start
+        return count
+
+    def count_in_disc(self, center, radius: float, chunk: int = 1 << 18) -> int:
+        """Cells whose centre lies in the open ball ``|q - center| < radius``, as ``in_disc``
+        counts them, in memory of order ``chunk``: along x the cells of one row of the ball are
+        one contiguous run (the squared distance falls, then rises), found by bisection per row."""
+        center = [float(c) for c in center]
+        r2 = float(radius) ** 2
+        boxes = []
+        for a in range(self.dim):
+            start, stop = self.axis_range(a, center[a] - radius, center[a] + radius)
+            boxes.append((max(start - 1, 0), min(stop + 1, self.cells[a])))
+        if any(stop <= start for start, stop in boxes):
+            return 0
+        slow = [np.arange(start, stop) for start, stop in boxes[1:]]
+        n_rows = int(np.prod([len(s) for s in slow])) if slow else 1
+        x0, x1 = boxes[0]
+        total = 0
+        for begin in range(0, n_rows, chunk):
+            rows = np.arange(begin, min(begin + chunk, n_rows))
+            parts = np.unravel_index(rows, [len(s) for s in slow]) if slow else ()
+            offsets = [self.axis_centre(a + 1, s[p]) - center[a + 1] for a, (s, p) in enumerate(zip(slow, parts))]
+
+            def inside(i, offsets=offsets):
+                # the same float operations, in the same order, as in_disc's row sum
+                acc = (self.axis_centre(0, i) - center[0]) ** 2
+                for off in offsets:
+                    acc = acc + off**2
+                return acc < r2
+
+            nearest = np.clip(self.first_centre_at_least(0, center[0]), x0, x1 - 1)
+            best = np.full(len(rows), nearest, dtype=np.int64)
+            for cand in (nearest - 1, nearest + 1):
+                if x0 <= cand < x1:
+                    better = inside(np.full(len(rows), cand)) & ~inside(best)
+                    best[better] = cand
+            hit = inside(best)
+            left = _bisect(inside, np.full(len(rows), x0), best, hit, first_true=True)
+            right = _bisect(inside, best, np.full(len(rows), x1), hit, first_true=False)
+            total += int(np.sum(np.where(hit, right - left, 0)))
+        return total
+
+    def centres_in_box(self, box, chunk: int = 1 << 18):
+        """The centres of the cells ``box`` = ``[(start, stop)]`` per axis, in pieces of at most
+        ``chunk`` rows of the slow axes: yields float64 arrays [n, d]."""
+        ranges = [np.arange(start, stop) for start, stop in box]
+        xs = self.axis_centre(0, ranges[0])
+        slow = [len(r) for r in ranges[1:]]
+        n_rows = int(np.prod(slow)) if slow else 1
+        step = max(1, chunk // max(len(xs), 1))
+        for begin in range(0, n_rows, step):
+            rows = np.arange(begin, min(begin + step, n_rows))
+            parts = np.unravel_index(rows, slow) if slow else ()
+            cols = [np.repeat(self.axis_centre(a + 1, ranges[a + 1][p]), len(xs)) for a, p in enumerate(parts)]
+            yield np.stack([np.tile(xs, len(rows))] + cols, axis=1)
+
+
+def _bisect(inside, lo: np.ndarray, hi: np.ndarray, active: np.ndarray, *, first_true: bool) -> np.ndarray:
+    """Per row, the boundary of a run: with ``first_true`` the first index in ``[lo, hi]`` where
+    ``inside`` holds (it holds at ``hi``); else the first index in ``(lo, hi]`` where it fails
+    (it holds at ``lo``; ``hi`` is one past the range). Rows not ``active`` are left as they are."""
+    lo, hi = lo.copy(), hi.copy()
+    if not first_true:
+        lo = lo + 1
+    while True:
+        busy = active & (lo < hi)
+        if not busy.any():
+            return hi if first_true else lo
+        mid = (lo + hi) // 2
+        ok = inside(np.where(busy, mid, lo))
+        move_hi = busy & (ok if first_true else ~ok)
+        move_lo = busy & ~move_hi
+        hi = np.where(move_hi, mid, hi)
+        lo = np.where(move_lo, mid + 1, lo)

@@ -17,10 +17,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Reaction", "CompiledNetwork", "parse_equation", "compile_network", "NetworkError"]
+__all__ = ["Reaction", "CompiledNetwork", "parse_equation", "compile_network", "NetworkError", "MAX_COEFFICIENT"]
 
 _NAME = r"[A-Za-z_][A-Za-z0-9_]*"
 _TERM = re.compile(rf"^\s*(?:(\d+)\s*\*?\s*)?({_NAME})\s*$")
+
+#: Largest stoichiometric coefficient of one term (``"3 W"``): at most two reactants are allowed,
+#: and a product coefficient beyond this is a typo, not a task switch.
+MAX_COEFFICIENT = 16
 
 
 class NetworkError(ValueError):
@@ -39,9 +43,13 @@ def _parse_side(text: str, equation: str) -> tuple[str, ...]:
                 f"cannot parse {term.strip()!r} in {equation!r}: expected a species name, "
                 "optionally preceded by an integer coefficient (e.g. '2 A')"
             )
-        count = int(match.group(1) or 1)
-        if count < 1:
-            raise NetworkError(f"coefficient of {match.group(2)!r} in {equation!r} must be >= 1")
+        digits = match.group(1) or "1"
+        count = int(digits) if len(digits) <= 6 else MAX_COEFFICIENT + 1
+        if not 1 <= count <= MAX_COEFFICIENT:
+            raise NetworkError(
+                f"coefficient of {match.group(2)!r} in {equation!r} must be between 1 and {MAX_COEFFICIENT}, "
+                f"got {digits if len(digits) <= 20 else digits[:20] + '...'}"
+            )
         names.extend([match.group(2)] * count)
     return tuple(names)
 

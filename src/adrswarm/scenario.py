@@ -23,13 +23,15 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 import tomli_w
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from adrswarm.atomic import write_text
 from adrswarm.expression import ExpressionError
 from adrswarm.geometry import AXES, Grid, in_disc, in_rectangle
 from adrswarm.motion import VelocityField
 from adrswarm.network import CompiledNetwork, NetworkError, Reaction, compile_network
 from adrswarm.options import ModelOptions
+from adrswarm.options.types import MAX_COUNT, Real, Whole
 
 __all__ = [
     "Scenario",
@@ -49,6 +51,16 @@ __all__ = [
 
 BoundaryKind = Literal["open", "reflecting", "periodic"]
 _NAME_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]*$"
+_MAX_EQUATION = 1000  # characters of a reaction equation
+
+#: Bounds that keep validation itself cheap (no allocation grows with them); the resource
+#: estimate (:mod:`adrswarm.resources`) refuses far smaller runs unless told to go ahead.
+MAX_OUTPUT_TIMES = 10**6
+MAX_OUTPUT_CELLS = 10**12
+MAX_STEPS = 10**15  # t_end / dt: step numbers stay exact integers in float64
+# k x^order t_end at the largest initial concentration: beyond it no float64 integrator resolves
+# the reaction (its time scale is 1e-15 of the run) and rates near the float64 limit overflow.
+_MAX_REACTION_EVENTS = 1e15
 
 
 class ScenarioError(ValueError):
@@ -74,8 +86,8 @@ class Domain(_Model):
         kinds are ``open`` (elements leave and stop interacting), ``reflecting``, ``periodic``.
     """
 
-    lower: tuple[float, ...] = Field(min_length=1, max_length=3)
-    upper: tuple[float, ...] = Field(min_length=1, max_length=3)
+    lower: tuple[Real, ...] = Field(min_length=1, max_length=3)
+    upper: tuple[Real, ...] = Field(min_length=1, max_length=3)
     boundary: BoundaryKind | list[BoundaryKind | tuple[BoundaryKind, BoundaryKind]] = "open"
 
     @property
@@ -98,8 +110,8 @@ class Rectangle(_Model):
     """A half-open box ``[lower, upper)`` (an interval in 1-D)."""
 
     shape: Literal["rectangle"] = "rectangle"
-    lower: tuple[float, ...] = Field(min_length=1, max_length=3)
-    upper: tuple[float, ...] = Field(min_length=1, max_length=3)
+    lower: tuple[Real, ...] = Field(min_length=1, max_length=3)
+    upper: tuple[Real, ...] = Field(min_length=1, max_length=3)
 
     def contains(self, points: np.ndarray) -> np.ndarray:
         return in_rectangle(points, self.lower, self.upper)
@@ -107,13 +119,17 @@ class Rectangle(_Model):
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         return np.asarray(self.lower), np.asarray(self.upper)
 
+    def count_cells(self, grid: Grid) -> int:
+        """Output cells whose centre lies inside, counted without building the centres."""
+        return grid.count_in_rectangle(self.lower, self.upper)
+
 
 class Disc(_Model):
     """An open ball ``|q - center| < radius`` (an interval in 1-D, a sphere in 3-D)."""
 
     shape: Literal["disc"] = "disc"
-    center: tuple[float, ...] = Field(min_length=1, max_length=3)
-    radius: float = Field(gt=0)
+    center: tuple[Real, ...] = Field(min_length=1, max_length=3)
+    radius: Real = Field(gt=0)
 
     def contains(self, points: np.ndarray) -> np.ndarray:
         return in_disc(points, self.center, self.radius)
@@ -121,6 +137,10 @@ class Disc(_Model):
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         c = np.asarray(self.center)
         return c - self.radius, c + self.radius
+
+    def count_cells(self, grid: Grid) -> int:
+        """Output cells whose centre lies inside, counted without building the centres."""
+        return grid.count_in_disc(self.center, self.radius)
 
 
 Region = Annotated[Rectangle | Disc, Field(discriminator="shape")]
@@ -134,9 +154,9 @@ class Motion(_Model):
     D_inh : inherent noise of the robots [length^2/time]; D_act : noise the controller adds.
     """
 
-    velocity: tuple[float | str, ...] = Field(min_length=1, max_length=3)
-    D_inh: float = Field(0.0, ge=0)
-    D_act: float = Field(0.0, ge=0)
+    velocity: tuple[Real | str, ...] = Field(min_length=1, max_length=3)
+    D_inh: Real = Field(0.0, ge=0)
+    D_act: Real = Field(0.0, ge=0)
 
     @property
     def D(self) -> float:
@@ -163,8 +183,8 @@ class SpeciesSpec(_Model):
 class ReactionSpec(_Model):
     """A task switch written as a reaction, ``"B2 + U1 -> B3 + P1"``, with rate constant k."""
 
-    equation: str
-    k: float = Field(ge=0)
+    equation: str = Field(max_length=_MAX_EQUATION)
+    k: Real = Field(ge=0)
 
     @cached_property
     def reaction(self) -> Reaction:
@@ -181,8 +201,8 @@ class InitialCondition(_Model):
 
     species: str
     region: Region | list[Region]
-    concentration: float | None = Field(None, ge=0)
-    count: int | None = Field(None, ge=0)
+    concentration: Real | None = Field(None, ge=0)
+    count: Whole | None = Field(None, ge=0, le=MAX_COUNT)
 
     @property
     def regions(self) -> list[Rectangle | Disc]:
@@ -199,17 +219,31 @@ class Population(_Model):
     """Fixes the element mass ``m``: either the number of robots placed by concentration
     (``m = initial robot mass / n_robots``, docs/model.md 5.4) or ``mass`` directly."""
 
-    n_robots: int | None = Field(None, ge=1)
-    mass: float | None = Field(None, gt=0)
+    n_robots: Whole | None = Field(None, ge=1, le=MAX_COUNT)
+    mass: Real | None = Field(None, gt=0)
 
 
 class TimeSpec(_Model):
     """Time step, end time and output times [time]."""
 
-    dt: float = Field(gt=0)
-    t_end: float = Field(gt=0)
-    output_times: tuple[float, ...] | None = None
-    output_every: float | None = Field(None, gt=0)
+    dt: Real = Field(gt=0)
+    t_end: Real = Field(gt=0)
+    output_times: tuple[Real, ...] | None = Field(None, min_length=1, max_length=MAX_OUTPUT_TIMES)
+    output_every: Real | None = Field(None, gt=0)
+
+    @property
+    def n_outputs(self) -> float:
+        """How many output times :meth:`outputs` gives, computed without building them
+        (``inf`` when ``t_end / output_every`` overflows)."""
+        if self.output_times is not None:
+            return len(self.output_times)
+        if self.output_every is not None:
+            ratio = self.t_end / self.output_every
+            if not math.isfinite(ratio):
+                return math.inf
+            n = math.floor(ratio + 1e-9)
+            return n + 1 if math.isclose(self.output_every * n, self.t_end) else n + 2
+        return 2
 
     def outputs(self) -> np.ndarray:
         """The output times [n_out], sorted; default: ``0`` and ``t_end``."""
@@ -233,15 +267,7 @@ class TimeSpec(_Model):
 class OutputSpec(_Model):
     """The output grid: ``cells`` per axis over the domain (x, y, z order)."""
 
-    cells: tuple[int, ...] = Field(min_length=1, max_length=3)
-
-    @field_validator("cells")
-    @classmethod
-    def _positive(cls, cells):
-        for c in cells:
-            if c < 1:
-                raise ValueError(f"every entry must be >= 1, got {c}")
-        return cells
+    cells: tuple[Annotated[Whole, Field(ge=1)], ...] = Field(min_length=1, max_length=3)
 
 
 class Units(_Model):
@@ -272,7 +298,7 @@ class Scenario(_Model):
         try:
             super().__init__(**data)
         except ValidationError as exc:
-            raise ScenarioError(_format_validation_error(exc)) from None
+            raise ScenarioError(format_validation_error(exc)) from None
         problems = _semantic_problems(self)
         if problems:
             raise ScenarioError(problems)
@@ -292,10 +318,7 @@ class Scenario(_Model):
         """Write the scenario as TOML (atomically) and return the text."""
         text = _compact_arrays(tomli_w.dumps(self.to_dict()))
         if path is not None:
-            path = Path(path)
-            tmp = path.with_name(path.name + ".tmp")
-            tmp.write_text(text)
-            os.replace(tmp, path)
+            write_text(path, text)
         return text
 
     def replace(self, **changes) -> Scenario:
@@ -355,7 +378,16 @@ class Scenario(_Model):
         return self.time.outputs()
 
     def _cells_in(self, ic: InitialCondition) -> int:
-        return int(np.count_nonzero(ic.contains(self.grid.centers())))
+        """Output cells whose centre lies in the initial condition's region, counted in memory
+        that does not grow with the grid (validation of a 1e5 x 1e5 grid must not build it)."""
+        grid, regions = self.grid, ic.regions
+        boxes = [_cell_box(grid, r) for r in regions]
+        if all(_boxes_apart(a, b) for i, a in enumerate(boxes) for b in boxes[i + 1 :]):
+            return sum(r.count_cells(grid) for r in regions)
+        union = [(min(b[a][0] for b in boxes), max(b[a][1] for b in boxes)) for a in range(grid.dim)]
+        if any(stop <= start for start, stop in union):
+            return 0
+        return sum(int(np.count_nonzero(ic.contains(pts))) for pts in grid.centres_in_box(union))
 
     @cached_property
     def mass(self) -> float:
@@ -472,41 +504,90 @@ _MESSAGES = {
     "less_than": "{loc} must be < {lt}, got {got}",
     "extra_forbidden": "{loc} is not a known key",
     "missing": "{loc} is required but missing",
-    "too_short": "{loc} must have between 1 and 3 entries (one per axis), got {got}",
-    "too_long": "{loc} must have between 1 and 3 entries (one per axis), got {got}",
+    "too_short": "{loc} must have at least {min_length} entries, got {got}",
+    "too_long": "{loc} must have at most {max_length} entries, got {actual_length}",
     "string_pattern_mismatch": "{loc} must be a name of letters, digits and _ (not starting with a digit), got {got}",
     "literal_error": "{loc} must be one of {expected}, got {got}",
     "union_tag_invalid": "{loc}.shape must be 'rectangle' or 'disc', got {tag!r}",
     "union_tag_not_found": "{loc} needs a shape ('rectangle' or 'disc')",
+    "finite_number": "{loc} must be a finite number, got {got}",
+    "int_from_float": "{loc} must be a whole number, got {got}",
+    "int_parsing_size": "{loc} must be a whole number of at most 18 digits, got {got}",
+    "string_too_long": "{loc} must have at most {max_length} characters, got {length}",
 }
+
+# "wrong type" errors: what each says the value must be. A field with several allowed types
+# (a number or an expression) reports one such error per type; they are merged into one line.
+_TYPES = {
+    "float_type": "a number",
+    "float_parsing": "a number",
+    "int_type": "a whole number",
+    "int_parsing": "a whole number",
+    "string_type": "a string",
+    "list_type": "a list",
+    "tuple_type": "a list",
+    "dict_type": "a table",
+    "model_type": "a table",
+    "model_attributes_type": "a table",
+    "bool_type": "true or false",
+    "bool_parsing": "true or false",
+}
+
+
+def _got(value) -> str:
+    """The offending value in a message: plain numbers, short text (one line)."""
+    if isinstance(value, (np.floating, np.integer)) and not isinstance(value, np.bool_):
+        value = value.item()
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def _num(value) -> str:
     return f"{value:g}" if isinstance(value, (int, float)) else repr(value)
 
 
-def _format_validation_error(exc: ValidationError) -> list[str]:
+def format_validation_error(exc: ValidationError) -> list[str]:
     problems: list[str] = []
     seen: set[str] = set()
     errors = exc.errors(include_url=False)
     # A field that may be "one item or a list" reports a failure for both forms: keep the
     # item's, which says what is wrong, and drop "should be a valid list".
     item_locs = {_loc(e["loc"]) for e in errors if e["type"] != "list_type"}
+    specific = {_loc(e["loc"]) for e in errors if e["type"] not in _TYPES}
+    wanted: dict[str, list[str]] = {}
     for err in errors:
         loc = _loc(err["loc"])
         if err["type"] == "list_type" and any(other.startswith(loc) for other in item_locs):
             continue
+        if err["type"] in _TYPES:
+            if loc not in specific:  # else another branch of the union says what is wrong
+                wanted.setdefault(loc, [])
+                if _TYPES[err["type"]] not in wanted[loc]:
+                    wanted[loc].append(_TYPES[err["type"]])
+                    if len(wanted[loc]) == 1:
+                        problems.append((loc, err.get("input")))
+            continue
         got = err.get("input")
         fields = {k: _num(v) if isinstance(v, (int, float)) else v for k, v in err.get("ctx", {}).items()}
         template = _MESSAGES.get(err["type"])
+        if err["type"] in ("too_short", "too_long") and fields.get("max_length") == "3":
+            template = "{loc} must have between 1 and 3 entries (one per axis), got {got}"
         if template is not None:
-            msg = template.format(loc=loc, got=repr(got), **fields)
+            msg = template.format(loc=loc, got=_got(got), length=len(got) if isinstance(got, str) else "?", **fields)
+        elif err["type"] == "value_error":
+            msg = f"{loc} {err['msg'].removeprefix('Value error, ')}"
         else:
-            msg = f"{loc}: {err['msg'].lower()}" + (f", got {got!r}" if not isinstance(got, dict) else "")
+            msg = f"{loc}: {err['msg'].lower()}" + (f", got {_got(got)}" if not isinstance(got, dict) else "")
         if msg not in seen:
             seen.add(msg)
             problems.append(msg)
-    return problems
+    out = []
+    for item in problems:
+        if isinstance(item, tuple):
+            loc, got = item
+            item = f"{loc} must be {' or '.join(wanted[loc])}, got {_got(got)}"
+        out.append(item)
+    return out
 
 
 def _merged(base: dict, changes: dict) -> dict:
@@ -520,10 +601,171 @@ def _merged(base: dict, changes: dict) -> dict:
     return out
 
 
+def _cell_box(grid: Grid, region) -> list[tuple[int, int]]:
+    """Index ranges ``[(start, stop)]`` per axis of the cells a region may hold (one spare cell
+    on each side of a ball's box, where rounding could put a centre)."""
+    lo, hi = region.bounds()
+    spare = 1 if isinstance(region, Disc) else 0
+    box = []
+    for a in range(grid.dim):
+        start, stop = grid.axis_range(a, float(lo[a]), float(hi[a]))
+        box.append((max(start - spare, 0), min(stop + spare, grid.cells[a])))
+    return box
+
+
+def _boxes_apart(a, b) -> bool:
+    return any(sa[1] <= sb[0] or sb[1] <= sa[0] for sa, sb in zip(a, b))
+
+
+def _fmt(value) -> str:
+    """A number as Python prints it (``50.0``, ``0.1``, ``inf``), never ``np.float64(50.0)``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        return repr(value)
+    return repr(float(value)) if isinstance(value, (float, np.floating)) else str(int(value))
+
+
+def _vec(values) -> str:
+    return "[" + ", ".join(_fmt(v) for v in values) + "]"
+
+
 def _dimension_problem(where: str, vector, dim: int) -> str | None:
     if len(vector) != dim:
         return f"{where} must have {dim} component(s) (the domain is {dim}-D), got {len(vector)}"
     return None
+
+
+def _sample_points(s: Scenario) -> np.ndarray:
+    """Where velocity expressions are checked, float64 [n, d] [length]: a lattice over the closed
+    domain (its corners included) and the output cell centres (every one on a small grid, an even
+    selection along each axis on a large one), so the checks never build a large grid."""
+    d = s.dim
+    per_axis = {1: 257, 2: 65, 3: 17}[d]
+    axes = []
+    for a in range(d):
+        lattice = np.linspace(s.domain.lower[a], s.domain.upper[a], per_axis)
+        n = s.output.cells[a]
+        picks = np.unique(np.linspace(0, n - 1, min(n, per_axis)).round().astype(np.int64))
+        axes.append(np.union1d(lattice, s.grid.axis_centre(a, picks)))
+    mesh = np.meshgrid(*axes, indexing="ij")
+    return np.stack([m.ravel() for m in mesh], axis=1)
+
+
+def _not_finite_at(expr, points: np.ndarray, times) -> tuple[np.ndarray, float] | None:
+    """The first sampled point and time where ``expr`` is not finite, or None.
+
+    A local stand-in for the expression module's own finiteness check: evaluation may raise on
+    some folded constants, which counts as not finite."""
+    for t in times:
+        try:
+            values = expr(points, float(t))
+        except (ArithmeticError, ValueError, TypeError, RecursionError):
+            return points[0], float(t)
+        bad = np.flatnonzero(~np.isfinite(values))
+        if len(bad):
+            return points[bad[0]], float(t)
+    return None
+
+
+def _velocity_problems(s: Scenario, name: str, motion: Motion) -> list[str]:
+    """A motion's velocity: parseable, of the domain's coordinates, and finite (with its
+    divergence, which the macro model uses) over the whole domain and the whole run."""
+    d, where = s.dim, f"motions.{name}.velocity"
+    out, exprs = [], []
+    for a, comp in enumerate(motion.velocity):
+        try:
+            expr = VelocityField.from_spec([comp]).components[0]
+        except (ExpressionError, ArithmeticError, RecursionError, TypeError) as exc:
+            out.append(f"{where}[{a}]: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}")
+            continue
+        bad = expr.variables() - set(AXES[:d]) - {"t"}
+        if bad:
+            out.append(f"{where}[{a}] uses {', '.join(sorted(bad))}, not a coordinate of a {d}-D domain")
+        elif expr.is_constant and not math.isfinite(expr.constant):
+            out.append(f"{where}[{a}] must be finite, got {comp!r} = {_fmt(expr.constant)}")
+        else:
+            exprs.append((a, comp, expr))
+    if out or all(expr.is_constant for _, _, expr in exprs):
+        return out
+    points = _sample_points(s)
+    times = np.linspace(0.0, s.time.t_end, 9)
+    for a, comp, expr in exprs:
+        at = None if expr.is_constant else _not_finite_at(expr, points, times if "t" in expr.variables() else [0.0])
+        if at is not None:
+            q, t = at
+            out.append(
+                f"{where}[{a}] = {comp!r} must be finite everywhere in the domain during the run, but is not "
+                f"at ({', '.join(AXES[:d])}) = ({', '.join(_fmt(c) for c in q)}), t = {_fmt(t)}"
+            )
+    if not out and len(exprs) == d:
+        try:
+            div = motion.field.divergence_expression()
+        except (ExpressionError, ArithmeticError, RecursionError, TypeError):
+            div = None
+        at = (points[0], 0.0) if div is None else _not_finite_at(div, points, times)
+        if at is not None:
+            q, t = at
+            out.append(
+                f"{where}: the divergence of {list(motion.velocity)!r} must be finite everywhere in the domain "
+                f"during the run, but is not at ({', '.join(AXES[:d])}) = ({', '.join(_fmt(c) for c in q)}), "
+                f"t = {_fmt(t)}"
+            )
+    return out
+
+
+def _time_problems(t: TimeSpec) -> list[str]:
+    p = []
+    ratio = t.t_end / t.dt
+    if t.dt > t.t_end:
+        p.append(f"time.dt must be <= time.t_end ({_fmt(t.t_end)}), got {_fmt(t.dt)}")
+    elif not ratio <= MAX_STEPS:
+        p.append(
+            f"time.t_end / time.dt must be at most {MAX_STEPS:.0e} steps, got {_fmt(t.t_end)} / {_fmt(t.dt)} "
+            f"= {ratio:.3g} steps"
+        )
+    elif abs(ratio - round(ratio)) > 1e-6:
+        p.append(f"time.t_end ({_fmt(t.t_end)}) must be a whole number of steps of time.dt ({_fmt(t.dt)})")
+    if t.output_times is not None:
+        if t.output_every is not None:
+            p.append("time: give output_times or output_every, not both")
+        for j, value in enumerate(t.output_times):
+            if not 0 <= value <= t.t_end * (1 + 1e-12):
+                p.append(f"time.output_times[{j}] must lie in [0, t_end = {_fmt(t.t_end)}], got {_fmt(value)}")
+        if list(t.output_times) != sorted(t.output_times):
+            p.append("time.output_times must be in increasing order")
+        if len(set(t.output_times)) != len(t.output_times):
+            p.append("time.output_times must not repeat a time")
+    elif t.output_every is not None and not t.n_outputs <= MAX_OUTPUT_TIMES:
+        p.append(
+            f"time.output_every = {_fmt(t.output_every)} gives {t.n_outputs:.3g} output times over t_end = "
+            f"{_fmt(t.t_end)}; at most {MAX_OUTPUT_TIMES:.0e} are allowed (make output_every larger)"
+        )
+    return p
+
+
+def _reaction_problems(s: Scenario, names: dict[str, int]) -> list[str]:
+    """Each equation parses and names known species; no reaction is stated twice (the rates of
+    two copies would add up silently: state one reaction with the summed k instead)."""
+    p: list[str] = []
+    first: dict[tuple, int] = {}
+    for i, rs in enumerate(s.reactions):
+        try:
+            reaction = rs.reaction
+        except NetworkError as exc:
+            p.append(f"reactions[{i}].equation: {exc}")
+            continue
+        for sp in sorted(set(reaction.reactants + reaction.products)):
+            if sp not in names:
+                p.append(f"reactions[{i}].equation names unknown species {sp!r}")
+        key = (tuple(sorted(reaction.reactants)), tuple(sorted(reaction.products)))
+        if key in first:
+            j = first[key]
+            p.append(
+                f"reactions[{i}].equation {rs.equation!r} repeats reactions[{j}] ({s.reactions[j].equation!r}); "
+                f"state it once with the summed rate constant (k = {_fmt(s.reactions[j].k + rs.k)})"
+            )
+        else:
+            first[key] = i
+    return p
 
 
 def _semantic_problems(s: Scenario) -> list[str]:
@@ -536,7 +778,7 @@ def _semantic_problems(s: Scenario) -> list[str]:
         return p
     for a in range(d):
         if not lower[a] < upper[a]:
-            p.append(f"domain.lower[{a}] must be < domain.upper[{a}], got {lower[a]} >= {upper[a]}")
+            p.append(f"domain.lower[{a}] must be < domain.upper[{a}], got {_fmt(lower[a])} >= {_fmt(upper[a])}")
     if not isinstance(s.domain.boundary, str) and len(s.domain.boundary) != d:
         p.append(_dimension_problem("domain.boundary", s.domain.boundary, d))
     else:
@@ -545,25 +787,27 @@ def _semantic_problems(s: Scenario) -> list[str]:
                 p.append(f"domain.boundary[{a}]: periodic must apply to both sides of axis {AXES[a]}")
     if (q := _dimension_problem("output.cells", s.output.cells, d)) is not None:
         p.append(q)
+    elif not p:
+        n_cells = math.prod(s.output.cells)
+        with np.errstate(all="ignore"):
+            volume, cell_volume = s.domain.volume, s.grid.cell_volume
+        if n_cells > MAX_OUTPUT_CELLS:
+            p.append(f"output.cells = {list(s.output.cells)} gives {n_cells:.3g} cells; at most {MAX_OUTPUT_CELLS:.0e}")
+        elif not (math.isfinite(volume) and cell_volume > 0 and math.isfinite(cell_volume)):
+            p.append(
+                f"domain {_vec(lower)} .. {_vec(upper)} with output.cells = {list(s.output.cells)}: the domain "
+                f"and cell volumes must be finite and positive in float64, got {volume:.3g} and {cell_volume:.3g}"
+            )
+    grid_ok = not p
+    if grid_ok and (q := _time_problems(s.time)):
+        p += q
+    time_ok = not p
 
     for name, motion in s.motions.items():
-        where = f"motions.{name}.velocity"
-        if (q := _dimension_problem(where, motion.velocity, d)) is not None:
+        if (q := _dimension_problem(f"motions.{name}.velocity", motion.velocity, d)) is not None:
             p.append(q)
-            continue
-        for a, comp in enumerate(motion.velocity):
-            try:
-                expr = VelocityField.from_spec([comp]).components[0]
-            except ExpressionError as exc:
-                p.append(f"{where}[{a}]: {exc}")
-                continue
-            bad = expr.variables() - set(AXES[:d]) - {"t"}
-            if bad:
-                p.append(f"{where}[{a}] uses {', '.join(sorted(bad))}, not a coordinate of a {d}-D domain")
-            elif not expr.is_constant:
-                probe = np.linspace(lower, upper, 7)
-                if not np.all(np.isfinite(expr(probe))):
-                    p.append(f"{where}[{a}] is not finite everywhere in the domain ({comp!r})")
+        elif grid_ok and time_ok:
+            p += _velocity_problems(s, name, motion)
 
     names: dict[str, int] = {}
     for i, sp in enumerate(s.species):
@@ -576,15 +820,7 @@ def _semantic_problems(s: Scenario) -> list[str]:
     if not s.species:
         p.append("species must list at least one species")
 
-    for i, rs in enumerate(s.reactions):
-        try:
-            reaction = rs.reaction
-        except NetworkError as exc:
-            p.append(f"reactions[{i}].equation: {exc}")
-            continue
-        for sp in sorted(set(reaction.reactants + reaction.products)):
-            if sp not in names:
-                p.append(f"reactions[{i}].equation names unknown species {sp!r}")
+    p += _reaction_problems(s, names)
 
     for i, ic in enumerate(s.initial):
         where = f"initial[{i}]"
@@ -604,30 +840,16 @@ def _semantic_problems(s: Scenario) -> list[str]:
                     continue
                 if np.any(np.asarray(region.lower) >= np.asarray(region.upper)):
                     p.append(
-                        f"{rw}.lower must be < upper on every axis, got {list(region.lower)} and {list(region.upper)}"
+                        f"{rw}.lower must be < upper on every axis, got {_vec(region.lower)} and {_vec(region.upper)}"
                     )
-            lo, hi = region.bounds()
-            tol = 1e-9 * (upper - lower)
-            if np.any(lo < lower - tol) or np.any(hi > upper + tol):
-                p.append(f"{rw} reaches outside the domain {list(lower)} .. {list(upper)}")
+            with np.errstate(all="ignore"):
+                lo, hi = region.bounds()
+                tol = 1e-9 * (upper - lower)
+            finite = np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))
+            if not finite or np.any(lo < lower - tol) or np.any(hi > upper + tol):
+                p.append(f"{rw} reaches outside the domain {_vec(lower)} .. {_vec(upper)}")
         if not p and ic.count is not None and s._cells_in(ic) == 0:
             p.append(f"{where}.region contains no output cell centre, so its {ic.count} elements have nowhere to go")
-
-    t = s.time
-    if t.dt > t.t_end:
-        p.append(f"time.dt must be <= time.t_end ({t.t_end}), got {t.dt}")
-    elif abs(t.t_end / t.dt - round(t.t_end / t.dt)) > 1e-6:
-        p.append(f"time.t_end ({t.t_end}) must be a whole number of steps of time.dt ({t.dt})")
-    if t.output_times is not None:
-        if t.output_every is not None:
-            p.append("time: give output_times or output_every, not both")
-        for j, value in enumerate(t.output_times):
-            if not 0 <= value <= t.t_end * (1 + 1e-12):
-                p.append(f"time.output_times[{j}] must lie in [0, t_end = {t.t_end}], got {value}")
-        if list(t.output_times) != sorted(t.output_times):
-            p.append("time.output_times must be in increasing order")
-        if len(set(t.output_times)) != len(t.output_times):
-            p.append("time.output_times must not repeat a time")
 
     pop = s.population
     if (pop.n_robots is None) == (pop.mass is None):
@@ -642,4 +864,35 @@ def _semantic_problems(s: Scenario) -> list[str]:
                 "population.n_robots needs a mobile species with a positive initial concentration "
                 "to fix the element mass"
             )
+    if not p:
+        p += _magnitude_problems(s)
     return [q for q in p if q]
+
+
+def _magnitude_problems(s: Scenario) -> list[str]:
+    """Values each finite alone whose products are not: the element mass, the concentrations a
+    count sets, and the fastest reaction's rate over the run (which must stay a float64)."""
+    p = []
+    with np.errstate(all="ignore"):
+        mass = s.mass
+        if not (math.isfinite(mass) and mass > 0):
+            return [f"population: the element mass m must be finite and positive in float64, got {mass:.3g}"]
+        top = 0.0
+        for i, ic in enumerate(s.initial):
+            value = s.initial_value(ic)
+            if not math.isfinite(value):
+                p.append(f"initial[{i}] sets a concentration that overflows float64 ({value:.3g})")
+            top = max(top, value)
+        if p:
+            return p
+        for i, rs in enumerate(s.reactions):
+            order = len(rs.reaction.reactants)
+            # rate k x^order and its integral over the run, at the largest initial concentration
+            rate = rs.k * top**order
+            if not math.isfinite(rate * s.time.t_end * max(top, 1.0)) or rate * s.time.t_end > _MAX_REACTION_EVENTS:
+                p.append(
+                    f"reactions[{i}].k = {_fmt(rs.k)} is too large: at the largest initial concentration "
+                    f"({_fmt(top)}) it gives {rate * s.time.t_end:.3g} reactions per unit concentration over the run; "
+                    f"at most {_MAX_REACTION_EVENTS:.0e}"
+                )
+    return p

@@ -6,6 +6,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from adrswarm.options.types import Real, Whole
+
 __all__ = ["FiniteVolumeOptions"]
 
 
@@ -40,13 +42,13 @@ class FiniteVolumeOptions(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    refine: int = Field(8, ge=1, le=256)
+    refine: Whole = Field(8, ge=1, le=256)
     advection: Literal["auto", "comoving", "flux"] = "auto"
-    courant: float | None = Field(None, gt=0, le=64)
-    dt: float | None = Field(None, gt=0)
+    courant: Real | None = Field(None, gt=0, le=64)
+    dt: Real | None = Field(None, gt=0)
     splitting: Literal["strang", "lie"] = "strang"
     reaction_integrator: Literal["rk2", "rk4"] = "rk4"
     limiter: Literal["vanleer", "minmod", "upwind"] = "vanleer"
     diffusion: Literal["auto", "coupled", "split"] = "auto"
-    margin: float = Field(8.0, ge=1, le=50)
-    threshold: float = Field(1e-12, ge=0, lt=1e-3)
+    margin: Real = Field(8.0, ge=1, le=50)
+    threshold: Real = Field(1e-12, ge=0, lt=1e-3)

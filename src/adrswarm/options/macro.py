@@ -7,6 +7,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from adrswarm.options.fv import FiniteVolumeOptions
+from adrswarm.options.types import Real
 
 __all__ = ["MacroOptions", "ParticleRegion", "STATIONARY"]
 
@@ -23,8 +24,8 @@ class ParticleRegion(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    lower: tuple[float, ...] = Field(min_length=1, max_length=3)
-    upper: tuple[float, ...] = Field(min_length=1, max_length=3)
+    lower: tuple[Real, ...] = Field(min_length=1, max_length=3)
+    upper: tuple[Real, ...] = Field(min_length=1, max_length=3)
 
 
 class MacroOptions(BaseModel):
@@ -48,10 +49,10 @@ class MacroOptions(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     method: Literal["paper", "sph", "fv"] = "fv"
-    h: float = Field(1.0, gt=0)
-    h0: float = Field(2.0, gt=0)
-    kappa: float = Field(2.0, gt=0)
+    h: Real = Field(1.0, gt=0)
+    h0: Real = Field(2.0, gt=0)
+    kappa: Real = Field(2.0, gt=0)
     integrator: Literal["euler", "rk2", "rk4"] = "euler"
-    dt: float | None = Field(None, gt=0)
+    dt: Real | None = Field(None, gt=0)
     particle_sets: dict[str, ParticleRegion] = {}
     fv: FiniteVolumeOptions = FiniteVolumeOptions()

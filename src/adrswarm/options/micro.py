@@ -6,6 +6,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from adrswarm.options.types import Real, Whole
+
 __all__ = ["MicroOptions"]
 
 
@@ -26,7 +28,7 @@ class MicroOptions(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     encounter: Literal["policy", "shortcut"] = "shortcut"
-    r_sim: float = Field(3.0, gt=0)
-    r_e: float | None = Field(None, gt=0)
-    threads: int | None = Field(None, ge=1)
-    chunk: int = Field(4096, ge=1)
+    r_sim: Real = Field(3.0, gt=0)
+    r_e: Real | None = Field(None, gt=0)
+    threads: Whole | None = Field(None, ge=1)
+    chunk: Whole = Field(4096, ge=1)

@@ -6,6 +6,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from adrswarm.options.types import Real
+
 __all__ = ["WellMixedOptions"]
 
 
@@ -15,5 +17,5 @@ class WellMixedOptions(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     method: Literal["LSODA", "RK45", "DOP853", "Radau", "BDF"] = "LSODA"
-    rtol: float = Field(1e-8, gt=0, lt=1)
-    atol: float = Field(1e-12, gt=0)
+    rtol: Real = Field(1e-8, gt=0, lt=1)
+    atol: Real = Field(1e-12, gt=0)

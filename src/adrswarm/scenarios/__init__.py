@@ -5,6 +5,7 @@ Each built-in is a function returning a validated Scenario, and ships as TOML.
 
 from __future__ import annotations
 
+import inspect
 from importlib.resources import files
 from pathlib import Path
 
@@ -30,10 +31,24 @@ def builtin_path(name: str):
 
 
 def builtin(name: str, **overrides) -> Scenario:
-    """A built-in scenario by name (``"pollination"``), with keyword overrides."""
+    """A built-in scenario by name (``"pollination"``), with keyword overrides.
+
+    Raises :class:`ScenarioError` for an unknown name (listing the built-ins), an unknown
+    keyword (listing the known ones) or a bad value.
+    """
     if name not in BUILTINS:
-        raise KeyError(f"unknown built-in scenario {name!r}; available: {', '.join(BUILTINS)}")
-    return BUILTINS[name](**overrides)
+        raise ScenarioError([f"unknown built-in scenario {name!r}; the built-ins are: {', '.join(BUILTINS)}"])
+    function = BUILTINS[name]
+    known = [p.name for p in inspect.signature(function).parameters.values()]
+    unknown = [key for key in overrides if key not in known]
+    if unknown:
+        raise ScenarioError(
+            [
+                f"{key} is not a parameter of the built-in {name!r}; its parameters are: {', '.join(known)}"
+                for key in unknown
+            ]
+        )
+    return function(**overrides)
 
 
 def parse_assignments(pairs, what: str) -> dict:
@@ -52,6 +67,9 @@ def parse_assignments(pairs, what: str) -> dict:
             problems.append(f"{what} {pair!r} must look like KEY=VALUE")
             continue
         key, raw = pair.split("=", 1)
+        if not key.strip() or any(not part.strip() for part in key.split(".")):
+            problems.append(f"{what} {pair!r} must look like KEY=VALUE with a non-empty KEY")
+            continue
         try:
             value = tomllib.loads(f"v = {raw}")["v"]
         except tomllib.TOMLDecodeError:
@@ -64,7 +82,10 @@ def parse_assignments(pairs, what: str) -> dict:
                 problems.append(f"{what} {pair!r}: {part} is given both as a value and as a table")
                 break
         else:
-            target[leaf] = value
+            if leaf in target:
+                problems.append(f"{what} {pair!r}: {key.strip()} is given more than once")
+            else:
+                target[leaf] = value
     if problems:
         raise ScenarioError(problems)
     return out

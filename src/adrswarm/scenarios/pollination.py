@@ -12,8 +12,12 @@ centres ``x = 7, 19, 31, 43`` ft, plant centres ``y = 3, 9, 15`` ft and a 4 ft x
 from __future__ import annotations
 
 import math
+from typing import Literal
 
-from adrswarm.scenario import Scenario
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from adrswarm.options.types import Real, Whole
+from adrswarm.scenario import Scenario, ScenarioError, format_validation_error
 
 __all__ = ["pollination", "PARAMETER_SETS", "REACTIONS", "MAX_FLIGHT_SPEED", "flight_speed", "constrained_D"]
 
@@ -82,6 +86,33 @@ def _paper_particle_sets(hive, width: float, height: float) -> dict:
     }
 
 
+class _Arguments(BaseModel):
+    """The keyword arguments of :func:`pollination`, checked before the scenario is built (a
+    wrong one is named as the parameter the user gave, e.g. ``n_robots must be a whole number``)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    params: str
+    n_robots: Whole
+    v: Real | None
+    D: Real | None = Field(ge=0)
+    D_inh: Real = Field(ge=0)
+    k: Real | None
+    dt: Real
+    t_end: Real | None
+    output_times: list[Real] | None
+    output_every: Real | None
+    flowers_per_plant: Whole = Field(ge=0)
+    field_size: tuple[Real, Real]
+    hive: tuple[tuple[Real, Real], tuple[Real, Real]]
+    row_x: tuple[Real, ...]
+    row_cultivars: tuple[Literal[1, 2], ...]
+    plant_y: tuple[Real, ...]
+    canopy: tuple[Real, Real]
+    cell_size: Real = Field(gt=0)
+    boundary: str
+
+
 def pollination(
     params: str = "par1",
     n_robots: int = 10_000,
@@ -110,18 +141,35 @@ def pollination(
     t_end : [s]; default: the time for the swarm to fly just past the field, ``round(1.02 W / v, 1)``.
     hive : ((x0, y0), (x1, y1)) [ft]; row_x, plant_y : centres [ft]; canopy : (width, height) [ft].
     """
-    key = params.lower().replace(" ", "")
+    arguments = {name: value for name, value in locals().items() if name in _Arguments.model_fields}
+    try:
+        a = _Arguments(**arguments)
+    except ValidationError as exc:
+        raise ScenarioError(format_validation_error(exc)) from None
+    key = a.params.lower().replace(" ", "")
+    problems = []
     if key not in PARAMETER_SETS:
-        raise ValueError(f"params must be one of {', '.join(PARAMETER_SETS)}, got {params!r}")
-    preset = PARAMETER_SETS[key]
-    v = preset["v"] if v is None else float(v)
-    D = preset["D"] if D is None else float(D)
-    k = preset["k"] if k is None else float(k)
-    if D < D_inh:
-        raise ValueError(f"D ({D}) must be >= D_inh ({D_inh}): D = D_inh + D_act with D_act >= 0")
-    if len(row_cultivars) != len(row_x):
-        raise ValueError(f"row_cultivars must have one entry per row ({len(row_x)}), got {len(row_cultivars)}")
-    width, height = field_size
+        problems.append(f"params must be one of {', '.join(PARAMETER_SETS)}, got {params!r}")
+    else:
+        preset = PARAMETER_SETS[key]
+        v = preset["v"] if a.v is None else a.v
+        D = preset["D"] if a.D is None else a.D
+        k = preset["k"] if a.k is None else a.k
+        if D < a.D_inh:
+            problems.append(f"D ({D!r}) must be >= D_inh ({a.D_inh!r}): D = D_inh + D_act with D_act >= 0")
+    if len(a.row_cultivars) != len(a.row_x):
+        problems.append(f"row_cultivars must have one entry per row ({len(a.row_x)}), got {len(a.row_cultivars)}")
+    width, height = a.field_size
+    cells = (width / a.cell_size, height / a.cell_size)
+    if not all(math.isfinite(c) for c in cells):
+        problems.append(
+            f"cell_size must give a finite number of cells over field_size {list(a.field_size)}, got {a.cell_size!r}"
+        )
+    if problems:
+        raise ScenarioError(problems)
+    n_robots, flowers_per_plant, D_inh, dt = a.n_robots, a.flowers_per_plant, a.D_inh, a.dt
+    hive, row_x, row_cultivars, plant_y, canopy = a.hive, a.row_x, a.row_cultivars, a.plant_y, a.canopy
+    t_end, output_times, output_every = a.t_end, a.output_times, a.output_every
     if t_end is None:
         t_end = round(1.02 * width / v, 1) if v > 0 else 10.0
     if output_times is not None:
@@ -162,10 +210,10 @@ def pollination(
         ],
         "reactions": [{"equation": eq, "k": k} for eq in REACTIONS],
         "initial": initial,
-        "population": {"n_robots": int(n_robots)},
+        "population": {"n_robots": n_robots},
         "time": {"dt": dt, "t_end": float(t_end), "output_times": output_times, "output_every": output_every},
-        "output": {"cells": [round(width / cell_size), round(height / cell_size)]},
-        "metadata": {"params": key, "flowers_per_plant": int(flowers_per_plant), "max_flight_speed": MAX_FLIGHT_SPEED},
+        "output": {"cells": [round(c) for c in cells]},
+        "metadata": {"params": key, "flowers_per_plant": flowers_per_plant, "max_flight_speed": MAX_FLIGHT_SPEED},
         # The paper's SPH particle sets (docs/model.md 5.5): set B, 26 ft x 17 ft centred on the hive
         # ([-11, 15] x [0, 17] for the default hive: 53 x 35 particles at dr = 0.5 ft), and set F
         # over the field ([0, 50] x [0, 18]: 101 x 37). Other boundaries use the solver's
