@@ -43,13 +43,35 @@ def model_module(model: str):
     return MODELS[model]()
 
 
-def check(scenario: Scenario, model: str = "macro", **options) -> list[str]:
-    """Every reason ``model`` cannot run ``scenario`` with ``options`` (empty: it can)."""
+def check(scenario: Scenario, model: str = "macro", *, allow_large: bool = False, **options) -> list[str]:
+    """Every reason ``model`` cannot run ``scenario`` with ``options`` (empty: it can), including
+    a memory or step estimate beyond this machine (:mod:`adrswarm.resources`) unless ``allow_large``."""
     try:
         scenario = _with_options(scenario, model, options)
     except ScenarioError as exc:
         return exc.problems
-    return model_module(model).check(scenario, scenario.options.for_model(model))
+    model_options = scenario.options.for_model(model)
+    found = [] if allow_large else _resource_problems(scenario, model, model_options, steps=False)
+    if found:
+        return found
+    found = model_module(model).check(scenario, model_options)
+    if not found and not allow_large:
+        found = _resource_problems(scenario, model, model_options, steps=True)
+    return found
+
+
+def _resource_problems(scenario: Scenario, model: str, model_options, *, steps: bool) -> list[str]:
+    from adrswarm import resources
+
+    return resources.problems(resources.estimate(scenario, model, model_options, steps=steps))
+
+
+def _refuse_large(scenario: Scenario, model: str, model_options, *, steps: bool) -> None:
+    found = _resource_problems(scenario, model, model_options, steps=steps)
+    if found:
+        from adrswarm.resources import ResourceError
+
+        raise ResourceError(found)
 
 
 def _with_options(scenario: Scenario, model: str, options: dict) -> Scenario:
@@ -72,6 +94,7 @@ def simulate(
     checkpoint=None,
     checkpoint_every: int | None = None,
     resume: bool = False,
+    allow_large: bool = False,
     **options,
 ) -> xr.Dataset:
     """Run ``model`` ("micro", "macro" or "wellmixed") on ``scenario``.
@@ -84,6 +107,11 @@ def simulate(
     Run control (micro model only; not numerical options, so not part of the scenario):
     ``checkpoint`` a file path, ``checkpoint_every`` steps between checkpoints, ``resume`` to
     continue from the checkpoint to the same Result as an uninterrupted run.
+
+    ``allow_large``: run even when the estimated memory exceeds this machine's or the steps
+    exceed :data:`adrswarm.resources.MAX_STEPS` (refused by default, with the estimate, as a
+    :class:`adrswarm.resources.ResourceError`, a ScenarioError). Memory is estimated before the
+    model's ``check`` (which may read the initial fields), steps after it.
     """
     module = model_module(model)
     scenario = _with_options(scenario, model, options)
@@ -93,7 +121,11 @@ def simulate(
             raise ValueError(f"checkpoint, checkpoint_every and resume apply to the micro model only, not {model!r}")
         control = {"checkpoint": checkpoint, "checkpoint_every": checkpoint_every, "resume": resume}
     model_options = scenario.options.for_model(model)
+    if not allow_large:
+        _refuse_large(scenario, model, model_options, steps=False)
     problems = module.check(scenario, model_options)
     if problems:
         raise ScenarioError(problems)
+    if not allow_large:
+        _refuse_large(scenario, model, model_options, steps=True)
     return module.run(scenario, seed=seed, progress=progress, options=model_options, **control)
