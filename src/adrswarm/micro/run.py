@@ -15,6 +15,7 @@ stops at the next step boundary, writes the checkpoint (if one is configured) an
 from __future__ import annotations
 
 import json
+import logging
 import secrets
 import signal
 import threading
@@ -39,6 +40,7 @@ from adrswarm.micro.state import (
     initial_state,
     load_checkpoint,
     save_checkpoint,
+    verify_checkpoint,
 )
 from adrswarm.options.micro import MicroOptions
 from adrswarm.progress import progress_bar
@@ -52,6 +54,7 @@ CONFLICT_RULE = (
     "was changed earlier in the step sees its new species and fires the matching reaction with "
     "probability k_new / k_chosen (exact for equal rates), else does not react"
 )
+log = logging.getLogger(__name__)
 _ROBOT_STEPS_PER_CALL = 1 << 22  # bounds the time between progress updates and Ctrl-C checks
 _PARALLEL_FROM = 20_000  # fewer robots run serially: waking threads every step costs more
 
@@ -233,12 +236,11 @@ def run(
     state, out_counts, out_left = None, [], []
     if resume and Path(checkpoint).exists():
         state, saved, meta = load_checkpoint(checkpoint)
-        seed = meta["seed"] if seed is None else seed
-        expect = {"scenario_hash": scenario.hash, "options": options.model_dump(), "seed": int(seed)}
-        for key, value in expect.items():
-            if meta.get(key) != value:
-                raise ValueError(f"checkpoint {checkpoint} was made with another {key} "
-                                 f"({meta.get(key)!r}, this run: {value!r}); it cannot be resumed")
+        seed = meta.get("seed") if seed is None else seed
+        expect = {"scenario_hash": scenario.hash, "options": options.model_dump(), "seed": seed}
+        verify_checkpoint(checkpoint, state, saved, meta, expect=expect, plan=plan, scenario=scenario,
+                          out_steps=out_steps)
+        log.info("resuming from checkpoint %s at step %d of %d", checkpoint, state.step, int(out_steps[-1]))
         out_counts, out_left = list(saved["counts"]), list(saved["left"])
     seed = secrets.randbits(63) if seed is None else int(seed)
     meta = {"scenario_hash": scenario.hash, "options": options.model_dump(), "seed": seed}
@@ -281,11 +283,14 @@ def run(
                     k_out += 1
                 if next_ckpt is not None and state.step >= next_ckpt:
                     save_checkpoint(checkpoint, state, outputs(), meta)
+                    log.debug("checkpoint at step %d -> %s", state.step, checkpoint)
                     next_ckpt += every
                 if interrupt.hit:
                     if checkpoint is not None:
                         save_checkpoint(checkpoint, state, outputs(), meta)
-                    raise RunInterrupted(result(_time.perf_counter() - start), checkpoint and str(checkpoint))
+                    partial = result(_time.perf_counter() - start)
+                    partial.attrs["complete"] = 0  # readers warn: the outputs stop at the interrupt
+                    raise RunInterrupted(partial, checkpoint and str(checkpoint))
     finally:
         if options.threads is not None:
             set_threads(threads_before)

@@ -13,16 +13,27 @@ from __future__ import annotations
 import io
 import json
 import os
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from adrswarm.micro.compiled import OutputGrid, StationaryCells, place_uniform, stencil_lists
+from adrswarm.atomic import write_bytes
+from adrswarm.micro.compiled import ACTIVE, CONSUMED, LEFT, OutputGrid, StationaryCells, place_uniform, stencil_lists
 from adrswarm.micro.random import mix64, seed_key, step_key
 from adrswarm.neighbors import CellList
 
-__all__ = ["MicroState", "initial_state", "grid_arrays", "build_cells", "save_checkpoint", "load_checkpoint"]
+__all__ = [
+    "MicroState",
+    "initial_state",
+    "grid_arrays",
+    "build_cells",
+    "save_checkpoint",
+    "load_checkpoint",
+    "verify_checkpoint",
+    "CheckpointError",
+]
 
 _PLACE_ROBOTS = -2
 _PLACE_STATIC = -3
@@ -131,6 +142,13 @@ def build_cells(state: MicroState, plan) -> StationaryCells:
 
 
 _STATE_FIELDS = ("pos", "spc", "status", "spos", "sspc", "created")
+_DTYPES = {"pos": np.float64, "spc": np.int8, "status": np.uint8, "spos": np.float64, "sspc": np.int8,
+           "created": np.int64}
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be resumed: unreadable, or made for another run (the message
+    names what differs)."""
 
 
 def save_checkpoint(path: str | os.PathLike, state: MicroState, outputs: dict, meta: dict) -> None:
@@ -143,18 +161,25 @@ def save_checkpoint(path: str | os.PathLike, state: MicroState, outputs: dict, m
     arrays["meta"] = np.array(json.dumps(meta, sort_keys=True))
     buffer = io.BytesIO()
     np.savez(buffer, **arrays)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_bytes(buffer.getvalue())
-    os.replace(tmp, path)
+    write_bytes(path, buffer.getvalue())
 
 
 def load_checkpoint(path: str | os.PathLike) -> tuple[MicroState, dict, dict]:
-    """Read a checkpoint: ``(state, outputs, meta)``."""
-    with np.load(path, allow_pickle=False) as z:
-        fields = {f: z[f].copy() for f in _STATE_FIELDS}
-        outputs = {k[4:]: z[k].copy() for k in z.files if k.startswith("out_")}
-        step, conflicts = (int(v) for v in z["scalars"])
-        meta = json.loads(str(z["meta"]))
+    """Read a checkpoint: ``(state, outputs, meta)``; :class:`CheckpointError` if it is not one."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            fields = {f: z[f].copy() for f in _STATE_FIELDS}
+            outputs = {k[4:]: z[k].copy() for k in z.files if k.startswith("out_")}
+            step, conflicts = (int(v) for v in z["scalars"])
+            meta = json.loads(str(z["meta"]))
+    except FileNotFoundError:
+        raise
+    except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as exc:
+        reason = " ".join(str(exc).split()) or type(exc).__name__
+        raise CheckpointError(f"checkpoint {path} is not a readable micro checkpoint ({reason}); "
+                              "delete it to start afresh") from None
+    if not isinstance(meta, dict):
+        raise CheckpointError(f"checkpoint {path}: its metadata is not a table; delete it to start afresh")
     n = len(fields["pos"])
     state = MicroState(
         choice=np.full(n, -1, dtype=np.int32), target=np.full(n, -1, dtype=np.int32), step=step, conflicts=conflicts,
@@ -162,3 +187,58 @@ def load_checkpoint(path: str | os.PathLike) -> tuple[MicroState, dict, dict]:
     )
     return state, outputs, meta
 
+
+def verify_checkpoint(path, state: MicroState, outputs: dict, meta: dict, *, expect: dict, plan, scenario,
+                      out_steps: np.ndarray) -> None:
+    """Refuse a checkpoint that does not belong to this run, with one line naming what differs.
+
+    expect : ``{"scenario_hash", "options", "seed"}`` of the requested run; plan : its
+    :class:`~adrswarm.micro.plan.Plan`; out_steps : int64 [n_outputs], the step of each output.
+    Checks the identity, the step range, the number of outputs taken by that step, the robot and
+    stationary counts, every array's shape and dtype, species codes, status codes and finite
+    positions, so a resumed run either continues this very run or stops before any work.
+    """
+    def refuse(what: str):
+        raise CheckpointError(f"checkpoint {path} cannot be resumed: {what}; delete it to start afresh")
+
+    for key, value in expect.items():
+        if key not in meta or meta[key] != value:
+            refuse(f"it was made with another {key} ({meta.get(key)!r}, this run: {value!r})")
+    n_steps = int(out_steps[-1]) if len(out_steps) else 0
+    if not 0 <= state.step <= n_steps:
+        refuse(f"its step {state.step} is outside this run's 0..{n_steps}")
+    counts = scenario.initial_counts().reshape(plan.n_species, -1)
+    mobile = np.asarray(plan.mobile, dtype=bool)
+    n, n_st = int(counts[mobile].sum()), int(counts[~mobile].sum())
+    d, n_s, n_cells = scenario.dim, plan.n_species, scenario.grid.n_cells
+    shapes = {"pos": (n, d), "spc": (n,), "status": (n,), "spos": (n_st, d), "sspc": (n_st,), "created": (n_s, n_cells)}
+    for field, shape in shapes.items():
+        array = getattr(state, field)
+        if array.shape != shape:
+            what = {"pos": "robots", "spos": "stationary elements"}.get(field)
+            if what and array.ndim == 2 and array.shape[1] == d:
+                refuse(f"it holds {array.shape[0]} {what}, this run has {shape[0]}")
+            refuse(f"array {field} has shape {array.shape}, this run needs {shape}")
+        if array.dtype != _DTYPES[field]:
+            refuse(f"array {field} has dtype {array.dtype}, this run needs {np.dtype(_DTYPES[field])}")
+    taken = int(np.sum(out_steps <= state.step))
+    for name, shape in (("counts", (taken, n_s, n_cells)), ("left", (taken, n_s))):
+        got = outputs.get(name)
+        if got is None or got.shape != shape or got.dtype.kind not in "iu":
+            refuse(f"outputs {name} {'missing' if got is None else f'of shape {got.shape}'}: at step "
+                   f"{state.step} this run has taken {taken} outputs, shape {shape}")
+    def codes_ok(codes, want_mobile: bool) -> bool:
+        if codes.size == 0:
+            return True
+        if codes.min() < 0 or codes.max() >= n_s:
+            return False
+        return bool(np.all(mobile[codes] == want_mobile))
+
+    if not codes_ok(state.spc, True):
+        refuse("a robot has a species code that is not a mobile species of this scenario")
+    if not codes_ok(state.sspc, False):
+        refuse("a stationary element has a species code that is not a stationary species of this scenario")
+    if n and state.status.max() > max(ACTIVE, LEFT, CONSUMED):
+        refuse(f"a robot has status {int(state.status.max())}, not one of ACTIVE, LEFT, CONSUMED")
+    if not (np.isfinite(state.pos).all() and np.isfinite(state.spos).all()):
+        refuse("it holds non-finite positions")
