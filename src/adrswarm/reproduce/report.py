@@ -10,6 +10,7 @@ import math
 import shutil
 from pathlib import Path
 
+from adrswarm.atomic import atomic_path, write_text
 from adrswarm.reproduce.common import Section
 
 __all__ = ["write_report", "load_sections", "format_cell", "non_finite_cells", "malformed_rows", "ORDER"]
@@ -95,7 +96,8 @@ def write_report(
         for name, caption in s.figures:
             src = Path(figures_from) / name
             if src.resolve() != (fig_dir / name).resolve():
-                shutil.copyfile(src, fig_dir / name)
+                with atomic_path(fig_dir / name) as tmp:
+                    shutil.copyfile(src, tmp)
             lines += [f"![{caption}](figures/{name})", "", f"*{caption}*", ""]
         for t in s.tables:
             lines += _table(t)
@@ -104,10 +106,7 @@ def write_report(
         if s.notes:
             lines.append("")
         lines += [f"(analysis of this section took {s.wall_s:.1f} s)", ""]
-    text = "\n".join(lines)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
+    write_text(path, "\n".join(lines))
     return path
 
 
