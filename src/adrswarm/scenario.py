@@ -516,6 +516,8 @@ _MESSAGES = {
     "string_too_long": "{loc} must have at most {max_length} characters, got {length}",
 }
 
+_BOUNDS = ("greater_than_equal", "greater_than", "less_than_equal", "less_than")
+
 # "wrong type" errors: what each says the value must be. A field with several allowed types
 # (a number or an expression) reports one such error per type; they are merged into one line.
 _TYPES = {
@@ -574,6 +576,8 @@ def format_validation_error(exc: ValidationError) -> list[str]:
             template = "{loc} must have between 1 and 3 entries (one per axis), got {got}"
         if template is not None:
             msg = template.format(loc=loc, got=_got(got), length=len(got) if isinstance(got, str) else "?", **fields)
+            if isinstance(got, float) and not math.isfinite(got) and err["type"] in _BOUNDS:
+                msg = msg.replace(" must be ", " must be a finite number ", 1)  # nan fails the bound first
         elif err["type"] == "value_error":
             msg = f"{loc} {err['msg'].removeprefix('Value error, ')}"
         else:
@@ -876,7 +880,17 @@ def _magnitude_problems(s: Scenario) -> list[str]:
     with np.errstate(all="ignore"):
         mass = s.mass
         if not (math.isfinite(mass) and mass > 0):
-            return [f"population: the element mass m must be finite and positive in float64, got {mass:.3g}"]
+            if s.population.mass is not None:
+                return [f"population.mass must be finite and positive in float64, got {mass:.3g}"]
+            feeds = [
+                f"initial[{i}]"
+                for i, ic in enumerate(s.initial)
+                if ic.concentration is not None and s.motion_of(ic.species)
+            ]
+            return [
+                f"the element mass m = robot mass of {', '.join(feeds)} / population.n_robots must be finite and "
+                f"positive in float64, got {mass:.3g}"
+            ]
         top = 0.0
         for i, ic in enumerate(s.initial):
             value = s.initial_value(ic)
