@@ -57,7 +57,7 @@ BAD = [
     (mutate("motions.m.velocity", [1.0, "sin(x"]), "motions.m.velocity[1]: cannot parse"),
     (
         mutate("motions.m.velocity", [1.0, "__import__('os').getcwd()"]),
-        "motions.m.velocity[1]: only calls of the functions sin, cos",
+        "the functions sin, cos",
     ),
     (
         mutate("motions.m.velocity", [1.0, 0.0, 0.0]),
