@@ -8,6 +8,8 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
+from adrswarm.result import is_complete
+
 __all__ = ["compare", "common_times"]
 
 
@@ -26,7 +28,17 @@ def compare(a: xr.Dataset, b: xr.Dataset) -> xr.Dataset:
     ``eps`` [mass/length^d]: mean absolute difference over cells (the paper's eps_s);
     ``rel_l1`` : ``sum|a-b| / sum|b|`` (NaN where b is zero everywhere);
     ``max_abs`` : largest cell difference; ``mass_a``, ``mass_b``, ``mass_rel_diff``.
+    Attributes ``a_complete``, ``b_complete`` are 0 where a Result is partial (an interrupted run).
+    Raises ValueError, naming what differs, for Datasets that are not Results or not comparable.
     """
+    for label, ds in (("a", a), ("b", b)):
+        missing = [v for v in ("concentration", "mass") if v not in ds.data_vars]
+        if missing or "species" not in ds.coords or "time" not in ds.coords:
+            kind = f" (a {ds.attrs['kind']} Dataset)" if "kind" in ds.attrs else ""
+            raise ValueError(
+                f"{label} is not a Result{kind}: it has no {', '.join(missing or ['time/species coordinates'])}; "
+                "compare takes Results saved by 'adrswarm run' or simulate()"
+            )
     spatial = [d for d in a["concentration"].dims if d not in ("time", "species")]
     spatial_b = [d for d in b["concentration"].dims if d not in ("time", "species")]
     if spatial != spatial_b or any(a.sizes[d] != b.sizes[d] for d in spatial):
@@ -41,6 +53,11 @@ def compare(a: xr.Dataset, b: xr.Dataset) -> xr.Dataset:
     if len(times) == 0:
         raise ValueError("Results have no output time in common")
     species = [s for s in a["species"].values if s in set(b["species"].values)]
+    if not species:
+        raise ValueError(
+            f"Results have no species in common: {', '.join(map(str, a['species'].values))} vs "
+            f"{', '.join(map(str, b['species'].values))}"
+        )
     ca = _at(a, times, species)
     cb = _at(b, times, species)
     diff = np.abs(ca - cb)
@@ -58,7 +75,14 @@ def compare(a: xr.Dataset, b: xr.Dataset) -> xr.Dataset:
         },
         coords={"time": times, "species": species},
     )
-    out.attrs.update({"a_model": a.attrs.get("model", "?"), "b_model": b.attrs.get("model", "?")})
+    out.attrs.update(
+        {
+            "a_model": a.attrs.get("model", "?"),
+            "b_model": b.attrs.get("model", "?"),
+            "a_complete": int(is_complete(a)),
+            "b_complete": int(is_complete(b)),
+        }
+    )
     return out
 
 

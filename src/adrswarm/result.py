@@ -46,19 +46,31 @@ makes the bounds coordinates again, so a saved and loaded Result has the same st
 from __future__ import annotations
 
 import json
+import logging
 import os
 import platform
 import re
-import threading
 import time as _time
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
+from adrswarm.atomic import atomic_path
 from adrswarm.geometry import AXES
 
-__all__ = ["make_result", "save_result", "load_result", "scenario_of", "length_power", "cell_bounds"]
+__all__ = [
+    "make_result",
+    "save_result",
+    "load_result",
+    "is_complete",
+    "ResultFileError",
+    "scenario_of",
+    "length_power",
+    "cell_bounds",
+]
+
+log = logging.getLogger(__name__)
 
 ENGINE = "h5netcdf"
 CONVENTIONS = "CF-1.10"
@@ -84,6 +96,8 @@ def make_result(
 
     times : [n_t] [time]; concentration : [n_t, n_s, *grid.shape]; mass : [n_t, n_s];
     count : [n_t, n_s] or None; options : the model's numerical settings (JSON-serialisable).
+    The Result is marked ``complete = 1``; a model that returns the outputs of an interrupted
+    run sets ``complete = 0`` (:func:`load_result` warns on such files).
     """
     from adrswarm._version import __version__
 
@@ -150,6 +164,7 @@ def make_result(
             "cell_volume": float(grid.cell_volume),
             "created": _time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "python": platform.python_version(),
+            "complete": 1,
         }
     )
     if scenario.description:
@@ -180,16 +195,16 @@ def cell_bounds(grid, axis: int) -> np.ndarray:
 
 
 def save_result(ds: xr.Dataset, path: str | os.PathLike, overwrite: bool = False, compress: bool = False) -> Path:
-    """Write a Result to NetCDF atomically (temporary name, then rename).
+    """Write a Result to NetCDF atomically (a unique temporary name, then rename: see
+    :mod:`adrswarm.atomic`), so a crash never leaves a half file under ``path``.
 
     Refuses to replace an existing file unless ``overwrite``. ``compress``: zlib (level 4) on
-    the numeric variables. The temporary name is unique per process and thread.
+    the numeric variables.
     """
     path = Path(path)
     if path.exists() and not overwrite:
         raise FileExistsError(f"{path} exists; pass overwrite=True (CLI: --overwrite) to replace it")
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
     out = ds.copy()
     if "species" in out.coords:
         out = out.assign_coords(species=("species", out["species"].values.astype(str), out["species"].attrs))
@@ -210,23 +225,45 @@ def save_result(ds: xr.Dataset, path: str | os.PathLike, overwrite: bool = False
         if compress
         else None
     )
-    try:
+    with atomic_path(path) as tmp:
         out.to_netcdf(tmp, engine=ENGINE, invalid_netcdf=False, encoding=encoding)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path
 
 
+class ResultFileError(ValueError):
+    """A file that is not a readable Result (not NetCDF, truncated, empty); the message names it."""
+
+
+def is_complete(ds: xr.Dataset) -> bool:
+    """False for a Result saved from an interrupted run (attribute ``complete = 0``)."""
+    return int(ds.attrs.get("complete", 1)) != 0
+
+
 def load_result(path: str | os.PathLike) -> xr.Dataset:
-    """Read a Result written by :func:`save_result` (fully loaded; the file is closed)."""
-    with xr.open_dataset(path, engine=ENGINE, decode_timedelta=False) as ds:
-        ds = ds.load()
+    """Read a Result written by :func:`save_result` (fully loaded; the file is closed).
+
+    Raises :class:`ResultFileError` for a file that is not NetCDF (or is empty or truncated) and
+    logs a warning for a partial Result (``complete = 0``, saved when a run was interrupted).
+    """
+    path = Path(path)
+    if path.is_file() and path.stat().st_size == 0:
+        raise ResultFileError(f"{path} is empty, not a Result (NetCDF) file")
+    try:
+        with xr.open_dataset(path, engine=ENGINE, decode_timedelta=False) as ds:
+            ds = ds.load()
+    except (FileNotFoundError, IsADirectoryError, PermissionError):
+        raise
+    except (OSError, ValueError, KeyError, RuntimeError) as exc:
+        # h5py and h5netcdf report a foreign or truncated file in several ways.
+        reason = " ".join(str(exc).split()) or type(exc).__name__
+        raise ResultFileError(f"{path} is not a readable Result (NetCDF) file: {reason}") from None
     bounds = [b for b in (v.attrs.get("bounds") for v in ds.coords.values()) if b in ds.data_vars]
     ds = ds.set_coords(bounds)
     if "species" in ds.coords:
         ds = ds.assign_coords(species=("species", ds["species"].values.astype(str), ds["species"].attrs))
+    if not is_complete(ds):
+        last = float(ds["time"][-1]) if "time" in ds.coords and ds.sizes["time"] else float("nan")
+        log.warning("%s is a partial Result (complete = 0): its run was interrupted after t = %g", path, last)
     return ds
 
 
