@@ -25,8 +25,9 @@ import math
 import os
 from pathlib import Path
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from adrswarm.atomic import write_text
 from adrswarm.network import Reaction
 from adrswarm.numerics import ball_volume, max_speed, min_sensing_radius
 from adrswarm.scenario import Scenario, ScenarioError
@@ -62,7 +63,8 @@ class PolicyError(ValueError):
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # A policy file is input: every number must be finite (a NaN probability would be flown).
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class RobotConstraints(_Model):
@@ -85,7 +87,10 @@ class RobotConstraints(_Model):
         table = dict(metadata)
         if isinstance(metadata.get("robot"), dict):
             table.update(metadata["robot"])
-        return cls(**{k: table[k] for k in cls.model_fields if k in table})
+        try:
+            return cls(**{k: table[k] for k in cls.model_fields if k in table})
+        except ValidationError as exc:
+            raise PolicyError([f"metadata.{_located(e)}" for e in exc.errors()]) from None
 
 
 class TaskPolicy(_Model):
@@ -101,12 +106,12 @@ class TaskPolicy(_Model):
     species: str
     velocity: tuple[float | str, ...]
     heading: tuple[float, ...] | None
-    D: float
-    D_inh: float
-    D_act: float
-    sigma: float
-    flight_speed: float
-    switch_probability: float
+    D: float = Field(ge=0)
+    D_inh: float = Field(ge=0)
+    D_act: float = Field(ge=0)
+    sigma: float = Field(ge=0)
+    flight_speed: float = Field(ge=0)
+    switch_probability: float = Field(ge=0, le=1)
 
 
 class EncounterPolicy(_Model):
@@ -120,11 +125,11 @@ class EncounterPolicy(_Model):
     robot: str
     partner: str
     partner_mobile: bool
-    k: float
-    r_e: float
-    V_e: float
-    c_d: float
-    decision_probability: float
+    k: float = Field(ge=0)
+    r_e: float = Field(gt=0)
+    V_e: float = Field(gt=0)
+    c_d: float = Field(ge=0)
+    decision_probability: float = Field(ge=0)  # > 1 is a problem _build reports, not a type error
 
 
 class SwitchPolicy(_Model):
@@ -133,8 +138,8 @@ class SwitchPolicy(_Model):
     reaction: int
     equation: str
     robot: str
-    k: float
-    probability: float
+    k: float = Field(ge=0)
+    probability: float = Field(ge=0, le=1)
 
 
 class Policy(_Model):
@@ -144,9 +149,9 @@ class Policy(_Model):
     format: str = POLICY_FORMAT
     scenario: str
     scenario_hash: str
-    dim: int
-    dt: float
-    mass: float
+    dim: int = Field(ge=1, le=3)
+    dt: float = Field(gt=0)
+    mass: float = Field(ge=0)
     units: dict[str, str]
     tasks: list[TaskPolicy]
     encounters: list[EncounterPolicy]
@@ -464,9 +469,15 @@ def apply_policy(scenario: Scenario, policy: Policy) -> Scenario:
         micro["r_e"] = r_e
     data.setdefault("options", {})["micro"] = micro
     try:
-        return Scenario.from_dict(data)
+        flown = Scenario.from_dict(data)
     except ScenarioError as exc:
         raise PolicyError([f"applying the policy makes an invalid scenario: {p}" for p in exc.problems]) from None
+    # The file may have been edited: what will be flown must still meet the policy's own robot
+    # constraints (its max_flight_speed, sensing radii), recomputed from the velocities and D.
+    problems = _build(flown, policy.constraints, r_e)[1]
+    if problems:
+        raise PolicyError([f"the policy breaks its own constraints: {p}" for p in problems])
+    return flown
 
 
 def save_policy(policy: Policy, path: str | os.PathLike, overwrite: bool = False) -> Path:
@@ -475,9 +486,7 @@ def save_policy(policy: Policy, path: str | os.PathLike, overwrite: bool = False
     if path.exists() and not overwrite:
         raise FileExistsError(f"{path} exists; pass overwrite=True (CLI: --overwrite) to replace it")
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(policy.model_dump_json(indent=2) + "\n")
-    os.replace(tmp, path)
+    write_text(path, policy.model_dump_json(indent=2) + "\n")
     return path
 
 
@@ -485,14 +494,27 @@ def load_policy(path: str | os.PathLike) -> Policy:
     """Read a policy written by :func:`save_policy` (validated; unknown keys are refused)."""
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
+        data = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise PolicyError([f"policy file not found: {path}"]) from None
+    except UnicodeDecodeError:
+        raise PolicyError([f"{path} is not UTF-8 text, so not a policy file"]) from None
     except json.JSONDecodeError as exc:
         raise PolicyError([f"{path} is not valid JSON: {exc}"]) from None
+    if not isinstance(data, dict):
+        raise PolicyError([f"{path}: a policy is a JSON object, got a {type(data).__name__}"])
     if data.get("format") != POLICY_FORMAT:
         raise PolicyError([f"{path}: format must be {POLICY_FORMAT!r}, got {data.get('format')!r}"])
     try:
         return Policy.model_validate(data)
-    except Exception as exc:  # pydantic's ValidationError: report, don't trace back
-        raise PolicyError([f"{path}: {exc}"]) from None
+    except ValidationError as exc:
+        raise PolicyError([f"{path}: {_located(e)}" for e in exc.errors()]) from None
+
+
+def _located(error: dict) -> str:
+    """One pydantic error as ``tasks[0].D must be ... , got -1``."""
+    where = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in error["loc"]).lstrip(".") or "policy"
+    if error["type"] == "missing":
+        return f"{where} is required"
+    got = repr(error.get("input"))
+    return f"{where}: {error['msg'][0].lower()}{error['msg'][1:]}, got {got if len(got) <= 60 else got[:57] + '...'}"
