@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import click
 
+from adrswarm.cli.errors import common_options, run_main
+
 __all__ = ["main"]
 
 
@@ -78,6 +80,10 @@ COMMANDS = {
 
 
 class _LazyGroup(click.Group):
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        # Every command's errors, and its logging set-up, go through one place (cli/errors.py).
+        return run_main(self, click.Group.main, args, prog_name, complete_var, standalone_mode, extra)
+
     def list_commands(self, ctx):
         return list(COMMANDS)
 
@@ -104,6 +110,7 @@ class _LazyGroup(click.Group):
 
 @click.group(cls=_LazyGroup)
 @click.version_option(package_name="adrswarm")
+@common_options
 def main():
     """adrswarm: design robot-swarm control policies with advection-diffusion-reaction models."""
 

@@ -13,11 +13,13 @@ from __future__ import annotations
 
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import click
 
-from adrswarm.cli.errors import fail_cleanly
+from adrswarm.cli.args import SEED, FiniteFloat, check_outputs
+from adrswarm.cli.errors import common_options, progress_enabled, say
 
 __all__ = ["sweep_cmd", "optimize_cmd"]
 
@@ -40,13 +42,13 @@ def _study_options(func):
         click.option("--option", "-O", "options", multiple=True, help="Model option, KEY=VALUE."),
         click.option(
             "--tie-flight-speed",
-            type=float,
+            type=FiniteFloat(0, strict=True),
             default=None,
             help="Set D from v so that max|v| + 2 sigma/dt equals this top speed [length/time].",
         ),
         click.option(
             "--max-flight-speed",
-            type=float,
+            type=FiniteFloat(0, strict=True),
             default=None,
             help="Refuse points whose policy needs a faster flight [length/time].",
         ),
@@ -73,42 +75,42 @@ def _study_options(func):
     return func
 
 
-def _setup(
-    scenario,
-    param,
-    options,
-    objectives,
-    tie_flight_speed,
-    max_flight_speed,
-    out,
-    overwrite,
-    progress,
-    cache_dir,
-    no_cache,
-):
+@dataclass
+class _Study:
+    """A study command's checked arguments; ``run`` holds the keyword arguments that every
+    design function (sweep, optimize, ensemble) takes the same way."""
+
+    out: Path
+    overwrite: bool
+    template: object
+    objectives: list
+    run: dict
+
+
+def _setup(scenario, shared: dict, also_written=()) -> _Study:
+    """Everything a study needs from the options of :func:`_study_options`, every argument
+    checked (the outputs too) before any work."""
     from adrswarm.design.objectives import parse_objective
     from adrswarm.design.variables import FlightSpeedTie, ScenarioTemplate
     from adrswarm.policy import RobotConstraints
     from adrswarm.scenarios import parse_assignments
 
-    out = Path(out)
-    if out.exists() and not overwrite:
-        raise click.ClickException(f"{out} exists; pass --overwrite to replace it")
-    template = ScenarioTemplate.from_arg(scenario, param)
-    objs = [parse_objective(o) for o in objectives]
-    ties = [FlightSpeedTie(tie_flight_speed)] if tie_flight_speed is not None else []
-    constraints = RobotConstraints(max_flight_speed=max_flight_speed) if max_flight_speed is not None else None
-    cache = False if no_cache else cache_dir
-    return {
-        "out": out,
-        "template": template,
-        "objectives": objs,
-        "options": parse_assignments(options, "--option"),
-        "ties": ties,
-        "constraints": constraints,
-        "cache": cache,
-        "progress": sys.stderr.isatty() if progress is None else progress,
+    out, overwrite = Path(shared["out"]), shared["overwrite"]
+    check_outputs(out, *also_written, overwrite=overwrite)
+    template = ScenarioTemplate.from_arg(scenario, shared["param"])
+    objectives = [parse_objective(o) for o in shared["objectives"]]
+    tie, vmax = shared["tie_flight_speed"], shared["max_flight_speed"]
+    run = {
+        "model": shared["model"],
+        "options": parse_assignments(shared["options"], "--option"),
+        "ties": [FlightSpeedTie(tie)] if tie is not None else [],
+        "constraints": RobotConstraints(max_flight_speed=vmax) if vmax is not None else None,
+        "cache": False if shared["no_cache"] else shared["cache_dir"],
+        "scheduler": shared["scheduler"],
+        "workers": shared["workers"],
+        "progress": progress_enabled(shared["progress"]),
     }
+    return _Study(out, overwrite, template, objectives, run)
 
 
 def _save(ds, out: Path, overwrite: bool) -> None:
@@ -128,27 +130,10 @@ def _save(ds, out: Path, overwrite: bool) -> None:
     required=True,
     help="NAME=VALUES: start:stop:step (stop included), start:stop:Nj, or a,b,c. Repeat for a grid.",
 )
-@click.option("--seed", type=int, default=None, help="Seed of every run (micro model).")
+@click.option("--seed", type=SEED, default=None, help="Seed of every run (micro model).")
 @_study_options
-@fail_cleanly(also=(ValueError, KeyError), prefix="error: ")
-def sweep_cmd(
-    scenario,
-    vary,
-    seed,
-    objectives,
-    model,
-    param,
-    options,
-    tie_flight_speed,
-    max_flight_speed,
-    scheduler,
-    workers,
-    cache_dir,
-    no_cache,
-    out,
-    overwrite,
-    progress,
-):
+@common_options
+def sweep_cmd(scenario, vary, seed, **shared):
     """Run MODEL over a grid of parameter values of SCENARIO and save the objectives as a Dataset.
 
     Names are built-in scenario arguments (k, v, D, ...) or dotted paths into a scenario file
@@ -156,46 +141,25 @@ def sweep_cmd(
     """
     from adrswarm.design.sweep import best, parse_values, sweep
 
-    s = _setup(
-        scenario,
-        param,
-        options,
-        objectives,
-        tie_flight_speed,
-        max_flight_speed,
-        out,
-        overwrite,
-        progress,
-        cache_dir,
-        no_cache,
-    )
+    s = _setup(scenario, shared)
     grid = {}
     for item in vary:
         if "=" not in item:
             raise click.BadParameter(f"{item!r} must look like NAME=VALUES", param_hint="--vary")
         name, values = item.split("=", 1)
+        if name.strip() in grid:
+            raise click.BadParameter(
+                f"{name.strip()!r} is varied twice; give all its values in one --vary", param_hint="--vary"
+            )
         grid[name.strip()] = parse_values(values)
-    ds = sweep(
-        s["template"],
-        grid,
-        s["objectives"],
-        model=model,
-        options=s["options"],
-        seed=seed,
-        ties=s["ties"],
-        constraints=s["constraints"],
-        cache=s["cache"],
-        scheduler=scheduler,
-        workers=workers,
-        progress=s["progress"],
-    )
-    _save(ds, s["out"], overwrite)
-    click.echo(
+    ds = sweep(s.template, grid, s.objectives, seed=seed, **s.run)
+    _save(ds, s.out, s.overwrite)
+    say(
         f"{ds.attrs['n_points']} points ({ds.attrs['n_computed']} computed, {ds.attrs['n_cached']} from the cache, "
         f"{ds.attrs['n_infeasible']} infeasible) on {ds.attrs['n_workers']} workers "
-        f"in {ds.attrs['wall_time_s']:.2f} s -> {s['out']}"
+        f"in {ds.attrs['wall_time_s']:.2f} s -> {s.out}"
     )
-    for o in s["objectives"]:
+    for o in s.objectives:
         try:
             click.echo(f"best {o.name} ({o.sense}): {json.dumps(best(ds, o.name))}")
         except ValueError as exc:
@@ -229,19 +193,27 @@ def _parse_variable(text: str):
 )
 @click.option("--budget", type=click.IntRange(min=1), default=60, show_default=True, help="Most model evaluations.")
 @click.option("--popsize", type=click.IntRange(min=2), default=None, help="CMA-ES population (default: cma's).")
-@click.option("--sigma0", type=float, default=0.3, show_default=True, help="CMA-ES initial step (unit cube).")
-@click.option("--tol", type=float, default=1e-6, show_default=True, help="Stopping tolerance.")
+@click.option(
+    "--sigma0",
+    type=FiniteFloat(0, strict=True),
+    default=0.3,
+    show_default=True,
+    help="CMA-ES initial step (unit cube).",
+)
+@click.option("--tol", type=FiniteFloat(0, strict=True), default=1e-6, show_default=True, help="Stopping tolerance.")
 @click.option("--x0", "x0", multiple=True, help="Start value, NAME=VALUE (default: the centre of the bounds).")
-@click.option("--seed", type=int, default=0, show_default=True, help="Optimizer seed (CMA-ES).")
-@click.option("--run-seed", type=int, default=None, help="Seed of every model run (micro model).")
+@click.option(
+    "--seed", type=click.IntRange(0, 2**32 - 1), default=0, show_default=True, help="Optimizer seed (CMA-ES)."
+)
+@click.option("--run-seed", type=SEED, default=None, help="Seed of every model run (micro model).")
 @click.option(
     "--verify", type=click.IntRange(min=0), default=0, help="Micro-model ensemble size to verify the optimum."
 )
-@click.option("--verify-seed", type=int, default=0, show_default=True, help="Seed of the verification ensemble.")
+@click.option("--verify-seed", type=SEED, default=0, show_default=True, help="Seed of the verification ensemble.")
 @click.option(
     "--r-e",
     "r_e",
-    type=float,
+    type=FiniteFloat(0, strict=True),
     default=None,
     help="Sensing radius of the exported and verified policy [length] (default: options.micro.r_e, else sigma).",
 )
@@ -253,7 +225,7 @@ def _parse_variable(text: str):
     help="Write the optimum's control policy (JSON).",
 )
 @_study_options
-@fail_cleanly(also=(ValueError, KeyError), prefix="error: ")
+@common_options
 def optimize_cmd(
     scenario,
     variables,
@@ -269,19 +241,7 @@ def optimize_cmd(
     verify_seed,
     r_e,
     policy_out,
-    objectives,
-    model,
-    param,
-    options,
-    tie_flight_speed,
-    max_flight_speed,
-    scheduler,
-    workers,
-    cache_dir,
-    no_cache,
-    out,
-    overwrite,
-    progress,
+    **shared,
 ):
     """Optimize the first --objective of SCENARIO over the --var bounds and save every evaluation.
 
@@ -297,79 +257,63 @@ def optimize_cmd(
     from adrswarm.policy import apply_policy, from_scenario, save_policy
     from adrswarm.scenarios import parse_assignments
 
-    s = _setup(
-        scenario,
-        param,
-        options,
-        objectives,
-        tie_flight_speed,
-        max_flight_speed,
-        out,
-        overwrite,
-        progress,
-        cache_dir,
-        no_cache,
-    )
+    verify_out = Path(shared["out"]).with_suffix(".verify.nc") if verify else None
+    s = _setup(scenario, shared, also_written=(policy_out, verify_out))
     variables = [_parse_variable(v) for v in variables]
     start = {k: float(v) for k, v in parse_assignments(x0, "--x0").items()}
-    with open_client(None, scheduler, workers) as client:
-        ds = optimize(
-            s["template"],
-            variables,
-            s["objectives"][0],
-            method=method,
-            x0=start,
-            budget=budget,
-            popsize=popsize,
-            sigma0=sigma0,
-            tol=tol,
-            seed=seed,
-            also=s["objectives"][1:],
-            model=model,
-            options=s["options"],
-            run_seed=run_seed,
-            ties=s["ties"],
-            constraints=s["constraints"],
-            cache=s["cache"],
-            client=client,
-            progress=s["progress"],
-        )
-        _save(ds, s["out"], overwrite)
-        click.echo(
-            f"{method}: {ds.attrs['n_evaluations']} evaluations ({ds.attrs['n_cached']} from the cache) in "
-            f"{ds.attrs['wall_time_s']:.2f} s; {ds.attrs['message']}"
-        )
-        try:
-            optimum = best_point(ds)
-        except ValueError as exc:
-            raise click.ClickException(str(exc)) from None
-        click.echo(f"optimum: {json.dumps(optimum)}  -> {s['out']}")
-        assignment = {t: optimum[v.name] for v in variables for t in v.targets}
-        evaluator = Evaluator(s["template"], tuple(s["objectives"]), model, s["options"], None, tuple(s["ties"]))
-        if not (policy_out or verify):
-            return
-        # The optimum's policy; an unflyable one stops here with every reason (the Dataset is saved).
-        policy = from_scenario(evaluator.scenario(assignment), constraints=s["constraints"], r_e=r_e)
-        if policy_out:
-            click.echo(f"policy of the optimum -> {save_policy(policy, policy_out, overwrite=overwrite)}")
-        if verify:
-            # Verification runs what the robots would run: the exported policy, in the micro model.
-            flown = apply_policy(evaluator.scenario(assignment), policy)
+    # optimize() checks its own arguments and only then starts its cluster.
+    ds = optimize(
+        s.template,
+        variables,
+        s.objectives[0],
+        method=method,
+        x0=start,
+        budget=budget,
+        popsize=popsize,
+        sigma0=sigma0,
+        tol=tol,
+        seed=seed,
+        also=s.objectives[1:],
+        run_seed=run_seed,
+        **s.run,
+    )
+    _save(ds, s.out, s.overwrite)
+    say(
+        f"{method}: {ds.attrs['n_evaluations']} evaluations ({ds.attrs['n_cached']} from the cache) in "
+        f"{ds.attrs['wall_time_s']:.2f} s; {ds.attrs['message']}"
+    )
+    try:
+        optimum = best_point(ds)
+    except ValueError as exc:
+        raise click.ClickException(str(exc)) from None
+    click.echo(f"optimum: {json.dumps(optimum)}  -> {s.out}")
+    assignment = {t: optimum[v.name] for v in variables for t in v.targets}
+    model, options, ties = s.run["model"], s.run["options"], tuple(s.run["ties"])
+    evaluator = Evaluator(s.template, tuple(s.objectives), model, options, None, ties)
+    if not (policy_out or verify):
+        return
+    # The optimum's policy; an unflyable one stops here with every reason (the Dataset is saved).
+    policy = from_scenario(evaluator.scenario(assignment), constraints=s.run["constraints"], r_e=r_e)
+    if policy_out:
+        say(f"policy of the optimum -> {save_policy(policy, policy_out, overwrite=s.overwrite)}")
+    if verify:
+        # Verification runs what the robots would run: the exported policy, in the micro model.
+        flown = apply_policy(evaluator.scenario(assignment), policy)
+        with open_client(None, s.run["scheduler"], s.run["workers"]) as client:
             ens = ensemble(
                 flown,
-                s["objectives"],
+                s.objectives,
                 n=verify,
                 seed=verify_seed,
                 model="micro",
-                cache=s["cache"],
+                cache=s.run["cache"],
                 client=client,
-                progress=s["progress"],
+                progress=s.run["progress"],
             )
-            path = s["out"].with_suffix(".verify.nc")
-            _save(ens, path, overwrite)
-            for o in s["objectives"]:
-                k = var_name(o.name)
-                click.echo(
-                    f"micro x{verify} (policy): {o.name} = {float(ens[k + '_mean']):.6g} "
-                    f"[{float(ens[k + '_low']):.6g}, {float(ens[k + '_high']):.6g}] (95 %) -> {path}"
-                )
+        _save(ens, verify_out, s.overwrite)
+        for o in s.objectives:
+            k = var_name(o.name)
+            click.echo(
+                f"micro x{verify} (policy): {o.name} = {float(ens[k + '_mean']):.6g} "
+                f"[{float(ens[k + '_low']):.6g}, {float(ens[k + '_high']):.6g}] (95 %) -> {verify_out}"
+            )

@@ -6,6 +6,8 @@ import sys
 
 import click
 
+from adrswarm.cli.args import check_folder
+from adrswarm.cli.errors import common_options, progress_enabled, say
 from adrswarm.reproduce import STEPS, reproduce
 
 __all__ = ["reproduce_cmd"]
@@ -21,7 +23,9 @@ __all__ = ["reproduce_cmd"]
     help="Folder for results/, figures/, sections/ and reproduction.md.",
 )
 @click.option("--quick", is_flag=True, help="Reduced sizes (tiny N, few seeds): the CI smoke test.")
-@click.option("--workers", type=int, default=None, help="Worker processes for the simulations (default 2).")
+@click.option(
+    "--workers", type=click.IntRange(min=1), default=None, help="Worker processes for the simulations (default 2)."
+)
 @click.option("--scheduler", default=None, help="Address of a running Dask scheduler (default: a LocalCluster).")
 @click.option(
     "--docs",
@@ -37,6 +41,7 @@ __all__ = ["reproduce_cmd"]
     metavar="MODEL=OTHER",
     help="Development only: run OTHER in place of MODEL (e.g. micro=wellmixed); the report says so.",
 )
+@common_options
 def reproduce_cmd(targets, out, quick, workers, scheduler, docs, progress, stand_in):
     """Reproduce the paper's TARGETS (fig2 fig3 fig4 fig5 fig6 variability sensitivity, or all).
 
@@ -51,20 +56,20 @@ def reproduce_cmd(targets, out, quick, workers, scheduler, docs, progress, stand
                 param_hint="--stand-in",
             )
         subs[model] = other
-    try:
-        report, failed = reproduce(
-            list(targets),
-            out,
-            quick=quick,
-            workers=workers,
-            progress=progress,
-            docs=docs,
-            command="adrswarm reproduce " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else None,
-            stand_in=subs or None,
-            scheduler=scheduler,
-        )
-    except ValueError as exc:
-        raise click.BadParameter(str(exc)) from None
-    click.echo(f"report: {report}")
+    for folder in (out, docs):
+        if folder is not None:
+            check_folder(folder)
+    report, failed = reproduce(
+        list(targets),
+        out,
+        quick=quick,
+        workers=workers,
+        progress=progress_enabled(progress),
+        docs=docs,
+        command="adrswarm reproduce " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else None,
+        stand_in=subs or None,
+        scheduler=scheduler,
+    )
+    say(f"report: {report}")
     if failed:
         raise click.ClickException("steps failed: " + "; ".join(f"{k}: {v}" for k, v in failed.items()))

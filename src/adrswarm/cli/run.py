@@ -3,22 +3,26 @@
 from __future__ import annotations
 
 import json
+import logging
 import sys
 import time
 from pathlib import Path
 
 import click
 
-from adrswarm.cli.errors import fail_cleanly
+from adrswarm.cli.args import SEED, check_outputs
+from adrswarm.cli.errors import common_options, describe, progress_enabled, say
 
 __all__ = ["run_cmd", "validate_cmd", "info_cmd", "compare_cmd"]
+
+log = logging.getLogger(__name__)
 
 
 @click.command("run")
 @click.argument("scenario")
 @click.option("--model", "-m", type=click.Choice(["micro", "macro", "wellmixed"]), default="macro", show_default=True)
 @click.option("--out", "-o", type=click.Path(dir_okay=False), required=True, help="Result file (NetCDF).")
-@click.option("--seed", type=int, default=None, help="Random seed (micro model).")
+@click.option("--seed", type=SEED, default=None, help="Random seed (micro model), 0 <= SEED < 2**63.")
 @click.option("--param", "-p", multiple=True, help="Built-in scenario argument, KEY=VALUE (e.g. params=\"par2\", k=3).")
 @click.option("--option", "-O", "options", multiple=True, help="Model option, KEY=VALUE (e.g. encounter=\"policy\").")
 @click.option("--overwrite", is_flag=True, help="Replace an existing output file.")
@@ -28,40 +32,42 @@ __all__ = ["run_cmd", "validate_cmd", "info_cmd", "compare_cmd"]
 @click.option("--resume", is_flag=True, help="Micro model: continue from OUT.ckpt.npz if it exists.")
 @click.option("--policy", "policy_file", type=click.Path(exists=True, dir_okay=False), default=None,
               help="Run the robots under this control policy (JSON from 'adrswarm policy').")
-@fail_cleanly
+@common_options
 def run_cmd(scenario, model, out, seed, param, options, overwrite, progress, checkpoint_every, resume, policy_file):
     """Run MODEL on SCENARIO (a TOML file or a built-in name such as 'pollination').
 
-    Ctrl-C during a micro run saves the outputs so far to OUT (and the checkpoint, with
-    --checkpoint-every or --resume); rerun with --resume to finish it. With --policy, the
-    motion, switching and sensing settings come from a policy file, so a micro run executes
-    exactly what the robots were sent.
+    Ctrl-C during a micro run saves the outputs so far to OUT (marked complete = 0) and the
+    checkpoint OUT.ckpt.npz; rerun with --resume to finish it. With --policy, the motion,
+    switching and sensing settings come from a policy file, so a micro run executes exactly
+    what the robots were sent. OUT.json records the command, options, versions and timing.
     """
+    from adrswarm.atomic import write_text
     from adrswarm.result import save_result
     from adrswarm.scenarios import parse_assignments, scenario_from_arg
     from adrswarm.simulate import simulate
 
     out = Path(out)
-    if out.exists() and not (overwrite or resume):
-        raise click.ClickException(f"{out} exists; pass --overwrite to replace it")
+    record_path = out.with_name(out.name + ".json")
+    checkpoint = out.with_name(out.name + ".ckpt.npz")
+    if model != "micro" and (checkpoint_every is not None or resume):
+        raise click.UsageError("--checkpoint-every and --resume apply to --model micro only")
+    # --resume may replace the output of the run it finishes.
+    check_outputs(out, record_path, overwrite=overwrite or resume)
+    if model == "micro":
+        check_outputs(checkpoint, overwrite=True)
     sc = scenario_from_arg(scenario, param)
     if policy_file is not None:
-        from adrswarm.policy import PolicyError, apply_policy, load_policy
+        from adrswarm.policy import apply_policy, load_policy
 
-        try:
-            sc = apply_policy(sc, load_policy(policy_file))
-        except PolicyError as exc:
-            raise click.ClickException(str(exc)) from None
+        sc = apply_policy(sc, load_policy(policy_file))
     opts = parse_assignments(options, "--option")
-    if progress is None:
-        progress = sys.stderr.isatty()
+    progress = progress_enabled(progress)
+    # The checkpoint path is always given to the micro model so that Ctrl-C leaves a state to
+    # --resume from.
     control = {}
-    checkpoint = out.with_name(out.name + ".ckpt.npz")
     if model == "micro":
-        # The checkpoint path is always given so that Ctrl-C leaves a state to --resume from.
         control = {"checkpoint": checkpoint, "checkpoint_every": checkpoint_every, "resume": resume}
-    elif checkpoint_every is not None or resume:
-        raise click.UsageError("--checkpoint-every and --resume apply to --model micro only")
+    log.info("running %s on scenario %r (hash %s), seed %s, options %s", model, sc.name, sc.hash, seed, opts)
     start = time.perf_counter()
     try:
         result = simulate(sc, model=model, seed=seed, progress=progress, **control, **opts)
@@ -71,31 +77,34 @@ def run_cmd(scenario, model, out, seed, param, options, overwrite, progress, che
             raise
         save_result(partial, out, overwrite=True)
         last = float(partial["time"][-1]) if partial.sizes["time"] else float("nan")
-        click.echo(f"interrupted: outputs up to t = {last:g} saved to {out}; "
+        click.echo(f"interrupted: outputs up to t = {last:g} saved to {out} (complete = 0); "
                    f"finish with --resume (checkpoint {checkpoint})", err=True)
         sys.exit(130)
     wall = time.perf_counter() - start
     if control and checkpoint.exists():
         checkpoint.unlink()
+        log.debug("checkpoint %s removed: the run is complete", checkpoint)
     result.attrs["command"] = " ".join(sys.argv)
     save_result(result, out, overwrite=overwrite or resume)
     record = {
         "command": sys.argv,
         "model": model,
-        "seed": seed,
+        "seed": result.attrs.get("seed", seed),
         "options": opts,
         "scenario_hash": sc.hash,
         "wall_time_s": wall,
         "versions": result.attrs.get("adrswarm_version"),
     }
-    out.with_suffix(out.suffix + ".json").write_text(json.dumps(record, indent=2))
+    write_text(record_path, json.dumps(record, indent=2, default=str) + "\n")
+    log.info("saved %s and %s", out, record_path)
     masses = result["mass"].isel(time=-1)
     summary = ", ".join(f"{s}={float(masses.sel(species=s)):.4g}" for s in result["species"].values)
-    click.echo(f"{model} run of {sc.name!r} finished in {wall:.2f} s -> {out}\nfinal masses: {summary}")
+    say(f"{model} run of {sc.name!r} finished in {wall:.2f} s -> {out}\nfinal masses: {summary}")
 
 
 @click.command("validate")
 @click.argument("files", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@common_options
 def validate_cmd(files):
     """Check scenario FILES; print every problem and exit 1 if any file is invalid."""
     from adrswarm.scenario import ScenarioError, load_scenario
@@ -107,12 +116,16 @@ def validate_cmd(files):
         except ScenarioError as exc:
             bad += 1
             click.echo(str(exc), err=True)
+        except (OSError, UnicodeError) as exc:  # unreadable: one line, and the other files still checked
+            bad += 1
+            click.echo(f"{path}: {describe(exc)}", err=True)
         else:
-            click.echo(f"{path}: valid\n{sc.summary()}")
+            say(f"{path}: valid\n{sc.summary()}")
     sys.exit(1 if bad else 0)
 
 
 @click.command("info")
+@common_options
 def info_cmd():
     """Print versions, threads and numba settings."""
     from adrswarm.info import environment_report
@@ -124,15 +137,24 @@ def info_cmd():
 @click.argument("a", type=click.Path(exists=True, dir_okay=False))
 @click.argument("b", type=click.Path(exists=True, dir_okay=False))
 @click.option("--species", "-s", multiple=True, help="Species to report (default: all).")
+@common_options
 def compare_cmd(a, b, species):
-    """Compare Result A against reference B: eps per species at the last common time."""
+    """Compare Result A against reference B: eps per species at the last common time.
+
+    A Result saved from an interrupted run (complete = 0) is compared with a warning.
+    """
     from adrswarm.compare import compare
     from adrswarm.result import load_result
 
     cmp = compare(load_result(a), load_result(b))
-    names = list(species) or list(cmp["species"].values)
+    common = [str(s) for s in cmp["species"].values]
+    unknown = [s for s in species if s not in common]
+    if unknown:
+        raise click.ClickException(
+            f"--species {', '.join(unknown)}: not a species of both Results; they share {', '.join(common)}"
+        )
     last = cmp.isel(time=-1)
     click.echo(f"t = {float(last['time']):g}: species, eps, rel_l1, mass_rel_diff")
-    for s in names:
+    for s in list(species) or common:
         row = last.sel(species=s)
         click.echo(f"  {s:>6}  {float(row['eps']):.4e}  {float(row['rel_l1']):.4e}  {float(row['mass_rel_diff']):+.4e}")
