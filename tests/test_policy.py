@@ -151,6 +151,66 @@ def test_json_round_trip_and_refusal_to_overwrite(tmp_path):
         load_policy(path)
 
 
+def _edited(tmp_path, change):
+    saved = save_policy(from_scenario(scenarios.pollination()), tmp_path / "p.json", overwrite=True)
+    data = json.loads(saved.read_text())
+    change(data)
+    path = tmp_path / "edited.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+def _put(path, value):
+    def change(data):
+        *parents, leaf = path
+        target = data
+        for key in parents:
+            target = target[key]
+        target[leaf] = value
+
+    return change
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (_put(["dt"], 0), "dt: input should be greater than 0, got 0"),
+        (_put(["dt"], float("nan")), "dt: input should be a finite number"),
+        (_put(["tasks", 0, "D"], -1.0), "tasks[0].D: input should be greater than or equal to 0"),
+        (_put(["encounters", 0, "r_e"], float("inf")), "encounters[0].r_e: input should be a finite number"),
+        (_put(["switches"], "none"), "switches: input should be a valid list"),
+        (lambda data: data.pop("mass"), "mass is required"),
+    ],
+    ids=["dt-zero", "dt-nan", "D-negative", "r_e-inf", "switches-type", "mass-missing"],
+)
+def test_a_broken_policy_file_is_refused_with_located_lines(tmp_path, change, message):
+    with pytest.raises(PolicyError) as info:
+        load_policy(_edited(tmp_path, change))
+    assert message in str(info.value)
+
+
+@pytest.mark.parametrize("content, message", [("[1, 2]", "a JSON object, got a list"), ('"policy"', "got a str")])
+def test_a_policy_file_that_is_not_an_object_is_refused(tmp_path, content, message):
+    path = tmp_path / "p.json"
+    path.write_text(content)
+    with pytest.raises(PolicyError, match=message):
+        load_policy(path)
+    path.write_bytes(b"\xff\xfe{}")
+    with pytest.raises(PolicyError, match="not UTF-8"):
+        load_policy(path)
+
+
+def test_an_edited_policy_is_rechecked_against_its_own_constraints(tmp_path):
+    sc = scenarios.pollination()
+    fast = load_policy(_edited(tmp_path, _put(["tasks", 0, "velocity"], [1e6, 0.0])))
+    assert fast.constraints.max_flight_speed == 16.4
+    with pytest.raises(PolicyError, match="own constraints: task B0: flight speed .* exceeds max_flight_speed"):
+        apply_policy(sc, fast)
+    # Without a stated limit the same velocity is the user's choice.
+    free = fast.model_copy(update={"constraints": RobotConstraints()})
+    assert apply_policy(sc, free).motion_of("B0").velocity == (1e6, 0.0)
+
+
 def test_apply_policy_reproduces_the_policy_for_another_population():
     sc = scenarios.pollination(k=4.0)
     pol = from_scenario(sc)

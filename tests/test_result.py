@@ -153,3 +153,31 @@ def test_cf_checker_sees_problems(make_box):
     assert any(p.startswith("mass: units 'mass'") for p in found)
     assert "x: bounds variable 'nowhere' does not exist" in found
     assert "y_bnds: rows do not bracket the y centres" in found
+
+
+def test_unreadable_files_are_result_file_errors(tmp_path, make_box):
+    from adrswarm.result import ResultFileError
+
+    good = save_result(simulate(make_box(), model="wellmixed"), tmp_path / "good.nc")
+    (tmp_path / "empty.nc").write_bytes(b"")
+    (tmp_path / "text.nc").write_text("x = 1\n")
+    (tmp_path / "cut.nc").write_bytes(good.read_bytes()[:1000])
+    for name, message in (("empty.nc", "is empty"), ("text.nc", "not a readable Result"), ("cut.nc", "not a readable")):
+        with pytest.raises(ResultFileError, match=message):
+            load_result(tmp_path / name)
+    with pytest.raises(FileNotFoundError):
+        load_result(tmp_path / "missing.nc")
+
+
+def test_partial_results_are_marked_and_warned_about(tmp_path, make_box, caplog):
+    from adrswarm.result import is_complete
+
+    r = simulate(make_box(), model="wellmixed")
+    assert r.attrs["complete"] == 1 and is_complete(r)
+    r.attrs["complete"] = 0
+    path = save_result(r, tmp_path / "partial.nc")
+    with caplog.at_level("WARNING", logger="adrswarm"):
+        back = load_result(path)
+    assert not is_complete(back)
+    assert any("partial Result" in rec.getMessage() and rec.levelname == "WARNING" for rec in caplog.records)
+    assert compare(back, r).attrs["a_complete"] == 0

@@ -21,6 +21,7 @@ that policy. Policies are saved as JSON (:func:`save_policy`, :func:`load_policy
 from __future__ import annotations
 
 import json
+import logging
 import math
 import os
 from pathlib import Path
@@ -47,6 +48,7 @@ __all__ = [
     "flight_speed",
 ]
 
+log = logging.getLogger(__name__)
 POLICY_FORMAT = "adrswarm-policy/1"
 # Relative slack on constraint checks, so that a design placed exactly on a limit (Table I's
 # v + 2 sigma / dt = 16.4 ft/s) is not refused for a rounding error.
@@ -477,6 +479,7 @@ def apply_policy(scenario: Scenario, policy: Policy) -> Scenario:
     problems = _build(flown, policy.constraints, r_e)[1]
     if problems:
         raise PolicyError([f"the policy breaks its own constraints: {p}" for p in problems])
+    log.info("policy for %r applied: dt = %g, r_e = %s, %d tasks", policy.scenario, dt, r_e, len(tasks))
     return flown
 
 

@@ -227,6 +227,7 @@ def save_result(ds: xr.Dataset, path: str | os.PathLike, overwrite: bool = False
     )
     with atomic_path(path) as tmp:
         out.to_netcdf(tmp, engine=ENGINE, invalid_netcdf=False, encoding=encoding)
+    log.debug("saved %s (%d bytes%s)", path, path.stat().st_size, ", compressed" if compress else "")
     return path
 
 

@@ -132,3 +132,38 @@ def test_checkpoints_leave_no_temporary(made, tmp_path):
     save_checkpoint(tmp_path / "a.npz", state, outputs, meta)
     save_checkpoint(tmp_path / "a.npz", state, outputs, meta)
     assert [p.name for p in tmp_path.iterdir()] == ["a.npz"]
+
+
+def test_ctrl_c_in_the_cli_saves_a_partial_result_that_resume_completes(tmp_path, monkeypatch):
+    from click.testing import CliRunner
+
+    from adrswarm.cli import main
+    from adrswarm.micro import run as simulator
+
+    class StopAtTheSecondCheck(simulator._Interrupt):
+        checks = 0
+
+        @property
+        def hit(self):
+            StopAtTheSecondCheck.checks += 1
+            return StopAtTheSecondCheck.checks > 1
+
+        @hit.setter
+        def hit(self, value):
+            pass
+
+    args = ["run", "pollination", "-m", "micro", "--seed", "5", "--no-progress", "-p", "n_robots=400",
+            "-p", "flowers_per_plant=300", "-p", "t_end=0.1", "-p", "output_every=0.02", "-o", str(tmp_path / "r.nc")]
+    monkeypatch.setattr(simulator, "_Interrupt", StopAtTheSecondCheck)
+    monkeypatch.setattr(simulator, "_ROBOT_STEPS_PER_CALL", 400 * 10)
+    res = CliRunner().invoke(main, args)
+    assert res.exit_code == 130 and "complete = 0" in res.stderr
+    partial = adrswarm.load_result(tmp_path / "r.nc")
+    assert partial.attrs["complete"] == 0 and 0 < partial.sizes["time"] < 6
+    compared = CliRunner().invoke(main, ["compare", str(tmp_path / "r.nc"), str(tmp_path / "r.nc")])
+    assert compared.exit_code == 0 and "partial Result" in compared.stderr
+    monkeypatch.undo()
+    done = CliRunner().invoke(main, args + ["--resume"])
+    assert done.exit_code == 0, done.output
+    assert adrswarm.load_result(tmp_path / "r.nc").attrs["complete"] == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.nc", "r.nc.json"]  # checkpoint removed, no temporary

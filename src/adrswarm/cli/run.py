@@ -32,8 +32,11 @@ log = logging.getLogger(__name__)
 @click.option("--resume", is_flag=True, help="Micro model: continue from OUT.ckpt.npz if it exists.")
 @click.option("--policy", "policy_file", type=click.Path(exists=True, dir_okay=False), default=None,
               help="Run the robots under this control policy (JSON from 'adrswarm policy').")
+@click.option("--allow-large", is_flag=True,
+              help="Run even when the memory or step estimate exceeds this machine (refused by default).")
 @common_options
-def run_cmd(scenario, model, out, seed, param, options, overwrite, progress, checkpoint_every, resume, policy_file):
+def run_cmd(scenario, model, out, seed, param, options, overwrite, progress, checkpoint_every, resume, policy_file,
+            allow_large):
     """Run MODEL on SCENARIO (a TOML file or a built-in name such as 'pollination').
 
     Ctrl-C during a micro run saves the outputs so far to OUT (marked complete = 0) and the
@@ -70,7 +73,7 @@ def run_cmd(scenario, model, out, seed, param, options, overwrite, progress, che
     log.info("running %s on scenario %r (hash %s), seed %s, options %s", model, sc.name, sc.hash, seed, opts)
     start = time.perf_counter()
     try:
-        result = simulate(sc, model=model, seed=seed, progress=progress, **control, **opts)
+        result = simulate(sc, model=model, seed=seed, progress=progress, allow_large=allow_large, **control, **opts)
     except KeyboardInterrupt as exc:
         partial = getattr(exc, "result", None)
         if partial is None:
