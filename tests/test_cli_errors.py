@@ -121,6 +121,12 @@ def test_bad_input_is_one_line_before_any_work(files, tmp_path, args, code, mess
     assert {p: p.stat().st_mtime_ns for p in files.rglob("*")} == before  # inputs untouched
 
 
+def test_no_command_shows_the_help():
+    res = invoke([])
+    assert res.exit_code == 2 and "Commands:" in res.stderr + res.stdout and "error:" not in res.output
+    assert invoke(["--version"]).exit_code == 0 and invoke(["run", "--help"]).exit_code == 0
+
+
 def test_debug_shows_the_traceback_of_a_known_error(files, tmp_path):
     res = invoke(["--debug", "compare", files / "text.nc", files / "a.nc"])
     assert res.exit_code == 1 and "Traceback" in res.stderr

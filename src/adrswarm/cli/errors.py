@@ -188,6 +188,9 @@ def _report_url() -> str:
 
 def fail_cleanly(exc: BaseException, *, debug: bool) -> int:
     """Report ``exc`` on stderr as described in the module docstring; return the exit code."""
+    if isinstance(exc, getattr(click.exceptions, "NoArgsIsHelpError", ())):
+        exc.show()  # a bare 'adrswarm' or 'adrswarm sweep': the help text, as click prints it
+        return EXIT_USAGE
     if isinstance(exc, click.UsageError):
         hint = f" (see '{exc.ctx.command_path} --help')" if exc.ctx is not None else ""
         click.echo(f"error: {_one_line(exc.format_message())}{hint}", err=True)
