@@ -1,50 +1,125 @@
 r"""Safe arithmetic expressions of the coordinates: parsing, evaluation, derivatives, bytecode.
 
 User text such as ``"8.2 * (1 - 0.1 * sin(y))"`` is parsed with :mod:`ast` and only a whitelist
-of nodes is accepted (numbers, the variables ``x, y, z, t``, ``+ - * / **``, unary minus and a
-fixed set of functions). Nothing is ever passed to ``eval``. A parsed :class:`Expression` can be
-evaluated on numpy arrays, differentiated symbolically (for the divergence of a velocity field),
-and compiled to a small postfix program that numba kernels evaluate (:func:`eval_program`).
+of nodes is accepted (numbers, the variables ``x, y, z, t``, the constants ``pi, e``,
+``+ - * / **``, signs and a fixed set of functions). Nothing is ever passed to ``eval``.
+
+Parsing refuses, never crashes: every failure is one :class:`ExpressionError` whose one-line
+message names the text and what is allowed. Limits come first: the text is at most
+``MAX_LENGTH`` characters, :func:`ast.parse`'s own recursion or memory errors are caught, and an
+iterative walk bounds the nesting to ``MAX_DEPTH`` levels before any recursive step runs, so
+every later recursion (conversion, folding, derivatives, evaluation) is bounded.
+
+Constant parts are folded at parse time with float64 arithmetic that cannot raise. A fold
+whose value is not finite (``1/0``, ``10**10**10``, ``(-1)**0.5``, ``log(0)``) refuses the
+expression, naming the constant part and why: it would be the same non-finite value at every
+point and time. Folds inside derived trees (derivatives, sums) are left unfolded instead when not
+finite, so they are evaluated at run time like any other term; :meth:`Expression.check_finite`
+finds where an expression is not finite over a domain.
+
+A parsed :class:`Expression` is evaluated on numpy arrays, differentiated symbolically (for the
+divergence of a velocity field), and compiled for numba kernels in two forms: a postfix program
+evaluated at one point (:func:`eval_program`) and register code evaluated over a block of points
+at once (:class:`BlockProgram`, :func:`eval_block`), which amortises the dispatch per
+instruction over the block; both give bit-identical values.
 """
 
 from __future__ import annotations
 
 import ast
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numba
 import numpy as np
 
-__all__ = ["Expression", "ExpressionError", "VARIABLES", "FUNCTIONS", "eval_program"]
+__all__ = [
+    "Expression",
+    "ExpressionError",
+    "VARIABLES",
+    "FUNCTIONS",
+    "MAX_LENGTH",
+    "MAX_DEPTH",
+    "BlockProgram",
+    "eval_program",
+    "eval_block",
+    "apply_op",
+    "N_AXES",
+]
 
 VARIABLES = ("x", "y", "z", "t")
 CONSTANTS = {"pi": math.pi, "e": math.e}
 FUNCTIONS = ("sin", "cos", "tan", "exp", "log", "sqrt", "tanh", "abs", "sign", "atan2")
-_MAX_LENGTH = 2000
+MAX_LENGTH = 2000  # characters of text
+MAX_DEPTH = 64  # nested levels: each number, name, operator, sign and call is one
+_ALLOWED = (
+    f"allowed: numbers, the variables {', '.join(VARIABLES)}, the constants {', '.join(CONSTANTS)}, "
+    f"+ - * / ** and signs, and the functions {', '.join(FUNCTIONS)}"
+)
 
-# Postfix opcodes shared with the numba evaluator.
+# Opcodes shared with the numba evaluators (postfix programs and block code).
 OP_CONST, OP_VAR, OP_ADD, OP_SUB, OP_MUL, OP_DIV, OP_POW, OP_NEG = range(8)
-_FUNC_OPS = {name: 8 + i for i, name in enumerate(FUNCTIONS)}
+OP_SIN, OP_COS, OP_TAN, OP_EXP, OP_LOG, OP_SQRT, OP_TANH, OP_ABS, OP_SIGN, OP_ATAN2 = range(8, 18)
+_FUNC_OPS = {name: 8 + i for i, name in enumerate(FUNCTIONS)}  # in the order of the names above
 _BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
+_ARITH_OPS = {"+": OP_ADD, "-": OP_SUB, "*": OP_MUL, "/": OP_DIV, "**": OP_POW}
 
 
 class ExpressionError(ValueError):
     """An expression that is not valid, safe arithmetic of x, y, z, t."""
 
 
+def _show(text: str, limit: int = 60) -> str:
+    """``text`` quoted for a one-line message, shortened in the middle when long."""
+    text = " ".join(str(text).split())
+    if len(text) > limit:
+        text = text[: limit // 2] + " ... " + text[-limit // 2 :]
+    return repr(text)
+
+
 # A node is a tuple: ("c", value) | ("v", name) | (op, a, b) | ("neg", a) | ("f", name, *args)
 
 
+def _nesting(tree: ast.AST) -> int:
+    """Deepest nesting of expression nodes in ``tree``, by an explicit stack (no recursion)."""
+    deepest = 0
+    stack = [(tree, 0)]
+    while stack:
+        node, depth = stack.pop()
+        if isinstance(node, ast.expr):
+            depth += 1
+            deepest = max(deepest, depth)
+            if depth > MAX_DEPTH:
+                return depth  # enough to refuse; the rest need not be walked
+        stack.extend((child, depth) for child in ast.iter_child_nodes(node))
+    return deepest
+
+
+def _number(node: ast.Constant, text: str) -> tuple:
+    value = node.value
+    try:
+        v = float(value)
+    except OverflowError:
+        v = math.inf
+    if not math.isfinite(v):
+        literal = ast.get_source_segment(text, node) or repr(value)
+        raise ExpressionError(f"{_show(text)}: the number {_show(literal, 30)} is too large for a float")
+    return ("c", v)
+
+
 def _convert(node: ast.AST, text: str) -> tuple:
-    if isinstance(node, ast.Constant) and type(node.value) in (int, float):
-        return ("c", float(node.value))
+    """The node tree of a parsed expression; recursion depth is bounded by ``MAX_DEPTH``."""
+    if isinstance(node, ast.Constant):
+        if type(node.value) in (int, float):
+            return _number(node, text)
+        raise ExpressionError(f"{_show(text)}: the constant {_show(repr(node.value), 30)} is not a number; {_ALLOWED}")
     if isinstance(node, ast.Name):
         if node.id in VARIABLES:
             return ("v", node.id)
         if node.id in CONSTANTS:
             return ("c", CONSTANTS[node.id])
-        raise ExpressionError(f"unknown name {node.id!r} in {text!r}; allowed variables are {', '.join(VARIABLES)}")
+        raise ExpressionError(f"{_show(text)}: unknown name {node.id!r}; {_ALLOWED}")
     if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
         return (_BINOPS[type(node.op)], _convert(node.left, text), _convert(node.right, text))
     if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
@@ -53,41 +128,86 @@ def _convert(node: ast.AST, text: str) -> tuple:
     if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and not node.keywords:
         name = node.func.id
         if name not in FUNCTIONS:
-            raise ExpressionError(f"function {name!r} is not allowed in {text!r}; allowed: {', '.join(FUNCTIONS)}")
+            raise ExpressionError(f"{_show(text)}: function {name!r} is not allowed; {_ALLOWED}")
         n_args = 2 if name == "atan2" else 1
         if len(node.args) != n_args:
-            raise ExpressionError(f"{name}() takes {n_args} argument(s) in {text!r}")
+            raise ExpressionError(f"{_show(text)}: {name}() takes {n_args} argument(s), got {len(node.args)}")
         return ("f", name, *(_convert(a, text) for a in node.args))
     if isinstance(node, ast.Call):
-        raise ExpressionError(f"only calls of the functions {', '.join(FUNCTIONS)} are allowed in {text!r}")
+        raise ExpressionError(f"{_show(text)}: only plain calls such as sin(x) are allowed; {_ALLOWED}")
     if isinstance(node, ast.Attribute):
-        raise ExpressionError(f"attribute access ('.{node.attr}') is not allowed in {text!r}")
-    raise ExpressionError(
-        f"{type(node).__name__} is not allowed in {text!r}: only numbers, x, y, z, t, "
-        f"+ - * / **, and the functions {', '.join(FUNCTIONS)}"
-    )
+        raise ExpressionError(f"{_show(text)}: attribute access ('.{node.attr}') is not allowed; {_ALLOWED}")
+    what = type(node).__name__
+    if isinstance(node, (ast.BinOp, ast.UnaryOp)):
+        what = f"the operator {type(node.op).__name__}"
+    raise ExpressionError(f"{_show(text)}: {what} is not allowed; {_ALLOWED}")
 
 
 def _is_const(n: tuple, value: float | None = None) -> bool:
     return n[0] == "c" and (value is None or n[1] == value)
 
 
-def _simplify(n: tuple) -> tuple:
-    """Fold constants and drop multiplications by 0 and 1, so derivatives stay small."""
+def _render(n: tuple, top: bool = True) -> str:
+    """Text of a node tree, parenthesised below the top (for messages about constant parts)."""
+    kind = n[0]
+    if kind == "c":
+        text = repr(float(n[1]))
+        text = text[:-2] if text.endswith(".0") else text
+        return f"({text})" if n[1] < 0 and not top else text
+    if kind == "v":
+        return n[1]
+    if kind == "neg":
+        return f"-{_render(n[1], False)}"
+    if kind == "f":
+        return f"{n[1]}({', '.join(_render(a) for a in n[2:])})"
+    text = f"{_render(n[1], False)} {kind} {_render(n[2], False)}"
+    return text if top else f"({text})"
+
+
+def _why(n: tuple, value: float) -> str:
+    kind = n[0]
+    if kind == "/" and _is_const(n[2], 0.0):
+        return "divides by zero"
+    if kind == "**" and _is_const(n[1], 0.0) and n[2][1] < 0:
+        return "divides by zero (0 to a negative power)"
+    if kind == "f" and n[1] == "log" and _is_const(n[2], 0.0):
+        return "is -inf (log of 0)"
+    if math.isnan(value):
+        return "is not a real number (NaN)"
+    return f"overflows to {value}"
+
+
+def _fold(n: tuple, text: str | None) -> tuple:
+    """Node n, whose children are all constants, as a constant; when its value is not finite,
+    refuse ``text`` (parsing user text) or, with ``text`` None, leave n for run time."""
+    with np.errstate(all="ignore"):
+        value = float(_eval_tree(n, {}))
+    if math.isfinite(value):
+        return ("c", value)
+    if text is None:
+        return n
+    raise ExpressionError(
+        f"{_show(text)}: its constant part {_show(_render(n), 40)} {_why(n, value)}; "
+        "constant parts must be finite numbers"
+    )
+
+
+def _simplify(n: tuple, text: str | None = None) -> tuple:
+    """Fold constants (see :func:`_fold` for ``text``) and drop multiplications by 0 and 1, so
+    derivatives stay small."""
     kind = n[0]
     if kind in ("c", "v"):
         return n
     if kind == "neg":
-        a = _simplify(n[1])
+        a = _simplify(n[1], text)
         return ("c", -a[1]) if _is_const(a) else ("neg", a)
     if kind == "f":
-        args = tuple(_simplify(a) for a in n[2:])
-        if all(_is_const(a) for a in args):
-            return ("c", float(_eval_tree(("f", n[1], *args), {})))
-        return ("f", n[1], *args)
-    a, b = _simplify(n[1]), _simplify(n[2])
+        args = tuple(_simplify(a, text) for a in n[2:])
+        node = ("f", n[1], *args)
+        return _fold(node, text) if all(_is_const(a) for a in args) else node
+    a, b = _simplify(n[1], text), _simplify(n[2], text)
     if _is_const(a) and _is_const(b):
-        return ("c", float(_eval_tree((kind, a, b), {})))
+        return _fold((kind, a, b), text)
     if kind == "+":
         if _is_const(a, 0.0):
             return b
@@ -179,9 +299,11 @@ _NP_FUNCS = {
 
 
 def _eval_tree(n: tuple, env: dict):
+    """Value of a node tree; constants are float64 so that nothing raises (call under
+    ``np.errstate(all="ignore")``)."""
     kind = n[0]
     if kind == "c":
-        return n[1]
+        return np.float64(n[1])
     if kind == "v":
         return env[n[1]]
     if kind == "neg":
@@ -200,36 +322,53 @@ def _eval_tree(n: tuple, env: dict):
     return a**b
 
 
+def _children(n: tuple) -> tuple:
+    if n[0] in ("c", "v"):
+        return ()
+    return n[2:] if n[0] == "f" else n[1:]
+
+
+def _opcode(n: tuple) -> int:
+    kind = n[0]
+    if kind == "neg":
+        return OP_NEG
+    if kind == "f":
+        return _FUNC_OPS[n[1]]
+    return _ARITH_OPS[kind]
+
+
 def _to_program(n: tuple, ops: list[int], args: list[int], consts: list[float]) -> None:
     kind = n[0]
     if kind == "c":
         ops.append(OP_CONST)
         args.append(len(consts))
         consts.append(n[1])
-    elif kind == "v":
+        return
+    if kind == "v":
         ops.append(OP_VAR)
         args.append(VARIABLES.index(n[1]))
-    elif kind == "neg":
-        _to_program(n[1], ops, args, consts)
-        ops.append(OP_NEG)
-        args.append(0)
-    elif kind == "f":
-        for a in n[2:]:
-            _to_program(a, ops, args, consts)
-        ops.append(_FUNC_OPS[n[1]])
-        args.append(0)
-    else:
-        _to_program(n[1], ops, args, consts)
-        _to_program(n[2], ops, args, consts)
-        ops.append({"+": OP_ADD, "-": OP_SUB, "*": OP_MUL, "/": OP_DIV, "**": OP_POW}[kind])
-        args.append(0)
+        return
+    for child in _children(n):
+        _to_program(child, ops, args, consts)
+    ops.append(_opcode(n))
+    args.append(0)
 
 
-def _depth(n: tuple) -> int:
-    if n[0] in ("c", "v"):
-        return 1
-    children = n[1:] if n[0] != "f" else n[2:]
-    return 1 + max(_depth(c) for c in children if isinstance(c, tuple))
+def _format_point(q, names: Sequence[str], t: float) -> str:
+    return "(" + ", ".join(f"{v}={float(c):g}" for v, c in zip(names, q)) + f", t={float(t):g})"
+
+
+def probe_points(lower, upper, t_end: float, per_axis: int = 9, n_times: int = 5):
+    """Where :meth:`Expression.check_finite` evaluates: a lattice of ``per_axis`` points per axis
+    over the closed box (its corners included), float64 [per_axis^d, d] [length], and
+    ``n_times`` times spread over [0, t_end] [time] (both ends included)."""
+    lower = np.atleast_1d(np.asarray(lower, dtype=np.float64))
+    upper = np.atleast_1d(np.asarray(upper, dtype=np.float64))
+    axes = [np.linspace(lo, hi, per_axis) for lo, hi in zip(lower, upper)]
+    mesh = np.meshgrid(*axes, indexing="ij")
+    points = np.stack([m.ravel() for m in mesh], axis=1)
+    times = np.linspace(0.0, float(t_end), n_times) if t_end > 0 else np.zeros(1)
+    return points, times
 
 
 @dataclass(frozen=True)
@@ -241,19 +380,36 @@ class Expression:
 
     @classmethod
     def parse(cls, text: str | float | int) -> Expression:
+        """Parse a number or the text of an expression; raises :class:`ExpressionError` only."""
         if isinstance(text, (int, float)) and not isinstance(text, bool):
-            return cls(repr(float(text)), ("c", float(text)))
+            try:
+                value = float(text)
+            except OverflowError:
+                value = math.inf
+            if not math.isfinite(value):
+                raise ExpressionError(f"{_show(repr(text))}: a velocity or rate must be a finite number")
+            return cls(repr(value), ("c", value))
         if not isinstance(text, str):
-            raise ExpressionError(f"expected a number or an expression string, got {text!r}")
-        if len(text) > _MAX_LENGTH:
-            raise ExpressionError(f"expression longer than {_MAX_LENGTH} characters")
+            raise ExpressionError(f"expected a number or an expression string, got {_show(repr(text))}")
+        if len(text) > MAX_LENGTH:
+            raise ExpressionError(
+                f"{_show(text)} has {len(text)} characters; at most {MAX_LENGTH} are allowed"
+            )
         try:
             parsed = ast.parse(text.strip(), mode="eval")
         except SyntaxError as exc:
-            raise ExpressionError(f"cannot parse {text!r}: {exc.msg}") from None
-        tree = _simplify(_convert(parsed.body, text))
-        if _depth(tree) > 64:
-            raise ExpressionError(f"{text!r} is nested too deeply (more than 64 levels)")
+            raise ExpressionError(f"cannot parse {_show(text)}: {_show(exc.msg, 80)[1:-1]}; {_ALLOWED}") from None
+        except (RecursionError, MemoryError, ValueError) as exc:
+            # CPython's parser itself gives up on very deep nesting (and on NUL characters).
+            reason = "it is nested too deeply" if not isinstance(exc, ValueError) else str(exc)
+            raise ExpressionError(f"cannot parse {_show(text)}: {reason}; {_ALLOWED}") from None
+        depth = _nesting(parsed.body)
+        if depth > MAX_DEPTH:
+            raise ExpressionError(
+                f"{_show(text)} is nested more than {MAX_DEPTH} levels deep (each number, name, operator, sign "
+                f"and call is a level; a sum of n terms is n levels); write it with fewer levels"
+            )
+        tree = _simplify(_convert(parsed.body, text), text)
         return cls(text, tree)
 
     @property
@@ -263,21 +419,17 @@ class Expression:
     @property
     def constant(self) -> float:
         if not self.is_constant:
-            raise ExpressionError(f"{self.text!r} is not a constant")
+            raise ExpressionError(f"{_show(self.text)} is not a constant")
         return float(self.tree[1])
 
     def variables(self) -> set[str]:
         found: set[str] = set()
-
-        def walk(n: tuple) -> None:
+        stack = [self.tree]
+        while stack:
+            n = stack.pop()
             if n[0] == "v":
                 found.add(n[1])
-            elif n[0] != "c":
-                for c in n[1:]:
-                    if isinstance(c, tuple):
-                        walk(c)
-
-        walk(self.tree)
+            stack.extend(_children(n))
         return found
 
     @staticmethod
@@ -294,13 +446,37 @@ class Expression:
         return Expression(f"d({self.text})/d{var}", tree)
 
     def __call__(self, points: np.ndarray, t: float = 0.0) -> np.ndarray:
-        """Evaluate at points of shape [n, d] (columns x, y, z); returns shape [n]."""
+        """Evaluate at points of shape [n, d] (columns x, y, z; axes beyond d read 0, as in the
+        kernels); returns float64 [n]. Never raises on values: non-finite results are inf or nan."""
         points = np.atleast_2d(np.asarray(points, dtype=np.float64))
-        env = {name: points[:, i] for i, name in enumerate(VARIABLES[: points.shape[1]])}
-        env["t"] = float(t)
+        env = {name: (points[:, i] if i < points.shape[1] else np.float64(0.0)) for i, name in enumerate("xyz")}
+        env["t"] = np.float64(t)
         with np.errstate(all="ignore"):
             value = _eval_tree(self.tree, env)
         return np.broadcast_to(np.asarray(value, dtype=np.float64), (points.shape[0],)).copy()
+
+    def nonfinite_point(self, lower, upper, t_end: float, *, per_axis: int = 9, n_times: int = 5):
+        """The first probe point where the value is not finite, as ``(q float64 [d], t, value)``,
+        or None. Probes: :func:`probe_points` (times only if the expression reads ``t``)."""
+        points, times = probe_points(lower, upper, t_end, per_axis, n_times)
+        for t in times if "t" in self.variables() else times[:1]:
+            values = self(points, float(t))
+            bad = np.flatnonzero(~np.isfinite(values))
+            if len(bad):
+                return points[bad[0]], float(t), float(values[bad[0]])
+        return None
+
+    def check_finite(self, lower, upper, t_end: float, where: str, *, per_axis: int = 9,
+                     n_times: int = 5) -> list[str]:
+        """Problems (empty, or one message) if the expression is not finite somewhere in the box
+        ``lower``, ``upper`` [d] [length] during [0, t_end] [time]; ``where`` names it, e.g.
+        ``"motions.flight.velocity[1]"``. Probes as :meth:`nonfinite_point`."""
+        hit = self.nonfinite_point(lower, upper, t_end, per_axis=per_axis, n_times=n_times)
+        if hit is None:
+            return []
+        q, t, value = hit
+        names = "xyz"[: len(np.atleast_1d(lower))]
+        return [f"{where} = {_show(self.text)} is not finite ({value}) at {_format_point(q, names, t)}"]
 
     def program(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Postfix bytecode ``(ops int64[n], args int64[n], consts float64[m])``."""
@@ -313,6 +489,130 @@ class Expression:
             np.array(args, dtype=np.int64),
             np.array(consts + [0.0], dtype=np.float64),
         )
+
+
+# ---- block code: several expressions evaluated over a block of lanes (points) at once
+
+# An operand is a register row (one value per lane), a constant, or the time t.
+K_ROW, K_CONST, K_TIME = 0, 1, 2
+N_AXES = 3  # x, y, z: rows 0, 1, 2 hold the lanes' coordinates (zeros beyond the dimension)
+# OP_CONST doubles as "move" in block code: dst = operand a (a result that is a leaf).
+OP_MOVE = OP_CONST
+
+
+@dataclass(frozen=True)
+class BlockProgram:
+    """Register code for :func:`eval_block`: expression ``k`` is instructions
+    ``code[start[k]:start[k + 1]]`` and leaves its lanes in row ``N_AXES + k``.
+
+    code : int64 [n_instr, 6], rows ``(op, dst, kind_a, a, kind_b, b)``; kinds are K_ROW (a row
+        of the register file), K_CONST (``consts[a]``) or K_TIME; opcodes as :func:`eval_program`.
+    start : int64 [n_expr + 1]; consts : float64 [n_consts + 1]; n_rows : rows the register file
+        ``float64 [n_rows, lanes]`` needs (coordinates, one result row per expression, scratch,
+        and two spare rows last for scalar operands);
+    reads : bool [N_AXES], the coordinate rows some instruction reads (the others need not be
+        filled). An expression given as None has no instructions (its result row is never written).
+    """
+
+    code: np.ndarray
+    start: np.ndarray
+    consts: np.ndarray
+    n_rows: int
+    reads: np.ndarray
+
+    @classmethod
+    def build(cls, expressions: Sequence[Expression | None]) -> BlockProgram:
+        n_out = len(expressions)
+        scratch = N_AXES + n_out
+        code: list[tuple[int, ...]] = []
+        consts: list[float] = []
+        start = [0]
+        deepest = 0
+
+        def emit(n: tuple, depth: int, dst: int | None) -> tuple[int, int]:
+            """Operand holding n's lanes; an interior node at ``depth`` writes one of the two scratch
+            rows of its level (or dst)."""
+            nonlocal deepest
+            kind = n[0]
+            if kind == "c" and dst is None:
+                consts.append(n[1])
+                return (K_CONST, len(consts) - 1)
+            if kind == "v" and dst is None:
+                axis = VARIABLES.index(n[1])
+                return (K_TIME, 0) if n[1] == "t" else (K_ROW, axis)
+            if kind in ("c", "v"):  # a leaf as a whole expression: moved into its result row
+                operands = [emit(n, depth, None)]
+                op = OP_MOVE
+            else:
+                operands, live = [], depth
+                for child in _children(n):
+                    operand = emit(child, live, None)
+                    operands.append(operand)
+                    if operand[0] == K_ROW and operand[1] >= scratch:
+                        live += 1  # a scratch row of this level is now taken
+                op = _opcode(n)
+            if dst is None:
+                # Two scratch rows per level: a node never writes the row it reads, so the lane
+                # loops need no aliasing fallback.
+                dst = scratch + 2 * depth
+                if (K_ROW, dst) in operands:
+                    dst += 1
+                deepest = max(deepest, depth + 1)
+            (ka, a), (kb, b) = operands[0], operands[1] if len(operands) > 1 else (K_CONST, 0)
+            code.append((op, dst, ka, a, kb, b))
+            return (K_ROW, dst)
+
+        for k, expr in enumerate(expressions):
+            if expr is not None:
+                emit(expr.tree, 0, N_AXES + k)
+            start.append(len(code))
+        code_array = np.array(code, dtype=np.int64).reshape(-1, 6)
+        reads = np.zeros(N_AXES, dtype=np.bool_)
+        for kind, row in ((code_array[:, 2], code_array[:, 3]), (code_array[:, 4], code_array[:, 5])):
+            reads[row[(kind == K_ROW) & (row < N_AXES)]] = True
+        return cls(
+            code=code_array,
+            start=np.array(start, dtype=np.int64),
+            consts=np.array(consts + [0.0], dtype=np.float64),
+            n_rows=scratch + 2 * deepest + 2,
+            reads=reads,
+        )
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def apply_op(op, a, b):
+    """The scalar value of opcode ``op`` (arithmetic or function) on a (and b for binary ones)."""
+    if op == OP_ADD:
+        return a + b
+    if op == OP_SUB:
+        return a - b
+    if op == OP_MUL:
+        return a * b
+    if op == OP_DIV:
+        return a / b
+    if op == OP_POW:
+        return a**b
+    if op == OP_NEG:
+        return -a
+    if op == OP_SIN:
+        return np.sin(a)
+    if op == OP_COS:
+        return np.cos(a)
+    if op == OP_TAN:
+        return np.tan(a)
+    if op == OP_EXP:
+        return np.exp(a)
+    if op == OP_LOG:
+        return np.log(a)
+    if op == OP_SQRT:
+        return np.sqrt(a)
+    if op == OP_TANH:
+        return np.tanh(a)
+    if op == OP_ABS:
+        return abs(a)
+    if op == OP_SIGN:
+        return np.sign(a)
+    return np.arctan2(a, b)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -329,46 +629,66 @@ def eval_program(ops, args, consts, q, t, stack):
             j = args[i]
             stack[sp] = t if j == 3 else (q[j] if j < d else 0.0)
             sp += 1
-        elif op == OP_NEG:
-            stack[sp - 1] = -stack[sp - 1]
-        elif op <= OP_POW:
+        elif op <= OP_POW or op == OP_ATAN2:
             b = stack[sp - 1]
-            a = stack[sp - 2]
             sp -= 1
-            if op == OP_ADD:
-                stack[sp - 1] = a + b
-            elif op == OP_SUB:
-                stack[sp - 1] = a - b
-            elif op == OP_MUL:
-                stack[sp - 1] = a * b
-            elif op == OP_DIV:
-                stack[sp - 1] = a / b
-            else:
-                stack[sp - 1] = a**b
-        elif op == 17:  # atan2, the only binary function
-            b = stack[sp - 1]
-            a = stack[sp - 2]
-            sp -= 1
-            stack[sp - 1] = np.arctan2(a, b)
+            stack[sp - 1] = apply_op(op, stack[sp - 1], b)
         else:
-            a = stack[sp - 1]
-            if op == 8:
-                r = np.sin(a)
-            elif op == 9:
-                r = np.cos(a)
-            elif op == 10:
-                r = np.tan(a)
-            elif op == 11:
-                r = np.exp(a)
-            elif op == 12:
-                r = np.log(a)
-            elif op == 13:
-                r = np.sqrt(a)
-            elif op == 14:
-                r = np.tanh(a)
-            elif op == 15:
-                r = abs(a)
-            else:
-                r = np.sign(a)
-            stack[sp - 1] = r
+            stack[sp - 1] = apply_op(op, stack[sp - 1], 0.0)
     return stack[0]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _operand(regs, kind, index, consts, t, n, spare):
+    """The lanes of an operand: its register row, or row ``spare`` filled with its scalar value."""
+    if kind == K_ROW:
+        return regs[index]
+    row = regs[spare]
+    v = consts[index] if kind == K_CONST else t
+    for j in range(n):
+        row[j] = v
+    return row
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def eval_block(code, lo, hi, consts, t, regs, n):
+    """Run instructions ``code[lo:hi]`` of a :class:`BlockProgram` on lanes ``0 .. n - 1`` of the
+    register file ``regs`` float64 [n_rows, >= n] at time ``t``; rows 0-2 must hold the lanes'
+    coordinates. Division by zero gives inf or nan as in numpy (error_model="numpy").
+
+    Each instruction is one loop over the lanes, so the dispatch on its opcode is paid once per
+    block. A scalar operand (a constant, t) is spread over one of the program's two spare rows
+    first, so every instruction is a loop over rows; + - * / (vectorised by LLVM), sin and cos
+    have their own loops, the rest go through :func:`apply_op`, the same scalar code as
+    :func:`eval_program`.
+    """
+    spare = regs.shape[0] - 2
+    for k in range(lo, hi):
+        op, dst, ka, ia, kb, ib = code[k, 0], code[k, 1], code[k, 2], code[k, 3], code[k, 4], code[k, 5]
+        out = regs[dst]
+        a = _operand(regs, ka, ia, consts, t, n, spare)
+        b = _operand(regs, kb, ib, consts, t, n, spare + 1)
+        if op == OP_MOVE:
+            for j in range(n):
+                out[j] = a[j]
+        elif op == OP_ADD:
+            for j in range(n):
+                out[j] = a[j] + b[j]
+        elif op == OP_SUB:
+            for j in range(n):
+                out[j] = a[j] - b[j]
+        elif op == OP_MUL:
+            for j in range(n):
+                out[j] = a[j] * b[j]
+        elif op == OP_DIV:
+            for j in range(n):
+                out[j] = a[j] / b[j]
+        elif op == OP_SIN:  # the commonest functions of fields skip apply_op's dispatch
+            for j in range(n):
+                out[j] = np.sin(a[j])
+        elif op == OP_COS:
+            for j in range(n):
+                out[j] = np.cos(a[j])
+        else:
+            for j in range(n):
+                out[j] = apply_op(op, a[j], b[j])
