@@ -34,6 +34,12 @@ def _foraging(t_end: float):
     )
 
 
+def _return_flight(t_end: float):
+    return adrswarm.load_scenario(ROOT / "examples" / "pollination-return.toml").replace(
+        time={"dt": 0.002, "t_end": t_end, "output_every": 0.5}
+    )
+
+
 def cases():
     """``{name: (scenario, model, seed, options)}``: small runs covering every model and method."""
     poll = _pollination(1.5)
@@ -46,8 +52,11 @@ def cases():
         "macro_paper": (_pollination(1.0), "macro", None, {"method": "paper"}),
         "macro_sph_rk2": (_pollination(1.0), "macro", None, {"method": "sph", "integrator": "rk2", "dt": 0.004}),
         "macro_fv_comoving": (poll, "macro", None, {"method": "fv"}),
-        "macro_fv_flux_wind": (wind, "macro", None, {"method": "fv", "fv": {"refine": 2}}),
-        "macro_fv_flux_foraging": (forage, "macro", None, {"method": "fv", "fv": {"refine": 2}}),
+        "macro_fv_flux_wind": (wind, "macro", None, {"method": "fv", "fv": {"refine": 2, "advection": "flux"}}),
+        "macro_fv_flux_foraging": (forage, "macro", None, {"method": "fv", "fv": {"refine": 2, "advection": "flux"}}),
+        "macro_fv_comoving_wind": (wind, "macro", None, {"method": "fv", "fv": {"refine": 4}}),
+        "macro_fv_comoving_foraging": (forage, "macro", None, {"method": "fv", "fv": {"refine": 2}}),
+        "macro_fv_comoving_return": (_return_flight(1.5), "macro", None, {"method": "fv", "fv": {"refine": 4}}),
         "wellmixed": (poll, "wellmixed", None, {}),
         "wellmixed_foraging": (forage, "wellmixed", None, {}),
     }

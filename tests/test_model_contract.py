@@ -83,14 +83,13 @@ def test_cf_metadata(name, results, tmp_path):
 
 @pytest.mark.parametrize("name", IMPLEMENTATIONS)
 def test_conservation(name, results):
-    """Robots only change task and flowers only change state: B0+..+B3, U1+P1 and U2+P2 keep
-    their mass (no robot reaches an open side in 0.6 s). Micro counts are integers, so exact."""
+    """Robots only change task and flowers only change state: B0+..+B3 (inside plus what left
+    through an open side), U1+P1 and U2+P2 keep their mass. Micro counts are integers, so exact."""
     ds = results[name]
     mass = ds["mass"]
-    # The flux scheme records what its outflow and its discrete diffusion tails carried off the
-    # grid (all species together): robots may only lose that much.
+    # The FV grids are sized so that almost nothing spreads off them; they record what did.
     lost = float(ds.attrs.get("fv_mass_lost_off_grid", 0.0))
-    robots = mass.sel(species=["B0", "B1", "B2", "B3"]).sum("species").values
+    robots = (mass + ds["left"]).sel(species=["B0", "B1", "B2", "B3"]).sum("species").values
     assert abs(robots[-1] + lost - robots[0]) <= 1e-12 * robots[0]
     assert np.all(np.diff(robots) <= 1e-12 * robots[0]) and lost <= 1e-6 * robots[0]
     for group in (["U1", "P1"], ["U2", "P2"]):

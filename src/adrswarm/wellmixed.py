@@ -13,7 +13,7 @@ import xarray as xr
 from scipy.integrate import solve_ivp
 
 from adrswarm.options.wellmixed import WellMixedOptions
-from adrswarm.result import make_result
+from adrswarm.result import left_variable, make_result
 
 __all__ = ["check", "run", "initial_state"]
 
@@ -63,4 +63,5 @@ def run(scenario, *, seed=None, progress=False, options: WellMixedOptions) -> xr
         options=options.model_dump(),
         seed=None,
         wall_time=wall,
+        extra_vars={"left": left_variable(np.zeros_like(x))},  # no space, nothing leaves
     )

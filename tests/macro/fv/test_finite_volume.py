@@ -137,9 +137,10 @@ def test_reflecting_walls_conserve_mass_and_both_schemes_agree():
     fl = run(sc, options=fv_options(refine=8, advection="flux"))
     assert co.attrs["fv_scheme"] == "comoving"
     np.testing.assert_allclose(co["mass"].sel(species="A").values, 0.5, rtol=1e-12)
-    # the flux scheme's open ends absorb: what is left plus what left is the initial mass
-    final = float(fl["mass"].sel(species="A").isel(time=-1))
-    assert final + fl.attrs["fv_mass_lost_off_grid"] == pytest.approx(0.5, rel=1e-12)
+    # open ends absorb: what is inside plus what left is the initial mass
+    for ds in (co, fl):
+        final = float(ds["mass"].sel(species="A").isel(time=-1) + ds["left"].sel(species="A").isel(time=-1))
+        assert final == pytest.approx(0.5, rel=1e-12)
     # Across the flow only diffusion acts: the x-integrated profile is the box [0, 0.5) between
     # mirrors at y = 0 and y = 2, i.e. the boxes [4j - 0.5, 4j + 0.5) of the method of images.
     edges = np.linspace(0.0, 2.0, 5)
@@ -205,10 +206,9 @@ def test_pollination_conserves_robots_and_flowers():
 
 def test_bad_configurations_are_refused_before_work():
     sc = line_scenario(velocity="0.5 * x")
-    with pytest.raises(ValueError, match="advection = 'comoving' is not possible"):
-        plan(sc, fv_options(advection="comoving"))
+    assert plan(sc, fv_options()).scheme == "comoving"  # any field: the residual is remapped
     with pytest.raises(ValueError, match="courant must be <= 1 for the flux scheme"):
-        plan(sc, fv_options(courant=2.0))
+        plan(sc, fv_options(advection="flux", courant=2.0))
     fast = pollination("par1", t_end=1.0, k=1e4)
     with pytest.raises(ValueError, match="too long for the reaction rates"):
         plan(fast, fv_options())
@@ -216,7 +216,8 @@ def test_bad_configurations_are_refused_before_work():
         fv_options(refine=0)
 
 
-def test_robots_released_by_a_stationary_source_use_the_flux_scheme():
+@pytest.mark.parametrize("advection", ["comoving", "flux"])
+def test_robots_released_by_a_stationary_source(advection):
     # H -> H + A: a stationary hive releases mobile A at rate k H; A's mass grows as k M_H t.
     sc = Scenario.from_dict(
         {
@@ -232,14 +233,12 @@ def test_robots_released_by_a_stationary_source_use_the_flux_scheme():
             "output": {"cells": [20]},
         }
     )
-    p = plan(sc, fv_options())
-    assert p.scheme == "flux" and "mobile species from stationary" in p.reason
-    with pytest.raises(ValueError, match="'comoving' is not possible"):
-        plan(sc, fv_options(advection="comoving"))
-    ds = run(sc, options=fv_options(refine=2))
-    # what is left plus what diffused out through the open upstream end (~1e-9)
-    made = float(ds["mass"].sel(species="A").isel(time=-1)) + ds.attrs["fv_mass_lost_off_grid"]
-    assert made == pytest.approx(0.5 * 2.0, rel=1e-12)
+    # the co-moving robot grid covers the whole domain as seen from its frame over the run
+    ds = run(sc, options=fv_options(refine=2, advection=advection))
+    assert ds.attrs["fv_scheme"] == advection
+    # what is inside plus what left through the open sides is what the source made
+    made = float(ds["mass"].sel(species="A").isel(time=-1) + ds["left"].sel(species="A").isel(time=-1))
+    assert made + ds.attrs["fv_mass_lost_off_grid"] == pytest.approx(0.5 * 2.0, rel=1e-12)
 
 
 def test_three_dimensional_pulse_with_fractional_shifts():
@@ -263,7 +262,9 @@ def test_three_dimensional_pulse_with_fractional_shifts():
     for refine in (4, 8):
         ds = run(sc, options=fv_options(refine=refine, courant=0.6))
         assert ds["concentration"].dims == ("time", "species", "z", "y", "x")
-        np.testing.assert_allclose(ds["mass"].sel(species="A").values, 1.0, rtol=1e-12)
+        inside, left = ds["mass"].sel(species="A").values, ds["left"].sel(species="A").values
+        np.testing.assert_allclose(inside + left, 1.0, rtol=1e-12)
+        assert left.max() < 1e-9  # the lattice heat kernel's far tail at the open sides
         ex = [exact_box_cell_averages(edges, box["lower"][a], box["upper"][a], v[a], D, t_end) for a in range(3)]
         exact = ex[2][:, None, None] * ex[1][None, :, None] * ex[0][None, None, :]
         got = ds["concentration"].sel(species="A").isel(time=-1).values

@@ -1,31 +1,57 @@
-r"""The co-moving finite-volume scheme: one uniform velocity shared by every mobile species.
+r"""The co-moving finite-volume scheme: one robot grid per motion, each moving with its motion.
 
-Stationary species live on a fixed grid of cell size ``h`` over the domain; mobile species on a
-grid of the same cell size that moves with ``v``, so advection is exact: after time ``t`` the robot
-grid sits ``v t / h`` cells further on, a whole number plus a fraction ``f``. Diffusion on the
-moving grid is exact (:class:`~adrswarm.macro.fv.diffusion.ExactDiffusion`). Reactions couple the
-two grids through their overlaps: a robot cell covers fixed cells with volume fractions ``1 - f``
-and ``f`` per axis, and each overlap reacts with its own pair of cell values, so reaction terms
-are exact integrals of the piecewise-constant fields and every conservation law of the
-stoichiometry holds to rounding. Transport and reactions are split (Strang by default).
+Stationary species live on a fixed grid of cell size ``h`` over the domain. The species of each
+motion live on a robot grid of the same cell size that moves rigidly with the motion's frame
+(:class:`~adrswarm.macro.fv.frames.Frame`): for a uniform velocity, constant or not, advection is
+then exact; for a velocity varying in space the grid follows the swarm's centre and only the
+residual velocity is left to transport, by conservative swept-region remaps along each axis
+(:func:`~adrswarm.macro.fv.compiled.remap_last_axis`, any displacement, axes alternated).
+Diffusion on every grid is exact (:class:`~adrswarm.macro.fv.diffusion.ExactDiffusion`).
+
+Reactions couple the grids through their common overlap: on each axis the cell faces of the
+fixed grid and of every robot grid cut a fixed cell into pieces, and each piece reacts with its
+own cell values (one per grid), so the reaction terms are exact integrals of the
+piecewise-constant fields, robots may change motion (a product on another grid lands in the cell
+that covers the piece), and every conservation law of the stoichiometry holds to rounding. The
+pieces are swept symmetrically; transport and reactions are split (Strang by default).
+
+Open sides absorb: a robot cell whose centre has crossed one is removed and its mass added to
+``left``, as the micro model freezes a robot that crosses (docs/model.md 9).
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
 
 from adrswarm.macro.fv import compiled as _k
 from adrswarm.macro.fv.diffusion import ExactDiffusion, heat_stencil
+from adrswarm.macro.fv.frames import Frame
 from adrswarm.macro.fv.grid import block_mean, pad3, refined_initial
 from adrswarm.macro.fv.plan import Plan
 from adrswarm.macro.fv.reactions import split_network
-from adrswarm.numerics import OPEN, PERIODIC, TABLEAUX, boundary_codes
+from adrswarm.numerics import OPEN, PERIODIC, REFLECTING, TABLEAUX, boundary_codes
 
 __all__ = ["ComovingSolver"]
 
 _SNAP = 1e-9  # fractions of a cell closer than this to a face are put on it (a 1e-9 h shift)
+
+
+class _Grid:
+    """One motion's robot grid: its species (a contiguous block of the robot array), frame,
+    initial offset ``off0`` [3] (robot cell i covers fixed cell off0 + i at t = 0), box and
+    diffusion."""
+
+    def __init__(self, name, members, frame, off0):
+        self.name, self.members, self.frame = name, members, frame
+        self.off0 = off0
+        self.lo = members[0]
+        self.hi = members[-1] + 1
+        self.box_lo = np.zeros(3, dtype=np.int64)
+        self.box_hi = np.zeros(3, dtype=np.int64)
+        self.diffusion = None
 
 
 class ComovingSolver:
@@ -36,63 +62,133 @@ class ComovingSolver:
         self.dim = d = scenario.dim
         self.refine = fv.refine
         names = scenario.species_names
-        self.is_mob = np.array([scenario.motion_of(s) is not None for s in names], dtype=bool)
-        self.net = split_network(scenario.network, self.is_mob)
+        motion_of = [scenario.species[i].motion for i in range(len(names))]
+        mobile = [i for i, m in enumerate(motion_of) if m is not None]
+        motions = list(dict.fromkeys(motion_of[i] for i in mobile))
+        order = sorted(mobile, key=lambda i: motions.index(motion_of[i]))  # robot array: grouped by motion
+        self.is_mob = np.array([m is not None for m in motion_of], dtype=bool)
+        self.net = split_network(scenario.network, self.is_mob, mobile_order=order)
         self.h = pad3(p.cell_size, 1.0)
         self.nfix = pad3([c * fv.refine for c in scenario.grid.cells], 1).astype(np.int64)
-        self.v = pad3(p.velocity, 0.0)
         self.mode = boundary_codes([lo for lo, _ in scenario.domain.boundaries()], pad_to=3)
         self.periodic = (self.mode == PERIODIC).astype(np.int64)
-        self.D = scenario.diffusion()[self.is_mob]
+        self.open_axis = (self.mode == OPEN) & (np.arange(3) < d)
         self.fixed_volume = float(np.prod(self.h[:d]))
         self.rk_c, self.rk_b = TABLEAUX[fv.reaction_integrator].arrays()
         self.splitting = fv.splitting
-
-        x0 = refined_initial(scenario, fv.refine)  # [ns, NZ, NY, NX]
-        mob0 = x0[self.is_mob]
-        self.fix = np.ascontiguousarray(x0[~self.is_mob])
-        top = float(mob0.max(initial=0.0))
-        self.threshold = fv.threshold * top
-        spread = math.sqrt(2.0 * float(self.D.max(initial=0.0)) * scenario.time.t_end)
-        self.off0 = np.zeros(3, dtype=np.int64)
-        nrob = np.ones(3, dtype=np.int64)
-        support = np.argwhere(mob0.sum(axis=0) > 0) if mob0.size else np.zeros((0, 3), dtype=np.int64)
-        for a in range(d):
-            ax = 2 - a  # array axis of spatial axis a
-            if self.mode[a] != OPEN:
-                nrob[a] = self.nfix[a]
-                continue
-            lo, hi = (support[:, ax].min(), support[:, ax].max() + 1) if len(support) else (0, 1)
-            # On coarse cells the discrete kernel's tail is heavier than the Gaussian's: also reach
-            # where exp(D t_end L_h), the whole run's diffusion, falls below 1e-16.
-            whole_run = heat_stencil(float(self.D.max(initial=0.0)) * scenario.time.t_end / self.h[a] ** 2, 1e-16)
-            m = max(int(math.ceil(fv.margin * spread / self.h[a])), (len(whole_run) - 1) // 2) + 2
-            self.off0[a] = lo - m
-            nrob[a] = hi - lo + 2 * m
-        self.nrob = nrob
-        self.rob = np.zeros((int(self.is_mob.sum()), nrob[2], nrob[1], nrob[0]))
-        src = [slice(None)] + [slice(None)] * 3
-        dst = [slice(None)] + [slice(None)] * 3
-        for a in range(3):
-            ax = 3 - a
-            lo = self.off0[a]
-            n = min(self.nfix[a], lo + nrob[a]) - max(0, lo)
-            src[ax] = slice(max(0, lo), max(0, lo) + n)
-            dst[ax] = slice(max(0, -lo), max(0, -lo) + n)
-        self.rob[tuple(dst)] = mob0[tuple(src)]
-        self.mass_lost = 0.0  # robot mass diffused off the robot grid's open edges
-        self.stationary_lost = np.zeros(self.fix.shape[0])
-        self.box_lo = np.zeros(3, dtype=np.int64)
-        self.box_hi = nrob.copy()
-        self._rebox(self.box_lo, self.box_hi)
-        self.diffusion = ExactDiffusion(self.D, self.h, d, self.mode, nrob)
+        self.lower = np.asarray(scenario.domain.lower, dtype=np.float64)
         self.dt = p.dt_max
         self.k = 0  # whole steps taken
+        t_end = scenario.time.t_end
+        self.t_end = t_end
+
+        x0 = refined_initial(scenario, fv.refine)  # [ns, NZ, NY, NX]
+        self.fix = np.ascontiguousarray(x0[~self.is_mob])
+        self.D = scenario.diffusion()[order]
+        top = float(x0[self.is_mob].max(initial=0.0))
+        self.threshold = fv.threshold * top
+        moving_axes = [self.mode[a] != REFLECTING for a in range(d)]
+
+        # Each motion's frame, and how far its grid must reach on each open axis.
+        net = scenario.network
+        knots = np.linspace(0.0, t_end, max(2, math.ceil(t_end / self.dt) + 1))
+        specs = []
+        for motion in motions:
+            members = [order.index(i) for i in order if motion_of[i] == motion]
+            species = [order[m] for m in members]
+            field = scenario.motions[motion].field
+            mass0 = x0[species].sum(axis=0)  # [NZ, NY, NX]
+            start = self._centre_of_mass(mass0) if mass0.sum() > 0 else None
+            frame = Frame(field, d, moving_axes, start, self.dt, t_end)
+            created_elsewhere = any(
+                any(net.stoich[r, s] > 0 for s in species) and not any(q in species for q in net.reactants[r] if q >= 0)
+                for r in range(net.n_reactions)
+            )
+            specs.append((motion, members, frame, mass0, created_elsewhere))
+
+        off0s, sizes = [], []
+        for _, members, frame, mass0, created_elsewhere in specs:
+            D = float(scenario.diffusion()[[order[m] for m in members]].max(initial=0.0))
+            lo_x, hi_x = frame.reach(knots)
+            travel = self._residual_speed(frame, t_end) * t_end if not frame.exact else np.zeros(3)
+            off0 = np.zeros(3, dtype=np.int64)
+            size = np.ones(3, dtype=np.int64)
+            support = np.argwhere(mass0 > 0)
+            for a in range(d):
+                ax = 2 - a
+                if self.mode[a] != OPEN:
+                    off0[a], size[a] = 0, self.nfix[a]
+                    continue
+                # the domain seen from the frame over the run: robots past it have left
+                img_lo = math.floor(-hi_x[a] / self.h[a]) - 2
+                img_hi = math.ceil(self.nfix[a] - lo_x[a] / self.h[a]) + 2
+                if created_elsewhere or len(support) == 0:
+                    lo, hi = img_lo, img_hi
+                else:
+                    spread = math.sqrt(2.0 * D * t_end)
+                    whole_run = heat_stencil(D * t_end / self.h[a] ** 2, 1e-16)
+                    m = max(int(math.ceil(fv.margin * spread / self.h[a])), (len(whole_run) - 1) // 2) + 2
+                    m += int(math.ceil(travel[a] / self.h[a]))
+                    lo = max(int(support[:, ax].min()) - m, img_lo)
+                    hi = min(int(support[:, ax].max()) + 1 + m, img_hi)
+                off0[a], size[a] = lo, max(hi - lo, 1)
+            off0s.append(off0)
+            sizes.append(size)
+        self.nrob = np.max(np.array(sizes), axis=0) if sizes else np.ones(3, dtype=np.int64)
+        self.rob = np.zeros((len(order), self.nrob[2], self.nrob[1], self.nrob[0]))
+        self.grids = []
+        for (motion, members, frame, _, _), off0 in zip(specs, off0s):
+            g = _Grid(motion, members, frame, off0)
+            for m in members:
+                self._place(self.rob[m], x0[order[m]], off0)
+            g.diffusion = ExactDiffusion(self.D[g.lo : g.hi], self.h, d, self.mode, self.nrob)
+            g.box_lo, g.box_hi = np.zeros(3, dtype=np.int64), self.nrob.copy()
+            self.grids.append(g)
+        self.grid_of = np.zeros(len(order), dtype=np.int64)
+        for gi, g in enumerate(self.grids):
+            self.grid_of[g.lo : g.hi] = gi
+            self._rebox(g, np.zeros(3, dtype=np.int64), self.nrob)
+        self.mass_lost = 0.0  # robot mass that spread off a robot grid's ends (sized so it stays ~0)
+        self.lost_products = np.zeros(len(order))  # products on a grid with no cell there
+        self.left = np.zeros(len(order))  # robot mass that crossed an open side [summed concentration]
+        self._dep_cache: dict = {}
 
     # ---- geometry
-    def offset(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Robot cell i covers fixed cells n0 + i (fraction 1 - frac) and n0 + i + 1 (frac)."""
-        off = self.off0 + self.v * t / self.h
+    def _centre_of_mass(self, mass) -> np.ndarray:
+        total = mass.sum()
+        centre = np.zeros(self.dim)
+        for a in range(self.dim):
+            ax = 2 - a
+            coords = self.lower[a] + self.h[a] * (np.arange(mass.shape[ax]) + 0.5)
+            profile = mass.sum(axis=tuple(b for b in range(3) if b != ax))
+            centre[a] = float((profile * coords).sum() / total)
+        return centre
+
+    def _residual_speed(self, frame, t_end) -> np.ndarray:
+        """max |u_a| [length/time, (x, y, z)] over the domain (9 points per axis) and 9 times."""
+        lo, hi = self.lower, self.lower + self.h[: self.dim] * self.nfix[: self.dim]
+        axes = [np.linspace(lo[a], hi[a], 9) for a in range(self.dim)]
+        pts = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
+        out = np.zeros(3)
+        for t in np.linspace(0.0, t_end, 9):
+            for a in range(self.dim):
+                u = frame.residual(pts - frame.offset(t)[: self.dim], t, a)
+                out[a] = max(out[a], float(np.max(np.abs(u))))
+        return out
+
+    def _place(self, dst, src, off0) -> None:
+        """Copy fixed-grid field ``src`` [NZ, NY, NX] into robot array ``dst`` at offset ``off0``."""
+        s_idx, d_idx = [], []
+        for a in (2, 1, 0):
+            lo = off0[a]
+            n = min(self.nfix[a], lo + self.nrob[a]) - max(0, lo)
+            s_idx.append(slice(max(0, lo), max(0, lo) + max(n, 0)))
+            d_idx.append(slice(max(0, -lo), max(0, -lo) + max(n, 0)))
+        dst[tuple(d_idx)] = src[tuple(s_idx)]
+
+    def position(self, g: _Grid, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Robot cell i of ``g`` covers fixed cells n0 + i (fraction 1 - frac) and n0 + i + 1."""
+        off = g.off0 + g.frame.offset(t) / self.h
         n0 = np.floor(off).astype(np.int64)
         frac = off - n0
         up = frac > 1.0 - _SNAP
@@ -101,66 +197,191 @@ class ComovingSolver:
         n0 = np.where(self.periodic == 1, n0 % self.nfix, n0)
         return n0, frac
 
-    def corners(self, t: float) -> list[tuple[np.ndarray, float]]:
-        """The overlaps at time ``t`` as (shift [3], volume fraction): robot cell i meets fixed
-        cell ``shift + i`` for each of the up to 2^d corners of nonzero fraction."""
-        n0, frac = self.offset(t)
+    def pieces(self, t: float) -> list[tuple[np.ndarray, float]]:
+        """The common overlap of every grid at ``t``: (offs int64 [G, 3], volume fraction) per
+        piece; on a piece, fixed cell j meets robot cell ``j + offs[g]`` of grid g."""
+        placed = [self.position(g, t) for g in self.grids]
+        per_axis = []
+        for a in range(3):
+            cuts = sorted({0.0, 1.0} | {float(f[a]) for _, f in placed if 0.0 < f[a] < 1.0})
+            axis = []
+            for b0, b1 in zip(cuts[:-1], cuts[1:]):
+                mid = 0.5 * (b0 + b1)
+                shifts = [-n0[a] - (1 if mid < f[a] else 0) for n0, f in placed]
+                axis.append((b1 - b0, shifts))
+            per_axis.append(axis)
         out = []
-        for corner in np.ndindex(2, 2, 2):
-            w = 1.0
-            for a in range(3):
-                w *= float(frac[a]) if corner[a] else 1.0 - float(frac[a])
-            if w > 0.0:
-                out.append((n0 + np.array(corner, dtype=np.int64), w))
+        for combo in itertools.product(*per_axis):
+            w = math.prod(c[0] for c in combo)
+            offs = np.array([[combo[a][1][g] for a in range(3)] for g in range(len(self.grids))], dtype=np.int64)
+            out.append((offs, w))
         return out
 
-    def _rebox(self, lo, hi):
+    def _rebox(self, g: _Grid, lo=None, hi=None) -> None:
+        """Shrink ``g``'s box to its cells above the threshold, searching ``lo..hi`` (default:
+        the current box, which must hold every nonzero cell)."""
+        lo = g.box_lo if lo is None else np.maximum(lo, 0)
+        hi = g.box_hi if hi is None else np.minimum(hi, self.nrob)
         out_lo, out_hi = np.zeros(3, dtype=np.int64), np.zeros(3, dtype=np.int64)
-        _k.active_box(self.rob, lo, hi, self.threshold, out_lo, out_hi)
-        self.box_lo, self.box_hi = out_lo, out_hi
+        _k.active_box(self.rob[g.lo : g.hi], lo.astype(np.int64), hi.astype(np.int64), self.threshold, out_lo, out_hi)
+        g.box_lo, g.box_hi = out_lo, out_hi
+
+    def _fixed_box(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The fixed cells any grid's active box meets at ``t`` (all of a wrapped axis)."""
+        lo, hi = self.nfix.copy(), np.zeros(3, dtype=np.int64)
+        for g in self.grids:
+            if np.any(g.box_hi <= g.box_lo):
+                continue
+            n0, _ = self.position(g, t)
+            lo = np.minimum(lo, n0 + g.box_lo)
+            hi = np.maximum(hi, n0 + g.box_hi + 1)
+        for a in range(3):
+            if self.mode[a] != OPEN or self.net.mobile.any_source:  # a source may lie anywhere
+                lo[a], hi[a] = 0, self.nfix[a]
+        return np.maximum(lo, 0), np.minimum(hi, self.nfix)
 
     # ---- operators
-    def diffuse(self, dt: float) -> None:
-        if self.rob.shape[0] == 0 or not np.any(self.D > 0):
+    def transport(self, t: float, dt: float, parity: int) -> None:
+        """Residual advection, diffusion and absorption of every grid over [t, t + dt]."""
+        for g in self.grids:
+            if np.any(g.box_hi <= g.box_lo):
+                continue
+            if not g.frame.exact:
+                axes = list(range(self.dim))
+                for a in axes if parity == 0 else axes[::-1]:
+                    self._remap(g, a, t, dt)
+                self._rebox(g)
+            if np.any(self.D[g.lo : g.hi] > 0):
+                lo, hi = g.box_lo.copy(), g.box_hi.copy()
+                self.mass_lost += g.diffusion.apply(self.rob[g.lo : g.hi], lo, hi, dt) * self.fixed_volume
+                g.box_lo, g.box_hi = lo, hi
+            self._absorb(g, t + dt)
+            self._rebox(g)
+
+    def _absorb(self, g: _Grid, t: float) -> None:
+        if not self.open_axis.any():
             return
-        lo, hi = self.box_lo.copy(), self.box_hi.copy()
-        if np.any(hi <= lo):
-            return
-        self.mass_lost += self.diffusion.apply(self.rob, lo, hi, dt) * self.fixed_volume
-        self._rebox(lo, hi)
+        n0, frac = self.position(g, t)
+        left = np.zeros(g.hi - g.lo)
+        _k.absorb(self.rob[g.lo : g.hi], g.box_lo, g.box_hi, n0 + frac + 0.5, self.nfix, self.open_axis, left)
+        self.left[g.lo : g.hi] += left
+
+    def _remap(self, g: _Grid, a: int, t: float, dt: float) -> None:
+        """Transport grid ``g`` along axis ``a`` by its residual velocity over [t, t + dt]."""
+        static = not g.frame.field.is_time_dependent and g.frame.kind == "fixed"
+        key = (id(g), a, dt)
+        if static and key in self._dep_cache:
+            dep, f_lo, f_hi = self._dep_cache[key]
+        else:
+            if static or self.mode[a] == PERIODIC:
+                box_lo, box_hi = np.zeros(3, dtype=np.int64), self.nrob.copy()
+            else:
+                box_lo, box_hi = g.box_lo, g.box_hi
+            dep, f_lo, f_hi = self._departures(g, a, t, dt, box_lo, box_hi)
+            if static:
+                self._dep_cache[key] = (dep, f_lo, f_hi)
+        view = self.rob[g.lo : g.hi]
+        # bring axis ``a`` last: (s, z, y, x) -> x last already; y: (s, z, x, y); z: (s, y, x, z)
+        order = {0: (0, 1, 2, 3), 1: (0, 1, 3, 2), 2: (0, 2, 3, 1)}[a]
+        lines = view.transpose(order)
+        scratch = np.zeros(lines.shape[1] * lines.shape[2])
+        mode = self.mode[a]
+        for s in range(lines.shape[0]):
+            work = np.ascontiguousarray(lines[s])
+            self.mass_lost += _k.remap_last_axis(work, dep, f_lo, f_hi, mode, scratch) * self.fixed_volume
+            lines[s] = work
+        if f_hi > f_lo:  # the faces f_lo..f_hi - 1 may have filled cells f_lo - 1 .. f_hi - 1
+            g.box_lo[a] = min(g.box_lo[a], max(f_lo - 1, 0))
+            g.box_hi[a] = max(g.box_hi[a], min(f_hi, self.nrob[a]))
+
+    def _departures(self, g: _Grid, a: int, t: float, dt: float, box_lo, box_hi):
+        """Departure distances [cells] of the faces along axis ``a`` (array [.., .., n + 1] in the
+        layout of :meth:`_remap`) over [t, t + dt], by the midpoint rule backwards in time."""
+        d = self.dim
+        n = int(self.nrob[a])
+        # faces that can carry flux: the box and how far the residual reaches in one step
+        reach = int(math.ceil(self._max_residual(g, a) * dt / self.h[a])) + 2
+        if self.mode[a] == PERIODIC:
+            f_lo, f_hi = 0, n + 1
+        else:
+            f_lo, f_hi = max(0, int(box_lo[a]) - reach), min(n + 1, int(box_hi[a]) + reach + 1)
+        trans = {0: (2, 1), 1: (2, 0), 2: (1, 0)}[a]  # transverse axes of the line layout, in order
+        dep = np.zeros((self.nrob[trans[0]], self.nrob[trans[1]], n + 1))
+        ranges = []
+        for b in trans:
+            if b < d and self.mode[b] != PERIODIC:
+                ranges.append(np.arange(int(box_lo[b]), int(box_hi[b])))
+            else:
+                ranges.append(np.arange(int(self.nrob[b])))
+        faces = np.arange(f_lo, f_hi)
+        if faces.size == 0 or any(r.size == 0 for r in ranges):
+            return dep, f_lo, f_lo
+        mesh = np.meshgrid(ranges[0], ranges[1], faces, indexing="ij")
+        xi = np.zeros((mesh[0].size, d))
+        for b, idx in zip(trans + (a,), mesh):
+            if b >= d:
+                continue
+            centre = 0.0 if b == a else 0.5
+            xi[:, b] = self.lower[b] + self.h[b] * (g.off0[b] + idx.ravel() + centre)
+        u1 = g.frame.residual(xi, t + dt, a)
+        mid = xi.copy()
+        mid[:, a] -= 0.5 * dt * u1
+        u2 = g.frame.residual(mid, t + 0.5 * dt, a)
+        dist = (dt * u2 / self.h[a]).reshape(mesh[0].shape)
+        if self.mode[a] == REFLECTING:
+            dist[..., faces == 0] = 0.0
+            dist[..., faces == n] = 0.0
+        i0 = ranges[0][:, None, None]
+        i1 = ranges[1][None, :, None]
+        dep[i0, i1, faces[None, None, :]] = dist
+        if self.mode[a] == PERIODIC:
+            dep[..., n] = dep[..., 0]
+        return dep, f_lo, f_hi
+
+    def _max_residual(self, g: _Grid, a: int) -> float:
+        cache = self._dep_cache.setdefault(("max", id(g)), {})
+        if a not in cache:
+            cache[a] = self._residual_speed(g.frame, self.t_end)[a]
+        return cache[a]
 
     def react(self, t: float, tau: float) -> None:
-        """Reactions for ``tau`` [time] at the robot grid's position at time ``t``.
-
-        With the robot grid on whole cells each robot cell meets one fixed cell; otherwise the
-        overlaps of the 2^d corners are swept symmetrically (half steps forward, then back), which
-        keeps the step second order and every sweep cell by cell.
-        """
+        """Reactions for ``tau`` [time] at the grids' positions at time ``t``, the pieces swept
+        symmetrically (half steps forward, then back: second order, each sweep cell by cell)."""
         if self.net.n_reactions == 0 or tau <= 0:
             return
         if self.net.fixed.rx.size:
             _k.react_fixed_rk(self.fix, 0.5 * tau, self.rk_c, self.rk_b, self.net.fixed)
-        if self.net.mobile.rx.size and np.all(self.box_hi > self.box_lo):
-            corners = self.corners(t)
-            sweep = [(c, w, 0.5 * tau) for c, w in corners[:-1]]
-            sweep = sweep + [(corners[-1][0], corners[-1][1], tau)] + sweep[::-1]
-            for shift, w, step in sweep:
-                _k.react_cells_rk(
-                    self.rob,
-                    self.fix,
-                    self.stationary_lost,
-                    self.box_lo,
-                    self.box_hi,
-                    shift,
-                    self.nfix,
-                    self.periodic,
-                    step,
-                    w,
-                    self.rk_c,
-                    self.rk_b,
-                    self.threshold,
-                    self.net.mobile,
-                )
+        active = any(np.all(g.box_hi > g.box_lo) for g in self.grids) or self.net.mobile.any_source
+        if self.net.mobile.rx.size and active:
+            j_lo, j_hi = self._fixed_box(t)
+            if np.all(j_hi > j_lo):
+                pieces = self.pieces(t)
+                sweep = [(o, w, 0.5 * tau) for o, w in pieces[:-1]]
+                sweep = sweep + [(pieces[-1][0], pieces[-1][1], tau)] + sweep[::-1]
+                for offs, w, step in sweep:
+                    _k.react_pieces_rk(
+                        self.rob,
+                        self.fix,
+                        self.lost_products,
+                        self.grid_of,
+                        offs,
+                        self.periodic,
+                        j_lo,
+                        j_hi,
+                        step,
+                        w,
+                        self.rk_c,
+                        self.rk_b,
+                        self.threshold,
+                        self.net.mobile,
+                    )
+                if len(self.grids) > 1 or self.net.mobile.any_source:  # products may lie outside a box
+                    for g in self.grids:
+                        n0, _ = self.position(g, t)
+                        lo = np.minimum(np.where(g.box_hi > g.box_lo, g.box_lo, self.nrob), j_lo - n0 - 1)
+                        hi = np.maximum(g.box_hi, j_hi - n0 + 1)
+                        wrapped = self.mode != OPEN
+                        self._rebox(g, np.where(wrapped, 0, lo), np.where(wrapped, self.nrob, hi))
         if self.net.fixed.rx.size:
             _k.react_fixed_rk(self.fix, 0.5 * tau, self.rk_c, self.rk_b, self.net.fixed)
 
@@ -169,32 +390,53 @@ class ComovingSolver:
         fixed = block_mean(self.fix, self.refine, self.dim)
         coarse = fixed.shape[1:]
         mob = np.zeros((self.rob.shape[0],) + coarse)
-        for shift, w in self.corners(t):
-            _k.deposit(self.rob, shift, w, self.nfix, self.periodic, self.refine, mob)
+        for g in self.grids:
+            n0, frac = self.position(g, t)
+            for corner in np.ndindex(2, 2, 2):
+                w = math.prod(float(frac[a]) if corner[a] else 1.0 - float(frac[a]) for a in range(3))
+                if w > 0.0:
+                    shift = n0 + np.array(corner, dtype=np.int64)
+                    _k.deposit_clamped(
+                        self.rob[g.lo : g.hi],
+                        g.box_lo,
+                        g.box_hi,
+                        shift,
+                        w,
+                        self.nfix,
+                        self.periodic,
+                        self.refine,
+                        mob[g.lo : g.hi],
+                    )
         out = np.empty((len(self.is_mob),) + coarse)
-        out[self.is_mob] = mob
+        out[self.is_mob] = mob[self.net_order_inverse()]
         out[~self.is_mob] = fixed
         return out.reshape((len(self.is_mob),) + coarse[3 - self.dim :])
 
+    def net_order_inverse(self) -> np.ndarray:
+        """Robot-array rows in the scenario's order of mobile species."""
+        return self.net.mobile_rows
+
     def masses(self) -> np.ndarray:
         m = np.zeros(len(self.is_mob))
-        m[self.is_mob] = self.rob.sum(axis=(1, 2, 3)) * self.fixed_volume
+        m[self.is_mob] = (self.rob.sum(axis=(1, 2, 3)) * self.fixed_volume)[self.net.mobile_rows]
         m[~self.is_mob] = self.fix.sum(axis=(1, 2, 3)) * self.fixed_volume
         return m
 
+    def left_mass(self) -> np.ndarray:
+        """Mass that left through open sides, per species [mass] (stationary species: 0)."""
+        out = np.zeros(len(self.is_mob))
+        out[self.is_mob] = (self.left * self.fixed_volume)[self.net.mobile_rows]
+        return out
+
     # ---- time stepping
     def _state(self):
-        return (
-            self.rob.copy(),
-            self.fix.copy(),
-            self.box_lo.copy(),
-            self.box_hi.copy(),
-            self.mass_lost,
-            self.stationary_lost.copy(),
-        )
+        boxes = [(g.box_lo.copy(), g.box_hi.copy()) for g in self.grids]
+        return (self.rob.copy(), self.fix.copy(), boxes, self.mass_lost, self.left.copy(), self.lost_products.copy())
 
     def _restore(self, state) -> None:
-        self.rob, self.fix, self.box_lo, self.box_hi, self.mass_lost, self.stationary_lost = state
+        self.rob, self.fix, boxes, self.mass_lost, self.left, self.lost_products = state
+        for g, (lo, hi) in zip(self.grids, boxes):
+            g.box_lo, g.box_hi = lo, hi
 
     def step_to(self, t: float, tick) -> None:
         """Advance the main sequence to the last whole step at or before ``t``.
@@ -207,7 +449,7 @@ class ComovingSolver:
             strang = self.splitting == "strang"
             tau = self.dt if self.k > 0 else (0.5 * self.dt if strang else 0.0)
             self.react(self.k * self.dt, tau)
-            self.diffuse(self.dt)
+            self.transport(self.k * self.dt, self.dt, self.k % 2)
             self.k += 1
             tick()
 
@@ -226,8 +468,8 @@ class ComovingSolver:
         tail = 0.0 if self.k == 0 else (0.5 * self.dt if strang else self.dt)
         self.react(t_k, tail + (0.5 * tau if strang else 0.0))
         if tau > 0:
-            self.diffuse(tau)
+            self.transport(t_k, tau, self.k % 2)
             self.react(t, 0.5 * tau if strang else tau)
-        result = self.output_fields(t), self.masses()
+        result = self.output_fields(t), self.masses(), self.left_mass()
         self._restore(saved)
         return result

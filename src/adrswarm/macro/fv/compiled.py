@@ -10,15 +10,18 @@ REFLECTING (mirror), PERIODIC.
 * :func:`diffuse_x` and :func:`diffuse_y` apply, in place, the semi-discrete heat kernel
   ``exp(D dt L_h)`` (``L_h`` the 3-point Laplacian) along x or y to the cells of a box;
   cells outside the box keep their value and receive what the box spreads into them.
-* :func:`react_cells_rk` advances the reactions by one explicit Runge-Kutta step between robot
-  cells and the fixed cells they are paired with. A robot cell at fractional offset ``frac``
-  overlaps up to ``2^d`` fixed cells; each overlap ("piece", volume fraction ``w``) reacts with
-  its own pair of cell values, so the reaction terms are the exact integrals of the
-  piecewise-constant fields and every reaction conserves what its stoichiometry conserves. The
-  pieces of one corner (the same offset for every robot cell) pair the cells one to one, so the
-  caller sweeps the corners symmetrically, each sweep cell by cell.
+* :func:`react_pieces_rk` advances the reactions by one explicit Runge-Kutta step on one piece
+  of the common overlap of the fixed grid and the robot grids (one per motion, each at its own
+  fractional offset): each piece (volume fraction ``w`` of a cell) reacts with its own cell
+  values, so the reaction terms are the exact integrals of the piecewise-constant fields and
+  every reaction conserves what its stoichiometry conserves. On one piece distinct fixed cells
+  meet distinct robot cells, so the caller sweeps the pieces symmetrically, each sweep cell by
+  cell.
 * :func:`react_fixed_rk` does the same for reactions among stationary species alone.
-* :func:`deposit` adds the robot fields to the output grid through the same overlaps.
+* :func:`deposit` and :func:`deposit_clamped` add fields to the output grid through the overlaps;
+  :func:`absorb` removes robots whose cell centre crossed an open side.
+* :func:`remap_last_axis` transports along one axis by swept regions (the residual velocity of
+  a co-moving grid).
 * :func:`flux_last_axis` and :func:`add_reaction_rates` make the right-hand side of the
   fixed-grid scheme: MUSCL upwind advective fluxes, central diffusive fluxes, local reactions.
 """
@@ -37,7 +40,10 @@ __all__ = [
     "diffuse_x",
     "diffuse_y",
     "active_box",
-    "react_cells_rk",
+    "react_pieces_rk",
+    "absorb",
+    "deposit_clamped",
+    "remap_last_axis",
     "react_fixed_rk",
     "deposit",
     "flux_last_axis",
@@ -57,6 +63,8 @@ class ReactionTables(NamedTuple):
     is_mob: np.ndarray  # bool [n_s], species on the robot grid
     local: np.ndarray  # int64 [n_s], index of a species inside its grid's array
     any_mobile_only: bool  # some reaction has mobile reactants only
+    is_reactant: np.ndarray  # bool [n_s], the species is a reactant of some reaction in ``rx``
+    any_source: bool  # some reaction in ``rx`` makes robots from stationary reactants alone
 
 
 @jit
@@ -189,8 +197,10 @@ def diffuse_y(field, lo, hi, kern, taps, mode, slab):
 
 
 @jit
-def _fixed_index(i, shift, n, periodic):
-    """Fixed-grid index of robot index ``i`` paired at ``shift``; -1 outside an open grid."""
+def _shifted(i, shift, n, periodic):
+    """Index ``shift + i`` on a grid of ``n`` cells (wrapped when ``periodic``); -1 off an open one.
+    Robot cell i paired at ``shift`` meets fixed cell ``_shifted(i, shift, ...)``, and fixed
+    cell j meets robot cell ``_shifted(j, off, ...)`` of a grid offset by ``off``."""
     f = shift + i
     if periodic:
         return f % n
@@ -246,63 +256,10 @@ def _rates_piece(xg, k, reactants, rx, ptr, ent_s, ent_v, out_w, out_s, n_out):
 
 
 @jit
-def react_cells_rk(rob, fix, lost, box_lo, box_hi, n0, nfix, periodic, tau, weight, stage_c, stage_b, threshold, net):
-    r"""One explicit RK step of length ``tau`` [time] of the reactions between matched cells.
-
-    Robot cell i (box ``box_lo..box_hi``, (x, y, z) order) is paired with fixed cell ``n0 + i``
-    (wrapped on periodic axes; none when outside the fixed grid ``nfix``), and the pair reacts as
-    a piece of volume fraction ``weight``: ``dx/dt = weight R(x_robot, x_fixed)``. The pairs are
-    disjoint, so the step is done cell by cell. ``y_i = y + c_i tau k_{i-1}``,
-    ``y += tau sum b_i k_i`` (Heun and classical RK4 fit this form). Robot cells whose every
-    concentration is <= ``threshold`` are skipped; stationary products made outside the fixed grid
-    are added to ``lost`` [nss] [mass/volume]. ``net`` = (k, reactants, rx, ptr, ent_s, ent_v,
-    is_mob, local, any_mobile_only): the reactions ``rx`` that have a mobile reactant.
-    """
-    k, reactants, rx, ptr, ent_s, ent_v = net.k, net.reactants, net.rx, net.ptr, net.ent_s, net.ent_v
-    is_mob, local, any_mobile_only = net.is_mob, net.local, net.any_mobile_only
-    n_species = is_mob.shape[0]
-    nsm = rob.shape[0]
-    max_entries = ent_s.shape[0] + 1
-    buf_w = np.zeros(max_entries)
-    buf_s = np.zeros(max_entries, dtype=np.int64)
-    y = np.zeros(n_species)
-    ys = np.zeros(n_species)
-    kk = np.zeros(n_species)
-    acc = np.zeros(n_species)
-    for kz in range(box_lo[2], box_hi[2]):
-        fz = _fixed_index(kz, n0[2], nfix[2], periodic[2])
-        for jy in range(box_lo[1], box_hi[1]):
-            fy = _fixed_index(jy, n0[1], nfix[1], periodic[1])
-            for ix in range(box_lo[0], box_hi[0]):
-                big = 0.0
-                for s in range(nsm):
-                    big = max(big, rob[s, kz, jy, ix])
-                if big <= threshold:
-                    continue
-                fx = _fixed_index(ix, n0[0], nfix[0], periodic[0])
-                inside = fz >= 0 and fy >= 0 and fx >= 0
-                any_stat = False
-                for s in range(n_species):
-                    if is_mob[s]:
-                        y[s] = rob[local[s], kz, jy, ix]
-                    elif inside:
-                        y[s] = fix[local[s], fz, fy, fx]
-                        if y[s] != 0.0:
-                            any_stat = True
-                    else:
-                        y[s] = 0.0
-                if not any_stat and not any_mobile_only:
-                    continue
-                _rk_local(
-                    y, ys, kk, acc, tau, weight, stage_c, stage_b, k, reactants, rx, ptr, ent_s, ent_v, buf_w, buf_s
-                )
-                for s in range(n_species):
-                    if is_mob[s]:
-                        rob[local[s], kz, jy, ix] = y[s]
-                    elif inside:
-                        fix[local[s], fz, fy, fx] = y[s]
-                    else:
-                        lost[local[s]] += y[s]
+def _rk_scratch(n_species, n_entries):
+    """Scratch of :func:`_rk_local`: y, stage, rate, sum [n_species] and the entry buffers."""
+    z = np.zeros(n_species)
+    return z, z.copy(), z.copy(), z.copy(), np.zeros(n_entries + 1), np.zeros(n_entries + 1, dtype=np.int64)
 
 
 @jit
@@ -330,19 +287,13 @@ def _rk_local(y, ys, kk, acc, tau, weight, stage_c, stage_b, k, reactants, rx, p
 def react_fixed_rk(fix, tau, stage_c, stage_b, net):
     """One RK step of the reactions among stationary species alone, on every fixed cell.
 
-    ``net`` as in :func:`react_cells_rk` with ``rx`` the stationary-only reactions; ``fix`` is
+    ``net`` as in :func:`react_pieces_rk` with ``rx`` the stationary-only reactions; ``fix`` is
     [nss, NZ, NY, NX] and the species vectors are global (mobile entries stay 0).
     """
     k, reactants, rx, ptr, ent_s, ent_v = net.k, net.reactants, net.rx, net.ptr, net.ent_s, net.ent_v
     is_mob, local = net.is_mob, net.local
     n_species = is_mob.shape[0]
-    max_entries = ent_s.shape[0] + 1
-    buf_w = np.zeros(max_entries)
-    buf_s = np.zeros(max_entries, dtype=np.int64)
-    y = np.zeros(n_species)
-    ys = np.zeros(n_species)
-    kk = np.zeros(n_species)
-    acc = np.zeros(n_species)
+    y, ys, kk, acc, buf_w, buf_s = _rk_scratch(n_species, ent_s.shape[0])
     nss, nz, ny, nx = fix.shape
     for kz in range(nz):
         for jy in range(ny):
@@ -365,15 +316,15 @@ def deposit(rob, shift, weight, nfix, periodic, refine, out):
     ry = refine if nfix[1] > 1 else 1
     w = weight / (refine * ry * rz)
     for kz in range(nz):
-        fz = _fixed_index(kz, shift[2], nfix[2], periodic[2])
+        fz = _shifted(kz, shift[2], nfix[2], periodic[2])
         if fz < 0:
             continue
         for jy in range(ny):
-            fy = _fixed_index(jy, shift[1], nfix[1], periodic[1])
+            fy = _shifted(jy, shift[1], nfix[1], periodic[1])
             if fy < 0:
                 continue
             for ix in range(nx):
-                fx = _fixed_index(ix, shift[0], nfix[0], periodic[0])
+                fx = _shifted(ix, shift[0], nfix[0], periodic[0])
                 if fx < 0:
                     continue
                 for s in range(nsm):
@@ -458,7 +409,7 @@ def add_scaled(out, x, a, y):
 @jit(parallel=True)
 def add_reaction_rates(x, out, net):
     """Add the mass-action rates R(x) of the reactions in ``net`` to ``out`` (both [ns, NZ, NY,
-    NX], every species on one grid); ``net`` as in :func:`react_cells_rk` (``local`` unused)."""
+    NX], every species on one grid); ``net`` as in :func:`react_pieces_rk` (``local`` unused)."""
     k, reactants, rx, ptr, ent_s, ent_v = net.k, net.reactants, net.rx, net.ptr, net.ent_s, net.ent_v
     ns, nz, ny, nx = x.shape
     # Rows in parallel, reactions in order within each cell: the same sums on any thread count.
@@ -477,3 +428,227 @@ def add_reaction_rates(x, out, net):
                     continue
                 for e in range(ptr[r], ptr[r + 1]):
                     out[ent_s[e], kz, jy, ix] += ent_v[e] * rate
+
+
+# ---- co-moving grids (one per motion): reactions over the pieces of their overlaps, absorption
+# at open sides, and the residual transport inside a grid.
+
+
+@jit(parallel=True)
+def react_pieces_rk(
+    rob, fix, lost, grid_of, offs, periodic, j_lo, j_hi, tau, weight, stage_c, stage_b, threshold, net
+):
+    r"""One explicit RK step of length ``tau`` [time] on one piece of the grids' common overlap.
+
+    Every fixed cell ``j`` of the box ``j_lo..j_hi`` (int64 [3], (x, y, z)) meets, on this piece
+    (volume fraction ``weight`` of a cell), robot cell ``j + offs[g]`` of each grid g (int64
+    [G, 3]; wrapped on ``periodic`` axes, none off the robot arrays). The piece reacts with those
+    cell values: ``dx/dt = weight R(x)``. Distinct fixed cells meet distinct robot cells, so rows
+    run in parallel. ``rob`` [n_mob, nz, ny, nx] holds every grid's species (``grid_of`` [n_mob]);
+    cells where every mobile reactant is <= ``threshold`` are skipped. Products on a grid with no
+    cell there are added to ``lost`` [n_mob] (concentration; the grids are sized so it stays 0).
+    """
+    k, reactants, rx, ptr, ent_s, ent_v = net.k, net.reactants, net.rx, net.ptr, net.ent_s, net.ent_v
+    is_mob, local, any_mobile_only, is_reactant = net.is_mob, net.local, net.any_mobile_only, net.is_reactant
+    any_source = net.any_source
+    n_species = is_mob.shape[0]
+    n_mob = rob.shape[0]
+    n_grids = offs.shape[0]
+    nrob = np.array([rob.shape[3], rob.shape[2], rob.shape[1]])
+    ny = j_hi[1] - j_lo[1]
+    rows = max(0, (j_hi[2] - j_lo[2]) * ny)
+    row_lost = np.zeros((rows, n_mob))
+    for q in prange(rows):
+        fz = j_lo[2] + q // ny
+        fy = j_lo[1] + q % ny
+        y, ys, kk, acc, buf_w, buf_s = _rk_scratch(n_species, ent_s.shape[0])
+        rz = np.empty(n_grids, dtype=np.int64)
+        ry = np.empty(n_grids, dtype=np.int64)
+        rxi = np.empty(n_grids, dtype=np.int64)
+        for g in range(n_grids):
+            rz[g] = _shifted(fz, offs[g, 2], nrob[2], periodic[2])
+            ry[g] = _shifted(fy, offs[g, 1], nrob[1], periodic[1])
+        for fx in range(j_lo[0], j_hi[0]):
+            big = 0.0
+            for g in range(n_grids):
+                rxi[g] = _shifted(fx, offs[g, 0], nrob[0], periodic[0])
+            for s in range(n_species):
+                if is_mob[s]:
+                    ls = local[s]
+                    g = grid_of[ls]
+                    if rz[g] >= 0 and ry[g] >= 0 and rxi[g] >= 0:
+                        y[s] = rob[ls, rz[g], ry[g], rxi[g]]
+                    else:
+                        y[s] = 0.0
+                    if is_reactant[s]:
+                        big = max(big, y[s])
+            if big <= threshold and not any_source:
+                continue
+            any_stat = False
+            for s in range(n_species):
+                if not is_mob[s]:
+                    y[s] = fix[local[s], fz, fy, fx]
+                    if y[s] != 0.0:
+                        any_stat = True
+            if not any_stat and not any_mobile_only:
+                continue
+            _rk_local(y, ys, kk, acc, tau, weight, stage_c, stage_b, k, reactants, rx, ptr, ent_s, ent_v, buf_w, buf_s)
+            for s in range(n_species):
+                ls = local[s]
+                if is_mob[s]:
+                    g = grid_of[ls]
+                    if rz[g] >= 0 and ry[g] >= 0 and rxi[g] >= 0:
+                        rob[ls, rz[g], ry[g], rxi[g]] = y[s]
+                    else:
+                        row_lost[q, ls] += y[s]
+                else:
+                    fix[ls, fz, fy, fx] = y[s]
+    for q in range(rows):
+        for s in range(n_mob):
+            lost[s] += row_lost[q, s]
+
+
+@jit
+def absorb(rob, lo, hi, centre0, nfix, open_axis, left):
+    """Move the robots of cells whose centre lies past an open side into ``left``.
+
+    rob : [ns, nz, ny, nx], one grid's species; lo, hi : int64 [3], the box holding its nonzero
+    cells; centre0 : float64 [3], the centre of robot cell 0 in fixed-cell units (fixed cell j
+    spans [j, j + 1)); nfix : int64 [3]; open_axis : bool [3]; left : float64 [ns] (summed
+    concentration removed, added to). Returns nothing; cells outside the box are untouched.
+    """
+    ns = rob.shape[0]
+    for kz in range(lo[2], hi[2]):
+        cz = centre0[2] + kz
+        out_z = open_axis[2] and (cz < 0.0 or cz > nfix[2])
+        for jy in range(lo[1], hi[1]):
+            cy = centre0[1] + jy
+            out_y = out_z or (open_axis[1] and (cy < 0.0 or cy > nfix[1]))
+            for ix in range(lo[0], hi[0]):
+                cx = centre0[0] + ix
+                if out_y or (open_axis[0] and (cx < 0.0 or cx > nfix[0])):
+                    for s in range(ns):
+                        v = rob[s, kz, jy, ix]
+                        if v != 0.0:
+                            left[s] += v
+                            rob[s, kz, jy, ix] = 0.0
+
+
+@jit
+def deposit_clamped(rob, lo, hi, shift, weight, nfix, periodic, refine, out):
+    """:func:`deposit` of the robot cells in box ``lo..hi``, where a piece one cell past an open
+    side is put on the side's cell (such pieces belong to cells whose centre is inside: their
+    whole mass counts as inside)."""
+    nsm = rob.shape[0]
+    rz = refine if nfix[2] > 1 else 1
+    ry = refine if nfix[1] > 1 else 1
+    w = weight / (refine * ry * rz)
+    for kz in range(lo[2], hi[2]):
+        fz = _clamped(kz + shift[2], nfix[2], periodic[2])
+        if fz < 0:
+            continue
+        for jy in range(lo[1], hi[1]):
+            fy = _clamped(jy + shift[1], nfix[1], periodic[1])
+            if fy < 0:
+                continue
+            for ix in range(lo[0], hi[0]):
+                fx = _clamped(ix + shift[0], nfix[0], periodic[0])
+                if fx < 0:
+                    continue
+                for s in range(nsm):
+                    v = rob[s, kz, jy, ix]
+                    if v != 0.0:
+                        out[s, fz // rz, fy // ry, fx // refine] += w * v
+
+
+@jit
+def _clamped(f, n, periodic):
+    if periodic:
+        return f % n
+    if f == -1:
+        return 0
+    if f == n:
+        return n - 1
+    return f if 0 <= f < n else -1
+
+
+@jit
+def _swept(cell, slope, i, a, b):
+    """Integral over [a, b] (cell-local coordinates in [0, 1]) of the linear profile of cell i."""
+    return (b - a) * cell[i] + 0.5 * slope[i] * ((b - 0.5) ** 2 - (a - 0.5) ** 2)
+
+
+@jit(parallel=True)
+def remap_last_axis(x, dep, f_lo, f_hi, mode, out_line):
+    r"""Conservative transport along the last axis of ``x`` [a, b, n] by swept regions.
+
+    dep : float64 [a, b, n + 1], each face's departure distance in cells, ``(xi_f - xi_dep) / h``
+    (positive: the face sweeps what lay upstream on its left). The flux through face f is the
+    integral, over [xi_dep, xi_f], of the cells' linear profiles (van Leer slopes), so the update
+    ``x_i -= F_{i+1} - F_i`` conserves mass exactly, is exact for any displacement of a field
+    linear in each cell, and allows departure distances of several cells. Only faces
+    ``f_lo..f_hi`` carry flux (the caller's range covers every nonzero cell and its reach).
+    Beyond the ends: OPEN zero (what crosses leaves), REFLECTING zero (the caller sets the wall
+    faces' distances to 0), PERIODIC wrapped (the caller passes every face, with face n's
+    distance equal to face 0's). ``out_line`` [>= a * b] is scratch. Returns the
+    mass that crossed the ends (summed concentration x cells), in line order.
+    """
+    na, nb, n = x.shape
+    for line in prange(na * nb):
+        ia = line // nb
+        ib = line % nb
+        pad = 2
+        m = n + 2 * pad
+        cell = np.zeros(m)
+        for i in range(-pad, n + pad):
+            if 0 <= i < n:
+                cell[i + pad] = x[ia, ib, i]
+            elif mode == PERIODIC:
+                cell[i + pad] = x[ia, ib, i % n]
+        slope = np.zeros(m)
+        for i in range(1, m - 1):
+            slope[i] = _limited_slope(cell[i] - cell[i - 1], cell[i + 1] - cell[i], 2)
+        flux = np.zeros(n + 1)
+        for f in range(f_lo, f_hi):
+            d = dep[ia, ib, f]
+            if d == 0.0:
+                continue
+            total = 0.0
+            if d > 0.0:  # from the left: cells f - 1, f - 2, ...
+                i = f - 1
+                while d > 0.0:
+                    part = min(d, 1.0)
+                    total += _swept_value(cell, slope, i, n, pad, mode, 1.0 - part, 1.0)
+                    d -= part
+                    i -= 1
+                flux[f] = total
+            else:
+                d = -d
+                i = f
+                while d > 0.0:
+                    part = min(d, 1.0)
+                    total += _swept_value(cell, slope, i, n, pad, mode, 0.0, part)
+                    d -= part
+                    i += 1
+                flux[f] = -total
+        lost = 0.0
+        if mode != PERIODIC:
+            lost = flux[n] - flux[0]
+        for i in range(n):
+            x[ia, ib, i] -= flux[i + 1] - flux[i]
+        out_line[line] = lost
+    total = 0.0
+    for line in range(na * nb):
+        total += out_line[line]
+    return total
+
+
+@jit
+def _swept_value(cell, slope, i, n, pad, mode, a, b):
+    """The swept integral over [a, b] of cell i (any index: beyond the ends by ``mode``)."""
+    if 0 <= i < n:
+        return _swept(cell, slope, i + pad, a, b)
+    if mode == PERIODIC:
+        j = i % n
+        return _swept(cell, slope, j + pad, a, b)
+    return 0.0

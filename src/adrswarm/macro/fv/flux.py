@@ -49,9 +49,8 @@ class FluxSolver:
         self.rk_c, self.rk_b = TABLEAUX[fv.reaction_integrator].arrays()
         self.dt_max = plan.dt_max
         self.t = 0.0
-        self.mass_lost = 0.0
-        self.stationary_lost = np.zeros(1)
-        self.fixed_volume = self.volume
+        self.mass_lost = 0.0  # kept for the Result's attrs: this grid covers the domain
+        self.left = np.zeros(self.x.shape[0])  # mass that crossed an open side, per species
         self.D = scenario.diffusion()
         lower = np.asarray(scenario.domain.lower, dtype=np.float64)
         shape = self.x.shape[1:]  # (NZ, NY, NX)
@@ -98,17 +97,18 @@ class FluxSolver:
             out.append(u)
         return out
 
-    def rhs(self, x, t, out) -> float:
-        """d x / dt into ``out``; returns the outflow rate through open boundaries [mass/time]."""
+    def rhs(self, x, t, out) -> np.ndarray:
+        """d x / dt into ``out``; returns the outflow rate through open boundaries per species
+        [mass/time]."""
         out[:] = 0.0
-        outflow = 0.0
+        outflow = np.zeros(x.shape[0])
         for members, field, faces, cached in self.motions:
             velocities = cached if cached is not None else self._face_velocities(field, faces, t)
             for a in range(self.dim):
                 perm = _PERMS[a]
                 u = velocities[a].transpose(perm)
                 for s in members:
-                    outflow += _k.flux_last_axis(
+                    outflow[s] += _k.flux_last_axis(
                         x[s].transpose(perm),
                         u,
                         0.0 if self.split else self.D[s],
@@ -124,14 +124,16 @@ class FluxSolver:
 
     def _diffuse(self, dt: float) -> None:
         lo, hi = np.zeros(3, dtype=np.int64), self.grid_n.copy()
-        self.mass_lost += self.diffusion.apply(self.x, lo, hi, dt) * self.volume
+        before = self.x.sum(axis=(1, 2, 3))
+        self.diffusion.apply(self.x, lo, hi, dt)
+        self.left += (before - self.x.sum(axis=(1, 2, 3))) * self.volume
 
     def step(self, dt: float) -> None:
         """One explicit RK step of advection and reactions (and of diffusion when it is not
         split off)."""
         acc, kk, stage = self._buffers
         acc[:] = 0.0
-        lost = 0.0
+        lost = np.zeros(self.x.shape[0])
         for c, b in zip(self.rk_c, self.rk_b):
             if c == 0.0:
                 stage[:] = self.x
@@ -140,7 +142,7 @@ class FluxSolver:
             lost += b * self.rhs(stage, self.t + c * dt, kk)
             _k.add_scaled(acc, acc, b, kk)
         _k.add_scaled(self.x, self.x, dt, acc)
-        self.mass_lost += dt * lost
+        self.left += dt * lost
         self.t += dt
 
     def step_to(self, t: float, tick) -> None:
@@ -161,7 +163,8 @@ class FluxSolver:
             tick()
         self.t = t
 
-    def output(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+    def output(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Concentrations on the output grid, masses and the mass that left, at ``t``."""
         mass = self.x.reshape(self.x.shape[0], -1).sum(axis=1) * self.volume
         coarse = block_mean(self.x, self.refine, self.dim)
-        return coarse.reshape((coarse.shape[0],) + coarse.shape[4 - self.dim :]), mass
+        return coarse.reshape((coarse.shape[0],) + coarse.shape[4 - self.dim :]), mass, self.left.copy()

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adrswarm.numerics import TABLEAUX, loss_rates, max_speed_per_axis
+from adrswarm.numerics import TABLEAUX, loss_rates, max_speed_per_axis, probe_points, probe_times
 from adrswarm.scenario import ScenarioError
 
 __all__ = ["Plan", "plan", "check", "uniform_velocity"]
@@ -16,11 +16,11 @@ __all__ = ["Plan", "plan", "check", "uniform_velocity"]
 class Plan:
     """What the solver will do: scheme, grid and step, decided before any work starts."""
 
-    scheme: str  # "comoving" or "flux"
+    scheme: str  # "comoving" (one moving grid per motion) or "flux" (one fixed grid)
     reason: str
     cell_size: tuple[float, ...]  # [length] per axis
     dt_max: float  # [time], the step (comoving) or its upper bound (flux)
-    velocity: tuple[float, ...] | None  # the shared uniform velocity (comoving)
+    velocity: tuple[float, ...] | None  # the one uniform velocity every mobile species shares, if any
     split_diffusion: bool = False  # flux scheme: diffusion by exact Strang half steps
 
 
@@ -59,45 +59,38 @@ def _plan(scenario, options) -> tuple[Plan | None, list[str]]:
     h = tuple(float(s) / fv.refine for s in scenario.grid.spacing)
     v = uniform_velocity(scenario)
     bounds = scenario.domain.boundaries()
-    comoving_ok, reason = v is not None, "every mobile species shares one uniform, constant velocity"
-    if v is None:
-        reason = "the mobile species do not share one uniform, constant velocity"
-    else:
-        for a, (lo, hi) in enumerate(bounds):
-            if lo != hi:
-                comoving_ok, reason = False, f"axis {a} has different boundary kinds on its two sides"
-            elif lo == "reflecting" and v[a] != 0.0:
-                comoving_ok, reason = False, f"a reflecting wall lies across the flow on axis {a}"
-    net = scenario.network
-    for r in range(net.n_reactions):
-        reactants = [q for q in net.reactants[r] if q >= 0]
-        products = [q for q in net.products[r] if q >= 0]
-        if not any(net.mobile[q] for q in reactants) and any(net.mobile[q] for q in products):
-            # the robot grid covers only where robots are; such a source may lie anywhere
-            comoving_ok = False
-            reason = f"reaction {r} makes a mobile species from stationary ones"
+    if any(lo != hi for lo, hi in bounds):
+        problems.append(
+            "domain.boundary: the finite-volume method needs the same boundary kind on both sides of each axis"
+        )
+        return None, problems
     scheme = fv.advection
     if scheme == "auto":
-        scheme = "comoving" if comoving_ok else "flux"
-    elif scheme == "comoving" and not comoving_ok:
-        problems.append(f"options.macro.fv.advection = 'comoving' is not possible: {reason}; use 'flux' or 'auto'")
-        return None, problems
-    if scheme == "flux":
-        if any(lo != hi for lo, hi in bounds):
-            problems.append("domain.boundary: the flux scheme needs the same boundary kind on both sides of each axis")
-        reason = reason if fv.advection == "auto" else "requested"
-
-    courant = fv.courant if fv.courant is not None else (2.0 if scheme == "comoving" else 0.4)
-    if scheme == "comoving":
-        speeds = np.abs(np.asarray(v, dtype=np.float64))
+        scheme = "comoving"
+        reason = (
+            "every mobile species shares one uniform, constant velocity"
+            if v is not None
+            else "co-moving grids (one per motion) with the residual velocity remapped"
+        )
     else:
-        speeds = max_speed_per_axis(scenario, [scenario.motion_of(s).field for s in scenario.mobile_species])
-    limits = [h[a] / speeds[a] for a in range(scenario.dim) if speeds[a] > 0]
+        reason = "requested"
+    courant = fv.courant if fv.courant is not None else (2.0 if scheme == "comoving" else 0.4)
+    fields = [scenario.motion_of(s).field for s in scenario.mobile_species]
+    limits = []
     split = False
-    if scheme == "flux":
+    if scheme == "comoving":
+        # A frame moves at most ``courant`` cells per step (2: whole cells for a constant
+        # velocity, so reactions pair cells one to one); the residual velocity left to the
+        # remap, at most RESIDUAL_COURANT cells.
+        frame_speed, residual = _frame_and_residual_speeds(scenario, fields)
+        limits += [courant * h[a] / frame_speed[a] for a in range(scenario.dim) if frame_speed[a] > 0]
+        limits += [RESIDUAL_COURANT * h[a] / residual[a] for a in range(scenario.dim) if residual[a] > 0]
+    else:
         if courant > 1.0:
             problems.append(f"options.macro.fv.courant must be <= 1 for the flux scheme, got {courant:g}")
             return None, problems
+        speeds = max_speed_per_axis(scenario, fields)
+        limits += [courant * h[a] / speeds[a] for a in range(scenario.dim) if speeds[a] > 0]
         D = float(np.max(scenario.diffusion(), initial=0.0))
         # Diffusion and advection together: the most negative eigenvalue of the semi-discrete
         # operator is about -(4 D sum 1/h_a^2 + 2 sum |v_a| / h_a) (central diffusion, upwinded
@@ -109,14 +102,43 @@ def _plan(scenario, options) -> tuple[Plan | None, list[str]]:
         split = fv.diffusion == "split" or (fv.diffusion == "auto" and diffusive > advective)
         rate = advective + (0.0 if split else diffusive)
         if rate > 0:
-            limits.append(0.9 * TABLEAUX[fv.reaction_integrator].beta / rate / courant)
-    dt_max = courant * min(limits) if limits else scenario.time.dt
+            limits.append(0.9 * TABLEAUX[fv.reaction_integrator].beta / rate)
+    dt_max = min(limits) if limits else scenario.time.dt
     if fv.dt is not None:
         dt_max = min(dt_max, fv.dt) if scheme == "flux" else fv.dt
     problems += _reaction_step_problems(scenario, dt_max, fv.reaction_integrator)
     if problems:
         return None, problems
     return Plan(scheme, reason, h, float(dt_max), v if scheme == "comoving" else None, split), []
+
+
+#: Cells the residual velocity may carry a robot in one co-moving step.
+RESIDUAL_COURANT = 1.0
+
+
+def _frame_and_residual_speeds(scenario, fields) -> tuple[np.ndarray, np.ndarray]:
+    """Per axis: the largest frame speed and the largest residual speed over every motion
+    [length/time], sampled over the domain and the run (exact for uniform fields).
+
+    A frame moves only along axes without a reflecting side. A uniform field's frame carries it
+    whole; a varying field's frame moves with a velocity the field takes somewhere, so the
+    residual is at most the field's spread of values there; on a fixed axis it is the field.
+    """
+    d = scenario.dim
+    moving = np.array([lo != "reflecting" for lo, _ in scenario.domain.boundaries()])
+    frame, residual = np.zeros(d), np.zeros(d)
+    pts = probe_points(scenario)
+    for field in fields:
+        uniform = all(not (c.variables() - {"t"}) for c in field.components)
+        lo, hi = np.full(d, np.inf), np.full(d, -np.inf)
+        for t in probe_times(scenario, field):
+            values = field(pts[:1] if uniform else pts, t)
+            lo, hi = np.minimum(lo, values.min(axis=0)), np.maximum(hi, values.max(axis=0))
+        top = np.maximum(np.abs(lo), np.abs(hi))
+        frame = np.maximum(frame, np.where(moving, top, 0.0))
+        spread = np.zeros(d) if uniform else hi - lo
+        residual = np.maximum(residual, np.where(moving, spread, top))
+    return frame, residual
 
 
 def _reaction_step_problems(scenario, dt: float, integrator: str) -> list[str]:

@@ -14,21 +14,28 @@ __all__ = ["SplitNetwork", "split_network"]
 @dataclass(frozen=True)
 class SplitNetwork:
     """The reaction network split by where its reactions happen (species indices are global):
-    ``mobile`` holds the reactions with a mobile reactant (they react on robot-cell pieces),
-    ``fixed`` those of stationary species alone (they react on fixed cells)."""
+    ``mobile`` holds the reactions with a mobile reactant or product (they react on the pieces
+    of the robot grids), ``fixed`` those of stationary species alone (on fixed cells)."""
 
     mobile: ReactionTables
     fixed: ReactionTables
+    mobile_rows: np.ndarray  # int64 [n_mobile]: robot-array row of each mobile species, in scenario order
 
     @property
     def n_reactions(self) -> int:
         return int(self.mobile.k.size)
 
 
-def split_network(network, is_mob: np.ndarray) -> SplitNetwork:
-    """Split a CompiledNetwork by ``is_mob`` (bool [n_s]: species on the robot grid)."""
+def split_network(network, is_mob: np.ndarray, mobile_order=None) -> SplitNetwork:
+    """Split a CompiledNetwork by ``is_mob`` (bool [n_s]: species on the robot grids);
+    ``mobile_order`` lists the mobile species (global indices) in robot-array row order
+    (default: the scenario's order)."""
     reactants = network.reactants.astype(np.int64)
     has_mob = np.array([any(is_mob[s] for s in row if s >= 0) for row in reactants], dtype=bool)
+    # a reaction of stationary reactants that makes robots (a source) reacts on the pieces too
+    makes_mob = np.array([bool(np.any(network.stoich[r][is_mob] > 0)) for r in range(network.n_reactions)], dtype=bool)
+    source = makes_mob & ~has_mob
+    has_mob = has_mob | source
     mobile_only = np.array([all(is_mob[s] for s in row if s >= 0) for row in reactants], dtype=bool)
     ptr, ent_s, ent_v = [0], [], []
     for r in range(network.n_reactions):
@@ -37,7 +44,8 @@ def split_network(network, is_mob: np.ndarray) -> SplitNetwork:
             ent_v.append(float(network.stoich[r, s]))
         ptr.append(len(ent_s))
     local = np.zeros(len(is_mob), dtype=np.int64)
-    local[is_mob] = np.arange(int(is_mob.sum()))
+    order = np.flatnonzero(is_mob) if mobile_order is None else np.asarray(mobile_order, dtype=np.int64)
+    local[order] = np.arange(len(order))
     local[~is_mob] = np.arange(int((~is_mob).sum()))
     common = dict(
         k=network.k.astype(np.float64),
@@ -49,7 +57,17 @@ def split_network(network, is_mob: np.ndarray) -> SplitNetwork:
         local=local,
         any_mobile_only=bool(np.any(mobile_only & has_mob)),
     )
+
+    def tables(rx: np.ndarray) -> ReactionTables:
+        is_reactant = np.zeros(len(is_mob), dtype=bool)
+        for r in rx:
+            is_reactant[[q for q in reactants[r] if q >= 0]] = True
+        return ReactionTables(
+            rx=rx.astype(np.int64), is_reactant=is_reactant, any_source=bool(np.any(source[rx])), **common
+        )
+
     return SplitNetwork(
-        mobile=ReactionTables(rx=np.flatnonzero(has_mob).astype(np.int64), **common),
-        fixed=ReactionTables(rx=np.flatnonzero(~has_mob).astype(np.int64), **common),
+        mobile=tables(np.flatnonzero(has_mob)),
+        fixed=tables(np.flatnonzero(~has_mob)),
+        mobile_rows=local[np.flatnonzero(is_mob)].copy(),
     )

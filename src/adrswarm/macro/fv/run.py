@@ -12,7 +12,7 @@ from adrswarm.macro.fv.flux import FluxSolver
 from adrswarm.macro.fv.plan import check, plan
 from adrswarm.numerics import whole_steps
 from adrswarm.progress import progress_bar
-from adrswarm.result import make_result
+from adrswarm.result import left_variable, make_result
 
 __all__ = ["check", "run"]
 
@@ -21,20 +21,22 @@ def run(scenario, *, seed=None, progress=False, options) -> xr.Dataset:
     """Solve eq. (7) for ``scenario`` by finite volumes; ``options`` is the MacroOptions object.
 
     Returns a Result (``model="macro"``) whose attrs record the method, the scheme chosen and why,
-    the cell size, the steps and the mass that left the computational grids.
+    the cell size, the steps and the mass that spread off the computational grids; ``left(time,
+    species)`` is the mass that left through open sides (docs/model.md 10).
     """
     p = plan(scenario, options)
     times = scenario.output_times()
     n_steps = whole_steps(scenario.time.t_end, p.dt_max)
     start = _time.perf_counter()
     solver = (ComovingSolver if p.scheme == "comoving" else FluxSolver)(scenario, options.fv, p)
-    conc, mass = [], []
+    conc, mass, left = [], [], []
     with progress_bar(progress, n_steps, "macro fv") as bar:
         for t in times:
             solver.step_to(float(t), lambda: bar.update(1))
-            c, m = solver.output(float(t))
+            c, m, gone = solver.output(float(t))
             conc.append(c)
             mass.append(m)
+            left.append(gone)
     wall = _time.perf_counter() - start
     attrs = {
         "macro_method": "fv",
@@ -44,7 +46,6 @@ def run(scenario, *, seed=None, progress=False, options) -> xr.Dataset:
         "fv_dt_max": p.dt_max,
         "fv_steps": int(n_steps),
         "fv_mass_lost_off_grid": float(solver.mass_lost),
-        "fv_stationary_mass_created_outside": float(np.sum(solver.stationary_lost) * solver.fixed_volume),
     }
     return make_result(
         scenario,
@@ -56,4 +57,5 @@ def run(scenario, *, seed=None, progress=False, options) -> xr.Dataset:
         seed=None,
         wall_time=wall,
         attrs=attrs,
+        extra_vars={"left": left_variable(np.asarray(left))},
     )

@@ -5,9 +5,10 @@ of spacing ``dr = h / h0``, explicit Euler at the scenario's dt); ``"sph"`` is t
 discretisation with the chosen ``integrator`` and ``dt``.
 
 Boundaries. ``open``: the particles are a Lagrangian discretisation of the problem on the
-whole space: a set's particles follow their field wherever it takes them and keep their mass;
-the domain only fixes the output grid (and the default lattices). Robots fly on past the field,
-and masses are totals over the particle sets, including mass that has left the domain.
+whole space: a set's particles follow their field wherever it takes them and keep their mass
+(the paper's scheme is kept as it is); the domain fixes the output grid (and the default
+lattices). ``mass`` counts the particles inside the domain and ``left`` those past an open side,
+the meaning every model gives them (docs/model.md 10).
 ``periodic`` (both sides of an axis): every set's lattice tiles the period on that axis
 (``[lower, upper - dr]``, so ``upper - lower`` must be a whole number of ``dr``), positions are
 taken modulo the period, and neighbours, cross-set sums and outputs see the periodic images;
@@ -33,7 +34,7 @@ from adrswarm.macro.sph.system import SPHSystem
 from adrswarm.numerics import steps_to_cover
 from adrswarm.options.macro import STATIONARY, MacroOptions
 from adrswarm.progress import progress_bar
-from adrswarm.result import make_result
+from adrswarm.result import left_variable, make_result
 from adrswarm.scenario import ScenarioError
 
 __all__ = ["check", "run", "build_system", "particle_regions"]
@@ -225,6 +226,9 @@ def run(scenario, *, seed=None, progress=False, options: MacroOptions):
     state = system.initial_state()
     conc = np.empty((len(times), scenario.network.n_species) + scenario.grid.shape)
     mass = np.empty((len(times), scenario.network.n_species))
+    left = np.empty_like(mass)
+    lower, upper = scenario.domain.lower, scenario.domain.upper
+    open_axis = [lo == "open" for lo, _ in scenario.domain.boundaries()]
     setup = _time.perf_counter() - start
 
     t, worst_rate = 0.0, bounds
@@ -242,7 +246,7 @@ def run(scenario, *, seed=None, progress=False, options: MacroOptions):
                 if later.dt_max < worst_rate.dt_max:
                     worst_rate = later
             conc[it] = system.sample(state, centers).reshape((-1,) + scenario.grid.shape)
-            mass[it] = system.masses(state)
+            mass[it], left[it] = system.masses_inside(state, lower, upper, open_axis)
     n_steps = sum(steps)
     wall = _time.perf_counter() - start
 
@@ -282,6 +286,17 @@ def run(scenario, *, seed=None, progress=False, options: MacroOptions):
         "setup_time_s": setup,
         "stepping_time_s": stepping,
         "time_per_step_s": stepping / n_steps if n_steps else 0.0,
-        "boundary": "open: Lagrangian particles on the unbounded problem; masses include mass outside the domain",
+        "boundary": "open: Lagrangian particles on the unbounded problem; mass inside the domain, left past it",
     }
-    return make_result(scenario, "macro", times, conc, mass, options=config, seed=seed, wall_time=wall, attrs=attrs)
+    return make_result(
+        scenario,
+        "macro",
+        times,
+        conc,
+        mass,
+        options=config,
+        seed=seed,
+        wall_time=wall,
+        attrs=attrs,
+        extra_vars={"left": left_variable(left)},
+    )

@@ -295,6 +295,21 @@ class SPHSystem:
             out[s.species] = m
         return out
 
+    def masses_inside(self, state: list, lower, upper, open_axis) -> tuple[np.ndarray, np.ndarray]:
+        """Mass of every species [n_s] carried by particles inside the domain, and by those past
+        an open side (``open_axis`` bool [d]; ``lower``, ``upper`` [d] [length])."""
+        inside, outside = np.zeros(self.n_species), np.zeros(self.n_species)
+        lower, upper = np.asarray(lower, dtype=np.float64), np.asarray(upper, dtype=np.float64)
+        open_axis = np.asarray(open_axis, dtype=bool)
+        for si, (s, (x, motion)) in enumerate(zip(self.sets, state)):
+            ref, shift = self.positions(si, motion)
+            pos = ref + shift
+            past = np.any(open_axis & ((pos < lower) | (pos > upper)), axis=1)
+            per_particle = x / self.geometry_at(si, motion).n[:, None]  # [n, m]
+            outside[s.species] = per_particle[past].sum(axis=0)
+            inside[s.species] = per_particle[~past].sum(axis=0)
+        return inside, outside
+
     def sample(self, state: list, points: np.ndarray, use_coincident: bool = True) -> np.ndarray:
         """Concentrations of every species at points [G, d], shape [n_s, G].
 
