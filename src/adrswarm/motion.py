@@ -2,18 +2,22 @@ r"""Velocity fields and diffusion: the motion a species follows (docs/model.md 2
 
 A field is given per axis as numbers or safe expressions of ``x, y, z, t``
 (see :mod:`adrswarm.expression`). :class:`VelocityField` evaluates it and its divergence on
-arrays, and exposes a compiled form for numba kernels.
+arrays, probes where it is not finite, and exposes compiled forms for numba kernels: postfix
+programs evaluated point by point (:meth:`VelocityField.compile`) and, for kernels that move
+many elements, one register program for several fields evaluated block by block
+(:func:`block_program`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from adrswarm.expression import VARIABLES, Expression
+from adrswarm.expression import N_AXES, VARIABLES, BlockProgram, Expression
 
-__all__ = ["VelocityField", "CompiledField"]
+__all__ = ["VelocityField", "CompiledField", "block_program"]
 
 
 @dataclass(frozen=True)
@@ -73,6 +77,18 @@ class VelocityField:
         """div v at points [n, d], shape [n] [1/time]."""
         return self.divergence_expression()(points, t)
 
+    def check_finite(self, lower, upper, t_end: float, where: str, *, divergence: bool = False) -> list[str]:
+        """Problems where the field is not finite in the box ``lower``, ``upper`` [d] [length]
+        during [0, t_end] [time]: one message per component at its first bad probe point
+        (see :meth:`Expression.check_finite`), named ``f"{where}[{a}]"``; with ``divergence``,
+        also the divergence (which the macro model uses), named ``f"{where} divergence"``."""
+        problems = []
+        for a, c in enumerate(self.components):
+            problems += c.check_finite(lower, upper, t_end, f"{where}[{a}]")
+        if divergence and not problems:
+            problems += self.divergence_expression().check_finite(lower, upper, t_end, f"{where} divergence")
+        return problems
+
     @property
     def is_divergence_free(self) -> bool:
         div = self.divergence_expression()
@@ -93,3 +109,14 @@ class VelocityField:
             lengths[a] = len(o)
         vector = np.array([c.constant if c.is_constant else np.nan for c in self.components])
         return CompiledField(self.is_uniform, vector, ops, args, consts, lengths)
+
+
+def block_program(fields: Sequence[VelocityField]) -> BlockProgram:
+    """One :class:`~adrswarm.expression.BlockProgram` for several fields: field m's component
+    a is expression ``N_AXES * m + a``; uniform fields and absent axes have no code (kernels
+    use their constant velocity instead)."""
+    expressions: list[Expression | None] = []
+    for field in fields:
+        comps = [None if field.is_uniform else c for c in field.components]
+        expressions += comps + [None] * (N_AXES - len(comps))
+    return BlockProgram.build(expressions)

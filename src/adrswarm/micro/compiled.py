@@ -15,9 +15,12 @@ One step (``advance``), in this order:
 
 1. stationary unimolecular switches (sequential, only if the network has any);
 2. robots in parallel chunks (runs of fewer than 20 000 robots stay serial; see the
-   simulator): each reads only its own state and the stationary species, draws its
-   random numbers from its own counter-based stream (:mod:`adrswarm.micro.random`, draw order:
-   one uniform, then the normals), moves and chooses at most one reaction;
+   simulator), each chunk in blocks of ``BLOCK`` robots: the block's non-uniform velocities are
+   evaluated first (``field_block``: one pass of the velocity block program per instruction
+   over the block), then each robot reads only its own state, its velocity and the stationary
+   species, draws its random numbers from its own counter-based stream
+   (:mod:`adrswarm.micro.random`, draw order: one uniform, then the normals), moves and chooses
+   at most one reaction;
 3. choices resolved sequentially in increasing robot index. **Conflict rule:** a later robot
    sees the species an earlier robot left its chosen element in (details in ``resolve``), so no
    result depends on the number of threads.
@@ -36,11 +39,12 @@ from typing import NamedTuple
 import numpy as np
 
 from adrswarm._jit import jit, prange
-from adrswarm.expression import eval_program
+from adrswarm.expression import N_AXES, eval_block
 from adrswarm.micro.random import mix64, next_normal, next_uniform, step_key, stream_start
 from adrswarm.numerics import OPEN, PERIODIC, REFLECTING
 
 ACTIVE, LEFT, CONSUMED = 0, 1, 2
+BLOCK = 256  # robots whose non-uniform velocities are evaluated together (field_block)
 ERR_PROBABILITY = 1
 
 
@@ -63,16 +67,18 @@ class Stationary(NamedTuple):
 
 class Motion(NamedTuple):
     """Per robot species: motion index, sigma [length], drift of a uniform motion v dt [n_s, d];
-    per motion: uniform flag and the postfix programs of its velocity; the step dt [time]."""
+    per motion: uniform flag; the velocities of the other motions as one block program
+    (:class:`adrswarm.expression.BlockProgram` ``code``, ``code_start``, ``code_consts``,
+    ``code_reads``: motion m's component a is its expression N_AXES m + a); the step dt [time]."""
 
     motion_id: np.ndarray
     sigma: np.ndarray
     vdt: np.ndarray
     mot_uniform: np.ndarray
-    ops: np.ndarray
-    args: np.ndarray
-    consts: np.ndarray
-    lengths: np.ndarray
+    code: np.ndarray
+    code_start: np.ndarray
+    code_consts: np.ndarray
+    code_reads: np.ndarray
     dt: float
 
 
@@ -148,7 +154,7 @@ class Settings(NamedTuple):
     shortcut: bool
     chunk: int
     parallel: bool
-    stack_size: int
+    field_rows: int
 
 
 class Errors(NamedTuple):
@@ -240,9 +246,41 @@ def add_noise(d, x0, x1, x2, sig, st):
     return x0, x1, x2, st
 
 
+@jit
+def field_block(b0, n, pos, spc, motion_id, mot_uniform, n_fields, code, code_start, consts, reads, t, regs,
+                present):
+    """Velocities of robots ``b0 .. b0 + n - 1`` under the non-uniform motions: motion m's
+    component a for robot b0 + j goes to ``regs[N_AXES (1 + m) + a, j]``.
+
+    regs : float64 [field_rows, >= n], the block's register file (rows 0 .. d-1 get the
+    positions the code reads, see ``reads``; rows of axes beyond d stay 0); n_fields : number of non-uniform motions;
+    present : bool [n_m] scratch. One :func:`eval_block` call per motion and block (not per
+    robot) keeps the interpreter's dispatch off the per-robot cost. With one non-uniform motion
+    it is evaluated for every robot of the block (lanes of other motions are unused); with
+    several, only those some robot of the block follows.
+    """
+    d = pos.shape[1]
+    for a in range(d):
+        if reads[a]:
+            row = regs[a]
+            for j in range(n):
+                row[j] = pos[b0 + j, a]
+    for m in range(present.shape[0]):
+        present[m] = n_fields == 1
+    if n_fields > 1:
+        for j in range(n):
+            m = motion_id[spc[b0 + j]]
+            if m >= 0:
+                present[m] = True
+    for m in range(present.shape[0]):
+        if present[m] and not mot_uniform[m]:
+            eval_block(code, code_start[N_AXES * m], code_start[N_AXES * m + N_AXES], consts, t, regs, n)
+
+
 @jit(inline=True)
-def drift(s, d, x0, x1, x2, t, motion_id, vdt, mot_uniform, ops, args, consts, lengths, dt, q, stack):
-    """``x + v_s(x, t) dt``, the deterministic part of eq. (1); q [d] is scratch for fields."""
+def drift(s, d, x0, x1, x2, motion_id, vdt, mot_uniform, regs, j, dt):
+    """``x + v_s(x, t) dt``, the deterministic part of eq. (1); a non-uniform velocity is read
+    from lane j of the block's register file (see :func:`field_block`)."""
     m = motion_id[s]
     if mot_uniform[m]:
         x0 += vdt[s, 0]
@@ -251,20 +289,10 @@ def drift(s, d, x0, x1, x2, t, motion_id, vdt, mot_uniform, ops, args, consts, l
         if d > 2:
             x2 += vdt[s, 2]
         return x0, x1, x2
-    q[0] = x0
-    if d > 1:
-        q[1] = x1
-    if d > 2:
-        q[2] = x2
-    n = lengths[m, 0]
-    v0 = eval_program(ops[m, 0, :n], args[m, 0, :n], consts[m, 0], q, t, stack)
-    v1 = v2 = 0.0
-    if d > 1:
-        n = lengths[m, 1]
-        v1 = eval_program(ops[m, 1, :n], args[m, 1, :n], consts[m, 1], q, t, stack)
-    if d > 2:
-        n = lengths[m, 2]
-        v2 = eval_program(ops[m, 2, :n], args[m, 2, :n], consts[m, 2], q, t, stack)
+    row = N_AXES + N_AXES * m
+    v0 = regs[row, j]
+    v1 = regs[row + 1, j] if d > 1 else 0.0
+    v2 = regs[row + 2, j] if d > 2 else 0.0
     return x0 + v0 * dt, x1 + v1 * dt, x2 + v2 * dt
 
 
@@ -362,7 +390,7 @@ def encounters(s, d, x0, x1, x2, u, cum, r_sel, j_sel, sspc, spos, clo, inv_size
 
 @jit(parallel=True)
 def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni, cells, box,
-                any_periodic, shortcut, stack_size, err, err_value):
+                any_periodic, shortcut, field_rows, err, err_value):
     """Phase 2 of a step for robots ``lo .. hi - 1``, in the calling thread (see the module docstring).
 
     Compiled with ``parallel=True`` although it has no parallel loop: numba's parallel pipeline
@@ -371,7 +399,7 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
     """
     # Tuples are unpacked once here: unpacking them per robot costs reference counting.
     d = pos.shape[1]
-    motion_id, sigma, vdt, mot_uniform, ops, args, consts, lengths, dt = motion
+    motion_id, sigma, vdt, mot_uniform, code, code_start, code_consts, code_reads, dt = motion
     t = step * dt
     uni_start, uni_reac, uni_p = uni
     pair_start, pair_reac, pair_coef, inv_2s2, radius, coef_max = reactions
@@ -381,62 +409,77 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
     inv_size = 1.0 / csize
     lower, upper, kind_lo, kind_hi = box
     kstep = step_key(key, step)
-    q = np.empty(d)
-    stack = np.empty(stack_size)
-    for i in range(lo, hi):
-        choice[i] = -1
-        if status[i] != ACTIVE:
-            continue
-        s = np.int64(spc[i])
-        st = stream_start(kstep, i)
-        u, st = next_uniform(st)
-        x0, x1, x2 = load_point(pos, i, d)
-        x0, x1, x2 = drift(s, d, x0, x1, x2, t, motion_id, vdt, mot_uniform, ops, args, consts, lengths, dt, q,
-                           stack)
-        r_sel = -1
-        j_sel = -1
-        cum = 0.0
-        for e in range(uni_start[s], uni_start[s + 1]):
-            cum += uni_p[e]
-            if r_sel < 0 and u < cum:
-                r_sel = uni_reac[e]
-        inside = True
-        if not shortcut:
-            x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
-            x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
-        if inside and radius[s] > 0.0:
-            r_sel, j_sel, cum = encounters(
-                s, d, x0, x1, x2, u, cum, r_sel, j_sel, sspc, spos, clo, inv_size, cshape, nb_start, nb_list,
-                pair_start, pair_reac, pair_coef, coef_max, inv_2s2, radius, lower, upper, kind_lo, any_periodic,
-            )
-        if not inside:
-            status[i] = LEFT
-        else:
-            if cum > 1.0:
-                err[0] = ERR_PROBABILITY
-                err[1] = i
-                err[2] = step
-                err_value[0] = cum
-            choice[i] = r_sel
-            target[i] = j_sel
-            if shortcut and j_sel < 0:
+    # Robots go in blocks of BLOCK: the non-uniform velocities of a block are evaluated first,
+    # one interpreter pass per instruction over the whole block (field_block).
+    n_fields = 0
+    for m in range(mot_uniform.shape[0]):
+        n_fields += not mot_uniform[m]
+    any_field = n_fields > 0
+    # np.empty and explicit loops: in a parallel=True function np.zeros would become a parallel
+    # loop, and this runs inside the caller's prange.
+    regs = np.empty((field_rows, BLOCK if any_field else 1))
+    for r in range(regs.shape[0]):
+        for c in range(regs.shape[1]):
+            regs[r, c] = 0.0
+    present = np.empty(mot_uniform.shape[0], dtype=np.bool_)
+    for b0 in range(lo, hi, BLOCK):
+        b1 = min(b0 + BLOCK, hi)
+        if any_field:
+            field_block(b0, b1 - b0, pos, spc, motion_id, mot_uniform, n_fields, code, code_start, code_consts,
+                        code_reads, t, regs, present)
+        for i in range(b0, b1):
+            choice[i] = -1
+            if status[i] != ACTIVE:
+                continue
+            s = np.int64(spc[i])
+            st = stream_start(kstep, i)
+            u, st = next_uniform(st)
+            x0, x1, x2 = load_point(pos, i, d)
+            x0, x1, x2 = drift(s, d, x0, x1, x2, motion_id, vdt, mot_uniform, regs, i - b0, dt)
+            r_sel = -1
+            j_sel = -1
+            cum = 0.0
+            for e in range(uni_start[s], uni_start[s + 1]):
+                cum += uni_p[e]
+                if r_sel < 0 and u < cum:
+                    r_sel = uni_reac[e]
+            inside = True
+            if not shortcut:
                 x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
                 x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
-                if not inside:
-                    status[i] = LEFT
-                    choice[i] = -1
-        store_point(pos, i, d, x0, x1, x2)
+            if inside and radius[s] > 0.0:
+                r_sel, j_sel, cum = encounters(
+                    s, d, x0, x1, x2, u, cum, r_sel, j_sel, sspc, spos, clo, inv_size, cshape, nb_start, nb_list,
+                    pair_start, pair_reac, pair_coef, coef_max, inv_2s2, radius, lower, upper, kind_lo, any_periodic,
+                )
+            if not inside:
+                status[i] = LEFT
+            else:
+                if cum > 1.0:
+                    err[0] = ERR_PROBABILITY
+                    err[1] = i
+                    err[2] = step
+                    err_value[0] = cum
+                choice[i] = r_sel
+                target[i] = j_sel
+                if shortcut and j_sel < 0:
+                    x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
+                    x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
+                    if not inside:
+                        status[i] = LEFT
+                        choice[i] = -1
+            store_point(pos, i, d, x0, x1, x2)
 
 
 @jit(parallel=True)
 def robot_phase_parallel(step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni, cells, box,
-                         any_periodic, shortcut, chunk, stack_size, err, err_value):
+                         any_periodic, shortcut, chunk, field_rows, err, err_value):
     """Phase 2 over chunks of ``chunk`` robots in parallel (the partition does not change results)."""
     n = pos.shape[0]
     n_chunks = (n + chunk - 1) // chunk
     for c in prange(n_chunks):
         robot_range(c * chunk, min(n, (c + 1) * chunk), step, key, pos, spc, status, choice, target, sspc, motion,
-                    reactions, uni, cells, box, any_periodic, shortcut, stack_size, err, err_value)
+                    reactions, uni, cells, box, any_periodic, shortcut, field_rows, err, err_value)
 
 
 @jit(inline=True)
@@ -560,7 +603,7 @@ def advance(first_step, n_steps, key, robots, stationary, motion, reactions, uni
     pos, spc, status, choice, target = robots.pos, robots.spc, robots.status, robots.choice, robots.target
     sspc, spos = stationary.sspc, stationary.spos
     err, err_value = errors.code, errors.value
-    any_periodic, shortcut, stack_size = settings.any_periodic, settings.shortcut, settings.stack_size
+    any_periodic, shortcut, field_rows = settings.any_periodic, settings.shortcut, settings.field_rows
     sigma = motion.sigma
     conflicts = 0
     for step in range(first_step, first_step + n_steps):
@@ -569,10 +612,10 @@ def advance(first_step, n_steps, key, robots, stationary, motion, reactions, uni
         # Small runs stay serial: waking every thread each step costs more than their work.
         if settings.parallel:
             robot_phase_parallel(step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni, cells,
-                                 box, any_periodic, shortcut, settings.chunk, stack_size, err, err_value)
+                                 box, any_periodic, shortcut, settings.chunk, field_rows, err, err_value)
         else:
             robot_range(0, pos.shape[0], step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni,
-                        cells, box, any_periodic, shortcut, stack_size, err, err_value)
+                        cells, box, any_periodic, shortcut, field_rows, err, err_value)
         if err[0] != 0:
             return conflicts
         conflicts += resolve(step, key, pos, spc, status, choice, target, sspc, spos, outcome, reactions, grid,

@@ -42,6 +42,7 @@ from adrswarm.micro.state import (
     save_checkpoint,
     verify_checkpoint,
 )
+from adrswarm.motion import block_program
 from adrswarm.options.micro import MicroOptions
 from adrswarm.progress import progress_bar
 from adrswarm.result import make_result
@@ -89,7 +90,8 @@ class _Interrupt:
 
 
 class KernelArguments(NamedTuple):
-    """The plan's arrays grouped as :func:`adrswarm.micro.compiled.advance` reads them."""
+    """The plan's arrays grouped as :func:`adrswarm.micro.compiled.advance` reads them;
+    ``field_rows`` is the rows of the velocity block program's register file."""
 
     motion: K.Motion
     reactions: K.Encounters
@@ -97,14 +99,19 @@ class KernelArguments(NamedTuple):
     outcome: K.Outcomes
     box: K.Box
     grid: K.OutputGrid
+    field_rows: int
 
 
 def kernel_arguments(plan: Plan, scenario) -> KernelArguments:
     """The named kernel tuples of a plan (built once per run)."""
+    # Motion m of the plan is the scenario's m-th motion (plan.motion_id indexes them so).
+    fields = [motion.field for motion in scenario.motions.values()]
+    velocities = block_program(fields)
     return KernelArguments(
         motion=K.Motion(
-            motion_id=plan.motion_id, sigma=plan.sigma, vdt=plan.vdt, mot_uniform=plan.mot_uniform, ops=plan.ops,
-            args=plan.args, consts=plan.consts, lengths=plan.lengths, dt=float(plan.dt),
+            motion_id=plan.motion_id, sigma=plan.sigma, vdt=plan.vdt, mot_uniform=plan.mot_uniform,
+            code=velocities.code, code_start=velocities.start, code_consts=velocities.consts,
+            code_reads=velocities.reads, dt=float(plan.dt),
         ),
         reactions=K.Encounters(
             pair_start=plan.pair_start, pair_reac=plan.pair_reac, pair_coef=plan.pair_coef,
@@ -118,6 +125,7 @@ def kernel_arguments(plan: Plan, scenario) -> KernelArguments:
         ),
         box=K.Box(lower=plan.lower, upper=plan.upper, kind_lo=plan.kind_lo, kind_hi=plan.kind_hi),
         grid=grid_arrays(scenario.grid),
+        field_rows=velocities.n_rows,
     )
 
 
@@ -157,7 +165,7 @@ class Simulation:
         st, plan, a = self.state, self.plan, self.tuples
         settings = K.Settings(
             any_periodic=plan.any_periodic, static_unimolecular=plan.static_unimolecular, shortcut=plan.shortcut,
-            chunk=self.options.chunk, parallel=self.parallel, stack_size=plan.stack_size,
+            chunk=self.options.chunk, parallel=self.parallel, field_rows=a.field_rows,
         )
         with warnings.catch_warnings():
             # The serial robot phase is compiled with parallel=True on purpose (it is faster so)
