@@ -53,3 +53,46 @@ def test_local_process_workers_split_the_cores_without_touching_numba_env():
     assert {r[1] for r in reports} == {min(max(1, cores // 2), numba.config.NUMBA_NUM_THREADS)}
     assert {r[2] for r in reports} == {os.environ.get("NUMBA_NUM_THREADS")}  # inherited, never set
     assert all(r[3] == 1000.0 for r in reports)
+
+
+def _square(x):
+    return x * x
+
+
+@pytest.mark.timeout(180)
+def test_the_process_cluster_speaks_tls_on_localhost_only_to_holders_of_its_credentials():
+    from distributed import Client
+    from distributed.security import Security
+
+    with open_client(workers=1, processes=True) as client:
+        address = client.scheduler.address
+        assert address.startswith("tls://127.0.0.1:")
+        assert client.security.require_encryption
+        # Another user of the machine: no credentials (no TLS context at all), plain TCP, or
+        # credentials of its own (mutual TLS: the scheduler accepts only its own CA's certificates).
+        with pytest.raises(OSError, match="TLS certificate does not match"):
+            Client(address, security=Security.temporary(), timeout="3s", set_as_default=False)
+        with pytest.raises(OSError):
+            Client(address.replace("tls://", "tcp://"), timeout="3s", set_as_default=False)
+        # The holder of the cluster's credentials connects and runs tasks.
+        with Client(address, security=client.security, timeout="30s") as other:
+            assert other.submit(_square, 7).result(timeout=60) == 49
+        assert run_all(_square, [1, 2, 3], client) == [1, 4, 9]
+        workers = client.scheduler_info()["workers"]
+        assert workers and all(w.startswith("tls://127.0.0.1:") for w in workers)
+        with pytest.raises(TypeError, match="TLS expects a `ssl_context`"):
+            Client(address, timeout="3s", set_as_default=False)  # (a failed default Client would outlive it)
+
+
+def test_the_default_cluster_is_threads_of_this_process_unreachable_from_outside():
+    with open_client(workers=2) as client:
+        cluster = client.cluster
+        assert client.scheduler.address.startswith("inproc://")
+        assert all(w.startswith("inproc://") for w in client.scheduler_info()["workers"])
+        # The HTTP servers Dask starts anyway listen on the loopback interface only.
+        servers = [cluster.scheduler.http_server] + [w.http_server for w in cluster.workers.values()]
+        hosts = {s.getsockname()[0] for server in servers for s in server._sockets.values()}
+        assert hosts == {"127.0.0.1"}
+        # Each worker's tasks get cores // workers numba threads (numba keeps them per thread).
+        expected = min(max(1, (os.cpu_count() or 1) // 2), numba.config.NUMBA_NUM_THREADS)
+        assert {r[1] for r in run_all(_worker_report, list(range(4)), client)} == {expected}
