@@ -10,7 +10,7 @@ import pytest
 
 from adrswarm import scenarios, simulate
 from adrswarm.design import FlightSpeedTie, InfeasibleDesign, ResultCache, ScenarioTemplate, Variable, parse_objective
-from adrswarm.design.cache import cache_key, source_fingerprint
+from adrswarm.design.cache import cache_key, run_request, source_fingerprint
 from adrswarm.design.objectives import robots_lost
 from adrswarm.design.variables import parse_path, set_path
 from adrswarm.scenarios.pollination import constrained_D
@@ -121,9 +121,10 @@ def test_cache_round_trip_and_key(tmp_path):
     assert key != cache_key(sc.hash, "wellmixed", {"rtol": 1e-8}, 1)
     assert key != cache_key(sc.hash, "macro", {"rtol": 1e-8}, None)
     assert key == cache_key(sc.hash, "wellmixed", {"rtol": 1e-8}, None)
-    assert cache.get(key) is None and key not in cache
-    cache.put(key, r)
-    back = cache.get(key)
+    request = run_request(sc.hash, "wellmixed", {"rtol": 1e-8}, None)
+    assert cache.get(key, request) is None and key not in cache
+    cache.put(key, r, request)
+    back = cache.get(key, request)
     np.testing.assert_array_equal(back["concentration"].values, r["concentration"].values)
     assert back.attrs["scenario_hash"] == sc.hash and cache.keys() == [key]
     assert not list(tmp_path.glob("**/*.tmp"))

@@ -3,9 +3,14 @@ r"""On-disk cache of model runs, so that an interrupted sweep resumes from its f
 The key of a run is the sha256 of (scenario hash, model, options, seed, adrswarm version and a
 fingerprint of its Python sources): equal inputs and code give the same key on any machine, and
 editing any module of the package (a model, say) makes every earlier entry a miss, never a stale
-hit. Each entry is one compressed
-NetCDF Result, written under a temporary name and renamed, so a killed process never leaves a
-half-written entry behind.
+hit. Each entry is one compressed NetCDF Result that records the request it answers (the key,
+scenario hash, model, options and seed) and is written whole or not at all
+(:mod:`adrswarm.atomic`).
+
+An entry is trusted only when it reads back and its record matches the request: a file copied
+or renamed under another key, a truncated or unreadable file, or one written by an older
+version is logged (logger ``adrswarm.design.cache``, level WARNING) and treated as a miss, so
+the run is computed again and the entry replaced.
 """
 
 from __future__ import annotations
@@ -13,14 +18,21 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import logging
 import os
 from pathlib import Path
 
 import xarray as xr
 
+from adrswarm.atomic import atomic_path
 from adrswarm.result import load_result, save_result
 
-__all__ = ["ResultCache", "cache_key", "default_cache_dir", "source_fingerprint"]
+__all__ = ["ResultCache", "cache_key", "default_cache_dir", "source_fingerprint", "run_request"]
+
+log = logging.getLogger(__name__)
+
+#: Attribute of a cache entry holding the JSON of the request it answers.
+REQUEST_ATTR = "cache_request"
 
 
 def default_cache_dir() -> Path:
@@ -45,16 +57,29 @@ def source_fingerprint(root: str | os.PathLike | None = None) -> str:
     return digest.hexdigest()
 
 
+def run_request(scenario_hash: str, model: str, options: dict | None, seed: int | None) -> dict:
+    """The inputs of one run as plain data (what a cache entry records and is checked against)."""
+    return {"scenario_hash": scenario_hash, "model": model, "options": options or {}, "seed": seed}
+
+
+def _canonical(data) -> str:
+    return json.dumps(data, sort_keys=True, separators=(",", ":"))
+
+
 def cache_key(scenario_hash: str, model: str, options: dict | None, seed: int | None) -> str:
     """sha256 hex of the run's inputs, the package version and :func:`source_fingerprint`
     (options compared as sorted JSON)."""
     from adrswarm._version import __version__
 
-    blob = json.dumps(
-        {"scenario": scenario_hash, "model": model, "options": options or {}, "seed": seed, "version": __version__,
-         "code": source_fingerprint()},
-        sort_keys=True,
-        separators=(",", ":"),
+    blob = _canonical(
+        {
+            "scenario": scenario_hash,
+            "model": model,
+            "options": options or {},
+            "seed": seed,
+            "version": __version__,
+            "code": source_fingerprint(),
+        }
     )
     return hashlib.sha256(blob.encode()).hexdigest()
 
@@ -77,11 +102,58 @@ class ResultCache:
     def keys(self) -> list[str]:
         return sorted(p.stem for p in self.directory.glob("*/*.nc"))
 
-    def get(self, key: str) -> xr.Dataset | None:
-        """The cached Result, fully loaded, or None."""
+    def get(self, key: str, request: dict) -> xr.Dataset | None:
+        """The cached Result of ``request`` (see :func:`run_request`), fully loaded, or None when
+        there is no entry, it cannot be read, or its record does not match (both logged)."""
         path = self.path(key)
-        return load_result(path) if path.exists() else None
+        if not path.exists():
+            return None
+        try:
+            result = load_result(path)
+        except Exception as exc:  # noqa: BLE001 - any unreadable file (truncated HDF5, not NetCDF, ...) is a miss
+            log.warning("cache entry %s is unreadable (%s: %s); computing the run again", path, type(exc).__name__, exc)
+            return None
+        problems = _mismatches(result, key, request)
+        if problems:
+            log.warning(
+                "cache entry %s does not match the run requested (%s); computing it again", path, "; ".join(problems)
+            )
+            return None
+        return result
 
-    def put(self, key: str, result: xr.Dataset) -> Path:
-        """Store a Result (atomically, compressed); an existing entry is replaced by the same content."""
-        return save_result(result, self.path(key), overwrite=True, compress=True)
+    def put(self, key: str, result: xr.Dataset, request: dict) -> Path:
+        """Store a Result with the record of its ``request``, atomically and compressed; an
+        existing entry is replaced."""
+        path = self.path(key)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        entry = result.copy()
+        entry.attrs[REQUEST_ATTR] = _canonical({"key": key, **request})
+        with atomic_path(path) as tmp:
+            save_result(entry, tmp, overwrite=True, compress=True)
+        return path
+
+
+def _mismatches(result: xr.Dataset, key: str, request: dict) -> list[str]:
+    """What differs between an entry and the request, as ``field: recorded X, requested Y``."""
+    try:
+        recorded = json.loads(result.attrs[REQUEST_ATTR])
+    except (KeyError, TypeError, ValueError):
+        return [f"it records no request ({REQUEST_ATTR} attribute missing or not JSON)"]
+    expected = {"key": key, **request}
+    problems = [
+        f"{name}: recorded {_canonical(recorded.get(name))}, requested {_canonical(value)}"
+        for name, value in expected.items()
+        if _canonical(recorded.get(name)) != _canonical(value)
+    ]
+    # The Result's own provenance must tell the same story as the record (deterministic models
+    # record no seed, and an unseeded micro run records the one it drew).
+    own = {"scenario_hash": result.attrs.get("scenario_hash"), "model": result.attrs.get("model")}
+    seed = result.attrs.get("seed")
+    if request["seed"] is not None and seed not in (None, "none"):
+        own["seed"] = int(seed)
+    problems += [
+        f"the Result's own {name} is {value!r}, requested {request[name]!r}"
+        for name, value in own.items()
+        if value != request[name]
+    ]
+    return problems

@@ -66,6 +66,7 @@ def ensemble(
     client=None,
     scheduler: str | None = None,
     workers: int | None = None,
+    processes: bool = False,
     progress: bool = False,
 ) -> xr.Dataset:
     r"""Run ``n`` seeded copies of one design and summarise its objectives.
@@ -73,22 +74,27 @@ def ensemble(
     scenario : a Scenario, template or built-in name; assignment : values for its open parameters.
     Returns a Dataset over ``member`` (``seed`` coordinate) with each objective, and for each
     objective ``<name>_mean``, ``<name>_low``, ``<name>_high`` (the ``level`` interval) and
-    ``<name>_std``; attributes as for a sweep.
+    ``<name>_std``; attributes as for a sweep. client / scheduler / workers / processes: as in
+    :func:`adrswarm.design.sweep`.
     """
     if n < 2:
         raise ValueError(f"an ensemble needs n >= 2 members for an interval, got {n}")
+    if not 0 < level < 1:
+        raise ValueError(f"level must lie in (0, 1), got {level}")
     template = as_template(scenario)
     evaluator = Evaluator(
         template, tuple(objectives), model, dict(options or {}), None, tuple(ties), constraints, make_cache(cache)
     )
     seeds = member_seeds(seed, n)
     points = [dict(assignment or {})] * n
-    outcomes, _ = evaluator.prepare(points, seeds)
-    if not outcomes[0].feasible:
-        raise ValueError(f"the design is infeasible: {outcomes[0].reason}")
+    prepared = evaluator.prepare(points, seeds)
+    if not prepared[0][0].feasible:
+        raise ValueError(f"the design is infeasible: {prepared[0][0].reason}")
     start = _time.perf_counter()
-    with open_client(client, scheduler, workers) as c:
-        outcomes = evaluator.evaluate(points, c, seeds=seeds, progress=progress, desc=f"ensemble ({model})")
+    with open_client(client, scheduler, workers, processes) as c:
+        outcomes = evaluator.evaluate(
+            points, c, seeds=seeds, progress=progress, desc=f"ensemble ({model})", prepared=prepared
+        )
         address = c.scheduler.address if c.scheduler is not None else "?"
     wall = _time.perf_counter() - start
     data = {}

@@ -15,21 +15,24 @@ import time as _time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
-from adrswarm.design.cache import ResultCache, cache_key
+import numpy as np
+
+from adrswarm.design.cache import ResultCache, cache_key, run_request
 from adrswarm.design.objectives import Objective
 from adrswarm.design.variables import InfeasibleDesign, ScenarioTemplate
 from adrswarm.policy import RobotConstraints, flight_speed, policy_problems
 from adrswarm.scenario import Scenario, ScenarioError
 
-__all__ = ["Evaluator", "Outcome", "RunSpec", "run_one"]
+__all__ = ["Evaluator", "Outcome", "RunSpec", "run_one", "outputs_read"]
 
 
 @dataclass(frozen=True)
 class RunSpec:
-    """What a worker needs for one run (plain data: pickles cheaply)."""
+    """What a worker needs for one run: the Scenario itself (a thread worker uses it as it is,
+    a process worker unpickles it without validating it again), the model, its options, the
+    seed, the objectives and the cache directory."""
 
-    scenario: dict
-    scenario_hash: str
+    scenario: Scenario
     model: str
     options: dict
     seed: int | None
@@ -37,29 +40,33 @@ class RunSpec:
     cache_dir: str | None
 
     @property
+    def request(self) -> dict:
+        return run_request(self.scenario.hash, self.model, self.options, self.seed)
+
+    @property
     def key(self) -> str:
-        return cache_key(self.scenario_hash, self.model, self.options, self.seed)
+        return cache_key(self.scenario.hash, self.model, self.options, self.seed)
 
 
 def run_one(spec: RunSpec) -> dict:
     """Run (or load from the cache) one model evaluation and compute its objectives.
 
-    Returns ``{"values": {name: float}, "from_cache": bool, "run_time": s, "error": str | None,
-    "worker": address}``.
+    Returns a small summary, never the Result: ``{"values": {name: float}, "from_cache": bool,
+    "run_time": s, "error": str | None, "worker": address}``.
     A model that refuses the scenario (ScenarioError/ValueError, e.g. a stability bound) gives an
-    ``error`` instead of values; anything else propagates.
+    ``error`` instead of values; anything else propagates. A cache entry that cannot be read or
+    does not match the request is computed again (and replaced).
     """
     from adrswarm.simulate import simulate
 
     start = _time.perf_counter()
     cache = ResultCache(spec.cache_dir) if spec.cache_dir else None
-    key = spec.key
-    result = cache.get(key) if cache is not None else None
+    key, request = spec.key, spec.request
+    result = cache.get(key, request) if cache is not None else None
     from_cache = result is not None
     if result is None:
-        scenario = Scenario.from_dict(spec.scenario)
         try:
-            result = simulate(scenario, model=spec.model, seed=spec.seed)
+            result = simulate(spec.scenario, model=spec.model, seed=spec.seed)
         except (ScenarioError, ValueError) as exc:
             elapsed = _time.perf_counter() - start
             return {
@@ -70,7 +77,7 @@ def run_one(spec: RunSpec) -> dict:
                 "worker": _worker_address(),
             }
         if cache is not None:
-            cache.put(key, result)
+            cache.put(key, result, request)
     values = {o.name: o(result) for o in spec.objectives}
     return {
         "values": values,
@@ -79,6 +86,27 @@ def run_one(spec: RunSpec) -> dict:
         "error": None,
         "worker": _worker_address(),
     }
+
+
+def outputs_read(scenario: Scenario, objectives: Sequence[Objective]) -> Scenario:
+    """``scenario`` with only the output times the objectives read, ending at the latest of them;
+    unchanged when an objective does not declare its times (:attr:`Objective.reads`) or when it
+    already has exactly these outputs.
+
+    Every output costs the models work (the macro schemes end a step and map the fields to the
+    output grid at each one), and nothing after the last time read is needed at all.
+    """
+    wanted = [o.times_read(scenario) for o in objectives]
+    if any(w is None for w in wanted):
+        return scenario
+    times = np.unique(np.concatenate(wanted))
+    if np.array_equal(times, scenario.output_times()):
+        return scenario
+    end = float(times[-1])
+    if end <= 0.0:  # only the initial state is read: keep the flight, a t_end must be > 0
+        end = scenario.time.t_end
+    time = {**scenario.time.model_dump(), "t_end": end, "output_times": times.tolist(), "output_every": None}
+    return scenario.replace(time=time)
 
 
 def _worker_address() -> str:
@@ -114,6 +142,8 @@ class Evaluator:
     ties : transformations applied after the assignment (e.g. :class:`FlightSpeedTie`).
     constraints : robot limits checked on each point's policy (None: not checked).
     cache : a :class:`ResultCache`, or None for no caching.
+    trim_outputs : run each point with only the output times its objectives read
+        (:func:`outputs_read`); the objective values are those of the full run.
     """
 
     template: ScenarioTemplate
@@ -124,6 +154,7 @@ class Evaluator:
     ties: Sequence = ()
     constraints: RobotConstraints | None = None
     cache: ResultCache | None = None
+    trim_outputs: bool = True
 
     def __post_init__(self):
         from adrswarm.options import MODEL_NAMES
@@ -180,9 +211,9 @@ class Evaluator:
                 problems.extend(q for q in o.check(scenario) if q not in problems)
             options = scenario.options.for_model(self.model).model_dump(mode="json")
             seed = self.seed if seeds is None else seeds[i]
+            run = outputs_read(scenario, self.objectives) if self.trim_outputs else scenario
             spec = RunSpec(
-                scenario.to_dict(),
-                scenario.hash,
+                run,
                 self.model,
                 options,
                 None if seed is None else int(seed),
@@ -198,12 +229,13 @@ class Evaluator:
         return outcomes, specs
 
     def evaluate(
-        self, assignments: Sequence[Mapping], client, *, seeds=None, progress=False, desc="runs"
+        self, assignments: Sequence[Mapping], client, *, seeds=None, progress=False, desc="runs", prepared=None
     ) -> list[Outcome]:
-        """Evaluate every point through ``client`` (infeasible points are not run)."""
+        """Evaluate every point through ``client`` (infeasible points are not run); ``prepared``:
+        what :meth:`prepare` returned for these points, so that they are not built twice."""
         from adrswarm.design.executor import run_all
 
-        outcomes, specs = self.prepare(assignments, seeds)
+        outcomes, specs = self.prepare(assignments, seeds) if prepared is None else prepared
         todo = [i for i, s in enumerate(specs) if s is not None]
         results = run_all(run_one, [specs[i] for i in todo], client, progress=progress, desc=desc)
         for i, res in zip(todo, results):

@@ -18,6 +18,7 @@ with ``M_0 = M_U1 + M_U2 + M_P1 + M_P2``. Any callable ``f(result) -> float`` is
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import importlib
 import math
@@ -65,22 +66,38 @@ def _robots_lost(result, t, robots) -> float:
 @dataclass(frozen=True)
 class Objective:
     """A named number of a Result. ``sense`` is ``"max"`` or ``"min"``; ``time`` [time] is the
-    output time it reads (checked against each scenario before any run), or None."""
+    output time it reads (checked against each scenario before any run), or None.
+
+    ``reads`` declares every output time the function reads (each read as the output nearest to
+    it; None: the last output), so that a study can run the model with only those outputs (and only up to the
+    latest of them); ``None`` (the default, and for any user callable that does not declare it):
+    unknown, every output of the scenario is kept.
+    """
 
     name: str
     func: Callable[[xr.Dataset], float]
     sense: str = "max"
     time: float | None = None
     species: tuple[str, ...] = ()  # species it reads, checked against each scenario
+    reads: tuple[float | None, ...] | None = None
 
     def __post_init__(self):
         if self.sense not in ("max", "min"):
             raise ValueError(f"objective {self.name}: sense must be 'max' or 'min', got {self.sense!r}")
 
     @classmethod
-    def from_callable(cls, func, name: str | None = None, sense: str = "max") -> Objective:
-        """A user objective ``func(result) -> float``."""
-        return cls(name or getattr(func, "__name__", "objective"), func, sense)
+    def from_callable(cls, func, name: str | None = None, sense: str = "max", reads=None) -> Objective:
+        """A user objective ``func(result) -> float``; ``reads``: the output times it reads, if known."""
+        return cls(name or getattr(func, "__name__", "objective"), func, sense, reads=_times(reads))
+
+    def times_read(self, scenario) -> np.ndarray | None:
+        """The output times [time] of ``scenario`` this objective reads, or None when it did not
+        declare them (then all of them)."""
+        if self.reads is None:
+            return None
+        outputs = scenario.output_times()  # each declared time read as the output nearest to it
+        index = {len(outputs) - 1 if t is None else int(np.argmin(np.abs(outputs - t))) for t in self.reads}
+        return outputs[sorted(index)]
 
     def __call__(self, result: xr.Dataset) -> float:
         return float(self.func(result))
@@ -108,12 +125,16 @@ class Objective:
         return -value if self.sense == "max" else value
 
 
+def _times(reads) -> tuple[float | None, ...] | None:
+    return None if reads is None else tuple(None if t is None else float(t) for t in reads)
+
+
 def _named(name, t) -> str:
     return name if t is None else f"{name}@{t:g}"
 
 
 def _builtin(name, metric, sense, t) -> Objective:
-    return Objective(_named(name, t), functools.partial(_at, metric, t=t), sense, t)
+    return Objective(_named(name, t), functools.partial(_at, metric, t=t), sense, t, reads=(t,))
 
 
 def eta_poll(t: float | None = None) -> Objective:
@@ -139,7 +160,10 @@ def pollinated(deadline: float | None = None) -> Objective:
 def robots_lost(t: float | None = None, robots=None) -> Objective:
     """Fraction of the robot mass no longer on the output grid at time t (minimised); ``robots``:
     species names (default: the scenario's mobile species)."""
-    return Objective(_named("robots_lost", t), functools.partial(_robots_lost, t=t, robots=robots), "min", t)
+    # reads the first output (the robots at the start) and t
+    return Objective(
+        _named("robots_lost", t), functools.partial(_robots_lost, t=t, robots=robots), "min", t, reads=(0.0, t)
+    )
 
 
 def mass_of(species, t: float | None = None, sense: str = "max") -> Objective:
@@ -148,7 +172,9 @@ def mass_of(species, t: float | None = None, sense: str = "max") -> Objective:
     if not names:
         raise ValueError("mass_of needs at least one species")
     metric = functools.partial(metrics.species_mass, species=list(names))
-    return Objective(_named(f"mass[{'+'.join(names)}]", t), functools.partial(_at, metric, t=t), sense, t, names)
+    return Objective(
+        _named(f"mass[{'+'.join(names)}]", t), functools.partial(_at, metric, t=t), sense, t, names, reads=(t,)
+    )
 
 
 _MASS = re.compile(r"^mass\[([^\]]*)\]$")
@@ -180,7 +206,7 @@ def parse_objective(spec: str) -> Objective:
             raise ValueError(f"objective {spec!r}: the time after @ must be a number, got {t_text!r}") from None
     if name in BUILTIN_OBJECTIVES:
         obj = BUILTIN_OBJECTIVES[name](t)
-        return obj if sense is None else Objective(obj.name, obj.func, sense, obj.time)
+        return obj if sense is None else dataclasses.replace(obj, sense=sense)
     if (match := _MASS.match(name)) is not None:
         names = [n.strip() for n in match.group(1).split("+")]
         if not all(names):

@@ -32,7 +32,7 @@ from adrswarm.design.objectives import Objective
 from adrswarm.design.sweep import make_cache, var_name
 from adrswarm.design.variables import Variable, as_template
 
-__all__ = ["optimize", "METHODS", "best_point"]
+__all__ = ["optimize", "check_arguments", "METHODS", "best_point"]
 
 METHODS = ("cma", "L-BFGS-B", "Nelder-Mead", "Powell", "bounded")
 _FD_STEP = 1e-4  # forward-difference step in the unit cube
@@ -166,6 +166,63 @@ def _run_bounded(study: _Study, budget, tol) -> str:
     return str(res.message)
 
 
+def check_arguments(
+    variables: Sequence[Variable],
+    *,
+    method: str = "cma",
+    x0: Mapping[str, float] | None = None,
+    budget: int = 60,
+    popsize: int | None = None,
+    sigma0: float = 0.3,
+    tol: float = 1e-6,
+    seed: int = 0,
+    run_seed: int | None = None,
+    workers: int | None = None,
+) -> None:
+    """Refuse bad arguments of :func:`optimize` before any work, all at once: one ``ValueError``
+    whose message lists every problem (``name must be ..., got value``), separated by ``; ``.
+
+    Callers that start their own cluster (the CLI) call this first.
+    """
+    problems = []
+    if method not in METHODS:
+        problems.append(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    variables = list(variables)
+    if not variables:
+        problems.append("give at least one variable")
+    if method == "bounded" and len(variables) > 1:
+        problems.append(f"method 'bounded' optimises one variable, got {len(variables)}")
+    names = [v.name for v in variables]
+    if len(set(names)) != len(names):
+        problems.append(f"variable names must be distinct, got {names}")
+
+    def integer(name, value, low, allow_none=False):
+        if value is None and allow_none:
+            return
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+            problems.append(f"{name} must be an integer >= {low}, got {value!r}")
+
+    integer("budget", budget, 1)
+    integer("popsize", popsize, 2, allow_none=True)
+    integer("seed", seed, 0)
+    integer("run_seed", run_seed, 0, allow_none=True)
+    integer("workers", workers, 1, allow_none=True)
+    if not (isinstance(sigma0, (int, float)) and 0 < sigma0 <= 1):
+        problems.append(f"sigma0 (the initial CMA-ES step in the unit cube) must lie in (0, 1], got {sigma0!r}")
+    if not (isinstance(tol, (int, float)) and 0 < tol < 1):
+        problems.append(f"tol must lie in (0, 1), got {tol!r}")
+    x0 = dict(x0 or {})
+    unknown = sorted(set(x0) - set(names))
+    if unknown:
+        problems.append(f"x0 names unknown variables {unknown} (variables: {', '.join(names)})")
+    for v in variables:
+        value = x0.get(v.name)
+        if value is not None and not (isinstance(value, (int, float)) and v.lower <= value <= v.upper):
+            problems.append(f"x0[{v.name!r}] = {value!r} lies outside [{v.lower}, {v.upper}]")
+    if problems:
+        raise ValueError("; ".join(problems))
+
+
 def optimize(
     scenario,
     variables: Sequence[Variable],
@@ -188,6 +245,7 @@ def optimize(
     client=None,
     scheduler: str | None = None,
     workers: int | None = None,
+    processes: bool = False,
     progress: bool = False,
 ) -> xr.Dataset:
     r"""Find the variables that optimise ``objective`` (its sense: max or min).
@@ -198,31 +256,31 @@ def optimize(
     tol : stopping tolerance on the objective and the unit-cube position.
     also : further objectives recorded at every evaluation.
     model, options, run_seed : the model evaluated, its options, the seed of each run.
-    ties, constraints, cache, client, scheduler, workers : as in :func:`adrswarm.design.sweep`.
+    ties, constraints, cache, client, scheduler, workers, processes : as in
+    :func:`adrswarm.design.sweep`.
+
+    Every argument is checked (:func:`check_arguments`) and the first point built before a
+    cluster is started.
     """
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     variables = list(variables)
-    if not variables:
-        raise ValueError("give at least one variable")
-    if method == "bounded" and len(variables) != 1:
-        raise ValueError(f"method 'bounded' optimises one variable, got {len(variables)}")
-    if budget < 1:
-        raise ValueError(f"budget must be >= 1, got {budget}")
+    check_arguments(
+        variables,
+        method=method,
+        x0=x0,
+        budget=budget,
+        popsize=popsize,
+        sigma0=sigma0,
+        tol=tol,
+        seed=seed,
+        run_seed=run_seed,
+        workers=workers,
+    )
     template = as_template(scenario)
     problems = template.check_names([t for v in variables for t in v.targets])
     if problems:
         raise ValueError("; ".join(problems))
     x0 = dict(x0 or {})
-    unknown = set(x0) - {v.name for v in variables}
-    if unknown:
-        raise ValueError(f"x0 names unknown variables {sorted(unknown)}")
-    u0 = []
-    for v in variables:
-        value = x0.get(v.name, None)
-        if value is not None and not v.lower <= value <= v.upper:
-            raise ValueError(f"x0[{v.name!r}] = {value} lies outside [{v.lower}, {v.upper}]")
-        u0.append(0.5 if value is None else v.to_unit(value))
+    u0 = [0.5 if x0.get(v.name) is None else v.to_unit(x0[v.name]) for v in variables]
     objectives = (objective,) + tuple(o for o in also if o.name != objective.name)
     evaluator = Evaluator(
         template, objectives, model, dict(options or {}), run_seed, tuple(ties), constraints, make_cache(cache)
@@ -232,7 +290,7 @@ def optimize(
 
     evaluator.prepare([_Study(evaluator, variables, objective, None).assignment(u0)])  # errors before any work
     with (
-        open_client(client, scheduler, workers) as c,
+        open_client(client, scheduler, workers, processes) as c,
         tqdm(total=budget, desc=f"optimize ({method}, {model})", disable=not progress, unit="run") as bar,
     ):
         study = _Study(evaluator, variables, objective, c, bar)

@@ -33,7 +33,16 @@ from adrswarm.design.executor import open_client
 from adrswarm.design.objectives import Objective
 from adrswarm.design.variables import as_template
 
-__all__ = ["sweep", "best", "parse_values", "outcomes_to_arrays", "make_cache", "var_name"]
+__all__ = [
+    "sweep",
+    "best",
+    "parse_values",
+    "outcomes_to_arrays",
+    "make_cache",
+    "var_name",
+    "MAX_AXIS_POINTS",
+    "MAX_SWEEP_POINTS",
+]
 
 
 def make_cache(cache) -> ResultCache | None:
@@ -45,31 +54,62 @@ def make_cache(cache) -> ResultCache | None:
     return cache if isinstance(cache, ResultCache) else ResultCache(cache)
 
 
-def parse_values(text: str) -> list[float]:
+#: Most values one sweep axis may have, and most points (the product of the axes) of one sweep.
+MAX_AXIS_POINTS = 10_000
+MAX_SWEEP_POINTS = 100_000
+
+_VALUES_FORMS = "use start:stop:step (stop included, step > 0), start:stop:Nj or a,b,c"
+
+
+def parse_values(text: str, name: str | None = None) -> list[float]:
     """Values of a sweep axis: ``"1:15:1"`` (start:stop:step, stop included), ``"1:15:8j"``
-    (8 points from 1 to 15), or a list ``"1,2,5"``."""
+    (8 points from 1 to 15), or a list ``"1,2,5"``. Every value must be finite and an axis has at
+    most :data:`MAX_AXIS_POINTS` values, counted before any is made; ``name`` (the variable)
+    labels the messages."""
     text = text.strip()
+    label = f"{name}={text}" if name else repr(text)
     try:
-        if ":" in text:
+        if ":" not in text:
+            values = [float(x) for x in text.split(",") if x.strip()]
+            parts = []
+        else:
             parts = text.split(":")
+        if parts:
             if len(parts) != 3:
                 raise ValueError
             start, stop = float(parts[0]), float(parts[1])
-            if parts[2].endswith("j"):
-                n = int(parts[2][:-1])
-                if n < 1:
-                    raise ValueError
-                return [float(x) for x in np.linspace(start, stop, n)]
-            step = float(parts[2])
-            if step <= 0 or stop < start:
+            linspace = parts[2].endswith("j")
+            count = float(int(parts[2][:-1])) if linspace else None
+            step = None if linspace else float(parts[2])
+            if (linspace and count < 1) or (not linspace and not (step > 0 and stop >= start)):
                 raise ValueError
-            n = int(math.floor((stop - start) / step + 1e-9)) + 1
-            return [float(round(start + i * step, 12)) for i in range(n)]
-        return [float(x) for x in text.split(",") if x.strip()]
     except ValueError:
-        raise ValueError(
-            f"cannot read values {text!r}: use start:stop:step (stop included, step > 0), start:stop:Nj or a,b,c"
-        ) from None
+        raise ValueError(f"cannot read values {label}: {_VALUES_FORMS}") from None
+    if not parts:
+        return _checked_axis(values, label)
+    if not all(math.isfinite(x) for x in (start, stop) + (() if linspace else (step,))):
+        raise ValueError(f"values {label}: start, stop and step must be finite numbers")
+    if not linspace:
+        span = (stop - start) / step  # may overflow to inf: compared, never made
+        count = math.floor(span + 1e-9) + 1.0 if span <= MAX_AXIS_POINTS else span + 1.0
+    _check_axis_size(count, label)
+    if linspace:
+        return _checked_axis(np.linspace(start, stop, int(count)).tolist(), label)
+    return _checked_axis([float(round(start + i * step, 12)) for i in range(int(count))], label)
+
+
+def _check_axis_size(count: float, label: str) -> None:
+    if count > MAX_AXIS_POINTS:
+        raise ValueError(f"values {label} give {count:.6g} points; a sweep axis has at most {MAX_AXIS_POINTS}")
+
+
+def _checked_axis(values: list[float], label: str) -> list[float]:
+    """``values`` when every one is finite and there are not too many of them."""
+    bad = [v for v in values if not math.isfinite(v)]
+    if bad:
+        raise ValueError(f"values {label}: every value must be a finite number, got {bad[0]}")
+    _check_axis_size(len(values), label)
+    return values
 
 
 def var_name(name: str) -> str:
@@ -107,6 +147,7 @@ def sweep(
     client=None,
     scheduler: str | None = None,
     workers: int | None = None,
+    processes: bool = False,
     progress: bool = False,
 ) -> xr.Dataset:
     r"""Run ``model`` at every combination of the ``vary`` values and tabulate the objectives.
@@ -116,8 +157,9 @@ def sweep(
     ties : e.g. ``[FlightSpeedTie(16.4)]``; constraints : :class:`adrswarm.policy.RobotConstraints`.
     cache : None (default directory), False (off), a directory or a ResultCache; points found in
         it are loaded, not run, so a killed sweep rerun computes only what is missing.
-    client / scheduler / workers : an existing Client, a scheduler address, or the size of the
-        LocalCluster started for this sweep (default 2 processes).
+    client / scheduler / workers / processes : an existing Client, a scheduler address, or the
+        size of the LocalCluster started for this sweep (default 2 threads of this process;
+        ``processes=True``: worker processes over TLS, see :mod:`adrswarm.design.executor`).
     """
     if not vary:
         raise ValueError("vary must name at least one parameter")
@@ -127,6 +169,13 @@ def sweep(
     for n, ax in zip(names, axes):
         if ax.size == 0:
             raise ValueError(f"vary[{n!r}] has no values")
+        _checked_axis(ax.tolist(), f"vary[{n!r}]")
+    total = math.prod(ax.size for ax in axes)
+    if total > MAX_SWEEP_POINTS:
+        raise ValueError(
+            f"the sweep has {total} points ({' x '.join(str(ax.size) for ax in axes)}); "
+            f"a sweep has at most {MAX_SWEEP_POINTS}"
+        )
     problems = template.check_names(names)
     if problems:
         raise ValueError("; ".join(problems))
@@ -136,11 +185,11 @@ def sweep(
     points = [dict(zip(names, combo)) for combo in itertools.product(*[ax.tolist() for ax in axes])]
     shape = tuple(len(ax) for ax in axes)
     start = _time.perf_counter()
-    evaluator.prepare(points)  # every input error before a cluster is started
-    with open_client(client, scheduler, workers) as c:
+    prepared = evaluator.prepare(points)  # every input error before a cluster is started
+    with open_client(client, scheduler, workers, processes) as c:
         address = c.scheduler.address if c.scheduler is not None else "?"
         n_workers = len(c.scheduler_info().get("workers", {}))
-        outcomes = evaluator.evaluate(points, c, progress=progress, desc=f"sweep ({model})")
+        outcomes = evaluator.evaluate(points, c, progress=progress, desc=f"sweep ({model})", prepared=prepared)
     wall = _time.perf_counter() - start
     arrays = outcomes_to_arrays(outcomes, evaluator.objectives, shape)
     coords = {var_name(n): (var_name(n), ax, {"long_name": n}) for n, ax in zip(names, axes)}
