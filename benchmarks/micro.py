@@ -11,9 +11,15 @@ Prints a table and writes JSON (``--json``). Figures:
   with the cache filled (a second process must not recompile);
 * peak memory per robot: the growth of the peak RSS from 1e6 to 1e7 robots, over 9e6;
 * a 1e7-robot run of 100 steps (all cores), and ns per normal draw, ziggurat against Box-Muller
-  over the same counter-based generator.
+  over the same counter-based generator;
+* velocity fields: ns per robot-step of the swarm between rows under a constant velocity, a
+  spatially varying one and the foraging rotation (``FIELDS``), each also as a ratio to the
+  constant one measured in the same run (rounds interleaved, the fastest round of each kept, so
+  other jobs on the machine bias all alike); and the first run of a field scenario in a fresh
+  process after a constant one (the kernel is compiled once for every field: no recompilation).
 
-Usage: ``python benchmarks/micro.py [--quick] [--json out.json]``.
+Usage: ``python benchmarks/micro.py [--quick] [--fields] [--json out.json]`` (``--fields``: only the
+JIT warm-up and the velocity fields, at 1e6 robots unless ``--quick``).
 """
 
 from __future__ import annotations
@@ -32,6 +38,11 @@ import numpy as np
 STEPS = 250  # 0.5 s of flight at dt = 0.002
 ROW_HIVE = ((4.0, 7.0), (6.0, 10.0))  # robots start just before the first row (x = 5..9)
 GAP_HIVE = ((10.0, 7.0), (12.0, 10.0))  # robots fly between rows 1 and 2 for 0.5 s
+FIELDS = {
+    "constant": ["8.2", "0.0"],
+    "sin": ["8.2", "0.8*sin(0.5*x)"],
+    "rotation": ["-0.4 * (y - 5)", "0.4 * (x - 5)"],  # the foraging example's search motion
+}
 
 
 def scenario(n_robots: int, hive, t_end: float):
@@ -64,6 +75,40 @@ def time_run(n_robots: int, threads: int, hive, steps: int = STEPS, encounter: s
         set_threads(before)
     work = n_robots * (steps - 1)
     return {"wall_ns": wall / work * 1e9, "cpu_ns": cpu / work * 1e9}
+
+
+def time_fields(n_robots: int, threads: int, rounds: int = 5, steps: int = 10) -> dict:
+    """CPU and wall ns per robot-step under each of ``FIELDS`` (the swarm between rows, shortcut
+    encounters, no binning), the fastest of ``rounds`` interleaved rounds of ``steps`` steps,
+    and each field's ratio to the constant velocity."""
+    from adrswarm._jit import get_threads, set_threads
+    from adrswarm.micro.run import Simulation
+    from adrswarm.options import MicroOptions
+
+    before = get_threads()
+    set_threads(threads)
+    try:
+        base = scenario(n_robots, GAP_HIVE, (rounds * steps + 1) * 0.002)
+        motion = base.motions["flight"].model_dump()
+        sims = {}
+        for name, velocity in FIELDS.items():
+            sc = base.replace(motions={"flight": {**motion, "velocity": velocity}})
+            sims[name] = Simulation(sc, MicroOptions(encounter="shortcut", threads=threads), seed=1)
+            sims[name].advance(1)  # compiled outside the timing
+        best = {name: {"wall_ns": math.inf, "cpu_ns": math.inf} for name in FIELDS}
+        for _ in range(rounds):
+            for name, sim in sims.items():
+                wall0, cpu0 = time.perf_counter(), time.process_time()
+                sim.advance(steps)
+                wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+                best[name]["wall_ns"] = min(best[name]["wall_ns"], wall / (n_robots * steps) * 1e9)
+                best[name]["cpu_ns"] = min(best[name]["cpu_ns"], cpu / (n_robots * steps) * 1e9)
+    finally:
+        set_threads(before)
+    for name in FIELDS:
+        for k in ("wall", "cpu"):
+            best[name][f"{k}_ratio"] = best[name][f"{k}_ns"] / best["constant"][f"{k}_ns"]
+    return best
 
 
 def sampler_speed(n: int = 20_000_000) -> dict:
@@ -124,7 +169,10 @@ adrswarm.simulate(sc, model="micro", seed=1)
 t2 = time.perf_counter()
 adrswarm.simulate(sc, model="micro", seed=1)
 t3 = time.perf_counter()
-print(json.dumps({"import_s": t1 - t0, "first_run_s": t2 - t1, "second_run_s": t3 - t2}))
+wind = sc.replace(motions={"flight": {**sc.motions["flight"].model_dump(), "velocity": ["8.2", "0.8*sin(0.5*x)"]}})
+adrswarm.simulate(wind, model="micro", seed=1)
+t4 = time.perf_counter()
+print(json.dumps({"import_s": t1 - t0, "first_run_s": t2 - t1, "second_run_s": t3 - t2, "field_run_s": t4 - t3}))
 """
 
 _MEMORY = """
@@ -150,12 +198,13 @@ print(json.dumps({{"n": n, "maxrss_kb": resource.getrusage(resource.RUSAGE_SELF)
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="N up to 1e5 and no 1e7 run")
+    parser.add_argument("--fields", action="store_true", help="only the JIT warm-up and the velocity fields")
     parser.add_argument("--json", help="write the figures to this file")
     args = parser.parse_args(argv)
     import numba
 
     cores = numba.config.NUMBA_NUM_THREADS
-    sizes = [1_000, 10_000, 100_000] + ([] if args.quick else [1_000_000])
+    sizes = [] if args.fields else [1_000, 10_000, 100_000] + ([] if args.quick else [1_000_000])
     report = {"cores": cores, "steps": STEPS, "load_average": os.getloadavg(), "speed": []}
 
     here = os.path.dirname(os.path.abspath(__file__))
@@ -163,7 +212,14 @@ def main(argv=None) -> dict:
         cold = _child(_WARMUP, {"NUMBA_CACHE_DIR": cache})
         warm = _child(_WARMUP, {"NUMBA_CACHE_DIR": cache})
     report["jit"] = {"cold_first_run_s": cold["first_run_s"], "cached_first_run_s": warm["first_run_s"],
-                     "compiled_second_run_s": warm["second_run_s"]}
+                     "compiled_second_run_s": warm["second_run_s"], "cold_field_after_s": cold["field_run_s"],
+                     "cached_field_after_s": warm["field_run_s"]}
+
+    field_n = 100_000 if args.quick else 1_000_000
+    report["fields"] = {"n": field_n, "threads": cores, "timing": time_fields(field_n, cores)}
+    for name, f in report["fields"]["timing"].items():
+        print(f"fields N={field_n:,} threads={cores}: {name:9s} {f['cpu_ns']:6.1f} ns cpu ({f['cpu_ratio']:.2f}x), "
+              f"{f['wall_ns']:6.1f} ns wall ({f['wall_ratio']:.2f}x)", flush=True)
 
     for n in sizes:
         for threads in sorted({1, cores}):
@@ -176,7 +232,7 @@ def main(argv=None) -> dict:
                   f"({flight['cpu_ns']:6.1f})", flush=True)
 
     report["sampler_ns"] = sampler_speed()
-    if not args.quick:
+    if not (args.quick or args.fields):
         small = _child(_MEMORY.format(here=here, n=1_000_000))
         big = _child(_MEMORY.format(here=here, n=10_000_000))
         per_robot = (big["maxrss_kb"] - small["maxrss_kb"]) * 1024 / 9e6
@@ -202,6 +258,14 @@ def _print_table(r: dict) -> None:
     j = r["jit"]
     print(f"JIT warm-up: first run {j['cold_first_run_s']:.1f} s with an empty cache, "
           f"{j['cached_first_run_s']:.2f} s in a second process (cache), {j['compiled_second_run_s']:.3f} s after")
+    print(f"  field scenario after a constant one in the same process: {j['cold_field_after_s']:.3f} s "
+          f"(empty cache), {j['cached_field_after_s']:.3f} s (cache)")
+    f = r["fields"]
+    print(f"velocity fields, swarm between rows, N={f['n']:,}, {f['threads']} threads (fastest of 5 interleaved "
+          f"rounds), ns per robot-step cpu / wall and ratio to the constant velocity:")
+    for name, v in f["timing"].items():
+        print(f"  {name:9s} {' '.join(FIELDS[name]):32s} {v['cpu_ns']:6.1f} / {v['wall_ns']:6.1f}  "
+              f"{v['cpu_ratio']:.2f}x / {v['wall_ratio']:.2f}x")
     z = r["sampler_ns"]
     print(f"normal sampler: ziggurat {z['ziggurat']:.2f} ns, Box-Muller {z['box_muller']:.2f} ns per draw (1 thread)")
     if "memory" in r:

@@ -666,8 +666,12 @@ def eval_block(code, lo, hi, consts, t, regs, n):
     for k in range(lo, hi):
         op, dst, ka, ia, kb, ib = code[k, 0], code[k, 1], code[k, 2], code[k, 3], code[k, 4], code[k, 5]
         out = regs[dst]
+        if op == OP_MOVE and ka != K_ROW:  # a constant or t as a whole expression: fill its row
+            _operand(regs, ka, ia, consts, t, n, dst)
+            continue
         a = _operand(regs, ka, ia, consts, t, n, spare)
-        b = _operand(regs, kb, ib, consts, t, n, spare + 1)
+        binary = (OP_ADD <= op <= OP_POW) or op == OP_ATAN2
+        b = _operand(regs, kb, ib, consts, t, n, spare + 1) if binary else a
         if op == OP_MOVE:
             for j in range(n):
                 out[j] = a[j]
