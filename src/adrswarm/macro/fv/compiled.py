@@ -333,11 +333,15 @@ def deposit(rob, shift, weight, nfix, periodic, refine, out):
 
 @jit
 def _limited_slope(a, b, limiter):
-    """Slope from backward and forward differences: 0 upwind, 1 minmod, 2 van Leer."""
+    """Slope from backward and forward differences: 0 upwind, 1 minmod, 2 van Leer, 3 monotonised
+    central (the least diffusive of them: min(2|a|, 2|b|, |a + b| / 2) with their sign)."""
     if limiter == 0 or a * b <= 0.0:
         return 0.0
     if limiter == 1:
         return a if abs(a) < abs(b) else b
+    if limiter == 3:
+        m = min(2.0 * abs(a), 2.0 * abs(b), 0.5 * abs(a + b))
+        return m if a > 0.0 else -m
     return 2.0 * a * b / (a + b)
 
 
@@ -584,7 +588,7 @@ def remap_last_axis(x, dep, f_lo, f_hi, mode, out_line):
 
     dep : float64 [a, b, n + 1], each face's departure distance in cells, ``(xi_f - xi_dep) / h``
     (positive: the face sweeps what lay upstream on its left). The flux through face f is the
-    integral, over [xi_dep, xi_f], of the cells' linear profiles (van Leer slopes), so the update
+    integral, over [xi_dep, xi_f], of the cells' linear profiles (monotonised-central slopes), so the update
     ``x_i -= F_{i+1} - F_i`` conserves mass exactly, is exact for any displacement of a field
     linear in each cell, and allows departure distances of several cells. Only faces
     ``f_lo..f_hi`` carry flux (the caller's range covers every nonzero cell and its reach).
@@ -607,7 +611,7 @@ def remap_last_axis(x, dep, f_lo, f_hi, mode, out_line):
                 cell[i + pad] = x[ia, ib, i % n]
         slope = np.zeros(m)
         for i in range(1, m - 1):
-            slope[i] = _limited_slope(cell[i] - cell[i - 1], cell[i + 1] - cell[i], 2)
+            slope[i] = _limited_slope(cell[i] - cell[i - 1], cell[i + 1] - cell[i], 3)
         flux = np.zeros(n + 1)
         for f in range(f_lo, f_hi):
             d = dep[ia, ib, f]
