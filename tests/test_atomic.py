@@ -24,6 +24,13 @@ def test_a_complete_write_replaces_the_file(tmp_path):
     assert sorted(os.listdir(tmp_path)) == ["out.txt"]
 
 
+def test_written_files_get_the_usual_mode_not_the_temporary_one(tmp_path):
+    write_text(tmp_path / "x", "")
+    mask = os.umask(0)
+    os.umask(mask)
+    assert (tmp_path / "x").stat().st_mode & 0o777 == 0o666 & ~mask
+
+
 def test_two_writers_get_distinct_temporaries(tmp_path):
     with atomic_path(tmp_path / "a") as one, atomic_path(tmp_path / "a") as two:
         assert one != two

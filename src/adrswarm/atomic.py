@@ -17,6 +17,16 @@ from pathlib import Path
 __all__ = ["atomic_path", "write_text", "write_bytes", "check_writable", "OutputPathError"]
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+#: Mode of the files written (mkstemp makes 0600 temporaries; the result gets what open() would).
+_MODE = 0o666 & ~_umask()
+
+
 class OutputPathError(ValueError):
     """An output path that cannot be written (the message names the path and the reason)."""
 
@@ -29,6 +39,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """
     target = Path(path)
     fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent or ".")
+    os.fchmod(fd, _MODE)
     os.close(fd)
     tmp = Path(name)
     try:
@@ -75,7 +86,8 @@ def check_writable(path: str | os.PathLike, *, overwrite: bool = True, what: str
     try:
         fd, probe = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".probe", dir=parent)
     except OSError as exc:
-        raise OutputPathError(f"{what} path {str(target)!r}: cannot create files in {str(parent)!r} ({exc.strerror})") from None
+        reason = f"cannot create files in {str(parent)!r} ({exc.strerror})"
+        raise OutputPathError(f"{what} path {str(target)!r}: {reason}") from None
     os.close(fd)
     os.unlink(probe)
     return target
