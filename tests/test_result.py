@@ -95,8 +95,8 @@ def test_pollination_results_follow_cf(tmp_path, short_pollination, model):
         np.testing.assert_allclose(r[f"{name}_bnds"].values[:, 0], edges[:-1], rtol=0, atol=1e-12)
         np.testing.assert_allclose(r[f"{name}_bnds"].values[:, 1], edges[1:], rtol=0, atol=1e-12)
     # bounds are coordinates, so data_vars is the model output only
-    # left(time, species) is required of the micro model; the macro model adds it where it tracks outflow
-    expected = {"concentration", "mass"} | ({"count", "left"} if model == "micro" else set(r.data_vars) & {"left"})
+    # every model records left(time, species), the mass that left through open sides
+    expected = {"concentration", "mass", "left"} | ({"count", "count_left"} if model == "micro" else set())
     assert set(r.data_vars) == set(back.data_vars) == expected
     if model == "micro":
         assert r["count"].dtype.kind == "i" and r["count"].attrs["units"] == "1"

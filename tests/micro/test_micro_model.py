@@ -97,8 +97,9 @@ def test_open_boundary_counts_who_left():
     sc = scenario(velocity=(2.0, 0.0), D=0.01, robots=2000, t_end=1.0)
     res = adrswarm.simulate(sc, model="micro", seed=4)
     inside = res["count"].sel(species="A").values
-    left = res["left"].sel(species="A").values
+    left = res["count_left"].sel(species="A").values
     assert np.all(inside + left == 2000)
+    np.testing.assert_allclose(res["left"].sel(species="A").values, left * sc.mass, rtol=1e-15)
     assert inside[0] == 2000 and inside[-1] == 0  # all flew out at 2 length units / time
     np.testing.assert_allclose(res["mass"].sel(species="A"), inside * sc.mass)
     total = res["concentration"].sum(("x", "y")) * sc.grid.cell_volume
@@ -243,9 +244,8 @@ def test_pollination_par1_conserves_robot_mass_and_flowers_per_cell():
     sc = pollination("par1", n_robots=10_000, output_every=0.5)
     res = adrswarm.simulate(sc, model="micro", seed=2011)
     robots = ["B0", "B1", "B2", "B3"]
-    m = sc.mass
     inside = res["mass"].sel(species=robots).sum("species").values
-    left = res["left"].sel(species=robots).sum("species").values * m
+    left = res["left"].sel(species=robots).sum("species").values
     np.testing.assert_allclose(inside + left, 6.0, rtol=1e-12)
     conc = res["concentration"]
     for k in ("1", "2"):

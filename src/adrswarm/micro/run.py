@@ -45,7 +45,7 @@ from adrswarm.micro.state import (
 from adrswarm.motion import block_program
 from adrswarm.options.micro import MicroOptions
 from adrswarm.progress import progress_bar
-from adrswarm.result import make_result
+from adrswarm.result import left_variable, make_result
 from adrswarm.scenario import ScenarioError
 
 __all__ = ["check", "run", "Simulation", "RunInterrupted", "CONFLICT_RULE", "KernelArguments", "kernel_arguments"]
@@ -224,9 +224,10 @@ def run(
     checkpoint : npz path for checkpoints; checkpoint_every : steps between checkpoints (needs
         ``checkpoint``); resume : continue from ``checkpoint`` if it exists (it must come from
         the same scenario, options and seed), else start afresh.
-    Extra Result content: ``left(time, species)`` elements that left through open sides by each
-    output time (they are frozen there and no longer interact; ``mass`` and ``count`` cover the
-    elements inside); attrs ``captured_gaussian_fraction``, ``conflicts``, ``conflict_rule``.
+    Extra Result content: ``left(time, species)`` the mass of the elements that left through open
+    sides by each output time, ``count_left`` their number (they are frozen there and no longer
+    interact; ``mass`` and ``count`` cover the elements inside); attrs
+    ``captured_gaussian_fraction``, ``conflicts``, ``conflict_rule``.
     """
     if checkpoint_every is not None and (checkpoint is None or int(checkpoint_every) < 1):
         raise ValueError(f"checkpoint_every must be a positive number of steps with a checkpoint path, got "
@@ -312,7 +313,7 @@ def _make(scenario, plan: Plan, options, seed, times, outputs, state, wall) -> x
     m, vc = plan.mass, scenario.grid.cell_volume
     count = counts.sum(axis=2)
     concentration = (counts * (m / vc)).reshape((n_t, n_s) + scenario.grid.shape)
-    left = xr.DataArray(
+    count_left = xr.DataArray(
         outputs["left"],
         dims=("time", "species"),
         attrs={"long_name": "elements that left through open boundaries (frozen, no longer interacting)", "units": "1"},
@@ -327,7 +328,7 @@ def _make(scenario, plan: Plan, options, seed, times, outputs, state, wall) -> x
         options=options.model_dump(),
         seed=seed,
         wall_time=wall,
-        extra_vars={"left": left},
+        extra_vars={"left": left_variable(outputs["left"] * m), "count_left": count_left},
         attrs={
             "captured_gaussian_fraction": float(plan.captured),
             "encounter": options.encounter,

@@ -49,10 +49,12 @@ def test_pollination_uses_the_paper_particle_sets(flight):
 def test_pollination_conserves_robots_and_flowers(flight):
     sc, res = flight
     m = res["mass"]
-    robots = m.sel(species=ROBOTS).sum("species").values
     # Reactions conserve B0+..+B3 pointwise; diffusion conserves mass where n is uniform, and the
     # robots stay > 4 h from the edges of set B, so only round-off (measured 1.2e-11) is left.
+    # The swarm flies past x = 50 at the end: what is past the side is in left (model.md 9).
+    robots = (m + res["left"]).sel(species=ROBOTS).sum("species").values
     np.testing.assert_allclose(robots, robots[0], rtol=1e-9)
+    assert float(res["left"].sel(species=ROBOTS).sum("species").isel(time=-1)) > 5.9
     for k in (1, 2):
         total = (m.sel(species=f"U{k}") + m.sel(species=f"P{k}")).values
         np.testing.assert_allclose(total, total[0], rtol=1e-12)
