@@ -93,10 +93,13 @@ def main(argv: list[str]) -> int:
     folder.mkdir(parents=True, exist_ok=True)
     failed = 0
     for name, (scenario, model, seed, options) in cases().items():
+        path = folder / f"{name}.nc"
+        if mode == "check" and not path.exists():
+            print(f"{name:24s} no snapshot saved (a case newer than the saved set): skipped")
+            continue
         start = time.perf_counter()
         ds = adrswarm.simulate(scenario, model=model, seed=seed, **options)
         wall = time.perf_counter() - start
-        path = folder / f"{name}.nc"
         if mode == "save":
             adrswarm.save_result(ds, path, overwrite=True)
             print(f"{name:24s} saved ({wall:.1f} s)")

@@ -4,6 +4,8 @@ single in-process run measured in the same run.
     python benchmarks/sweep.py                          # macro model; threads x2, processes x1, x2
     python benchmarks/sweep.py --config threads:2 --repeat 5
     python benchmarks/sweep.py --model wellmixed --config threads:1 threads:2 processes:2
+    python benchmarks/sweep.py --scenario examples/pollination-wind.toml --vary "reactions[0].k" \
+        --config threads:2                              # a general-motion sweep
 
 Baselines (median of --repeat runs after one warm-up, in this process, numba threads as each
 task of a 2-worker cluster gets them, i.e. cores // 2): one flight with the scenario's default
@@ -38,7 +40,7 @@ def _median_time(func, repeat: int) -> float:
 
 
 def main() -> None:
-    from adrswarm import scenarios, simulate
+    from adrswarm import simulate
     from adrswarm._jit import get_threads, set_threads
     from adrswarm.design import objectives, sweep
     from adrswarm.design.evaluate import outputs_read
@@ -50,6 +52,8 @@ def main() -> None:
         "--config", nargs="+", default=["threads:2", "processes:1", "processes:2"], help="KIND:WORKERS[:reuse]"
     )
     parser.add_argument("--points", type=int, default=15, help="k = 1..POINTS")
+    parser.add_argument("--scenario", default="pollination", help="a built-in name or a TOML path")
+    parser.add_argument("--vary", default="k", help="the variable swept over 1..POINTS")
     parser.add_argument("--repeat", type=int, default=3, help="sweeps (and baseline runs) per figure")
     args = parser.parse_args()
     ks = [float(k) for k in range(1, args.points + 1)]
@@ -57,7 +61,9 @@ def main() -> None:
 
     threads_before = get_threads()
     set_threads(max(1, (os.cpu_count() or 1) // 2))
-    full = scenarios.pollination(k=3.0)
+    from adrswarm.design.variables import ScenarioTemplate
+
+    full = ScenarioTemplate.from_arg(args.scenario).build({args.vary: 3.0})
     trimmed = outputs_read(full, [objective])
     simulate(full, model=args.model)  # warm-up: numba kernels loaded from their cache
     base_full = _median_time(lambda: simulate(full, model=args.model), args.repeat)
@@ -82,8 +88,8 @@ def main() -> None:
             for _ in range(args.repeat):
                 t0 = time.perf_counter()
                 ds = sweep(
-                    "pollination",
-                    {"k": ks},
+                    args.scenario,
+                    {args.vary: ks},
                     [objective],
                     model=args.model,
                     cache=False,

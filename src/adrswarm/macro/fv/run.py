@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import time as _time
 
 import numpy as np
@@ -16,6 +17,8 @@ from adrswarm.result import left_variable, make_result
 
 __all__ = ["check", "run"]
 
+log = logging.getLogger(__name__)
+
 
 def run(scenario, *, seed=None, progress=False, options) -> xr.Dataset:
     """Solve eq. (7) for ``scenario`` by finite volumes; ``options`` is the MacroOptions object.
@@ -27,6 +30,10 @@ def run(scenario, *, seed=None, progress=False, options) -> xr.Dataset:
     p = plan(scenario, options)
     times = scenario.output_times()
     n_steps = whole_steps(scenario.time.t_end, p.dt_max)
+    log.info(
+        "macro fv: %s scheme (%s), cells of %s, step %.4g (%d steps), refine %d",
+        p.scheme, p.reason, ", ".join(f"{h:.4g}" for h in p.cell_size), p.dt_max, n_steps, options.fv.refine,
+    )
     start = _time.perf_counter()
     solver = (ComovingSolver if p.scheme == "comoving" else FluxSolver)(scenario, options.fv, p)
     conc, mass, left = [], [], []
