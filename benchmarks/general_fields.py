@@ -7,9 +7,9 @@ pollination) is timed alongside as the baseline.
 
 For each case the converged PDE is established twice:
 
-* by refinement: the macro model at ``refine`` 4, 8, 16 (and 32 with ``--fine``), the finest
-  level taken as the reference (its distance to the next coarser level is printed, an upper
-  bound of its own error at second order divided by three);
+* by refinement: the co-moving scheme at ``refine`` 2, 4, 8, 16 (foraging: 1, 2, 4), the
+  finest level taken as the reference (its distance to the next coarser level is printed: at
+  second order the reference's own error is about a third of it);
 * by the micro model: the mean of several seeds with ``--robots`` robots (3e4 by default, the
   counts of the stationary species scaled with them so the PDE is unchanged), the shortcut with
   ``r_sim = 4 sigma``; the printed standard error is that of the seed mean.
@@ -22,6 +22,8 @@ ratios to the uniform flight and to one micro run of 1e4 robots measured in the 
     python benchmarks/general_fields.py                     # everything (micro references cached)
     python benchmarks/general_fields.py --cases wind gust   # some cases
     python benchmarks/general_fields.py --micro-only        # only build the micro references
+    python benchmarks/general_fields.py --study --plot docs/figures/general_motion.png
+                                                            # error against cost, both schemes
 
 Micro references and refined macro runs are cached in ``benchmarks/results/general_fields/``
 (one NetCDF per run, written atomically), so an interrupted study resumes.
@@ -107,6 +109,7 @@ def micro_reference(case: str, robots: int, seeds: int, r_sim: float):
 
 
 def macro_run(case: str, **fv):
+    """The macro model on ``case``, with FV options ``fv`` (the scenario's own by default)."""
     scenario = load(case)
     return adrswarm.simulate(scenario, model="macro", fv=fv) if fv else adrswarm.simulate(scenario, model="macro")
 
@@ -120,16 +123,73 @@ def robot_species(scenario) -> tuple[str, ...]:
 
 
 def field_error(a, b) -> float:
-    """The worst relative L1 distance of the fields over output times (species summed in each
-    group: every species compared with the sum of |b| over species and cells)."""
+    """The worst relative L1 distance of one species' field, ``sum |a - b| / sum |b|`` over the
+    output cells, over species and output times after the first; a species is skipped at the
+    times its mass is below 1 % of its largest (a vanishing field's relative error means nothing)."""
     ca, cb = a["concentration"].values, b["concentration"].values
     worst = 0.0
-    for t in range(1, ca.shape[0]):
-        for s in range(ca.shape[1]):
-            den = np.abs(cb[t, s]).sum()
-            if den > 1e-9 * np.abs(cb[0]).sum():
-                worst = max(worst, float(np.abs(ca[t, s] - cb[t, s]).sum() / den))
+    for s in range(ca.shape[1]):
+        totals = np.abs(cb[:, s]).reshape(cb.shape[0], -1).sum(axis=1)
+        for t in range(1, ca.shape[0]):
+            if totals[t] > 0.01 * totals.max():
+                worst = max(worst, float(np.abs(ca[t, s] - cb[t, s]).sum() / totals[t]))
     return worst
+
+
+#: The error-against-cost study: (scheme, refine levels) per case.
+STUDY = {
+    "comoving": [2, 4, 8, 16],
+    "flux": [2, 4, 8],
+}
+STUDY_FORAGING = {"comoving": [1, 2, 4], "flux": [1, 2, 4]}
+
+
+def study(cases, plot: Path | None) -> None:
+    """Each scheme at successive refinements: the worst key-species error against the finest
+    co-moving level, and the wall time (cached runs keep theirs), as a table and a plot."""
+    rows = []
+    for case in cases:
+        scenario = load(case)
+        species = key_species(scenario)
+        levels = STUDY_FORAGING if case == "foraging" else STUDY
+        runs = {}
+        for scheme, refines in levels.items():
+            for r in refines:
+                runs[scheme, r] = cached_run(
+                    f"{case}-{scheme}-refine{r}",
+                    lambda r=r, scheme=scheme, case=case: macro_run(case, refine=r, advection=scheme),
+                )
+        ref = final_masses(runs["comoving", levels["comoving"][-1]], species)
+        for (scheme, r), ds in runs.items():
+            err = np.abs(final_masses(ds, species) - ref) / np.abs(ref)
+            rows.append((case, scheme, r, float(ds.attrs["wall_time_s"]), 100 * float(err.max())))
+            print(
+                f"{case:9s} {scheme:9s} refine {r:3d}  wall {rows[-1][3]:8.2f} s  worst error {rows[-1][4]:.3f} %",
+                flush=True,
+            )
+    if plot is not None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(1, len(cases), figsize=(3.6 * len(cases), 3.4), squeeze=False)
+        for ax, case in zip(axes[0], cases):
+            for scheme, marker in (("comoving", "o-"), ("flux", "s--")):
+                pts = [(w, e, r) for c, s_, r, w, e in rows if c == case and s_ == scheme and e > 0]
+                if pts:
+                    ax.loglog([p[0] for p in pts], [p[1] for p in pts], marker, label=scheme)
+                    for w, e, r in pts:
+                        ax.annotate(str(r), (w, e), textcoords="offset points", xytext=(3, 3), fontsize=7)
+            ax.axhline(1.0, color="grey", lw=0.8, ls=":")
+            ax.set_title(case)
+            ax.set_xlabel("wall time per flight [s]")
+            ax.set_ylabel("worst key-species error [%]")
+            ax.legend(fontsize=8)
+        fig.tight_layout()
+        plot.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(plot, dpi=120)
+        print(f"wrote {plot}")
 
 
 def timed(fn, repeat: int) -> tuple[float, object]:
@@ -147,13 +207,17 @@ def main() -> None:
     parser.add_argument("--robots", type=int, default=30_000)
     parser.add_argument("--seeds", type=int, default=6)
     parser.add_argument("--r-sim", type=float, default=4.0)
-    parser.add_argument("--levels", type=int, nargs="+", default=[4, 8, 16])
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--micro-only", action="store_true")
+    parser.add_argument("--study", action="store_true", help="error against cost of both schemes")
+    parser.add_argument("--plot", type=Path, default=None, help="with --study: save the plot here")
     parser.add_argument("--json", type=Path, default=None, help="also write the table as JSON")
     args = parser.parse_args()
     set_threads(1)
 
+    if args.study:
+        study(args.cases, args.plot)
+        return
     if args.micro_only:
         for case in args.cases:
             micro_reference(case, args.robots, args.seeds, args.r_sim)
@@ -173,11 +237,15 @@ def main() -> None:
         scenario = load(case)
         species = key_species(scenario)
         robots = robot_species(scenario)
+        refines = (STUDY_FORAGING if case == "foraging" else STUDY)["comoving"]
         levels = {
-            r: cached_run(f"{case}-macro-refine{r}", lambda r=r, case=case: macro_run(case, refine=r))
-            for r in args.levels
+            r: cached_run(
+                f"{case}-comoving-refine{r}",
+                lambda r=r, case=case: macro_run(case, refine=r, advection="comoving"),
+            )
+            for r in refines
         }
-        finest, next_finest = levels[args.levels[-1]], levels[args.levels[-2]]
+        finest, next_finest = levels[refines[-1]], levels[refines[-2]]
         micro = micro_reference(case, args.robots, args.seeds, args.r_sim)
         macro_run(case)  # compile for this case
         t_case, result = timed(lambda case=case: macro_run(case), args.repeat)

@@ -15,6 +15,7 @@ import numpy as np
 import xarray as xr
 from matplotlib.figure import Figure
 
+from adrswarm.atomic import atomic_path
 from adrswarm.metrics import time_index
 
 __all__ = ["plot_fields", "plot_masses", "plot_mass_bands", "save_figure", "panel_list"]
@@ -172,8 +173,9 @@ def plot_mass_bands(
 
 
 def save_figure(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
-    """Write ``fig`` as PNG (parent folders created)."""
+    """Write ``fig`` as PNG (parent folders created), atomically."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format=path.suffix.lstrip(".") or "png")
     return path

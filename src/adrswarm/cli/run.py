@@ -109,16 +109,19 @@ def run_cmd(scenario, model, out, seed, param, options, overwrite, progress, che
 @click.argument("files", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @common_options
 def validate_cmd(files):
-    """Check scenario FILES; print every problem and exit 1 if any file is invalid."""
-    from adrswarm.scenario import ScenarioError, load_scenario
+    """Check scenario FILES (TOML files or built-in names); print every problem, one line each as
+    FILE: PROBLEM, and exit 1 if any is invalid."""
+    from adrswarm.scenario import ScenarioError
+    from adrswarm.scenarios import scenario_from_arg
 
     bad = 0
     for path in files:
         try:
-            sc = load_scenario(path)
+            sc = scenario_from_arg(path, ())
         except ScenarioError as exc:
             bad += 1
-            click.echo(str(exc), err=True)
+            for problem in exc.problems:
+                click.echo(f"{path}: {problem}", err=True)
         except (OSError, UnicodeError) as exc:  # unreadable: one line, and the other files still checked
             bad += 1
             click.echo(f"{path}: {describe(exc)}", err=True)

@@ -16,6 +16,8 @@ import sys
 import time
 from pathlib import Path
 
+from adrswarm.atomic import write_text
+
 __all__ = ["reproduce", "STEPS"]
 
 #: step -> (module, runs function, analyse function)
@@ -117,7 +119,7 @@ def reproduce(
             _say(progress, f"[reproduce] {n} failed: {failed[n]}")
             continue
         section.wall_s = time.perf_counter() - t0
-        (ctx.sections / f"{n}.json").write_text(section.to_json())
+        write_text(ctx.sections / f"{n}.json", section.to_json())
     total = time.perf_counter() - start
     header = {
         "command": command or f"adrswarm reproduce {' '.join(targets)} --out {out}" + (" --quick" if quick else ""),
@@ -136,8 +138,9 @@ def reproduce(
     report = write_report(sections, out / "reproduction.md", header=header, figures_from=ctx.figures, failed=failed)
     if docs is not None:
         write_report(sections, Path(docs) / "reproduction.md", header=header, figures_from=ctx.figures, failed=failed)
-    (out / "reproduce.json").write_text(
-        json.dumps({"argv": sys.argv, "header": header, "failed": failed, "run_failures": ctx.failures}, indent=2)
+    write_text(
+        out / "reproduce.json",
+        json.dumps({"argv": sys.argv, "header": header, "failed": failed, "run_failures": ctx.failures}, indent=2),
     )
     _say(progress, f"[reproduce] done in {total:.0f} s -> {report}")
     return report, failed
