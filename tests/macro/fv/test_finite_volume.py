@@ -194,8 +194,8 @@ def test_pollination_conserves_robots_and_flowers():
     sc = pollination("par1", t_end=2.5)
     ds = run(sc, options=fv_options(refine=2))
     m = ds["mass"]
-    robots = m.sel(species=["B0", "B1", "B2", "B3"]).sum("species").values
-    np.testing.assert_allclose(robots, 6.0, rtol=1e-12)
+    robots = (m + ds["left"]).sel(species=["B0", "B1", "B2", "B3"]).sum("species").values
+    np.testing.assert_allclose(robots, 6.0, rtol=1e-12)  # the hive is 1 ft from x = 0: a tail leaves
     for k in (1, 2):
         np.testing.assert_allclose((m.sel(species=f"U{k}") + m.sel(species=f"P{k}")).values, 36.0, rtol=1e-12)
     assert float(ds["concentration"].min()) >= -1e-14

@@ -240,7 +240,8 @@ def test_one_and_three_dimensional_scenarios(dim):
     res = adrswarm.simulate(sc, model="macro", method="sph", integrator="rk2", dt=0.02, h0=h0)
     assert res["concentration"].shape == (3, 3) + (int(L),) * dim
     m = res["mass"]
-    robots = (m.sel(species="A") + m.sel(species="B")).values
+    # the default set reaches past x = 0, where the swarm's diffused tail counts in left
+    robots = (m + res["left"]).sel(species=["A", "B"]).sum("species").values
     np.testing.assert_allclose(robots, robots[0], rtol=1e-8)
     assert float(m.sel(species="B")[-1]) > 0
     np.testing.assert_allclose(m.sel(species="S").values, float(m.sel(species="S")[0]), rtol=1e-14)

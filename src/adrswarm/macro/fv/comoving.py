@@ -15,8 +15,8 @@ piecewise-constant fields, robots may change motion (a product on another grid l
 that covers the piece), and every conservation law of the stoichiometry holds to rounding. The
 pieces are swept symmetrically; transport and reactions are split (Strang by default).
 
-Open sides absorb: a robot cell whose centre has crossed one is removed and its mass added to
-``left``, as the micro model freezes a robot that crosses (docs/model.md 9).
+Open sides absorb: the part of a robot cell past one counts in ``left``, not in ``mass``, and a
+cell wholly past it is removed, as the micro model freezes a robot that crosses (docs/model.md 9).
 """
 
 from __future__ import annotations
@@ -396,7 +396,7 @@ class ComovingSolver:
                 w = math.prod(float(frac[a]) if corner[a] else 1.0 - float(frac[a]) for a in range(3))
                 if w > 0.0:
                     shift = n0 + np.array(corner, dtype=np.int64)
-                    _k.deposit_clamped(
+                    _k.deposit_box(
                         self.rob[g.lo : g.hi],
                         g.box_lo,
                         g.box_hi,
@@ -416,17 +416,33 @@ class ComovingSolver:
         """Robot-array rows in the scenario's order of mobile species."""
         return self.net.mobile_rows
 
-    def masses(self) -> np.ndarray:
-        m = np.zeros(len(self.is_mob))
-        m[self.is_mob] = (self.rob.sum(axis=(1, 2, 3)) * self.fixed_volume)[self.net.mobile_rows]
-        m[~self.is_mob] = self.fix.sum(axis=(1, 2, 3)) * self.fixed_volume
-        return m
+    def _inside_and_total(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Per robot-array row: summed concentration inside the domain, and in all."""
+        inside, total = np.zeros(self.rob.shape[0]), np.zeros(self.rob.shape[0])
+        for g in self.grids:
+            n0, frac = self.position(g, t)
+            _k.inside_sums(
+                self.rob[g.lo : g.hi],
+                g.box_lo,
+                g.box_hi,
+                n0 + frac + 0.5,
+                self.nfix,
+                self.open_axis,
+                inside[g.lo : g.hi],
+                total[g.lo : g.hi],
+            )
+        return inside, total
 
-    def left_mass(self) -> np.ndarray:
-        """Mass that left through open sides, per species [mass] (stationary species: 0)."""
-        out = np.zeros(len(self.is_mob))
-        out[self.is_mob] = (self.left * self.fixed_volume)[self.net.mobile_rows]
-        return out
+    def masses_and_left(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Mass inside the domain and mass that left through open sides, per species [mass]:
+        a robot cell straddling a side counts by its parts (stationary species never leave)."""
+        inside, total = self._inside_and_total(t)
+        mass, left = np.zeros(len(self.is_mob)), np.zeros(len(self.is_mob))
+        rows = self.net.mobile_rows
+        mass[self.is_mob] = inside[rows] * self.fixed_volume
+        left[self.is_mob] = (self.left + total - inside)[rows] * self.fixed_volume
+        mass[~self.is_mob] = self.fix.sum(axis=(1, 2, 3)) * self.fixed_volume
+        return mass, left
 
     # ---- time stepping
     def _state(self):
@@ -470,6 +486,6 @@ class ComovingSolver:
         if tau > 0:
             self.transport(t_k, tau, self.k % 2)
             self.react(t, 0.5 * tau if strang else tau)
-        result = self.output_fields(t), self.masses(), self.left_mass()
+        result = (self.output_fields(t), *self.masses_and_left(t))
         self._restore(saved)
         return result

@@ -18,8 +18,9 @@ REFLECTING (mirror), PERIODIC.
   meet distinct robot cells, so the caller sweeps the pieces symmetrically, each sweep cell by
   cell.
 * :func:`react_fixed_rk` does the same for reactions among stationary species alone.
-* :func:`deposit` and :func:`deposit_clamped` add fields to the output grid through the overlaps;
-  :func:`absorb` removes robots whose cell centre crossed an open side.
+* :func:`deposit` and :func:`deposit_box` add fields to the output grid through the overlaps;
+  :func:`absorb` removes robots whose cell lies wholly past an open side, :func:`inside_sums`
+  counts what lies inside.
 * :func:`remap_last_axis` transports along one axis by swept regions (the residual velocity of
   a co-moving grid).
 * :func:`flux_last_axis` and :func:`add_reaction_rates` make the right-hand side of the
@@ -42,7 +43,8 @@ __all__ = [
     "active_box",
     "react_pieces_rk",
     "absorb",
-    "deposit_clamped",
+    "deposit_box",
+    "inside_sums",
     "remap_last_axis",
     "react_fixed_rk",
     "deposit",
@@ -514,23 +516,24 @@ def react_pieces_rk(
 
 @jit
 def absorb(rob, lo, hi, centre0, nfix, open_axis, left):
-    """Move the robots of cells whose centre lies past an open side into ``left``.
+    """Move the robots of cells lying wholly past an open side into ``left``.
 
     rob : [ns, nz, ny, nx], one grid's species; lo, hi : int64 [3], the box holding its nonzero
     cells; centre0 : float64 [3], the centre of robot cell 0 in fixed-cell units (fixed cell j
     spans [j, j + 1)); nfix : int64 [3]; open_axis : bool [3]; left : float64 [ns] (summed
-    concentration removed, added to). Returns nothing; cells outside the box are untouched.
+    concentration removed, added to). A cell that straddles a side stays (its inside part still
+    meets the flowers; :func:`inside_sums` counts only that part as inside).
     """
     ns = rob.shape[0]
     for kz in range(lo[2], hi[2]):
         cz = centre0[2] + kz
-        out_z = open_axis[2] and (cz < 0.0 or cz > nfix[2])
+        out_z = open_axis[2] and (cz + 0.5 <= 0.0 or cz - 0.5 >= nfix[2])
         for jy in range(lo[1], hi[1]):
             cy = centre0[1] + jy
-            out_y = out_z or (open_axis[1] and (cy < 0.0 or cy > nfix[1]))
+            out_y = out_z or (open_axis[1] and (cy + 0.5 <= 0.0 or cy - 0.5 >= nfix[1]))
             for ix in range(lo[0], hi[0]):
                 cx = centre0[0] + ix
-                if out_y or (open_axis[0] and (cx < 0.0 or cx > nfix[0])):
+                if out_y or (open_axis[0] and (cx + 0.5 <= 0.0 or cx - 0.5 >= nfix[0])):
                     for s in range(ns):
                         v = rob[s, kz, jy, ix]
                         if v != 0.0:
@@ -539,41 +542,51 @@ def absorb(rob, lo, hi, centre0, nfix, open_axis, left):
 
 
 @jit
-def deposit_clamped(rob, lo, hi, shift, weight, nfix, periodic, refine, out):
-    """:func:`deposit` of the robot cells in box ``lo..hi``, where a piece one cell past an open
-    side is put on the side's cell (such pieces belong to cells whose centre is inside: their
-    whole mass counts as inside)."""
+def _inside(c, n):
+    """The part of the cell [c - 1/2, c + 1/2) inside [0, n)."""
+    return max(0.0, min(c + 0.5, float(n)) - max(c - 0.5, 0.0))
+
+
+@jit
+def inside_sums(rob, lo, hi, centre0, nfix, open_axis, inside, total):
+    """Per species of one grid: the summed concentration inside the domain (cells straddling an
+    open side by the part inside) into ``inside`` [ns], and the whole sum into ``total`` [ns]."""
+    ns = rob.shape[0]
+    for kz in range(lo[2], hi[2]):
+        fz = _inside(centre0[2] + kz, nfix[2]) if open_axis[2] else 1.0
+        for jy in range(lo[1], hi[1]):
+            fy = fz * (_inside(centre0[1] + jy, nfix[1]) if open_axis[1] else 1.0)
+            for ix in range(lo[0], hi[0]):
+                f = fy * (_inside(centre0[0] + ix, nfix[0]) if open_axis[0] else 1.0)
+                for s in range(ns):
+                    v = rob[s, kz, jy, ix]
+                    inside[s] += f * v
+                    total[s] += v
+
+
+@jit
+def deposit_box(rob, lo, hi, shift, weight, nfix, periodic, refine, out):
+    """:func:`deposit` of the robot cells in box ``lo..hi`` only."""
     nsm = rob.shape[0]
     rz = refine if nfix[2] > 1 else 1
     ry = refine if nfix[1] > 1 else 1
     w = weight / (refine * ry * rz)
     for kz in range(lo[2], hi[2]):
-        fz = _clamped(kz + shift[2], nfix[2], periodic[2])
+        fz = _shifted(kz, shift[2], nfix[2], periodic[2])
         if fz < 0:
             continue
         for jy in range(lo[1], hi[1]):
-            fy = _clamped(jy + shift[1], nfix[1], periodic[1])
+            fy = _shifted(jy, shift[1], nfix[1], periodic[1])
             if fy < 0:
                 continue
             for ix in range(lo[0], hi[0]):
-                fx = _clamped(ix + shift[0], nfix[0], periodic[0])
+                fx = _shifted(ix, shift[0], nfix[0], periodic[0])
                 if fx < 0:
                     continue
                 for s in range(nsm):
                     v = rob[s, kz, jy, ix]
                     if v != 0.0:
                         out[s, fz // rz, fy // ry, fx // refine] += w * v
-
-
-@jit
-def _clamped(f, n, periodic):
-    if periodic:
-        return f % n
-    if f == -1:
-        return 0
-    if f == n:
-        return n - 1
-    return f if 0 <= f < n else -1
 
 
 @jit
