@@ -71,7 +71,9 @@ def test_the_flux_scheme_is_stable_with_either_integrator():
     courant when they were bounded apart."""
     sc = adrswarm.load_scenario(EXAMPLE).replace(time={"dt": 0.01, "t_end": 4.0, "output_every": 1.0})
     heun, rk4 = (
-        adrswarm.simulate(sc, model="macro", fv={"refine": 2, "advection": "flux", "reaction_integrator": i, "diffusion": "coupled"})
+        adrswarm.simulate(
+            sc, model="macro", fv={"refine": 2, "advection": "flux", "reaction_integrator": i, "diffusion": "coupled"}
+        )
         for i in ("rk2", "rk4")
     )
     assert heun.attrs["fv_dt_max"] < rk4.attrs["fv_dt_max"]
