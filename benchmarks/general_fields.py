@@ -114,8 +114,10 @@ def macro_run(case: str, **fv):
     return adrswarm.simulate(scenario, model="macro", fv=fv) if fv else adrswarm.simulate(scenario, model="macro")
 
 
-def final_masses(ds, species) -> np.ndarray:
-    return ds["mass"].sel(species=list(species)).isel(time=-1).values
+def final_masses(ds, species, with_left: bool = False) -> np.ndarray:
+    """Masses of ``species`` at the last output time (plus what left through open sides)."""
+    mass = ds["mass"] + ds["left"] if with_left else ds["mass"]
+    return mass.sel(species=list(species)).isel(time=-1).values
 
 
 def robot_species(scenario) -> tuple[str, ...]:
@@ -254,7 +256,8 @@ def main() -> None:
         micro_mean = micro_all.mean(axis=0)
         micro_se = micro_all.std(axis=0, ddof=1) / np.sqrt(len(micro)) if len(micro) > 1 else np.zeros(len(species))
         got = final_masses(result, species)
-        rob_ref, rob_got = final_masses(finest, robots), final_masses(result, robots)
+        # robots: inside plus what left (most have flown past the field by the end)
+        rob_ref, rob_got = final_masses(finest, robots, with_left=True), final_masses(result, robots, with_left=True)
         row = {
             "case": case,
             "wall_s": round(t_case, 3),

@@ -51,4 +51,4 @@ class FiniteVolumeOptions(BaseModel):
     limiter: Literal["vanleer", "minmod", "upwind"] = "vanleer"
     diffusion: Literal["auto", "coupled", "split"] = "auto"
     margin: Real = Field(8.0, ge=1, le=50)
-    threshold: Real = Field(1e-12, ge=0, lt=1e-3)
+    threshold: Real = Field(1e-9, ge=0, lt=1e-3)

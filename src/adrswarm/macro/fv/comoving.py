@@ -152,6 +152,9 @@ class ComovingSolver:
         self.lost_products = np.zeros(len(order))  # products on a grid with no cell there
         self.left = np.zeros(len(order))  # robot mass that crossed an open side [summed concentration]
         self._dep_cache: dict = {}
+        self._all_lo = np.zeros(3, dtype=np.int64)
+        self._coarse = None  # block means of the fixed grid, kept up to date by _fixed_output
+        self._touched_lo, self._touched_hi = self.nfix.copy(), np.zeros(3, dtype=np.int64)
 
     # ---- geometry
     def _centre_of_mass(self, mass) -> np.ndarray:
@@ -351,10 +354,12 @@ class ComovingSolver:
             return
         if self.net.fixed.rx.size:
             _k.react_fixed_rk(self.fix, 0.5 * tau, self.rk_c, self.rk_b, self.net.fixed)
+            self._touch(np.zeros(3, dtype=np.int64), self.nfix)
         active = any(np.all(g.box_hi > g.box_lo) for g in self.grids) or self.net.mobile.any_source
         if self.net.mobile.rx.size and active:
             j_lo, j_hi = self._fixed_box(t)
             if np.all(j_hi > j_lo):
+                self._touch(j_lo, j_hi)
                 pieces = self.pieces(t)
                 sweep = [(o, w, 0.5 * tau) for o, w in pieces[:-1]]
                 sweep = sweep + [(pieces[-1][0], pieces[-1][1], tau)] + sweep[::-1]
@@ -385,9 +390,30 @@ class ComovingSolver:
         if self.net.fixed.rx.size:
             _k.react_fixed_rk(self.fix, 0.5 * tau, self.rk_c, self.rk_b, self.net.fixed)
 
+    def _touch(self, lo, hi) -> None:
+        """Record that reactions changed the fixed cells of box ``lo..hi``."""
+        self._touched_lo = np.minimum(self._touched_lo, lo)
+        self._touched_hi = np.maximum(self._touched_hi, hi)
+
+    def _fixed_output(self) -> np.ndarray:
+        """Block means of the fixed grid [nss, *coarse], recomputed only over what reactions
+        touched since the cache was last brought up to date (only flowers near robots change)."""
+        if self._coarse is None:
+            self._coarse = block_mean(self.fix, self.refine, self.dim)
+        elif np.all(self._touched_hi > self._touched_lo):
+            r = np.where(np.arange(3) < self.dim, self.refine, 1)
+            c_lo, c_hi = self._touched_lo // r, -(-self._touched_hi // r)
+            f_lo, f_hi = c_lo * r, c_hi * r
+            block = self.fix[:, f_lo[2] : f_hi[2], f_lo[1] : f_hi[1], f_lo[0] : f_hi[0]]
+            n = c_hi - c_lo
+            means = block.reshape(block.shape[0], n[2], r[2], n[1], r[1], n[0], r[0]).mean(axis=(2, 4, 6))
+            self._coarse[:, c_lo[2] : c_hi[2], c_lo[1] : c_hi[1], c_lo[0] : c_hi[0]] = means
+        self._touched_lo, self._touched_hi = self.nfix.copy(), np.zeros(3, dtype=np.int64)
+        return self._coarse
+
     def output_fields(self, t: float) -> np.ndarray:
         """All species on the output grid [ns, *grid.shape] (robots deposited conservatively)."""
-        fixed = block_mean(self.fix, self.refine, self.dim)
+        fixed = self._fixed_output()
         coarse = fixed.shape[1:]
         mob = np.zeros((self.rob.shape[0],) + coarse)
         for g in self.grids:
@@ -398,8 +424,8 @@ class ComovingSolver:
                     shift = n0 + np.array(corner, dtype=np.int64)
                     _k.deposit_box(
                         self.rob[g.lo : g.hi],
-                        g.box_lo,
-                        g.box_hi,
+                        self._all_lo,  # every cell: those below the threshold keep their mass
+                        self.nrob,
                         shift,
                         w,
                         self.nfix,
@@ -423,8 +449,8 @@ class ComovingSolver:
             n0, frac = self.position(g, t)
             _k.inside_sums(
                 self.rob[g.lo : g.hi],
-                g.box_lo,
-                g.box_hi,
+                self._all_lo,
+                self.nrob,
                 n0 + frac + 0.5,
                 self.nfix,
                 self.open_axis,
@@ -447,10 +473,24 @@ class ComovingSolver:
     # ---- time stepping
     def _state(self):
         boxes = [(g.box_lo.copy(), g.box_hi.copy()) for g in self.grids]
-        return (self.rob.copy(), self.fix.copy(), boxes, self.mass_lost, self.left.copy(), self.lost_products.copy())
+        cache = (
+            None if self._coarse is None else self._coarse.copy(),
+            self._touched_lo.copy(),
+            self._touched_hi.copy(),
+        )
+        return (
+            self.rob.copy(),
+            self.fix.copy(),
+            boxes,
+            self.mass_lost,
+            self.left.copy(),
+            self.lost_products.copy(),
+            cache,
+        )
 
     def _restore(self, state) -> None:
-        self.rob, self.fix, boxes, self.mass_lost, self.left, self.lost_products = state
+        self.rob, self.fix, boxes, self.mass_lost, self.left, self.lost_products, cache = state
+        self._coarse, self._touched_lo, self._touched_hi = cache
         for g, (lo, hi) in zip(self.grids, boxes):
             g.box_lo, g.box_hi = lo, hi
 
@@ -479,6 +519,7 @@ class ComovingSolver:
         tau = t - t_k
         if tau < 1e-9 * self.dt:
             tau = 0.0
+        self._fixed_output()  # bring the cache up to the main state before the partial step
         saved = self._state()
         strang = self.splitting == "strang"
         tail = 0.0 if self.k == 0 else (0.5 * self.dt if strang else self.dt)
