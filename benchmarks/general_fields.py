@@ -124,16 +124,17 @@ def robot_species(scenario) -> tuple[str, ...]:
     return tuple(scenario.mobile_species)
 
 
-def field_error(a, b) -> float:
+def field_error(a, b, floor: float = 0.01) -> float:
     """The worst relative L1 distance of one species' field, ``sum |a - b| / sum |b|`` over the
     output cells, over species and output times after the first; a species is skipped at the
-    times its mass is below 1 % of its largest (a vanishing field's relative error means nothing)."""
+    times its mass is below ``floor`` of its largest (a vanishing field's relative error means
+    nothing; newly made species are most sensitive just after they appear)."""
     ca, cb = a["concentration"].values, b["concentration"].values
     worst = 0.0
     for s in range(ca.shape[1]):
         totals = np.abs(cb[:, s]).reshape(cb.shape[0], -1).sum(axis=1)
         for t in range(1, ca.shape[0]):
-            if totals[t] > 0.01 * totals.max():
+            if totals[t] > floor * totals.max():
                 worst = max(worst, float(np.abs(ca[t, s] - cb[t, s]).sum() / totals[t]))
     return worst
 
@@ -269,6 +270,7 @@ def main() -> None:
                 s: round(100 * (g - r) / r, 3) if abs(r) > 1e-12 else None for s, g, r in zip(robots, rob_got, rob_ref)
             },
             "field_l1_pct": round(100 * field_error(result, finest), 3),
+            "field_l1_pct_from_10pct_mass": round(100 * field_error(result, finest, floor=0.1), 3),
             "refinement_gap_pct": {
                 s: round(100 * (a - b) / b, 3) for s, a, b in zip(species, final_masses(next_finest, species), ref)
             },
@@ -283,7 +285,7 @@ def main() -> None:
     print()
     print(
         "| case | scheme | wall [s] | x uniform | micro 1e4 / macro | key species error [%] | robots [%] "
-        "| fields L1 [%] |"
+        "| fields L1 [%] (from 10 % of peak mass) |"
     )
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:
@@ -291,7 +293,7 @@ def main() -> None:
         rob = ", ".join(f"{s} {v:+.2f}" for s, v in r["robot_errors_pct"].items() if v is not None)
         print(
             f"| {r['case']} | {r['scheme']} | {r['wall_s']:.3f} | {r['vs_uniform']:.2f} | {r['micro_speedup']:.1f} "
-            f"| {errs} | {rob} | {r['field_l1_pct']:.2f} |"
+            f"| {errs} | {rob} | {r['field_l1_pct']:.2f} ({r['field_l1_pct_from_10pct_mass']:.2f}) |"
         )
     if args.json:
         args.json.write_text(json.dumps({"uniform_s": t_uniform, "micro_1e4_s": t_micro, "rows": rows}, indent=1))
