@@ -123,7 +123,8 @@ def test_validate_lists_every_problem(tmp_path):
     path.write_text(tomli_w.dumps(data))
     result = CliRunner().invoke(main, ["validate", str(path)])
     assert result.exit_code == 1
-    assert "3 problems" in result.output
+    lines = [line for line in result.output.splitlines() if line.strip()]
+    assert len(lines) == 3 and all(line.startswith(f"{path}: ") for line in lines), lines
 
 
 def test_not_toml_and_missing_file(tmp_path):
