@@ -59,6 +59,9 @@ def moments(ds, species="A", smooth=False):
     out = []
     for field in c:
         m = field.sum()
+        if m == 0.0:  # a species not made yet: no moments
+            out.append((0.0, np.full(2, np.nan), np.full((2, 2), np.nan)))
+            continue
         mx, my = (field * X).sum() / m, (field * Y).sum() / m
         cxx = (field * (X - mx) ** 2).sum() / m + sign * hx**2 / 12
         cyy = (field * (Y - my) ** 2).sum() / m + sign * hy**2 / 12
