@@ -57,6 +57,11 @@ class VelocityField:
         return all(c.is_constant for c in self.components)
 
     @property
+    def is_uniform_in_space(self) -> bool:
+        """True when no component reads x, y or z (it may still change in time)."""
+        return all(not (c.variables() - {"t"}) for c in self.components)
+
+    @property
     def is_time_dependent(self) -> bool:
         return any("t" in c.variables() for c in self.components)
 

@@ -41,12 +41,13 @@ _SNAP = 1e-9  # fractions of a cell closer than this to a face are put on it (a 
 
 class _Grid:
     """One motion's robot grid: its species (a contiguous block of the robot array), frame,
-    initial offset ``off0`` [3] (robot cell i covers fixed cell off0 + i at t = 0), box and
-    diffusion."""
+    initial offset ``off0`` [3] (robot cell i covers fixed cell off0 + i at t = 0), the largest
+    residual speed per axis ``residual_speed`` [3] [length/time] (zero for an exact frame), box
+    and diffusion."""
 
-    def __init__(self, name, members, frame, off0):
+    def __init__(self, name, members, frame, off0, residual_speed):
         self.name, self.members, self.frame = name, members, frame
-        self.off0 = off0
+        self.off0, self.residual_speed = off0, residual_speed
         self.lo = members[0]
         self.hi = members[-1] + 1
         self.box_lo = np.zeros(3, dtype=np.int64)
@@ -106,11 +107,12 @@ class ComovingSolver:
             )
             specs.append((motion, members, frame, mass0, created_elsewhere))
 
-        off0s, sizes = [], []
+        off0s, sizes, speeds = [], [], []
         for _, members, frame, mass0, created_elsewhere in specs:
-            D = float(scenario.diffusion()[[order[m] for m in members]].max(initial=0.0))
+            D = float(self.D[members].max(initial=0.0))
             lo_x, hi_x = frame.reach(knots)
-            travel = self._residual_speed(frame, t_end) * t_end if not frame.exact else np.zeros(3)
+            speeds.append(np.zeros(3) if frame.exact else self._residual_speed(frame, t_end))
+            travel = speeds[-1] * t_end
             off0 = np.zeros(3, dtype=np.int64)
             size = np.ones(3, dtype=np.int64)
             support = np.argwhere(mass0 > 0)
@@ -137,8 +139,8 @@ class ComovingSolver:
         self.nrob = np.max(np.array(sizes), axis=0) if sizes else np.ones(3, dtype=np.int64)
         self.rob = np.zeros((len(order), self.nrob[2], self.nrob[1], self.nrob[0]))
         self.grids = []
-        for (motion, members, frame, _, _), off0 in zip(specs, off0s):
-            g = _Grid(motion, members, frame, off0)
+        for (motion, members, frame, _, _), off0, speed in zip(specs, off0s, speeds):
+            g = _Grid(motion, members, frame, off0, speed)
             for m in members:
                 self._place(self.rob[m], x0[order[m]], off0)
             g.diffusion = ExactDiffusion(self.D[g.lo : g.hi], self.h, d, self.mode, self.nrob)
@@ -303,7 +305,7 @@ class ComovingSolver:
         d = self.dim
         n = int(self.nrob[a])
         # faces that can carry flux: the box and how far the residual reaches in one step
-        reach = int(math.ceil(self._max_residual(g, a) * dt / self.h[a])) + 2
+        reach = int(math.ceil(g.residual_speed[a] * dt / self.h[a])) + 2
         if self.mode[a] == PERIODIC:
             f_lo, f_hi = 0, n + 1
         else:
@@ -340,12 +342,6 @@ class ComovingSolver:
         if self.mode[a] == PERIODIC:
             dep[..., n] = dep[..., 0]
         return dep, f_lo, f_hi
-
-    def _max_residual(self, g: _Grid, a: int) -> float:
-        cache = self._dep_cache.setdefault(("max", id(g)), {})
-        if a not in cache:
-            cache[a] = self._residual_speed(g.frame, self.t_end)[a]
-        return cache[a]
 
     def react(self, t: float, tau: float) -> None:
         """Reactions for ``tau`` [time] at the grids' positions at time ``t``, the pieces swept

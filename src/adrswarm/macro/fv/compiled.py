@@ -314,23 +314,7 @@ def deposit(rob, shift, weight, nfix, periodic, refine, out):
     cell ``shift + i`` (one corner of the overlaps), to the output-grid averages ``out``
     [nsm, NZ / rz, NY / ry, NX / refine]; what lies outside the fixed grid is skipped."""
     nsm, nz, ny, nx = rob.shape
-    rz = refine if nfix[2] > 1 else 1
-    ry = refine if nfix[1] > 1 else 1
-    w = weight / (refine * ry * rz)
-    for kz in range(nz):
-        fz = _shifted(kz, shift[2], nfix[2], periodic[2])
-        if fz < 0:
-            continue
-        for jy in range(ny):
-            fy = _shifted(jy, shift[1], nfix[1], periodic[1])
-            if fy < 0:
-                continue
-            for ix in range(nx):
-                fx = _shifted(ix, shift[0], nfix[0], periodic[0])
-                if fx < 0:
-                    continue
-                for s in range(nsm):
-                    out[s, fz // rz, fy // ry, fx // refine] += w * rob[s, kz, jy, ix]
+    deposit_box(rob, np.zeros(3, dtype=np.int64), np.array([nx, ny, nz]), shift, weight, nfix, periodic, refine, out)
 
 
 @jit

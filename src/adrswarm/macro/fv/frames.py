@@ -37,7 +37,7 @@ class Frame:
         self.moving = np.zeros(3, dtype=bool)
         self.moving[:dim] = moving
         self.uniform = field.is_uniform and not field.is_time_dependent
-        self.uniform_in_space = all(not (c.variables() - {"t"}) for c in field.components)
+        self.uniform_in_space = field.is_uniform_in_space
         if not self.uniform_in_space and start is None:
             self.moving[:] = False
         self.kind = "fixed" if not self.moving.any() else ("uniform" if self.uniform_in_space else "path")
@@ -59,10 +59,6 @@ class Frame:
         """A uniform field whose components along the fixed axes are identically zero."""
         fixed = [a for a in range(self.dim) if not self.moving[a]]
         return all(self.field.components[a].is_constant and self.field.components[a].constant == 0.0 for a in fixed)
-
-    def velocity_at(self, points: np.ndarray, t: float) -> np.ndarray:
-        """The lab velocity [n, d] at lab points [n, d]."""
-        return self.field(points, t)
 
     def _uniform_v(self, t: float) -> np.ndarray:
         v = np.zeros(3)

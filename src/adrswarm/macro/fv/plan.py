@@ -129,7 +129,7 @@ def _frame_and_residual_speeds(scenario, fields) -> tuple[np.ndarray, np.ndarray
     frame, residual = np.zeros(d), np.zeros(d)
     pts = probe_points(scenario)
     for field in fields:
-        uniform = all(not (c.variables() - {"t"}) for c in field.components)
+        uniform = field.is_uniform_in_space
         lo, hi = np.full(d, np.inf), np.full(d, -np.inf)
         for t in probe_times(scenario, field):
             values = field(pts[:1] if uniform else pts, t)
