@@ -53,3 +53,14 @@ def test_counting_a_huge_grid_allocates_no_field():
     assert g.count_in_rectangle((0.0, 0.0), (0.5, 0.25)) == 50_000 * 25_000
     # a disc of radius 0.5 holds about pi / 4 of the cells
     assert abs(g.count_in_disc((0.5, 0.5), 0.5) / 1e10 - np.pi / 4) < 1e-4
+
+
+def test_counting_a_disc_on_a_grid_long_along_y_runs_along_y():
+    """The bisection runs along the axis with the most cells, so a grid of 40 x 4e6 cells takes
+    40 rows, not 4e6 (the front door validates such a grid before refusing its size)."""
+    g = Grid((0.0, 0.0), (10.0, 10.0), (40, 4_000_000))
+    hx, hy = 0.25, 10.0 / 4_000_000
+    xs = 0.125 + hx * np.arange(40)
+    half = np.sqrt(np.clip(1.0 - (xs - 5.0) ** 2, 0.0, None))
+    expected = np.sum(2 * half / hy)  # each column's run, to within one cell at each end
+    assert abs(g.count_in_disc((5.0, 5.0), 1.0) - expected) <= 2 * 40

@@ -126,8 +126,9 @@ class Grid:
 
     def count_in_disc(self, center, radius: float, chunk: int = 1 << 18) -> int:
         """Cells whose centre lies in the open ball ``|q - center| < radius``, as ``in_disc``
-        counts them, in memory of order ``chunk``: along x the cells of one row of the ball are
-        one contiguous run (the squared distance falls, then rises), found by bisection per row."""
+        counts them, in memory of order ``chunk``: along the axis with the most cells in the
+        ball's box (the run axis) the cells of one row are one contiguous run (the squared distance
+        falls, then rises), found by bisection per row, so the rows are as few as they can be."""
         center = [float(c) for c in center]
         r2 = float(radius) ** 2
         boxes = []
@@ -136,23 +137,27 @@ class Grid:
             boxes.append((max(start - 1, 0), min(stop + 1, self.cells[a])))
         if any(stop <= start for start, stop in boxes):
             return 0
-        slow = [np.arange(start, stop) for start, stop in boxes[1:]]
+        run = max(range(self.dim), key=lambda a: boxes[a][1] - boxes[a][0])
+        others = [a for a in range(self.dim) if a != run]
+        slow = [np.arange(*boxes[a]) for a in others]
         n_rows = int(np.prod([len(s) for s in slow])) if slow else 1
-        x0, x1 = boxes[0]
+        x0, x1 = boxes[run]
         total = 0
         for begin in range(0, n_rows, chunk):
             rows = np.arange(begin, min(begin + chunk, n_rows))
             parts = np.unravel_index(rows, [len(s) for s in slow]) if slow else ()
-            offsets = [self.axis_centre(a + 1, s[p]) - center[a + 1] for a, (s, p) in enumerate(zip(slow, parts))]
+            offsets = {a: self.axis_centre(a, s[p]) - center[a] for a, s, p in zip(others, slow, parts)}
 
             def inside(i, offsets=offsets):
-                # the same float operations, in the same order, as in_disc's row sum
-                acc = (self.axis_centre(0, i) - center[0]) ** 2
-                for off in offsets:
-                    acc = acc + off**2
+                # the same float operations, in the same order (axis 0 first), as in_disc's row sum
+                terms = [((self.axis_centre(run, i) - center[run]) if a == run else offsets[a]) ** 2
+                         for a in range(self.dim)]
+                acc = terms[0]
+                for term in terms[1:]:
+                    acc = acc + term
                 return acc < r2
 
-            nearest = np.clip(self.first_centre_at_least(0, center[0]), x0, x1 - 1)
+            nearest = np.clip(self.first_centre_at_least(run, center[run]), x0, x1 - 1)
             best = np.full(len(rows), nearest, dtype=np.int64)
             for cand in (nearest - 1, nearest + 1):
                 if x0 <= cand < x1:
