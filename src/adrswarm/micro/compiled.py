@@ -594,6 +594,27 @@ def static_phase(step, key, sspc, spos, uni, outcome, grid, created_counts):
 
 
 @jit
+def choose(step, key, robots, stationary, motion, reactions, uni, outcome, cells, box, grid, created_counts,
+           settings, errors):
+    """Phases 1 and 2 of one step (stationary switches, robots move and choose); the caller checks
+    ``errors`` and resolves the choices (:func:`resolve`; with robot pairs first
+    :mod:`adrswarm.micro.interactions`)."""
+    pos, spc, status, choice, target = robots.pos, robots.spc, robots.status, robots.choice, robots.target
+    sspc, spos = stationary.sspc, stationary.spos
+    err, err_value = errors.code, errors.value
+    any_periodic, shortcut, field_rows = settings.any_periodic, settings.shortcut, settings.field_rows
+    if settings.static_unimolecular:
+        static_phase(step, key, sspc, spos, uni, outcome, grid, created_counts)
+    # Small runs stay serial: waking every thread each step costs more than their work.
+    if settings.parallel:
+        robot_phase_parallel(step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni, cells,
+                             box, any_periodic, shortcut, settings.chunk, field_rows, err, err_value)
+    else:
+        robot_range(0, pos.shape[0], step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni,
+                    cells, box, any_periodic, shortcut, field_rows, err, err_value)
+
+
+@jit
 def advance(first_step, n_steps, key, robots, stationary, motion, reactions, uni, outcome, cells, box, grid,
             created_counts, settings, errors):
     """Run steps ``first_step .. first_step + n_steps - 1``; returns the conflicts met (see resolve).
@@ -602,20 +623,11 @@ def advance(first_step, n_steps, key, robots, stationary, motion, reactions, uni
     """
     pos, spc, status, choice, target = robots.pos, robots.spc, robots.status, robots.choice, robots.target
     sspc, spos = stationary.sspc, stationary.spos
-    err, err_value = errors.code, errors.value
-    any_periodic, shortcut, field_rows = settings.any_periodic, settings.shortcut, settings.field_rows
-    sigma = motion.sigma
+    err, shortcut, sigma = errors.code, settings.shortcut, motion.sigma
     conflicts = 0
     for step in range(first_step, first_step + n_steps):
-        if settings.static_unimolecular:
-            static_phase(step, key, sspc, spos, uni, outcome, grid, created_counts)
-        # Small runs stay serial: waking every thread each step costs more than their work.
-        if settings.parallel:
-            robot_phase_parallel(step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni, cells,
-                                 box, any_periodic, shortcut, settings.chunk, field_rows, err, err_value)
-        else:
-            robot_range(0, pos.shape[0], step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni,
-                        cells, box, any_periodic, shortcut, field_rows, err, err_value)
+        choose(step, key, robots, stationary, motion, reactions, uni, outcome, cells, box, grid, created_counts,
+               settings, errors)
         if err[0] != 0:
             return conflicts
         conflicts += resolve(step, key, pos, spc, status, choice, target, sspc, spos, outcome, reactions, grid,

@@ -3,8 +3,8 @@ r"""The micro model's plan: a Scenario and MicroOptions turned into the arrays i
 Everything that can be wrong with a micro run is found here, before any work starts, and
 reported with the reaction it concerns and what would fix it: ``c_d dt > 1`` (policy), a single
 candidate with ``P > 1`` (shortcut), a zero search radius, and the reactions outside the model's
-scope (two mobile reactants, two stationary reactants, products that would have to join the
-robots or the stationary cell list mid-run).
+scope (two stationary reactants, products that would have to join the robots or the stationary
+cell list mid-run). Reactions between two robots are compiled by :mod:`adrswarm.micro.interactions`.
 
 How products map onto reactants (docs/model.md 2.4): the robot (mobile reactant) becomes the mobile
 product (the one of its own species if listed, else the first mobile one; none: the robot is
@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import gammainc
 
+from adrswarm.micro.interactions import PairPlan, plan_pairs
 from adrswarm.numerics import PERIODIC, ball_volume, boundary_codes, min_sensing_radius
 from adrswarm.options.micro import MicroOptions
 from adrswarm.scenario import ScenarioError
@@ -94,6 +95,7 @@ class Plan:
     max_radius: float
     captured: float
     r_e: tuple[float, ...]
+    pairs: PairPlan | None = None  # robot-robot reactions (adrswarm.micro.interactions), None: none
 
     @property
     def n_species(self) -> int:
@@ -153,6 +155,8 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
 
     uni: list[list[int]] = [[] for _ in range(n_s)]
     pairs: dict[tuple[int, int], list[int]] = {}
+    robot_pairs: dict[tuple[int, int], list[int]] = {}
+    new_partner = np.full(n_r, -1, dtype=np.int64)
     new_mobile = np.full(n_r, -1, dtype=np.int64)
     new_static = np.full(n_r, -1, dtype=np.int64)
     created: list[list[int]] = [[] for _ in range(n_r)]
@@ -161,12 +165,6 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
         eq = scenario.reactions[r].reaction.equation
         a, b = (int(x) for x in net.reactants[r])
         products = [int(p) for p in net.products[r] if p >= 0]
-        if b >= 0 and mobile[a] and mobile[b]:
-            problems.append(
-                f"reactions[{r}] ({eq!r}) has two mobile reactants: robot-robot reactions are not "
-                "supported by the micro model yet (only one mobile and one stationary reactant)"
-            )
-            continue
         if b >= 0 and not mobile[a]:
             problems.append(
                 f"reactions[{r}] ({eq!r}) has two stationary reactants, which never meet in the micro "
@@ -174,7 +172,11 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
             )
             continue
         new_a, rest = _outcome(a, products, mobile)
-        if b >= 0:
+        if b >= 0 and mobile[b]:
+            new_partner[r], rest = _outcome(b, rest, mobile)
+            new_mobile[r] = new_a
+            robot_pairs.setdefault((a, b), []).append(r)
+        elif b >= 0:
             new_b, rest = _outcome(b, rest, mobile)
             new_mobile[r], new_static[r] = new_a, new_b
             pairs.setdefault((a, b), []).append(r)
@@ -255,6 +257,8 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
     for (a, _b), rs in pairs.items():
         coef_max[a] = max(coef_max[a], float(sum(coef[r] for r in rs)))
 
+    pair_plan, pair_problems = plan_pairs(scenario, options, robot_pairs, new_partner, sigma)
+    problems += pair_problems
     if problems:
         raise ScenarioError(problems)
 
@@ -307,5 +311,6 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
         static_unimolecular=any(uni[s] for s in range(n_s) if not mobile[s]),
         max_radius=float(radius.max()) if n_s else 0.0,
         captured=captured_fraction(options.r_sim, d) if shortcut else 1.0,
-        r_e=tuple(sorted(set(r_e_used))),
+        r_e=tuple(sorted(set(r_e_used) | set(pair_plan.r_e if pair_plan else ()))),
+        pairs=pair_plan,
     )

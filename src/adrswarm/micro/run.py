@@ -31,6 +31,7 @@ from numba.core.errors import NumbaPerformanceWarning
 
 from adrswarm._jit import get_threads, set_threads
 from adrswarm.micro import compiled as K
+from adrswarm.micro import interactions
 from adrswarm.micro.plan import Plan, make_plan
 from adrswarm.micro.random import seed_key
 from adrswarm.micro.state import (
@@ -158,6 +159,7 @@ class Simulation:
         self.tuples = kernel_arguments(self.plan, scenario)
         self.errors = K.Errors(code=np.zeros(3, dtype=np.int64), value=np.zeros(1))
         n = len(self.state.pos)
+        self.pairs = None if self.plan.pairs is None else interactions.pair_arguments(self.plan.pairs, self.plan, n)
         self.parallel = n >= _PARALLEL_FROM and (options.threads or get_threads()) > 1
 
     def advance(self, n_steps: int) -> None:
@@ -171,12 +173,16 @@ class Simulation:
             # The serial robot phase is compiled with parallel=True on purpose (it is faster so)
             # and numba warns, at compile time only, that it found nothing to parallelize.
             warnings.simplefilter("ignore", NumbaPerformanceWarning)
-            st.conflicts += K.advance(
+            arguments = (
                 st.step, int(n_steps), self.key,
                 K.Robots(pos=st.pos, spc=st.spc, status=st.status, choice=st.choice, target=st.target),
                 K.Stationary(sspc=st.sspc, spos=st.spos),
                 a.motion, a.reactions, a.uni, a.outcome, self.cells, a.box, a.grid, st.created, settings, self.errors,
             )
+            if self.pairs is None:
+                st.conflicts += K.advance(*arguments)
+            else:
+                st.conflicts += interactions.advance(*arguments, *self.pairs)
         if self.errors.code[0] != 0:
             raise _probability_error(self.scenario, plan, st, self.errors.code, self.errors.value)
         st.step += int(n_steps)
@@ -333,7 +339,7 @@ def _make(scenario, plan: Plan, options, seed, times, outputs, state, wall) -> x
             "captured_gaussian_fraction": float(plan.captured),
             "encounter": options.encounter,
             "sensing_radius": json.dumps(list(plan.r_e)),
-            "conflict_rule": CONFLICT_RULE,
+            "conflict_rule": CONFLICT_RULE + ("; " + interactions.PAIR_RULE if plan.pairs is not None else ""),
             "conflicts": int(state.conflicts),
             "n_robots": int(len(state.pos)),
             "n_stationary": int(len(state.spos)),
