@@ -1,0 +1,154 @@
+"""Reactions between two robots (adrswarm.micro.interactions) against exact laws.
+
+* Given the robots' positions, the pairs an actor may choose carry exactly the probabilities of
+  docs/model.md 2.6 (checked against a brute-force periodic k-d tree): the pairs chosen in a run
+  match the sum of those probabilities within a Poisson bound (choices of different robots are
+  independent given the positions, each a Bernoulli draw, so the variance is at most the mean).
+* In a well-mixed periodic box the rate is mass action, ``k x_A x_B`` per unit volume (``k x_A^2``
+  for A + A), times the shortcut's captured fraction; the tolerance adds the spread of the
+  probabilities over uniform positions (exact variance of the pair weights, taken as fully
+  correlated over steps, an upper bound).
+* Results are bit-identical on 1 and 2 threads, and the one-draw rule keeps each robot in at
+  most one reaction per step (robot counts conserved by ``S + C -> C + C``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from adrswarm import Scenario, simulate
+from adrswarm.micro.run import Simulation
+from adrswarm.options import MicroOptions
+from adrswarm.scenario import ScenarioError
+
+BOX = {"shape": "rectangle", "lower": [0.0, 0.0], "upper": [1.0, 1.0]}
+
+
+def _box_scenario(equation, k, n_a, n_b, *, D=0.01, dt=0.01, t_end=0.5, mass=1e-3, boundary="periodic"):
+    species = [{"name": "A", "motion": "m"}, {"name": "B", "motion": "m"}, {"name": "W"}]
+    initial = [{"species": "A", "region": BOX, "count": n_a}]
+    if n_b:
+        initial.append({"species": "B", "region": BOX, "count": n_b})
+    return Scenario.from_dict({
+        "domain": {"lower": [0.0, 0.0], "upper": [1.0, 1.0], "boundary": boundary},
+        "motions": {"m": {"velocity": [0.0, 0.0], "D_act": D}},
+        "species": species,
+        "reactions": [{"equation": equation, "k": k}],
+        "initial": initial,
+        "population": {"mass": mass},
+        "time": {"dt": dt, "t_end": t_end},
+        "output": {"cells": [2, 2]},
+    })
+
+
+def _pair_weights(pos_a, pos_b, radius, g, same):
+    """Sum over ordered pairs (a, b != a) within radius (minimum image on the unit torus) of
+    exp(-g r^2) (1 for g = 0)."""
+    tree = cKDTree(pos_b, boxsize=1.0)
+    dist = tree.sparse_distance_matrix(cKDTree(pos_a, boxsize=1.0), radius, output_type="coo_matrix")
+    keep = dist.row != dist.col if same else np.ones(dist.nnz, dtype=bool)
+    r = dist.data[keep]
+    if same:  # coincident pairs (distance 0) are not stored by sparse_distance_matrix
+        assert len(np.unique(np.round(pos_a, 15), axis=0)) == len(pos_a)
+    return float(np.sum(np.exp(-g * r**2))) if g > 0 else float(keep.sum())
+
+
+def _run_steps(sim, n_steps, same):
+    """Advance step by step; return (chosen pairs, sum of their probabilities at the positions
+    the search used)."""
+    plan, pp = sim.plan, sim.plan.pairs
+    key = 0 if same else 1
+    coef = float(pp.key_coef[0])
+    r2, g = float(pp.key_r2[key]), float(pp.key_g[key])
+    chosen, expected = 0, 0.0
+    for _ in range(n_steps):
+        before = sim.bin()[0][2].sum() + sim.state.conflicts
+        sim.advance(1)
+        st = sim.state
+        a = st.pos[st.spc == 0]
+        b = a if same else st.pos[st.spc == 1]
+        expected += coef * _pair_weights(a, b, math.sqrt(r2), g, same)
+        chosen += int(sim.bin()[0][2].sum() + st.conflicts - before)
+    assert plan.pairs is not None
+    return chosen, expected
+
+
+@pytest.mark.parametrize("encounter", ["policy", "shortcut"])
+@pytest.mark.parametrize("equation", ["A + B -> A + B + W", "A + A -> A + A + W"])
+def test_pairs_chosen_with_exact_probabilities_and_mass_action(encounter, equation):
+    same = equation.startswith("A + A")
+    n_a, n_b = (12000, 0) if same else (10000, 10000)
+    k, m, dt, n_steps = 1.25, 1e-3, 0.01, 25
+    # The shortcut's radius is 3 s = 3 sqrt(2) sigma: a smaller D keeps its pairs as few as the policy's.
+    D = 0.0025 if encounter == "shortcut" else 0.01
+    sc = _box_scenario(equation, k, n_a, n_b, D=D, dt=dt, t_end=n_steps * dt, mass=m)
+    options = MicroOptions(encounter=encounter, r_e=0.02)
+    sim = Simulation(sc, options, seed=11)
+    chosen, expected = _run_steps(sim, n_steps, same)
+    # Given the positions: a sum of independent Bernoulli draws, variance <= mean.
+    assert abs(chosen - expected) <= 4.0 * math.sqrt(expected), (chosen, expected)
+
+    # Mass action: events per step k x_A x_B V / m = k m N_A N_B / V (N_A (N_A - 1) for A + A:
+    # ordered pairs of distinct robots), times the shortcut's captured fraction.
+    pairs = n_a * (n_a - 1) if same else n_a * n_b
+    pp = sim.plan.pairs
+    key = 0 if same else 1
+    if encounter == "policy":
+        mean_w, mean_w2 = math.pi * pp.key_r2[key], math.pi * pp.key_r2[key]  # uniform on the unit torus
+    else:
+        s2 = 1.0 / (2.0 * pp.key_g[key])
+        mean_w = 2.0 * math.pi * s2 * (1.0 - math.exp(-pp.key_r2[key] / (2.0 * s2)))
+        mean_w2 = math.pi * s2 * (1.0 - math.exp(-pp.key_r2[key] / s2))
+        assert mean_w * pp.key_coef[0] == pytest.approx(k * m * dt * sim.plan.captured, rel=1e-12)
+    law = n_steps * pairs * pp.key_coef[0] * mean_w
+    if encounter == "policy":
+        assert law == pytest.approx(n_steps * k * m * pairs * dt, rel=1e-12)
+    # Weights of ordered pairs are uncorrelated on the torus (each pair of A + A counts twice).
+    spread = n_steps * pp.key_coef[0] * math.sqrt((2.0 if same else 1.0) * pairs * mean_w2)
+    assert abs(chosen - law) <= 4.0 * (math.sqrt(law) + spread), (chosen, law, spread)
+
+
+def _recruitment(n_s=16000, n_c=8000, k=2.0, boundary="periodic", t_end=0.2):
+    return Scenario.from_dict({
+        "domain": {"lower": [0.0, 0.0], "upper": [1.0, 1.0], "boundary": boundary},
+        "motions": {"m": {"velocity": [0.1, 0.0], "D_act": 0.01}},
+        "species": [{"name": "S", "motion": "m"}, {"name": "C", "motion": "m"}],
+        "reactions": [{"equation": "S + C -> C + C", "k": k}],
+        "initial": [
+            {"species": "S", "region": BOX, "count": n_s},
+            {"species": "C", "region": {"shape": "rectangle", "lower": [0.0, 0.0], "upper": [0.5, 1.0]},
+             "count": n_c},
+        ],
+        "population": {"mass": 1.0 / (n_s + n_c)},
+        "time": {"dt": 0.01, "t_end": t_end, "output_every": t_end / 2},
+        "output": {"cells": [4, 4]},
+    })
+
+
+@pytest.mark.parametrize("encounter", ["policy", "shortcut"])
+def test_results_do_not_depend_on_threads(encounter):
+    sc = _recruitment()
+    runs = [simulate(sc, model="micro", seed=3, encounter=encounter, threads=t, chunk=1000) for t in (1, 2)]
+    assert runs[0].attrs["conflicts"] == runs[1].attrs["conflicts"]
+    np.testing.assert_array_equal(runs[0]["concentration"].values, runs[1]["concentration"].values)
+    count = runs[0]["count"].values
+    assert count[-1, 1] > count[0, 1]  # recruits were made
+    np.testing.assert_array_equal(count.sum(axis=1), 24000)  # each recruit is one robot changing task
+
+
+def test_plan_outcomes_and_errors():
+    sim = Simulation(_recruitment(n_s=10, n_c=10, k=0.01), MicroOptions(encounter="policy"), seed=1)
+    pp = sim.plan.pairs
+    assert sim.plan.new_mobile[0] == 1 and pp.new_partner[0] == 1  # S -> C, C stays C
+    assert pp.listed.tolist() == [False, True] and pp.actor_radius[0] > 0 and pp.actor_radius[1] == 0
+    with pytest.raises(ScenarioError, match=r"c_d dt = k m dt / V_e = .* > 1.*use r_e >="):
+        Simulation(_recruitment(n_s=10, n_c=10, k=1e6), MicroOptions(encounter="policy"), seed=1)
+    with pytest.raises(ScenarioError, match=r"P = k m dt / \(2 pi s\^2\)"):
+        Simulation(_recruitment(n_s=10, n_c=10, k=1e6), MicroOptions(encounter="shortcut"), seed=1)
+    consumed = _box_scenario("A + B -> A", 1.0, 5, 5)
+    plan = Simulation(consumed, MicroOptions(), seed=1).plan
+    assert plan.new_mobile[0] == 0 and plan.pairs.new_partner[0] == -1
