@@ -152,3 +152,39 @@ def test_plan_outcomes_and_errors():
     consumed = _box_scenario("A + B -> A", 1.0, 5, 5)
     plan = Simulation(consumed, MicroOptions(), seed=1).plan
     assert plan.new_mobile[0] == 0 and plan.pairs.new_partner[0] == -1
+
+
+def test_macro_models_solve_the_logistic_recruitment():
+    """S + C -> C + C well mixed: C(t) = N / (1 + (N / C0 - 1) exp(-k x t)) with N = S + C the
+    mass, x = 1 its concentration; N and C0 are each method's own initial masses (SPH's particles
+    sample the uniform field's mass to about 2 %, the concentrations exactly)."""
+    sc = _recruitment().replace(
+        initial=[{"species": "S", "region": BOX, "concentration": 0.8}, {"species": "C", "region": BOX,
+                                                                          "concentration": 0.2}],
+        population={"n_robots": 1000}, time={"dt": 0.01, "t_end": 1.0, "output_every": 0.5},
+        motions={"m": {"velocity": [0.0, 0.0], "D_act": 0.01}},
+    )
+    t = sc.output_times()
+    for opts in ({"method": "fv"}, {"method": "sph", "integrator": "rk4"}):
+        r = simulate(sc, model="macro", **opts)
+        mass = r["mass"].values
+        n, c0 = mass[0].sum(), mass[0, 1]
+        logistic = n / (1.0 + (n / c0 - 1.0) * np.exp(-2.0 * 1.0 * t))  # k = 2, S + C = 1 everywhere
+        np.testing.assert_allclose(mass[:, 1], logistic, rtol=1e-6)
+
+
+@pytest.mark.parametrize("encounter", ["policy", "shortcut"])
+def test_micro_and_macro_agree_on_recruitment(encounter):
+    """Carriers start in the left half and drift right through searchers: the carriers made by
+    t agree with the FV macro model within 4 Poisson standard errors of the micro count (each
+    recruitment is a rare event of one pair in one step), the shortcut's under-reaction by its
+    captured fraction taken out."""
+    sc = _recruitment(n_s=24000, n_c=12000, k=1.0, t_end=0.6).replace(output={"cells": [8, 8]})
+    micro = simulate(sc, model="micro", seed=5, encounter=encounter)
+    macro = simulate(sc, model="macro")
+    n_robots = 36000
+    made_micro = micro["count"].values[:, 1] - 12000
+    made_macro = (macro["mass"].values[:, 1] - macro["mass"].values[0, 1]) * n_robots
+    captured = micro.attrs["captured_gaussian_fraction"]
+    assert made_micro[-1] > 1000
+    np.testing.assert_array_less(np.abs(made_micro / captured - made_macro), 4.0 * np.sqrt(made_macro) + 1e-9)
