@@ -171,8 +171,8 @@ def test_bad_encounter_settings_are_refused_before_work():
     still = scenario(D=0.0, robots=100, statics=(("U", 100),), reactions=(("A + U -> A + U", 1.0),))
     with pytest.raises(ScenarioError, match="D = 0.*policy"):
         adrswarm.simulate(still, model="micro", seed=1)
-    robots = scenario(robots=100, extra_species=("B",), reactions=(("A + B -> B + B", 1.0),))
-    with pytest.raises(ScenarioError, match=r"'A \+ B -> B \+ B'.*robot-robot"):
+    robots = scenario(robots=100, extra_species=("B",), reactions=(("A + B -> B + B", 1e6),), mass=0.01)
+    with pytest.raises(ScenarioError, match=r"'A \+ B -> B \+ B'.*two robots at distance 0"):
         adrswarm.simulate(robots, model="micro", seed=1)
 
 

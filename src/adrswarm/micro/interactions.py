@@ -282,20 +282,16 @@ def neighbour_cell(m, d, c0, c1, c2, shape):
 
 
 @jit(inline=True)
-def pair_search(i, s, d, x0, x1, x2, v, count_only, pos, spc, pairs, cells, box, any_periodic):
+def pair_search(i, s, d, x0, x1, x2, v, count_only, pos, spc, key_start, key_reac, key_coef, key_r2, key_g, r,
+                n_s, lower_c, inv_size, shape, starts, order, lower, upper, kind_lo, any_periodic):
     """Visit the partners of actor i (species s) at x: ``(candidates, cum, reaction, partner)``.
 
     Candidates (robots in the cells searched) are counted when ``count_only``; otherwise the
     probability of every (partner, reaction) within its radius is added to cum in a fixed order
     (periodic image, neighbour cell, robot index, reaction order) and the first whose cumulative
-    sum exceeds v is chosen.
+    sum exceeds v is chosen. Arrays as in :class:`RobotPairs`, :class:`PairCells` and the box;
+    r is the actor's search radius, n_s the number of species.
     """
-    key_start, key_reac, key_coef, key_r2, key_g = pairs.key_start, pairs.key_reac, pairs.key_coef, pairs.key_r2, \
-        pairs.key_g
-    lower_c, inv_size, shape, starts, order = cells.lower, cells.inv_size, cells.shape, cells.starts, cells.order
-    lower, upper, kind_lo = box.lower, box.upper, box.kind_lo
-    n_s = pairs.actor_radius.shape[0]
-    r = pairs.actor_radius[s]
     n_img = 3**d if any_periodic else 1
     n_cand = 0
     cum = 0.0
@@ -352,10 +348,16 @@ def choose_pairs_range(lo, hi, step, key, pos, spc, status, choice, pairs, cells
                        err_value):
     """Phase 2b for actors ``lo .. hi - 1`` in the calling thread (``parallel=True`` for the
     same reason as :func:`adrswarm.micro.compiled.robot_range`)."""
+    # Tuples are unpacked once here, not per robot (see compiled.robot_range).
     d = pos.shape[1]
     kstep = step_key(key, step)
+    key_start, key_reac, key_coef, key_r2, key_g = pairs.key_start, pairs.key_reac, pairs.key_coef, pairs.key_r2, \
+        pairs.key_g
     actor_radius, coef_max = pairs.actor_radius, pairs.coef_max
+    n_s = actor_radius.shape[0]
+    lower_c, inv_size, shape, starts, order = cells.lower, cells.inv_size, cells.shape, cells.starts, cells.order
     pair_choice, partner = cells.pair_choice, cells.partner
+    lower, upper, kind_lo = box.lower, box.upper, box.kind_lo
     for i in range(lo, hi):
         pair_choice[i] = -1
         if status[i] != ACTIVE:
@@ -366,13 +368,17 @@ def choose_pairs_range(lo, hi, step, key, pos, spc, status, choice, pairs, cells
         u, _ = next_uniform(stream_start(kstep, i))  # the robot's one uniform (phase 2 drew it first)
         v = 1.0 - u
         x0, x1, x2 = load_point(pos, i, d)
-        n_cand, _, _, _ = pair_search(i, s, d, x0, x1, x2, v, True, pos, spc, pairs, cells, box, any_periodic)
+        r = actor_radius[s]
+        n_cand, _, _, _ = pair_search(i, s, d, x0, x1, x2, v, True, pos, spc, key_start, key_reac, key_coef, key_r2,
+                                      key_g, r, n_s, lower_c, inv_size, shape, starts, order, lower, upper, kind_lo,
+                                      any_periodic)
         # Most actors draw v above this bound on their pair probabilities: nothing can be chosen
         # and the pairs alone stay <= 1, so they are not visited (same outcome as visiting them).
         if v >= n_cand * coef_max[s]:
             continue
-        _, cum, r_sel, j_sel = pair_search(i, s, d, x0, x1, x2, v, False, pos, spc, pairs, cells, box,
-                                           any_periodic)
+        _, cum, r_sel, j_sel = pair_search(i, s, d, x0, x1, x2, v, False, pos, spc, key_start, key_reac, key_coef,
+                                           key_r2, key_g, r, n_s, lower_c, inv_size, shape, starts, order, lower, upper,
+                                           kind_lo, any_periodic)
         if cum > 1.0 or (r_sel >= 0 and choice[i] >= 0):
             # Pairs above 1, or u in both the bottom and the top interval: the total exceeds 1
             # (reported: cum, or u + cum, a lower bound on the total).
