@@ -5,7 +5,9 @@ needs, item by item, and its number of steps, without building any field or part
 
 - the Result: ``output times x species x output cells`` float64 values, counted twice (the
   model's own copy and the Dataset);
-- micro: every element (robots and counted objects) at :data:`BYTES_PER_ELEMENT`;
+- micro: every element (robots and counted objects) at :data:`BYTES_PER_ELEMENT`, and with
+  reactions between two robots their cell list and pair scratch, :data:`BYTES_PER_PAIR_ROBOT`
+  per robot (micro/interactions.py);
 - macro SPH: every particle of every set (the lattices of :func:`adrswarm.macro.sph.run.particle_regions`)
   with its neighbour list (``ball volume (kappa h)^d / dr^d`` neighbours, index and weight each);
 - macro FV: the fine cells (output cells times ``refine^d``; the co-moving robot grid reaches
@@ -38,6 +40,7 @@ __all__ = [
     "MEMORY_FRACTION",
     "MAX_STEPS",
     "BYTES_PER_ELEMENT",
+    "BYTES_PER_PAIR_ROBOT",
     "FV_COPIES",
 ]
 
@@ -50,6 +53,10 @@ MAX_STEPS = 10**8
 
 #: Micro state (27 bytes, docs/architecture.md) plus cell-list, binning and random scratch.
 BYTES_PER_ELEMENT = 64
+
+#: Robot cell list of robot-robot reactions, rebuilt every step: ``order``, ``pair_choice``,
+#: ``partner`` (int32), ``busy`` (uint8) and two int64 cell starts per robot (at most 2 n cells).
+BYTES_PER_PAIR_ROBOT = 4 + 4 + 4 + 1 + 2 * 8
 
 #: Float64 fields per species and fine cell the FV schemes hold: state, initial field and the
 #: RK stages and sums of the flux scheme (the co-moving scheme needs fewer).
@@ -112,10 +119,13 @@ def _result_bytes(scenario: Scenario) -> tuple[float, str]:
     )
 
 
-def _elements(scenario: Scenario) -> float:
-    """Elements the micro model places: counted ones plus concentration times volume over m."""
+def _elements(scenario: Scenario, robots_only: bool = False) -> float:
+    """Elements the micro model places (robots only: of mobile species): counted ones plus
+    concentration times volume over m."""
     total = 0.0
     for ic in scenario.initial:
+        if robots_only and scenario.motion_of(ic.species) is None:
+            continue
         if ic.count is not None:
             total += ic.count
         else:
@@ -190,6 +200,11 @@ def estimate(scenario: Scenario, model: str, options, *, steps: bool = True) -> 
         n = _elements(scenario)
         memory["elements"] = n * BYTES_PER_ELEMENT
         why["elements"] = f"{n:.3g} elements (population.n_robots = {scenario.population.n_robots} and counted objects)"
+        net = scenario.network
+        if any(b >= 0 and net.mobile[a] and net.mobile[b] for a, b in net.reactants):
+            n_robots = _elements(scenario, robots_only=True)
+            memory["robot cell list"] = n_robots * BYTES_PER_PAIR_ROBOT
+            why["robot cell list"] = f"{n_robots:.3g} robots in the cell list of robot-robot reactions"
         n_steps, steps_why = scenario.time.t_end / dt, f"time.t_end / time.dt = {scenario.time.t_end!r} / {dt!r}"
     elif model == "macro" and options.method == "fv":
         cells, scheme = _fv_cells(scenario, options.fv)

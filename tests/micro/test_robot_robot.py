@@ -60,7 +60,7 @@ def _pair_weights(pos_a, pos_b, radius, g, same):
 def _run_steps(sim, n_steps, same):
     """Advance step by step; return (chosen pairs, sum of their probabilities at the positions
     the search used)."""
-    plan, pp = sim.plan, sim.plan.pairs
+    plan, pp = sim.plan, sim.plan.pairs.arrays
     key = 0 if same else 1
     coef = float(pp.key_coef[0])
     r2, g = float(pp.key_r2[key]), float(pp.key_g[key])
@@ -95,7 +95,7 @@ def test_pairs_chosen_with_exact_probabilities_and_mass_action(encounter, equati
     # Mass action: events per step k x_A x_B V / m = k m N_A N_B / V (N_A (N_A - 1) for A + A:
     # ordered pairs of distinct robots), times the shortcut's captured fraction.
     pairs = n_a * (n_a - 1) if same else n_a * n_b
-    pp = sim.plan.pairs
+    pp = sim.plan.pairs.arrays
     key = 0 if same else 1
     if encounter == "policy":
         mean_w, mean_w2 = math.pi * pp.key_r2[key], math.pi * pp.key_r2[key]  # uniform on the unit torus
@@ -142,7 +142,7 @@ def test_results_do_not_depend_on_threads(encounter):
 
 def test_plan_outcomes_and_errors():
     sim = Simulation(_recruitment(n_s=10, n_c=10, k=0.01), MicroOptions(encounter="policy"), seed=1)
-    pp = sim.plan.pairs
+    pp = sim.plan.pairs.arrays
     assert sim.plan.new_mobile[0] == 1 and pp.new_partner[0] == 1  # S -> C, C stays C
     assert pp.listed.tolist() == [False, True] and pp.actor_radius[0] > 0 and pp.actor_radius[1] == 0
     with pytest.raises(ScenarioError, match=r"c_d dt = k m dt / V_e = .* > 1.*use r_e >="):
@@ -151,7 +151,7 @@ def test_plan_outcomes_and_errors():
         Simulation(_recruitment(n_s=10, n_c=10, k=1e6), MicroOptions(encounter="shortcut"), seed=1)
     consumed = _box_scenario("A + B -> A", 1.0, 5, 5)
     plan = Simulation(consumed, MicroOptions(), seed=1).plan
-    assert plan.new_mobile[0] == 0 and plan.pairs.new_partner[0] == -1
+    assert plan.new_mobile[0] == 0 and plan.pairs.arrays.new_partner[0] == -1
 
 
 def test_macro_models_solve_the_logistic_recruitment():
@@ -188,3 +188,16 @@ def test_micro_and_macro_agree_on_recruitment(encounter):
     captured = micro.attrs["captured_gaussian_fraction"]
     assert made_micro[-1] > 1000
     np.testing.assert_array_less(np.abs(made_micro / captured - made_macro), 4.0 * np.sqrt(made_macro) + 1e-9)
+
+
+def test_resources_count_the_robot_cell_list():
+    from adrswarm.resources import BYTES_PER_PAIR_ROBOT, estimate
+
+    sc = _recruitment(n_s=300, n_c=200)
+    est = estimate(sc, "micro", MicroOptions())
+    assert est.memory["robot cell list"] == 500 * BYTES_PER_PAIR_ROBOT
+    sim = Simulation(sc, MicroOptions(), seed=1)
+    pair_bytes = sum(a.nbytes for a in sim.pairs[1] if isinstance(a, np.ndarray) and a.shape[0] in (500,))
+    assert pair_bytes <= est.memory["robot cell list"]
+    sc_without = _box_scenario("A + W -> A", 1.0, 10, 10)
+    assert "robot cell list" not in estimate(sc_without, "micro", MicroOptions()).memory

@@ -46,8 +46,9 @@ from adrswarm.micro.compiled import (
     resolve,
     store_point,
 )
+from adrswarm.micro.plan import coarse_step_problem
 from adrswarm.micro.random import next_uniform, step_key, stream_start
-from adrswarm.numerics import PERIODIC, ball_volume, min_sensing_radius
+from adrswarm.numerics import PERIODIC, ball_volume
 
 __all__ = ["PairPlan", "RobotPairs", "PairCells", "PAIR_RULE", "plan_pairs", "pair_arguments", "advance"]
 
@@ -58,41 +59,34 @@ PAIR_RULE = (
 MIN_CELLS = 1024  # the robot cell list has at most max(MIN_CELLS, 2 n) cells: it is zeroed each step
 
 
+class RobotPairs(NamedTuple):
+    """The robot-robot reactions as the kernels read them (n_s species): CSR by ``actor * n_s +
+    partner`` key ``key_start`` int64 [n_s^2 + 1] of ``key_reac``, ``key_coef`` (the probability
+    factor of one pair); per key the squared search radius ``key_r2`` and the shortcut's ``key_g``
+    = 1 / (2 s^2) (0: the policy's step function) [1/length^2]; per actor species
+    ``actor_radius`` [length] (0: not an actor) and ``coef_max`` (the most one candidate adds);
+    ``listed`` bool [n_s], the partner species (kept in the cell list); ``new_partner`` int64
+    [n_r] the partner's new species (-1: consumed)."""
+
+    key_start: np.ndarray
+    key_reac: np.ndarray
+    key_coef: np.ndarray
+    key_r2: np.ndarray
+    key_g: np.ndarray
+    actor_radius: np.ndarray
+    coef_max: np.ndarray
+    listed: np.ndarray
+    new_partner: np.ndarray
+
+
 @dataclass(frozen=True)
 class PairPlan:
-    """The robot-robot reactions of a plan (n_s species): CSR by ``actor * n_s + partner`` key
-    ``key_start`` int64 [n_s^2 + 1] of ``key_reac``, ``key_coef`` (the probability factor of one
-    pair); per key the squared search radius ``key_r2`` and the shortcut's ``key_g`` = 1 / (2 s^2)
-    (0: the policy's step function) [1/length^2]; per actor species ``actor_radius`` [length]
-    (0: not an actor) and ``coef_max`` (the most one candidate adds); ``listed`` bool [n_s], the
-    partner species (kept in the cell list); ``new_partner`` int64 [n_r] the partner's new
-    species (-1: consumed); ``max_radius`` [length]."""
+    """The robot-robot reactions of a plan: the kernel ``arrays``, the largest search radius
+    ``max_radius`` [length] and the policy's sensing radii ``r_e`` [length]."""
 
-    key_start: np.ndarray
-    key_reac: np.ndarray
-    key_coef: np.ndarray
-    key_r2: np.ndarray
-    key_g: np.ndarray
-    actor_radius: np.ndarray
-    coef_max: np.ndarray
-    listed: np.ndarray
-    new_partner: np.ndarray
+    arrays: RobotPairs
     max_radius: float
     r_e: tuple[float, ...]
-
-
-class RobotPairs(NamedTuple):
-    """The :class:`PairPlan` arrays as the kernels read them."""
-
-    key_start: np.ndarray
-    key_reac: np.ndarray
-    key_coef: np.ndarray
-    key_r2: np.ndarray
-    key_g: np.ndarray
-    actor_radius: np.ndarray
-    coef_max: np.ndarray
-    listed: np.ndarray
-    new_partner: np.ndarray
 
 
 class PairCells(NamedTuple):
@@ -159,18 +153,8 @@ def plan_pairs(scenario, options, pairs: dict, new_partner: np.ndarray, sigma: n
         for r in rs:
             coef[r] = net.k[r] * m * dt * norm
             if coef[r] > 1.0:
-                eq = scenario.reactions[r].reaction.equation
-                if shortcut:
-                    problems.append(
-                        f"reactions[{r}] ({eq!r}): two robots at distance 0 give P = k m dt / (2 pi s^2)^(d/2) = "
-                        f"{coef[r]:.3g} > 1; the step is too coarse: reduce time.dt"
-                    )
-                else:
-                    need = min_sensing_radius(net.k[r], m, dt, d)
-                    problems.append(
-                        f"reactions[{r}] ({eq!r}): c_d dt = k m dt / V_e = {coef[r]:.3g} > 1, so the policy is "
-                        f"not realizable; use r_e >= {need:.3g} or reduce time.dt"
-                    )
+                problems.append(coarse_step_problem(scenario, r, coef[r], shortcut, "two robots at distance 0 give",
+                                                    "s"))
     if problems:
         return None, problems
     key_start = np.zeros(n_s * n_s + 1, dtype=np.int64)
@@ -182,19 +166,11 @@ def plan_pairs(scenario, options, pairs: dict, new_partner: np.ndarray, sigma: n
     for (a, _b), rs in pairs.items():
         coef_max[a] = max(coef_max[a], float(sum(coef[r] for r in rs)))
     key_reac = np.array(key_reac, dtype=np.int64)
-    return PairPlan(
-        key_start=key_start,
-        key_reac=key_reac,
-        key_coef=coef[key_reac],
-        key_r2=key_r2,
-        key_g=key_g,
-        actor_radius=actor_radius,
-        coef_max=coef_max,
-        listed=listed,
-        new_partner=new_partner.astype(np.int64),
-        max_radius=float(actor_radius.max()),
-        r_e=tuple(sorted(set(r_e_used))),
-    ), []
+    arrays = RobotPairs(
+        key_start=key_start, key_reac=key_reac, key_coef=coef[key_reac], key_r2=key_r2, key_g=key_g,
+        actor_radius=actor_radius, coef_max=coef_max, listed=listed, new_partner=new_partner.astype(np.int64),
+    )
+    return PairPlan(arrays=arrays, max_radius=float(actor_radius.max()), r_e=tuple(sorted(set(r_e_used)))), []
 
 
 def pair_arguments(pairs: PairPlan, plan, n_robots: int) -> tuple[RobotPairs, PairCells]:
@@ -206,11 +182,6 @@ def pair_arguments(pairs: PairPlan, plan, n_robots: int) -> tuple[RobotPairs, Pa
     # the 3^d cells around the actor's whatever the rounding of the cell index.
     size = max(pairs.max_radius * (1.0 + 1e-6), (float(np.prod(extent)) / max_cells) ** (1.0 / d))
     shape = np.maximum(1, np.ceil(extent / size).astype(np.int64))
-    robot_pairs = RobotPairs(
-        key_start=pairs.key_start, key_reac=pairs.key_reac, key_coef=pairs.key_coef, key_r2=pairs.key_r2,
-        key_g=pairs.key_g, actor_radius=pairs.actor_radius, coef_max=pairs.coef_max, listed=pairs.listed,
-        new_partner=pairs.new_partner,
-    )
     cells = PairCells(
         lower=np.ascontiguousarray(plan.lower, dtype=np.float64),
         inv_size=1.0 / size,
@@ -221,7 +192,7 @@ def pair_arguments(pairs: PairPlan, plan, n_robots: int) -> tuple[RobotPairs, Pa
         partner=np.full(n_robots, -1, dtype=np.int32),
         busy=np.zeros(n_robots, dtype=np.uint8),
     )
-    return robot_pairs, cells
+    return pairs.arrays, cells
 
 
 @jit(inline=True)

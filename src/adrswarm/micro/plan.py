@@ -17,14 +17,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.special import gammainc
 
-from adrswarm.micro.interactions import PairPlan, plan_pairs
 from adrswarm.numerics import PERIODIC, ball_volume, boundary_codes, min_sensing_radius
 from adrswarm.options.micro import MicroOptions
 from adrswarm.scenario import ScenarioError
+
+if TYPE_CHECKING:
+    from adrswarm.micro.interactions import PairPlan
 
 __all__ = ["Plan", "make_plan", "captured_fraction"]
 
@@ -100,6 +103,18 @@ class Plan:
     @property
     def n_species(self) -> int:
         return len(self.mobile)
+
+
+def coarse_step_problem(scenario, r: int, coef: float, shortcut: bool, lead: str = "one reactant at distance 0 "
+                        "gives", width: str = "sigma") -> str:
+    """The message refusing reaction r, whose probability factor for one candidate is coef > 1."""
+    eq = scenario.reactions[r].reaction.equation
+    if shortcut:
+        return (f"reactions[{r}] ({eq!r}): {lead} P = k m dt / (2 pi {width}^2)^(d/2) = {coef:.3g} > 1; the "
+                "step is too coarse: reduce time.dt")
+    need = min_sensing_radius(scenario.network.k[r], scenario.mass, scenario.time.dt, scenario.dim)
+    return (f"reactions[{r}] ({eq!r}): c_d dt = k m dt / V_e = {coef:.3g} > 1, so the policy is not realizable; "
+            f"use r_e >= {need:.3g} or reduce time.dt")
 
 
 def _outcome(reactant: int, products: list[int], mobile: np.ndarray) -> tuple[int, list[int]]:
@@ -234,18 +249,7 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
         for r in rs:
             coef[r] = net.k[r] * m * dt * norm
             if coef[r] > 1.0:
-                eq = scenario.reactions[r].reaction.equation
-                if shortcut:
-                    problems.append(
-                        f"reactions[{r}] ({eq!r}): one reactant at distance 0 gives P = k m dt / "
-                        f"(2 pi sigma^2)^(d/2) = {coef[r]:.3g} > 1; the step is too coarse: reduce time.dt"
-                    )
-                else:
-                    need = min_sensing_radius(net.k[r], m, dt, d)
-                    problems.append(
-                        f"reactions[{r}] ({eq!r}): c_d dt = k m dt / V_e = {coef[r]:.3g} > 1, so the policy "
-                        f"is not realizable; use r_e >= {need:.3g} or reduce time.dt"
-                    )
+                problems.append(coarse_step_problem(scenario, r, coef[r], shortcut))
     pair_start = np.zeros(n_s * n_s + 1, dtype=np.int64)
     pair_reac = []
     for key in range(n_s * n_s):
@@ -256,6 +260,8 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
     coef_max = np.zeros(n_s)
     for (a, _b), rs in pairs.items():
         coef_max[a] = max(coef_max[a], float(sum(coef[r] for r in rs)))
+
+    from adrswarm.micro.interactions import plan_pairs  # it reads this module's messages
 
     pair_plan, pair_problems = plan_pairs(scenario, options, robot_pairs, new_partner, sigma)
     problems += pair_problems
