@@ -55,8 +55,8 @@ MAX_STEPS = 10**8
 BYTES_PER_ELEMENT = 64
 
 #: Robot cell list of robot-robot reactions, rebuilt every step: ``order``, ``pair_choice``,
-#: ``partner`` (int32), ``busy`` (uint8) and two int64 cell starts per robot (at most 2 n cells).
-BYTES_PER_PAIR_ROBOT = 4 + 4 + 4 + 1 + 2 * 8
+#: ``partner`` (int32), ``busy`` (uint8) and an int64 cell start per robot (at most n / 2 cells).
+BYTES_PER_PAIR_ROBOT = 4 + 4 + 4 + 1 + 8
 
 #: Float64 fields per species and fine cell the FV schemes hold: state, initial field and the
 #: RK stages and sums of the flux scheme (the co-moving scheme needs fewer).

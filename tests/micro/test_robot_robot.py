@@ -201,3 +201,21 @@ def test_resources_count_the_robot_cell_list():
     assert pair_bytes <= est.memory["robot cell list"]
     sc_without = _box_scenario("A + W -> A", 1.0, 10, 10)
     assert "robot cell list" not in estimate(sc_without, "micro", MicroOptions()).memory
+
+
+def test_a_resumed_state_continues_the_same_run():
+    """Pair scratch is rebuilt every step, so a Simulation rebuilt from a saved state (what a
+    checkpoint resume does) continues bit for bit."""
+    import copy
+
+    sc = _recruitment(n_s=2000, n_c=1000)
+    straight = Simulation(sc, MicroOptions(), seed=9)
+    straight.advance(20)
+    first = Simulation(sc, MicroOptions(), seed=9)
+    first.advance(10)
+    second = Simulation(sc, MicroOptions(), seed=9, state=copy.deepcopy(first.state))
+    second.advance(10)
+    np.testing.assert_array_equal(second.state.pos, straight.state.pos)
+    np.testing.assert_array_equal(second.state.spc, straight.state.spc)
+    assert second.state.conflicts == straight.state.conflicts
+    assert (straight.state.spc == 1).sum() > 1000

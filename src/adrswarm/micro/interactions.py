@@ -56,7 +56,12 @@ PAIR_RULE = (
     "robot pairs are applied first, in increasing actor index; a pair fires only if neither robot has "
     "already reacted in this step, and a robot taken as a partner drops its own choice"
 )
-MIN_CELLS = 1024  # the robot cell list has at most max(MIN_CELLS, 2 n) cells: it is zeroed each step
+# The robot cell list has at most max(MIN_CELLS, CELLS_PER_ROBOT n) cells: it is zeroed and
+# scattered into every step, and fewer, fuller cells cost less than one robot per cell (measured:
+# 12 % less per robot-step at 1e6 robots with 0.5 than with 2) while the actors' bound test
+# still skips most of them.
+MIN_CELLS = 1024
+CELLS_PER_ROBOT = 0.5
 
 
 class RobotPairs(NamedTuple):
@@ -177,7 +182,7 @@ def pair_arguments(pairs: PairPlan, plan, n_robots: int) -> tuple[RobotPairs, Pa
     """Kernel tuples and scratch of a run with robot pairs (built once per run)."""
     d = plan.dim
     extent = plan.upper - plan.lower
-    max_cells = max(MIN_CELLS, 2 * n_robots)
+    max_cells = max(MIN_CELLS, CELLS_PER_ROBOT * n_robots)
     # 1e-6 wider than the radius, as in state.build_cells: a neighbour within the radius stays in
     # the 3^d cells around the actor's whatever the rounding of the cell index.
     size = max(pairs.max_radius * (1.0 + 1e-6), (float(np.prod(extent)) / max_cells) ** (1.0 / d))
