@@ -3,8 +3,8 @@ r"""The micro model's plan: a Scenario and MicroOptions turned into the arrays i
 Everything that can be wrong with a micro run is found here, before any work starts, and
 reported with the reaction it concerns and what would fix it: ``c_d dt > 1`` (policy), a single
 candidate with ``P > 1`` (shortcut), a zero search radius, and the reactions outside the model's
-scope (two mobile reactants, two stationary reactants, products that would have to join the
-robots or the stationary cell list mid-run).
+scope (two stationary reactants, products that would have to join the robots or the stationary
+cell list mid-run). Reactions between two robots are compiled by :mod:`adrswarm.micro.interactions`.
 
 How products map onto reactants (docs/model.md 2.4): the robot (mobile reactant) becomes the mobile
 product (the one of its own species if listed, else the first mobile one; none: the robot is
@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.special import gammainc
@@ -24,6 +25,9 @@ from scipy.special import gammainc
 from adrswarm.numerics import PERIODIC, ball_volume, boundary_codes, min_sensing_radius
 from adrswarm.options.micro import MicroOptions
 from adrswarm.scenario import ScenarioError
+
+if TYPE_CHECKING:
+    from adrswarm.micro.interactions import PairPlan
 
 __all__ = ["Plan", "make_plan", "captured_fraction"]
 
@@ -94,10 +98,23 @@ class Plan:
     max_radius: float
     captured: float
     r_e: tuple[float, ...]
+    pairs: PairPlan | None = None  # robot-robot reactions (adrswarm.micro.interactions), None: none
 
     @property
     def n_species(self) -> int:
         return len(self.mobile)
+
+
+def coarse_step_problem(scenario, r: int, coef: float, shortcut: bool, lead: str = "one reactant at distance 0 "
+                        "gives", width: str = "sigma") -> str:
+    """The message refusing reaction r, whose probability factor for one candidate is coef > 1."""
+    eq = scenario.reactions[r].reaction.equation
+    if shortcut:
+        return (f"reactions[{r}] ({eq!r}): {lead} P = k m dt / (2 pi {width}^2)^(d/2) = {coef:.3g} > 1; the "
+                "step is too coarse: reduce time.dt")
+    need = min_sensing_radius(scenario.network.k[r], scenario.mass, scenario.time.dt, scenario.dim)
+    return (f"reactions[{r}] ({eq!r}): c_d dt = k m dt / V_e = {coef:.3g} > 1, so the policy is not realizable; "
+            f"use r_e >= {need:.3g} or reduce time.dt")
 
 
 def _outcome(reactant: int, products: list[int], mobile: np.ndarray) -> tuple[int, list[int]]:
@@ -153,6 +170,8 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
 
     uni: list[list[int]] = [[] for _ in range(n_s)]
     pairs: dict[tuple[int, int], list[int]] = {}
+    robot_pairs: dict[tuple[int, int], list[int]] = {}
+    new_partner = np.full(n_r, -1, dtype=np.int64)
     new_mobile = np.full(n_r, -1, dtype=np.int64)
     new_static = np.full(n_r, -1, dtype=np.int64)
     created: list[list[int]] = [[] for _ in range(n_r)]
@@ -161,12 +180,6 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
         eq = scenario.reactions[r].reaction.equation
         a, b = (int(x) for x in net.reactants[r])
         products = [int(p) for p in net.products[r] if p >= 0]
-        if b >= 0 and mobile[a] and mobile[b]:
-            problems.append(
-                f"reactions[{r}] ({eq!r}) has two mobile reactants: robot-robot reactions are not "
-                "supported by the micro model yet (only one mobile and one stationary reactant)"
-            )
-            continue
         if b >= 0 and not mobile[a]:
             problems.append(
                 f"reactions[{r}] ({eq!r}) has two stationary reactants, which never meet in the micro "
@@ -174,7 +187,11 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
             )
             continue
         new_a, rest = _outcome(a, products, mobile)
-        if b >= 0:
+        if b >= 0 and mobile[b]:
+            new_partner[r], rest = _outcome(b, rest, mobile)
+            new_mobile[r] = new_a
+            robot_pairs.setdefault((a, b), []).append(r)
+        elif b >= 0:
             new_b, rest = _outcome(b, rest, mobile)
             new_mobile[r], new_static[r] = new_a, new_b
             pairs.setdefault((a, b), []).append(r)
@@ -232,18 +249,7 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
         for r in rs:
             coef[r] = net.k[r] * m * dt * norm
             if coef[r] > 1.0:
-                eq = scenario.reactions[r].reaction.equation
-                if shortcut:
-                    problems.append(
-                        f"reactions[{r}] ({eq!r}): one reactant at distance 0 gives P = k m dt / "
-                        f"(2 pi sigma^2)^(d/2) = {coef[r]:.3g} > 1; the step is too coarse: reduce time.dt"
-                    )
-                else:
-                    need = min_sensing_radius(net.k[r], m, dt, d)
-                    problems.append(
-                        f"reactions[{r}] ({eq!r}): c_d dt = k m dt / V_e = {coef[r]:.3g} > 1, so the policy "
-                        f"is not realizable; use r_e >= {need:.3g} or reduce time.dt"
-                    )
+                problems.append(coarse_step_problem(scenario, r, coef[r], shortcut))
     pair_start = np.zeros(n_s * n_s + 1, dtype=np.int64)
     pair_reac = []
     for key in range(n_s * n_s):
@@ -255,6 +261,10 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
     for (a, _b), rs in pairs.items():
         coef_max[a] = max(coef_max[a], float(sum(coef[r] for r in rs)))
 
+    from adrswarm.micro.interactions import plan_pairs  # it reads this module's messages
+
+    pair_plan, pair_problems = plan_pairs(scenario, options, robot_pairs, new_partner, sigma)
+    problems += pair_problems
     if problems:
         raise ScenarioError(problems)
 
@@ -307,5 +317,6 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
         static_unimolecular=any(uni[s] for s in range(n_s) if not mobile[s]),
         max_radius=float(radius.max()) if n_s else 0.0,
         captured=captured_fraction(options.r_sim, d) if shortcut else 1.0,
-        r_e=tuple(sorted(set(r_e_used))),
+        r_e=tuple(sorted(set(r_e_used) | set(pair_plan.r_e if pair_plan else ()))),
+        pairs=pair_plan,
     )
