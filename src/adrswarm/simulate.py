@@ -95,6 +95,8 @@ def simulate(
     checkpoint_every: int | None = None,
     resume: bool = False,
     allow_large: bool = False,
+    initial=None,
+    keep_stationary: bool = False,
     **options,
 ) -> xr.Dataset:
     """Run ``model`` ("micro", "macro" or "wellmixed") on ``scenario``.
@@ -108,18 +110,35 @@ def simulate(
     ``checkpoint`` a file path, ``checkpoint_every`` steps between checkpoints, ``resume`` to
     continue from the checkpoint to the same Result as an uninterrupted run.
 
+    ``initial``: a :class:`adrswarm.design.flight_state.FlightState` (or a previous Result, read
+    by ``FlightState.from_result``) to start from: the scenario's stationary species start where
+    that flight left them (every flower keeps its own state in the micro model when the state
+    holds elements), the robots start afresh (docs/campaigns.md). ``keep_stationary`` (micro
+    model): add the final stationary elements to the Result, so a later flight can start from them.
+
     ``allow_large``: run even when the estimated memory exceeds this machine's or the steps
     exceed :data:`adrswarm.resources.MAX_STEPS` (refused by default, with the estimate, as a
     :class:`adrswarm.resources.ResourceError`, a ScenarioError). Memory is estimated before the
     model's ``check`` (which may read the initial fields), steps after it.
     """
     module = model_module(model)
-    scenario = _with_options(scenario, model, options)
     control = {}
+    if initial is not None:
+        from adrswarm.design.flight_state import FlightState
+
+        state = initial if isinstance(initial, FlightState) else FlightState.from_result(initial)
+        scenario = state.start(scenario)
+        if model == "micro" and state.elements is not None:
+            control["stationary"] = state.elements
+    if keep_stationary:
+        if model != "micro":
+            raise ValueError(f"keep_stationary applies to the micro model only (the fields are the state of {model!r})")
+        control["keep_stationary"] = True
+    scenario = _with_options(scenario, model, options)
     if checkpoint is not None or checkpoint_every is not None or resume:
         if model != "micro":
             raise ValueError(f"checkpoint, checkpoint_every and resume apply to the micro model only, not {model!r}")
-        control = {"checkpoint": checkpoint, "checkpoint_every": checkpoint_every, "resume": resume}
+        control.update(checkpoint=checkpoint, checkpoint_every=checkpoint_every, resume=resume)
     model_options = scenario.options.for_model(model)
     if not allow_large:
         _refuse_large(scenario, model, model_options, steps=False)

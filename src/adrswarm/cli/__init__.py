@@ -65,6 +65,12 @@ def _optimize():
     return optimize_cmd
 
 
+def _campaign():
+    from adrswarm.cli.campaign import campaign_cmd
+
+    return campaign_cmd
+
+
 #: name -> (loader of the click command, one-line help shown by ``adrswarm --help``)
 COMMANDS = {
     "run": (_run, "Run a model on a scenario file or built-in and save the Result."),
@@ -76,6 +82,7 @@ COMMANDS = {
     "policy": (_policy, "Export the per-robot control policy of a scenario."),
     "sweep": (_sweep, "Sweep parameters with the macro model."),
     "optimize": (_optimize, "Optimize parameters for an objective."),
+    "campaign": (_campaign, "Fly a multi-flight campaign, carrying the flowers over, with feedback."),
 }
 
 

@@ -35,6 +35,7 @@ from adrswarm.micro.plan import Plan, make_plan
 from adrswarm.micro.random import seed_key
 from adrswarm.micro.state import (
     MicroState,
+    StationaryElements,
     build_cells,
     grid_arrays,
     initial_state,
@@ -147,12 +148,12 @@ class Simulation:
     """
 
     def __init__(self, scenario, options: MicroOptions, seed: int, state: MicroState | None = None,
-                 plan: Plan | None = None):
+                 plan: Plan | None = None, stationary: StationaryElements | None = None):
         self.scenario = scenario
         self.options = options
         self.seed = int(seed)
         self.plan = make_plan(scenario, options) if plan is None else plan
-        self.state = initial_state(scenario, self.plan, self.seed) if state is None else state
+        self.state = initial_state(scenario, self.plan, self.seed, stationary) if state is None else state
         self.key = seed_key(self.seed)
         self.cells = build_cells(self.state, self.plan)
         self.tuples = kernel_arguments(self.plan, scenario)
@@ -217,6 +218,8 @@ def run(
     checkpoint: str | Path | None = None,
     checkpoint_every: int | None = None,
     resume: bool = False,
+    stationary: StationaryElements | None = None,
+    keep_stationary: bool = False,
 ) -> xr.Dataset:
     """Simulate every element of ``scenario`` and return the Result.
 
@@ -224,6 +227,11 @@ def run(
     checkpoint : npz path for checkpoints; checkpoint_every : steps between checkpoints (needs
         ``checkpoint``); resume : continue from ``checkpoint`` if it exists (it must come from
         the same scenario, options and seed), else start afresh.
+    stationary : start from these stationary elements instead of drawing them (they must bin to
+        the scenario's initial counts; see :func:`adrswarm.micro.state.initial_state`).
+    keep_stationary : add the final stationary elements to the Result, ``stationary_position
+        (element, axis)`` [length] and ``stationary_species(element)`` (index into ``species``),
+        so that a later flight can start from them (:mod:`adrswarm.design.flight_state`).
     Extra Result content: ``left(time, species)`` the mass of the elements that left through open
     sides by each output time, ``count_left`` their number (they are frozen there and no longer
     interact; ``mass`` and ``count`` cover the elements inside); attrs
@@ -253,7 +261,7 @@ def run(
         out_counts, out_left = list(saved["counts"]), list(saved["left"])
     seed = secrets.randbits(63) if seed is None else int(seed)
     meta = {"scenario_hash": scenario.hash, "options": options.model_dump(), "seed": seed}
-    sim = Simulation(scenario, options, seed, state, plan=plan)
+    sim = Simulation(scenario, options, seed, state, plan=plan, stationary=stationary)
     state = sim.state
     n_s, n_cells = sim.plan.n_species, scenario.grid.n_cells
     per_call = max(1, _ROBOT_STEPS_PER_CALL // max(1, len(state.pos)))
@@ -267,7 +275,8 @@ def run(
         return {"counts": np.array(out_counts).reshape(-1, n_s, n_cells), "left": np.array(out_left).reshape(-1, n_s)}
 
     def result(wall):
-        return _make(scenario, sim.plan, options, seed, times[: len(out_counts)], outputs(), state, wall)
+        ds = _make(scenario, sim.plan, options, seed, times[: len(out_counts)], outputs(), state, wall)
+        return _with_stationary(ds, state, scenario.dim) if keep_stationary else ds
 
     threads_before = get_threads()
     if options.threads is not None:
@@ -305,6 +314,20 @@ def run(
             set_threads(threads_before)
     return result(_time.perf_counter() - start)
 
+
+
+def _with_stationary(ds: xr.Dataset, state: MicroState, d: int) -> xr.Dataset:
+    """``ds`` with the stationary elements that still exist (consumed ones dropped) at its last time."""
+    keep = state.sspc >= 0
+    ds["stationary_position"] = xr.DataArray(
+        state.spos[keep], dims=("element", "axis"),
+        attrs={"long_name": "position of each stationary element at the last output time",
+               "units": ds["x"].attrs["units"]})
+    ds["stationary_species"] = xr.DataArray(
+        state.sspc[keep], dims=("element",),
+        attrs={"long_name": "species of each stationary element at the last output time (index into species)",
+               "units": "1"})
+    return ds
 
 
 def _make(scenario, plan: Plan, options, seed, times, outputs, state, wall) -> xr.Dataset:

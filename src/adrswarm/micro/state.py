@@ -26,6 +26,7 @@ from adrswarm.neighbors import CellList
 
 __all__ = [
     "MicroState",
+    "StationaryElements",
     "initial_state",
     "grid_arrays",
     "build_cells",
@@ -61,6 +62,19 @@ class MicroState:
     conflicts: int = 0
 
 
+@dataclass(frozen=True)
+class StationaryElements:
+    """Given stationary elements to start a run from (each keeps its own position and species).
+
+    position float64 [n_st, d] [length]; species int8 [n_st], each the index of a stationary
+    species in ``scenario.species_names``. :func:`initial_state` places these instead of drawing
+    the stationary elements, after checking that they bin to ``scenario.initial_counts()``.
+    """
+
+    position: np.ndarray
+    species: np.ndarray
+
+
 def grid_arrays(grid) -> OutputGrid:
     """The output grid as the kernels read it (:class:`~adrswarm.micro.compiled.OutputGrid`)."""
     return OutputGrid(
@@ -76,10 +90,44 @@ def _place(counts: np.ndarray, grid_tuple, key) -> np.ndarray:
     return pos
 
 
-def initial_state(scenario, plan, seed: int) -> MicroState:
+def _given_stationary(scenario, plan, counts: np.ndarray, given: StationaryElements) -> tuple[np.ndarray, np.ndarray]:
+    """The given stationary elements as ``(spos, sspc)``, after checking they are the scenario's:
+    finite positions inside the domain, stationary species codes, and per species and output
+    cell exactly ``counts`` (the scenario's initial counts), so Result and scenario agree."""
+    from adrswarm.micro.compiled import bin_elements
+    from adrswarm.scenario import ScenarioError
+
+    d = scenario.dim
+    spos = np.ascontiguousarray(given.position, dtype=np.float64)
+    sspc = np.ascontiguousarray(given.species, dtype=np.int8)
+    if spos.ndim != 2 or spos.shape[1] != d or sspc.shape != (len(spos),):
+        raise ScenarioError([f"stationary elements: position must have shape [n, {d}] and species [n], got "
+                             f"{spos.shape} and {sspc.shape}"])
+    lower, upper = np.asarray(scenario.domain.lower), np.asarray(scenario.domain.upper)
+    if not np.isfinite(spos).all() or np.any(spos < lower) or np.any(spos > upper):
+        raise ScenarioError([f"stationary elements: every position must lie in the domain [{list(lower)}, "
+                             f"{list(upper)}] and be finite"])
+    mobile = np.asarray(plan.mobile, dtype=bool)
+    if len(sspc) and (sspc.min() < 0 or sspc.max() >= plan.n_species or mobile[sspc].any()):
+        raise ScenarioError(["stationary elements: every species code must be a stationary species of the scenario "
+                             f"({', '.join(n for n, m in zip(scenario.species_names, mobile) if not m)})"])
+    binned = np.zeros_like(counts)
+    bin_elements(np.zeros((0, d)), np.zeros(0, np.int8), np.zeros(0, np.uint8), sspc, spos,
+                 grid_arrays(scenario.grid), binned, np.zeros(plan.n_species, np.int64))
+    wrong = [name for s, name in enumerate(scenario.species_names)
+             if not mobile[s] and not np.array_equal(binned[s], counts[s])]
+    if wrong:
+        raise ScenarioError([f"stationary elements: the counts per output cell of {', '.join(wrong)} differ from the "
+                             "scenario's initial conditions (start the run from the scenario made for these elements)"])
+    return spos, sspc
+
+
+def initial_state(scenario, plan, seed: int, stationary: StationaryElements | None = None) -> MicroState:
     """Place ``scenario.initial_counts()`` elements uniformly in their cells (docs/model.md 2.5).
 
     Robots come first by species then cell; each group draws from its own counter-based streams.
+    stationary : given stationary elements to use instead of drawing them (a flight that carries
+    on from an earlier one's flowers); they must bin to the scenario's initial counts.
     """
     counts = scenario.initial_counts().reshape(plan.n_species, -1)
     gt = grid_arrays(scenario.grid)
@@ -95,7 +143,11 @@ def initial_state(scenario, plan, seed: int) -> MicroState:
     spc = np.empty(n, dtype=np.int8)
     spos = np.empty((n_st, d))
     sspc = np.empty(n_st, dtype=np.int8)
-    for group, p_out, s_out, code in ((robots, pos, spc, _PLACE_ROBOTS), (statics, spos, sspc, _PLACE_STATIC)):
+    groups = [(robots, pos, spc, _PLACE_ROBOTS), (statics, spos, sspc, _PLACE_STATIC)]
+    if stationary is not None:
+        spos, sspc = _given_stationary(scenario, plan, counts, stationary)
+        groups = groups[:1]
+    for group, p_out, s_out, code in groups:
         start = 0
         for s in group:
             c = counts[s]
