@@ -3,13 +3,13 @@
 Every flight is flown on the micro model (the orchard) from the flowers the last one left. The
 decision is the hive lane: the lower y edge of the 2 ft x 3 ft hive (the robots fly in +x, so the
 lane decides which plants they sweep). Feedback plans each flight on the macro model from the
-observed state (Brent's method over the lane, ``--budget`` macro runs); the fixed policy flies one
+observed state (``--budget`` evenly spaced lanes, one macro run each); the fixed policy flies one
 lane every flight, the best of every lane in ``--lanes`` by a whole macro campaign, then flown on
 the micro model. Prints flights to the target, pollinated fraction and total waste per flight for
 both, and the planning time as a ratio to the micro flight time measured in the same run.
 
-    python benchmarks/campaign.py                  # 2000 robots, 2000 flowers per plant, 6 flights
-    python benchmarks/campaign.py --robots 500 --flowers 500 --flights 4   # quicker
+    python benchmarks/campaign.py                  # 2000 robots, 2000 flowers per plant, 5 flights, target 0.45
+    python benchmarks/campaign.py --flights 3 --lanes 0:15:5 --budget 4   # quicker
 """
 
 from __future__ import annotations
@@ -23,16 +23,15 @@ import numpy as np
 import adrswarm
 from adrswarm.design import campaign as c
 from adrswarm.design import objectives as obj
-from adrswarm.design.variables import Variable
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", type=int, default=2000)
     ap.add_argument("--flowers", type=int, default=2000, help="flowers per plant")
-    ap.add_argument("--flights", type=int, default=6)
-    ap.add_argument("--target", type=float, default=0.5, help="pollinated fraction of all flowers")
-    ap.add_argument("--budget", type=int, default=12, help="macro runs per planned flight")
+    ap.add_argument("--flights", type=int, default=5)
+    ap.add_argument("--target", type=float, default=0.45, help="pollinated fraction of all flowers")
+    ap.add_argument("--budget", type=int, default=16, help="lanes tried per planned flight (evenly spaced, 0-15 ft)")
     ap.add_argument("--lanes", default="0:15:1", help="fixed lanes tried, start:stop:step [ft]")
     ap.add_argument("--refine", type=int, default=2, help="FV refine of the planning macro model")
     ap.add_argument("--lost-fraction", type=float, default=0.0)
@@ -41,10 +40,9 @@ def main(argv=None):
     args = ap.parse_args(argv)
 
     plan = adrswarm.scenarios.pollination(n_robots=args.robots, flowers_per_plant=args.flowers, output_every=None)
-    template = c.as_template(plan)
-    ties = [c.KeepRegionSize.of(plan, 0)]
-    lane_path = "initial[0].region.lower[1]"
-    lane = Variable("lane", 0.0, 15.0, targets=(lane_path,))
+    template, lane, keep = c.moving_region(plan, 0, 1, 0.0, 15.0, name="lane")
+    ties = [keep]
+    lane_path = lane.targets[0]
     macro = {"fv": {"refine": args.refine}}
     common = {"flights": args.flights, "progress_objective": obj.eta_poll(), "waste_objective": obj.eta_waste(),
               "ties": ties, "lost_fraction": args.lost_fraction}
@@ -62,7 +60,7 @@ def main(argv=None):
     out = None if args.out is None else __import__("pathlib").Path(args.out)
     runs = {}
     for name, controller in (
-        ("feedback", c.RecedingHorizon((lane,), obj.eta_poll(), method="bounded", budget=args.budget,
+        ("feedback", c.RecedingHorizon((lane,), obj.eta_poll(), method="grid", budget=args.budget,
                                        options=macro)),
         ("fixed", c.FixedPolicy(best)),
     ):

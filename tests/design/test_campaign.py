@@ -11,7 +11,6 @@ import adrswarm
 from adrswarm.design import campaign as c
 from adrswarm.design import objectives as obj
 from adrswarm.design.flight_state import FlightState, carried_species, markers
-from adrswarm.design.variables import Variable
 from adrswarm.micro.state import StationaryElements
 from adrswarm.scenario import ScenarioError
 
@@ -111,11 +110,10 @@ def test_failed_robots_do_not_fly_again():
 
 @pytest.mark.parametrize("lost", [0.0, 0.25])
 def test_campaign_with_feedback_flies_its_plans_and_writes_every_flight(tmp_path, lost):
-    lane = Variable("lane", 0.0, 15.0, targets=("initial[0].region.lower[1]",))
-    plan_options = {"fv": {"refine": 1}}
-    controller = c.RecedingHorizon((lane,), obj.eta_poll(), method="bounded", budget=4, options=plan_options)
-    template = c.as_template(small(t_end=6.2))
-    ties = [c.KeepRegionSize.of(template.build({}), 0)]
+    template, lane, keep = c.moving_region(small(t_end=6.2), 0, 1, 0.0, 15.0)
+    ties = [keep]
+    method = "bounded" if lost else "grid"  # both planners: Brent (optimize) and a sweep of lanes
+    controller = c.RecedingHorizon((lane,), obj.eta_poll(), method=method, budget=4, options={"fv": {"refine": 1}})
     ds = c.campaign(template, controller, flights=2, progress_objective=obj.eta_poll(),
                     waste_objective=obj.eta_waste(), target=0.99, ties=ties, lost_fraction=lost, seed=1,
                     out=tmp_path)

@@ -1,8 +1,8 @@
 r"""``adrswarm campaign``: multi-flight campaigns, with feedback or a fixed policy.
 
     adrswarm campaign pollination -p n_robots=2000 -p flowers_per_plant=2000 --flights 6 \
-        --var "lane=0:15" --target-path lane=initial[0].region.lower[1] --keep-region-size 0 \
-        --objective eta_poll --waste eta_waste --target 0.5 --out campaign-feedback
+        --move-region 0 1 0 15 --plan-option fv.refine=2 --objective eta_poll --waste eta_waste \
+        --target 0.5 --out campaign-feedback
 
 Each flight is flown on ``--model`` (default micro) from the state the last one left; with
 ``--var`` a receding-horizon controller plans every flight on ``--plan-model`` (default macro)
@@ -30,8 +30,10 @@ __all__ = ["campaign_cmd"]
 @click.option("--target-path", "targets", multiple=True,
               help="NAME=PATH: the scenario value a --var sets (default: its own name).")
 @click.option("--fixed", multiple=True, help="NAME=VALUE flown every flight (the fixed policy without --var).")
-@click.option("--keep-region-size", "keep", type=click.IntRange(min=0), multiple=True,
-              help="Index of an initial condition whose box keeps its size when a variable moves its lower corner.")
+@click.option("--move-region", "moves", type=(click.IntRange(min=0), click.IntRange(0, 2), float, float),
+              multiple=True, metavar="INDEX AXIS LOW HIGH",
+              help="Decide where the box of initial[INDEX] lies along AXIS (0 = x): its lower corner in [LOW, HIGH], "
+                   "its size kept (variable initialINDEX_AXISNAME, e.g. initial0_y; --fixed fixes it).")
 @click.option("--tie-flight-speed", type=FiniteFloat(0, strict=True), default=None,
               help="Set D from v so that max|v| + 2 sigma/dt equals this top speed [length/time].")
 @click.option("--objective", default="eta_poll", show_default=True,
@@ -59,7 +61,7 @@ __all__ = ["campaign_cmd"]
 @click.option("--overwrite", is_flag=True, help="Replace existing output files.")
 @click.option("--progress/--no-progress", default=None, help="Progress bar (default: on in a terminal).")
 @common_options
-def campaign_cmd(scenario, flights, param, variables, targets, fixed, keep, tie_flight_speed, objective, waste,
+def campaign_cmd(scenario, flights, param, variables, targets, fixed, moves, tie_flight_speed, objective, waste,
                  target, model, plan_model, method, budget, options, plan_option, lost_fraction, seed, out,
                  plot_out, overwrite, progress):
     """Fly up to FLIGHTS flights of SCENARIO over one field, carrying the flowers' state over."""
@@ -72,6 +74,18 @@ def campaign_cmd(scenario, flights, param, variables, targets, fixed, keep, tie_
     if not 0 <= lost_fraction < 1:
         raise click.BadParameter(f"must lie in [0, 1), got {lost_fraction}", param_hint="--lost-fraction")
     template = ScenarioTemplate.from_arg(scenario, param)
+    fixed_values = {k: float(v) for k, v in parse_assignments(fixed, "--fixed").items()}
+    ties, moved = [], []
+    for index, axis, low, high in moves:
+        try:
+            template, variable, keep = c.moving_region(template.build({}), index, axis, low, high)
+        except ValueError as exc:  # bounds, or a region that is not a box
+            raise click.BadParameter(str(exc), param_hint="--move-region") from None
+        ties.append(keep)
+        if variable.name in fixed_values:
+            fixed_values[variable.targets[0]] = fixed_values.pop(variable.name)
+        else:
+            moved.append(variable)
     paths = {}
     for item in targets:
         name, sep, path = item.partition("=")
@@ -83,10 +97,7 @@ def campaign_cmd(scenario, flights, param, variables, targets, fixed, keep, tie_
     if unknown:
         raise click.BadParameter(f"{', '.join(unknown)} is not a --var", param_hint="--target-path")
     parsed = tuple(type(v)(v.name, v.lower, v.upper, targets=(paths[v.name],) if v.name in paths else (), log=v.log)
-                   for v in parsed)
-    fixed_values = {k: float(v) for k, v in parse_assignments(fixed, "--fixed").items()}
-    plan = template.build({})
-    ties = [c.KeepRegionSize.of(plan, index) for index in keep]
+                   for v in parsed) + tuple(moved)
     if tie_flight_speed is not None:
         ties.append(FlightSpeedTie(tie_flight_speed))
     progress_obj = parse_objective(objective)

@@ -45,6 +45,7 @@ __all__ = [
     "RecedingHorizon",
     "CarryOver",
     "KeepRegionSize",
+    "moving_region",
     "flights_to_target",
     "save_campaign",
     "load_campaign",
@@ -100,6 +101,24 @@ class KeepRegionSize:
             return Scenario.from_dict(data)
         except ScenarioError as exc:
             raise InfeasibleDesign(exc.problems) from None
+
+
+def moving_region(scenario: Scenario, index: int, axis: int, lower: float, upper: float, name: str | None = None):
+    """Make the lower corner of ``initial[index]``'s box a decision variable along ``axis`` (0 = x),
+    in ``[lower, upper]``, keeping the box's size: ``(template, variable, tie)``.
+
+    The template's box spans ``[lower, upper + size)`` on that axis, so that every value builds
+    a valid scenario; the tie (:class:`KeepRegionSize`, apply it after the variable) then gives
+    the box its size again. The pollination hive lane is ``moving_region(plan, 0, 1, 0, 15)``.
+    """
+    keep = KeepRegionSize.of(scenario, index)
+    data = scenario.to_dict()
+    region = data["initial"][index]["region"]
+    region["lower"][axis], region["upper"][axis] = float(lower), float(upper) + keep.size[axis]
+    size = tuple(s if a == axis else None for a, s in enumerate(keep.size))
+    label = name or f"initial{index}_{'xyz'[axis]}"
+    variable = Variable(label, float(lower), float(upper), targets=(f"initial[{index}].region.lower[{axis}]",))
+    return ScenarioTemplate(base=Scenario.from_dict(data)), variable, KeepRegionSize(index, size)
 
 
 @dataclass(frozen=True)
