@@ -140,3 +140,22 @@ def test_campaign_arguments_are_checked():
                    model="nope")
     text = str(err.value)
     assert "flights" in text and "lost_fraction" in text and "model" in text
+
+
+def test_cli_flies_a_fixed_lane_and_reports_errors_in_one_line(tmp_path):
+    from click.testing import CliRunner
+
+    from adrswarm.cli import main
+
+    params = ["-p", "n_robots=300", "-p", "flowers_per_plant=40", "-p", "t_end=2.6"]
+    base = ["campaign", "pollination", *params, "--flights", "1", "--move-region", "0", "1", "0", "15"]
+    res = CliRunner().invoke(main, [*base, "--fixed", "initial0_y=12", "--seed", "2", "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    assert 'flight 1: {"initial[0].region.lower[1]": 12.0} robots 300' in res.output
+    flown = adrswarm.result.scenario_of(adrswarm.result.load_result(tmp_path / "flight-01.nc"))
+    assert list(flown.initial[0].region.lower) == [1.0, 12.0] and list(flown.initial[0].region.upper) == [3.0, 15.0]
+    assert (tmp_path / "campaign.nc").exists()
+    res = CliRunner().invoke(main, [*base, "--lost-fraction", "1", "--out", str(tmp_path / "x")])
+    assert res.exit_code != 0 and "[0, 1)" in res.output and "Traceback" not in res.output
+    res = CliRunner().invoke(main, [*base, "--fixed", "initial0_y", "--out", str(tmp_path / "x")])
+    assert res.exit_code != 0 and "NAME=NUMBER" in res.output

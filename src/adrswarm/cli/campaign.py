@@ -44,10 +44,11 @@ __all__ = ["campaign_cmd"]
               show_default=True, help="The model flown.")
 @click.option("--plan-model", type=click.Choice(["macro", "micro", "wellmixed"]), default="macro",
               show_default=True, help="The model the controller plans on.")
-@click.option("--method", type=click.Choice(["cma", "L-BFGS-B", "Nelder-Mead", "Powell", "bounded"]),
-              default="bounded", show_default=True, help="Planning optimizer ('bounded': one variable).")
+@click.option("--method", type=click.Choice(["grid", "cma", "L-BFGS-B", "Nelder-Mead", "Powell", "bounded"]),
+              default="grid", show_default=True,
+              help="Planner: 'grid' sweeps --budget evenly spaced values per variable; the others optimize.")
 @click.option("--budget", type=click.IntRange(min=1), default=16, show_default=True,
-              help="Planning runs per flight.")
+              help="Planning runs per flight (grid: values per variable).")
 @click.option("--option", "-O", "options", multiple=True, help="Option of the flown model, KEY=VALUE.")
 @click.option("--plan-option", multiple=True, help="Option of the planning model, KEY=VALUE.")
 @click.option("--lost-fraction", type=FiniteFloat(0), default=0.0, show_default=True,
@@ -74,7 +75,15 @@ def campaign_cmd(scenario, flights, param, variables, targets, fixed, moves, tie
     if not 0 <= lost_fraction < 1:
         raise click.BadParameter(f"must lie in [0, 1), got {lost_fraction}", param_hint="--lost-fraction")
     template = ScenarioTemplate.from_arg(scenario, param)
-    fixed_values = {k: float(v) for k, v in parse_assignments(fixed, "--fixed").items()}
+    fixed_values = {}
+    for item in fixed:  # NAME=VALUE, NAME a variable or a dotted path (kept whole, not nested)
+        name, sep, value = item.partition("=")
+        try:
+            fixed_values[name.strip()] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep or not name.strip():
+            raise click.BadParameter(f"{item!r} must look like NAME=NUMBER", param_hint="--fixed")
     ties, moved = [], []
     for index, axis, low, high in moves:
         try:
