@@ -95,12 +95,28 @@ def test_mismatched_state_is_refused_before_any_run(micro_flight):
         adrswarm.simulate(small(), model="macro", keep_stationary=True)
 
 
-def test_failed_robots_do_not_fly_again():
+def failures(n_robots=400):
     data = adrswarm.load_scenario("examples/pollination-failures.toml").to_dict()
     for ic in data["initial"][1:]:
         ic["count"] = 240  # 40 flowers per plant, as small()
-    data.update(population={"n_robots": 400}, time={"dt": 0.002, "t_end": 3.0})
-    s = adrswarm.Scenario.from_dict(data)
+    data.update(population={"n_robots": n_robots}, time={"dt": 0.002, "t_end": 3.0})
+    return adrswarm.Scenario.from_dict(data)
+
+
+def test_failure_rate_in_both_models_against_the_exact_decay():
+    # The whole swarm is over the field until 3 s, so the failed mass is 6 (1 - exp(-0.05 t)).
+    s = failures(n_robots=2000)
+    exact = 1.0 - np.exp(-0.05 * 3.0)
+    macro = adrswarm.simulate(s, model="macro", fv={"refine": 2})
+    assert float(macro["mass"].isel(time=-1).sel(species="X")) / 6.0 == pytest.approx(exact, rel=1e-6)
+    micro = adrswarm.simulate(s, model="micro", seed=7)
+    failed = int(micro["count"].isel(time=-1).sel(species="X"))
+    sd = np.sqrt(2000 * exact * (1 - exact))  # binomial
+    assert abs(failed - 2000 * exact) < 4 * sd
+
+
+def test_failed_robots_do_not_fly_again():
+    s = failures()
     result = adrswarm.simulate(s, model="micro", seed=2, keep_stationary=True)
     failed = int(result["count"].isel(time=-1).sel(species="X"))
     state = FlightState.from_result(result)
