@@ -8,7 +8,7 @@ lane every flight, the best of every lane in ``--lanes`` by a whole macro campai
 the micro model. Prints flights to the target, pollinated fraction and total waste per flight for
 both, and the planning time as a ratio to the micro flight time measured in the same run.
 
-    python benchmarks/campaign.py                  # 2000 robots, 2000 flowers per plant, 5 flights, target 0.45
+    python benchmarks/campaign.py                  # 2000 robots, 2000 flowers per plant, 4 flights, target 0.45
     python benchmarks/campaign.py --flights 3 --lanes 0:15:5 --budget 4   # quicker
 """
 
@@ -29,10 +29,10 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", type=int, default=2000)
     ap.add_argument("--flowers", type=int, default=2000, help="flowers per plant")
-    ap.add_argument("--flights", type=int, default=5)
+    ap.add_argument("--flights", type=int, default=4)
     ap.add_argument("--target", type=float, default=0.45, help="pollinated fraction of all flowers")
-    ap.add_argument("--budget", type=int, default=16, help="lanes tried per planned flight (evenly spaced, 0-15 ft)")
-    ap.add_argument("--lanes", default="0:15:1", help="fixed lanes tried, start:stop:step [ft]")
+    ap.add_argument("--budget", type=int, default=8, help="lanes tried per planned flight (evenly spaced over 0-14 ft)")
+    ap.add_argument("--lanes", default="0:14:2", help="fixed lanes tried, start:stop:step [ft]")
     ap.add_argument("--refine", type=int, default=2, help="FV refine of the planning macro model")
     ap.add_argument("--lost-fraction", type=float, default=0.0)
     ap.add_argument("--seed", type=int, default=1)
@@ -40,7 +40,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
 
     plan = adrswarm.scenarios.pollination(n_robots=args.robots, flowers_per_plant=args.flowers, output_every=None)
-    template, lane, keep = c.moving_region(plan, 0, 1, 0.0, 15.0, name="lane")
+    template, lane, keep = c.moving_region(plan, 0, 1, 0.0, 14.0, name="lane")
     ties = [keep]
     lane_path = lane.targets[0]
     macro = {"fv": {"refine": args.refine}}
