@@ -82,7 +82,7 @@ COMMANDS = {
     "policy": (_policy, "Export the per-robot control policy of a scenario."),
     "sweep": (_sweep, "Sweep parameters with the macro model."),
     "optimize": (_optimize, "Optimize parameters for an objective."),
-    "campaign": (_campaign, "Fly a multi-flight campaign, carrying the flowers over, with feedback."),
+    "campaign": (_campaign, "Fly several flights over one field, with feedback."),
 }
 
 
