@@ -10,6 +10,7 @@ from pathlib import Path
 
 import xarray as xr
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from adrswarm.atomic import atomic_path
 
@@ -39,6 +40,8 @@ def campaign_figure(summaries: Sequence[xr.Dataset], labels: Sequence[str] | Non
     ax_p.set(xlabel="flight", ylabel=f"{progress} after the flight", title="measured (o), predicted (x)")
     ax_w.set(xlabel="flight", ylabel="waste so far", title="cumulative waste")
     ax_r.set(xlabel="flight", ylabel="robots", title="robots flown")
+    for ax in (ax_p, ax_w, ax_r):
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax_p.legend(fontsize="small")
     return fig
 
