@@ -21,8 +21,8 @@ import time
 import numpy as np
 
 import adrswarm
-from adrswarm.design import campaign as c
 from adrswarm.design import objectives as obj
+from adrswarm.design.campaign import FixedPolicy, RecedingHorizon, best_fixed_policy, campaign, moving_region
 
 
 def main(argv=None):
@@ -40,7 +40,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
 
     plan = adrswarm.scenarios.pollination(n_robots=args.robots, flowers_per_plant=args.flowers, output_every=None)
-    template, lane, keep = c.moving_region(plan, 0, 1, 0.0, 14.0, name="lane")
+    template, lane, keep = moving_region(plan, 0, 1, 0.0, 14.0, name="lane")
     ties = [keep]
     lane_path = lane.targets[0]
     macro = {"fv": {"refine": args.refine}}
@@ -50,7 +50,7 @@ def main(argv=None):
     start, stop, step = (float(x) for x in args.lanes.split(":"))
     lanes = list(np.arange(start, stop + step / 2, step))
     t0 = time.perf_counter()
-    best, macro_fixed = c.best_fixed_policy(template, [{lane_path: y} for y in lanes], target=args.target,
+    best, macro_fixed = best_fixed_policy(template, [{lane_path: y} for y in lanes], target=args.target,
                                             options=macro, **common)
     t_sweep = time.perf_counter() - t0
     print(f"fixed lanes tried on macro ({len(lanes)} campaigns of {args.flights} flights, {t_sweep:.1f} s): "
@@ -60,11 +60,11 @@ def main(argv=None):
     out = None if args.out is None else __import__("pathlib").Path(args.out)
     runs = {}
     for name, controller in (
-        ("feedback", c.RecedingHorizon((lane,), obj.eta_poll(), method="grid", budget=args.budget,
+        ("feedback", RecedingHorizon((lane,), obj.eta_poll(), method="grid", budget=args.budget,
                                        options=macro)),
-        ("fixed", c.FixedPolicy(best)),
+        ("fixed", FixedPolicy(best)),
     ):
-        runs[name] = c.campaign(template, controller, target=args.target, model="micro", seed=args.seed,
+        runs[name] = campaign(template, controller, target=args.target, model="micro", seed=args.seed,
                                 out=None if out is None else out / name, overwrite=True, **common)
 
     for name, ds in runs.items():

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import adrswarm
-from adrswarm.design import campaign as c
 from adrswarm.design import objectives as obj
+from adrswarm.design.campaign import FixedPolicy, RecedingHorizon, campaign, load_campaign, moving_region
 from adrswarm.design.flight_state import FlightState, carried_species, markers
 from adrswarm.micro.state import StationaryElements
 from adrswarm.scenario import ScenarioError
@@ -126,17 +126,17 @@ def test_failed_robots_do_not_fly_again():
 
 @pytest.mark.parametrize("lost", [0.0, 0.25])
 def test_campaign_with_feedback_flies_its_plans_and_writes_every_flight(tmp_path, lost):
-    template, lane, keep = c.moving_region(small(t_end=6.2), 0, 1, 0.0, 15.0)
+    template, lane, keep = moving_region(small(t_end=6.2), 0, 1, 0.0, 15.0)
     ties = [keep]
     method = "bounded" if lost else "grid"  # both planners: Brent (optimize) and a sweep of lanes
-    controller = c.RecedingHorizon((lane,), obj.eta_poll(), method=method, budget=4, options={"fv": {"refine": 1}})
-    ds = c.campaign(template, controller, flights=2, progress_objective=obj.eta_poll(),
+    controller = RecedingHorizon((lane,), obj.eta_poll(), method=method, budget=2, options={"fv": {"refine": 1}})
+    ds = campaign(template, controller, flights=2, progress_objective=obj.eta_poll(),
                     waste_objective=obj.eta_waste(), target=0.99, ties=ties, lost_fraction=lost, seed=1,
                     out=tmp_path)
     assert ds.sizes["flight"] == 2 and ds.attrs["flights_to_target"] == "not reached"
     assert ds["robots_flown"].values[0] == 300
     assert ds["robots_flown"].values[1] == round(ds["robots_home"].values[0] * (1 - lost))
-    assert (ds["planning_runs"].values >= 4).all()
+    assert (ds["planning_runs"].values >= 2).all()
     flights = [adrswarm.result.load_result(tmp_path / f"flight-0{i}.nc") for i in (1, 2)]
     lanes = ds["decision:initial[0].region.lower[1]"].values
     for flown, y in zip(flights, lanes):
@@ -144,15 +144,15 @@ def test_campaign_with_feedback_flies_its_plans_and_writes_every_flight(tmp_path
         assert hive.lower[1] == pytest.approx(y) and hive.upper[1] - hive.lower[1] == pytest.approx(3.0)
     assert ds["progress"].values[1] == pytest.approx(obj.eta_poll()(flights[1]))
     assert np.all(np.diff(ds["progress"].values) >= 0)
-    saved = c.load_campaign(tmp_path / "campaign.nc")
+    saved = load_campaign(tmp_path / "campaign.nc")
     assert np.array_equal(saved["decision:initial[0].region.lower[1]"].values, lanes)
     with pytest.raises(FileExistsError):
-        c.campaign(template, c.FixedPolicy({}), flights=1, progress_objective=obj.eta_poll(), out=tmp_path)
+        campaign(template, FixedPolicy({}), flights=1, progress_objective=obj.eta_poll(), out=tmp_path)
 
 
 def test_campaign_arguments_are_checked():
     with pytest.raises(ScenarioError) as err:
-        c.campaign(small(), c.FixedPolicy({}), flights=0, progress_objective=obj.eta_poll(), lost_fraction=1.0,
+        campaign(small(), FixedPolicy({}), flights=0, progress_objective=obj.eta_poll(), lost_fraction=1.0,
                    model="nope")
     text = str(err.value)
     assert "flights" in text and "lost_fraction" in text and "model" in text

@@ -67,7 +67,7 @@ def campaign_cmd(scenario, flights, param, variables, targets, fixed, moves, tie
                  plot_out, overwrite, progress):
     """Fly up to FLIGHTS flights of SCENARIO over one field, carrying the flowers' state over."""
     from adrswarm.cli.design import _parse_variable
-    from adrswarm.design import campaign as c
+    from adrswarm.design.campaign import FixedPolicy, RecedingHorizon, campaign, moving_region
     from adrswarm.design.objectives import parse_objective
     from adrswarm.design.variables import FlightSpeedTie, ScenarioTemplate
     from adrswarm.scenarios import parse_assignments
@@ -87,7 +87,7 @@ def campaign_cmd(scenario, flights, param, variables, targets, fixed, moves, tie
     ties, moved = [], []
     for index, axis, low, high in moves:
         try:
-            template, variable, keep = c.moving_region(template.build({}), index, axis, low, high)
+            template, variable, keep = moving_region(template.build({}), index, axis, low, high)
         except ValueError as exc:  # bounds, or a region that is not a box
             raise click.BadParameter(str(exc), param_hint="--move-region") from None
         ties.append(keep)
@@ -112,11 +112,11 @@ def campaign_cmd(scenario, flights, param, variables, targets, fixed, moves, tie
     progress_obj = parse_objective(objective)
     waste_obj = None if waste == "none" else parse_objective(waste)
     if parsed:
-        controller = c.RecedingHorizon(parsed, progress_obj, model=plan_model, method=method, budget=budget,
+        controller = RecedingHorizon(parsed, progress_obj, model=plan_model, method=method, budget=budget,
                                        options=parse_assignments(plan_option, "--plan-option"), fixed=fixed_values)
     else:
-        controller = c.FixedPolicy(fixed_values)
-    ds = c.campaign(template, controller, flights=flights, progress_objective=progress_obj, waste_objective=waste_obj,
+        controller = FixedPolicy(fixed_values)
+    ds = campaign(template, controller, flights=flights, progress_objective=progress_obj, waste_objective=waste_obj,
                     target=target, model=model, options=parse_assignments(options, "--option"), ties=ties,
                     lost_fraction=lost_fraction, seed=seed, out=out, overwrite=overwrite,
                     show_progress=progress_enabled(progress))

@@ -10,6 +10,7 @@ caches each run on disk by scenario hash, model, options and seed; see
 
 from adrswarm.design import objectives
 from adrswarm.design.cache import ResultCache, cache_key, default_cache_dir
+from adrswarm.design.campaign import campaign
 from adrswarm.design.ensemble import confidence_interval, ensemble
 from adrswarm.design.objectives import Objective, parse_objective
 from adrswarm.design.optimize import best_point, optimize
@@ -30,6 +31,7 @@ __all__ = [
     "best_point",
     "ensemble",
     "confidence_interval",
+    "campaign",
     "ResultCache",
     "cache_key",
     "default_cache_dir",
