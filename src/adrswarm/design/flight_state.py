@@ -35,24 +35,22 @@ __all__ = ["FlightState", "markers", "carried_species"]
 
 
 def markers(scenario: Scenario) -> tuple[str, ...]:
-    """Stationary species that no reaction consumes or transforms: made only as extra products
-    (``W``), never a reactant and never what a stationary reactant turns into."""
+    """Stationary species made only as extra products (``W``): a product of some reaction, never a
+    reactant and never what a stationary reactant turns into. (A species in no reaction is carried.)"""
     names = scenario.species_names
     mobile = {s.name: s.mobile for s in scenario.species}
-    transformed = set()
-    for spec in scenario.reactions:
+    made = {p for spec in scenario.reactions for p in spec.reaction.products}
+    transformed = set()  # stationary reactants, and what each turns into (itself if listed, else
+    for spec in scenario.reactions:  # the first stationary product, as the micro model decides)
         reaction = spec.reaction
-        products = [p for p in reaction.products]
-        transformed.update(r for r in reaction.reactants if not mobile[r])
         for r in reaction.reactants:
             if mobile[r]:
                 continue
-            if r in products:
-                continue
-            stationary_products = [p for p in products if not mobile[p]]
-            if stationary_products:
+            transformed.add(r)
+            stationary_products = [p for p in reaction.products if not mobile[p]]
+            if r not in reaction.products and stationary_products:
                 transformed.add(stationary_products[0])
-    return tuple(n for n in names if not mobile[n] and n not in transformed)
+    return tuple(n for n in names if not mobile[n] and n in made and n not in transformed)
 
 
 def carried_species(scenario: Scenario) -> tuple[str, ...]:
