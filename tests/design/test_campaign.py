@@ -32,6 +32,9 @@ def test_markers_are_w_only_in_pollination():
     s = small()
     assert markers(s) == ("W",)
     assert carried_species(s) == ("U1", "U2", "P1", "P2")
+    data = s.to_dict()
+    data["species"].append({"name": "Z"})  # in no reaction: kept as it is, not reset
+    assert carried_species(adrswarm.Scenario.from_dict(data)) == ("U1", "U2", "P1", "P2", "Z")
 
 
 def test_micro_carry_over_is_exact_per_element(micro_flight):
