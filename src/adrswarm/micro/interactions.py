@@ -46,7 +46,7 @@ from adrswarm.micro.compiled import (
     resolve,
     store_point,
 )
-from adrswarm.micro.plan import coarse_step_problem
+from adrswarm.micro.limits import coarse_step_problem
 from adrswarm.micro.random import next_uniform, step_key, stream_start
 from adrswarm.numerics import PERIODIC, ball_volume
 

@@ -22,7 +22,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.special import gammainc
 
-from adrswarm.numerics import PERIODIC, ball_volume, boundary_codes, min_sensing_radius
+from adrswarm.micro.limits import coarse_step_problem
+from adrswarm.numerics import PERIODIC, ball_volume, boundary_codes
 from adrswarm.options.micro import MicroOptions
 from adrswarm.scenario import ScenarioError
 
@@ -103,18 +104,6 @@ class Plan:
     @property
     def n_species(self) -> int:
         return len(self.mobile)
-
-
-def coarse_step_problem(scenario, r: int, coef: float, shortcut: bool, lead: str = "one reactant at distance 0 "
-                        "gives", width: str = "sigma") -> str:
-    """The message refusing reaction r, whose probability factor for one candidate is coef > 1."""
-    eq = scenario.reactions[r].reaction.equation
-    if shortcut:
-        return (f"reactions[{r}] ({eq!r}): {lead} P = k m dt / (2 pi {width}^2)^(d/2) = {coef:.3g} > 1; the "
-                "step is too coarse: reduce time.dt")
-    need = min_sensing_radius(scenario.network.k[r], scenario.mass, scenario.time.dt, scenario.dim)
-    return (f"reactions[{r}] ({eq!r}): c_d dt = k m dt / V_e = {coef:.3g} > 1, so the policy is not realizable; "
-            f"use r_e >= {need:.3g} or reduce time.dt")
 
 
 def _outcome(reactant: int, products: list[int], mobile: np.ndarray) -> tuple[int, list[int]]:
