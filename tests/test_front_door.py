@@ -56,7 +56,7 @@ SCENARIO_CASES = [
     ("reactions.0.k", INF, "reactions[0].k must be a finite number"),
     ("reactions.0.k", NAN, "reactions[0].k must be a finite number"),
     ("reactions.0.k", 1e300, "reactions[0].k = 1e+300 is too large"),
-    ("reactions.0.k", "fast", "reactions[0].k must be a number, got 'fast'"),
+    ("reactions.0.k", "fast", "reactions[0].k: 'fast': unknown name 'fast'; allowed: numbers, the variables"),
     ("reactions.0.equation", "99999999999 B0 -> B1", "reactions[0].equation: coefficient of 'B0'"),
     (
         "reactions.1.equation",

@@ -2,7 +2,10 @@ r"""Safe arithmetic expressions of the coordinates: parsing, evaluation, derivat
 
 User text such as ``"8.2 * (1 - 0.1 * sin(y))"`` is parsed with :mod:`ast` and only a whitelist
 of nodes is accepted (numbers, the variables ``x, y, z, t``, the constants ``pi, e``,
-``+ - * / **``, signs and a fixed set of functions). Nothing is ever passed to ``eval``.
+``+ - * / **``, signs, the comparisons ``< <= > >=`` and a fixed set of functions). Nothing is
+ever passed to ``eval``. A comparison is 1.0 where it holds and 0.0 elsewhere (a chain
+``0 < y < 20`` is the product of its links), so step functions such as a rate that is high only
+in a region, ``2.0 * (y < 20)``, or from a time on, ``0.5 * (t >= 60)``, are plain arithmetic.
 
 Parsing refuses, never crashes: every failure is one :class:`ExpressionError` whose one-line
 message names the text and what is allowed. Limits come first: the text is at most
@@ -55,15 +58,19 @@ MAX_LENGTH = 2000  # characters of text
 MAX_DEPTH = 64  # nested levels: each number, name, operator, sign and call is one
 _ALLOWED = (
     f"allowed: numbers, the variables {', '.join(VARIABLES)}, the constants {', '.join(CONSTANTS)}, "
-    f"+ - * / ** and signs, and the functions {', '.join(FUNCTIONS)}"
+    f"+ - * / ** and signs, the comparisons < <= > >= (1 where true, 0 where false), and the functions "
+    f"{', '.join(FUNCTIONS)}"
 )
 
 # Opcodes shared with the numba evaluators (postfix programs and block code).
 OP_CONST, OP_VAR, OP_ADD, OP_SUB, OP_MUL, OP_DIV, OP_POW, OP_NEG = range(8)
 OP_SIN, OP_COS, OP_TAN, OP_EXP, OP_LOG, OP_SQRT, OP_TANH, OP_ABS, OP_SIGN, OP_ATAN2 = range(8, 18)
+OP_LT, OP_LE, OP_GT, OP_GE = range(18, 22)  # comparisons: 1.0 where true, 0.0 where false
 _FUNC_OPS = {name: 8 + i for i, name in enumerate(FUNCTIONS)}  # in the order of the names above
 _BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
-_ARITH_OPS = {"+": OP_ADD, "-": OP_SUB, "*": OP_MUL, "/": OP_DIV, "**": OP_POW}
+_COMPARE = {ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">="}
+_ARITH_OPS = {"+": OP_ADD, "-": OP_SUB, "*": OP_MUL, "/": OP_DIV, "**": OP_POW,
+              "<": OP_LT, "<=": OP_LE, ">": OP_GT, ">=": OP_GE}
 
 
 class ExpressionError(ValueError):
@@ -122,6 +129,17 @@ def _convert(node: ast.AST, text: str) -> tuple:
         raise ExpressionError(f"{_show(text)}: unknown name {node.id!r}; {_ALLOWED}")
     if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
         return (_BINOPS[type(node.op)], _convert(node.left, text), _convert(node.right, text))
+    if isinstance(node, ast.Compare):
+        for op in node.ops:
+            if type(op) not in _COMPARE:
+                raise ExpressionError(f"{_show(text)}: the comparison {type(op).__name__} is not allowed; {_ALLOWED}")
+        sides = [_convert(n, text) for n in [node.left, *node.comparators]]
+        # a chain a < b < c holds where every link holds: the product of the links
+        links = [(_COMPARE[type(op)], a, b) for op, a, b in zip(node.ops, sides[:-1], sides[1:])]
+        tree = links[0]
+        for link in links[1:]:
+            tree = ("*", tree, link)
+        return tree
     if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
         inner = _convert(node.operand, text)
         return ("neg", inner) if isinstance(node.op, ast.USub) else inner
@@ -244,6 +262,8 @@ def _diff(n: tuple, var: str) -> tuple:
         return ("c", 0.0)
     if kind == "v":
         return ("c", 1.0 if n[1] == var else 0.0)
+    if kind in _COMPARE.values():  # a step: zero slope wherever it is differentiable
+        return ("c", 0.0)
     if kind == "neg":
         return ("neg", _diff(n[1], var))
     if kind in ("+", "-"):
@@ -298,6 +318,9 @@ _NP_FUNCS = {
 }
 
 
+_NP_COMPARE = {"<": np.less, "<=": np.less_equal, ">": np.greater, ">=": np.greater_equal}
+
+
 def _eval_tree(n: tuple, env: dict):
     """Value of a node tree; constants are float64 so that nothing raises (call under
     ``np.errstate(all="ignore")``)."""
@@ -319,6 +342,8 @@ def _eval_tree(n: tuple, env: dict):
         return a * b
     if kind == "/":
         return a / b
+    if kind in _NP_COMPARE:
+        return np.where(_NP_COMPARE[kind](a, b), 1.0, 0.0)
     return a**b
 
 
@@ -612,6 +637,14 @@ def apply_op(op, a, b):
         return abs(a)
     if op == OP_SIGN:
         return np.sign(a)
+    if op == OP_LT:
+        return 1.0 if a < b else 0.0
+    if op == OP_LE:
+        return 1.0 if a <= b else 0.0
+    if op == OP_GT:
+        return 1.0 if a > b else 0.0
+    if op == OP_GE:
+        return 1.0 if a >= b else 0.0
     return np.arctan2(a, b)
 
 
@@ -629,7 +662,7 @@ def eval_program(ops, args, consts, q, t, stack):
             j = args[i]
             stack[sp] = t if j == 3 else (q[j] if j < d else 0.0)
             sp += 1
-        elif op <= OP_POW or op == OP_ATAN2:
+        elif op <= OP_POW or op >= OP_ATAN2:
             b = stack[sp - 1]
             sp -= 1
             stack[sp - 1] = apply_op(op, stack[sp - 1], b)
@@ -670,7 +703,7 @@ def eval_block(code, lo, hi, consts, t, regs, n):
             _operand(regs, ka, ia, consts, t, n, dst)
             continue
         a = _operand(regs, ka, ia, consts, t, n, spare)
-        binary = (OP_ADD <= op <= OP_POW) or op == OP_ATAN2
+        binary = (OP_ADD <= op <= OP_POW) or op >= OP_ATAN2
         b = _operand(regs, kb, ib, consts, t, n, spare + 1) if binary else a
         if op == OP_MOVE:
             for j in range(n):

@@ -8,14 +8,23 @@ A task switch of a robot is written as a chemical reaction (docs/model.md sectio
 
 The :class:`CompiledNetwork` holds the same network as integer and float arrays so that numba
 kernels can use it without touching Python objects.
+
+A rate constant is a number or a safe expression of ``x, y, z, t`` (:mod:`adrswarm.expression`),
+e.g. ``"2.0 * (y < 20)"``: then ``k_expr`` holds the expression and ``k`` its largest value over
+the domain and the run (the bound that step-size and probability checks read; the scenario
+computes it), and the models evaluate ``k_expr`` where and when the reaction happens
+(:meth:`CompiledNetwork.rate_constants`).
 """
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass
 
 import numpy as np
+
+from adrswarm.expression import Expression
 
 __all__ = ["Reaction", "CompiledNetwork", "parse_equation", "compile_network", "NetworkError", "MAX_COEFFICIENT"]
 
@@ -78,16 +87,27 @@ def parse_equation(equation: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
 class Reaction:
     """One reaction: reactant and product species names and a rate constant.
 
-    k : float [1/s for unimolecular, volume/(mass s) for bimolecular]
+    k : float [1/time for unimolecular, volume/(mass time) for bimolecular]; with ``k_expr``
+        (a rate that depends on position or time) the largest value of ``k_expr`` over the
+        domain and the run, or NaN while it is unknown.
     """
 
     reactants: tuple[str, ...]
     products: tuple[str, ...]
     k: float
+    k_expr: Expression | None = None
 
     @classmethod
-    def parse(cls, equation: str, k: float) -> Reaction:
+    def parse(cls, equation: str, k: float | str, k_max: float = math.nan) -> Reaction:
+        """k: a number, or the text of an expression of x, y, z, t (raises ExpressionError);
+        ``k_max`` is an expression's largest value (an expression that folds to a number is
+        that number)."""
         reactants, products = parse_equation(equation)
+        if isinstance(k, str):
+            expr = Expression.parse(k)
+            if not expr.is_constant:
+                return cls(reactants, products, float(k_max), expr)
+            k = expr.constant
         return cls(reactants, products, float(k))
 
     @property
@@ -112,6 +132,8 @@ class CompiledNetwork:
     products : int64 [n_r, max_products], species indices, -1 padding
     stoich : float64 [n_r, n_s], net change of each species per reaction event
     order : int64 [n_r], 1 or 2
+    k_expr : tuple [n_r] of Expression or None: the rates that depend on position or time
+        (``k`` holds their largest values)
     """
 
     species: tuple[str, ...]
@@ -121,6 +143,7 @@ class CompiledNetwork:
     products: np.ndarray
     stoich: np.ndarray
     order: np.ndarray
+    k_expr: tuple = ()
 
     @property
     def n_species(self) -> int:
@@ -133,29 +156,58 @@ class CompiledNetwork:
     def index(self, name: str) -> int:
         return self.species.index(name)
 
-    def reaction_rates(self, x: np.ndarray) -> np.ndarray:
+    @property
+    def variable(self) -> np.ndarray:
+        """bool [n_r]: the reactions whose k depends on position or time."""
+        return np.array([e is not None for e in self.k_expr] or [False] * self.n_reactions, dtype=bool)
+
+    @property
+    def depends_on_position(self) -> bool:
+        return any(e is not None and e.variables() - {"t"} for e in self.k_expr)
+
+    def rate_constants(self, t: float = 0.0, points: np.ndarray | None = None) -> np.ndarray:
+        """k of every reaction at time ``t`` [time]: float64 [n_r], or [n_r, n] at ``points``
+        [n, d] [length]. Without points, a rate that reads x, y or z is evaluated at the origin."""
+        if points is None:
+            out = self.k.astype(np.float64).copy()
+            for r, e in enumerate(self.k_expr):
+                if e is not None:
+                    out[r] = e(np.zeros((1, 1)), t)[0]
+            return out
+        points = np.atleast_2d(points)
+        out = np.repeat(self.k.astype(np.float64)[:, None], len(points), axis=1)
+        for r, e in enumerate(self.k_expr):
+            if e is not None:
+                out[r] = e(points, t)
+        return out
+
+    def reaction_rates(self, x: np.ndarray, k: np.ndarray | None = None) -> np.ndarray:
         r"""Mass-action rate of every reaction, ``k_r x_A (x_B)``.
 
         x : concentrations, shape [n_s, ...] [mass/volume]; returns shape [n_r, ...].
+        k : rate constants [n_r] or [n_r, ...] broadcasting against x's trailing shape (default
+            ``self.k``: only right when no rate depends on position or time).
         """
         x = np.asarray(x, dtype=np.float64)
+        k = self.k if k is None else k
         out = np.empty((self.n_reactions,) + x.shape[1:])
         for r in range(self.n_reactions):
             a, b = self.reactants[r]
-            out[r] = self.k[r] * x[a]
+            out[r] = k[r] * x[a]
             if b >= 0:
                 out[r] *= x[b]
         return out
 
-    def rates(self, x: np.ndarray) -> np.ndarray:
+    def rates(self, x: np.ndarray, k: np.ndarray | None = None) -> np.ndarray:
         r"""Net mass-action source ``R_s(K, x)`` of eq. (7) for every species.
 
         x : concentrations, shape [n_s, ...] (any trailing shape); returns the same shape.
+        k : as :meth:`reaction_rates`.
         """
         x = np.asarray(x, dtype=np.float64)
         if x.shape[0] != self.n_species:
             raise ValueError(f"x must have {self.n_species} species on axis 0, got {x.shape[0]}")
-        w = self.reaction_rates(x)
+        w = self.reaction_rates(x, k)
         return np.tensordot(self.stoich.T, w, axes=(1, 0))
 
 
@@ -198,4 +250,5 @@ def compile_network(
         products=products,
         stoich=stoich,
         order=np.array([r.order for r in reactions], dtype=np.int64),
+        k_expr=tuple(r.k_expr for r in reactions),
     )

@@ -12,6 +12,13 @@ to the swarm; each robot needs no knowledge of the population:
 * per **spontaneous** (unimolecular) reaction: the switching probability per step
   ``1 - exp(-k dt)`` (docs/model.md 7.2).
 
+A rate constant that depends on position and time (an expression of ``x, y, z, t``) travels as
+that expression (``k_expression``) with the per-step probability it implies, itself an
+expression the robot evaluates where it is (``decision_expression`` ``k(x, t) m dt / V_e``,
+``probability_expression`` ``1 - exp(-k(x, t) dt)``); the numbers ``k``, ``c_d``,
+``decision_probability`` and ``probability`` are then their largest values over the domain and
+the run, and the constraint checks read those, as for a constant k.
+
 Robot limits are data (:class:`RobotConstraints`); :func:`from_scenario` reports every violation
 at once in a :class:`PolicyError` and never clips. :func:`apply_policy` goes the other way: it
 writes a policy into a scenario so that its micro run with ``encounter="policy"`` executes exactly
@@ -113,13 +120,16 @@ class TaskPolicy(_Model):
     D_act: float = Field(ge=0)
     sigma: float = Field(ge=0)
     flight_speed: float = Field(ge=0)
-    switch_probability: float = Field(ge=0, le=1)
+    switch_probability: float = Field(ge=0, le=1)  # with rate expressions: at most this
 
 
 class EncounterPolicy(_Model):
     """One bimolecular reaction as a robot runs it: sense within ``r_e``, decide with ``c_d dt``.
 
-    r_e [length]; V_e [length^d]; c_d [1/time]; decision_probability = c_d dt.
+    r_e [length]; V_e [length^d]; c_d [1/time]; decision_probability = c_d dt. With a rate
+    that depends on position and time, ``k_expression`` is k(x, y, z, t), ``decision_expression``
+    the decision probability per step at the robot's position and time, and the numbers are the
+    largest values over the domain and the run.
     """
 
     reaction: int
@@ -132,16 +142,22 @@ class EncounterPolicy(_Model):
     V_e: float = Field(gt=0)
     c_d: float = Field(ge=0)
     decision_probability: float = Field(ge=0)  # > 1 is a problem _build reports, not a type error
+    k_expression: str | None = None
+    decision_expression: str | None = None
 
 
 class SwitchPolicy(_Model):
-    """One unimolecular reaction: switch spontaneously with ``1 - exp(-k dt)`` per step."""
+    """One unimolecular reaction: switch spontaneously with ``1 - exp(-k dt)`` per step (with a
+    rate expression, ``probability_expression`` at the robot's position and time; ``k`` and
+    ``probability`` are then the largest values)."""
 
     reaction: int
     equation: str
     robot: str
     k: float = Field(ge=0)
     probability: float = Field(ge=0, le=1)
+    k_expression: str | None = None
+    probability_expression: str | None = None
 
 
 class Policy(_Model):
@@ -197,10 +213,10 @@ def _build(scenario: Scenario, constraints: RobotConstraints, r_e: float | None)
     dt, d, m = scenario.time.dt, scenario.dim, scenario.mass
     L, T = scenario.units.length, scenario.units.time
     rate_sum: dict[str, float] = {}
-    for rs in scenario.reactions:
-        rx = rs.reaction
-        if rx.order == 1:
-            rate_sum[rx.reactants[0]] = rate_sum.get(rx.reactants[0], 0.0) + rx.k
+    reactions = [(rs, rs.reaction, k) for rs, k in zip(scenario.reactions, scenario.rate_bounds)]
+    for _, rx, k in reactions:
+        if rx.order == 1:  # with rate expressions, a bound: the sum of the largest values
+            rate_sum[rx.reactants[0]] = rate_sum.get(rx.reactants[0], 0.0) + k
 
     tasks = []
     for name in scenario.mobile_species:
@@ -244,8 +260,8 @@ def _build(scenario: Scenario, constraints: RobotConstraints, r_e: float | None)
     mobile = set(scenario.mobile_species)
     default_r_e = scenario.options.micro.r_e if r_e is None else r_e
     pair_total: dict[tuple[str, str], float] = {}
-    for i, rs in enumerate(scenario.reactions):
-        rx = rs.reaction
+    for i, (_rs, rx, k) in enumerate(reactions):
+        expr = rx.k_expr.text if rx.k_expr is not None else None
         robots = [r for r in rx.reactants if r in mobile]
         if not robots:
             continue  # e.g. a flower that wilts: part of the scenario, not of what robots run
@@ -253,7 +269,9 @@ def _build(scenario: Scenario, constraints: RobotConstraints, r_e: float | None)
         if rx.order == 1:
             switches.append(
                 SwitchPolicy(
-                    reaction=i, equation=rx.equation, robot=robot, k=rx.k, probability=1.0 - math.exp(-rx.k * dt)
+                    reaction=i, equation=rx.equation, robot=robot, k=k, probability=1.0 - math.exp(-k * dt),
+                    k_expression=expr,
+                    probability_expression=None if expr is None else f"1 - exp(-({expr}) * {dt!r})",
                 )
             )
             continue
@@ -276,12 +294,13 @@ def _build(scenario: Scenario, constraints: RobotConstraints, r_e: float | None)
                 f"r_e_max = {constraints.r_e_max:.6g}"
             )
         V_e = ball_volume(radius, d)
-        c_d = rx.k * m / V_e
+        c_d = k * m / V_e
         p = c_d * dt
         if p > 1 + _RTOL:
+            where = "" if expr is None else f" at its largest (k = {k:.6g} somewhere in the domain during the run)"
             problems.append(
-                f"reactions[{i}] ({rx.equation}): decision probability c_d dt = k m dt / V_e = {p:.6g} > 1; "
-                f"lower k or dt, or raise r_e to at least {min_sensing_radius(rx.k, m, dt, d):.6g} {L}"
+                f"reactions[{i}] ({rx.equation}): decision probability c_d dt = k m dt / V_e = {p:.6g} > 1{where}; "
+                f"lower k or dt, or raise r_e to at least {min_sensing_radius(k, m, dt, d):.6g} {L}"
             )
         key = (robot, partner)
         pair_total[key] = pair_total.get(key, 0.0) + p
@@ -292,11 +311,13 @@ def _build(scenario: Scenario, constraints: RobotConstraints, r_e: float | None)
                 robot=robot,
                 partner=partner,
                 partner_mobile=partner in mobile,
-                k=rx.k,
+                k=k,
                 r_e=radius,
                 V_e=V_e,
                 c_d=c_d,
                 decision_probability=p,
+                k_expression=expr,
+                decision_expression=None if expr is None else f"({expr}) * {m * dt / V_e!r}",
             )
         )
     for (robot, partner), total in pair_total.items():
@@ -430,7 +451,11 @@ def apply_policy(scenario: Scenario, policy: Policy) -> Scenario:
             continue
         matched.add(key)
         kind, entry = by_eq[key]
-        if kind == "encounter":
+        if entry.k_expression is not None:
+            # k(x, t) itself: the policy's probabilities at each place and time with its own mass
+            ratio = policy.mass / scenario.mass if kind == "encounter" else 1.0
+            rs["k"] = entry.k_expression if ratio == 1.0 else f"({entry.k_expression}) * {ratio!r}"
+        elif kind == "encounter":
             rs["k"] = entry.decision_probability * ball_volume(r_e, d) / (scenario.mass * dt)
         else:
             if entry.probability >= 1:

@@ -17,6 +17,7 @@ import math
 import os
 import re
 import tomllib
+from dataclasses import replace as _replace_dataclass
 from functools import cached_property
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -26,7 +27,7 @@ import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from adrswarm.atomic import write_text
-from adrswarm.expression import ExpressionError
+from adrswarm.expression import Expression, ExpressionError
 from adrswarm.geometry import AXES, Grid, in_disc, in_rectangle
 from adrswarm.motion import VelocityField
 from adrswarm.network import CompiledNetwork, NetworkError, Reaction, compile_network
@@ -181,13 +182,18 @@ class SpeciesSpec(_Model):
 
 
 class ReactionSpec(_Model):
-    """A task switch written as a reaction, ``"B2 + U1 -> B3 + P1"``, with rate constant k."""
+    """A task switch written as a reaction, ``"B2 + U1 -> B3 + P1"``, with rate constant k.
+
+    k : a number >= 0, or an expression of x, y, z, t (a string, e.g. ``"2.0 * (y < 20)"``)
+        that must be finite and >= 0 over the domain and the run.
+    """
 
     equation: str = Field(max_length=_MAX_EQUATION)
-    k: Real = Field(ge=0)
+    k: Annotated[Real, Field(ge=0)] | str
 
     @cached_property
     def reaction(self) -> Reaction:
+        """The parsed reaction; a rate expression's bound ``k`` is NaN here (see Scenario.network)."""
         return Reaction.parse(self.equation, self.k)
 
 
@@ -358,9 +364,26 @@ class Scenario(_Model):
 
     @cached_property
     def network(self) -> CompiledNetwork:
-        return compile_network(
-            self.species_names, [s.mobile for s in self.species], [r.reaction for r in self.reactions]
-        )
+        reactions = [
+            _replace_dataclass(r.reaction, k=bound) if r.reaction.k_expr is not None else r.reaction
+            for r, bound in zip(self.reactions, self.rate_bounds)
+        ]
+        return compile_network(self.species_names, [s.mobile for s in self.species], reactions)
+
+    @cached_property
+    def rate_bounds(self) -> tuple[float, ...]:
+        """Per reaction, the largest k over the domain and the run [1/time or volume/(mass time)]:
+        k itself for a number, the largest sampled value for an expression (see
+        :func:`_rate_samples`); NaN where the expression cannot be evaluated."""
+        out = []
+        for rs in self.reactions:
+            expr = rs.reaction.k_expr
+            if expr is None:
+                out.append(float(rs.reaction.k))
+                continue
+            _, _, values = _rate_samples(self, expr)
+            out.append(float(values.max()) if np.all(np.isfinite(values)) else math.nan)
+        return tuple(out)
 
     @cached_property
     def grid(self) -> Grid:
@@ -716,6 +739,54 @@ def _velocity_problems(s: Scenario, name: str, motion: Motion) -> list[str]:
     return out
 
 
+def _rate_samples(s: Scenario, expr: Expression) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where and when a rate expression is checked and bounded: the velocity lattice
+    (:func:`_sample_points`, [n, d]), times [n_t] (257 over [0, t_end], the output times and, for
+    up to 4096 steps, every step's start and middle; only t = 0 if k does not read t), and the
+    values there [n_t, n]."""
+    points = _sample_points(s)
+    if "t" in expr.variables():
+        t_end, dt = s.time.t_end, s.time.dt
+        extra = [s.output_times()]
+        if s.time.n_steps <= 4096:
+            extra.append(dt * np.arange(0.0, s.time.n_steps + 0.5, 0.5))
+        times = np.unique(np.concatenate([np.linspace(0.0, t_end, 257), *extra]))
+    else:
+        times = np.zeros(1)
+    values = np.empty((len(times), len(points)))
+    for j, t in enumerate(times):
+        values[j] = expr(points, float(t))
+    return points, times, values
+
+
+def _rate_problems(s: Scenario, i: int, rs: ReactionSpec) -> list[str]:
+    """A rate given as an expression: parseable, of the domain's coordinates and t, finite and
+    >= 0 over the whole domain and the whole run."""
+    where, d = f"reactions[{i}].k", s.dim
+    try:
+        expr = Expression.parse(rs.k)
+    except ExpressionError as exc:
+        return [f"{where}: {str(exc).splitlines()[0]}"]
+    bad = expr.variables() - set(AXES[:d]) - {"t"}
+    if bad:
+        return [f"{where} = {rs.k!r} uses {', '.join(sorted(bad))}, not a coordinate of a {d}-D domain (or t)"]
+    if expr.is_constant:
+        value = expr.constant
+        return [] if value >= 0 else [f"{where} = {rs.k!r} must be >= 0, got {_fmt(value)}"]
+    points, times, values = _rate_samples(s, expr)
+    names = ", ".join(AXES[:d])
+    for test, what in ((~np.isfinite(values), "finite"), (values < 0, ">= 0")):
+        if np.any(test):
+            j, n = np.unravel_index(int(np.argmax(test)), test.shape)
+            q = points[n]
+            return [
+                f"{where} = {rs.k!r} must be {what} everywhere in the domain {_vec(s.domain.lower)} .. "
+                f"{_vec(s.domain.upper)} during the run [0, {_fmt(s.time.t_end)}], but is {_fmt(values[j, n])} at "
+                f"({names}) = ({', '.join(_fmt(c) for c in q)}), t = {_fmt(times[j])}"
+            ]
+    return []
+
+
 def _time_problems(t: TimeSpec) -> list[str]:
     p = []
     ratio = t.t_end / t.dt
@@ -746,12 +817,18 @@ def _time_problems(t: TimeSpec) -> list[str]:
     return p
 
 
-def _reaction_problems(s: Scenario, names: dict[str, int]) -> list[str]:
-    """Each equation parses and names known species; no reaction is stated twice (the rates of
-    two copies would add up silently: state one reaction with the summed k instead)."""
+def _reaction_problems(s: Scenario, names: dict[str, int], sampled: bool) -> list[str]:
+    """Each equation parses and names known species; a rate expression is valid (checked on
+    the domain and run when ``sampled``, i.e. they are valid themselves); no reaction is stated
+    twice (the rates of two copies would add up silently: state one reaction with the summed k
+    instead)."""
     p: list[str] = []
     first: dict[tuple, int] = {}
     for i, rs in enumerate(s.reactions):
+        if isinstance(rs.k, str):
+            if q := _rate_problems(s, i, rs) if sampled else _rate_problems_unsampled(s, i, rs):
+                p += q
+                continue
         try:
             reaction = rs.reaction
         except NetworkError as exc:
@@ -765,11 +842,25 @@ def _reaction_problems(s: Scenario, names: dict[str, int]) -> list[str]:
             j = first[key]
             p.append(
                 f"reactions[{i}].equation {rs.equation!r} repeats reactions[{j}] ({s.reactions[j].equation!r}); "
-                f"state it once with the summed rate constant (k = {_fmt(s.reactions[j].k + rs.k)})"
+                f"state it once with the summed rate constant (k = {_summed(s.reactions[j].k, rs.k)})"
             )
         else:
             first[key] = i
     return p
+
+
+def _rate_problems_unsampled(s: Scenario, i: int, rs: ReactionSpec) -> list[str]:
+    try:
+        Expression.parse(rs.k)
+    except ExpressionError as exc:
+        return [f"reactions[{i}].k: {str(exc).splitlines()[0]}"]
+    return []
+
+
+def _summed(a: float | str, b: float | str) -> str:
+    if isinstance(a, str) or isinstance(b, str):
+        return repr(f"({a}) + ({b})")
+    return _fmt(a + b)
 
 
 def _semantic_problems(s: Scenario) -> list[str]:
@@ -824,7 +915,7 @@ def _semantic_problems(s: Scenario) -> list[str]:
     if not s.species:
         p.append("species must list at least one species")
 
-    p += _reaction_problems(s, names)
+    p += _reaction_problems(s, names, grid_ok and time_ok)
 
     for i, ic in enumerate(s.initial):
         where = f"initial[{i}]"
@@ -899,13 +990,14 @@ def _magnitude_problems(s: Scenario) -> list[str]:
             top = max(top, value)
         if p:
             return p
-        for i, rs in enumerate(s.reactions):
+        for i, (rs, k) in enumerate(zip(s.reactions, s.rate_bounds)):
             order = len(rs.reaction.reactants)
             # rate k x^order and its integral over the run, at the largest initial concentration
-            rate = rs.k * top**order
+            rate = k * top**order
             if not math.isfinite(rate * s.time.t_end * max(top, 1.0)) or rate * s.time.t_end > _MAX_REACTION_EVENTS:
+                largest = "" if isinstance(rs.k, (int, float)) else f" = {rs.k!r}, up to {_fmt(k)} in the domain,"
                 p.append(
-                    f"reactions[{i}].k = {_fmt(rs.k)} is too large: at the largest initial concentration "
+                    f"reactions[{i}].k{largest or ' = ' + _fmt(k)} is too large: at the largest initial concentration "
                     f"({_fmt(top)}) it gives {rate * s.time.t_end:.3g} reactions per unit concentration over the run; "
                     f"at most {_MAX_REACTION_EVENTS:.0e}"
                 )

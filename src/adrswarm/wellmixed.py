@@ -2,6 +2,8 @@ r"""The well-mixed model: the spatially uniform limit of eq. (7), integrated wit
 
 Every species is spread evenly over the domain, so its concentration is its initial total mass
 divided by the domain volume, and the ADR system reduces to the ODEs ``dx/dt = R(K, x)``.
+Rate constants may depend on time (``K(t)``); a rate that depends on position has no
+well-mixed meaning (there is no position) and is refused by :func:`check`.
 """
 
 from __future__ import annotations
@@ -26,8 +28,16 @@ def initial_state(scenario) -> np.ndarray:
 
 
 def check(scenario, options: WellMixedOptions) -> list[str]:
-    """Every reason the well-mixed model cannot run ``scenario`` (none: any valid scenario runs)."""
-    return []
+    """Every reason the well-mixed model cannot run ``scenario``: rate constants that depend on
+    position (time is fine)."""
+    problems = []
+    for i, expr in enumerate(scenario.network.k_expr):
+        if expr is not None and (names := sorted(expr.variables() - {"t"})):
+            problems.append(
+                f"reactions[{i}].k = {expr.text!r} depends on position ({', '.join(names)}); the well-mixed model "
+                "has no positions, so its rates may depend on t only: use the micro or macro model"
+            )
+    return problems
 
 
 def run(scenario, *, seed=None, progress=False, options: WellMixedOptions) -> xr.Dataset:
@@ -39,8 +49,14 @@ def run(scenario, *, seed=None, progress=False, options: WellMixedOptions) -> xr
     if network.n_reactions == 0:
         x = np.repeat(x0[None, :], len(times), axis=0)
     else:
+        if network.variable.any():
+            def rhs(t, y):
+                return network.rates(y, network.rate_constants(t))
+        else:
+            def rhs(_t, y):
+                return network.rates(y)
         sol = solve_ivp(
-            lambda _t, y: network.rates(y),
+            rhs,
             (0.0, scenario.time.t_end),
             x0,
             method=options.method,

@@ -42,6 +42,7 @@ from adrswarm._jit import jit, prange
 from adrswarm.expression import N_AXES, eval_block
 from adrswarm.micro.random import mix64, next_normal, next_uniform, step_key, stream_start
 from adrswarm.numerics import OPEN, PERIODIC, REFLECTING
+from adrswarm.rates import RatePrograms, rate_at, rate_of
 
 ACTIVE, LEFT, CONSUMED = 0, 1, 2
 BLOCK = 256  # robots whose non-uniform velocities are evaluated together (field_block)
@@ -97,11 +98,26 @@ class Encounters(NamedTuple):
 
 class Switches(NamedTuple):
     """Unimolecular reactions per species: ``uni_start`` ranges of ``uni_reac`` and ``uni_p``
-    (cumulative-ready per-step probabilities)."""
+    (cumulative-ready per-step probabilities). Rates that depend on position and time
+    (``rate_*``: the fields of :class:`adrswarm.rates.RatePrograms`, flat because parallel loop
+    bodies take no nested tuples): ``uni_var`` bool [n_s], a species with such a unimolecular
+    reaction, whose probabilities are computed per element and step instead of read from
+    ``uni_p``; ``pair_var`` bool [n_s], a robot species with such an encounter reaction, whose
+    ``pair_coef`` entries are then per unit k."""
 
     uni_start: np.ndarray
     uni_reac: np.ndarray
     uni_p: np.ndarray
+    uni_var: np.ndarray
+    pair_var: np.ndarray
+    rate_k: np.ndarray
+    rate_var: np.ndarray
+    rate_ops: np.ndarray
+    rate_args: np.ndarray
+    rate_consts: np.ndarray
+    rate_lengths: np.ndarray
+    any_var: bool
+    rate_stack: int
 
 
 class Outcomes(NamedTuple):
@@ -115,6 +131,8 @@ class Outcomes(NamedTuple):
     created: np.ndarray
     static_of: np.ndarray
     k: np.ndarray
+    rates: RatePrograms  # k of the reactions that depend on position and time
+    dt: float  # the step [time]: such rates are read at the middle of a step
 
 
 class Box(NamedTuple):
@@ -388,6 +406,39 @@ def encounters(s, d, x0, x1, x2, u, cum, r_sel, j_sel, sspc, spos, clo, inv_size
     return r_sel, j_sel, cum
 
 
+@jit(inline=True)
+def switch_probabilities(s, uni, q, t, dt, stack, p_out):
+    """The step probabilities of species s's unimolecular reactions (``uni``: Switches) at q [3]
+    and t (some rate depends on position or time): ``(1 - exp(-K dt)) k_r / K`` into p_out
+    [uni entries]."""
+    uni_start, uni_reac = uni.uni_start, uni.uni_reac
+    total = 0.0
+    for e in range(uni_start[s], uni_start[s + 1]):
+        p_out[e] = rate_of(uni_reac[e], uni.rate_k, uni.rate_var, uni.rate_ops, uni.rate_args, uni.rate_consts,
+                           uni.rate_lengths, q, t, stack)
+        total += p_out[e]
+    scale = -math.expm1(-total * dt) / total if total > 0.0 else 0.0
+    for e in range(uni_start[s], uni_start[s + 1]):
+        p_out[e] *= scale
+
+
+@jit(inline=True)
+def encounter_coefficients(s, n_s, pair_start, pair_reac, pair_coef, uni, q, t, stack, coef_out, max_out):
+    """Robot species s's encounter coefficients at q [3] and t (some rate depends on position
+    or time; its programs in ``uni``, Switches): ``pair_coef[e] k_r(q, t)`` into coef_out, and
+    their largest sum over one partner species into ``max_out[s]`` (the bound
+    :func:`encounters` skips with)."""
+    top = 0.0
+    for key in range(s * n_s, (s + 1) * n_s):
+        total = 0.0
+        for e in range(pair_start[key], pair_start[key + 1]):
+            coef_out[e] = pair_coef[e] * rate_of(pair_reac[e], uni.rate_k, uni.rate_var, uni.rate_ops, uni.rate_args,
+                                                 uni.rate_consts, uni.rate_lengths, q, t, stack)
+            total += coef_out[e]
+        top = max(top, total)
+    max_out[s] = top
+
+
 @jit(parallel=True)
 def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni, cells, box,
                 any_periodic, shortcut, field_rows, err, err_value):
@@ -401,8 +452,23 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
     d = pos.shape[1]
     motion_id, sigma, vdt, mot_uniform, code, code_start, code_consts, code_reads, dt = motion
     t = step * dt
-    uni_start, uni_reac, uni_p = uni
+    uni_start, uni_reac, uni_p, uni_var, pair_var = uni.uni_start, uni.uni_reac, uni.uni_p, uni.uni_var, uni.pair_var
     pair_start, pair_reac, pair_coef, inv_2s2, radius, coef_max = reactions
+    # Rates that depend on position and time: read at the middle of the step, where the robot
+    # is when it decides (its start for a switch, after its move for an encounter); per-robot
+    # copies of the probabilities (np.empty and loops: see regs below).
+    any_var = uni.any_var
+    t_mid = t + 0.5 * dt
+    q = np.empty(3)
+    stack = np.empty(uni.rate_stack)
+    p_here = np.empty(uni_p.shape[0])
+    coef_here = np.empty(pair_coef.shape[0])
+    max_here = np.empty(coef_max.shape[0])
+    if any_var:
+        for e in range(pair_coef.shape[0]):
+            coef_here[e] = pair_coef[e]
+        for e in range(coef_max.shape[0]):
+            max_here[e] = coef_max[e]
     spos, clo, csize, cshape, nb_start, nb_list = cells
     # A product, not a division, per robot; the cell list's cells are a little larger than the
     # search radius (see state.build_cells), so rounding at a cell edge cannot hide a reactant.
@@ -439,19 +505,38 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
             r_sel = -1
             j_sel = -1
             cum = 0.0
-            for e in range(uni_start[s], uni_start[s + 1]):
-                cum += uni_p[e]
-                if r_sel < 0 and u < cum:
-                    r_sel = uni_reac[e]
+            if any_var and uni_var[s]:
+                q[0], q[1], q[2] = load_point(pos, i, d)
+                switch_probabilities(s, uni, q, t_mid, dt, stack, p_here)
+                for e in range(uni_start[s], uni_start[s + 1]):
+                    cum += p_here[e]
+                    if r_sel < 0 and u < cum:
+                        r_sel = uni_reac[e]
+            else:
+                for e in range(uni_start[s], uni_start[s + 1]):
+                    cum += uni_p[e]
+                    if r_sel < 0 and u < cum:
+                        r_sel = uni_reac[e]
             inside = True
             if not shortcut:
                 x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
                 x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
             if inside and radius[s] > 0.0:
-                r_sel, j_sel, cum = encounters(
-                    s, d, x0, x1, x2, u, cum, r_sel, j_sel, sspc, spos, clo, inv_size, cshape, nb_start, nb_list,
-                    pair_start, pair_reac, pair_coef, coef_max, inv_2s2, radius, lower, upper, kind_lo, any_periodic,
-                )
+                if any_var and pair_var[s]:
+                    q[0], q[1], q[2] = x0, x1, x2
+                    encounter_coefficients(s, inv_2s2.shape[0], pair_start, pair_reac, pair_coef, uni, q, t_mid,
+                                           stack, coef_here, max_here)
+                    r_sel, j_sel, cum = encounters(
+                        s, d, x0, x1, x2, u, cum, r_sel, j_sel, sspc, spos, clo, inv_size, cshape, nb_start, nb_list,
+                        pair_start, pair_reac, coef_here, max_here, inv_2s2, radius, lower, upper, kind_lo,
+                        any_periodic,
+                    )
+                else:
+                    r_sel, j_sel, cum = encounters(
+                        s, d, x0, x1, x2, u, cum, r_sel, j_sel, sspc, spos, clo, inv_size, cshape, nb_start, nb_list,
+                        pair_start, pair_reac, pair_coef, coef_max, inv_2s2, radius, lower, upper, kind_lo,
+                        any_periodic,
+                    )
             if not inside:
                 status[i] = LEFT
             else:
@@ -520,6 +605,10 @@ def resolve(step, key, pos, spc, status, choice, target, sspc, spos, outcome, re
     nothing.
     """
     new_mobile, new_static, static_of, k = outcome.new_mobile, outcome.new_static, outcome.static_of, outcome.k
+    rates = outcome.rates
+    t_mid = (step + 0.5) * outcome.dt
+    q = np.zeros(3)
+    stack = np.empty(rates.stack)
     pair_start, pair_reac = reactions.pair_start, reactions.pair_reac
     n_s = sigma.shape[0]
     lower, upper, kind_lo, kind_hi = box
@@ -545,8 +634,14 @@ def resolve(step, key, pos, spc, status, choice, target, sspc, spos, outcome, re
                     u2, st = next_uniform(st)
                     cum = 0.0
                     key_sc = s * n_s + cur
+                    k_chosen = k[r]
+                    if rates.any_var:  # both rates where the element is, at this step
+                        for a in range(d):
+                            q[a] = spos[j, a]
+                        k_chosen = rate_at(r, rates, q, t_mid, stack)
                     for e in range(pair_start[key_sc], pair_start[key_sc + 1]):
-                        cum += k[pair_reac[e]] / k[r]
+                        k_new = rate_at(pair_reac[e], rates, q, t_mid, stack) if rates.any_var else k[pair_reac[e]]
+                        cum += k_new / k_chosen
                         if u2 < cum:
                             r_new = pair_reac[e]
                             break
@@ -575,17 +670,26 @@ def resolve(step, key, pos, spc, status, choice, target, sspc, spos, outcome, re
 @jit
 def static_phase(step, key, sspc, spos, uni, outcome, grid, created_counts):
     """Phase 1: unimolecular switches of stationary elements, in element order."""
-    uni_start, uni_reac, uni_p = uni
+    uni_start, uni_reac, uni_p, uni_var = uni.uni_start, uni.uni_reac, uni.uni_p, uni.uni_var
     new_static = outcome.new_static
     kstep = step_key(mix64(key ^ _STATIC_STREAM), step)
+    t_mid = (step + 0.5) * outcome.dt
+    q = np.zeros(3)
+    stack = np.empty(uni.rate_stack)
+    p_here = uni_p.copy()
+    d = spos.shape[1]
     for j in range(sspc.shape[0]):
         s = np.int64(sspc[j])
         if s < 0 or uni_start[s] == uni_start[s + 1]:
             continue
         u, _ = next_uniform(stream_start(kstep, j))
+        if uni.any_var and uni_var[s]:
+            for a in range(d):
+                q[a] = spos[j, a]
+            switch_probabilities(s, uni, q, t_mid, outcome.dt, stack, p_here)
         cum = 0.0
         for e in range(uni_start[s], uni_start[s + 1]):
-            cum += uni_p[e]
+            cum += p_here[e]
             if u < cum:
                 r = uni_reac[e]
                 sspc[j] = new_static[r]

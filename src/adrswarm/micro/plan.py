@@ -23,6 +23,7 @@ from scipy.special import gammainc
 
 from adrswarm.numerics import PERIODIC, ball_volume, boundary_codes, min_sensing_radius
 from adrswarm.options.micro import MicroOptions
+from adrswarm.rates import RatePrograms, rate_programs
 from adrswarm.scenario import ScenarioError
 
 __all__ = ["Plan", "make_plan", "captured_fraction"]
@@ -54,6 +55,11 @@ class Plan:
     Outcomes per reaction: ``new_mobile``, ``new_static`` int64 [n_r] (-1: consumed) and created
     products in CSR ``created_start`` [n_r + 1], ``created``; ``static_of`` int64 [n_r] the
     stationary reactant (-1 if none) and ``k`` float64 [n_r] the rate constants.
+    Rates that depend on position and time: ``rates`` (their programs; ``k`` holds their
+    largest values), ``uni_var`` bool [n_s] (the species' switch probabilities are computed per
+    element and step; its ``uni_p`` entries are unused), ``pair_var`` bool [n_s] (the robot
+    species' ``pair_coef`` entries are per unit k; ``coef_max`` holds the bound from the
+    largest k, checked like a constant k).
     """
 
     dim: int
@@ -85,6 +91,9 @@ class Plan:
     created: np.ndarray
     static_of: np.ndarray
     k: np.ndarray
+    rates: RatePrograms
+    uni_var: np.ndarray
+    pair_var: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
     kind_lo: np.ndarray
@@ -194,6 +203,11 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
                 )
         created[r] = rest
 
+    var = net.variable  # k of these depends on position or time; net.k holds the largest values
+    uni_var = np.array([any(var[r] for r in uni[s]) for s in range(n_s)], dtype=np.bool_)
+    pair_var = np.zeros(n_s, dtype=np.bool_)
+    for (a, _b), rs in pairs.items():
+        pair_var[a] |= any(var[r] for r in rs)
     uni_start = np.zeros(n_s + 1, dtype=np.int64)
     uni_reac, uni_p = [], []
     for s in range(n_s):
@@ -207,6 +221,7 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
     shortcut = options.encounter == "shortcut"
     radius = np.zeros(n_s)
     coef = np.zeros(n_r)
+    per_k = np.zeros(n_r)  # coef per unit k
     r_e_used = []
     for (a, _b), rs in sorted(pairs.items()):
         if shortcut:
@@ -230,9 +245,11 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
             norm = 1.0 / ball_volume(r_e, d)
             r_e_used.append(r_e)
         for r in rs:
-            coef[r] = net.k[r] * m * dt * norm
+            per_k[r] = m * dt * norm
+            coef[r] = net.k[r] * per_k[r]
             if coef[r] > 1.0:
                 eq = scenario.reactions[r].reaction.equation
+                eq += f", at its largest k = {net.k[r]:.6g}" if var[r] else ""
                 if shortcut:
                     problems.append(
                         f"reactions[{r}] ({eq!r}): one reactant at distance 0 gives P = k m dt / "
@@ -254,6 +271,8 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
     coef_max = np.zeros(n_s)
     for (a, _b), rs in pairs.items():
         coef_max[a] = max(coef_max[a], float(sum(coef[r] for r in rs)))
+    # a variable rate's coefficient per unit k: the kernel multiplies by k where the robot is
+    unit = np.where(var, per_k, coef)
 
     if problems:
         raise ScenarioError(problems)
@@ -291,7 +310,7 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
         uni_p=np.array(uni_p, dtype=np.float64),
         pair_start=pair_start,
         pair_reac=pair_reac,
-        pair_coef=coef[pair_reac] if len(pair_reac) else np.zeros(0),
+        pair_coef=unit[pair_reac] if len(pair_reac) else np.zeros(0),
         coef_max=coef_max,
         new_mobile=new_mobile,
         new_static=new_static,
@@ -299,6 +318,9 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
         created=np.array(flat_created, dtype=np.int64),
         static_of=np.where(net.order == 2, net.reactants[:, 1], -1).astype(np.int64),
         k=net.k.astype(np.float64),
+        rates=rate_programs(net),
+        uni_var=uni_var,
+        pair_var=pair_var,
         lower=np.asarray(scenario.domain.lower, dtype=np.float64),
         upper=np.asarray(scenario.domain.upper, dtype=np.float64),
         kind_lo=kind_lo,

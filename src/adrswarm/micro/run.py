@@ -118,10 +118,15 @@ def kernel_arguments(plan: Plan, scenario) -> KernelArguments:
             inv_2s2=plan.inv_2s2 if plan.shortcut else np.zeros_like(plan.inv_2s2), radius=plan.radius,
             coef_max=plan.coef_max,
         ),
-        uni=K.Switches(uni_start=plan.uni_start, uni_reac=plan.uni_reac, uni_p=plan.uni_p),
+        uni=K.Switches(
+            uni_start=plan.uni_start, uni_reac=plan.uni_reac, uni_p=plan.uni_p, uni_var=plan.uni_var,
+            pair_var=plan.pair_var, rate_k=plan.rates.k, rate_var=plan.rates.var, rate_ops=plan.rates.ops,
+            rate_args=plan.rates.args, rate_consts=plan.rates.consts, rate_lengths=plan.rates.lengths,
+            any_var=plan.rates.any_var, rate_stack=plan.rates.stack,
+        ),
         outcome=K.Outcomes(
             new_mobile=plan.new_mobile, new_static=plan.new_static, created_start=plan.created_start,
-            created=plan.created, static_of=plan.static_of, k=plan.k,
+            created=plan.created, static_of=plan.static_of, k=plan.k, rates=plan.rates, dt=float(plan.dt),
         ),
         box=K.Box(lower=plan.lower, upper=plan.upper, kind_lo=plan.kind_lo, kind_hi=plan.kind_hi),
         grid=grid_arrays(scenario.grid),

@@ -31,7 +31,7 @@ from adrswarm.macro.fv.diffusion import ExactDiffusion, heat_stencil
 from adrswarm.macro.fv.frames import Frame
 from adrswarm.macro.fv.grid import block_mean, pad3, refined_initial
 from adrswarm.macro.fv.plan import Plan
-from adrswarm.macro.fv.reactions import split_network
+from adrswarm.macro.fv.reactions import split_network, where
 from adrswarm.numerics import OPEN, PERIODIC, REFLECTING, TABLEAUX, boundary_codes
 
 __all__ = ["ComovingSolver"]
@@ -202,9 +202,10 @@ class ComovingSolver:
         n0 = np.where(self.periodic == 1, n0 % self.nfix, n0)
         return n0, frac
 
-    def pieces(self, t: float) -> list[tuple[np.ndarray, float]]:
-        """The common overlap of every grid at ``t``: (offs int64 [G, 3], volume fraction) per
-        piece; on a piece, fixed cell j meets robot cell ``j + offs[g]`` of grid g."""
+    def pieces(self, t: float) -> list[tuple[np.ndarray, float, np.ndarray]]:
+        """The common overlap of every grid at ``t``: (offs int64 [G, 3], volume fraction, centre
+        float64 [3]) per piece; on a piece, fixed cell j meets robot cell ``j + offs[g]`` of grid
+        g, and the piece's centre lies at ``j + centre`` in fixed-cell units."""
         placed = [self.position(g, t) for g in self.grids]
         per_axis = []
         for a in range(3):
@@ -213,13 +214,13 @@ class ComovingSolver:
             for b0, b1 in zip(cuts[:-1], cuts[1:]):
                 mid = 0.5 * (b0 + b1)
                 shifts = [-n0[a] - (1 if mid < f[a] else 0) for n0, f in placed]
-                axis.append((b1 - b0, shifts))
+                axis.append((b1 - b0, shifts, mid))
             per_axis.append(axis)
         out = []
         for combo in itertools.product(*per_axis):
             w = math.prod(c[0] for c in combo)
             offs = np.array([[combo[a][1][g] for a in range(3)] for g in range(len(self.grids))], dtype=np.int64)
-            out.append((offs, w))
+            out.append((offs, w, np.array([c[2] for c in combo])))
         return out
 
     def _rebox(self, g: _Grid, lo=None, hi=None) -> None:
@@ -343,13 +344,16 @@ class ComovingSolver:
             dep[..., n] = dep[..., 0]
         return dep, f_lo, f_hi
 
-    def react(self, t: float, tau: float) -> None:
+    def react(self, t: float, tau: float, start: float) -> None:
         """Reactions for ``tau`` [time] at the grids' positions at time ``t``, the pieces swept
-        symmetrically (half steps forward, then back: second order, each sweep cell by cell)."""
+        symmetrically (half steps forward, then back: second order, each sweep cell by cell).
+        They cover the times ``start .. start + tau``, at which rates that depend on time are
+        read (the forward sweep the first half, the backward sweep the second)."""
         if self.net.n_reactions == 0 or tau <= 0:
             return
+        d, lower, h = self.dim, self.lower, self.h
         if self.net.fixed.rx.size:
-            _k.react_fixed_rk(self.fix, 0.5 * tau, self.rk_c, self.rk_b, self.net.fixed)
+            _k.react_fixed_rk(self.fix, 0.5 * tau, self.rk_c, self.rk_b, self.net.fixed, where(lower, h, d, start))
             self._touch(np.zeros(3, dtype=np.int64), self.nfix)
         active = any(np.all(g.box_hi > g.box_lo) for g in self.grids) or self.net.mobile.any_source
         if self.net.mobile.rx.size and active:
@@ -357,9 +361,12 @@ class ComovingSolver:
             if np.all(j_hi > j_lo):
                 self._touch(j_lo, j_hi)
                 pieces = self.pieces(t)
-                sweep = [(o, w, 0.5 * tau) for o, w in pieces[:-1]]
-                sweep = sweep + [(pieces[-1][0], pieces[-1][1], tau)] + sweep[::-1]
-                for offs, w, step in sweep:
+                half = 0.5 * tau
+                forward = [(o, w, half, where(lower, h, d, start, c)) for o, w, c in pieces[:-1]]
+                back = [(o, w, half, where(lower, h, d, start + half, c)) for o, w, c in pieces[-2::-1]]
+                last = pieces[-1]
+                sweep = forward + [(last[0], last[1], tau, where(lower, h, d, start, last[2]))] + back
+                for offs, w, step, at in sweep:
                     _k.react_pieces_rk(
                         self.rob,
                         self.fix,
@@ -375,6 +382,7 @@ class ComovingSolver:
                         self.rk_b,
                         self.threshold,
                         self.net.mobile,
+                        at,
                     )
                 if len(self.grids) > 1 or self.net.mobile.any_source:  # products may lie outside a box
                     for g in self.grids:
@@ -384,7 +392,8 @@ class ComovingSolver:
                         wrapped = self.mode != OPEN
                         self._rebox(g, np.where(wrapped, 0, lo), np.where(wrapped, self.nrob, hi))
         if self.net.fixed.rx.size:
-            _k.react_fixed_rk(self.fix, 0.5 * tau, self.rk_c, self.rk_b, self.net.fixed)
+            _k.react_fixed_rk(self.fix, 0.5 * tau, self.rk_c, self.rk_b, self.net.fixed,
+                              where(lower, h, d, start + 0.5 * tau))
 
     def _touch(self, lo, hi) -> None:
         """Record that reactions changed the fixed cells of box ``lo..hi``."""
@@ -500,7 +509,10 @@ class ComovingSolver:
         while (self.k + 1) * self.dt <= t + 1e-9 * self.dt:
             strang = self.splitting == "strang"
             tau = self.dt if self.k > 0 else (0.5 * self.dt if strang else 0.0)
-            self.react(self.k * self.dt, tau)
+            # Strang: the reactions of t_k cover t_k - dt/2 .. t_k + dt/2 (0 .. dt/2 first);
+            # Lie: t_k - dt .. t_k, after the transport of the step before
+            t_k = self.k * self.dt
+            self.react(t_k, tau, t_k + (0.5 * self.dt if strang else 0.0) - tau)
             self.transport(self.k * self.dt, self.dt, self.k % 2)
             self.k += 1
             tick()
@@ -519,10 +531,10 @@ class ComovingSolver:
         saved = self._state()
         strang = self.splitting == "strang"
         tail = 0.0 if self.k == 0 else (0.5 * self.dt if strang else self.dt)
-        self.react(t_k, tail + (0.5 * tau if strang else 0.0))
+        self.react(t_k, tail + (0.5 * tau if strang else 0.0), t_k - tail)
         if tau > 0:
             self.transport(t_k, tau, self.k % 2)
-            self.react(t, 0.5 * tau if strang else tau)
+            self.react(t, 0.5 * tau if strang else tau, t - (0.5 * tau if strang else tau))
         result = (self.output_fields(t), *self.masses_and_left(t))
         self._restore(saved)
         return result

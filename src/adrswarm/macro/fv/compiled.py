@@ -35,6 +35,7 @@ import numpy as np
 
 from adrswarm._jit import jit, prange
 from adrswarm.numerics import OPEN, PERIODIC, REFLECTING
+from adrswarm.rates import RatePrograms, rate_of
 
 __all__ = [
     "ReactionTables",
@@ -67,6 +68,17 @@ class ReactionTables(NamedTuple):
     any_mobile_only: bool  # some reaction has mobile reactants only
     is_reactant: np.ndarray  # bool [n_s], the species is a reactant of some reaction in ``rx``
     any_source: bool  # some reaction in ``rx`` makes robots from stationary reactants alone
+    rates: RatePrograms  # k as a function of position and time (the variable ones; see adrswarm.rates)
+
+
+class Where(NamedTuple):
+    """Where and when the reactions of a kernel call happen: the centre of (the piece of) cell
+    j is ``origin + h * j`` (float64 [3], (x, y, z); 0 on axes beyond the dimension) [length],
+    and the RK step starts at ``t0`` [time]."""
+
+    origin: np.ndarray
+    h: np.ndarray
+    t0: float
 
 
 @jit
@@ -265,8 +277,27 @@ def _rk_scratch(n_species, n_entries):
 
 
 @jit
-def _rk_local(y, ys, kk, acc, tau, weight, stage_c, stage_b, k, reactants, rx, ptr, ent_s, ent_v, buf_w, buf_s):
-    """In place: y [n_species] advanced by one RK step of ``dy/dt = weight R(y)``."""
+def _rate_scratch(k, stack_size):
+    """Scratch of :func:`_rk_local`'s rates: k at the cell [n_r] (the constants filled in), the
+    point q [3] and the expression stack."""
+    return k.copy(), np.zeros(3), np.zeros(stack_size)
+
+
+@jit(inline=True)
+def _locate(q, origin, h, i, j, k):
+    """q [3] = the centre of (the piece of) cell (i, j, k) (see :class:`Where`)."""
+    q[0] = origin[0] + h[0] * i
+    q[1] = origin[1] + h[1] * j
+    q[2] = origin[2] + h[2] * k
+
+
+@jit
+def _rk_local(y, ys, kk, acc, tau, weight, stage_c, stage_b, reactants, rx, ptr, ent_s, ent_v, k, var, ops, args,
+              consts, lengths, any_var, kq, q, t0, stack, buf_w, buf_s):
+    """In place: y [n_species] advanced by one RK step of ``dy/dt = weight R(y)``; the rate
+    constants kq [n_r] of variable reactions (``k .. any_var``: the fields of
+    :class:`~adrswarm.rates.RatePrograms`) are evaluated at q [3] and each stage's time (the
+    step starts at t0)."""
     n = y.shape[0]
     for s in range(n):
         acc[s] = 0.0
@@ -276,7 +307,11 @@ def _rk_local(y, ys, kk, acc, tau, weight, stage_c, stage_b, k, reactants, rx, p
         for s in range(n):
             ys[s] = y[s] + step * kk[s]
             kk[s] = 0.0
-        n_out = _rates_piece(ys, k, reactants, rx, ptr, ent_s, ent_v, buf_w, buf_s, 0)
+        if any_var:
+            for e in range(rx.shape[0]):
+                if var[rx[e]]:
+                    kq[rx[e]] = rate_of(rx[e], k, var, ops, args, consts, lengths, q, t0 + step, stack)
+        n_out = _rates_piece(ys, kq, reactants, rx, ptr, ent_s, ent_v, buf_w, buf_s, 0)
         for e in range(n_out):
             kk[buf_s[e]] += weight * buf_w[e]
         for s in range(n):
@@ -286,23 +321,30 @@ def _rk_local(y, ys, kk, acc, tau, weight, stage_c, stage_b, k, reactants, rx, p
 
 
 @jit
-def react_fixed_rk(fix, tau, stage_c, stage_b, net):
+def react_fixed_rk(fix, tau, stage_c, stage_b, net, where):
     """One RK step of the reactions among stationary species alone, on every fixed cell.
 
     ``net`` as in :func:`react_pieces_rk` with ``rx`` the stationary-only reactions; ``fix`` is
-    [nss, NZ, NY, NX] and the species vectors are global (mobile entries stay 0).
+    [nss, NZ, NY, NX] and the species vectors are global (mobile entries stay 0); ``where``
+    (:class:`Where`) gives the cell centres and the start time.
     """
-    k, reactants, rx, ptr, ent_s, ent_v = net.k, net.reactants, net.rx, net.ptr, net.ent_s, net.ent_v
+    reactants, rx, ptr, ent_s, ent_v = net.reactants, net.rx, net.ptr, net.ent_s, net.ent_v
     is_mob, local = net.is_mob, net.local
+    rt = net.rates
+    rk, rvar, rops, rargs, rconsts, rlengths, rany = rt.k, rt.var, rt.ops, rt.args, rt.consts, rt.lengths, rt.any_var
+    origin, h, t0 = where.origin, where.h, where.t0
     n_species = is_mob.shape[0]
     y, ys, kk, acc, buf_w, buf_s = _rk_scratch(n_species, ent_s.shape[0])
+    kq, q, stack = _rate_scratch(rt.k, rt.stack)
     nss, nz, ny, nx = fix.shape
     for kz in range(nz):
         for jy in range(ny):
             for ix in range(nx):
                 for s in range(n_species):
                     y[s] = 0.0 if is_mob[s] else fix[local[s], kz, jy, ix]
-                _rk_local(y, ys, kk, acc, tau, 1.0, stage_c, stage_b, k, reactants, rx, ptr, ent_s, ent_v, buf_w, buf_s)
+                _locate(q, origin, h, ix, jy, kz)
+                _rk_local(y, ys, kk, acc, tau, 1.0, stage_c, stage_b, reactants, rx, ptr, ent_s, ent_v, rk, rvar,
+                          rops, rargs, rconsts, rlengths, rany, kq, q, t0, stack, buf_w, buf_s)
                 for s in range(n_species):
                     if not is_mob[s]:
                         fix[local[s], kz, jy, ix] = y[s]
@@ -397,21 +439,32 @@ def add_scaled(out, x, a, y):
 
 
 @jit(parallel=True)
-def add_reaction_rates(x, out, net):
+def add_reaction_rates(x, out, net, where):
     """Add the mass-action rates R(x) of the reactions in ``net`` to ``out`` (both [ns, NZ, NY,
-    NX], every species on one grid); ``net`` as in :func:`react_pieces_rk` (``local`` unused)."""
+    NX], every species on one grid); ``net`` as in :func:`react_pieces_rk` (``local`` unused);
+    variable rate constants are evaluated at the cell centres at time ``where.t0``."""
     k, reactants, rx, ptr, ent_s, ent_v = net.k, net.reactants, net.rx, net.ptr, net.ent_s, net.ent_v
+    rt = net.rates
+    var_k, ops, args, consts, lengths, stack_size = rt.var, rt.ops, rt.args, rt.consts, rt.lengths, rt.stack
+    origin, h, t0 = where.origin, where.h, where.t0
     ns, nz, ny, nx = x.shape
     # Rows in parallel, reactions in order within each cell: the same sums on any thread count.
     for row in prange(nz * ny):
         kz = row // ny
         jy = row % ny
+        pt = np.zeros(3)
+        stack = np.zeros(stack_size)
         for q in range(rx.shape[0]):
             r = rx[q]
             a = reactants[r, 0]
             b = reactants[r, 1]
+            var = var_k[r]
             for ix in range(nx):
-                rate = k[r] * x[a, kz, jy, ix]
+                if var:
+                    _locate(pt, origin, h, ix, jy, kz)
+                    rate = rate_of(r, k, var_k, ops, args, consts, lengths, pt, t0, stack) * x[a, kz, jy, ix]
+                else:
+                    rate = k[r] * x[a, kz, jy, ix]
                 if b >= 0:
                     rate *= x[b, kz, jy, ix]
                 if rate == 0.0:
@@ -426,20 +479,25 @@ def add_reaction_rates(x, out, net):
 
 @jit(parallel=True)
 def react_pieces_rk(
-    rob, fix, lost, grid_of, offs, periodic, j_lo, j_hi, tau, weight, stage_c, stage_b, threshold, net
+    rob, fix, lost, grid_of, offs, periodic, j_lo, j_hi, tau, weight, stage_c, stage_b, threshold, net, where
 ):
     r"""One explicit RK step of length ``tau`` [time] on one piece of the grids' common overlap.
 
     Every fixed cell ``j`` of the box ``j_lo..j_hi`` (int64 [3], (x, y, z)) meets, on this piece
     (volume fraction ``weight`` of a cell), robot cell ``j + offs[g]`` of each grid g (int64
     [G, 3]; wrapped on ``periodic`` axes, none off the robot arrays). The piece reacts with those
-    cell values: ``dx/dt = weight R(x)``. Distinct fixed cells meet distinct robot cells, so rows
-    run in parallel. ``rob`` [n_mob, nz, ny, nx] holds every grid's species (``grid_of`` [n_mob]);
+    cell values: ``dx/dt = weight R(x)``, variable rate constants at the piece's centre in fixed
+    cell j, ``where.origin + where.h * j``, from time ``where.t0``. Distinct fixed cells meet
+    distinct robot cells, so rows run in parallel. ``rob`` [n_mob, nz, ny, nx] holds every grid's species (``grid_of`` [n_mob]);
     cells where every mobile reactant is <= ``threshold`` are skipped. Products on a grid with no
     cell there are added to ``lost`` [n_mob] (concentration; the grids are sized so it stays 0).
     """
-    k, reactants, rx, ptr, ent_s, ent_v = net.k, net.reactants, net.rx, net.ptr, net.ent_s, net.ent_v
+    reactants, rx, ptr, ent_s, ent_v = net.reactants, net.rx, net.ptr, net.ent_s, net.ent_v
     is_mob, local, any_mobile_only, is_reactant = net.is_mob, net.local, net.any_mobile_only, net.is_reactant
+    rt = net.rates
+    rk, rvar, rops, rargs, rconsts, rlengths, rany = rt.k, rt.var, rt.ops, rt.args, rt.consts, rt.lengths, rt.any_var
+    rstack = rt.stack
+    origin, h, t0 = where.origin, where.h, where.t0
     any_source = net.any_source
     n_species = is_mob.shape[0]
     n_mob = rob.shape[0]
@@ -452,6 +510,7 @@ def react_pieces_rk(
         fz = j_lo[2] + q // ny
         fy = j_lo[1] + q % ny
         y, ys, kk, acc, buf_w, buf_s = _rk_scratch(n_species, ent_s.shape[0])
+        kq, pt, stack = _rate_scratch(rk, rstack)
         rz = np.empty(n_grids, dtype=np.int64)
         ry = np.empty(n_grids, dtype=np.int64)
         rxi = np.empty(n_grids, dtype=np.int64)
@@ -482,7 +541,9 @@ def react_pieces_rk(
                         any_stat = True
             if not any_stat and not any_mobile_only:
                 continue
-            _rk_local(y, ys, kk, acc, tau, weight, stage_c, stage_b, k, reactants, rx, ptr, ent_s, ent_v, buf_w, buf_s)
+            _locate(pt, origin, h, fx, fy, fz)
+            _rk_local(y, ys, kk, acc, tau, weight, stage_c, stage_b, reactants, rx, ptr, ent_s, ent_v, rk, rvar, rops,
+                      rargs, rconsts, rlengths, rany, kq, pt, t0, stack, buf_w, buf_s)
             for s in range(n_species):
                 ls = local[s]
                 if is_mob[s]:

@@ -21,7 +21,7 @@ import numpy as np
 from adrswarm.macro.fv import compiled as _k
 from adrswarm.macro.fv.diffusion import ExactDiffusion
 from adrswarm.macro.fv.grid import block_mean, pad3, refined_initial
-from adrswarm.macro.fv.reactions import split_network
+from adrswarm.macro.fv.reactions import split_network, where
 from adrswarm.numerics import PERIODIC, REFLECTING, TABLEAUX, boundary_codes, steps_to_cover
 
 __all__ = ["FluxSolver"]
@@ -52,7 +52,7 @@ class FluxSolver:
         self.mass_lost = 0.0  # kept for the Result's attrs: this grid covers the domain
         self.left = np.zeros(self.x.shape[0])  # mass that crossed an open side, per species
         self.D = scenario.diffusion()
-        lower = np.asarray(scenario.domain.lower, dtype=np.float64)
+        lower = self.lower = np.asarray(scenario.domain.lower, dtype=np.float64)
         shape = self.x.shape[1:]  # (NZ, NY, NX)
         self.motions = []  # (species indices, field, face points per axis)
         groups: dict[str, list[int]] = {}
@@ -119,7 +119,7 @@ class FluxSolver:
                         self.line_outflow,
                     )
         if self.net.n_reactions:
-            _k.add_reaction_rates(x, out, self.net.fixed)
+            _k.add_reaction_rates(x, out, self.net.fixed, where(self.lower, self.h, self.dim, t))
         return outflow * self.volume
 
     def _diffuse(self, dt: float) -> None:

@@ -6,9 +6,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adrswarm.macro.fv.compiled import ReactionTables
+from adrswarm.macro.fv.compiled import ReactionTables, Where
+from adrswarm.rates import rate_programs
 
-__all__ = ["SplitNetwork", "split_network"]
+__all__ = ["SplitNetwork", "split_network", "where"]
 
 
 @dataclass(frozen=True)
@@ -56,6 +57,7 @@ def split_network(network, is_mob: np.ndarray, mobile_order=None) -> SplitNetwor
         is_mob=is_mob.copy(),
         local=local,
         any_mobile_only=bool(np.any(mobile_only & has_mob)),
+        rates=rate_programs(network),
     )
 
     def tables(rx: np.ndarray) -> ReactionTables:
@@ -71,3 +73,15 @@ def split_network(network, is_mob: np.ndarray, mobile_order=None) -> SplitNetwor
         fixed=tables(np.flatnonzero(~has_mob)),
         mobile_rows=local[np.flatnonzero(is_mob)].copy(),
     )
+
+
+def where(lower, h, dim: int, t0: float, centre=0.5) -> Where:
+    """Where the reactions of a kernel call happen: the centre of cell j is ``lower + h (j +
+    centre)`` on the first ``dim`` axes (``centre`` [3] or a number: the position inside the
+    cell, 0.5 its middle; a piece of a co-moving overlap has its own) [length], from time t0."""
+    origin, step = np.zeros(3), np.zeros(3)
+    c = np.broadcast_to(np.asarray(centre, dtype=np.float64), (3,))
+    for a in range(dim):
+        origin[a] = lower[a] + h[a] * c[a]
+        step[a] = h[a]
+    return Where(origin, step, float(t0))

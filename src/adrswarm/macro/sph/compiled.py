@@ -370,6 +370,7 @@ def lattice_coincident(points, origin, shift, dr, shape, tol, wrap, out):
 def add_reactions(X, k, reactants, stoich_local, relevant, gate, out):
     """Mass-action sources at each particle: out[i, s] += sum_r stoich[r, s] k_r x_a (x_b).
 
+    k [n or 1, n_r]: the rate constants at each particle (one row: the same everywhere);
     X [n, S] holds every species' concentration at the particles (own and interpolated);
     stoich_local [n_r, m] restricts the stoichiometry to the set's m species; relevant [n_rel]
     lists the reactions that change one of them; gate [n_g] are global species of which every
@@ -377,7 +378,9 @@ def add_reactions(X, k, reactants, stoich_local, relevant, gate, out):
     are zero has no source and is skipped.
     """
     m = out.shape[1]
+    per_particle = k.shape[0] > 1
     for i in range(X.shape[0]):
+        ki = i if per_particle else 0
         if gate.shape[0] > 0:
             live = False
             for g in gate:
@@ -390,7 +393,7 @@ def add_reactions(X, k, reactants, stoich_local, relevant, gate, out):
             r = relevant[p]
             a = reactants[r, 0]
             b = reactants[r, 1]
-            rate = k[r] * X[i, a]
+            rate = k[ki, r] * X[i, a]
             if b >= 0:
                 rate *= X[i, b]
             if rate != 0.0:

@@ -68,6 +68,8 @@ class SPHSystem:
         self.kernel = kernel
         self.network = network
         self.n_species = network.n_species
+        self._variable_rates = bool(network.variable.any())
+        self._k_row = np.ascontiguousarray(network.k.astype(np.float64)[None, :])
         owner = np.full(self.n_species, -1, dtype=np.int64)
         for si, s in enumerate(sets):
             if np.any(owner[s.species] >= 0):
@@ -179,8 +181,13 @@ class SPHSystem:
         for si, (s, (x, motion)) in enumerate(zip(self.sets, state)):
             dx = np.zeros_like(x)
             if len(self.relevant[si]):
+                if self._variable_rates:  # k at the particles' positions and this stage's time
+                    ref, shift = self.positions(si, motion)
+                    k = np.ascontiguousarray(net.rate_constants(float(t), self.wrap_positions(ref + shift)).T)
+                else:
+                    k = self._k_row
                 K.add_reactions(
-                    X[si], net.k, net.reactants, self.stoich_local[si], self.relevant[si], self.reaction_gate[si], dx
+                    X[si], k, net.reactants, self.stoich_local[si], self.relevant[si], self.reaction_gate[si], dx
                 )
             if self._diffusive[si]:
                 geos[si].add_laplacian(x, s.D, dx)

@@ -1,0 +1,205 @@
+"""Rate constants that depend on position and time: parsing, validation, and every model
+against exact solutions (docs/model.md 1.1).
+
+The exact laws: ``A -> 0`` with ``k(x)`` and no motion gives ``c(x, t) = c0 exp(-k(x) t)``;
+with ``k(t)``, ``c(t) = c0 exp(-int_0^t k)``. Micro tolerances are binomial standard errors
+of the robot counts; macro tolerances the discretisation error of the scheme.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import box_scenario
+
+from adrswarm import ScenarioError, simulate
+from adrswarm.expression import Expression, ExpressionError
+from adrswarm.micro.run import Simulation
+from adrswarm.options.micro import MicroOptions
+
+
+# --------------------------------------------------------------------------- expressions
+def test_comparisons_are_steps_of_one_and_zero():
+    e = Expression.parse("2.0 * (y < 20)")
+    assert e(np.array([[0.0, 10.0], [0.0, 20.0], [0.0, 30.0]])).tolist() == [2.0, 0.0, 0.0]
+    chain = Expression.parse("0 < x <= 1")  # a chain holds where every link holds
+    assert chain(np.array([[0.0], [0.5], [1.0], [1.5]])).tolist() == [0.0, 1.0, 1.0, 0.0]
+    assert Expression.parse("t >= 2")(np.zeros((1, 1)), 2.0).tolist() == [1.0]
+    assert Expression.parse("3 > 2").constant == 1.0  # folded
+    assert Expression.parse("x < 1").derivative("x").constant == 0.0
+    for text in ("x == 1", "x != 1", "x < 1 and y < 1", "x is 1"):
+        with pytest.raises(ExpressionError, match="not allowed"):
+            Expression.parse(text)
+
+
+def test_comparison_programs_match_numpy():
+    from adrswarm.expression import BlockProgram, eval_block, eval_program
+
+    exprs = [Expression.parse(s) for s in ("2 * (x < 0.5) + (y >= x)", "(0.2 < x < 0.7) * t", "x > y")]
+    pts = np.random.default_rng(0).uniform(0, 1, (50, 2))
+    pts[0] = [0.5, 0.5]  # on the step: < and >= must agree with numpy
+    prog = BlockProgram.build(exprs)
+    regs = np.zeros((prog.n_rows, len(pts)))
+    regs[:2] = pts.T
+    for k, e in enumerate(exprs):
+        eval_block(prog.code, prog.start[k], prog.start[k + 1], prog.consts, 0.3, regs, len(pts))
+        ops, args, consts = e.program()
+        stack = np.zeros(len(ops) + 1)
+        point = np.array([eval_program(ops, args, consts, q, 0.3, stack) for q in pts])
+        np.testing.assert_array_equal(regs[3 + k], e(pts, 0.3))
+        np.testing.assert_array_equal(point, e(pts, 0.3))
+
+
+# --------------------------------------------------------------------------- validation
+def _decay(k, dim=1, t_end=1.0, dt=0.01, cells=10, **extra):
+    """A -> 0 with rate k on the unit box, A stationary robots (D = 0, v = 0)."""
+    return box_scenario(
+        dim=dim,
+        reactions=[("A -> 0", k)],
+        motions={"m": {"velocity": [0.0] * dim, "D_act": 0.0}},
+        time={"dt": dt, "t_end": t_end, "output_every": t_end / 2},
+        output={"cells": [cells] * dim},
+        **extra,
+    )
+
+
+@pytest.mark.parametrize(
+    "k, message",
+    [
+        ("1 - 2 * x", r"reactions\[0\]\.k = '1 - 2 \* x' must be >= 0 everywhere in the domain \[0\.0\] \.\. "
+                      r"\[1\.0\] during the run \[0, 1\.0\], but is -0\.0078125 at \(x\) = \(0\.50390625\), t = 0"),
+        ("1 / x", r"reactions\[0\]\.k = '1 / x' must be finite everywhere .* but is inf at \(x\) = \(0\.0\), t = 0"),
+        ("y", r"reactions\[0\]\.k = 'y' uses y, not a coordinate of a 1-D domain"),
+        ("sin(", r"reactions\[0\]\.k: cannot parse"),
+        ("0.5 - t", r"reactions\[0\]\.k = '0\.5 - t' must be >= 0 .* but is -0\.00\d+ at \(x\) = \(0\.0\), t = 0\.50\d+"),
+        ("-1", r"reactions\[0\]\.k = '-1' must be >= 0, got -1"),
+    ],
+)
+def test_bad_rate_expressions_are_refused_naming_the_field(k, message):
+    with pytest.raises(ScenarioError, match=message):
+        _decay(k)
+
+
+def test_numbers_stay_numbers_and_expressions_round_trip(tmp_path):
+    from adrswarm import load_scenario
+
+    sc = _decay("1 + 2 * x")
+    assert sc.network.k_expr[0].text == "1 + 2 * x" and sc.rate_bounds == (3.0,) and sc.network.k[0] == 3.0
+    path = tmp_path / "s.toml"
+    sc.to_toml(path)
+    assert load_scenario(path) == sc and 'k = "1 + 2 * x"' in path.read_text()
+    const = _decay(1.5)
+    assert const.reactions[0].k == 1.5 and const.network.k_expr == (None,)
+    assert _decay("1.5").network.k_expr == (None,)  # an expression that is a number is that number
+
+
+# --------------------------------------------------------------------------- well-mixed
+def test_wellmixed_follows_a_time_schedule_and_refuses_position():
+    # k(t) = 2 for t >= 0.5: c = exp(-2 max(0, t - 0.5)); k(t) = 1 + sin(3t): c = exp(-(t + (1 - cos 3t) / 3))
+    for k, integral in [
+        ("2 * (t >= 0.5)", lambda t: 2 * np.maximum(0.0, t - 0.5)),
+        ("1 + sin(3 * t)", lambda t: t + (1 - np.cos(3 * t)) / 3),
+    ]:
+        r = simulate(_decay(k, dim=2, t_end=1.0), model="wellmixed")
+        t = r["time"].values
+        np.testing.assert_allclose(r["mass"].sel(species="A").values, np.exp(-integral(t)), rtol=1e-5)
+    with pytest.raises(ScenarioError, match=r"reactions\[0\]\.k = '1 \+ x' depends on position \(x\); the "
+                                            "well-mixed model has no positions"):
+        simulate(_decay("1 + x", dim=2), model="wellmixed")
+
+
+# --------------------------------------------------------------------------- macro
+def _cell_mean_decay(k0, k1, t, edges):
+    """Exact mean of exp(-(k0 + k1 x) t) over each cell [a, b] of ``edges``."""
+    a, b = edges[:-1], edges[1:]
+    return (np.exp(-(k0 + k1 * a) * t) - np.exp(-(k0 + k1 * b) * t)) / (k1 * t * (b - a))
+
+
+@pytest.mark.parametrize("scheme", ["comoving", "flux"])
+def test_macro_fv_position_dependent_decay(scheme):
+    # k(x) = 1 + 2 x on 10 output cells refined 4 times: each fine cell decays at its centre's k,
+    # so the output mean differs from the exact one by the midpoint rule, h^2 / 24 max|f''|
+    sc = _decay("1 + 2 * x", cells=10).with_options("macro", fv={"refine": 4, "advection": scheme})
+    r = simulate(sc, model="macro")
+    h = 0.1 / 4
+    for t in r["time"].values[1:]:
+        got = r["concentration"].sel(species="A", time=t).values
+        exact = _cell_mean_decay(1.0, 2.0, t, np.linspace(0, 1, 11))
+        bound = h**2 / 24 * (2 * t) ** 2 * np.exp(-t) + 1e-7
+        assert np.max(np.abs(got - exact)) <= bound, (t, np.max(np.abs(got - exact)), bound)
+
+
+@pytest.mark.parametrize("scheme", ["comoving", "flux"])
+def test_macro_fv_time_schedule(scheme):
+    # k(t) = 1 + sin(3 t): every cell decays as exp(-(t + (1 - cos 3t) / 3)); RK4 in time, dt = 0.01
+    sc = _decay("1 + sin(3 * t)", dim=2, cells=4).with_options("macro", fv={"refine": 1, "advection": scheme})
+    r = simulate(sc, model="macro")
+    t = r["time"].values
+    exact = np.exp(-(t + (1 - np.cos(3 * t)) / 3))
+    np.testing.assert_allclose(r["mass"].sel(species="A").values, exact, rtol=1e-6)
+
+
+def test_macro_fv_moving_robots_meet_a_position_dependent_rate():
+    # robots carried at v = 1 through k(x) = 2 (x < 0.5), D = 0: a robot starting at x0 has met the
+    # rate for t_in = clip(0.5 - x0, 0, t) seconds, so the A mass is the integral of exp(-2 t_in)
+    sc = box_scenario(
+        dim=1,
+        reactions=[("A -> 0", "2 * (x < 0.5)")],
+        motions={"m": {"velocity": [1.0], "D_act": 0.0}},
+        domain={"lower": [0.0], "upper": [2.0], "boundary": "open"},
+        initial=[{"species": "A", "region": {"shape": "rectangle", "lower": [0.0], "upper": [0.5]},
+                  "concentration": 1.0}],
+        time={"dt": 0.01, "t_end": 0.5, "output_every": 0.25},
+        output={"cells": [40]},
+    ).with_options("macro", fv={"refine": 4})
+    r = simulate(sc, model="macro")
+    for t in r["time"].values:
+        x0 = np.linspace(0, 0.5, 200001)
+        exact = np.trapezoid(np.exp(-2 * np.clip(0.5 - x0, 0, t)), x0)
+        # the front of the rate is resolved to a fine cell (h = 0.0125): its mass share h * 2 t
+        got = float(r["mass"].sel(species="A", time=t) + r["left"].sel(species="A", time=t))
+        assert abs(got - exact) <= 0.0125 * 2 * t * 0.5 + 1e-9, (t, got, exact)
+
+
+def test_macro_sph_position_dependent_decay():
+    # SPH ("paper"): each particle decays at its own k(x_i), so the particle values are exact to
+    # the time integrator; the output interpolates particles, so compare masses of each half
+    sc = _decay("1 + 2 * x", dim=1, cells=10).with_options("macro", method="paper", integrator="rk4")
+    r = simulate(sc, model="macro")
+    for t in r["time"].values[1:]:
+        got = r["concentration"].sel(species="A", time=t).values
+        exact = _cell_mean_decay(1.0, 2.0, t, np.linspace(0, 1, 11))
+        # interpolation of particles spaced h0 apart: the kernel's smoothing of exp(-k x t)
+        assert np.max(np.abs(got - exact)[1:-1]) < 0.02, np.abs(got - exact)
+
+
+# --------------------------------------------------------------------------- micro
+def _survivors_test(sc, seed, expected_fn):
+    """Run the micro model; compare survivors of each output time with the exact expectation
+    given the robots' initial positions (binomial: sum p, variance sum p (1 - p)), 4.5 sd."""
+    sim = Simulation(sc, MicroOptions(), seed=seed)
+    x0 = sim.state.pos.copy()
+    done = 0
+    for t in sc.output_times()[1:]:
+        steps = int(round(t / sc.time.dt)) - done
+        sim.advance(steps)
+        done += steps
+        p = expected_fn(x0, t)
+        alive = int(np.count_nonzero((sim.state.status == 0) & (sim.state.spc == 0)))
+        mean, sd = p.sum(), math.sqrt(np.sum(p * (1 - p)))
+        assert abs(alive - mean) <= 4.5 * sd, (t, alive, mean, sd)
+
+
+def test_micro_position_dependent_decay():
+    # p per step = 1 - exp(-k(x) dt) exactly, so a robot at x survives to t with exp(-k(x) t)
+    sc = _decay("1 + 2 * x", dim=2, population={"n_robots": 20000})
+    _survivors_test(sc, 3, lambda x0, t: np.exp(-(1 + 2 * x0[:, 0]) * t))
+
+
+def test_micro_time_schedule():
+    # k(t) = 3 (t >= 0.5): k is read at each step's middle, so the switch at a step boundary is
+    # exact: survival exp(-3 max(0, t - 0.5))
+    sc = _decay("3 * (t >= 0.5)", dim=2, population={"n_robots": 20000})
+    _survivors_test(sc, 4, lambda x0, t: np.full(len(x0), math.exp(-3 * max(0.0, t - 0.5))))
