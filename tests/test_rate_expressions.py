@@ -12,12 +12,12 @@ import math
 
 import numpy as np
 import pytest
-from conftest import box_scenario
 
 from adrswarm import ScenarioError, simulate
 from adrswarm.expression import Expression, ExpressionError
 from adrswarm.micro.run import Simulation
 from adrswarm.options.micro import MicroOptions
+from conftest import box_scenario
 
 
 # --------------------------------------------------------------------------- expressions
@@ -73,7 +73,8 @@ def _decay(k, dim=1, t_end=1.0, dt=0.01, cells=10, **extra):
         ("1 / x", r"reactions\[0\]\.k = '1 / x' must be finite everywhere .* but is inf at \(x\) = \(0\.0\), t = 0"),
         ("y", r"reactions\[0\]\.k = 'y' uses y, not a coordinate of a 1-D domain"),
         ("sin(", r"reactions\[0\]\.k: cannot parse"),
-        ("0.5 - t", r"reactions\[0\]\.k = '0\.5 - t' must be >= 0 .* but is -0\.00\d+ at \(x\) = \(0\.0\), t = 0\.50\d+"),
+        ("0.5 - t", r"reactions\[0\]\.k = '0\.5 - t' must be >= 0 .* but is -0\.00\d+ at \(x\) = \(0\.0\), "
+                    r"t = 0\.50\d+"),
         ("-1", r"reactions\[0\]\.k = '-1' must be >= 0, got -1"),
     ],
 )
@@ -163,16 +164,32 @@ def test_macro_fv_moving_robots_meet_a_position_dependent_rate():
         assert abs(got - exact) <= 0.0125 * 2 * t * 0.5 + 1e-9, (t, got, exact)
 
 
-def test_macro_sph_position_dependent_decay():
-    # SPH ("paper"): each particle decays at its own k(x_i), so the particle values are exact to
-    # the time integrator; the output interpolates particles, so compare masses of each half
-    sc = _decay("1 + 2 * x", dim=1, cells=10).with_options("macro", method="paper", integrator="rk4")
-    r = simulate(sc, model="macro")
-    for t in r["time"].values[1:]:
-        got = r["concentration"].sel(species="A", time=t).values
-        exact = _cell_mean_decay(1.0, 2.0, t, np.linspace(0, 1, 11))
-        # interpolation of particles spaced h0 apart: the kernel's smoothing of exp(-k x t)
-        assert np.max(np.abs(got - exact)[1:-1]) < 0.02, np.abs(got - exact)
+@pytest.mark.parametrize("integrator", ["euler", "rk4"])
+def test_macro_sph_rates_at_the_particles(integrator):
+    # SPH (method "paper" is this system with Euler): with no motion each particle j decays on
+    # its own, dx/dt = -k(x_j, t) x, so after n steps of the integrator its value is the
+    # integrator's own growth factor at k(x_j) (position) or a product over the steps (time)
+    from adrswarm.macro.sph.run import build_system
+    from adrswarm.options.macro import MacroOptions
+
+    dt, n = 0.01, 50
+    opts = MacroOptions(method="sph", h=0.05, h0=2.0, integrator=integrator)
+
+    def factor(z):  # one step of the integrator on dx/dt = -k x, z = k dt
+        return 1 - z if integrator == "euler" else 1 - z + z**2 / 2 - z**3 / 6 + z**4 / 24
+
+    system = build_system(_decay("1 + 2 * x", dim=1, dt=dt), opts)
+    state = system.advance(system.initial_state(), 0.0, n * dt, dt, integrator)
+    x0 = system.initial_state()[0][0][:, 0]
+    pts = system.world_positions(state, 0)[:, 0]
+    np.testing.assert_allclose(state[0][0][:, 0], x0 * factor((1 + 2 * pts) * dt) ** n, rtol=1e-12)
+
+    system = build_system(_decay("2 * (t >= 0.2)", dim=1, dt=dt), opts)
+    state = system.advance(system.initial_state(), 0.0, n * dt, dt, integrator)
+    # the rate is 0 before t = 0.2 and 2 from it: 30 whole steps at k = 2; RK4's last stage of
+    # the step before reads t = 0.2 (weight 1/6 on a zero state change: the factor 1 - 2 dt / 6)
+    before = 1.0 if integrator == "euler" else 1 - 2 * dt / 6
+    np.testing.assert_allclose(state[0][0][:, 0], x0 * before * factor(2 * dt) ** 30, rtol=1e-12)
 
 
 # --------------------------------------------------------------------------- micro
@@ -203,3 +220,39 @@ def test_micro_time_schedule():
     # exact: survival exp(-3 max(0, t - 0.5))
     sc = _decay("3 * (t >= 0.5)", dim=2, population={"n_robots": 20000})
     _survivors_test(sc, 4, lambda x0, t: np.full(len(x0), math.exp(-3 * max(0.0, t - 0.5))))
+
+
+# --------------------------------------------------------------------------- pollination in two rows
+def test_pollination_rows_micro_and_macro_agree():
+    # examples/pollination-rows.toml cut to 4 s (both cultivars' first patches and the second
+    # U1 patch) and 3000 robots. Row 3 (y > 12) is never pollinated in either model; the masses
+    # of P1, P2 and W agree within 4 standard errors of the micro counts (Poisson: sqrt(count))
+    # plus the macro model's discretisation at its default refine 8 (within 0.35 % of the
+    # converged PDE on pollination, docs/accuracy.md) and the shortcut's truncation (r_sim = 4:
+    # 0.03 % fewer reactions).
+    from pathlib import Path
+
+    from adrswarm import load_scenario
+
+    full = load_scenario(Path(__file__).resolve().parents[1] / "examples" / "pollination-rows.toml")
+    # 3000 robots of the full run's element mass (so every encounter probability is the same)
+    initial = [ic.model_dump() for ic in full.initial]
+    initial[0]["concentration"] *= 0.3
+    sc = full.replace(
+        population={"mass": full.mass}, initial=initial,
+        time={"dt": 0.002, "t_end": 4.0, "output_times": [0.0, 4.0]},
+    ).with_options("micro", r_sim=4.0)
+    assert int(sc.initial_counts()[0].sum()) == 3000
+    micro = simulate(sc, model="micro", seed=2)
+    macro = simulate(sc, model="macro")
+    row3 = micro["y"] > 12
+    for r in (micro, macro):
+        assert float(r["concentration"].sel(species=["P1", "P2"], time=4.0).where(row3).sum()) == 0.0
+    m = sc.mass
+    captured = micro.attrs["captured_gaussian_fraction"]
+    for sp in ("P1", "P2", "W"):
+        n_micro = float(micro["mass"].sel(species=sp, time=4.0)) / m
+        n_macro = float(macro["mass"].sel(species=sp, time=4.0)) / m
+        assert n_micro > 500, (sp, n_micro)
+        bound = 4 * math.sqrt(n_micro) + (0.0035 + (1 - captured)) * n_macro
+        assert abs(n_micro - n_macro) <= bound, (sp, n_micro, n_macro, bound)

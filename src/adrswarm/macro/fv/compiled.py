@@ -488,9 +488,10 @@ def react_pieces_rk(
     [G, 3]; wrapped on ``periodic`` axes, none off the robot arrays). The piece reacts with those
     cell values: ``dx/dt = weight R(x)``, variable rate constants at the piece's centre in fixed
     cell j, ``where.origin + where.h * j``, from time ``where.t0``. Distinct fixed cells meet
-    distinct robot cells, so rows run in parallel. ``rob`` [n_mob, nz, ny, nx] holds every grid's species (``grid_of`` [n_mob]);
-    cells where every mobile reactant is <= ``threshold`` are skipped. Products on a grid with no
-    cell there are added to ``lost`` [n_mob] (concentration; the grids are sized so it stays 0).
+    distinct robot cells, so rows run in parallel. ``rob`` [n_mob, nz, ny, nx] holds every
+    grid's species (``grid_of`` [n_mob]); cells where every mobile reactant is <= ``threshold``
+    are skipped. Products on a grid with no cell there are added to ``lost`` [n_mob]
+    (concentration; the grids are sized so it stays 0).
     """
     reactants, rx, ptr, ent_s, ent_v = net.reactants, net.rx, net.ptr, net.ent_s, net.ent_v
     is_mob, local, any_mobile_only, is_reactant = net.is_mob, net.local, net.any_mobile_only, net.is_reactant
