@@ -256,3 +256,38 @@ def test_pollination_rows_micro_and_macro_agree():
         assert n_micro > 500, (sp, n_micro)
         bound = 4 * math.sqrt(n_micro) + (0.0035 + (1 - captured)) * n_macro
         assert abs(n_micro - n_macro) <= bound, (sp, n_micro, n_macro, bound)
+
+
+# --------------------------------------------------------------------------- policy
+def test_policy_carries_the_expression_and_its_probabilities():
+    from adrswarm import scenarios
+    from adrswarm.policy import PolicyError, RobotConstraints, apply_policy, from_scenario
+
+    base = scenarios.pollination(params="par1")
+    data = base.to_dict()
+    for r in data["reactions"]:
+        r["k"] = "10.0 * (y < 12)"
+    sc = base.from_dict(data)
+    pol = from_scenario(sc)
+    e = pol.encounters[0]
+    dt, m = sc.time.dt, sc.mass
+    assert e.k == 10.0 and e.k_expression == "10.0 * (y < 12)"
+    # the decision probability where the robot is: k(y) m dt / V_e; its largest value is checked
+    p = Expression.parse(e.decision_expression)
+    pts = [[20.0, 3.0], [20.0, 15.0]]
+    np.testing.assert_allclose(p(np.array(pts)), [10.0 * m * dt / e.V_e, 0.0], rtol=1e-12)
+    assert e.decision_probability == pytest.approx(10.0 * m * dt / e.V_e, rel=1e-12)
+    # the policy flown reproduces k(y) itself
+    flown = apply_policy(sc, pol)
+    assert {r.k for r in flown.reactions} == {"10.0 * (y < 12)"}
+    # constraints read the largest k: 200 in rows 1-2 is refused as a constant 200 would be
+    for r in data["reactions"]:
+        r["k"] = "200.0 * (y < 12)"
+    with pytest.raises(PolicyError, match=r"c_d dt = k m dt / V_e = 1\.13\d* > 1 at its largest \(k = 200"):
+        from_scenario(base.from_dict(data))
+    # switches: 1 - exp(-k(t) dt) per step, largest value reported
+    box = box_scenario(species=[{"name": "A", "motion": "m"}], reactions=[("A -> 0", "3 * (t >= 0.5)")])
+    (s,) = from_scenario(box, constraints=RobotConstraints()).switches
+    assert s.k == 3.0 and s.probability == pytest.approx(1 - math.exp(-0.03), rel=1e-12)
+    q = Expression.parse(s.probability_expression)
+    assert q(np.zeros((1, 2)), 0.2)[0] == 0.0 and q(np.zeros((1, 2)), 0.7)[0] == pytest.approx(s.probability)
