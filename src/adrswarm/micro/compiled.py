@@ -522,16 +522,21 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
                 x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
                 x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
             if inside and radius[s] > 0.0:
-                coefs, bounds = pair_coef, coef_max
                 if any_var and pair_var[s]:
                     q[0], q[1], q[2] = x0, x1, x2
                     encounter_coefficients(s, inv_2s2.shape[0], pair_start, pair_reac, pair_coef, uni, q, t_mid,
                                            stack, coef_here, max_here)
-                    coefs, bounds = coef_here, max_here
-                r_sel, j_sel, cum = encounters(
-                    s, d, x0, x1, x2, u, cum, r_sel, j_sel, sspc, spos, clo, inv_size, cshape, nb_start, nb_list,
-                    pair_start, pair_reac, coefs, bounds, inv_2s2, radius, lower, upper, kind_lo, any_periodic,
-                )
+                    r_sel, j_sel, cum = encounters(
+                        s, d, x0, x1, x2, u, cum, r_sel, j_sel, sspc, spos, clo, inv_size, cshape, nb_start, nb_list,
+                        pair_start, pair_reac, coef_here, max_here, inv_2s2, radius, lower, upper, kind_lo,
+                        any_periodic,
+                    )
+                else:
+                    r_sel, j_sel, cum = encounters(
+                        s, d, x0, x1, x2, u, cum, r_sel, j_sel, sspc, spos, clo, inv_size, cshape, nb_start, nb_list,
+                        pair_start, pair_reac, pair_coef, coef_max, inv_2s2, radius, lower, upper, kind_lo,
+                        any_periodic,
+                    )
             if not inside:
                 status[i] = LEFT
             else:
