@@ -10,9 +10,11 @@ __all__ = ["coarse_step_problem"]
 
 
 def coarse_step_problem(scenario, r: int, coef: float, shortcut: bool, lead: str = "one reactant at distance 0 "
-                        "gives", width: str = "sigma") -> str:
-    """The message refusing reaction r, whose probability factor for one candidate is coef > 1."""
+                        "gives", width: str = "sigma", variable: bool = False) -> str:
+    """The message refusing reaction r, whose probability factor for one candidate is coef > 1
+    (``variable``: k is an expression, and coef is at its largest k)."""
     eq = scenario.reactions[r].reaction.equation
+    eq += f", at its largest k = {scenario.network.k[r]:.6g}" if variable else ""
     if shortcut:
         return (f"reactions[{r}] ({eq!r}): {lead} P = k m dt / (2 pi {width}^2)^(d/2) = {coef:.3g} > 1; the "
                 "step is too coarse: reduce time.dt")

@@ -25,6 +25,7 @@ from scipy.special import gammainc
 from adrswarm.micro.limits import coarse_step_problem
 from adrswarm.numerics import PERIODIC, ball_volume, boundary_codes
 from adrswarm.options.micro import MicroOptions
+from adrswarm.rates import RatePrograms, rate_programs
 from adrswarm.scenario import ScenarioError
 
 if TYPE_CHECKING:
@@ -59,6 +60,11 @@ class Plan:
     Outcomes per reaction: ``new_mobile``, ``new_static`` int64 [n_r] (-1: consumed) and created
     products in CSR ``created_start`` [n_r + 1], ``created``; ``static_of`` int64 [n_r] the
     stationary reactant (-1 if none) and ``k`` float64 [n_r] the rate constants.
+    Rates that depend on position and time: ``rates`` (their programs; ``k`` holds their
+    largest values), ``uni_var`` bool [n_s] (the species' switch probabilities are computed per
+    element and step; its ``uni_p`` entries are unused), ``pair_var`` bool [n_s] (the robot
+    species' ``pair_coef`` entries are per unit k; ``coef_max`` holds the bound from the
+    largest k, checked like a constant k).
     """
 
     dim: int
@@ -90,6 +96,9 @@ class Plan:
     created: np.ndarray
     static_of: np.ndarray
     k: np.ndarray
+    rates: RatePrograms
+    uni_var: np.ndarray
+    pair_var: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
     kind_lo: np.ndarray
@@ -176,6 +185,13 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
             )
             continue
         new_a, rest = _outcome(a, products, mobile)
+        if b >= 0 and mobile[b] and net.variable[r]:
+            problems.append(
+                f"reactions[{r}] ({eq!r}) between two robots has a k that depends on position or time "
+                f"({scenario.reactions[r].k!r}); the micro model supports only constant k for robot-robot "
+                "reactions: give a number"
+            )
+            continue
         if b >= 0 and mobile[b]:
             new_partner[r], rest = _outcome(b, rest, mobile)
             new_mobile[r] = new_a
@@ -200,6 +216,11 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
                 )
         created[r] = rest
 
+    var = net.variable  # k of these depends on position or time; net.k holds the largest values
+    uni_var = np.array([any(var[r] for r in uni[s]) for s in range(n_s)], dtype=np.bool_)
+    pair_var = np.zeros(n_s, dtype=np.bool_)
+    for (a, _b), rs in pairs.items():
+        pair_var[a] |= any(var[r] for r in rs)
     uni_start = np.zeros(n_s + 1, dtype=np.int64)
     uni_reac, uni_p = [], []
     for s in range(n_s):
@@ -213,6 +234,7 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
     shortcut = options.encounter == "shortcut"
     radius = np.zeros(n_s)
     coef = np.zeros(n_r)
+    per_k = np.zeros(n_r)  # coef per unit k
     r_e_used = []
     for (a, _b), rs in sorted(pairs.items()):
         if shortcut:
@@ -236,9 +258,10 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
             norm = 1.0 / ball_volume(r_e, d)
             r_e_used.append(r_e)
         for r in rs:
-            coef[r] = net.k[r] * m * dt * norm
+            per_k[r] = m * dt * norm
+            coef[r] = net.k[r] * per_k[r]
             if coef[r] > 1.0:
-                problems.append(coarse_step_problem(scenario, r, coef[r], shortcut))
+                problems.append(coarse_step_problem(scenario, r, coef[r], shortcut, variable=bool(var[r])))
     pair_start = np.zeros(n_s * n_s + 1, dtype=np.int64)
     pair_reac = []
     for key in range(n_s * n_s):
@@ -249,6 +272,8 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
     coef_max = np.zeros(n_s)
     for (a, _b), rs in pairs.items():
         coef_max[a] = max(coef_max[a], float(sum(coef[r] for r in rs)))
+    # a variable rate's coefficient per unit k: the kernel multiplies by k where the robot is
+    unit = np.where(var, per_k, coef)
 
     from adrswarm.micro.interactions import plan_pairs  # it reads this module's messages
 
@@ -290,7 +315,7 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
         uni_p=np.array(uni_p, dtype=np.float64),
         pair_start=pair_start,
         pair_reac=pair_reac,
-        pair_coef=coef[pair_reac] if len(pair_reac) else np.zeros(0),
+        pair_coef=unit[pair_reac] if len(pair_reac) else np.zeros(0),
         coef_max=coef_max,
         new_mobile=new_mobile,
         new_static=new_static,
@@ -298,6 +323,9 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
         created=np.array(flat_created, dtype=np.int64),
         static_of=np.where(net.order == 2, net.reactants[:, 1], -1).astype(np.int64),
         k=net.k.astype(np.float64),
+        rates=rate_programs(net),
+        uni_var=uni_var,
+        pair_var=pair_var,
         lower=np.asarray(scenario.domain.lower, dtype=np.float64),
         upper=np.asarray(scenario.domain.upper, dtype=np.float64),
         kind_lo=kind_lo,
