@@ -13,7 +13,7 @@ from cf_units import Unit
 __all__ = ["cf_problems", "udunits_problem"]
 
 SPATIAL_AXES = {"x": "X", "y": "Y", "z": "Z"}
-LABEL_COORDS = {"species"}  # string labels: no units
+LABEL_COORDS = {"species", "axis"}  # string labels: no units
 
 
 def udunits_problem(units) -> str | None:

@@ -32,11 +32,13 @@ log = logging.getLogger(__name__)
 @click.option("--resume", is_flag=True, help="Micro model: continue from OUT.ckpt.npz if it exists.")
 @click.option("--policy", "policy_file", type=click.Path(exists=True, dir_okay=False), default=None,
               help="Run the robots under this control policy (JSON from 'adrswarm policy').")
+@click.option("--track", type=click.IntRange(min=0), default=None,
+              help="Micro model: record the positions and species of N robots (chosen by the seed) at every output.")
 @click.option("--allow-large", is_flag=True,
               help="Run even when the memory or step estimate exceeds this machine (refused by default).")
 @common_options
 def run_cmd(scenario, model, out, seed, param, options, overwrite, progress, checkpoint_every, resume, policy_file,
-            allow_large):
+            track, allow_large):
     """Run MODEL on SCENARIO (a TOML file or a built-in name such as 'pollination').
 
     Ctrl-C during a micro run saves the outputs so far to OUT (marked complete = 0) and the
@@ -54,6 +56,8 @@ def run_cmd(scenario, model, out, seed, param, options, overwrite, progress, che
     checkpoint = out.with_name(out.name + ".ckpt.npz")
     if model != "micro" and (checkpoint_every is not None or resume):
         raise click.UsageError("--checkpoint-every and --resume apply to --model micro only")
+    if model != "micro" and track is not None:
+        raise click.UsageError("--track applies to --model micro only")
     # --resume may replace the output of the run it finishes.
     check_outputs(out, record_path, overwrite=overwrite or resume)
     if model == "micro":
@@ -64,6 +68,8 @@ def run_cmd(scenario, model, out, seed, param, options, overwrite, progress, che
 
         sc = apply_policy(sc, load_policy(policy_file))
     opts = parse_assignments(options, "--option")
+    if track is not None:
+        opts["track"] = track
     progress = progress_enabled(progress)
     # The checkpoint path is always given to the micro model so that Ctrl-C leaves a state to
     # --resume from.

@@ -31,6 +31,7 @@ from numba.core.errors import NumbaPerformanceWarning
 
 from adrswarm._jit import get_threads, set_threads
 from adrswarm.micro import compiled as K
+from adrswarm.micro import tracks
 from adrswarm.micro.plan import Plan, make_plan
 from adrswarm.micro.random import seed_key
 from adrswarm.micro.state import (
@@ -198,9 +199,21 @@ def _thread_problems(options: MicroOptions) -> list[str]:
     return []
 
 
+def _n_robots(scenario) -> int:
+    counts = scenario.initial_counts().reshape(len(scenario.species), -1)
+    return int(counts[[s.mobile for s in scenario.species]].sum())
+
+
+def _option_problems(scenario, options: MicroOptions) -> list[str]:
+    problems = _thread_problems(options)
+    if options.track:
+        problems += tracks.track_problems(options.track, _n_robots(scenario))
+    return problems
+
+
 def check(scenario, options: MicroOptions) -> list[str]:
     """Every reason the micro model cannot run ``scenario`` with ``options`` (empty: it can)."""
-    problems = _thread_problems(options)
+    problems = _option_problems(scenario, options)
     try:
         make_plan(scenario, options)
     except ScenarioError as exc:
@@ -227,14 +240,15 @@ def run(
     Extra Result content: ``left(time, species)`` the mass of the elements that left through open
     sides by each output time, ``count_left`` their number (they are frozen there and no longer
     interact; ``mass`` and ``count`` cover the elements inside); attrs
-    ``captured_gaussian_fraction``, ``conflicts``, ``conflict_rule``.
+    ``captured_gaussian_fraction``, ``conflicts``, ``conflict_rule``; with the option ``track``,
+    the tracks of :mod:`adrswarm.micro.tracks` (``positions``, ``robot_species``).
     """
     if checkpoint_every is not None and (checkpoint is None or int(checkpoint_every) < 1):
         raise ValueError(f"checkpoint_every must be a positive number of steps with a checkpoint path, got "
                          f"{checkpoint_every!r} (checkpoint={checkpoint!r})")
     if resume and checkpoint is None:
         raise ValueError("resume=True needs a checkpoint path")
-    problems = _thread_problems(options)
+    problems = _option_problems(scenario, options)
     if problems:
         raise ScenarioError(problems)
     plan = make_plan(scenario, options)  # every scenario problem is reported before any work
@@ -242,7 +256,7 @@ def run(
     out_steps = np.rint(times / scenario.time.dt).astype(np.int64)
     n_steps = scenario.time.n_steps
 
-    state, out_counts, out_left = None, [], []
+    state, out_counts, out_left, out_pos, out_spc = None, [], [], [], []
     if resume and Path(checkpoint).exists():
         state, saved, meta = load_checkpoint(checkpoint)
         seed = meta.get("seed") if seed is None else seed
@@ -251,23 +265,33 @@ def run(
                           out_steps=out_steps)
         log.info("resuming from checkpoint %s at step %d of %d", checkpoint, state.step, int(out_steps[-1]))
         out_counts, out_left = list(saved["counts"]), list(saved["left"])
+        out_pos, out_spc = list(saved.get("track_pos", [])), list(saved.get("track_spc", []))
     seed = secrets.randbits(63) if seed is None else int(seed)
     meta = {"scenario_hash": scenario.hash, "options": options.model_dump(), "seed": seed}
     sim = Simulation(scenario, options, seed, state, plan=plan)
     state = sim.state
     n_s, n_cells = sim.plan.n_species, scenario.grid.n_cells
     per_call = max(1, _ROBOT_STEPS_PER_CALL // max(1, len(state.pos)))
+    tracked = tracks.chosen_robots(len(state.pos), options.track or 0, seed)
 
     def bin_now():
         counts, left = sim.bin()
         out_counts.append(counts)
         out_left.append(left)
+        if len(tracked):
+            where, species = tracks.snapshot(state.pos, state.spc, state.status, tracked)
+            out_pos.append(where)
+            out_spc.append(species)
 
     def outputs():
-        return {"counts": np.array(out_counts).reshape(-1, n_s, n_cells), "left": np.array(out_left).reshape(-1, n_s)}
+        out = {"counts": np.array(out_counts).reshape(-1, n_s, n_cells), "left": np.array(out_left).reshape(-1, n_s)}
+        if len(tracked):
+            out["track_pos"] = np.array(out_pos).reshape(-1, len(tracked), scenario.dim)
+            out["track_spc"] = np.array(out_spc, dtype=np.int8).reshape(-1, len(tracked))
+        return out
 
     def result(wall):
-        return _make(scenario, sim.plan, options, seed, times[: len(out_counts)], outputs(), state, wall)
+        return _make(scenario, sim.plan, options, seed, times[: len(out_counts)], outputs(), state, wall, tracked)
 
     threads_before = get_threads()
     if options.threads is not None:
@@ -307,7 +331,7 @@ def run(
 
 
 
-def _make(scenario, plan: Plan, options, seed, times, outputs, state, wall) -> xr.Dataset:
+def _make(scenario, plan: Plan, options, seed, times, outputs, state, wall, tracked) -> xr.Dataset:
     counts = outputs["counts"]
     n_t, n_s = counts.shape[0], plan.n_species
     m, vc = plan.mass, scenario.grid.cell_volume
@@ -328,7 +352,9 @@ def _make(scenario, plan: Plan, options, seed, times, outputs, state, wall) -> x
         options=options.model_dump(),
         seed=seed,
         wall_time=wall,
-        extra_vars={"left": left_variable(outputs["left"] * m), "count_left": count_left},
+        extra_vars={"left": left_variable(outputs["left"] * m), "count_left": count_left,
+                    **(tracks.track_variables(scenario, tracked, outputs["track_pos"], outputs["track_spc"])
+                       if len(tracked) else {})},
         attrs={
             "captured_gaussian_fraction": float(plan.captured),
             "encounter": options.encounter,

@@ -222,9 +222,13 @@ def verify_checkpoint(path, state: MicroState, outputs: dict, meta: dict, *, exp
         if array.dtype != _DTYPES[field]:
             refuse(f"array {field} has dtype {array.dtype}, this run needs {np.dtype(_DTYPES[field])}")
     taken = int(np.sum(out_steps <= state.step))
-    for name, shape in (("counts", (taken, n_s, n_cells)), ("left", (taken, n_s))):
+    expected = {"counts": (taken, n_s, n_cells), "left": (taken, n_s)}
+    n_track = int(expect.get("options", {}).get("track") or 0)
+    if n_track:
+        expected.update({"track_pos": (taken, n_track, d), "track_spc": (taken, n_track)})
+    for name, shape in expected.items():
         got = outputs.get(name)
-        if got is None or got.shape != shape or got.dtype.kind not in "iu":
+        if got is None or got.shape != shape or got.dtype.kind not in ("f" if name == "track_pos" else "iu"):
             refuse(f"outputs {name} {'missing' if got is None else f'of shape {got.shape}'}: at step "
                    f"{state.step} this run has taken {taken} outputs, shape {shape}")
     def codes_ok(codes, want_mobile: bool) -> bool:

@@ -8,7 +8,10 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from adrswarm.options.types import Real, Whole
 
-__all__ = ["MicroOptions"]
+__all__ = ["MicroOptions", "MAX_TRACK"]
+
+#: Most robots a run may track (``track``): the tracks take 8 d + 1 bytes per robot and output.
+MAX_TRACK = 10_000
 
 
 class MicroOptions(BaseModel):
@@ -23,6 +26,9 @@ class MicroOptions(BaseModel):
         own sigma = sqrt(2 D dt).
     threads : int or None, numba threads; None uses all cores. Results do not depend on it.
     chunk : int, robots per parallel work item (a tuning knob; results do not depend on it).
+    track : int or None, robots whose positions and species are recorded at every output time
+        (``positions(time, robot, axis)``, ``robot_species(time, robot)``), chosen by the seed;
+        None or 0 records none. At most :data:`MAX_TRACK` and the scenario's number of robots.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -32,3 +38,4 @@ class MicroOptions(BaseModel):
     r_e: Real | None = Field(None, gt=0)
     threads: Whole | None = Field(None, ge=1)
     chunk: Whole = Field(4096, ge=1)
+    track: Whole | None = Field(None, ge=0, le=MAX_TRACK)
