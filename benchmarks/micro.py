@@ -17,9 +17,13 @@ Prints a table and writes JSON (``--json``). Figures:
   constant one measured in the same run (rounds interleaved, the fastest round of each kept, so
   other jobs on the machine bias all alike); and the first run of a field scenario in a fresh
   process after a constant one (the kernel is compiled once for every field: no recompilation).
+* robot tracks: a whole ``simulate`` run with ``track = MAX_TRACK`` (10 000 robots) against the
+  same run untracked, outputs every 5 steps (the tracks are gathered at every output), as wall
+  and CPU seconds and their ratio (rounds interleaved, the fastest of each kept).
 
-Usage: ``python benchmarks/micro.py [--quick] [--fields] [--json out.json]`` (``--fields``: only the
-JIT warm-up and the velocity fields, at 1e6 robots unless ``--quick``).
+Usage: ``python benchmarks/micro.py [--quick] [--fields] [--tracks] [--json out.json]``
+(``--fields``: only the JIT warm-up and the velocity fields, at 1e6 robots unless ``--quick``;
+``--tracks``: only the tracks, at 1e5 robots, 1e6 without ``--quick``).
 """
 
 from __future__ import annotations
@@ -111,6 +115,30 @@ def time_fields(n_robots: int, threads: int, rounds: int = 5, steps: int = 10) -
     return best
 
 
+def time_tracks(n_robots: int, rounds: int = 3, steps: int = 100) -> dict:
+    """Wall and CPU s of a ``simulate`` run of ``steps`` steps (outputs every 5) with and without
+    ``track = MAX_TRACK``, the fastest of ``rounds`` interleaved rounds, and tracked / untracked."""
+    from adrswarm.options.micro import MAX_TRACK
+    from adrswarm.simulate import simulate
+
+    sc = scenario(n_robots, ROW_HIVE, steps * 0.002).replace(
+        time={"dt": 0.002, "t_end": steps * 0.002, "output_every": 5 * 0.002})
+    track = min(MAX_TRACK, n_robots)
+    cases = {"untracked": {}, "tracked": {"track": track}}
+    for options in cases.values():
+        simulate(sc.replace(time={"dt": 0.002, "t_end": 0.002}), model="micro", seed=1, **options)  # compile
+    best = {name: {"wall_s": math.inf, "cpu_s": math.inf} for name in cases}
+    for _ in range(rounds):
+        for name, options in cases.items():
+            wall0, cpu0 = time.perf_counter(), time.process_time()
+            r = simulate(sc, model="micro", seed=1, **options)
+            best[name]["wall_s"] = min(best[name]["wall_s"], time.perf_counter() - wall0)
+            best[name]["cpu_s"] = min(best[name]["cpu_s"], time.process_time() - cpu0)
+    return {"n": n_robots, "track": track, "outputs": int(r.sizes["time"]), "steps": steps, **best,
+            "wall_ratio": best["tracked"]["wall_s"] / best["untracked"]["wall_s"],
+            "cpu_ratio": best["tracked"]["cpu_s"] / best["untracked"]["cpu_s"]}
+
+
 def sampler_speed(n: int = 20_000_000) -> dict:
     """ns per N(0,1) draw: ziggurat vs Box-Muller, both over the counter-based splitmix stream."""
     from adrswarm._jit import jit
@@ -199,8 +227,16 @@ def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="N up to 1e5 and no 1e7 run")
     parser.add_argument("--fields", action="store_true", help="only the JIT warm-up and the velocity fields")
+    parser.add_argument("--tracks", action="store_true", help="only the cost of robot tracks")
     parser.add_argument("--json", help="write the figures to this file")
     args = parser.parse_args(argv)
+    if args.tracks:
+        report = {"load_average": os.getloadavg(), "tracks": time_tracks(100_000 if args.quick else 1_000_000)}
+        _print_tracks(report["tracks"])
+        if args.json:
+            with open(args.json, "w") as fh:
+                json.dump(report, fh, indent=2)
+        return report
     import numba
 
     cores = numba.config.NUMBA_NUM_THREADS
@@ -231,6 +267,7 @@ def main(argv=None) -> dict:
                   f"gap {gap['wall_ns']:7.1f} ({gap['cpu_ns']:6.1f}), flight {flight['wall_ns']:7.1f} "
                   f"({flight['cpu_ns']:6.1f})", flush=True)
 
+    report["tracks"] = time_tracks(100_000 if args.quick else 1_000_000)
     report["sampler_ns"] = sampler_speed()
     if not (args.quick or args.fields):
         small = _child(_MEMORY.format(here=here, n=1_000_000))
@@ -266,6 +303,7 @@ def _print_table(r: dict) -> None:
     for name, v in f["timing"].items():
         print(f"  {name:9s} {' '.join(FIELDS[name]):32s} {v['cpu_ns']:6.1f} / {v['wall_ns']:6.1f}  "
               f"{v['cpu_ratio']:.2f}x / {v['wall_ratio']:.2f}x")
+    _print_tracks(r["tracks"])
     z = r["sampler_ns"]
     print(f"normal sampler: ziggurat {z['ziggurat']:.2f} ns, Box-Muller {z['box_muller']:.2f} ns per draw (1 thread)")
     if "memory" in r:
@@ -273,6 +311,13 @@ def _print_table(r: dict) -> None:
         print(f"peak memory: {m['bytes_per_robot']:.1f} bytes per robot (RSS 1e6: {m['maxrss_1e6_kb'] / 1024:.0f} MB, "
               f"1e7: {m['maxrss_1e7_kb'] / 1024:.0f} MB); 1e7 robots x 100 steps: {m['run_1e7_100_steps_s']:.1f} s "
               f"(setup {m['setup_1e7_s']:.1f} s)")
+
+
+def _print_tracks(t: dict) -> None:
+    print(f"robot tracks: N={t['n']:,}, {t['steps']} steps, {t['outputs']} outputs: untracked "
+          f"{t['untracked']['wall_s']:.3f} s wall / {t['untracked']['cpu_s']:.3f} s cpu, track={t['track']:,} "
+          f"{t['tracked']['wall_s']:.3f} / {t['tracked']['cpu_s']:.3f} s: {t['wall_ratio']:.3f}x wall, "
+          f"{t['cpu_ratio']:.3f}x cpu")
 
 
 if __name__ == "__main__":
