@@ -134,9 +134,25 @@ def time_tracks(n_robots: int, rounds: int = 3, steps: int = 100) -> dict:
             r = simulate(sc, model="micro", seed=1, **options)
             best[name]["wall_s"] = min(best[name]["wall_s"], time.perf_counter() - wall0)
             best[name]["cpu_s"] = min(best[name]["cpu_s"], time.process_time() - cpu0)
+    # One gather of the tracks on its own, against one step of the same swarm (fastest of 20 each).
+    from adrswarm.micro.run import Simulation
+    from adrswarm.micro.tracks import chosen_robots, snapshot
+    from adrswarm.options import MicroOptions
+
+    sim = Simulation(sc, MicroOptions(), seed=1)
+    sim.advance(1)
+    ids = chosen_robots(n_robots, track, 1)
+    gather, step = math.inf, math.inf
+    for _ in range(20):
+        t0 = time.perf_counter()
+        snapshot(sim.state.pos, sim.state.spc, sim.state.status, ids)
+        t1 = time.perf_counter()
+        sim.advance(1)
+        gather, step = min(gather, t1 - t0), min(step, time.perf_counter() - t1)
     return {"n": n_robots, "track": track, "outputs": int(r.sizes["time"]), "steps": steps, **best,
             "wall_ratio": best["tracked"]["wall_s"] / best["untracked"]["wall_s"],
-            "cpu_ratio": best["tracked"]["cpu_s"] / best["untracked"]["cpu_s"]}
+            "cpu_ratio": best["tracked"]["cpu_s"] / best["untracked"]["cpu_s"],
+            "gather_ms": gather * 1e3, "step_ms": step * 1e3, "gather_per_step": gather / step}
 
 
 def sampler_speed(n: int = 20_000_000) -> dict:
@@ -317,7 +333,8 @@ def _print_tracks(t: dict) -> None:
     print(f"robot tracks: N={t['n']:,}, {t['steps']} steps, {t['outputs']} outputs: untracked "
           f"{t['untracked']['wall_s']:.3f} s wall / {t['untracked']['cpu_s']:.3f} s cpu, track={t['track']:,} "
           f"{t['tracked']['wall_s']:.3f} / {t['tracked']['cpu_s']:.3f} s: {t['wall_ratio']:.3f}x wall, "
-          f"{t['cpu_ratio']:.3f}x cpu")
+          f"{t['cpu_ratio']:.3f}x cpu; one gather of the tracks {t['gather_ms']:.2f} ms = "
+          f"{t['gather_per_step']:.4f} of one step ({t['step_ms']:.1f} ms)")
 
 
 if __name__ == "__main__":

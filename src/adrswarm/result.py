@@ -8,7 +8,14 @@ mass(time, species) : total mass per species [1]
 count(time, species) : number of elements, int64 [1] (micro model only)
 
 Models may add variables (``extra_vars``); each gets a ``long_name`` (from its name when the model
-gave none), but only the model states its units.
+gave none), but only the model states its units. The micro model's robot tracks (option
+``track``, :mod:`adrswarm.micro.tracks`) are such variables:
+
+positions(time, robot, axis) : tracked robots' positions [length], NaN once a robot was consumed
+    or left through an open side
+robot_species(time, robot) : int8 index into ``species``, -1 ("none") once gone; CF
+    ``flag_values`` / ``flag_meanings`` name every code
+robot : the tracked robots' indices in the run (int64); axis : "x", "y", "z" labels
 
 CF metadata
 -----------
