@@ -164,3 +164,19 @@ def test_more_tracks_than_robots_are_refused_with_the_range():
 def test_other_models_refuse_track(model):
     with pytest.raises(ScenarioError, match="track"):
         adrswarm.simulate(short_field(), model=model, track=5)
+
+
+def test_run_command_tracks(tmp_path):
+    from click.testing import CliRunner
+
+    from adrswarm.cli import main
+
+    out = tmp_path / "t.nc"
+    args = ["run", "pollination", "--model", "micro", "-p", "n_robots=300", "-p", "flowers_per_plant=25",
+            "-p", "t_end=0.2", "--seed", "4", "--track", "7", "-o", str(out)]
+    res = CliRunner().invoke(main, args)
+    assert res.exit_code == 0, res.output
+    r = adrswarm.load_result(out)
+    assert r["positions"].shape == (r.sizes["time"], 7, 2) and cf_problems(r) == []
+    bad = CliRunner().invoke(main, args[:-4] + ["--track", "301", "-o", str(tmp_path / "u.nc")])
+    assert bad.exit_code == 1 and "option track must be in [0, 300]" in bad.output
