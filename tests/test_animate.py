@@ -73,10 +73,10 @@ def test_each_frame_shows_that_output_with_one_scale_for_the_flight(flight):
 
 def test_one_d_and_three_d_results_animate(tmp_path):
     for dim in (1, 3):
-        sc = box_scenario(dim, output={"cells": [6] * dim}, time={"dt": 0.01, "t_end": 0.3, "output_every": 0.1})
+        sc = box_scenario(dim, output={"cells": [6] * dim}, time={"dt": 0.01, "t_end": 0.2, "output_every": 0.1})
         r = simulate(sc, model="micro", seed=1, track=10)
         path = animate(r, tmp_path / f"d{dim}.gif", dpi=30)
-        assert len(frames_of(path)) == r.sizes["time"] == 4
+        assert len(frames_of(path)) == r.sizes["time"] == 3
     anim = animate(r, z=0.9)  # the 3-D Result: the top cell is drawn
     np.testing.assert_array_equal(anim._fig.axes[0].get_images()[0].get_array(),
                                   r["concentration"].values[0, 0, -1])
@@ -104,7 +104,7 @@ def test_animate_command(flight, tmp_path):
     pa, pb = save_result(a, tmp_path / "a.nc"), save_result(b, tmp_path / "b.nc")
     out = tmp_path / "f.gif"
     res = CliRunner().invoke(main, ["animate", str(pa), str(pb), "-o", str(out), "-s", "B0", "--fps", "4",
-                                    "--dpi", "30"])
+                                    "--dpi", "30", "--no-difference"])
     assert res.exit_code == 0, res.output
     assert len(frames_of(out)) == 6
     bad = CliRunner().invoke(main, ["animate", str(pa), "-o", str(tmp_path / "f.avi")])

@@ -10,8 +10,10 @@ show the (y, x) slice through the middle z cell (or the cell holding ``z``) with
 projected onto it; 1-D Results are lines over x with the robots as ticks along the bottom.
 
 The figure is built once and each frame only updates artists (image data, line data, scatter
-offsets and colours, the time label); matplotlib's ``animation`` writes it: GIF through Pillow
-(always available), MP4 through ffmpeg when it is installed. Files are written atomically.
+offsets and colours, the time label). A GIF (Pillow, always available) is rendered by blitting:
+axes, ticks and colour bars are drawn once and each frame redraws only those artists; an MP4 is
+written by matplotlib's ``animation`` through ffmpeg, when it is installed. Without a file,
+:func:`animate` returns the ``FuncAnimation``. Files are written atomically.
 """
 
 from __future__ import annotations
@@ -156,23 +158,32 @@ def animate(
     names = _species(results, species)
     frames = [flight_frames(r, names, z) for r in results]
     dim = results[0]["concentration"].ndim - 2
-    anim = _build(results, labels, names, frames, difference, z, dim, fps, cmap)
+    fig, draw = _build(results, labels, names, frames, difference, z, dim, cmap)
     if path is None:
-        return anim
+        return _animation(fig, draw, len(times), fps)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with progress_bar(progress, len(times), "animate", unit="frame") as bar, atomic_path(path) as tmp:
-        side = tmp.with_name(tmp.name + path.suffix)  # the writers pick the format by the suffix
-        try:
-            anim.save(side, writer=writer, dpi=dpi, progress_callback=lambda i, n: bar.update(1))
-            os.replace(side, tmp)
-        finally:
-            side.unlink(missing_ok=True)
+        if path.suffix.lower() == ".gif":
+            _write_gif(fig, draw, len(times), tmp, fps, dpi, bar)
+        else:
+            side = tmp.with_name(tmp.name + path.suffix)  # ffmpeg picks the container by the suffix
+            try:
+                _animation(fig, draw, len(times), fps).save(side, writer=writer, dpi=dpi,
+                                                              progress_callback=lambda i, n: bar.update(1))
+                os.replace(side, tmp)
+            finally:
+                side.unlink(missing_ok=True)
     log.info("wrote %s (%d frames)", path, len(times))
     return path
 
 
-def _build(results, labels, names, frames, difference, z, dim, fps, cmap) -> animation.FuncAnimation:
+def _animation(fig: Figure, draw, n_frames: int, fps: float) -> animation.FuncAnimation:
+    return animation.FuncAnimation(fig, draw, frames=n_frames, interval=1000.0 / fps, blit=False, repeat=False)
+
+
+def _build(results, labels, names, frames, difference, z, dim, cmap) -> tuple[Figure, object]:
+    """The figure of the first frame and ``draw(t)``, which sets it to output ``t``."""
     ref = results[0]
     n_rows, n_cols = len(names), len(results) + bool(difference)
     unit_t, unit_c, unit_x = units(ref, "time"), units(ref, "concentration"), units(ref, "x")
@@ -201,7 +212,7 @@ def _build(results, labels, names, frames, difference, z, dim, fps, cmap) -> ani
                 ax.set_ylim(1.05 * lo, 1.05 * limit)
                 ax.set_xlabel(f"x [{unit_x}]")
                 ax.set_ylabel(f"{s} [{unit_c}]")
-                updaters.append(lambda t, line=line, data=data: line.set_ydata(data[t]))
+                updaters.append((line, lambda t, line=line, data=data: line.set_ydata(data[t])))
             else:
                 im = ax.imshow(data[0], origin="lower", extent=extent_of(ref), vmin=lo, vmax=limit,
                                cmap=DIVERGING if is_diff else cmap, interpolation="nearest")
@@ -210,7 +221,7 @@ def _build(results, labels, names, frames, difference, z, dim, fps, cmap) -> ani
                 if is_diff or j == len(results) - 1:
                     label = f"{s} difference [{unit_c}]" if is_diff else f"{s} [{unit_c}]"
                     fig.colorbar(im, ax=ax if is_diff else list(axes[i, : len(results)]), label=label, shrink=0.85)
-                updaters.append(lambda t, im=im, data=data: im.set_data(data[t]))
+                updaters.append((im, lambda t, im=im, data=data: im.set_data(data[t])))
             ax.set_title(f"{labels[0]} - {labels[1]}: {s}" if is_diff else f"{labels[j]}: {s}", fontsize=9)
             if not is_diff and tracked[j] is not None:
                 tracked[j].add_to(ax)
@@ -227,17 +238,44 @@ def _build(results, labels, names, frames, difference, z, dim, fps, cmap) -> ani
     times = ref["time"].values
     clock = fig.suptitle("")
 
-    def draw(t: int):
-        for update in updaters:
+    changing = [artist for artist, _ in updaters] + [a for r in robots for a in r.artists] + [clock]
+
+    def draw(t: int) -> list:
+        """Set every changing artist to output ``t``; returns them."""
+        for _, update in updaters:
             update(t)
         for r in robots:
             r.update(t)
         clock.set_text(f"{ref.attrs.get('scenario_name', '')}  t = {times[t]:.3g} {unit_t}{where}")
-        return []
+        return changing
 
     draw(0)
     # The layout is solved once, on the first frame; frames only change data, so it stays right
     # (solving it per frame was half the drawing time).
     fig.draw_without_rendering()
     fig.set_layout_engine("none")
-    return animation.FuncAnimation(fig, draw, frames=len(times), interval=1000.0 / fps, blit=False, repeat=False)
+    return fig, draw
+
+
+def _write_gif(fig: Figure, draw, n_frames: int, path: Path, fps: float, dpi: int, bar) -> None:
+    """Render the frames by blitting on an Agg canvas and write them with Pillow (as matplotlib's
+    PillowWriter does): the axes, ticks and colour bars are drawn once, each frame only redraws
+    the artists ``draw`` changes."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from PIL import Image
+
+    canvas = FigureCanvasAgg(fig)
+    fig.set_dpi(dpi)
+    changing = draw(0)
+    for artist in changing:
+        artist.set_animated(True)  # left out of the full draw: the background holds the rest
+    canvas.draw()
+    background = canvas.copy_from_bbox(fig.bbox)
+    frames = []
+    for t in range(n_frames):
+        canvas.restore_region(background)
+        for artist in draw(t):
+            fig.draw_artist(artist)
+        frames.append(Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3].copy()))
+        bar.update(1)
+    frames[0].save(path, format="GIF", save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0)
