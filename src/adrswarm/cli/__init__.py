@@ -41,6 +41,12 @@ def _plot():
     return plot_cmd
 
 
+def _animate():
+    from adrswarm.cli.animate import animate_cmd
+
+    return animate_cmd
+
+
 def _reproduce():
     from adrswarm.cli.reproduce import reproduce_cmd
 
@@ -72,6 +78,7 @@ COMMANDS = {
     "info": (_info, "Print versions, threads and numba settings."),
     "compare": (_compare, "Compare two saved Results (eps per species and time)."),
     "plot": (_plot, "Plot a saved Result: fields and masses."),
+    "animate": (_animate, "Animate a saved Result (GIF or MP4), tracked robots on top."),
     "reproduce": (_reproduce, "Reproduce the paper's figures and tables."),
     "policy": (_policy, "Export the per-robot control policy of a scenario."),
     "sweep": (_sweep, "Sweep parameters with the macro model."),

@@ -1,28 +1,37 @@
-r"""Figures of saved Results (matplotlib): concentration fields and masses over time.
+r"""Concentration fields of saved Results, side by side, with an optional A - B column.
 
-Panels that are compared share one colour scale: in :func:`plot_fields` every panel of a row
-(the same species at the same time, one column per Result) uses the same limits, so a micro
-field and a macro field can be read against each other. Figures are built on
-``matplotlib.figure.Figure`` directly (no pyplot, no global backend change).
+Panels that are compared share one colour scale: every panel of a row (the same species at the
+same time, one column per Result) uses the same limits, so a micro field and a macro field can
+be read against each other. The difference column (two Results) is drawn with a diverging map
+whose limits are symmetric about zero. 2-D Results are images; 3-D Results are drawn as the
+(y, x) slice through the middle z cell or the cell holding a chosen ``z``; 1-D Results are lines
+over x, one per species, one row per time. Figures are built on ``matplotlib.figure.Figure``
+directly (no pyplot, no global backend change).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from pathlib import Path
 
 import numpy as np
 import xarray as xr
 from matplotlib.figure import Figure
 
-from adrswarm.atomic import atomic_path
 from adrswarm.metrics import time_index
+from adrswarm.plot.common import (
+    DIVERGING,
+    as_results,
+    extent_of,
+    field_at,
+    labels_for,
+    same_grid,
+    symmetric_limit,
+    units,
+    upper_limit,
+    z_index,
+)
 
-__all__ = ["plot_fields", "plot_masses", "plot_mass_bands", "save_figure", "panel_list"]
-
-
-def _label(ds: xr.Dataset, default: str) -> str:
-    return str(ds.attrs.get("label", ds.attrs.get("model", default)))
+__all__ = ["plot_fields", "panel_list", "plot_profiles"]
 
 
 def panel_list(species: Sequence[str], times: Sequence[float]) -> list[tuple[str, float]]:
@@ -30,13 +39,19 @@ def panel_list(species: Sequence[str], times: Sequence[float]) -> list[tuple[str
     return [(s, float(t)) for t in times for s in species]
 
 
-def _field(ds: xr.Dataset, species: str, time: float) -> np.ndarray:
-    names = list(ds["species"].values.astype(str))
-    if species not in names:
-        raise ValueError(f"species {species!r} not in the Result (it has {names})")
-    if ds["concentration"].ndim != 4:
-        raise ValueError("plot_fields draws 2-D fields only (concentration(time, species, y, x))")
-    return ds["concentration"].isel(time=time_index(ds, time)).sel(species=species).values
+def _checked(results, labels, difference: bool) -> tuple[list[xr.Dataset], list[str]]:
+    results = as_results(results)
+    if not results:
+        raise ValueError("plotting fields needs at least one Result")
+    labels = labels_for(results, labels)
+    if difference:
+        if len(results) != 2:
+            raise ValueError(f"the difference column needs exactly two Results, got {len(results)}")
+        same_grid(*results)
+    dims = {r["concentration"].ndim for r in results}
+    if len(dims) != 1:
+        raise ValueError("the Results have fields of different dimensions")
+    return results, labels
 
 
 def plot_fields(
@@ -47,135 +62,111 @@ def plot_fields(
     cmap: str = "viridis",
     shared: str = "row",
     title: str | None = None,
+    difference: bool = False,
+    z: float | None = None,
 ) -> Figure:
     """Concentration fields: one row per (species, time) panel, one column per Result.
 
-    results : Results on the same 2-D grid; panels : [(species, time [time]), ...];
+    results : Results on the same grid; panels : [(species, time [time]), ...];
     shared : "row" (one colour scale per row: the same species and time across Results) or
-    "all" (one scale for every panel). Returns the Figure.
+    "all" (one scale for every panel); difference : add a column A - B (two Results on one
+    grid); z : [length] the slice drawn from 3-D Results (default the middle cell).
+    1-D Results are drawn by :func:`plot_profiles` (the species of the panels, at their times).
+    Returns the Figure.
     """
-    if isinstance(results, xr.Dataset):
-        results = [results]
-    results = list(results)
-    if not results or not panels:
-        raise ValueError("plot_fields needs at least one Result and one (species, time) panel")
     if shared not in ("row", "all"):
         raise ValueError(f"shared must be 'row' or 'all', got {shared!r}")
-    labels = list(labels) if labels is not None else [_label(r, f"result {i}") for i, r in enumerate(results)]
-    if len(labels) != len(results):
-        raise ValueError(f"labels must have one entry per Result ({len(results)}), got {len(labels)}")
-    fields = [[_field(r, s, t) for r in results] for s, t in panels]
+    results, labels = _checked(results, labels, difference)
+    if not panels:
+        raise ValueError("plot_fields needs at least one (species, time) panel")
+    if results[0]["concentration"].ndim == 3:
+        species = list(dict.fromkeys(s for s, _ in panels))
+        times = list(dict.fromkeys(t for _, t in panels))
+        return plot_profiles(results, species, times, labels=labels, title=title, difference=difference)
+    fields = [[field_at(r, s, time_index(r, t), z) for r in results] for s, t in panels]
+    diffs = [row[0] - row[1] for row in fields] if difference else []
     ref = results[0]
-    x, y = ref["x"].values, ref["y"].values
-    dx = x[1] - x[0] if len(x) > 1 else 1.0
-    dy = y[1] - y[0] if len(y) > 1 else 1.0
-    extent = (x[0] - dx / 2, x[-1] + dx / 2, y[0] - dy / 2, y[-1] + dy / 2)
-    units_len = ref["x"].attrs.get("units", "")
-    units_c = ref["concentration"].attrs.get("units", "")
-    units_t = ref["time"].attrs.get("units", "")
-    n_rows, n_cols = len(panels), len(results)
+    extent = extent_of(ref)
+    units_len, units_c, units_t = units(ref, "x"), units(ref, "concentration"), units(ref, "time")
+    where = ""
+    if "z" in ref.coords:
+        where = f", z = {float(ref['z'].values[z_index(ref, z)]):g} {units(ref, 'z')}"
+    n_rows, n_cols = len(panels), len(results) + bool(difference)
     aspect = (extent[3] - extent[2]) / max(extent[1] - extent[0], 1e-12)
-    fig = Figure(figsize=(4.2 * n_cols + 1.0, (4.2 * aspect + 0.9) * n_rows + 0.4), layout="constrained")
-    axes = np.atleast_2d(fig.subplots(n_rows, n_cols, squeeze=False))
-    vmax_all = max(float(np.nanmax(f)) for row in fields for f in row)
+    fig = Figure(figsize=(4.2 * n_cols + 1.0 + 0.8 * bool(difference), (4.2 * aspect + 0.9) * n_rows + 0.4),
+                 layout="constrained")
+    axes = fig.subplots(n_rows, n_cols, squeeze=False)
+    vmax_all = upper_limit(f for row in fields for f in row)
+    dmax_all = symmetric_limit(diffs)
     for i, ((s, t), row) in enumerate(zip(panels, fields)):
-        vmax = vmax_all if shared == "all" else max(float(np.nanmax(f)) for f in row)
-        vmax = vmax if vmax > 0 else 1.0
+        vmax = vmax_all if shared == "all" else upper_limit(row)
         for j, f in enumerate(row):
-            ax = axes[i, j]
-            im = ax.imshow(
-                f,
-                origin="lower",
-                extent=extent,
-                vmin=0.0,
-                vmax=vmax,
-                cmap=cmap,
-                interpolation="nearest",
-            )
-            ax.set_title(f"{labels[j]}: {s}, t = {t:g} {units_t}", fontsize=9)
-            ax.set_xlabel(f"x [{units_len}]")
-            ax.set_ylabel(f"y [{units_len}]")
-        fig.colorbar(im, ax=list(axes[i, :]), label=f"{s} [{units_c}]", shrink=0.9)
+            im = _image(axes[i, j], f, extent, 0.0, vmax, cmap)
+            axes[i, j].set_title(f"{labels[j]}: {s}, t = {t:g} {units_t}{where}", fontsize=9)
+        fig.colorbar(im, ax=list(axes[i, : len(results)]), label=f"{s} [{units_c}]", shrink=0.9)
+        if difference:
+            dmax = dmax_all if shared == "all" else symmetric_limit([diffs[i]])
+            ax = axes[i, -1]
+            im = _image(ax, diffs[i], extent, -dmax, dmax, DIVERGING)
+            ax.set_title(f"{labels[0]} - {labels[1]}: {s}, t = {t:g} {units_t}", fontsize=9)
+            fig.colorbar(im, ax=ax, label=f"difference [{units_c}]", shrink=0.9)
+    for ax in axes.ravel():
+        ax.set_xlabel(f"x [{units_len}]")
+        ax.set_ylabel(f"y [{units_len}]")
     if title:
         fig.suptitle(title)
     return fig
 
 
-def plot_masses(
+def _image(ax, field: np.ndarray, extent, vmin: float, vmax: float, cmap: str):
+    return ax.imshow(field, origin="lower", extent=extent, vmin=vmin, vmax=vmax, cmap=cmap, interpolation="nearest")
+
+
+def plot_profiles(
     results: Sequence[xr.Dataset] | xr.Dataset,
-    species: Sequence[str] | None = None,
+    species: Sequence[str],
+    times: Sequence[float],
     *,
     labels: Sequence[str] | None = None,
     title: str | None = None,
+    difference: bool = False,
 ) -> Figure:
-    """Total mass of each species against time, one line style per Result."""
-    if isinstance(results, xr.Dataset):
-        results = [results]
-    results = list(results)
-    labels = list(labels) if labels is not None else [_label(r, f"result {i}") for i, r in enumerate(results)]
-    names = list(species) if species is not None else list(results[0]["species"].values.astype(str))
-    fig = Figure(figsize=(7.0, 4.5), layout="constrained")
-    ax = fig.subplots()
-    styles = ["-", "--", ":", "-."]
-    colours = {s: f"C{i % 10}" for i, s in enumerate(names)}
-    for j, r in enumerate(results):
-        for s in names:
-            ax.plot(
-                r["time"].values,
-                r["mass"].sel(species=s).values,
-                styles[j % len(styles)],
-                color=colours[s],
-                label=f"{s} ({labels[j]})" if len(results) > 1 else s,
-            )
-    ax.set_xlabel(f"time [{results[0]['time'].attrs.get('units', '')}]")
-    ax.set_ylabel(f"mass [{results[0]['mass'].attrs.get('units', 'mass')}]")
-    ax.legend(fontsize=8, ncol=2)
+    """1-D fields: one row per time, one column per Result (and A - B), a line per species over x.
+
+    Every panel of a Result column shares the y range of its row, so the lines compare directly.
+    """
+    results, labels = _checked(results, labels, difference)
+    ref = results[0]
+    if ref["concentration"].ndim != 3:
+        raise ValueError("plot_profiles draws 1-D fields (concentration(time, species, x))")
+    if not species or not times:
+        raise ValueError("plot_profiles needs at least one species and one time")
+    x = ref["x"].values
+    n_rows, n_cols = len(times), len(results) + bool(difference)
+    fig = Figure(figsize=(4.6 * n_cols + 0.6, 3.0 * n_rows + 0.6), layout="constrained")
+    axes = fig.subplots(n_rows, n_cols, squeeze=False)
+    units_len, units_c, units_t = units(ref, "x"), units(ref, "concentration"), units(ref, "time")
+    for i, t in enumerate(times):
+        lines = [{s: field_at(r, s, time_index(r, t)) for s in species} for r in results]
+        top = upper_limit(v for per in lines for v in per.values())
+        for j, per in enumerate(lines):
+            for k, s in enumerate(species):
+                axes[i, j].plot(x, per[s], color=f"C{k % 10}", label=s)
+            axes[i, j].set_ylim(0.0, 1.05 * top)
+            axes[i, j].set_title(f"{labels[j]}, t = {t:g} {units_t}", fontsize=9)
+            axes[i, j].set_ylabel(f"concentration [{units_c}]")
+        if difference:
+            ax = axes[i, -1]
+            for k, s in enumerate(species):
+                ax.plot(x, lines[0][s] - lines[1][s], color=f"C{k % 10}", label=s)
+            limit = symmetric_limit([lines[0][s] - lines[1][s] for s in species])
+            ax.set_ylim(-1.05 * limit, 1.05 * limit)
+            ax.axhline(0.0, color="0.6", linewidth=0.8)
+            ax.set_title(f"{labels[0]} - {labels[1]}, t = {t:g} {units_t}", fontsize=9)
+            ax.set_ylabel(f"difference [{units_c}]")
+        axes[i, 0].legend(fontsize=7)
+    for ax in axes.ravel():
+        ax.set_xlabel(f"x [{units_len}]")
     if title:
-        ax.set_title(title)
+        fig.suptitle(title)
     return fig
-
-
-def plot_mass_bands(
-    ensemble: Sequence[xr.Dataset],
-    species: Sequence[str],
-    *,
-    reference: xr.Dataset | None = None,
-    reference_label: str = "macro",
-    title: str | None = None,
-) -> Figure:
-    """Ensemble mean +- one standard deviation (band) of each species' mass over time, with an
-    optional deterministic ``reference`` Result drawn as a dashed line."""
-    if len(ensemble) < 2:
-        raise ValueError(f"an ensemble needs at least 2 Results, got {len(ensemble)}")
-    times = ensemble[0]["time"].values
-    fig = Figure(figsize=(7.0, 4.5), layout="constrained")
-    ax = fig.subplots()
-    for i, s in enumerate(species):
-        m = np.stack([r["mass"].sel(species=s).values for r in ensemble])
-        mean, std = m.mean(axis=0), m.std(axis=0, ddof=1)
-        c = f"C{i % 10}"
-        ax.fill_between(times, mean - std, mean + std, color=c, alpha=0.3, linewidth=0)
-        ax.plot(times, mean, color=c, label=f"{s}: micro mean +- sd ({len(ensemble)} seeds)")
-        if reference is not None:
-            ax.plot(
-                reference["time"].values,
-                reference["mass"].sel(species=s).values,
-                "--",
-                color=c,
-                label=f"{s}: {reference_label}",
-            )
-    ax.set_xlabel(f"time [{ensemble[0]['time'].attrs.get('units', '')}]")
-    ax.set_ylabel("mass")
-    ax.legend(fontsize=7)
-    if title:
-        ax.set_title(title)
-    return fig
-
-
-def save_figure(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
-    """Write ``fig`` as PNG (parent folders created), atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=dpi, format=path.suffix.lstrip(".") or "png")
-    return path
