@@ -29,6 +29,7 @@ from pathlib import Path
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from adrswarm.atomic import write_text
+from adrswarm.info import Summarised
 from adrswarm.network import Reaction
 from adrswarm.numerics import ball_volume, max_speed, min_sensing_radius
 from adrswarm.scenario import Scenario, ScenarioError
@@ -144,7 +145,7 @@ class SwitchPolicy(_Model):
     probability: float = Field(ge=0, le=1)
 
 
-class Policy(_Model):
+class Policy(Summarised, _Model):
     """The control policy broadcast to the swarm; ``dt`` [time] is the step the probabilities
     are per. ``mass`` is the element mass m the decision probabilities were computed with."""
 
@@ -168,7 +169,8 @@ class Policy(_Model):
 
     def summary(self) -> str:
         L, T = self.units.get("length", ""), self.units.get("time", "")
-        lines = [f"policy for {self.scenario!r} (dt = {self.dt:g} {T}, m = {self.mass:.6g})"]
+        counts = f"{len(self.tasks)} tasks, {len(self.encounters)} encounters, {len(self.switches)} switches"
+        lines = [f"policy for {self.scenario!r} (dt = {self.dt:g} {T}, m = {self.mass:.6g}): {counts}"]
         for t in self.tasks:
             lines.append(
                 f"  task {t.species}: v = {list(t.velocity)}, D_act = {t.D_act:.6g} {L}^2/{T}, "

@@ -28,6 +28,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from adrswarm.atomic import write_text
 from adrswarm.expression import ExpressionError
 from adrswarm.geometry import AXES, Grid, in_disc, in_rectangle
+from adrswarm.info import Summarised
 from adrswarm.motion import VelocityField
 from adrswarm.network import CompiledNetwork, NetworkError, Reaction, compile_network
 from adrswarm.options import ModelOptions
@@ -276,7 +277,7 @@ class Units(_Model):
 
 
 # --------------------------------------------------------------------------- the scenario
-class Scenario(_Model):
+class Scenario(Summarised, _Model):
     """A complete, validated swarm description; see the module docstring."""
 
     name: str = "scenario"
@@ -439,12 +440,14 @@ class Scenario(_Model):
         return counts.reshape(exact.shape)
 
     def summary(self) -> str:
+        """A few lines for people (``adrswarm validate``, the repr): domain, species, robots, time."""
+        robots = f"{self.population.n_robots} robots" if self.population.n_robots is not None else "robots by mass"
         lines = [
             f"scenario {self.name!r}: {self.dim}-D box {list(self.domain.lower)} .. "
             f"{list(self.domain.upper)} [{self.units.length}]",
             f"  species: {', '.join(self.species_names)} (mobile: {', '.join(self.mobile_species)})",
-            f"  reactions: {len(self.reactions)}; element mass m = {self.mass:.6g}",
-            f"  dt = {self.time.dt:g} {self.units.time}, t_end = {self.time.t_end:g}, "
+            f"  {robots}, element mass m = {self.mass:.6g}; reactions: {len(self.reactions)}",
+            f"  t = 0 .. {self.time.t_end:g} {self.units.time}, dt = {self.time.dt:g}, "
             f"{len(self.output_times())} output times; grid {'x'.join(map(str, self.output.cells))}",
         ]
         return "\n".join(lines)

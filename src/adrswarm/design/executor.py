@@ -126,7 +126,8 @@ def run_all(func: Callable, items: Sequence, client, *, progress: bool = False, 
     An exception in any task is raised here after the remaining tasks are cancelled.
     """
     from distributed import as_completed
-    from tqdm.auto import tqdm
+
+    from adrswarm.progress import progress_bar
 
     if not items:
         return []
@@ -134,7 +135,7 @@ def run_all(func: Callable, items: Sequence, client, *, progress: bool = False, 
     index = {f.key: i for i, f in enumerate(futures)}
     out: list = [None] * len(futures)
     try:
-        with tqdm(total=len(futures), desc=desc, disable=not progress, unit="run") as bar:
+        with progress_bar(progress, len(futures), desc, unit="run") as bar:
             for future in as_completed(futures):
                 out[index[future.key]] = future.result()
                 bar.update(1)

@@ -31,6 +31,7 @@ from adrswarm.design.executor import open_client
 from adrswarm.design.objectives import Objective
 from adrswarm.design.sweep import make_cache, var_name
 from adrswarm.design.variables import Variable, as_template
+from adrswarm.progress import progress_bar
 
 __all__ = ["optimize", "check_arguments", "METHODS", "best_point"]
 
@@ -286,12 +287,10 @@ def optimize(
         template, objectives, model, dict(options or {}), run_seed, tuple(ties), constraints, make_cache(cache)
     )
     start = _time.perf_counter()
-    from tqdm.auto import tqdm
-
     evaluator.prepare([_Study(evaluator, variables, objective, None).assignment(u0)])  # errors before any work
     with (
         open_client(client, scheduler, workers, processes) as c,
-        tqdm(total=budget, desc=f"optimize ({method}, {model})", disable=not progress, unit="run") as bar,
+        progress_bar(progress, budget, f"optimize ({method}, {model})", unit="run") as bar,
     ):
         study = _Study(evaluator, variables, objective, c, bar)
         if method == "cma":

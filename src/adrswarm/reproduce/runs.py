@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import sys
 import time
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -177,9 +176,13 @@ def execute(
     desc = f"simulations ({len(unique) - len(todo)} of {len(unique)} cached)"
     jobs = [(r, str(paths[r.key]), stand_in) for r in todo]
     if scheduler is None and (workers <= 1 or len(todo) <= 1):
-        from tqdm import tqdm
+        from adrswarm.progress import progress_bar
 
-        outcomes = [_execute_safe(job) for job in tqdm(jobs, desc=desc, disable=not progress, file=sys.stderr)]
+        outcomes = []
+        with progress_bar(progress, len(jobs), desc, unit="run") as bar:
+            for job in jobs:
+                outcomes.append(_execute_safe(job))
+                bar.update(1)
     else:
         from adrswarm.design.executor import open_client, run_all
 
