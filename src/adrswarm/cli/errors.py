@@ -27,7 +27,10 @@ from pathlib import Path
 
 import click
 
-__all__ = ["Session", "common_options", "describe", "fail_cleanly", "progress_enabled", "say", "EXIT_BUG", "EXIT_USAGE"]
+__all__ = [
+    "Session", "common_options", "describe", "fail_cleanly", "note", "progress_enabled", "say",
+    "EXIT_BUG", "EXIT_USAGE",
+]
 
 EXIT_ERROR = 1
 EXIT_USAGE = 2
@@ -126,6 +129,12 @@ def say(message: str) -> None:
     """A command's summary on stdout, unless ``-q``."""
     if not _session().quiet:
         click.echo(message)
+
+
+def note(message: str) -> None:
+    """A notice for the person waiting (such as "compiling kernels"), on stderr unless ``-q``."""
+    if not _session().quiet:
+        click.echo(message, err=True)
 
 
 # --------------------------------------------------------------------------- error reports

@@ -11,7 +11,7 @@ from pathlib import Path
 import click
 
 from adrswarm.cli.args import SEED, check_outputs
-from adrswarm.cli.errors import common_options, describe, progress_enabled, say
+from adrswarm.cli.errors import common_options, describe, note, progress_enabled, say
 
 __all__ = ["run_cmd", "validate_cmd", "info_cmd", "compare_cmd"]
 
@@ -44,6 +44,7 @@ def run_cmd(scenario, model, out, seed, param, options, overwrite, progress, che
     switching and sensing settings come from a policy file, so a micro run executes exactly
     what the robots were sent. OUT.json records the command, options, versions and timing.
     """
+    from adrswarm._jit import compile_notice
     from adrswarm.atomic import write_text
     from adrswarm.result import save_result
     from adrswarm.scenarios import parse_assignments, scenario_from_arg
@@ -73,7 +74,8 @@ def run_cmd(scenario, model, out, seed, param, options, overwrite, progress, che
     log.info("running %s on scenario %r (hash %s), seed %s, options %s", model, sc.name, sc.hash, seed, opts)
     start = time.perf_counter()
     try:
-        result = simulate(sc, model=model, seed=seed, progress=progress, allow_large=allow_large, **control, **opts)
+        with compile_notice(note):  # the first run after an install is mostly numba compiling
+            result = simulate(sc, model=model, seed=seed, progress=progress, allow_large=allow_large, **control, **opts)
     except KeyboardInterrupt as exc:
         partial = getattr(exc, "result", None)
         if partial is None:
