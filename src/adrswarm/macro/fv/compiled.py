@@ -308,13 +308,17 @@ def react_fixed_rk(fix, tau, stage_c, stage_b, net):
                         fix[local[s], kz, jy, ix] = y[s]
 
 
-@jit
 def deposit(rob, shift, weight, nfix, periodic, refine, out):
     """Add ``weight`` times the robot fields [nsm, nz, ny, nx], each robot cell i put on fixed
     cell ``shift + i`` (one corner of the overlaps), to the output-grid averages ``out``
-    [nsm, NZ / rz, NY / ry, NX / refine]; what lies outside the fixed grid is skipped."""
+    [nsm, NZ / rz, NY / ry, NX / refine]; what lies outside the fixed grid is skipped.
+
+    Plain Python around the :func:`deposit_box` kernel: compiled, this wrapper cost a compilation
+    of its own on every first run (about a second) for two small arrays.
+    """
     nsm, nz, ny, nx = rob.shape
-    deposit_box(rob, np.zeros(3, dtype=np.int64), np.array([nx, ny, nz]), shift, weight, nfix, periodic, refine, out)
+    whole = np.array([nx, ny, nz], dtype=np.int64)
+    deposit_box(rob, np.zeros(3, dtype=np.int64), whole, shift, float(weight), nfix, periodic, int(refine), out)
 
 
 @jit
