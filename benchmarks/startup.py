@@ -1,4 +1,5 @@
-"""Cold and warm start of ``adrswarm run pollination --model macro`` (the README's first command).
+"""Cold and warm start of ``adrswarm run pollination --model macro`` (the README's first command;
+``--model micro`` times ``adrswarm run pollination --model micro --seed 1 -p t_end=0.5`` instead).
 
 Each start is a fresh Python process running the command line. Cold: ``NUMBA_CACHE_DIR`` points
 to a new, empty directory, so every kernel is compiled (the script checks it: the cold run must
@@ -15,7 +16,7 @@ Wall seconds and CPU seconds (this process and its threads) are printed, and col
 warm measured in the same invocation. ``--src DIR`` runs another source tree (for example an
 export of an older commit) with ``PYTHONPATH``; ``--repeat N`` takes the minimum over N rounds.
 
-    python benchmarks/startup.py [--src DIR] [--repeat N] [--json OUT]
+    python benchmarks/startup.py [--model macro|micro] [--src DIR] [--repeat N] [--json OUT]
 """
 
 from __future__ import annotations
@@ -50,11 +51,15 @@ class Compiles(event.Listener):
 
 event.register("numba:compile", Compiles())
 from adrswarm.cli import main
-import adrswarm.simulate, adrswarm.result, adrswarm.scenarios, adrswarm.macro.run, adrswarm.macro.fv.run
+import adrswarm.simulate, adrswarm.result, adrswarm.scenarios
+if sys.argv[3] == "macro":  # argv: OUT --model MODEL ...
+    import adrswarm.macro.run, adrswarm.macro.fv.run
+else:
+    import adrswarm.micro.run
 t1, c1 = time.perf_counter(), time.process_time()
 out = sys.argv[1]
 try:
-    main(["run", "pollination", "--model", "macro", "--out", out, "--overwrite", "-q"])
+    main(["run", "pollination", "--out", out, "--overwrite", "-q"] + sys.argv[2:])
 except SystemExit as exc:
     if exc.code not in (0, None):
         raise
@@ -70,14 +75,19 @@ print(json.dumps({
 """
 
 
-def run_once(cache_dir: Path, out: Path, src: Path | None) -> dict:
+#: The command line after ``adrswarm run pollination --out F --overwrite -q``, per model.
+COMMANDS = {"macro": ["--model", "macro"], "micro": ["--model", "micro", "--seed", "1", "-p", "t_end=0.5"]}
+
+
+def run_once(cache_dir: Path, out: Path, src: Path | None, model: str) -> dict:
     """One fresh process of the command; its phases, whole wall time and CPU time [s]."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(cache_dir)}
     if src is not None:
         env["PYTHONPATH"] = str(src) + os.pathsep + env.get("PYTHONPATH", "")
     before = os.times()
     start = time.perf_counter()
-    done = subprocess.run([sys.executable, "-c", _DRIVER, str(out)], env=env, capture_output=True, text=True)
+    command = [sys.executable, "-c", _DRIVER, str(out), *COMMANDS[model]]
+    done = subprocess.run(command, env=env, capture_output=True, text=True)
     wall = time.perf_counter() - start
     after = os.times()
     if done.returncode != 0:
@@ -91,11 +101,11 @@ def run_once(cache_dir: Path, out: Path, src: Path | None) -> dict:
     return phases
 
 
-def one_round(src: Path | None) -> tuple[dict, dict]:
+def one_round(src: Path | None, model: str) -> tuple[dict, dict]:
     with tempfile.TemporaryDirectory(prefix="adrswarm-startup-") as tmp:
         cache, out = Path(tmp) / "numba-cache", Path(tmp) / "run.nc"
-        cold = run_once(cache, out, src)
-        warm = run_once(cache, out, src)
+        cold = run_once(cache, out, src, model)
+        warm = run_once(cache, out, src, model)
     if cold["n_compiled"] == 0:
         raise SystemExit("the cold run compiled nothing: NUMBA_CACHE_DIR did not force a recompile")
     if warm["n_compiled"] != 0:
@@ -105,14 +115,15 @@ def one_round(src: Path | None) -> tuple[dict, dict]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", choices=sorted(COMMANDS), default="macro")
     parser.add_argument("--src", type=Path, default=None, help="source tree to run (default: the installed adrswarm)")
     parser.add_argument("--repeat", type=int, default=1, help="rounds; the minimum of each figure is reported")
     parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = parser.parse_args()
-    rounds = [one_round(args.src) for _ in range(args.repeat)]
+    rounds = [one_round(args.src, args.model) for _ in range(args.repeat)]
     cold = {k: min(r[0][k] for r in rounds) for k in rounds[0][0]}
     warm = {k: min(r[1][k] for r in rounds) for k in rounds[0][1]}
-    print(f"adrswarm run pollination --model macro: cold (new NUMBA_CACHE_DIR) and warm start, "
+    print(f"adrswarm run pollination {' '.join(COMMANDS[args.model])}: cold (new NUMBA_CACHE_DIR) and warm start, "
           f"min of {args.repeat} round(s), src {args.src or 'installed'}")
     print(f"{'':22}{'cold':>10}{'warm':>10}{'cold/warm':>11}")
     rows = [
@@ -129,7 +140,8 @@ def main() -> None:
         print(f"{label:22}{cold[key]:10.2f}{warm[key]:10.2f}{ratio:11.2f}")
     print(f"{'functions compiled':22}{cold['n_compiled']:10d}{warm['n_compiled']:10d}")
     if args.json is not None:
-        args.json.write_text(json.dumps({"cold": cold, "warm": warm, "rounds": args.repeat}, indent=2) + "\n")
+        record = {"model": args.model, "cold": cold, "warm": warm, "rounds": args.repeat}
+        args.json.write_text(json.dumps(record, indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -411,7 +411,7 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
     kstep = step_key(key, step)
     # Robots go in blocks of BLOCK: the non-uniform velocities of a block are evaluated first,
     # one interpreter pass per instruction over the whole block (field_block).
-    n_fields = 0
+    n_fields = np.int64(0)  # not a literal 0: numba would also compile field_block for Literal[int](0)
     for m in range(mot_uniform.shape[0]):
         n_fields += not mot_uniform[m]
     any_field = n_fields > 0
@@ -614,8 +614,9 @@ def advance(first_step, n_steps, key, robots, stationary, motion, reactions, uni
             robot_phase_parallel(step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni, cells,
                                  box, any_periodic, shortcut, settings.chunk, field_rows, err, err_value)
         else:
-            robot_range(0, pos.shape[0], step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni,
-                        cells, box, any_periodic, shortcut, field_rows, err, err_value)
+            # np.int64(0), not 0: a literal 0 would make numba compile robot_range a second time
+            robot_range(np.int64(0), pos.shape[0], step, key, pos, spc, status, choice, target, sspc, motion,
+                        reactions, uni, cells, box, any_periodic, shortcut, field_rows, err, err_value)
         if err[0] != 0:
             return conflicts
         conflicts += resolve(step, key, pos, spc, status, choice, target, sspc, spos, outcome, reactions, grid,
