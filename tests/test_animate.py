@@ -15,7 +15,7 @@ from adrswarm.plot import AnimationError, animate
 from adrswarm.result import make_result, save_result
 from adrswarm.scenarios import pollination
 from adrswarm.simulate import simulate
-from conftest import box_scenario
+from box_scenarios import box_scenario
 
 
 @pytest.fixture(scope="module")

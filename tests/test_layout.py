@@ -106,11 +106,12 @@ LOWER_LAYERS = {
     "adrswarm.expression": ("adrswarm._jit",),
     "adrswarm.neighbors": ("adrswarm._jit",),
     "adrswarm.micro.random": ("adrswarm._jit",),
+    "adrswarm.rates": ("adrswarm._jit", "adrswarm.expression"),
 }
 #: the numba modules: arrays and scalars only, never the friendly API
 COMPILED = ("adrswarm.micro.compiled", "adrswarm.macro.sph.compiled", "adrswarm.macro.fv.compiled")
 KERNEL_DEPENDENCIES = ("adrswarm._jit", "adrswarm.numerics", "adrswarm.expression", "adrswarm.neighbors",
-                       "adrswarm.micro.random")
+                       "adrswarm.micro.random", "adrswarm.rates")
 
 
 def _allowed(dep: str, prefixes) -> bool:

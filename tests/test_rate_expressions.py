@@ -17,7 +17,7 @@ from adrswarm import ScenarioError, simulate
 from adrswarm.expression import Expression, ExpressionError
 from adrswarm.micro.run import Simulation
 from adrswarm.options.micro import MicroOptions
-from conftest import box_scenario
+from box_scenarios import box_scenario
 
 
 # --------------------------------------------------------------------------- expressions

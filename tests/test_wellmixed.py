@@ -39,3 +39,22 @@ def test_unknown_option_is_rejected_before_work(make_box):
         simulate(make_box(), model="wellmixed", tolerance=1)
     with pytest.raises(ValueError, match="model must be one of"):
         simulate(make_box(), model="mezzo")
+
+
+def test_a_network_too_stiff_for_lsoda_is_integrated_by_radau(tmp_path, caplog):
+    """Pollination with one rate constant 1e12 times larger: LSODA gives up ("Unexpected istate"),
+    the fallback (Radau) integrates it, and its answer is BDF's, an independent stiff solver."""
+    import tomllib
+
+    from adrswarm import Scenario, scenarios, simulate
+
+    path = tmp_path / "p.toml"
+    scenarios.pollination(params="par1").to_toml(path)
+    doc = tomllib.loads(path.read_text())
+    doc["reactions"][5]["k"] *= 1e12
+    stiff = Scenario.from_dict(doc)
+    with caplog.at_level("WARNING", logger="adrswarm.wellmixed"):
+        fallback = simulate(stiff, model="wellmixed")
+    assert "integrated by Radau" in caplog.text
+    bdf = simulate(stiff, model="wellmixed", method="BDF")
+    np.testing.assert_allclose(fallback["mass"].values, bdf["mass"].values, rtol=1e-5, atol=1e-8)

@@ -8,7 +8,9 @@ well-mixed meaning (there is no position) and is refused by :func:`check`.
 
 from __future__ import annotations
 
+import logging
 import time as _time
+import warnings
 
 import numpy as np
 import xarray as xr
@@ -16,6 +18,9 @@ from scipy.integrate import solve_ivp
 
 from adrswarm.options.wellmixed import WellMixedOptions
 from adrswarm.result import left_variable, make_result
+from adrswarm.scenario import ScenarioError
+
+log = logging.getLogger(__name__)
 
 __all__ = ["check", "run", "initial_state"]
 
@@ -55,18 +60,7 @@ def run(scenario, *, seed=None, progress=False, options: WellMixedOptions) -> xr
         else:
             def rhs(_t, y):
                 return network.rates(y)
-        sol = solve_ivp(
-            rhs,
-            (0.0, scenario.time.t_end),
-            x0,
-            method=options.method,
-            t_eval=times,
-            rtol=options.rtol,
-            atol=options.atol,
-        )
-        if not sol.success:
-            raise RuntimeError(f"well-mixed integration failed: {sol.message}")
-        x = sol.y.T
+        x = _integrate(rhs, x0, scenario.time.t_end, times, options)
     wall = _time.perf_counter() - start
     shape = (len(times), network.n_species) + (1,) * scenario.dim
     concentration = np.broadcast_to(x.reshape(shape), (len(times), network.n_species) + scenario.grid.shape)
@@ -81,3 +75,26 @@ def run(scenario, *, seed=None, progress=False, options: WellMixedOptions) -> xr
         wall_time=wall,
         extra_vars={"left": left_variable(np.zeros_like(x))},  # no space, nothing leaves
     )
+
+
+def _integrate(rhs, x0: np.ndarray, t_end: float, times: np.ndarray, options: WellMixedOptions) -> np.ndarray:
+    """The ODE solution at ``times``, [n_t, n_s]. A network too stiff for the chosen method
+    (LSODA gives up on rate constants many orders of magnitude apart) is integrated again by
+    Radau, an L-stable implicit method; if that fails too the error says so on one line."""
+    methods = [options.method] + ([] if options.method in ("Radau", "BDF") else ["Radau"])
+    messages = []
+    for i, method in enumerate(methods):
+        with warnings.catch_warnings():
+            if i + 1 < len(methods):  # the fallback speaks for this attempt
+                warnings.simplefilter("ignore")
+            sol = solve_ivp(rhs, (0.0, t_end), x0, method=method, t_eval=times, rtol=options.rtol, atol=options.atol)
+        if sol.success:
+            if i:
+                log.warning("well-mixed: %s failed (%s); integrated by %s instead", methods[0], messages[0], method)
+            return sol.y.T
+        messages.append(sol.message)
+    raise ScenarioError([
+        f"the well-mixed ODEs could not be integrated: {'; '.join(f'{m}: {t}' for m, t in zip(methods, messages))}"
+        " (the rate constants may be too far apart for options.wellmixed.rtol / atol)"
+    ])
+

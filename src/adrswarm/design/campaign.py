@@ -36,6 +36,7 @@ import xarray as xr
 from adrswarm.design.flight_state import FlightState
 from adrswarm.design.objectives import Objective
 from adrswarm.design.variables import InfeasibleDesign, ScenarioTemplate, Variable, as_template
+from adrswarm.progress import progress_bar
 from adrswarm.scenario import Scenario, ScenarioError
 
 __all__ = [
@@ -281,42 +282,42 @@ def campaign(
     rows: list[dict] = []
     results: list[xr.Dataset] = []
     start = _time.perf_counter()
-    from tqdm.auto import tqdm
-
-    for i in tqdm(range(flights), desc="campaign", unit="flight", disable=not show_progress):
-        t0 = _time.perf_counter()
-        assignment, info = controller.plan(state, template, ties)
-        planned = _time.perf_counter() - t0
-        scenario = template.build(assignment)
-        for tie in ties:
-            scenario = tie.apply(scenario)
-        t1 = _time.perf_counter()
-        result = simulate(scenario, model=model, seed=seed + i, keep_stationary=model == "micro", initial=state,
-                          **dict(options or {}))
-        flown = _time.perf_counter() - t1
-        state = FlightState.from_result(result)
-        came_home = state.robots
-        next_robots = int(round(came_home * (1.0 - lost_fraction)))
-        state = state.with_robots(next_robots)
-        row = {
-            "assignment": assignment,
-            "robots_flown": _robots_at_start(result),
-            "robots_home": came_home,
-            "progress": progress_objective(result),
-            "waste": waste_objective(result) if waste_objective is not None else math.nan,
-            "predicted": info.get("predicted", math.nan),
-            "planning_runs": info.get("evaluations", 0),
-            "plan_time_s": planned,
-            "flight_time_s": flown,
-        }
-        rows.append(row)
-        results.append(result)
-        log.info("flight %d: %s -> %s = %.6g (predicted %.6g), %d robots flown, %.6g home", i + 1, assignment,
-                 progress_objective.name, row["progress"], row["predicted"], row["robots_flown"], came_home)
-        if out is not None:
-            save_result(result, out / f"flight-{i + 1:02d}.nc", overwrite=overwrite)
-        if _reached(row["progress"], target, progress_objective.sense) or next_robots == 0:
-            break
+    with progress_bar(show_progress, flights, "campaign", unit="flight") as bar:
+        for i in range(flights):
+            t0 = _time.perf_counter()
+            assignment, info = controller.plan(state, template, ties)
+            planned = _time.perf_counter() - t0
+            scenario = template.build(assignment)
+            for tie in ties:
+                scenario = tie.apply(scenario)
+            t1 = _time.perf_counter()
+            result = simulate(scenario, model=model, seed=seed + i, keep_stationary=model == "micro", initial=state,
+                              **dict(options or {}))
+            flown = _time.perf_counter() - t1
+            state = FlightState.from_result(result)
+            came_home = state.robots
+            next_robots = int(round(came_home * (1.0 - lost_fraction)))
+            state = state.with_robots(next_robots)
+            row = {
+                "assignment": assignment,
+                "robots_flown": _robots_at_start(result),
+                "robots_home": came_home,
+                "progress": progress_objective(result),
+                "waste": waste_objective(result) if waste_objective is not None else math.nan,
+                "predicted": info.get("predicted", math.nan),
+                "planning_runs": info.get("evaluations", 0),
+                "plan_time_s": planned,
+                "flight_time_s": flown,
+            }
+            rows.append(row)
+            results.append(result)
+            log.info("flight %d: %s -> %s = %.6g (predicted %.6g), %d robots flown, %.6g home", i + 1, assignment,
+                     progress_objective.name, row["progress"], row["predicted"], row["robots_flown"], came_home)
+            if out is not None:
+                save_result(result, out / f"flight-{i + 1:02d}.nc", overwrite=overwrite)
+            bar.update(1)
+            if _reached(row["progress"], target, progress_objective.sense) or next_robots == 0:
+                break
     summary = _summary(rows, controller, progress_objective, waste_objective, target, model, lost_fraction, seed,
                        flights, _time.perf_counter() - start)
     if out is not None:
