@@ -65,6 +65,12 @@ def _optimize():
     return optimize_cmd
 
 
+def _app():
+    from adrswarm.cli.app import app_cmd
+
+    return app_cmd
+
+
 #: name -> (loader of the click command, one-line help shown by ``adrswarm --help``)
 COMMANDS = {
     "run": (_run, "Run a model on a scenario file or built-in and save the Result."),
@@ -76,6 +82,7 @@ COMMANDS = {
     "policy": (_policy, "Export the per-robot control policy of a scenario."),
     "sweep": (_sweep, "Sweep parameters with the macro model."),
     "optimize": (_optimize, "Optimize parameters for an objective."),
+    "app": (_app, "Serve the interactive design page on 127.0.0.1."),
 }
 
 

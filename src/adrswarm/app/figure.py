@@ -1,0 +1,63 @@
+r"""The page's figure: one macro field at one output time, as PNG bytes.
+
+``concentration(time, species, y, x)`` of a 2-D Result, for one species or summed over the
+robots (every mobile species). Drawn on a ``matplotlib.figure.Figure`` (no pyplot), so the
+page's worker thread can render it while the event loop serves other requests. 1-D Results are
+drawn as a line, 3-D ones summed over z.
+"""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import xarray as xr
+from matplotlib.figure import Figure
+
+from adrswarm.metrics import time_index
+from adrswarm.scenario import Scenario
+
+__all__ = ["ROBOTS", "field_choices", "field_png"]
+
+#: The choice that sums every mobile species.
+ROBOTS = "robots (all tasks)"
+
+
+def field_choices(scenario: Scenario) -> list[str]:
+    """What the figure can show: the robots, then every species."""
+    return [ROBOTS, *scenario.species_names]
+
+
+def _field(result: xr.Dataset, scenario: Scenario, choice: str, t: float) -> np.ndarray:
+    names = list(scenario.mobile_species) if choice == ROBOTS else [choice]
+    conc = result["concentration"].isel(time=time_index(result, t)).sel(species=names).sum("species")
+    while conc.ndim > 2:  # a 3-D field (z, y, x): summed over z
+        conc = conc.sum(conc.dims[0])
+    return conc.values
+
+
+def field_png(result: xr.Dataset, scenario: Scenario, choice: str, t: float, dpi: int = 80) -> bytes:
+    """PNG of the field ``choice`` (a species or :data:`ROBOTS`) at output time ``t`` [time]."""
+    field = _field(result, scenario, choice, t)
+    L = scenario.units.length
+    units_c = result["concentration"].attrs.get("units", "")
+    fig = Figure(figsize=(7.5, 3.4), layout="constrained")
+    ax = fig.add_subplot()
+    x = result["x"].values
+    if field.ndim == 1:
+        ax.plot(x, field)
+        ax.set_xlabel(f"x [{L}]")
+        ax.set_ylabel(f"{choice} [{units_c}]")
+    else:
+        y = result["y"].values
+        dx = x[1] - x[0] if len(x) > 1 else 1.0
+        dy = y[1] - y[0] if len(y) > 1 else 1.0
+        extent = (x[0] - dx / 2, x[-1] + dx / 2, y[0] - dy / 2, y[-1] + dy / 2)
+        image = ax.imshow(field, origin="lower", extent=extent, cmap="viridis", vmin=0.0, aspect="equal")
+        fig.colorbar(image, ax=ax, label=units_c, shrink=0.9)
+        ax.set_xlabel(f"x [{L}]")
+        ax.set_ylabel(f"y [{L}]")
+    ax.set_title(f"{choice} at t = {t:g} {scenario.units.time} (macro preview)")
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi)
+    return buffer.getvalue()

@@ -1,0 +1,59 @@
+r"""Where the page's scenario comes from: a built-in, a file on the server, or an uploaded file.
+
+Each goes through the same loaders as the command line (:func:`adrswarm.scenarios.scenario_from_arg`,
+:func:`adrswarm.load_scenario`), and a refusal is worded as the CLI words it
+(:func:`adrswarm.cli.errors.describe`), so ``adrswarm run bad.toml`` and an upload of ``bad.toml``
+say the same thing. An upload is written to a private temporary directory under its own file
+name (so the message names it), read and removed.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+from adrswarm.scenario import Scenario
+
+__all__ = ["load_source", "load_upload", "message", "builtin_names", "KNOWN_ERRORS"]
+
+#: What bad input raises (scenario rules, unreadable files, non-UTF-8 text, refused values).
+KNOWN_ERRORS = (ValueError, KeyError, OSError, UnicodeError)
+
+#: Largest upload accepted [bytes]; scenario files are a few kB.
+MAX_UPLOAD = 1_000_000
+
+
+def builtin_names() -> list[str]:
+    from adrswarm.scenarios import BUILTINS
+
+    return list(BUILTINS)
+
+
+def message(exc: BaseException) -> str:
+    """The one line ``adrswarm`` prints after ``error:`` for ``exc``."""
+    from adrswarm.cli.errors import describe
+
+    return describe(exc)
+
+
+def load_source(spec: str) -> Scenario:
+    """A built-in name or a TOML path, as ``adrswarm run SPEC`` reads it."""
+    from adrswarm.scenarios import scenario_from_arg
+
+    return scenario_from_arg(spec)
+
+
+def load_upload(filename: str, data: bytes) -> Scenario:
+    """An uploaded scenario file: ``data`` (its bytes) read as the file ``filename``."""
+    from adrswarm.scenario import ScenarioError, load_scenario
+
+    name = Path(filename or "upload.toml").name or "upload.toml"
+    if len(data) > MAX_UPLOAD:
+        raise ScenarioError([f"the file has {len(data)} bytes; scenario files above {MAX_UPLOAD} are refused"], name)
+    with tempfile.TemporaryDirectory(prefix="adrswarm-app-") as directory:
+        path = Path(directory) / name
+        path.write_bytes(data)
+        try:
+            return load_scenario(path)
+        except ScenarioError as exc:  # named as the user named it, not by the temporary path
+            raise ScenarioError(exc.problems, name) from None
