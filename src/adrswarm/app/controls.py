@@ -31,6 +31,8 @@ __all__ = ["Control", "controls_for", "assignment", "build"]
 
 #: Factor either side of a positive value for log-scaled controls (rate constants, D, robots).
 _LOG_SPAN = 10.0
+#: Factor below the scenario's robot count the population slider reaches.
+_ROBOT_SPAN = 100.0
 
 
 @dataclass(frozen=True)
@@ -51,9 +53,8 @@ class Control:
         return self.variable.name
 
 
-def _log_variable(name: str, value: float, targets=(), lower: float | None = None) -> Variable:
-    low = value / _LOG_SPAN if lower is None else max(lower, value / _LOG_SPAN)
-    return Variable(name, low, value * _LOG_SPAN, tuple(targets), log=True)
+def _log_variable(name: str, value: float, targets=()) -> Variable:
+    return Variable(name, value / _LOG_SPAN, value * _LOG_SPAN, tuple(targets), log=True)
 
 
 def _rate_controls(scenario: Scenario) -> list[Control]:
@@ -108,7 +109,8 @@ def controls_for(scenario: Scenario) -> list[Control]:
     controls = _rate_controls(scenario) + _motion_controls(scenario)
     n = scenario.population.n_robots
     if n is not None:
-        variable = _log_variable("population.n_robots", float(n), lower=1.0)
+        # down to a hundredth: fewer robots carry more mass each, which raises c_d dt = k m dt / V_e
+        variable = Variable("population.n_robots", max(1.0, n / _ROBOT_SPAN), n * _LOG_SPAN, log=True)
         controls.append(Control(variable, float(n), "robots", "", integer=True))
     t_end, dt = float(scenario.time.t_end), float(scenario.time.dt)
     controls.append(

@@ -41,8 +41,8 @@ def field_png(result: xr.Dataset, scenario: Scenario, choice: str, t: float, dpi
     field = _field(result, scenario, choice, t)
     L = scenario.units.length
     units_c = result["concentration"].attrs.get("units", "")
-    fig = Figure(figsize=(7.5, 3.4), layout="constrained")
-    ax = fig.add_subplot()
+    fig = Figure(figsize=(7.5, 3.4))
+    ax = fig.add_axes((0.08, 0.15, 0.78, 0.75))  # fixed placement: a layout engine costs more than the drawing
     x = result["x"].values
     if field.ndim == 1:
         ax.plot(x, field)
@@ -54,7 +54,7 @@ def field_png(result: xr.Dataset, scenario: Scenario, choice: str, t: float, dpi
         dy = y[1] - y[0] if len(y) > 1 else 1.0
         extent = (x[0] - dx / 2, x[-1] + dx / 2, y[0] - dy / 2, y[-1] + dy / 2)
         image = ax.imshow(field, origin="lower", extent=extent, cmap="viridis", vmin=0.0, aspect="equal")
-        fig.colorbar(image, ax=ax, label=units_c, shrink=0.9)
+        fig.colorbar(image, cax=fig.add_axes((0.88, 0.15, 0.025, 0.75)), label=units_c)
         ax.set_xlabel(f"x [{L}]")
         ax.set_ylabel(f"y [{L}]")
     ax.set_title(f"{choice} at t = {t:g} {scenario.units.time} (macro preview)")
