@@ -14,6 +14,7 @@ import html
 import io
 import logging
 import math
+import re
 import time as _time
 
 from adrswarm.app.controls import Control, controls_for
@@ -26,7 +27,7 @@ from adrswarm.app.update import Update, compute_update
 from adrswarm.app.verification import Verification, verify
 from adrswarm.scenario import Scenario
 
-__all__ = ["DesignPage"]
+__all__ = ["DesignPage", "css_class"]
 
 log = logging.getLogger(__name__)
 
@@ -42,6 +43,12 @@ _LINEAR_FORMAT = "return Number(tick.toPrecision(4)).toString()"
 
 def _fmt(x: float) -> str:
     return "–" if x is None or not math.isfinite(x) else f"{x:.4g}"
+
+
+def css_class(name: str) -> str:
+    """The CSS class of a control's slider: ``adr-control-motions-flight-velocity-0`` for
+    ``motions.flight.velocity[0]``."""
+    return "adr-control-" + re.sub(r"[^A-Za-z0-9]+", "-", name).strip("-")
 
 
 def _lines(items, css: str) -> str:
@@ -83,7 +90,9 @@ class DesignPage:
         self.objectives = pn.pane.HTML("", css_classes=["adr-objectives"])
         self.violation_box = pn.pane.HTML("", css_classes=["adr-violations"], sizing_mode="stretch_width")
         self.status = pn.pane.HTML("", css_classes=["adr-status"])
-        self.members = pn.widgets.IntInput(name="micro runs", value=4, start=2, end=64, width=120)
+        self.members = pn.widgets.IntInput(
+            name="micro runs", value=4, start=2, end=64, width=120, css_classes=["adr-members"]
+        )
         self.verify_button = pn.widgets.Button(
             name="Run micro verification", button_type="primary", css_classes=["adr-verify"]
         )
@@ -173,14 +182,15 @@ class DesignPage:
         self.controls = controls_for(scenario)
         self.sliders = {}
         widgets = []
-        for i, control in enumerate(self.controls):
-            slider = self._slider(control, i)
+        for control in self.controls:
+            slider = self._slider(control)
             slider.param.watch(self._on_move, "value_throttled")
             self.sliders[control.name] = slider
             widgets.append(slider)
         self.slider_box.objects = widgets
         self.source_label.object = html.escape(f"{source or scenario.name}: {scenario.description}")
-        self.preview_note.object = html.escape(self.preview.settings.describe(scenario))
+        note = html.escape(self.preview.settings.describe(scenario))
+        self.preview_note.object = f'<span class="adr-note">{note}</span>'
         choices = field_choices(scenario)
         self.choice.options = choices
         self.choice.value = ROBOTS
@@ -192,7 +202,7 @@ class DesignPage:
         self._time_shown = False
         self.request_update()
 
-    def _slider(self, control: Control, index: int):
+    def _slider(self, control: Control):
         from bokeh.models import CustomJSTickFormatter
 
         pn = self._pn
@@ -210,7 +220,7 @@ class DesignPage:
             value=value,
             step=(high - low) / _SLIDER_STEPS,
             format=CustomJSTickFormatter(code=code),
-            css_classes=["adr-control", f"adr-control-{index}"],
+            css_classes=["adr-control", css_class(control.name)],
             sizing_mode="stretch_width",
         )
 
