@@ -13,11 +13,8 @@ screenshots are also written to DIR (docs/figures holds the ones the docs show).
 from __future__ import annotations
 
 import os
-import re
 import shutil
 import statistics
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -25,6 +22,7 @@ import pytest
 from click.testing import CliRunner
 
 from adrswarm.app.page import css_class
+from adrswarm.app.server import spawned
 from adrswarm.cli import main
 from adrswarm.policy import load_policy
 
@@ -53,32 +51,9 @@ def _browser():
 
 @pytest.fixture
 def served():
-    """``adrswarm app`` in a subprocess; yields its URL; terminated (then killed) at the end."""
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "adrswarm", "app", *SCENARIO, "--port", "0"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    try:
-        url, seen = None, []
-        deadline = time.monotonic() + WAIT
-        while url is None and time.monotonic() < deadline:
-            line = proc.stdout.readline()
-            if not line and proc.poll() is not None:
-                break
-            seen.append(line)
-            if (m := re.search(r"serving the design page at (http://127\.0\.0\.1:\d+/)", line)) is not None:
-                url = m.group(1)
-        assert url is not None, f"the server did not start: {''.join(seen)}"
+    """``adrswarm app`` in a subprocess on a free port; yields its URL; stopped at the end."""
+    with spawned(SCENARIO, timeout=WAIT) as url:
         yield url
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(20)
 
 
 def _text(page, selector: str) -> str:
@@ -126,7 +101,7 @@ def test_the_design_page_in_a_browser(served, tmp_path, monkeypatch):
             page.wait_for_selector(ratio, timeout=WAIT * 1000)
             assert _text(page, ".adr-feasible") == "The robots can fly this design."
             assert "refine = 2" in _text(page, ".adr-note")  # the preview states its resolution
-            _shot(page, tmp_path, "app.png")
+            _shot(page, tmp_path, "app_flow_loaded.png")
 
             # slider moves: v down one step at a time (new designs, so each is a macro run)
             handle = page.locator(V_SLIDER)
@@ -154,6 +129,7 @@ def test_the_design_page_in_a_browser(served, tmp_path, monkeypatch):
             )
             page.wait_for_selector(".adr-error", timeout=WAIT * 1000)
             assert _text(page, ".adr-error") == cli
+            _shot(page, tmp_path, "app_bad_file.png")
 
             # micro verification: progress bar, intervals beside the prediction
             page.locator(".adr-members input").fill("2")
@@ -181,7 +157,7 @@ def test_the_design_page_in_a_browser(served, tmp_path, monkeypatch):
             text = _text(page, ".adr-violation-list")
             assert "4 robot-constraint violations" in text and "exceeds max_flight_speed = 16.4" in text
             assert page.locator(".adr-policy button").is_disabled()
-            _shot(page, tmp_path, "app_violation.png")
+            _shot(page, tmp_path, "app_flow_violation.png")
             assert errors == []
         finally:
             browser.close()

@@ -265,6 +265,7 @@ class DesignPage:
 
     # ------------------------------------------------------------------ preview
     def _on_move(self, event) -> None:
+        self.show_message()  # an earlier refusal (a bad file) no longer concerns what is shown
         self.request_update()
 
     def _on_time(self, event) -> None:

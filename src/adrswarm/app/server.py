@@ -8,13 +8,14 @@ Port 0 picks a free port. All sessions share one preview cache.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import socket
 
 from adrswarm.app.preview import Preview, PreviewSettings
 from adrswarm.scenario import Scenario
 
-__all__ = ["make_server", "serve", "free_port", "DEFAULT_ADDRESS", "DEFAULT_PORT"]
+__all__ = ["make_server", "serve", "spawned", "free_port", "DEFAULT_ADDRESS", "DEFAULT_PORT"]
 
 log = logging.getLogger(__name__)
 
@@ -80,3 +81,40 @@ def serve(scenario: Scenario, source: str = "", *, address=DEFAULT_ADDRESS, port
         pass
     finally:
         server.stop()
+
+
+@contextlib.contextmanager
+def spawned(arguments=(), timeout: float = 180.0):
+    """``python -m adrswarm app ARGUMENTS --port 0`` in a child process; yields the page's URL and
+    terminates (then kills) the process on exit. For browser tests and benchmarks."""
+    import re
+    import subprocess
+    import sys
+    import time
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "adrswarm", "app", *arguments, "--port", "0"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        url, seen = None, []
+        deadline = time.monotonic() + timeout
+        while url is None and time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            if not line and proc.poll() is not None:
+                break
+            seen.append(line)
+            if (m := re.search(r"serving the design page at (http://[^ ]+/)", line)) is not None:
+                url = m.group(1)
+        if url is None:
+            raise RuntimeError(f"the design page did not start within {timeout:g} s: {''.join(seen).strip()}")
+        yield url
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(20)
