@@ -196,3 +196,35 @@ def test_app_command_refuses_a_bad_scenario_before_serving(tmp_path):
     assert len(res.stderr.strip().splitlines()) == 1
     res = CliRunner().invoke(main, ["app", "pollination", "-p", "k=-1"])
     assert res.exit_code == 1 and "k" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_the_page_object_shows_violations_and_survives_a_bad_upload(short):
+    """The Panel page without a server: its workers apply updates at once."""
+    import time
+
+    from adrswarm.app.page import DesignPage
+
+    page = DesignPage(short, "pollination")
+
+    def settled(condition):
+        deadline = time.monotonic() + 600
+        while not condition():
+            assert time.monotonic() < deadline, "the page did not update"
+            time.sleep(0.01)
+
+    try:
+        settled(lambda: page.last is not None)
+        assert page.last.ok and "adr-feasible" in page.violation_box.object
+        assert "ratio" in page.objectives.object and page.figure.object == page.last.png
+        page.upload.filename = "broken.toml"
+        page.upload.value = b"name = ["
+        assert page.message.object.count("error: broken.toml: 1 problem in scenario: not valid TOML") == 1
+        assert page.scenario is short  # the session keeps its scenario
+        first = page.last
+        page.sliders[V].value = 12.0
+        page.request_update()
+        settled(lambda: page.last is not first)
+        assert len(page.last.violations) == 4 and page.violation_box.object.count('class="adr-violation"') == 4
+        assert page.policy_download.disabled and page.verify_button.disabled
+    finally:
+        page.close()

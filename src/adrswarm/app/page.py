@@ -99,10 +99,12 @@ class DesignPage:
         self.progress = pn.indicators.Progress(value=0, max=4, visible=False, width=300, css_classes=["adr-progress"])
         self.verification = pn.pane.HTML("", css_classes=["adr-verification"], sizing_mode="stretch_width")
         self.policy_download = pn.widgets.FileDownload(
-            callback=self._policy_file, label="Download policy (JSON)", css_classes=["adr-policy"]
+            callback=lambda: self._download(policy_bytes), label="Download policy (JSON)", css_classes=["adr-policy"]
         )
         self.scenario_download = pn.widgets.FileDownload(
-            callback=self._scenario_file, label="Download scenario (TOML)", css_classes=["adr-scenario"]
+            callback=lambda: self._download(scenario_bytes),
+            label="Download scenario (TOML)",
+            css_classes=["adr-scenario"],
         )
 
         self.builtin.param.watch(self._on_builtin, "value")
@@ -287,13 +289,13 @@ class DesignPage:
             log.error("preview failed", exc_info=error)
             self.show_message(f"{type(error).__name__}: {message(error)}")
             return
-        self.last = update
         if update.design is None or update.problems:
             self.violation_box.object = (
                 '<div class="adr-refused"><b>Refused:</b><ul>' + _lines(update.problems, "adr-problem") + "</ul></div>"
             )
             self.status.object = ""
             self.policy_download.disabled = True
+            self.last = update
             return
         options = {f"{t:g}": float(t) for t in update.times}
         if list(self.time.options) != list(options):
@@ -319,6 +321,7 @@ class DesignPage:
             f'<span class="adr-timing">updated {response:.2f} s after the move ({source}, '
             f"update {update.total_seconds:.2f} s)</span>"
         )
+        self.last = update  # last: a reader of ``last`` sees a page that shows it
 
     def _objective_table(self, update: Update) -> str:
         unit = self.scenario.units.time
@@ -385,16 +388,10 @@ class DesignPage:
             raise ValueError("no valid design yet")
         return self.last.design
 
-    def _policy_file(self):
+    def _download(self, make) -> io.BytesIO:
+        """A download's bytes, ``make(design)``; a refusal is also shown in the message box."""
         try:
-            return io.BytesIO(policy_bytes(self._design()))
-        except KNOWN_ERRORS as exc:
-            self.show_message(message(exc))
-            raise
-
-    def _scenario_file(self):
-        try:
-            return io.BytesIO(scenario_bytes(self._design()))
+            return io.BytesIO(make(self._design()))
         except KNOWN_ERRORS as exc:
             self.show_message(message(exc))
             raise
