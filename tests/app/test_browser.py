@@ -1,8 +1,8 @@
 """The design page in a real browser (headless Chromium driven by Playwright), one served page:
 load it, move a slider and see the objective and the figure change (timed), upload a bad file and
 see the CLI's message with the page still working, verify with the micro model (progress bar and
-intervals), download the policy and load it with load_policy, push the flight speed over the limit
-and see the violation.
+intervals), download the policy and load it with load_policy (and the scenario with load_scenario),
+push the flight speed over the limit and see the violation.
 
 The server is ``python -m adrswarm app`` on a free port of 127.0.0.1, stopped at the end. Without
 Chromium (``/usr/bin/chromium``) or the playwright package the test is skipped, unless
@@ -21,6 +21,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
+from adrswarm import load_scenario
 from adrswarm.app.page import css_class
 from adrswarm.app.server import spawned
 from adrswarm.cli import main
@@ -149,6 +150,12 @@ def test_the_design_page_in_a_browser(served, tmp_path, monkeypatch):
             policy = load_policy(path)
             assert download.value.suggested_filename == "pollination-policy.json"
             assert policy.tasks[0].velocity[0] == pytest.approx(v, abs=5e-4) and v < 8.2
+            with page.expect_download(timeout=WAIT * 1000) as download:
+                page.locator(".adr-scenario button").click()
+            download.value.save_as(tmp_path / "design.toml")
+            design = load_scenario(tmp_path / "design.toml")
+            assert design.motions["flight"].velocity[0] == policy.tasks[0].velocity[0]
+            assert design.options.macro.fv.refine == 8  # the scenario's own settings, not the preview's
 
             # a violation: the flight speed over the robots' top speed
             handle.focus()

@@ -53,7 +53,9 @@ def field_png(result: xr.Dataset, scenario: Scenario, choice: str, t: float, dpi
         dx = x[1] - x[0] if len(x) > 1 else 1.0
         dy = y[1] - y[0] if len(y) > 1 else 1.0
         extent = (x[0] - dx / 2, x[-1] + dx / 2, y[0] - dy / 2, y[-1] + dy / 2)
-        image = ax.imshow(field, origin="lower", extent=extent, cmap="viridis", vmin=0.0, aspect="equal")
+        top = float(np.nanmax(field)) if field.size else 0.0
+        vmax = top if top > 0 else 1.0  # an empty field (every robot gone) keeps a readable scale
+        image = ax.imshow(field, origin="lower", extent=extent, cmap="viridis", vmin=0.0, vmax=vmax, aspect="equal")
         fig.colorbar(image, cax=fig.add_axes((0.88, 0.15, 0.025, 0.75)), label=units_c)
         ax.set_xlabel(f"x [{L}]")
         ax.set_ylabel(f"y [{L}]")
