@@ -17,11 +17,12 @@ from adrswarm.app.controls import build, controls_for
 from adrswarm.app.downloads import policy_bytes, scenario_bytes
 from adrswarm.app.jobs import LatestJob
 from adrswarm.app.preview import Preview, PreviewSettings
-from adrswarm.app.sources import load_upload, message
+from adrswarm.app.sources import load_upload
 from adrswarm.app.update import compute_update
 from adrswarm.app.verification import verify
 from adrswarm.app.violations import violations
 from adrswarm.cli import main
+from adrswarm.cli.errors import describe
 from adrswarm.design import objectives as obj
 from adrswarm.design.variables import InfeasibleDesign
 from adrswarm.policy import PolicyError, from_scenario, load_policy
@@ -127,8 +128,8 @@ def test_a_bad_file_is_refused_with_the_cli_message(tmp_path, monkeypatch):
         cli = CliRunner().invoke(main, ["run", name, "-o", "out.nc"])
         with pytest.raises((ValueError, UnicodeError)) as refused:
             load_upload(name, data)
-        assert cli.exit_code == 1 and cli.stderr.strip() == f"error: {message(refused.value)}", name
-    assert "dt" in message(refused.value) or "UTF-8" in message(refused.value)
+        assert cli.exit_code == 1 and cli.stderr.strip() == f"error: {describe(refused.value)}", name
+    assert "dt" in describe(refused.value) or "UTF-8" in describe(refused.value)
 
 
 def test_downloads_read_back(tmp_path, short):
@@ -204,7 +205,7 @@ def test_the_page_object_shows_violations_and_survives_a_bad_upload(short):
 
     from adrswarm.app.page import DesignPage
 
-    page = DesignPage(short, "pollination")
+    page = DesignPage(short, "pollination", describe=describe)
 
     def settled(condition):
         deadline = time.monotonic() + 600

@@ -16,13 +16,14 @@ import logging
 import math
 import re
 import time as _time
+from collections.abc import Callable
 
 from adrswarm.app.controls import Control, controls_for
 from adrswarm.app.downloads import file_stem, policy_bytes, scenario_bytes
 from adrswarm.app.figure import ROBOTS, field_choices
 from adrswarm.app.jobs import LatestJob
 from adrswarm.app.preview import Preview
-from adrswarm.app.sources import KNOWN_ERRORS, builtin_names, load_source, load_upload, message
+from adrswarm.app.sources import KNOWN_ERRORS, builtin_names, load_source, load_upload, one_line
 from adrswarm.app.update import Update, compute_update
 from adrswarm.app.verification import Verification, verify
 from adrswarm.scenario import Scenario
@@ -56,15 +57,26 @@ def _lines(items, css: str) -> str:
 
 
 class DesignPage:
-    """The page of one session, starting from ``scenario`` (named ``source`` on the page)."""
+    """The page of one session, starting from ``scenario`` (named ``source`` on the page).
 
-    def __init__(self, scenario: Scenario, source: str = "", preview: Preview | None = None, seed: int = 0):
+    describe : words a refusal on one line (``adrswarm app`` passes the CLI's own).
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        source: str = "",
+        preview: Preview | None = None,
+        seed: int = 0,
+        describe: Callable[[BaseException], str] = one_line,
+    ):
         import panel as pn
 
         self._pn = pn
         self._doc = pn.state.curdoc
         self.preview = preview or Preview()
         self.seed = int(seed)
+        self.describe = describe
         self.preview_job = LatestJob("preview", debounce=DEBOUNCE)
         self.verify_job = LatestJob("verification")
         self.scenario = scenario
@@ -171,7 +183,7 @@ class DesignPage:
             func()
         except Exception as exc:  # noqa: BLE001 - the page reports it and lives on
             log.exception("the design page failed to apply an update")
-            self.show_message(f"{type(exc).__name__}: {message(exc)}")
+            self.show_message(f"{type(exc).__name__}: {self.describe(exc)}")
 
     def show_message(self, text: str = "") -> None:
         """The message box: one error line, or nothing."""
@@ -247,7 +259,7 @@ class DesignPage:
         try:
             scenario = load_source(event.new)
         except KNOWN_ERRORS as exc:
-            self.show_message(message(exc))
+            self.show_message(self.describe(exc))
             return
         self.show_message()
         self.set_scenario(scenario, event.new)
@@ -259,7 +271,7 @@ class DesignPage:
         try:
             scenario = load_upload(filename, event.new)
         except KNOWN_ERRORS as exc:
-            self.show_message(message(exc))
+            self.show_message(self.describe(exc))
             return
         self.show_message()
         self.builtin.value = None
@@ -280,14 +292,14 @@ class DesignPage:
         time, choice = (self.time.value if self._time_shown else None), self.choice.value
         self.status.object = '<span class="adr-busy">computing the preview…</span>'
         self.preview_job.submit(
-            lambda: compute_update(scenario, controls, values, self.preview, time, choice),
+            lambda: compute_update(scenario, controls, values, self.preview, time, choice, self.describe),
             lambda update, error: self._on_loop(lambda: self._apply(update, error)),
         )
 
     def _apply(self, update: Update | None, error: BaseException | None) -> None:
         if error is not None:
             log.error("preview failed", exc_info=error)
-            self.show_message(f"{type(error).__name__}: {message(error)}")
+            self.show_message(f"{type(error).__name__}: {self.describe(error)}")
             return
         if update.design is None or update.problems:
             self.violation_box.object = (
@@ -365,7 +377,7 @@ class DesignPage:
             self.verification.object = ""
             if not isinstance(error, KNOWN_ERRORS):
                 log.error("verification failed", exc_info=error)
-            self.show_message(message(error))
+            self.show_message(self.describe(error))
             return
         self.last_verification = result
         level = f"{100 * result.level:g} %"
@@ -393,5 +405,5 @@ class DesignPage:
         try:
             return io.BytesIO(make(self._design()))
         except KNOWN_ERRORS as exc:
-            self.show_message(message(exc))
+            self.show_message(self.describe(exc))
             raise

@@ -13,6 +13,7 @@ import logging
 import socket
 
 from adrswarm.app.preview import Preview, PreviewSettings
+from adrswarm.app.sources import one_line
 from adrswarm.scenario import Scenario
 
 __all__ = ["make_server", "serve", "spawned", "free_port", "DEFAULT_ADDRESS", "DEFAULT_PORT"]
@@ -39,8 +40,10 @@ def make_server(
     port: int = DEFAULT_PORT,
     settings: PreviewSettings | None = None,
     seed: int = 0,
+    describe=None,
 ):
-    """A Bokeh server (not started) serving one :class:`~adrswarm.app.page.DesignPage` per session at ``/``."""
+    """A Bokeh server (not started) serving one :class:`~adrswarm.app.page.DesignPage` per session at ``/``;
+    ``describe`` words refusals (default :func:`adrswarm.app.sources.one_line`)."""
     import panel as pn
 
     from adrswarm.app.page import DesignPage
@@ -50,7 +53,7 @@ def make_server(
     preview = Preview(settings)
 
     def page():
-        return DesignPage(scenario, source, preview=preview, seed=seed).view()
+        return DesignPage(scenario, source, preview=preview, seed=seed, describe=describe or one_line).view()
 
     origins = [f"{address}:{port}"] + ([f"localhost:{port}"] if address == DEFAULT_ADDRESS else [])
     return pn.serve(

@@ -1,10 +1,12 @@
 r"""Where the page's scenario comes from: a built-in, a file on the server, or an uploaded file.
 
 Each goes through the same loaders as the command line (:func:`adrswarm.scenarios.scenario_from_arg`,
-:func:`adrswarm.load_scenario`), and a refusal is worded as the CLI words it
-(:func:`adrswarm.cli.errors.describe`), so ``adrswarm run bad.toml`` and an upload of ``bad.toml``
-say the same thing. An upload is written to a private temporary directory under its own file
-name (so the message names it), read and removed.
+:func:`adrswarm.load_scenario`). The page words a refusal with the function it is given:
+``adrswarm app`` gives it the CLI's own (``adrswarm.cli.errors.describe``; the package's layers
+keep ``adrswarm.cli`` to the command line), so ``adrswarm run bad.toml`` and an upload of
+``bad.toml`` say the same thing; :func:`one_line` is the stand-in outside the CLI. An upload is
+written to a private temporary directory under its own file name (so the message names it), read
+and removed.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from pathlib import Path
 
 from adrswarm.scenario import Scenario
 
-__all__ = ["load_source", "load_upload", "message", "builtin_names", "KNOWN_ERRORS"]
+__all__ = ["load_source", "load_upload", "one_line", "builtin_names", "KNOWN_ERRORS"]
 
 #: What bad input raises (scenario rules, unreadable files, non-UTF-8 text, refused values).
 KNOWN_ERRORS = (ValueError, KeyError, OSError, UnicodeError)
@@ -29,11 +31,9 @@ def builtin_names() -> list[str]:
     return list(BUILTINS)
 
 
-def message(exc: BaseException) -> str:
-    """The one line ``adrswarm`` prints after ``error:`` for ``exc``."""
-    from adrswarm.cli.errors import describe
-
-    return describe(exc)
+def one_line(exc: BaseException) -> str:
+    """The message of ``exc`` on one line (the page's wording when no CLI wording is given)."""
+    return "; ".join(line.strip() for line in str(exc).splitlines() if line.strip()) or type(exc).__name__
 
 
 def load_source(spec: str) -> Scenario:

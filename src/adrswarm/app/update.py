@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import time as _time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -19,7 +19,7 @@ from adrswarm.app.controls import Control, build
 from adrswarm.app.figure import ROBOTS, field_choices, field_png
 from adrswarm.app.objectives import values_at
 from adrswarm.app.preview import Preview
-from adrswarm.app.sources import KNOWN_ERRORS, message
+from adrswarm.app.sources import KNOWN_ERRORS, one_line
 from adrswarm.app.violations import violations
 from adrswarm.design.variables import InfeasibleDesign
 from adrswarm.scenario import Scenario
@@ -69,12 +69,13 @@ def compute_update(
     preview: Preview,
     time: float | None = None,
     choice: str = "",
+    describe: Callable[[BaseException], str] = one_line,
 ) -> Update:
     """The page's state for slider ``values`` on ``scenario``: see :class:`Update`.
 
     time : the output time to show (the nearest preview output; None: the last); choice : the
     field shown (:func:`adrswarm.app.figure.field_choices`). Bad values and a model that refuses
-    the design give an Update with ``problems`` (the CLI's wording), never an exception.
+    the design give an Update with ``problems`` (worded by ``describe``), never an exception.
     """
     start = _time.perf_counter()
     try:
@@ -87,7 +88,7 @@ def compute_update(
     try:
         result = preview.run(design)
     except KNOWN_ERRORS as exc:
-        return Update(design, (message(exc),), found, total_seconds=_time.perf_counter() - start)
+        return Update(design, (describe(exc),), found, total_seconds=_time.perf_counter() - start)
     preview_seconds = 0.0 if cached else _time.perf_counter() - run_start
     times = np.asarray(result["time"].values, dtype=float)
     shown = nearest_time(times, time)

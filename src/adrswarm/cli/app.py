@@ -29,7 +29,9 @@ def app_cmd(scenario, param, address, port, show, seed):
     except ImportError:
         raise click.ClickException(INSTALL_HINT) from None
     from adrswarm.app.server import serve
+    from adrswarm.cli.errors import describe
     from adrswarm.scenarios import scenario_from_arg
 
     sc = scenario_from_arg(scenario, param)  # refused before the server starts
-    serve(sc, scenario, address=address, port=port, show=show, seed=seed)
+    # the page words refusals as this command line does
+    serve(sc, scenario, address=address, port=port, show=show, seed=seed, describe=describe)
