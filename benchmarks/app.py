@@ -8,9 +8,11 @@
 Baseline: the macro run of the scenario at its own settings (finite volumes, refine 8, every
 output time), median of --repeat runs after a warm-up; the preview must answer well below it.
 
-Server side (no browser): :func:`adrswarm.app.update.compute_update` for --moves new positions of
-the v slider (each a new design: a macro preview run, the violation checks, objectives, figure),
-then the same positions again (from the preview cache). Browser: ``adrswarm app`` in a child
+The objectives at the end of the scenario's own run and of the preview are printed side by side
+(what the coarser preview costs in accuracy). Server side (no browser):
+:func:`adrswarm.app.update.compute_update` for --moves new positions of the v slider (each a new
+design: a macro preview run, the violation checks, objectives, figure), then the same positions
+again (from the preview cache). Browser: ``adrswarm app`` in a child
 process on 127.0.0.1, headless Chromium (/usr/bin/chromium) driven by Playwright; each move is one
 key press on the v slider's handle, timed until the page shows the new ratio (the figure arrives
 in the same update). Every figure is a median, also given as a ratio to the baseline (CPU seconds
@@ -122,6 +124,8 @@ def browser_side(moves: int, screenshots: Path | None) -> dict:
 
 def main() -> None:
     import adrswarm
+    from adrswarm.app.objectives import values_at
+    from adrswarm.app.preview import Preview
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--moves", type=int, default=5, help="slider moves timed (each a new design)")
@@ -136,12 +140,17 @@ def main() -> None:
     baseline, baseline_cpu = _median_time(lambda: adrswarm.simulate(scenario, model="macro"), args.repeat)
     figures = {"baseline_full_macro_s": baseline, "baseline_full_macro_cpu_s": baseline_cpu}
     figures.update(server_side(scenario, args.moves))
+    figures["objectives_full"] = values_at(adrswarm.simulate(scenario, model="macro"), scenario)
+    figures["objectives_preview"] = values_at(Preview().run(scenario), scenario)
     if args.browser and os.path.exists(CHROMIUM):
         figures.update(browser_side(args.moves, args.screenshots))
     elif args.browser:
         print(f"(no Chromium at {CHROMIUM}: browser timings skipped)")
     figures["load_average"] = [round(load_before, 2), round(os.getloadavg()[0], 2)]
     print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in figures.items()}))
+    for name, full in figures["objectives_full"].items():
+        preview = figures["objectives_preview"][name]
+        print(f"{name} at the end: full {full:.4f}, preview {preview:.4f} ({100 * (preview / full - 1):+.1f} %)")
     print(f"{'measure':<34} {'seconds':>9} {'/ full macro run':>17}")
     for key, value in figures.items():
         if key.endswith("_s") and isinstance(value, float):

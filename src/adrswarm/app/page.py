@@ -86,6 +86,7 @@ class DesignPage:
         self.last_verification: Verification | None = None
         self._moved_at = _time.perf_counter()
         self._time_shown = False  # until the first preview, show its last output time
+        self._closed = False
 
         names = builtin_names()
         self.builtin = pn.widgets.Select(
@@ -125,7 +126,7 @@ class DesignPage:
         self.choice.param.watch(self._on_time, "value")
         self.verify_button.on_click(self._on_verify)
         if self._doc is not None and self._doc.session_context is not None:
-            pn.state.on_session_destroyed(lambda context: self.close())
+            pn.state.on_session_destroyed(lambda context: self.close(timeout=0))  # never block the event loop
         self.set_scenario(scenario, source)
 
     # ------------------------------------------------------------------ layout
@@ -157,11 +158,13 @@ class DesignPage:
         )
         return pn.Row(sidebar, main, sizing_mode="stretch_width")
 
-    def close(self) -> None:
-        """Stop the page's workers (the session ended)."""
-        self.preview_job.close()
+    def close(self, timeout: float | None = None) -> None:
+        """Stop the page's workers (the session ended); a verification stops after its current
+        member. ``timeout``: how long to wait for them [s] (None: until they end)."""
+        self._closed = True
+        self.preview_job.close(timeout)
         self.verify_job.cancel()
-        self.verify_job.close()
+        self.verify_job.close(timeout)
 
     # ------------------------------------------------------------------ event loop
     def _on_loop(self, func) -> None:
@@ -366,7 +369,7 @@ class DesignPage:
             self._on_loop(lambda: setattr(self.progress, "value", done))
 
         self.verify_job.submit(
-            lambda: verify(design, n=n, seed=self.seed, on_member=member),
+            lambda: verify(design, n=n, seed=self.seed, on_member=member, stop=lambda: self._closed),
             lambda result, error: self._on_loop(lambda: self._verified(result, error)),
         )
 
