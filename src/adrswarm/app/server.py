@@ -93,6 +93,7 @@ def spawned(arguments=(), timeout: float = 180.0):
     import re
     import subprocess
     import sys
+    import threading
     import time
 
     proc = subprocess.Popen(
@@ -113,6 +114,8 @@ def spawned(arguments=(), timeout: float = 180.0):
                 url = m.group(1)
         if url is None:
             raise RuntimeError(f"the design page did not start within {timeout:g} s: {''.join(seen).strip()}")
+        # keep reading what the server prints, so that a full pipe never blocks it
+        threading.Thread(target=lambda: seen.extend(proc.stdout), name="adrswarm-app-output", daemon=True).start()
         yield url
     finally:
         proc.terminate()
