@@ -77,6 +77,12 @@ def _campaign():
     return campaign_cmd
 
 
+def _app():
+    from adrswarm.cli.app import app_cmd
+
+    return app_cmd
+
+
 #: name -> (loader of the click command, one-line help shown by ``adrswarm --help``)
 COMMANDS = {
     "run": (_run, "Run a model on a scenario file or built-in and save the Result."),
@@ -90,6 +96,7 @@ COMMANDS = {
     "sweep": (_sweep, "Sweep parameters with the macro model."),
     "optimize": (_optimize, "Optimize parameters for an objective."),
     "campaign": (_campaign, "Fly several flights over one field, with feedback."),
+    "app": (_app, "Serve the interactive design page on 127.0.0.1."),
 }
 
 
