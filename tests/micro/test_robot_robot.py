@@ -219,3 +219,15 @@ def test_a_resumed_state_continues_the_same_run():
     np.testing.assert_array_equal(second.state.spc, straight.state.spc)
     assert second.state.conflicts == straight.state.conflicts
     assert (straight.state.spc == 1).sum() > 1000
+
+
+def test_a_robot_pair_with_a_variable_rate_is_refused_before_work():
+    """The pair kernel reads a constant k: an expression there is refused, naming the reaction."""
+    from adrswarm import simulate
+    from adrswarm.scenario import ScenarioError
+    from box_scenarios import box_scenario
+
+    sc = box_scenario(species=[{"name": "A", "motion": "m"}, {"name": "B", "motion": "m"}],
+                      reactions=[("A + B -> B + B", "1 + x")])
+    with pytest.raises(ScenarioError, match=r"reactions\[0\].*between two robots.*only constant k"):
+        simulate(sc, model="micro", seed=1)
