@@ -81,6 +81,20 @@ def time_run(n_robots: int, threads: int, hive, steps: int = STEPS, encounter: s
     return {"wall_ns": wall / work * 1e9, "cpu_ns": cpu / work * 1e9}
 
 
+def best_ns_per_robot_step(sims: dict, n_robots: int, steps: int, rounds: int) -> dict:
+    """The fastest of ``rounds`` interleaved rounds of ``steps`` steps of each Simulation in
+    ``sims`` (name -> Simulation, already compiled): name -> {"wall_ns", "cpu_ns"} per robot-step."""
+    best = {name: {"wall_ns": math.inf, "cpu_ns": math.inf} for name in sims}
+    for _ in range(rounds):
+        for name, sim in sims.items():
+            wall0, cpu0 = time.perf_counter(), time.process_time()
+            sim.advance(steps)
+            wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+            best[name]["wall_ns"] = min(best[name]["wall_ns"], wall / (n_robots * steps) * 1e9)
+            best[name]["cpu_ns"] = min(best[name]["cpu_ns"], cpu / (n_robots * steps) * 1e9)
+    return best
+
+
 def time_fields(n_robots: int, threads: int, rounds: int = 5, steps: int = 10) -> dict:
     """CPU and wall ns per robot-step under each of ``FIELDS`` (the swarm between rows, shortcut
     encounters, no binning), the fastest of ``rounds`` interleaved rounds of ``steps`` steps,
@@ -99,14 +113,7 @@ def time_fields(n_robots: int, threads: int, rounds: int = 5, steps: int = 10) -
             sc = base.replace(motions={"flight": {**motion, "velocity": velocity}})
             sims[name] = Simulation(sc, MicroOptions(encounter="shortcut", threads=threads), seed=1)
             sims[name].advance(1)  # compiled outside the timing
-        best = {name: {"wall_ns": math.inf, "cpu_ns": math.inf} for name in FIELDS}
-        for _ in range(rounds):
-            for name, sim in sims.items():
-                wall0, cpu0 = time.perf_counter(), time.process_time()
-                sim.advance(steps)
-                wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
-                best[name]["wall_ns"] = min(best[name]["wall_ns"], wall / (n_robots * steps) * 1e9)
-                best[name]["cpu_ns"] = min(best[name]["cpu_ns"], cpu / (n_robots * steps) * 1e9)
+        best = best_ns_per_robot_step(sims, n_robots, steps, rounds)
     finally:
         set_threads(before)
     for name in FIELDS:

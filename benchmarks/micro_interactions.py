@@ -21,6 +21,7 @@ import math
 import time
 
 from adrswarm.atomic import write_text
+from micro import best_ns_per_robot_step  # benchmarks/micro.py: the same interleaved timing
 
 DENSITY = 1.0 / (math.pi * 2e-4)  # carriers per unit area: one within sigma = sqrt(2 D dt) of a searcher
 PAIR_PROBABILITY = 1e-3
@@ -58,14 +59,7 @@ def measure(n_robots: int, encounter: str, threads: int, rounds: int, steps: int
     sims = {name: Simulation(scenario(n_robots, name == "with"), options, seed=1) for name in ("with", "without")}
     for sim in sims.values():
         sim.advance(1)  # compiled outside the timing
-    best = {name: {"wall_ns": math.inf, "cpu_ns": math.inf} for name in sims}
-    for _ in range(rounds):
-        for name, sim in sims.items():
-            wall0, cpu0 = time.perf_counter(), time.process_time()
-            sim.advance(steps)
-            wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
-            best[name]["wall_ns"] = min(best[name]["wall_ns"], wall / (n_robots * steps) * 1e9)
-            best[name]["cpu_ns"] = min(best[name]["cpu_ns"], cpu / (n_robots * steps) * 1e9)
+    best = best_ns_per_robot_step(sims, n_robots, steps, rounds)
     sim, st = sims["with"], sims["with"].state
     pairs, cells = sim.pairs
     cell_ns = math.inf
