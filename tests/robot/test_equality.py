@@ -1,0 +1,48 @@
+"""The exported C decides exactly as the micro model's policy mode, and the Python runtime exactly
+as the C: every decision of the tracked robots of each shipped example the policy mode serves,
+over at least 1e5 robot-steps each, from the inputs the micro model used (tests/robot/twin.py)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from adrswarm.robot import ExportError, Runtime, program_of
+from adrswarm.robot.native import compile_policy
+from adrswarm.policy import from_scenario
+from adrswarm.scenario import load_scenario
+from adrswarm.scenarios import builtin_path
+from twin import policy_scenario, replay
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+MIN_DECISIONS = 100_000
+
+# (example, robots flown, robots tracked, t_end): few robots, many steps
+CASES = {
+    "pollination": (builtin_path("pollination"), 400, 40, None),
+    "pollination-failures": (EXAMPLES / "pollination-failures.toml", 400, 40, None),
+    "pollination-return": (EXAMPLES / "pollination-return.toml", 400, 40, None),
+    "pollination-rows": (EXAMPLES / "pollination-rows.toml", 400, 40, None),
+    "pollination-gust": (EXAMPLES / "pollination-gust.toml", 400, 40, None),
+    "foraging": (EXAMPLES / "foraging.toml", 400, 55, None),
+}
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_every_decision_equals_the_micro_model(name, tmp_path):
+    path, n_robots, n_track, t_end = CASES[name]
+    policy, flown = policy_scenario(load_scenario(path), n_robots=n_robots, t_end=t_end)
+    native = compile_policy(policy, tmp_path)
+    tally = replay(flown, [native, Runtime(policy)], seed=11, n_track=n_track)
+    assert tally.mismatches[:5] == []
+    assert tally.decisions >= MIN_DECISIONS
+    assert tally.encounters > 0 and tally.sensed > tally.encounters
+
+
+def test_recruitment_is_refused_in_one_line():
+    policy = from_scenario(load_scenario(EXAMPLES / "recruitment.toml"))
+    with pytest.raises(ExportError) as err:
+        program_of(policy)
+    assert "\n" not in str(err.value) and "C + S -> C + R" in str(err.value) and "between two robots" in str(err.value)
