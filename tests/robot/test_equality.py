@@ -4,17 +4,16 @@ over at least 1e5 robot-steps each, from the inputs the micro model used (tests/
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import pytest
+from twin import policy_scenario, replay
 
-from adrswarm.robot import ExportError, Runtime, program_of
-from adrswarm.robot.native import compile_policy
 from adrswarm.policy import from_scenario
+from adrswarm.robot import ExportError, Runtime, program_of
+from adrswarm.robot.harness import compile_harness
 from adrswarm.scenario import load_scenario
 from adrswarm.scenarios import builtin_path
-from twin import policy_scenario, replay
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 MIN_DECISIONS = 100_000
@@ -34,8 +33,8 @@ CASES = {
 def test_every_decision_equals_the_micro_model(name, tmp_path):
     path, n_robots, n_track, t_end = CASES[name]
     policy, flown = policy_scenario(load_scenario(path), n_robots=n_robots, t_end=t_end)
-    native = compile_policy(policy, tmp_path)
-    tally = replay(flown, [native, Runtime(policy)], seed=11, n_track=n_track)
+    native = compile_harness(policy, tmp_path)
+    tally = replay(flown, native, Runtime(policy), seed=11, n_track=n_track)
     assert tally.mismatches[:5] == []
     assert tally.decisions >= MIN_DECISIONS
     assert tally.encounters > 0 and tally.sensed > tally.encounters

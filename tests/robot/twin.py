@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from adrswarm.micro import compiled as K
@@ -44,113 +45,62 @@ class Tally:
     reactions: int = 0  # of which a reaction fired
     encounters: int = 0  # of which with a sensed object
     sensed: int = 0  # robot-steps that sensed at least one object
+    python: int = 0  # robot-steps also decided by the Python runtime
     conflicts: int = 0  # retargets (another robot changed the object first)
     left: int = 0  # robots that left through an open side
     mismatches: list = field(default_factory=list)
 
 
 def _codes(scenario: Scenario, kinds) -> np.ndarray:
+    """Kind code of each scenario species (-2: a species the policy never names)."""
     return np.array([kinds.index(n) if n in kinds else -2 for n in scenario.species_names], dtype=np.int64)
 
 
-def _move(rt, cmd, x_start, seed, step, i, d, sim):
-    """The twin's move: ``x + v dt + sigma Z`` (Z: the normals after u in its stream), folded."""
-    st = rt.stream(seed, step, i)
-    u, st = rt.uniform(st)
-    x = [0.0, 0.0, 0.0]
-    for a in range(d):
-        x[a] = x_start[a] + cmd.velocity[a] * rt.dt
-    for a in range(d):
-        z, st = rt.normal(st)
-        x[a] = x[a] + cmd.sigma * z
-    box = sim.tuples.box
-    x0, x1, x2, inside = K.fold_point(d, x[0], x[1], x[2], box.lower, box.upper, box.kind_lo, box.kind_hi)
-    return u, st, (x0, x1, x2), inside
+@numba.njit(cache=True)
+def _sense(x, r_e, sspc, spos, lower, cell_size, shape, nb_start, nb_list):
+    """Stationary elements within r_e of each x [k, 3], in the micro model's candidate order (its
+    cell list, non-periodic): ``(start int64 [k + 1], ids int64)``."""
+    k, d = x.shape[0], spos.shape[1]
+    start = np.zeros(k + 1, dtype=np.int64)
+    out = []
+    inv = 1.0 / cell_size
+    for i in range(k):
+        if r_e[i] > 0.0:
+            flat, stride = 0, 1
+            for a in range(d):
+                c = min(max(int(math.floor((x[i, a] - lower[a]) * inv)), 0), shape[a] - 1)
+                flat += c * stride
+                stride *= shape[a]
+            for p in range(nb_start[flat], nb_start[flat + 1]):
+                j = nb_list[p]
+                if sspc[j] < 0:
+                    continue
+                diff = spos[j, 0] - x[i, 0]
+                dist2 = diff * diff
+                for a in range(1, d):
+                    diff = spos[j, a] - x[i, a]
+                    dist2 += diff * diff
+                if dist2 < r_e[i] * r_e[i]:
+                    out.append(np.int64(j))
+        start[i + 1] = len(out)
+    ids = np.empty(len(out), dtype=np.int64)
+    for i in range(len(out)):
+        ids[i] = out[i]
+    return start, ids
 
 
-def _sensed(sim, x, r_e, sspc, d):
-    """Stationary elements within r_e of x, in the micro model's candidate order (non-periodic)."""
-    cells = sim.cells
-    flat, stride = 0, 1
-    for a in range(d):
-        c = min(max(int(math.floor((x[a] - cells.lower[a]) * (1.0 / cells.cell_size))), 0), cells.shape[a] - 1)
-        flat += c * stride
-        stride *= cells.shape[a]
-    ids = cells.nb_list[cells.nb_start[flat]:cells.nb_start[flat + 1]]
-    ids = ids[sspc[ids] >= 0]
-    diff = cells.spos[ids, 0] - x[0]
-    dist2 = diff * diff
-    for a in range(1, d):
-        diff = cells.spos[ids, a] - x[a]
-        dist2 = dist2 + diff * diff
-    return ids[dist2 < r_e * r_e]
-
-
-def replay(scenario: Scenario, runtimes, seed: int, n_track: int, n_steps: int | None = None) -> Tally:
-    """Run ``scenario`` (policy mode) for ``n_steps`` and check the decisions of ``n_track``
-    tracked robots with every runtime in ``runtimes`` (the first drives; the others must agree
-    with it call for call)."""
-    rt = runtimes[0]
-    sim = Simulation(scenario, scenario.options.micro, seed)
-    assert not sim.plan.any_periodic and sim.plan.pairs is None
-    st, d = sim.state, scenario.dim
-    code = _codes(scenario, list(rt.kinds))
-    static_of = sim.plan.static_of
-    robots = chosen_robots(len(st.pos), n_track, seed)
-    tally = Tally()
-    n_steps = scenario.time.n_steps if n_steps is None else n_steps
-    for step in range(n_steps):
-        pos0, spc0, status0, sspc0 = st.pos.copy(), st.spc.copy(), st.status.copy(), st.sspc.copy()
-        sim.advance(1)
-        for i in robots:
-            if status0[i] != K.ACTIVE:
-                continue
-            task = int(code[spc0[i]])
-            x_start = tuple(pos0[i]) + (0.0,) * (3 - d)
-            cmd = rt.command(task, x_start, step)
-            u, after_noise, x, inside = _move(rt, cmd, x_start, seed, step, i, d, sim)
-            if not inside:  # it left through an open side: it decides nothing, as in the micro model
-                if st.status[i] != K.LEFT:
-                    tally.mismatches.append((step, int(i), "left", int(st.status[i])))
-                tally.left += 1
-                continue
-            if tuple(st.pos[i]) != x[:d]:
-                tally.mismatches.append((step, int(i), "position", tuple(st.pos[i]), x[:d]))
-                continue
-            ids = _sensed(sim, x, cmd.r_e, sspc0, d) if cmd.r_e > 0 else np.zeros(0, dtype=np.int64)
-            kinds = [int(code[s]) for s in sspc0[ids]]
-            dec = rt.step(task, x_start, x, step, kinds, u)
-            for other in runtimes[1:]:
-                if other.command(task, x_start, step) != cmd or other.step(task, x_start, x, step, kinds, u) != dec:
-                    tally.mismatches.append((step, int(i), "runtimes differ", dec))
-            tally.decisions += 1
-            tally.sensed += bool(len(ids))
-            target = int(ids[dec.object]) if dec.object >= 0 else -1
-            if (dec.reaction, target) != (int(st.choice[i]), int(st.target[i])):
-                tally.mismatches.append((step, int(i), "choice", (dec.reaction, target),
-                                         (int(st.choice[i]), int(st.target[i]))))
-                continue
-            if dec.reaction >= 0:
-                tally.reactions += 1
-                tally.encounters += target >= 0
-            if target >= 0:
-                now = _kind_when_acting(sim, rt, code, spc0, sspc0, static_of, seed, step, i, target, d)
-                if now != sspc0[target]:
-                    tally.conflicts += 1
-                    u2 = _second_uniform(rt, seed, step, i, d)
-                    where = tuple(sim.cells.spos[target]) + (0.0,) * (3 - d)
-                    kind_now = int(code[now]) if now >= 0 else -1
-                    dec = rt.retarget(task, dec.reaction, kind_now, where, step, u2)
-                    for other in runtimes[1:]:
-                        if other.retarget(task, int(st.choice[i]), kind_now, where, step, u2) != dec:
-                            tally.mismatches.append((step, int(i), "runtimes differ on retarget", dec))
-            expect = int(code[st.spc[i]]) if st.status[i] == K.ACTIVE else -1
-            if dec.task != expect:
-                tally.mismatches.append((step, int(i), "task", dec.task, expect))
-    return tally
+@numba.njit(cache=True)
+def _fold_all(x, d, lower, upper, kind_lo, kind_hi):
+    """The micro model's walls on each x [k, 3] (in place); returns inside bool [k]."""
+    inside = np.empty(x.shape[0], dtype=np.bool_)
+    for i in range(x.shape[0]):
+        x[i, 0], x[i, 1], x[i, 2], inside[i] = K.fold_point(d, x[i, 0], x[i, 1], x[i, 2], lower, upper,
+                                                           kind_lo, kind_hi)
+    return inside
 
 
 def _second_uniform(rt, seed, step, i, d):
+    """The uniform a robot draws after its u and its d normals (the conflict rule's)."""
     st = rt.stream(seed, step, i)
     _, st = rt.uniform(st)
     for _ in range(d):
@@ -158,21 +108,131 @@ def _second_uniform(rt, seed, step, i, d):
     return rt.uniform(st)[0]
 
 
-def _kind_when_acting(sim, rt, code, spc0, sspc0, static_of, seed, step, i, target, d):
+def _kind_when_acting(sim, rt, code, spc0, sspc0, seed, step, i, target, d):
     """The species of element ``target`` when robot i acts: the robots of lower index that chose
     it this step act first, each by the conflict rule, replayed with the runtime."""
-    st = sim.state
+    st, plan = sim.state, sim.plan
     kind = int(sspc0[target])
-    species = {c: s for s, c in enumerate(code) if c >= 0}
+    species = {int(c): s for s, c in enumerate(code) if c >= 0}
+    where = tuple(sim.cells.spos[target]) + (0.0,) * (3 - d)
     for k in np.flatnonzero((st.target[:i] == target) & (st.choice[:i] >= 0)):
         r = int(st.choice[k])
-        if kind == static_of[r]:
-            kind = int(sim.plan.new_static[r])
+        if kind == plan.static_of[r]:
+            kind = int(plan.new_static[r])
+        elif kind >= 0:
+            dec = rt.retarget(int(code[spc0[k]]), r, int(code[kind]), where, step,
+                              _second_uniform(rt, seed, step, k, d))
+            if dec.reaction >= 0:
+                kind = species[dec.object_kind] if dec.object_kind >= 0 else -1
+    return kind, where
+
+
+def replay(scenario: Scenario, native, python, seed: int, n_track: int, every: int = 20) -> Tally:
+    """Run ``scenario`` (policy mode) and check every decision of ``n_track`` tracked robots with
+    the compiled export ``native`` (a harness-linked NativeRuntime), and the Python runtime
+    ``python`` against it on every robot-step that sensed something or reacted and on every
+    ``every``-th of the others."""
+    sim = Simulation(scenario, scenario.options.micro, seed)
+    assert not sim.plan.any_periodic and sim.plan.pairs is None
+    st, d, cells = sim.state, scenario.dim, sim.cells
+    code = _codes(scenario, list(native.kinds))
+    r_e = np.array([t.r_e for t in native.program.tasks])
+    robots = chosen_robots(len(st.pos), n_track, seed)
+    rec = {k: [] for k in ("task", "robot", "step", "x_start", "x", "status", "choice", "target", "after")}
+    sensed_kinds, sensed_ids, sensed_counts, conflicts, base = [], [], [], [], 0
+    for step in range(scenario.time.n_steps):
+        pos0, spc0, status0, sspc0 = st.pos.copy(), st.spc.copy(), st.status.copy(), st.sspc.copy()
+        sim.advance(1)
+        live = robots[status0[robots] == K.ACTIVE]
+        if not len(live):
             continue
-        if kind < 0:
-            continue
-        where = tuple(sim.cells.spos[target]) + (0.0,) * (3 - d)
-        dec = rt.retarget(int(code[spc0[k]]), r, int(code[kind]), where, step, _second_uniform(rt, seed, step, k, d))
-        if dec.reaction >= 0:
-            kind = species[dec.object_kind] if dec.object_kind >= 0 else -1
-    return kind
+        task = code[spc0[live]]
+        x = np.zeros((len(live), 3))
+        x[:, :d] = st.pos[live]
+        left = st.status[live] == K.LEFT
+        start, ids = _sense(x, np.where(left, 0.0, r_e[task]), sspc0, cells.spos, cells.lower, cells.cell_size,
+                            cells.shape, cells.nb_start, cells.nb_list)
+        for j in np.flatnonzero(st.target[live] >= 0):  # rare: another robot may have changed it first
+            i = int(live[j])
+            now, where = _kind_when_acting(sim, native, code, spc0, sspc0, seed, step, i, int(st.target[i]), d)
+            if now != sspc0[st.target[i]]:
+                conflicts.append((base + int(j), int(code[now]) if now >= 0 else -1, where,
+                                  _second_uniform(native, seed, step, i, d)))
+        x_start = np.zeros((len(live), 3))
+        x_start[:, :d] = pos0[live]
+        for key, value in (("task", task), ("robot", live), ("step", np.full(len(live), step)),
+                           ("x_start", x_start), ("x", x), ("status", st.status[live]),
+                           ("choice", st.choice[live]), ("target", st.target[live]),
+                           ("after", np.where(st.status[live] == K.ACTIVE, code[st.spc[live]], -1))):
+            rec[key].append(value)
+        sensed_ids.append(ids)
+        sensed_kinds.append(code[sspc0[ids]])
+        sensed_counts.append(np.diff(start))
+        base += len(live)
+    start = np.concatenate([[0], np.cumsum(np.concatenate(sensed_counts))]).astype(np.int64)
+    return _check(native, python, sim, seed, d, {k: np.concatenate(v) for k, v in rec.items()},
+                  np.concatenate(sensed_ids), np.concatenate(sensed_kinds), start, conflicts, every)
+
+
+def _c(a, dtype):
+    return np.ascontiguousarray(a, dtype=dtype)
+
+
+def _check(native, python, sim, seed, d, rec, ids, kinds, start, conflicts, every) -> Tally:
+    """Compare the recorded micro run with the export's decisions on the same inputs."""
+    n = len(rec["task"])
+    tally = Tally(decisions=n)
+    task = _c(rec["task"], np.int32)
+    x_start, x_micro = _c(rec["x_start"], np.float64), _c(rec["x"], np.float64)
+    step, robot = _c(rec["step"], np.int64), _c(rec["robot"], np.int64)
+    # 1. the move: the export's command and the stream's normals, through the micro model's walls
+    x, u, v = np.zeros((n, 3)), np.zeros(n), np.zeros((n, 3))
+    native.lib.adrs_batch_move(n, seed, d, task.ctypes.data, robot.ctypes.data, step.ctypes.data,
+                               x_start.ctypes.data, x.ctypes.data, u.ctypes.data, v.ctypes.data)
+    box = sim.tuples.box
+    inside = _fold_all(x, d, box.lower, box.upper, box.kind_lo, box.kind_hi)
+    left = rec["status"] == K.LEFT
+    tally.left = int(left.sum())
+    bad = np.flatnonzero((inside == left) | (inside & np.any(x != x_micro, axis=1)))
+    tally.mismatches += [("move", int(step[i]), int(robot[i])) for i in bad[:5]]
+    # 2. the decisions, from the micro model's position (robots that left decide nothing)
+    out = np.zeros((n, 5), dtype=np.int32)
+    kinds_c, start_c = _c(kinds, np.int32), _c(start, np.int64)
+    native.lib.adrs_batch_step(n, task.ctypes.data, x_start.ctypes.data, x_micro.ctypes.data, step.ctypes.data,
+                               start_c.ctypes.data, kinds_c.ctypes.data, u.ctypes.data, out.ctypes.data)
+    acted = out[:, 2] >= 0
+    target = np.full(n, -1, dtype=np.int64)
+    target[acted] = ids[start[:-1][acted] + out[acted, 2]]
+    chosen = np.where(left, -1, out[:, 1])
+    target = np.where(left, -1, target)
+    bad = np.flatnonzero((chosen != rec["choice"]) | (target != rec["target"]))
+    tally.mismatches += [("choice", int(step[i]), int(robot[i]), (int(chosen[i]), int(target[i])),
+                          (int(rec["choice"][i]), int(rec["target"][i]))) for i in bad[:5]]
+    new_task = np.where(left, rec["after"], out[:, 0])
+    for i, kind_now, where, u2 in conflicts:  # the conflict rule, by the export's retarget
+        dec = native.retarget(int(task[i]), int(out[i, 1]), kind_now, where, int(step[i]), u2)
+        if dec != python.retarget(int(task[i]), int(out[i, 1]), kind_now, where, int(step[i]), u2):
+            tally.mismatches.append(("retarget differs", int(step[i]), int(robot[i])))
+        new_task[i] = dec.task
+    tally.conflicts = len(conflicts)
+    bad = np.flatnonzero(new_task != rec["after"])
+    tally.mismatches += [("task", int(step[i]), int(robot[i]), int(new_task[i]), int(rec["after"][i]))
+                         for i in bad[:5]]
+    tally.reactions = int((chosen >= 0).sum())
+    tally.encounters = int((target >= 0).sum())
+    tally.sensed = int((np.diff(start) > 0).sum())
+    # 3. the Python runtime, call for call
+    pick = np.flatnonzero((np.diff(start) > 0) | (out[:, 1] >= 0) | (np.arange(n) % every == 0))
+    for i in pick:
+        s = int(step[i])
+        cmd = python.command(int(task[i]), x_start[i], s)
+        dec = python.step(int(task[i]), x_start[i], x_micro[i], s, kinds[start[i]:start[i + 1]].tolist(), float(u[i]))
+        same = cmd.velocity == tuple(v[i]) and (dec.task, dec.reaction, dec.object, dec.object_kind, dec.status) == \
+            tuple(int(c) for c in out[i])
+        same = same and dec.command == native.command(dec.task, x_micro[i], s + 1)
+        if not same:
+            tally.mismatches.append(("python runtime", s, int(robot[i])))
+            if len(tally.mismatches) > 20:
+                break
+    tally.python = len(pick)
+    return tally

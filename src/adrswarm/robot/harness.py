@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from adrswarm.robot.native import NativeRuntime, compile_policy
-from adrswarm.robot.program import ExportError, RobotProgram, program_of
+from adrswarm.robot.program import ExportError, RobotProgram
 
 __all__ = ["HARNESS_SOURCE", "Flight", "compile_harness", "fly"]
 
