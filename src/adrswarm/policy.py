@@ -199,6 +199,15 @@ class Policy(Summarised, _Model):
         return "\n".join(lines)
 
 
+def __getattr__(name: str):
+    # The robot runtime (adrswarm.robot) imports on first use: most users of policies never need it.
+    if name == "Runtime":
+        from adrswarm.robot.runtime import Runtime
+
+        return Runtime
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 def flight_speed(scenario: Scenario, motion) -> float:
     """``max|v| + 2 sigma / dt`` of a motion, ``sigma = sqrt(2 D dt)`` [length/time] (docs/model.md 5.3)."""
     dt = scenario.time.dt

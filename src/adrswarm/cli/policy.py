@@ -1,4 +1,6 @@
-"""``adrswarm policy``: export the per-robot control policy of a scenario as JSON."""
+"""``adrswarm policy``: export the per-robot control policy of a scenario as JSON
+(``adrswarm policy SCENARIO --out P.json``), and a policy as code for the robot
+(``adrswarm policy export P.json --to c DIR``)."""
 
 from __future__ import annotations
 
@@ -13,7 +15,26 @@ from adrswarm.policy import RobotConstraints, from_scenario, save_policy
 __all__ = ["policy_cmd"]
 
 
-@click.command("policy")
+class _PolicyGroup(click.Group):
+    """``policy SCENARIO ...`` makes a policy (the ``make`` subcommand); ``policy export ...`` exports one."""
+
+    def parse_args(self, ctx, args):
+        if args and args[0] not in self.commands and args[0] not in ("--help", "-h"):
+            args = ["make", *args]
+        return super().parse_args(ctx, args)
+
+
+@click.group("policy", cls=_PolicyGroup)
+def policy_cmd():
+    """Make the control policy of a scenario (JSON), or export a policy as robot code.
+
+    \b
+    adrswarm policy SCENARIO --out policy.json
+    adrswarm policy export policy.json --to c DIR
+    """
+
+
+@policy_cmd.command("make")
 @click.argument("scenario")
 @click.option("--out", "-o", type=click.Path(dir_okay=False), required=True, help="Policy file (JSON).")
 @click.option("--param", "-p", multiple=True, help="Built-in scenario argument, KEY=VALUE.")
@@ -42,7 +63,7 @@ __all__ = ["policy_cmd"]
 @click.option("--d-inh", "D_inh", type=FiniteFloat(0), default=None, help="Robot inherent noise D_inh [length^2/time].")
 @click.option("--overwrite", is_flag=True, help="Replace an existing output file.")
 @common_options
-def policy_cmd(scenario, out, param, max_flight_speed, r_e, r_e_min, r_e_max, D_inh, overwrite):
+def make_cmd(scenario, out, param, max_flight_speed, r_e, r_e_min, r_e_max, D_inh, overwrite):
     """Export the control policy of SCENARIO (TOML file or built-in) as JSON; exit 1 with every
     reason when the robots cannot run it."""
     from adrswarm.scenarios import scenario_from_arg
@@ -56,3 +77,19 @@ def policy_cmd(scenario, out, param, max_flight_speed, r_e, r_e_min, r_e_max, D_
     policy = from_scenario(sc, constraints=constraints, r_e=r_e)
     save_policy(policy, out, overwrite=overwrite)
     say(policy.summary() + f"\n-> {out}")
+
+
+@policy_cmd.command("export")
+@click.argument("policy_file", type=click.Path(dir_okay=False))
+@click.argument("directory", type=click.Path(file_okay=False))
+@click.option("--to", "target", type=click.Choice(["c"]), required=True, help="Language of the export.")
+@click.option("--overwrite", is_flag=True, help="Replace existing files in DIRECTORY.")
+@common_options
+def export_cmd(policy_file, directory, target, overwrite):
+    """Write POLICY_FILE as dependency-free C99 (adrs_policy.h, adrs_policy.c) into DIRECTORY;
+    exit 1 with one line naming what a robot cannot run (docs/robots.md)."""
+    from adrswarm.policy import load_policy
+    from adrswarm.robot.codegen import export_c
+
+    paths = export_c(load_policy(policy_file), directory, overwrite=overwrite)
+    say("\n".join(f"-> {p}" for p in paths))

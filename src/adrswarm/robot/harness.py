@@ -81,6 +81,12 @@ def fly(native: NativeRuntime, scenario, seed: int, n_steps: int | None = None) 
 
     program: RobotProgram = native.program
     d, names = scenario.dim, scenario.species_names
+    if scenario.options.micro.encounter == "shortcut":
+        raise ExportError(
+            "the scenario runs the shortcut encounter mode, which moves a robot onto the object it reacts with "
+            "(a Gaussian-weighted jump) and no robot can do; fly apply_policy(scenario, policy), which senses "
+            "within r_e (encounter = 'policy')"
+        )
     if scenario.dim != program.dim:
         raise ExportError(f"the policy is {program.dim}-D but the scenario is {d}-D")
     plan = make_plan(scenario, scenario.options.micro)

@@ -213,7 +213,7 @@ class Runtime:
 
             k_chosen, cum = rate(picked[0]), 0.0
             for c in spec.encounters_with(kind_now):
-                cum += rate(c) / k_chosen
+                cum += _div(rate(c), k_chosen)  # IEEE, as C: k_chosen can be 0 where the object is
                 if u2 < cum:
                     chosen = c
                     break

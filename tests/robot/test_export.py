@@ -1,0 +1,128 @@
+"""The C export: what it contains and includes, its command line, refusals, and the pieces the
+equality tests do not reach (the generator against the micro model's, the conflict rule)."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+
+import numba
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from test_equality import EXAMPLES
+from twin import policy_scenario
+
+from adrswarm.cli import main
+from adrswarm.micro.random import next_normal, next_uniform, seed_key, step_key, stream_start
+from adrswarm.policy import Runtime, from_scenario, load_policy
+from adrswarm.robot import ExportError, generator, program_of
+from adrswarm.robot.codegen import HEADER, SOURCE, c_expression, generate_c
+from adrswarm.robot.harness import fly
+from adrswarm.robot.native import compile_policy
+from adrswarm.scenario import load_scenario
+from adrswarm.scenarios import builtin, builtin_path
+
+
+@pytest.fixture(scope="module")
+def rows_policy():
+    return from_scenario(load_scenario(EXAMPLES / "pollination-rows.toml"))
+
+
+def test_the_export_includes_only_stdint_and_math_and_has_no_mutable_state(rows_policy, tmp_path):
+    files = generate_c(rows_policy)
+    text = files[HEADER] + files[SOURCE]
+    assert sorted(set(re.findall(r"#include <([^>]+)>", text))) == ["math.h", "stdint.h"]
+    assert not re.search(r"\b(malloc|calloc|realloc|free|printf|static\s+(?!const)\w+\s+\w+\s*[\[=;])", text)
+    # every file-scope object is const: a table, never state
+    for line in files[SOURCE].splitlines():
+        if re.match(r"^(static\s+)?(const\s+)?[A-Za-z_][\w\s\*]*\b\w+\s*(\[[^\]]*\])?\s*=", line):
+            assert "const" in line, line
+    # the rate expression is C from its tree, never text to interpret
+    from adrswarm.expression import Expression
+
+    k = c_expression(Expression.parse("10.0 * (y < 12)").tree)
+    assert k == "(0x1.4000000000000p+3 * ((x[1] < 0x1.8000000000000p+3) ? 1.0 : 0.0))" and k in files[SOURCE]
+    native = compile_policy(rows_policy, tmp_path)
+    symbols = subprocess.run(["nm", str(native.path)], capture_output=True, text=True).stdout
+    assert not re.search(r"^\S+ [bB] adrs_", symbols, re.M)  # nothing in .bss
+
+
+def test_expressions_become_c_in_the_tree_order():
+    from adrswarm.expression import Expression
+
+    tree = Expression.parse("-0.5 * (x - 5) + sign(y) * abs(t) ** 2 / atan2(y, x) + (0 < z <= 1)").tree
+    text = c_expression(tree)
+    assert "pow(fabs(t), 0x1.0000000000000p+1)" in text and "atan2(x[1], x[0])" in text and "adrs_sign(x[1])" in text
+
+
+def test_the_generator_is_the_micro_models(tmp_path):
+    @numba.njit
+    def draws(key, step, i, n):
+        st = stream_start(step_key(key, step), i)
+        out = np.empty(n)
+        out[0], st = next_uniform(st)
+        for k in range(1, n):
+            out[k], st = next_normal(st)
+        return out
+
+    native = compile_policy(from_scenario(builtin("pollination")), tmp_path)
+    for seed, step, robot in ((0, 0, 0), (1, 17, 4), (2**64 - 1, 3099, 9999)):
+        want = draws(seed_key(seed), step, robot, 5000)  # 5000 normals: some from the wedges and tail
+        st_c = native.stream(seed, step, robot)
+        st_p = generator.stream(seed, step, robot)
+        got_c, st_c = native.uniform(st_c)
+        got_p, st_p = generator.next_uniform(st_p)
+        c, p = [got_c], [got_p]
+        for _ in range(4999):
+            z, st_c = native.normal(st_c)
+            c.append(z)
+            z, st_p = generator.next_normal(st_p)
+            p.append(z)
+        assert np.array_equal(want, c) and np.array_equal(want, p)
+
+
+def test_retarget_is_the_same_in_c_and_python(tmp_path):
+    policy = from_scenario(load_scenario(EXAMPLES / "pollination-rows.toml"))
+    native, python = compile_policy(policy, tmp_path), Runtime(policy)
+    program = python.program
+    rng = np.random.default_rng(5)
+    fired = 0
+    for task in range(program.n_tasks):
+        for c in program.tasks[task].encounters:
+            for kind_now in [-1, *range(len(program.kinds))]:
+                for _ in range(5):
+                    x = (rng.uniform(0, 50), rng.uniform(0, 18), 0.0)
+                    args = (task, c.reaction, kind_now, x, int(rng.integers(0, 3100)), float(rng.uniform()))
+                    dec = native.retarget(*args)
+                    assert dec == python.retarget(*args)
+                    fired += dec.reaction >= 0
+    assert fired > 0
+
+
+def test_policy_export_command(tmp_path):
+    runner = CliRunner()
+    policy = tmp_path / "p.json"
+    assert runner.invoke(main, ["policy", "pollination", "--out", str(policy)]).exit_code == 0
+    res = runner.invoke(main, ["policy", "export", str(policy), "--to", "c", str(tmp_path / "c")])
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "c" / HEADER).exists() and (tmp_path / "c" / SOURCE).exists()
+    assert generate_c(load_policy(policy))[SOURCE] == (tmp_path / "c" / SOURCE).read_text()
+    again = runner.invoke(main, ["policy", "export", str(policy), "--to", "c", str(tmp_path / "c")])
+    assert again.exit_code == 1 and "--overwrite" in again.output
+
+
+def test_the_export_refuses_what_a_robot_cannot_run(tmp_path):
+    runner = CliRunner()
+    policy = tmp_path / "r.json"
+    assert runner.invoke(main, ["policy", str(EXAMPLES / "recruitment.toml"), "--out", str(policy)]).exit_code == 0
+    res = runner.invoke(main, ["policy", "export", str(policy), "--to", "c", str(tmp_path / "c")])
+    assert res.exit_code == 1 and "between two robots" in res.output and len(res.output.strip().splitlines()) == 1
+    assert not (tmp_path / "c").exists()
+    # the shortcut encounter mode: the harness refuses to fly it
+    sc = load_scenario(builtin_path("pollination"))
+    policy, flown = policy_scenario(sc, n_robots=100)
+    assert sc.options.micro.encounter == "shortcut"
+    with pytest.raises(ExportError, match="shortcut"):
+        fly(compile_policy(policy, tmp_path / "s"), sc, seed=1)
+    assert program_of(policy).n_tasks == 4
