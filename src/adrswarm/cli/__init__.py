@@ -77,6 +77,12 @@ def _campaign():
     return campaign_cmd
 
 
+def _warmup():
+    from adrswarm.cli.warmup import warmup_cmd
+
+    return warmup_cmd
+
+
 def _app():
     from adrswarm.cli.app import app_cmd
 
@@ -97,6 +103,7 @@ COMMANDS = {
     "optimize": (_optimize, "Optimize parameters for an objective."),
     "campaign": (_campaign, "Fly several flights over one field, with feedback."),
     "app": (_app, "Serve the interactive design page on 127.0.0.1."),
+    "warmup": (_warmup, "Compile the kernels ahead of the first run, in parallel processes."),
 }
 
 

@@ -141,10 +141,12 @@ def validate_cmd(files):
 @click.command("info")
 @common_options
 def info_cmd():
-    """Print versions, threads and numba settings."""
+    """Print versions, threads, numba settings and whether the kernel cache is warm."""
     from adrswarm.info import environment_report
+    from adrswarm.warmup import cache_report
 
     click.echo(environment_report())
+    click.echo(cache_report())
 
 
 @click.command("compare")

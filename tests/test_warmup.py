@@ -1,0 +1,45 @@
+"""The warm-up compiles a scenario's kernels in other processes, so that this one loads them."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numba
+import pytest
+
+from adrswarm.warmup import VARIANTS, WARM_STEPS, _shortened, cached_kernels, warm_cases, warm_up
+from box_scenarios import box_scenario
+
+
+def test_every_variant_of_every_scenario():
+    cases = warm_cases(["a.toml", "b.toml"])
+    assert len(cases) == 2 * len(VARIANTS)
+    assert {(c.model, str(c.options)) for c in cases} == {(m, str(o)) for m, o in VARIANTS}
+
+
+def test_a_warm_run_is_the_scenario_cut_to_a_few_steps():
+    scenario = box_scenario(dim=1)
+    short = _shortened(scenario)
+    assert short.time.n_steps == WARM_STEPS
+    assert list(short.time.outputs()) == [0.0, WARM_STEPS * scenario.time.dt]
+    assert short.population == scenario.population and short.output == scenario.output
+
+
+@pytest.mark.skipif(numba.config.DISABLE_JIT, reason="no compiled kernels without jit")
+def test_warm_up_leaves_every_model_warm(tmp_path):
+    path = tmp_path / "box.toml"
+    box_scenario(dim=1).to_toml(path)
+    cases = warm_up([str(path)], workers=2)
+    assert len(cases) == len(VARIANTS)
+    ran = [label for label, _, skipped in cases if skipped is None]
+    assert any(" micro" in label for label in ran) and any(" macro" in label for label in ran)
+    # the kernels the other processes compiled are now in this process's cache
+    for model, (cached, total) in cached_kernels().items():
+        assert 0 < cached <= total, model
+
+
+def test_info_reports_the_kernel_cache():
+    out = subprocess.run([sys.executable, "-m", "adrswarm.cli", "info"], capture_output=True, text=True, check=True)
+    assert "kernel cache" in out.stdout
+    assert "micro  kernels" in out.stdout and "macro  kernels" in out.stdout
