@@ -1,7 +1,8 @@
 """The package's layout rules, checked on its source: no import cycles, no upward imports.
 
 Imports are read with ``ast`` from every module of ``src/adrswarm``, including imports inside
-functions (a lazy import still ties two modules together). ``from package import name`` counts
+functions (a lazy import still ties two modules together), but not those under
+``if TYPE_CHECKING:`` (read by type checkers only, never run). ``from package import name`` counts
 as an import of ``package.name`` when that is a module, else of ``package``.
 """
 
@@ -26,8 +27,16 @@ def _module_name(path: Path) -> str:
 MODULES = {_module_name(p): p for p in PACKAGE.rglob("*.py")}
 
 
+def _drop_type_checking_blocks(tree: ast.Module) -> None:
+    """Empty every ``if TYPE_CHECKING:`` block of ``tree`` (in place)."""
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING":
+            node.body = [ast.Pass()]
+
+
 def _imports(name: str, path: Path) -> set[str]:
     tree = ast.parse(path.read_text())
+    _drop_type_checking_blocks(tree)
     is_package = path.name == "__init__.py"
     out = set()
     for node in ast.walk(tree):
@@ -134,7 +143,9 @@ def test_compiled_code_never_imports_the_api(module):
 def test_scenario_imports_no_model():
     models = ("adrswarm.micro", "adrswarm.macro", "adrswarm.wellmixed", "adrswarm.simulate", "adrswarm.design",
               "adrswarm.policy", "adrswarm.cli", "adrswarm.result")
-    assert not [d for d in GRAPH["adrswarm.scenario"] if _allowed(d, models)]
+    package = [m for m in GRAPH if _allowed(m, ("adrswarm.scenario",))]
+    assert len(package) > 1, package
+    assert not [d for m in package for d in GRAPH[m] if _allowed(d, models)]
 
 
 def test_only_the_command_line_imports_cli_and_click():
