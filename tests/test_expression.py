@@ -16,7 +16,7 @@ from adrswarm.expression import (
     eval_block,
     eval_program,
 )
-from adrswarm.motion import VelocityField
+from adrswarm.probe import first_nonfinite
 
 UNSAFE = [
     "__import__('os').system('true')",
@@ -181,35 +181,6 @@ def test_block_program_skips_absent_expressions_and_reports_rows_read():
     assert list(program.reads) == [False, True, False]
 
 
-# --------------------------------------------------------------------------- finiteness probe
-def test_check_finite_names_the_first_bad_point():
-    e = Expression.parse("sqrt(y - x + 40)")
-    problems = e.check_finite([0.0, 0.0], [50.0, 18.0], 1.0, "motions.flight.velocity[1]")
-    # probes: 9 per axis (x = 0, 6.25, ..., 50), x outermost; y - x + 40 < 0 first at x = 43.75, y = 0
-    assert problems == ["motions.flight.velocity[1] = 'sqrt(y - x + 40)' is not finite (nan) at (x=43.75, y=0, t=0)"]
-    assert Expression.parse("sqrt(y - x + 50)").check_finite([0.0, 0.0], [50.0, 18.0], 1.0, "v") == []
-
-
-def test_check_finite_probes_times_and_corners():
-    # times 0, 0.5, 1, 1.5, 2 over t_end = 2: the pole at t = 1 is found
-    e = Expression.parse("1 / (t - 1) + x")
-    assert e.check_finite([0.0], [1.0], 2.0, "w") == ["w = '1 / (t - 1) + x' is not finite (inf) at (x=0, t=1)"]
-    # a pole at the upper corner only
-    corner = Expression.parse("1 / ((x - 2)**2 + (y - 3)**2 + (z - 4)**2)")
-    assert "(x=2, y=3, z=4, t=0)" in corner.check_finite([0.0, 0.0, 0.0], [2.0, 3.0, 4.0], 1.0, "w")[0]
-
-
-def test_velocity_field_check_finite_per_component_and_divergence():
-    field = VelocityField.from_spec(["sqrt(x)", "1 / y"])
-    problems = field.check_finite([0.0, 0.0], [1.0, 1.0], 1.0, "motions.m.velocity")
-    assert problems == ["motions.m.velocity[1] = '1 / y' is not finite (inf) at (x=0, y=0, t=0)"]
-    # sqrt(x) is finite on [0, 1] but its divergence 0.5 / sqrt(x) is not at x = 0
-    field = VelocityField.from_spec(["sqrt(x)", "0"])
-    assert field.check_finite([0.0, 0.0], [1.0, 1.0], 1.0, "v") == []
-    (problem,) = field.check_finite([0.0, 0.0], [1.0, 1.0], 1.0, "v", divergence=True)
-    assert problem.startswith("v divergence = ") and "at (x=0, y=0, t=0)" in problem
-
-
 def test_constants_fold():
     assert Expression.parse("2 * pi * 0 + 3").constant == 3.0
     assert Expression.parse(4).is_constant
@@ -246,7 +217,7 @@ def _use(e: Expression) -> None:
     pts = np.array([[0.0, 0.5, 1.0], [2.0, -1.0, 0.0]])
     e(pts, 0.3)
     e.derivative("x")(pts, 0.3)
-    e.check_finite([0.0, 0.0], [1.0, 1.0], 1.0, "w", per_axis=3, n_times=2)
+    first_nonfinite(e, pts[:, :2], [0.0, 1.0])
     _block_values([e], pts[:, :2], 0.3)
     ops, args, consts = e.program()
     assert len(ops) >= 1 and len(consts) >= 1

@@ -111,6 +111,7 @@ def _importers_of(prefix: str) -> set[str]:
 LOWER_LAYERS = {
     "adrswarm.options": ("adrswarm.options",),
     "adrswarm.numerics": (),
+    "adrswarm.probe": (),
     "adrswarm._jit": (),
     "adrswarm.expression": ("adrswarm._jit",),
     "adrswarm.neighbors": ("adrswarm._jit",),

@@ -17,8 +17,8 @@ Constant parts are folded at parse time with float64 arithmetic that cannot rais
 whose value is not finite (``1/0``, ``10**10**10``, ``(-1)**0.5``, ``log(0)``) refuses the
 expression, naming the constant part and why: it would be the same non-finite value at every
 point and time. Folds inside derived trees (derivatives, sums) are left unfolded instead when not
-finite, so they are evaluated at run time like any other term; :meth:`Expression.check_finite`
-finds where an expression is not finite over a domain.
+finite, so they are evaluated at run time like any other term; :mod:`adrswarm.probe` finds
+where an expression is not finite over a scenario's domain and run.
 
 A parsed :class:`Expression` is evaluated on numpy arrays, differentiated symbolically (for the
 divergence of a velocity field), and compiled for numba kernels in two forms: a postfix program
@@ -379,23 +379,6 @@ def _to_program(n: tuple, ops: list[int], args: list[int], consts: list[float]) 
     args.append(0)
 
 
-def _format_point(q, names: Sequence[str], t: float) -> str:
-    return "(" + ", ".join(f"{v}={float(c):g}" for v, c in zip(names, q)) + f", t={float(t):g})"
-
-
-def probe_points(lower, upper, t_end: float, per_axis: int = 9, n_times: int = 5):
-    """Where :meth:`Expression.check_finite` evaluates: a lattice of ``per_axis`` points per axis
-    over the closed box (its corners included), float64 [per_axis^d, d] [length], and
-    ``n_times`` times spread over [0, t_end] [time] (both ends included)."""
-    lower = np.atleast_1d(np.asarray(lower, dtype=np.float64))
-    upper = np.atleast_1d(np.asarray(upper, dtype=np.float64))
-    axes = [np.linspace(lo, hi, per_axis) for lo, hi in zip(lower, upper)]
-    mesh = np.meshgrid(*axes, indexing="ij")
-    points = np.stack([m.ravel() for m in mesh], axis=1)
-    times = np.linspace(0.0, float(t_end), n_times) if t_end > 0 else np.zeros(1)
-    return points, times
-
-
 @dataclass(frozen=True)
 class Expression:
     """A validated arithmetic expression of ``x, y, z, t``; ``text`` is kept for serialising."""
@@ -479,29 +462,6 @@ class Expression:
         with np.errstate(all="ignore"):
             value = _eval_tree(self.tree, env)
         return np.broadcast_to(np.asarray(value, dtype=np.float64), (points.shape[0],)).copy()
-
-    def nonfinite_point(self, lower, upper, t_end: float, *, per_axis: int = 9, n_times: int = 5):
-        """The first probe point where the value is not finite, as ``(q float64 [d], t, value)``,
-        or None. Probes: :func:`probe_points` (times only if the expression reads ``t``)."""
-        points, times = probe_points(lower, upper, t_end, per_axis, n_times)
-        for t in times if "t" in self.variables() else times[:1]:
-            values = self(points, float(t))
-            bad = np.flatnonzero(~np.isfinite(values))
-            if len(bad):
-                return points[bad[0]], float(t), float(values[bad[0]])
-        return None
-
-    def check_finite(self, lower, upper, t_end: float, where: str, *, per_axis: int = 9,
-                     n_times: int = 5) -> list[str]:
-        """Problems (empty, or one message) if the expression is not finite somewhere in the box
-        ``lower``, ``upper`` [d] [length] during [0, t_end] [time]; ``where`` names it, e.g.
-        ``"motions.flight.velocity[1]"``. Probes as :meth:`nonfinite_point`."""
-        hit = self.nonfinite_point(lower, upper, t_end, per_axis=per_axis, n_times=n_times)
-        if hit is None:
-            return []
-        q, t, value = hit
-        names = "xyz"[: len(np.atleast_1d(lower))]
-        return [f"{where} = {_show(self.text)} is not finite ({value}) at {_format_point(q, names, t)}"]
 
     def program(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Postfix bytecode ``(ops int64[n], args int64[n], consts float64[m])``."""

@@ -82,21 +82,6 @@ class VelocityField:
         """div v at points [n, d], shape [n] [1/time]."""
         return self.divergence_expression()(points, t)
 
-    def check_finite(self, lower, upper, t_end: float, where: str, *, divergence: bool = False,
-                     per_axis: int = 9, n_times: int = 5) -> list[str]:
-        """Problems where the field is not finite in the box ``lower``, ``upper`` [d] [length]
-        during [0, t_end] [time]: one message per component at its first bad probe point
-        (see :meth:`Expression.check_finite` for the probes), named ``f"{where}[{a}]"``; with
-        ``divergence``, also the divergence (which the macro model uses), ``f"{where} divergence"``."""
-        probes = {"per_axis": per_axis, "n_times": n_times}
-        problems = []
-        for a, c in enumerate(self.components):
-            problems += c.check_finite(lower, upper, t_end, f"{where}[{a}]", **probes)
-        if divergence and not problems:
-            problems += self.divergence_expression().check_finite(lower, upper, t_end, f"{where} divergence",
-                                                                  **probes)
-        return problems
-
     @property
     def is_divergence_free(self) -> bool:
         div = self.divergence_expression()

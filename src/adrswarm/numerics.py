@@ -1,5 +1,5 @@
 r"""Numerics shared by every model: boundary codes, Runge-Kutta tableaux, step counting,
-stable-step loss rates, velocity sampling and ball volumes.
+stable-step loss rates and ball volumes (fields are sampled by :mod:`adrswarm.probe`).
 
 Kept in one place so that micro, SPH, finite volume and policy code cannot drift apart: one set
 of boundary codes, one stability constant per integrator, one rule for how many steps cover an
@@ -32,10 +32,6 @@ __all__ = [
     "steps_to_cover",
     "whole_steps",
     "loss_rates",
-    "probe_points",
-    "probe_times",
-    "max_speed",
-    "max_speed_per_axis",
     "ball_volume",
     "min_sensing_radius",
 ]
@@ -142,43 +138,6 @@ def loss_rates(network, x_max: np.ndarray) -> np.ndarray:
             partner = 1.0 if other < 0 else x_max[other]
             loss[me] += consumed * network.k[r] * partner
     return loss
-
-
-def probe_points(scenario) -> np.ndarray:
-    """Where a non-uniform velocity field is sampled: the output cell centres and every corner of
-    the domain, float64 [n, d] [length]."""
-    lo, hi = np.asarray(scenario.domain.lower), np.asarray(scenario.domain.upper)
-    d = scenario.dim
-    corners = np.array([[hi[a] if (i >> a) & 1 else lo[a] for a in range(d)] for i in range(2**d)])
-    return np.vstack([scenario.grid.centers(), corners])
-
-
-def probe_times(scenario, field) -> np.ndarray:
-    """When a field is sampled: t = 0 for a steady one, else the output times and five evenly
-    spaced times over the run [time]."""
-    if not field.is_time_dependent:
-        return np.zeros(1)
-    return np.union1d(scenario.output_times(), np.linspace(0.0, scenario.time.t_end, 5))
-
-
-def max_speed(scenario, motion) -> float:
-    """max |v| of a motion over the domain and the run [length/time]: exact for uniform fields,
-    the largest sampled value otherwise (:func:`probe_points`, :func:`probe_times`)."""
-    field = motion.field
-    if field.is_uniform and not field.is_time_dependent:
-        return float(np.linalg.norm(field.vector))
-    pts = probe_points(scenario)
-    return float(max(np.linalg.norm(field(pts, t), axis=1).max() for t in probe_times(scenario, field)))
-
-
-def max_speed_per_axis(scenario, fields) -> np.ndarray:
-    """max |v_a| per axis over several velocity fields, the domain and the run, float64 [d]."""
-    pts = probe_points(scenario)
-    speeds = np.zeros(scenario.dim)
-    for field in fields:
-        for t in probe_times(scenario, field):
-            speeds = np.maximum(speeds, np.max(np.abs(field(pts, t)), axis=0))
-    return speeds
 
 
 def ball_volume(r: float, d: int) -> float:

@@ -38,7 +38,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from adrswarm.atomic import write_text
 from adrswarm.info import Summarised
 from adrswarm.network import Reaction
-from adrswarm.numerics import ball_volume, max_speed, min_sensing_radius
+from adrswarm.numerics import ball_volume, min_sensing_radius
+from adrswarm.probe import max_speed
 from adrswarm.scenario import Scenario, ScenarioError
 
 __all__ = [

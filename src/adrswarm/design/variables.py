@@ -279,7 +279,7 @@ class FlightSpeedTie:
             raise ValueError(f"max_speed must be > 0, got {self.max_speed}")
 
     def apply(self, scenario: Scenario) -> Scenario:
-        from adrswarm.numerics import max_speed
+        from adrswarm.probe import max_speed
 
         names = tuple(scenario.motions) if self.motions is None else self.motions
         reasons = []

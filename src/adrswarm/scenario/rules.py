@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from adrswarm import probe
 from adrswarm.expression import Expression, ExpressionError
 from adrswarm.geometry import AXES
 from adrswarm.motion import VelocityField
@@ -31,38 +32,6 @@ if TYPE_CHECKING:
 _MAX_REACTION_EVENTS = 1e15
 
 
-def _sample_points(s: Scenario) -> np.ndarray:
-    """Where velocity expressions are checked, float64 [n, d] [length]: a lattice over the closed
-    domain (its corners included) and the output cell centres (every one on a small grid, an even
-    selection along each axis on a large one), so the checks never build a large grid."""
-    d = s.dim
-    per_axis = {1: 257, 2: 65, 3: 17}[d]
-    axes = []
-    for a in range(d):
-        lattice = np.linspace(s.domain.lower[a], s.domain.upper[a], per_axis)
-        n = s.output.cells[a]
-        picks = np.unique(np.linspace(0, n - 1, min(n, per_axis)).round().astype(np.int64))
-        axes.append(np.union1d(lattice, s.grid.axis_centre(a, picks)))
-    mesh = np.meshgrid(*axes, indexing="ij")
-    return np.stack([m.ravel() for m in mesh], axis=1)
-
-
-def _not_finite_at(expr, points: np.ndarray, times) -> tuple[np.ndarray, float] | None:
-    """The first sampled point and time where ``expr`` is not finite, or None.
-
-    A local stand-in for the expression module's own finiteness check: evaluation may raise on
-    some folded constants, which counts as not finite."""
-    for t in times:
-        try:
-            values = expr(points, float(t))
-        except (ArithmeticError, ValueError, TypeError, RecursionError):
-            return points[0], float(t)
-        bad = np.flatnonzero(~np.isfinite(values))
-        if len(bad):
-            return points[bad[0]], float(t)
-    return None
-
-
 def _velocity_problems(s: Scenario, name: str, motion: Motion) -> list[str]:
     """A motion's velocity: parseable, of the domain's coordinates, and finite (with its
     divergence, which the macro model uses) over the whole domain and the whole run."""
@@ -83,10 +52,9 @@ def _velocity_problems(s: Scenario, name: str, motion: Motion) -> list[str]:
             exprs.append((a, comp, expr))
     if out or all(expr.is_constant for _, _, expr in exprs):
         return out
-    points = _sample_points(s)
-    times = np.linspace(0.0, s.time.t_end, 9)
+    points = probe.points(s)
     for a, comp, expr in exprs:
-        at = None if expr.is_constant else _not_finite_at(expr, points, times if "t" in expr.variables() else [0.0])
+        at = None if expr.is_constant else probe.first_nonfinite(expr, points, probe.times(s, expr))
         if at is not None:
             q, t = at
             out.append(
@@ -98,7 +66,7 @@ def _velocity_problems(s: Scenario, name: str, motion: Motion) -> list[str]:
             div = motion.field.divergence_expression()
         except (ExpressionError, ArithmeticError, RecursionError, TypeError):
             div = None
-        at = (points[0], 0.0) if div is None else _not_finite_at(div, points, times)
+        at = (points[0], 0.0) if div is None else probe.first_nonfinite(div, points, probe.times(s, motion.field))
         if at is not None:
             q, t = at
             out.append(
@@ -110,19 +78,10 @@ def _velocity_problems(s: Scenario, name: str, motion: Motion) -> list[str]:
 
 
 def _rate_samples(s: Scenario, expr: Expression) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Where and when a rate expression is checked and bounded: the velocity lattice
-    (:func:`_sample_points`, [n, d]), times [n_t] (257 over [0, t_end], the output times and, for
-    up to 4096 steps, every step's start and middle; only t = 0 if k does not read t), and the
-    values there [n_t, n]."""
-    points = _sample_points(s)
-    if "t" in expr.variables():
-        t_end, dt = s.time.t_end, s.time.dt
-        extra = [s.output_times()]
-        if s.time.n_steps <= 4096:
-            extra.append(dt * np.arange(0.0, s.time.n_steps + 0.5, 0.5))
-        times = np.unique(np.concatenate([np.linspace(0.0, t_end, 257), *extra]))
-    else:
-        times = np.zeros(1)
+    """Where and when a rate expression is checked and bounded: the probe's points [n, d] and
+    times [n_t] (:mod:`adrswarm.probe`, with every step for short runs: a rate is integrated
+    step by step), and the values there [n_t, n]."""
+    points, times = probe.points(s), probe.times(s, expr, every_step=True)
     values = np.empty((len(times), len(points)))
     for j, t in enumerate(times):
         values[j] = expr(points, float(t))

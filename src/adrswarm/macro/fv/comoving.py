@@ -26,6 +26,7 @@ import math
 
 import numpy as np
 
+from adrswarm import probe
 from adrswarm.macro.fv import compiled as _k
 from adrswarm.macro.fv.diffusion import ExactDiffusion, heat_stencil
 from adrswarm.macro.fv.frames import Frame
@@ -111,7 +112,7 @@ class ComovingSolver:
         for _, members, frame, mass0, created_elsewhere in specs:
             D = float(self.D[members].max(initial=0.0))
             lo_x, hi_x = frame.reach(knots)
-            speeds.append(np.zeros(3) if frame.exact else self._residual_speed(frame, t_end))
+            speeds.append(np.zeros(3) if frame.exact else self._residual_speed(scenario, frame))
             travel = speeds[-1] * t_end
             off0 = np.zeros(3, dtype=np.int64)
             size = np.ones(3, dtype=np.int64)
@@ -169,16 +170,11 @@ class ComovingSolver:
             centre[a] = float((profile * coords).sum() / total)
         return centre
 
-    def _residual_speed(self, frame, t_end) -> np.ndarray:
-        """max |u_a| [length/time, (x, y, z)] over the domain (9 points per axis) and 9 times."""
-        lo, hi = self.lower, self.lower + self.h[: self.dim] * self.nfix[: self.dim]
-        axes = [np.linspace(lo[a], hi[a], 9) for a in range(self.dim)]
-        pts = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
+    def _residual_speed(self, scenario, frame) -> np.ndarray:
+        """max |u_a| [length/time, (x, y, z)] over the probe's points and times
+        (:mod:`adrswarm.probe`): the field less the frame's velocity."""
         out = np.zeros(3)
-        for t in np.linspace(0.0, t_end, 9):
-            for a in range(self.dim):
-                u = frame.residual(pts - frame.offset(t)[: self.dim], t, a)
-                out[a] = max(out[a], float(np.max(np.abs(u))))
+        out[: self.dim] = probe.max_abs(scenario, frame.field, shift=lambda t: frame.frame_velocity(t)[: self.dim])
         return out
 
     def _place(self, dst, src, off0) -> None:

@@ -6,7 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adrswarm.numerics import TABLEAUX, loss_rates, max_speed_per_axis, probe_points, probe_times
+from adrswarm import probe
+from adrswarm.numerics import TABLEAUX, loss_rates
 from adrswarm.scenario import ScenarioError
 
 __all__ = ["Plan", "plan", "check", "uniform_velocity"]
@@ -89,7 +90,7 @@ def _plan(scenario, options) -> tuple[Plan | None, list[str]]:
         if courant > 1.0:
             problems.append(f"options.macro.fv.courant must be <= 1 for the flux scheme, got {courant:g}")
             return None, problems
-        speeds = max_speed_per_axis(scenario, fields)
+        speeds = probe.max_speed_per_axis(scenario, fields)
         limits += [courant * h[a] / speeds[a] for a in range(scenario.dim) if speeds[a] > 0]
         D = float(np.max(scenario.diffusion(), initial=0.0))
         # Diffusion and advection together: the most negative eigenvalue of the semi-discrete
@@ -127,11 +128,11 @@ def _frame_and_residual_speeds(scenario, fields) -> tuple[np.ndarray, np.ndarray
     d = scenario.dim
     moving = np.array([lo != "reflecting" for lo, _ in scenario.domain.boundaries()])
     frame, residual = np.zeros(d), np.zeros(d)
-    pts = probe_points(scenario)
+    pts = probe.points(scenario)
     for field in fields:
         uniform = field.is_uniform_in_space
         lo, hi = np.full(d, np.inf), np.full(d, -np.inf)
-        for t in probe_times(scenario, field):
+        for t in probe.times(scenario, field):
             values = field(pts[:1] if uniform else pts, t)
             lo, hi = np.minimum(lo, values.min(axis=0)), np.maximum(hi, values.max(axis=0))
         top = np.maximum(np.abs(lo), np.abs(hi))
