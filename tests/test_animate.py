@@ -4,6 +4,8 @@ fields and tracked robots, one colour scale per species over the whole flight, A
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 from click.testing import CliRunner
@@ -92,8 +94,12 @@ def test_formats_that_cannot_be_written_are_refused_first(flight, tmp_path, monk
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.skipif(not animation.writers.is_available("ffmpeg"), reason="ffmpeg is not installed")
 def test_mp4_where_ffmpeg_exists(flight, tmp_path):
+    # skipped without ffmpeg, except where ADRSWARM_REQUIRE_FFMPEG=1 (CI installs it): there it fails
+    if not animation.writers.is_available("ffmpeg"):
+        if os.environ.get("ADRSWARM_REQUIRE_FFMPEG") == "1":
+            pytest.fail("ADRSWARM_REQUIRE_FFMPEG=1 but ffmpeg is not installed (apt-get install ffmpeg)")
+        pytest.skip("ffmpeg is not installed")
     a, _ = flight
     path = animate(a, tmp_path / "flight.mp4", species=["B0"])
     assert path.stat().st_size > 1000 and path.read_bytes()[4:8] == b"ftyp"
