@@ -103,15 +103,16 @@ LOWER_LAYERS = {
     "adrswarm.options": ("adrswarm.options",),
     "adrswarm.numerics": (),
     "adrswarm._jit": (),
-    "adrswarm.expression": ("adrswarm._jit",),
+    "adrswarm.tables": ("adrswarm._jit",),
+    "adrswarm.expression": ("adrswarm._jit", "adrswarm.tables"),
     "adrswarm.neighbors": ("adrswarm._jit",),
     "adrswarm.micro.random": ("adrswarm._jit",),
-    "adrswarm.rates": ("adrswarm._jit", "adrswarm.expression"),
+    "adrswarm.rates": ("adrswarm._jit", "adrswarm.expression", "adrswarm.tables"),
 }
 #: the numba modules: arrays and scalars only, never the friendly API
 COMPILED = ("adrswarm.micro.compiled", "adrswarm.macro.sph.compiled", "adrswarm.macro.fv.compiled")
 KERNEL_DEPENDENCIES = ("adrswarm._jit", "adrswarm.numerics", "adrswarm.expression", "adrswarm.neighbors",
-                       "adrswarm.micro.random", "adrswarm.rates")
+                       "adrswarm.micro.random", "adrswarm.rates", "adrswarm.tables")
 
 
 def _allowed(dep: str, prefixes) -> bool:
