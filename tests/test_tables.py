@@ -205,3 +205,55 @@ def test_netcdf_round_trip(tmp_path):
     np.testing.assert_array_equal(table.values, u.values)
     with pytest.raises(TableError, match="no variable named or with standard_name 'air_temperature'"):
         read_netcdf(tmp_path / "wind.nc", "air_temperature")
+
+
+# ---- tables inside expressions: the numpy, postfix and block forms agree, derivatives are exact
+from adrswarm.expression import N_AXES, BlockProgram, Expression, ExpressionError, eval_block, eval_program  # noqa: E402
+
+
+def _program_values(expr, pts, t):
+    ops, args, consts = expr.program()
+    stack = np.empty(len(ops) + 1)
+    return np.array([eval_program(ops, args, consts, q, t, stack) for q in pts])
+
+
+def _block_values(exprs, pts, t):
+    program = BlockProgram.build(exprs)
+    regs = np.zeros((program.n_rows, len(pts)))
+    regs[: pts.shape[1]] = pts.T
+    eval_block(program.code, 0, len(program.code), program.consts, t, regs, len(pts))
+    return regs[N_AXES : N_AXES + len(exprs)]
+
+
+def test_tables_in_expressions_agree_in_every_form():
+    tables = {"w": linear_table(), "k": linear_table(interpolation="constant")}
+    texts = ["w", "2 * w + k", "sin(w) * (x < 2) + k / 10", "w - (0.1 + 2 * x - 3 * y + 0.25 * t)"]
+    exprs = [Expression.parse(text, tables) for text in texts]
+    pts = np.vstack([RNG.uniform([-0.5, -2.5], [4.5, 2.5], size=(50, 2)), [[1.0, 0.5]]])
+    for t in (0.0, 4.0, 11.0):
+        block = _block_values(exprs, pts, t)
+        for k, e in enumerate(exprs):
+            want = e(pts, t)
+            np.testing.assert_allclose(_program_values(e, pts, t), want, rtol=1e-14, atol=1e-13, err_msg=e.text)
+            np.testing.assert_allclose(block[k], want, rtol=1e-14, atol=1e-13, err_msg=e.text)
+    assert exprs[1].variables() == {"x", "y", "t"} and set(exprs[1].tables()) == {"w", "k"}
+
+
+def test_a_linear_table_equals_its_expression_with_its_derivatives():
+    table = linear_table()
+    text = "1.5 + 2.0 * x - 3.0 * y + 0.25 * t + 0.1 * x * y - 0.02 * y * t + 0.003 * x * y * t"
+    tab, formula = Expression.parse("w", {"w": table}), Expression.parse(text)
+    pts = RNG.uniform([0.0, -2.0], [4.0, 2.0], size=(100, 2))
+    for var in ("x", "y", "t"):
+        np.testing.assert_allclose(tab.derivative(var)(pts, 3.0), formula.derivative(var)(pts, 3.0), atol=1e-12)
+        np.testing.assert_allclose(_program_values(tab.derivative(var), pts, 3.0),
+                                   formula.derivative(var)(pts, 3.0), atol=1e-12)
+    # mixed second derivative of a bilinear cell is the xy coefficient; twice along x is 0
+    np.testing.assert_allclose(tab.derivative("x").derivative("y")(pts, 2.0), 0.1 + 0.003 * 2.0, atol=1e-12)
+    assert tab.derivative("x").derivative("x").is_constant
+    assert Expression.parse("k", {"k": linear_table(interpolation="constant")}).derivative("x").is_constant
+
+
+def test_an_unknown_table_name_is_refused():
+    with pytest.raises(ExpressionError, match="unknown name 'wind'"):
+        Expression.parse("wind + 1", {"w": linear_table()})

@@ -7,6 +7,12 @@ ever passed to ``eval``. A comparison is 1.0 where it holds and 0.0 elsewhere (a
 ``0 < y < 20`` is the product of its links), so step functions such as a rate that is high only
 in a region, ``2.0 * (y < 20)``, or from a time on, ``0.5 * (t >= 60)``, are plain arithmetic.
 
+Fields given as data (:class:`adrswarm.tables.Table`) enter expressions by name: parsed with
+``tables={"wind_u": table}``, the name ``wind_u`` reads the table at the point's own coordinates
+and time (its axes say which), so tables combine with arithmetic (``"wind_u + 0.5"``,
+``"2 * krow"``), are differentiated cell by cell, and compile into both bytecode forms with the
+table's data among the constants (:data:`OP_TABLE`, :func:`adrswarm.tables.packed_at`).
+
 Parsing refuses, never crashes: every failure is one :class:`ExpressionError` whose one-line
 message names the text and what is allowed. Limits come first: the text is at most
 ``MAX_LENGTH`` characters, :func:`ast.parse`'s own recursion or memory errors are caught, and an
@@ -37,6 +43,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from adrswarm.tables import Table, pack, packed_at, packed_at_xyzt
+
 __all__ = [
     "Expression",
     "ExpressionError",
@@ -59,13 +67,14 @@ MAX_DEPTH = 64  # nested levels: each number, name, operator, sign and call is o
 _ALLOWED = (
     f"allowed: numbers, the variables {', '.join(VARIABLES)}, the constants {', '.join(CONSTANTS)}, "
     f"+ - * / ** and signs, the comparisons < <= > >= (1 where true, 0 where false), and the functions "
-    f"{', '.join(FUNCTIONS)}"
+    f"{', '.join(FUNCTIONS)}; and the names of tables the scenario declares"
 )
 
 # Opcodes shared with the numba evaluators (postfix programs and block code).
 OP_CONST, OP_VAR, OP_ADD, OP_SUB, OP_MUL, OP_DIV, OP_POW, OP_NEG = range(8)
 OP_SIN, OP_COS, OP_TAN, OP_EXP, OP_LOG, OP_SQRT, OP_TANH, OP_ABS, OP_SIGN, OP_ATAN2 = range(8, 18)
 OP_LT, OP_LE, OP_GT, OP_GE = range(18, 22)  # comparisons: 1.0 where true, 0.0 where false
+OP_TABLE = 22  # a table (a leaf): its packed data starts at consts[arg] (adrswarm.tables.pack)
 _FUNC_OPS = {name: 8 + i for i, name in enumerate(FUNCTIONS)}  # in the order of the names above
 _BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
 _COMPARE = {ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">="}
@@ -86,6 +95,8 @@ def _show(text: str, limit: int = 60) -> str:
 
 
 # A node is a tuple: ("c", value) | ("v", name) | (op, a, b) | ("neg", a) | ("f", name, *args)
+# | ("tab", name, table, derivative axes): a table at the point's coordinates (a leaf)
+_LEAVES = ("c", "v", "tab")
 
 
 def _nesting(tree: ast.AST) -> int:
@@ -115,8 +126,9 @@ def _number(node: ast.Constant, text: str) -> tuple:
     return ("c", v)
 
 
-def _convert(node: ast.AST, text: str) -> tuple:
-    """The node tree of a parsed expression; recursion depth is bounded by ``MAX_DEPTH``."""
+def _convert(node: ast.AST, text: str, tables=None) -> tuple:
+    """The node tree of a parsed expression; recursion depth is bounded by ``MAX_DEPTH``;
+    ``tables`` maps the names of tables to :class:`~adrswarm.tables.Table`."""
     if isinstance(node, ast.Constant):
         if type(node.value) in (int, float):
             return _number(node, text)
@@ -126,14 +138,16 @@ def _convert(node: ast.AST, text: str) -> tuple:
             return ("v", node.id)
         if node.id in CONSTANTS:
             return ("c", CONSTANTS[node.id])
+        if tables and node.id in tables:
+            return ("tab", node.id, tables[node.id], ())
         raise ExpressionError(f"{_show(text)}: unknown name {node.id!r}; {_ALLOWED}")
     if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
-        return (_BINOPS[type(node.op)], _convert(node.left, text), _convert(node.right, text))
+        return (_BINOPS[type(node.op)], _convert(node.left, text, tables), _convert(node.right, text, tables))
     if isinstance(node, ast.Compare):
         for op in node.ops:
             if type(op) not in _COMPARE:
                 raise ExpressionError(f"{_show(text)}: the comparison {type(op).__name__} is not allowed; {_ALLOWED}")
-        sides = [_convert(n, text) for n in [node.left, *node.comparators]]
+        sides = [_convert(n, text, tables) for n in [node.left, *node.comparators]]
         # a chain a < b < c holds where every link holds: the product of the links
         links = [(_COMPARE[type(op)], a, b) for op, a, b in zip(node.ops, sides[:-1], sides[1:])]
         tree = links[0]
@@ -141,7 +155,7 @@ def _convert(node: ast.AST, text: str) -> tuple:
             tree = ("*", tree, link)
         return tree
     if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
-        inner = _convert(node.operand, text)
+        inner = _convert(node.operand, text, tables)
         return ("neg", inner) if isinstance(node.op, ast.USub) else inner
     if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and not node.keywords:
         name = node.func.id
@@ -150,7 +164,7 @@ def _convert(node: ast.AST, text: str) -> tuple:
         n_args = 2 if name == "atan2" else 1
         if len(node.args) != n_args:
             raise ExpressionError(f"{_show(text)}: {name}() takes {n_args} argument(s), got {len(node.args)}")
-        return ("f", name, *(_convert(a, text) for a in node.args))
+        return ("f", name, *(_convert(a, text, tables) for a in node.args))
     if isinstance(node, ast.Call):
         raise ExpressionError(f"{_show(text)}: only plain calls such as sin(x) are allowed; {_ALLOWED}")
     if isinstance(node, ast.Attribute):
@@ -174,6 +188,8 @@ def _render(n: tuple, top: bool = True) -> str:
         return f"({text})" if n[1] < 0 and not top else text
     if kind == "v":
         return n[1]
+    if kind == "tab":
+        return "".join(f"d/d{a} " for a in n[3]) + n[1]
     if kind == "neg":
         return f"-{_render(n[1], False)}"
     if kind == "f":
@@ -214,7 +230,7 @@ def _simplify(n: tuple, text: str | None = None) -> tuple:
     """Fold constants (see :func:`_fold` for ``text``) and drop multiplications by 0 and 1, so
     derivatives stay small."""
     kind = n[0]
-    if kind in ("c", "v"):
+    if kind in _LEAVES:
         return n
     if kind == "neg":
         a = _simplify(n[1], text)
@@ -262,6 +278,11 @@ def _diff(n: tuple, var: str) -> tuple:
         return ("c", 0.0)
     if kind == "v":
         return ("c", 1.0 if n[1] == var else 0.0)
+    if kind == "tab":  # the slope of the table's cell; piecewise constant, or twice along one axis: 0
+        table = n[2]
+        if var not in table.axes or var in n[3] or table.interpolation == "constant":
+            return ("c", 0.0)
+        return ("tab", n[1], table, tuple(a for a in table.axes if a in n[3] or a == var))
     if kind in _COMPARE.values():  # a step: zero slope wherever it is differentiable
         return ("c", 0.0)
     if kind == "neg":
@@ -329,6 +350,8 @@ def _eval_tree(n: tuple, env: dict):
         return np.float64(n[1])
     if kind == "v":
         return env[n[1]]
+    if kind == "tab":
+        return n[2].at(env, n[3])
     if kind == "neg":
         return -_eval_tree(n[1], env)
     if kind == "f":
@@ -348,7 +371,7 @@ def _eval_tree(n: tuple, env: dict):
 
 
 def _children(n: tuple) -> tuple:
-    if n[0] in ("c", "v"):
+    if n[0] in _LEAVES:
         return ()
     return n[2:] if n[0] == "f" else n[1:]
 
@@ -372,6 +395,11 @@ def _to_program(n: tuple, ops: list[int], args: list[int], consts: list[float]) 
     if kind == "v":
         ops.append(OP_VAR)
         args.append(VARIABLES.index(n[1]))
+        return
+    if kind == "tab":
+        ops.append(OP_TABLE)
+        args.append(len(consts))
+        consts.extend(pack(n[2], n[3]).tolist())
         return
     for child in _children(n):
         _to_program(child, ops, args, consts)
@@ -404,8 +432,9 @@ class Expression:
     tree: tuple
 
     @classmethod
-    def parse(cls, text: str | float | int) -> Expression:
-        """Parse a number or the text of an expression; raises :class:`ExpressionError` only."""
+    def parse(cls, text: str | float | int, tables: dict[str, Table] | None = None) -> Expression:
+        """Parse a number or the text of an expression whose names may include those of
+        ``tables`` (name -> Table); raises :class:`ExpressionError` only."""
         if isinstance(text, (int, float)) and not isinstance(text, bool):
             try:
                 value = float(text)
@@ -434,7 +463,7 @@ class Expression:
                 f"{_show(text)} is nested more than {MAX_DEPTH} levels deep (each number, name, operator, sign "
                 f"and call is a level; a sum of n terms is n levels); write it with fewer levels"
             )
-        tree = _simplify(_convert(parsed.body, text), text)
+        tree = _simplify(_convert(parsed.body, text, tables), text)
         return cls(text, tree)
 
     @property
@@ -454,6 +483,19 @@ class Expression:
             n = stack.pop()
             if n[0] == "v":
                 found.add(n[1])
+            elif n[0] == "tab":
+                found.update(n[2].axes)
+            stack.extend(_children(n))
+        return found
+
+    def tables(self) -> dict[str, Table]:
+        """The tables the expression reads, by name."""
+        found: dict[str, Table] = {}
+        stack = [self.tree]
+        while stack:
+            n = stack.pop()
+            if n[0] == "tab":
+                found[n[1]] = n[2]
             stack.extend(_children(n))
         return found
 
@@ -553,6 +595,7 @@ class BlockProgram:
         consts: list[float] = []
         start = [0]
         deepest = 0
+        tables_read: set[str] = set()
 
         def emit(n: tuple, depth: int, dst: int | None) -> tuple[int, int]:
             """Operand holding n's lanes; an interior node at ``depth`` writes one of the two scratch
@@ -565,7 +608,12 @@ class BlockProgram:
             if kind == "v" and dst is None:
                 axis = VARIABLES.index(n[1])
                 return (K_TIME, 0) if n[1] == "t" else (K_ROW, axis)
-            if kind in ("c", "v"):  # a leaf as a whole expression: moved into its result row
+            if kind == "tab":  # a table reads the lanes' coordinates: its data among the constants
+                operands = [(K_CONST, len(consts))]
+                consts.extend(pack(n[2], n[3]).tolist())
+                op = OP_TABLE
+                tables_read.update(n[2].axes)
+            elif kind in ("c", "v"):  # a leaf as a whole expression: moved into its result row
                 operands = [emit(n, depth, None)]
                 op = OP_MOVE
             else:
@@ -595,6 +643,8 @@ class BlockProgram:
         reads = np.zeros(N_AXES, dtype=np.bool_)
         for kind, row in ((code_array[:, 2], code_array[:, 3]), (code_array[:, 4], code_array[:, 5])):
             reads[row[(kind == K_ROW) & (row < N_AXES)]] = True
+        for axis in tables_read - {"t"}:
+            reads[VARIABLES.index(axis)] = True
         return cls(
             code=code_array,
             start=np.array(start, dtype=np.int64),
@@ -662,6 +712,9 @@ def eval_program(ops, args, consts, q, t, stack):
             j = args[i]
             stack[sp] = t if j == 3 else (q[j] if j < d else 0.0)
             sp += 1
+        elif op == OP_TABLE:
+            stack[sp] = packed_at(consts, args[i], q, t)
+            sp += 1
         elif op <= OP_POW or op >= OP_ATAN2:
             b = stack[sp - 1]
             sp -= 1
@@ -701,6 +754,10 @@ def eval_block(code, lo, hi, consts, t, regs, n):
         out = regs[dst]
         if op == OP_MOVE and ka != K_ROW:  # a constant or t as a whole expression: fill its row
             _operand(regs, ka, ia, consts, t, n, dst)
+            continue
+        if op == OP_TABLE:  # the table at each lane's coordinates (rows 0-2)
+            for j in range(n):
+                out[j] = packed_at_xyzt(consts, ia, regs[0, j], regs[1, j], regs[2, j], t)
             continue
         a = _operand(regs, ka, ia, consts, t, n, spare)
         binary = (OP_ADD <= op <= OP_POW) or op >= OP_ATAN2
