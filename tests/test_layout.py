@@ -1,7 +1,8 @@
 """The package's layout rules, checked on its source: no import cycles, no upward imports.
 
 Imports are read with ``ast`` from every module of ``src/adrswarm``, including imports inside
-functions (a lazy import still ties two modules together). ``from package import name`` counts
+functions (a lazy import still ties two modules together), but not those under
+``if TYPE_CHECKING:`` (read by type checkers only, never run). ``from package import name`` counts
 as an import of ``package.name`` when that is a module, else of ``package``.
 """
 
@@ -26,8 +27,16 @@ def _module_name(path: Path) -> str:
 MODULES = {_module_name(p): p for p in PACKAGE.rglob("*.py")}
 
 
+def _drop_type_checking_blocks(tree: ast.Module) -> None:
+    """Empty every ``if TYPE_CHECKING:`` block of ``tree`` (in place)."""
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING":
+            node.body = [ast.Pass()]
+
+
 def _imports(name: str, path: Path) -> set[str]:
     tree = ast.parse(path.read_text())
+    _drop_type_checking_blocks(tree)
     is_package = path.name == "__init__.py"
     out = set()
     for node in ast.walk(tree):
@@ -102,16 +111,18 @@ def _importers_of(prefix: str) -> set[str]:
 LOWER_LAYERS = {
     "adrswarm.options": ("adrswarm.options",),
     "adrswarm.numerics": (),
+    "adrswarm.probe": (),
     "adrswarm._jit": (),
-    "adrswarm.expression": ("adrswarm._jit",),
+    "adrswarm.tables": ("adrswarm._jit",),
+    "adrswarm.expression": ("adrswarm._jit", "adrswarm.tables"),
     "adrswarm.neighbors": ("adrswarm._jit",),
     "adrswarm.micro.random": ("adrswarm._jit",),
-    "adrswarm.rates": ("adrswarm._jit", "adrswarm.expression"),
+    "adrswarm.rates": ("adrswarm._jit", "adrswarm.expression", "adrswarm.tables"),
 }
 #: the numba modules: arrays and scalars only, never the friendly API
 COMPILED = ("adrswarm.micro.compiled", "adrswarm.macro.sph.compiled", "adrswarm.macro.fv.compiled")
 KERNEL_DEPENDENCIES = ("adrswarm._jit", "adrswarm.numerics", "adrswarm.expression", "adrswarm.neighbors",
-                       "adrswarm.micro.random", "adrswarm.rates")
+                       "adrswarm.micro.random", "adrswarm.rates", "adrswarm.tables")
 
 
 def _allowed(dep: str, prefixes) -> bool:
@@ -134,7 +145,9 @@ def test_compiled_code_never_imports_the_api(module):
 def test_scenario_imports_no_model():
     models = ("adrswarm.micro", "adrswarm.macro", "adrswarm.wellmixed", "adrswarm.simulate", "adrswarm.design",
               "adrswarm.policy", "adrswarm.cli", "adrswarm.result")
-    assert not [d for d in GRAPH["adrswarm.scenario"] if _allowed(d, models)]
+    package = [m for m in GRAPH if _allowed(m, ("adrswarm.scenario",))]
+    assert len(package) > 1, package
+    assert not [d for m in package for d in GRAPH[m] if _allowed(d, models)]
 
 
 def test_only_the_command_line_imports_cli_and_click():
