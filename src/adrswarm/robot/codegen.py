@@ -47,6 +47,8 @@ def c_expression(tree: tuple) -> str:
         return f"(-{c_expression(tree[1])})"
     if kind == "f":
         return f"{_FUNC[tree[1]]}({', '.join(c_expression(a) for a in tree[2:])})"
+    if kind not in ("+", "-", "*", "/", "**", *_COMPARE):
+        raise ExportError(f"the C export cannot write the expression node {kind!r} (a table?) yet")
     a, b = c_expression(tree[1]), c_expression(tree[2])
     if kind == "**":
         return f"pow({a}, {b})"

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adrswarm.expression import Expression
+from adrswarm.expression import Expression, ExpressionError
 from adrswarm.network import parse_equation
 from adrswarm.numerics import ball_volume
 
@@ -146,10 +146,17 @@ def _outcome(reactant: str, products: list[str], same_kind) -> tuple[str | None,
     return pick, rest
 
 
-def _tree(text: str | None) -> tuple | None:
+def _parse(text, where: str) -> Expression:
+    try:
+        return Expression.parse(text)
+    except ExpressionError as exc:  # e.g. a table name: the policy file carries no tables yet
+        raise ExportError(f"{where}: {exc}; the export needs rates and velocities the policy file defines") from None
+
+
+def _tree(text: str | None, where: str) -> tuple | None:
     if text is None:
         return None
-    expr = Expression.parse(text)
+    expr = _parse(text, where)
     return None if expr.is_constant else expr.tree
 
 
@@ -188,16 +195,17 @@ def program_of(policy) -> RobotProgram:
         reactants, products = parse_equation(e.equation)
         robot = e.robot
         new_task, rest = _outcome(robot, list(products), lambda p: p in mobile)
+        k_tree = _tree(e.k_expression, f"reactions[{e.reaction}].k")
         if len(reactants) == 1:
             total = totals[robot]
             p = -math.expm1(-total * dt) * e.k / total if total > 0 else 0.0
-            choice = Choice(e.reaction, e.equation, -1, code(new_task), -1, (), p, e.k, _tree(e.k_expression), 0.0)
+            choice = Choice(e.reaction, e.equation, -1, code(new_task), -1, (), p, e.k, k_tree, 0.0)
         else:
             partner = e.partner
             new_partner, rest = _outcome(partner, rest, lambda p: p not in mobile)
             factor = m * dt * (1.0 / ball_volume(e.r_e, d))
             choice = Choice(e.reaction, e.equation, code(partner), code(new_task), code(new_partner), (),
-                            e.decision_probability, e.k, _tree(e.k_expression), factor)
+                            e.decision_probability, e.k, k_tree, factor)
         for p in rest:
             if p in mobile:
                 raise ExportError(f"reactions[{e.reaction}] ({e.equation}) creates a new robot {p!r}; "
@@ -207,7 +215,7 @@ def program_of(policy) -> RobotProgram:
 
     tasks = []
     for t in policy.tasks:
-        velocity = tuple(Expression.parse(v).tree for v in t.velocity)
+        velocity = tuple(_parse(v, f"task {t.species}: velocity").tree for v in t.velocity)
         if len(velocity) != d:
             raise ExportError(f"task {t.species}: velocity has {len(velocity)} components, the policy is {d}-D")
         r_e = radii[0] if encounters[t.species] else 0.0
