@@ -126,3 +126,38 @@ def test_the_export_refuses_what_a_robot_cannot_run(tmp_path):
     with pytest.raises(ExportError, match="shortcut"):
         fly(compile_policy(policy, tmp_path / "s"), sc, seed=1)
     assert program_of(policy).n_tasks == 4
+
+
+@pytest.mark.parametrize("interpolation", ["linear", "constant"])
+def test_tables_become_constant_c_tables(interpolation, tmp_path):
+    """A velocity and a rate read from fields given as data: the C's lookup equals the tables
+    module's own (the one the models read), and the Python runtime's, at points inside and outside."""
+    from adrswarm.tables import Table, pack, packed_at_xyzt
+
+    rng = np.random.default_rng(3)
+    gust = Table(axes=("x", "t"), coords=(np.array([0.0, 10.0, 25.0, 50.0]), np.linspace(0.0, 6.2, 7)),
+                 values=rng.uniform(7.0, 9.0, (4, 7)), interpolation=interpolation)
+    patch = Table(axes=("x", "y"), coords=(np.linspace(0.0, 50.0, 11), np.array([0.0, 6.0, 12.0, 18.0])),
+                  values=rng.uniform(0.0, 10.0, (11, 4)), interpolation=interpolation)
+    base = from_scenario(builtin("pollination"))
+    tasks = [t.model_copy(update={"velocity": ("gust + 0.1", "0.5 * patch")}) for t in base.tasks]
+    encounters = [e.model_copy(update={"k_expression": "patch", "decision_expression": None})
+                  for e in base.encounters]
+    policy = base.model_copy(update={"tasks": tasks, "encounters": encounters})
+    tables = {"gust": gust, "patch": patch}
+    with pytest.raises(ExportError, match="unknown name .patch."):
+        program_of(policy)
+    program = program_of(policy, tables=tables)
+    native, python = compile_policy(program, tmp_path), Runtime(program)
+    assert "static const double adrs_table_0[" in (tmp_path / SOURCE).read_text()
+    g, p = pack(gust), pack(patch)
+    for _ in range(300):
+        x = (rng.uniform(-5, 55), rng.uniform(-2, 20), 0.0)
+        n = int(rng.integers(0, 3500))
+        cmd = native.command(0, x, n)
+        t = n * program.dt
+        want = (packed_at_xyzt(g, 0, x[0], x[1], 0.0, t) + 0.1, 0.5 * packed_at_xyzt(p, 0, x[0], x[1], 0.0, t), 0.0)
+        assert cmd.velocity == want and python.command(0, x, n) == cmd
+        sensed = [int(k) for k in rng.integers(4, 8, size=3)]
+        u = float(rng.uniform(0, 0.2))
+        assert native.step(1, x, x, n, sensed, u) == python.step(1, x, x, n, sensed, u)

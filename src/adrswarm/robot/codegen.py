@@ -35,21 +35,32 @@ def _num(v: float) -> str:
     return f"({text})" if text.startswith("-") else text
 
 
-def c_expression(tree: tuple) -> str:
+def c_expression(tree: tuple, tables: list | None = None) -> str:
     """C text of an expression tree: reads ``x[0..2]`` [length] and ``t`` [time]; fully parenthesised,
-    so C evaluates it in the tree's order."""
+    so C evaluates it in the tree's order. A table node reads ``adrs_table_<i>``, the i-th packed
+    table (:func:`adrswarm.tables.pack`) appended to ``tables`` (the caller writes them out)."""
     kind = tree[0]
+    if kind == "tab":
+        if tables is None:
+            raise ExportError(f"the expression reads the table {tree[1]!r}; give c_expression a list for its data")
+        from adrswarm.tables import pack
+
+        packed = pack(tree[2], tree[3])
+        same = [i for i, known in enumerate(tables) if known.shape == packed.shape and (known == packed).all()]
+        if not same:
+            tables.append(packed)
+        return f"adrs_table(adrs_table_{same[0] if same else len(tables) - 1}, x[0], x[1], x[2], t)"
     if kind == "c":
         return _num(tree[1])
     if kind == "v":
         return _AXIS[tree[1]]
     if kind == "neg":
-        return f"(-{c_expression(tree[1])})"
+        return f"(-{c_expression(tree[1], tables)})"
     if kind == "f":
-        return f"{_FUNC[tree[1]]}({', '.join(c_expression(a) for a in tree[2:])})"
+        return f"{_FUNC[tree[1]]}({', '.join(c_expression(a, tables) for a in tree[2:])})"
     if kind not in ("+", "-", "*", "/", "**", *_COMPARE):
-        raise ExportError(f"the C export cannot write the expression node {kind!r} (a table?) yet")
-    a, b = c_expression(tree[1]), c_expression(tree[2])
+        raise ExportError(f"the C export cannot write the expression node {kind!r}")
+    a, b = c_expression(tree[1], tables), c_expression(tree[2], tables)
     if kind == "**":
         return f"pow({a}, {b})"
     if kind in _COMPARE:
@@ -168,7 +179,7 @@ typedef struct {{
 {task_r_e}
 {zig_x}
 {zig_r}
-{sign}
+{tables}{sign}
 /* The policy's expressions of x[0..2] [length] and t [time], from their whitelisted trees. */
 static double adrs_eval(int32_t id, const double x[3], double t) {{
     (void)x;
@@ -333,21 +344,114 @@ double adrs_normal(uint64_t *state) {{
 """
 
 
+# adrswarm.tables.packed_at_xyzt, operation for operation: a packed table (pack) at (x, y, z, t).
+_TABLE_LOOKUP = """
+static int64_t adrs_table_cell(const double *data, int64_t c0, int64_t n, double u) {
+    int64_t lo = 0, hi = n - 1;
+    while (hi - lo > 1) {
+        int64_t mid = (lo + hi) / 2;
+        if (data[c0 + mid] <= u) lo = mid;
+        else hi = mid;
+    }
+    return lo;
+}
+
+/* cell index and the weights of nodes i, i + 1 along one axis (clamped outside; NaN stays NaN) */
+static int64_t adrs_table_axis(const double *data, int64_t c0, int64_t n, double u, int constant, int derivative,
+                               double *w0, double *w1) {
+    int64_t lo;
+    double h, f;
+    if (u != u) {
+        *w0 = *w1 = NAN;
+        return 0;
+    }
+    if (n == 1 || constant) {
+        *w0 = derivative ? 0.0 : 1.0;
+        *w1 = 0.0;
+        if (n == 1 || u < data[c0]) return 0;
+        if (u >= data[c0 + n - 1]) return n - 1;
+        return adrs_table_cell(data, c0, n, u);
+    }
+    if (u < data[c0]) {
+        *w0 = derivative ? 0.0 : 1.0;
+        *w1 = 0.0;
+        return 0;
+    }
+    if (u > data[c0 + n - 1]) {
+        *w0 = 0.0;
+        *w1 = derivative ? 0.0 : 1.0;
+        return n - 2;
+    }
+    lo = adrs_table_cell(data, c0, n, u);
+    h = data[c0 + lo + 1] - data[c0 + lo];
+    if (derivative) {
+        *w0 = -1.0 / h;
+        *w1 = 1.0 / h;
+        return lo;
+    }
+    f = (u - data[c0 + lo]) / h;
+    *w0 = 1.0 - f;
+    *w1 = f;
+    return lo;
+}
+
+static double adrs_table(const double *data, double x, double y, double z, double t) {
+    int64_t na = (int64_t)data[0], c0 = 2 + 3 * na, size = 1, stride, a, v0;
+    int constant = data[1 + 3 * na] != 0.0, k0, k1, k2, k3;
+    int64_t i[4] = {0, 0, 0, 0}, s[4] = {0, 0, 0, 0};
+    double w0[4] = {1.0, 1.0, 1.0, 1.0}, w1[4] = {0.0, 0.0, 0.0, 0.0}, total = 0.0;
+    for (a = 0; a < na; a++) size *= (int64_t)data[1 + na + a];
+    stride = size;
+    for (a = 0; a < na; a++) {
+        int code = (int)data[1 + a];
+        int64_t n = (int64_t)data[1 + na + a];
+        double u = code == 0 ? x : (code == 1 ? y : (code == 2 ? z : t));
+        i[a] = adrs_table_axis(data, c0, n, u, constant, data[1 + 2 * na + a] != 0.0, &w0[a], &w1[a]);
+        stride /= n;
+        s[a] = stride;
+        c0 += n;
+    }
+    v0 = c0 + i[0] * s[0] + i[1] * s[1] + i[2] * s[2] + i[3] * s[3];
+    for (k0 = 0; k0 < 2; k0++) {
+        double a0 = k0 ? w1[0] : w0[0];
+        if (a0 == 0.0) continue;
+        for (k1 = 0; k1 < 2; k1++) {
+            double a1 = a0 * (k1 ? w1[1] : w0[1]);
+            if (a1 == 0.0) continue;
+            for (k2 = 0; k2 < 2; k2++) {
+                double a2 = a1 * (k2 ? w1[2] : w0[2]);
+                if (a2 == 0.0) continue;
+                for (k3 = 0; k3 < 2; k3++) {
+                    double a3 = a2 * (k3 ? w1[3] : w0[3]);
+                    if (a3 == 0.0) continue;
+                    total += a3 * data[v0 + k0 * s[0] + k1 * s[1] + k2 * s[2] + k3 * s[3]];
+                }
+            }
+        }
+    }
+    return total;
+}
+
+"""
+
+
 def _c_string(text: str) -> str:
     return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-def generate_c(policy) -> dict[str, str]:
-    """``{file name: text}`` of the C export of a Policy (or its RobotProgram); raises
-    :class:`ExportError` for what a robot cannot run."""
+def generate_c(policy, tables: dict | None = None) -> dict[str, str]:
+    """``{file name: text}`` of the C export of a Policy (or its RobotProgram); ``tables`` (name
+    -> Table) are the fields given as data its expressions read, written as constant tables.
+    Raises :class:`ExportError` for what a robot cannot run."""
     from adrswarm import __version__
     from adrswarm.micro.random import ZIGGURAT_R
 
-    program: RobotProgram = policy if isinstance(policy, RobotProgram) else program_of(policy)
+    program: RobotProgram = policy if isinstance(policy, RobotProgram) else program_of(policy, tables)
     exprs: list[str] = []
+    packed: list = []
 
     def expr_id(tree) -> int:
-        text = c_expression(tree)
+        text = c_expression(tree, packed)
         if text not in exprs:
             exprs.append(text)
         return exprs.index(text)
@@ -399,6 +503,8 @@ def generate_c(policy) -> dict[str, str]:
         zig_x=_table("double", "adrs_zig_x", [_num(v) for v in zx], 3),
         zig_r=_table("double", "adrs_zig_r", [_num(v) for v in zr], 3),
         zig_R=_num(ZIGGURAT_R),
+        tables="".join(_table("double", f"adrs_table_{i}", [_num(v) for v in data], 4)
+                       for i, data in enumerate(packed)) + (_TABLE_LOOKUP if packed else ""),
         sign=("static double adrs_sign(double a) { return a > 0.0 ? 1.0 : (a < 0.0 ? -1.0 : a); }\n"
               if any("adrs_sign(" in e for e in exprs) else ""),
         cases="".join(f"    case {i}: return {text};\n" for i, text in enumerate(exprs)),

@@ -146,23 +146,24 @@ def _outcome(reactant: str, products: list[str], same_kind) -> tuple[str | None,
     return pick, rest
 
 
-def _parse(text, where: str) -> Expression:
+def _parse(text, where: str, tables) -> Expression:
     try:
-        return Expression.parse(text)
-    except ExpressionError as exc:  # e.g. a table name: the policy file carries no tables yet
-        raise ExportError(f"{where}: {exc}; the export needs rates and velocities the policy file defines") from None
+        return Expression.parse(text, tables=tables)
+    except ExpressionError as exc:  # e.g. the name of a table that was not given
+        raise ExportError(f"{where}: {exc}; pass the tables it reads (program_of(policy, tables=...))") from None
 
 
-def _tree(text: str | None, where: str) -> tuple | None:
+def _tree(text: str | None, where: str, tables) -> tuple | None:
     if text is None:
         return None
-    expr = _parse(text, where)
+    expr = _parse(text, where, tables)
     return None if expr.is_constant else expr.tree
 
 
-def program_of(policy) -> RobotProgram:
+def program_of(policy, tables: dict | None = None) -> RobotProgram:
     """The decision tables of ``policy``; raises :class:`ExportError` (one line) for what a robot
-    cannot run."""
+    cannot run. ``tables`` (name -> :class:`adrswarm.tables.Table`): the fields given as data that
+    its rates and velocities read by name (the export carries them as constant tables)."""
     task_names = [t.species for t in policy.tasks]
     for e in policy.encounters:
         if e.partner_mobile or e.partner in task_names:
@@ -195,7 +196,7 @@ def program_of(policy) -> RobotProgram:
         reactants, products = parse_equation(e.equation)
         robot = e.robot
         new_task, rest = _outcome(robot, list(products), lambda p: p in mobile)
-        k_tree = _tree(e.k_expression, f"reactions[{e.reaction}].k")
+        k_tree = _tree(e.k_expression, f"reactions[{e.reaction}].k", tables)
         if len(reactants) == 1:
             total = totals[robot]
             p = -math.expm1(-total * dt) * e.k / total if total > 0 else 0.0
@@ -215,7 +216,7 @@ def program_of(policy) -> RobotProgram:
 
     tasks = []
     for t in policy.tasks:
-        velocity = tuple(_parse(v, f"task {t.species}: velocity").tree for v in t.velocity)
+        velocity = tuple(_parse(v, f"task {t.species}: velocity", tables).tree for v in t.velocity)
         if len(velocity) != d:
             raise ExportError(f"task {t.species}: velocity has {len(velocity)} components, the policy is {d}-D")
         r_e = radii[0] if encounters[t.species] else 0.0

@@ -107,9 +107,24 @@ _BIN = {
 _AXIS = {"x": 0, "y": 1, "z": 2}
 
 
+_PACKED: dict[tuple[int, tuple], object] = {}
+
+
+def _table_at(node: tuple, x, t: float) -> float:
+    """A table node ("tab", name, Table, derivative axes) at (x, t): the tables module's lookup."""
+    from adrswarm.tables import pack, packed_at_xyzt
+
+    key = (id(node[2]), node[3])
+    if key not in _PACKED:
+        _PACKED[key] = (node[2], pack(node[2], node[3]))  # the table kept alive with its packed data
+    return float(packed_at_xyzt(_PACKED[key][1], 0, float(x[0]), float(x[1]), float(x[2]), float(t)))
+
+
 def evaluate(tree: tuple, x, t: float) -> float:
     """An expression tree (:mod:`adrswarm.expression`) at x [3] [length] and t [time]."""
     kind = tree[0]
+    if kind == "tab":
+        return _table_at(tree, x, t)
     if kind == "c":
         return float(tree[1])
     if kind == "v":
@@ -127,13 +142,14 @@ def _point(x) -> tuple[float, float, float]:
 
 
 class Runtime:
-    """The exported policy in Python; ``Runtime(policy)`` (a Policy or its RobotProgram).
+    """The exported policy in Python; ``Runtime(policy, tables=None)`` (a Policy, with the tables
+    its expressions read by name, or its RobotProgram).
 
     Task and object kinds are codes: ``kinds`` names them (tasks first).
     """
 
-    def __init__(self, policy):
-        self.program: RobotProgram = policy if isinstance(policy, RobotProgram) else program_of(policy)
+    def __init__(self, policy, tables: dict | None = None):
+        self.program: RobotProgram = policy if isinstance(policy, RobotProgram) else program_of(policy, tables)
         self.kinds = self.program.kinds
         self.dt = self.program.dt
 
