@@ -12,7 +12,7 @@ from twin import policy_scenario, replay
 from adrswarm.policy import from_scenario
 from adrswarm.robot import ExportError, Runtime, program_of
 from adrswarm.robot.harness import compile_harness
-from adrswarm.scenario import load_scenario
+from adrswarm.scenario import Scenario, load_scenario
 from adrswarm.scenarios import builtin_path
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
@@ -29,9 +29,21 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("name", list(CASES))
+def noisy_pollination(tmp_path) -> Path:
+    """The built-in with robots that have inherent noise (D_inh > 0: the controller adds D_act)."""
+    data = load_scenario(builtin_path("pollination")).to_dict()
+    data["motions"]["flight"].update({"D_inh": 0.005, "D_act": 0.01181})
+    path = tmp_path / "noisy.toml"
+    path.write_text(Scenario.from_dict(data).to_toml())
+    return path
+
+
+@pytest.mark.parametrize("name", [*CASES, "pollination-noisy"])
 def test_every_decision_equals_the_micro_model(name, tmp_path):
-    path, n_robots, n_track, t_end = CASES[name]
+    if name == "pollination-noisy":
+        path, n_robots, n_track, t_end = noisy_pollination(tmp_path), 400, 40, None
+    else:
+        path, n_robots, n_track, t_end = CASES[name]
     policy, flown = policy_scenario(load_scenario(path), n_robots=n_robots, t_end=t_end)
     native = compile_harness(policy, tmp_path)
     tally = replay(flown, native, Runtime(policy), seed=11, n_track=n_track)

@@ -110,6 +110,13 @@ def test_policy_export_command(tmp_path):
     assert generate_c(load_policy(policy))[SOURCE] == (tmp_path / "c" / SOURCE).read_text()
     again = runner.invoke(main, ["policy", "export", str(policy), "--to", "c", str(tmp_path / "c")])
     assert again.exit_code == 1 and "--overwrite" in again.output
+    assert runner.invoke(main, ["policy", "export", str(policy), "--to", "c", str(tmp_path / "c"),
+                                "--overwrite"]).exit_code == 0
+    (tmp_path / "file").write_text("")
+    res = runner.invoke(main, ["policy", "export", str(policy), "--to", "c", str(tmp_path / "file")])
+    assert res.exit_code != 0 and "file" in res.output
+    res = runner.invoke(main, ["policy", "export", str(tmp_path / "missing.json"), "--to", "c", str(tmp_path / "d")])
+    assert res.exit_code == 1 and "not found" in res.output
 
 
 def test_the_export_refuses_what_a_robot_cannot_run(tmp_path):

@@ -220,7 +220,9 @@ def program_of(policy, tables: dict | None = None) -> RobotProgram:
         if len(velocity) != d:
             raise ExportError(f"task {t.species}: velocity has {len(velocity)} components, the policy is {d}-D")
         r_e = radii[0] if encounters[t.species] else 0.0
-        tasks.append(Task(t.species, velocity, t.D, t.D_act, t.sigma, r_e,
+        # what apply_policy flies: D = D_inh + D_act (the policy's D but for rounding)
+        D = t.D_inh + t.D_act
+        tasks.append(Task(t.species, velocity, D, t.D_act, math.sqrt(2.0 * D * dt), r_e,
                           tuple(switches[t.species]), tuple(encounters[t.species])))
     names = {e.reaction: e.equation for e in entries}
     n_r = max(names) + 1 if names else 0
