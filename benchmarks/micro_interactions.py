@@ -50,7 +50,7 @@ def scenario(n_robots: int, recruit: bool):
 
 def measure(n_robots: int, encounter: str, threads: int, rounds: int, steps: int) -> dict:
     from adrswarm._jit import set_threads
-    from adrswarm.micro import interactions
+    from adrswarm.micro import compiled
     from adrswarm.micro.run import Simulation
     from adrswarm.options import MicroOptions
 
@@ -61,12 +61,12 @@ def measure(n_robots: int, encounter: str, threads: int, rounds: int, steps: int
         sim.advance(1)  # compiled outside the timing
     best = best_ns_per_robot_step(sims, n_robots, steps, rounds)
     sim, st = sims["with"], sims["with"].state
-    pairs, cells = sim.pairs
+    _, cells = sim.pairs
     cell_ns = math.inf
     for _ in range(rounds):
         wall0 = time.perf_counter()
         for _ in range(steps):
-            interactions.build_robot_cells(st.pos, st.spc, st.status, pairs.listed, cells)
+            compiled.build_robot_cells(st.pos, st.spc, st.status, cells)
         cell_ns = min(cell_ns, (time.perf_counter() - wall0) / (n_robots * steps) * 1e9)
     out = {"n_robots": n_robots, "encounter": encounter, "threads": threads, "steps": steps, "rounds": rounds,
            "with": best["with"], "without": best["without"], "cells_wall_ns": cell_ns,

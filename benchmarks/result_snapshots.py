@@ -2,6 +2,7 @@
 
     python benchmarks/result_snapshots.py save DIR     # on the tree before the change
     python benchmarks/result_snapshots.py check DIR    # on the tree after it
+    python benchmarks/result_snapshots.py save DIR micro   # only the cases whose name starts so
 
 ``check`` runs the same cases and compares them with the saved files: micro counts, masses and
 fields must be identical (same seed, same random streams), macro and well-mixed fields equal to
@@ -40,6 +41,12 @@ def _return_flight(t_end: float):
     )
 
 
+def _example(name: str, t_end: float, n_robots: int | None = None, **time):
+    sc = adrswarm.load_scenario(ROOT / "examples" / f"{name}.toml")
+    sc = sc.replace(time={"dt": sc.time.dt, "t_end": t_end, "output_every": t_end / 4, **time})
+    return sc if n_robots is None else sc.replace(population={"n_robots": n_robots})
+
+
 def cases():
     """``{name: (scenario, model, seed, options)}``: small runs covering every model and method."""
     poll = _pollination(1.5)
@@ -49,6 +56,15 @@ def cases():
         "micro_shortcut": (poll, "micro", 3, {"encounter": "shortcut"}),
         "micro_policy": (poll, "micro", 3, {"encounter": "policy"}),
         "micro_foraging": (forage, "micro", 5, {}),
+        # more robots than the parallel threshold (chunks in parallel when threads > 1)
+        "micro_parallel": (_pollination(0.5).replace(population={"n_robots": 40000}), "micro", 13, {}),
+        "micro_parallel_recruitment": (_example("recruitment", 0.5, 40000), "micro", 15, {}),
+        # robot pairs, reflecting sides, non-uniform velocities
+        "micro_recruitment_shortcut": (_example("recruitment", 1.0, 4000), "micro", 7, {"encounter": "shortcut"}),
+        "micro_recruitment_policy": (_example("recruitment", 1.0, 4000), "micro", 7, {"encounter": "policy"}),
+        # rate expressions; spontaneous failures (two unimolecular reactions per species)
+        "micro_rows": (_example("pollination-rows", 1.0, 4000), "micro", 9, {}),
+        "micro_failures": (_example("pollination-failures", 1.0, 4000), "micro", 11, {}),
         "macro_paper": (_pollination(1.0), "macro", None, {"method": "paper"}),
         "macro_sph_rk2": (_pollination(1.0), "macro", None, {"method": "sph", "integrator": "rk2", "dt": 0.004}),
         "macro_fv_comoving": (poll, "macro", None, {"method": "fv"}),
@@ -86,13 +102,16 @@ def _differences(name, model, new, old) -> list[str]:
 
 
 def main(argv: list[str]) -> int:
-    if len(argv) != 2 or argv[0] not in ("save", "check"):
+    if len(argv) not in (2, 3) or argv[0] not in ("save", "check"):
         print(__doc__)
         return 2
     mode, folder = argv[0], Path(argv[1])
     folder.mkdir(parents=True, exist_ok=True)
     failed = 0
+    prefix = argv[2] if len(argv) == 3 else ""
     for name, (scenario, model, seed, options) in cases().items():
+        if not name.startswith(prefix):
+            continue
         path = folder / f"{name}.nc"
         if mode == "check" and not path.exists():
             print(f"{name:24s} no snapshot saved (a case newer than the saved set): skipped")

@@ -25,14 +25,14 @@ from adrswarm.options import MicroOptions
 def _total_probability(s, q, sspc, cells, reactions, box, any_periodic):
     """Total pair probability of species s at q [d] (u = 0 makes the search visit every pair)."""
     spos, clo, csize, cshape, nb_start, nb_list = cells
-    pair_start, pair_reac, pair_coef, inv_2s2, radius, coef_max = reactions
+    start, reac, coef, r2, g, radius, coef_max = reactions
     lower, upper, kind_lo, kind_hi = box
     d = q.shape[0]
     x1 = q[1] if d > 1 else 0.0
     x2 = q[2] if d > 2 else 0.0
     _, _, cum = K.encounters(s, d, q[0], x1, x2, 0.0, 0.0, -1, -1, sspc, spos, clo, 1.0 / csize, cshape,
-                             nb_start, nb_list, pair_start, pair_reac, pair_coef, coef_max, inv_2s2, radius,
-                             lower, upper, kind_lo, any_periodic)
+                             nb_start, nb_list, start, reac, coef, r2, g, radius, coef_max, lower, upper, kind_lo,
+                             any_periodic)
     return cum
 
 
@@ -75,7 +75,7 @@ def test_candidate_search_equals_brute_force(dim, boundary):
     plan, st = sim.plan, sim.state
     reactions, box = sim.tuples.reactions, sim.tuples.box
     s = 0  # species A
-    r, g = plan.radius[s], reactions[3][s]
+    r, g = plan.radius[s], reactions.g[s * plan.n_species + 1]  # the (A, U) Gaussian
     coef = plan.pair_coef[plan.pair_start[s * plan.n_species + 1]]  # the one (A, U) reaction
     spos = st.spos
     rng = np.random.default_rng(dim)

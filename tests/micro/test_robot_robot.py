@@ -62,8 +62,8 @@ def _run_steps(sim, n_steps, same):
     the search used)."""
     plan, pp = sim.plan, sim.plan.pairs.arrays
     key = 0 if same else 1
-    coef = float(pp.key_coef[0])
-    r2, g = float(pp.key_r2[key]), float(pp.key_g[key])
+    coef = float(pp.coef[0])
+    r2, g = float(pp.r2[key]), float(pp.g[key])
     chosen, expected = 0, 0.0
     for _ in range(n_steps):
         before = sim.bin()[0][2].sum() + sim.state.conflicts
@@ -98,17 +98,17 @@ def test_pairs_chosen_with_exact_probabilities_and_mass_action(encounter, equati
     pp = sim.plan.pairs.arrays
     key = 0 if same else 1
     if encounter == "policy":
-        mean_w, mean_w2 = math.pi * pp.key_r2[key], math.pi * pp.key_r2[key]  # uniform on the unit torus
+        mean_w, mean_w2 = math.pi * pp.r2[key], math.pi * pp.r2[key]  # uniform on the unit torus
     else:
-        s2 = 1.0 / (2.0 * pp.key_g[key])
-        mean_w = 2.0 * math.pi * s2 * (1.0 - math.exp(-pp.key_r2[key] / (2.0 * s2)))
-        mean_w2 = math.pi * s2 * (1.0 - math.exp(-pp.key_r2[key] / s2))
-        assert mean_w * pp.key_coef[0] == pytest.approx(k * m * dt * sim.plan.captured, rel=1e-12)
-    law = n_steps * pairs * pp.key_coef[0] * mean_w
+        s2 = 1.0 / (2.0 * pp.g[key])
+        mean_w = 2.0 * math.pi * s2 * (1.0 - math.exp(-pp.r2[key] / (2.0 * s2)))
+        mean_w2 = math.pi * s2 * (1.0 - math.exp(-pp.r2[key] / s2))
+        assert mean_w * pp.coef[0] == pytest.approx(k * m * dt * sim.plan.captured, rel=1e-12)
+    law = n_steps * pairs * pp.coef[0] * mean_w
     if encounter == "policy":
         assert law == pytest.approx(n_steps * k * m * pairs * dt, rel=1e-12)
     # Weights of ordered pairs are uncorrelated on the torus (each pair of A + A counts twice).
-    spread = n_steps * pp.key_coef[0] * math.sqrt((2.0 if same else 1.0) * pairs * mean_w2)
+    spread = n_steps * pp.coef[0] * math.sqrt((2.0 if same else 1.0) * pairs * mean_w2)
     assert abs(chosen - law) <= 4.0 * (math.sqrt(law) + spread), (chosen, law, spread)
 
 
@@ -143,15 +143,15 @@ def test_results_do_not_depend_on_threads(encounter):
 def test_plan_outcomes_and_errors():
     sim = Simulation(_recruitment(n_s=10, n_c=10, k=0.01), MicroOptions(encounter="policy"), seed=1)
     pp = sim.plan.pairs.arrays
-    assert sim.plan.new_mobile[0] == 1 and pp.new_partner[0] == 1  # S -> C, C stays C
-    assert pp.listed.tolist() == [False, True] and pp.actor_radius[0] > 0 and pp.actor_radius[1] == 0
+    assert sim.plan.new_mobile[0] == 1 and sim.plan.new_partner[0] == 1  # S -> C, C stays C
+    assert sim.plan.pairs.listed.tolist() == [False, True] and pp.radius[0] > 0 and pp.radius[1] == 0
     with pytest.raises(ScenarioError, match=r"c_d dt = k m dt / V_e = .* > 1.*use r_e >="):
         Simulation(_recruitment(n_s=10, n_c=10, k=1e6), MicroOptions(encounter="policy"), seed=1)
     with pytest.raises(ScenarioError, match=r"P = k m dt / \(2 pi s\^2\)"):
         Simulation(_recruitment(n_s=10, n_c=10, k=1e6), MicroOptions(encounter="shortcut"), seed=1)
     consumed = _box_scenario("A + B -> A", 1.0, 5, 5)
     plan = Simulation(consumed, MicroOptions(), seed=1).plan
-    assert plan.new_mobile[0] == 0 and plan.pairs.arrays.new_partner[0] == -1
+    assert plan.new_mobile[0] == 0 and plan.new_partner[0] == -1
 
 
 def test_macro_models_solve_the_logistic_recruitment():

@@ -20,15 +20,29 @@ One step (``advance``), in this order:
    over the block), then each robot reads only its own state, its velocity and the stationary
    species, draws its random numbers from its own counter-based stream
    (:mod:`adrswarm.micro.random`, draw order: one uniform, then the normals), moves and chooses
-   at most one reaction;
-3. choices resolved sequentially in increasing robot index. **Conflict rule:** a later robot
+   at most one reaction (unimolecular, or with a stationary element: :func:`encounters`);
+2b. only with reactions between two robots (docs/model.md 2.6, :mod:`adrswarm.micro.interactions`):
+   the cell list of the robots of partner species is rebuilt from their new positions, and each
+   actor, in parallel, adds its pair probabilities from the top of the unit interval with the
+   same uniform ``u`` (:func:`pair_search`): the pair whose interval ``[1 - cum, 1)`` first
+   contains ``u`` is chosen, so one draw still chooses at most one reaction;
+3. choices resolved sequentially in increasing robot index: first the robot pairs
+   (:func:`resolve_pairs`), then the rest (:func:`resolve`). **Conflict rule:** a later robot
    sees the species an earlier robot left its chosen element in (details in ``resolve``), so no
    result depends on the number of threads.
 
-Kernel arguments are grouped in named tuples (below), built by keyword in
-:mod:`adrswarm.micro.run`. Errors inside kernels are not raised: ``Errors.code`` int64 [3] gets
-``(code, robot, step)`` and ``Errors.value`` float64 [1] the offending total probability; the
-caller raises.
+Both searches (stationary elements and robot partners) visit their candidates with one
+function, :func:`visit_candidates`, over :class:`Candidates`: reactions by ``actor * n_s +
+partner`` species index, with a squared radius and a Gaussian weight per such index.
+
+Features a scenario does not use cost neither compile time nor time per step: their argument
+is ``None`` (``fields``: every velocity uniform; ``rates``: every k constant; ``pairs`` and
+``pair_cells``: no robot-robot reaction), and numba removes the branches under ``x is not None``
+when it compiles for a None argument, so each scenario compiles the one specialisation it uses.
+
+Kernel arguments are grouped in named tuples (below), built by :func:`adrswarm.micro.plan.make_plan`.
+Errors inside kernels are not raised: ``Errors.code`` int64 [3] gets ``(code, robot, step)``
+and ``Errors.value`` float64 [1] the offending total probability; the caller raises.
 """
 
 from __future__ import annotations
@@ -42,7 +56,7 @@ from adrswarm._jit import jit, prange
 from adrswarm.expression import N_AXES, eval_block
 from adrswarm.micro.random import mix64, next_normal, next_uniform, step_key, stream_start
 from adrswarm.numerics import OPEN, PERIODIC, REFLECTING
-from adrswarm.rates import RatePrograms, rate_at, rate_of
+from adrswarm.rates import rate_at, rate_of
 
 ACTIVE, LEFT, CONSUMED = 0, 1, 2
 BLOCK = 256  # robots whose non-uniform velocities are evaluated together (field_block)
@@ -67,72 +81,92 @@ class Stationary(NamedTuple):
 
 
 class Motion(NamedTuple):
-    """Per robot species: motion index, sigma [length], drift of a uniform motion v dt [n_s, d];
-    per motion: uniform flag; the velocities of the other motions as one block program
-    (:class:`adrswarm.expression.BlockProgram` ``code``, ``code_start``, ``code_consts``,
-    ``code_reads``: motion m's component a is its expression N_AXES m + a); the step dt [time]."""
+    """Per robot species (n_s): motion index ``motion_id`` int64 (-1 stationary), ``sigma`` =
+    sqrt(2 D dt) [length], drift of a uniform motion ``vdt`` = v dt float64 [n_s, d] [length];
+    per motion: ``mot_uniform`` bool [n_m]; the step ``dt`` [time]."""
 
     motion_id: np.ndarray
     sigma: np.ndarray
     vdt: np.ndarray
     mot_uniform: np.ndarray
-    code: np.ndarray
-    code_start: np.ndarray
-    code_consts: np.ndarray
-    code_reads: np.ndarray
     dt: float
 
 
-class Encounters(NamedTuple):
-    """Bimolecular reactions by (robot species, stationary species) pair ``pair_start``/``pair_reac``;
-    per reaction the probability factor, the Gaussian's 1 / (2 sigma^2) (shortcut), the search
-    radius, and the largest single-candidate probability."""
+class Fields(NamedTuple):
+    """The velocities of the non-uniform motions as one block program
+    (:class:`adrswarm.expression.BlockProgram` ``code``, ``start``, ``consts``, ``reads``: motion
+    m's component a is its expression N_AXES m + a), ``rows`` of its register file, and
+    ``n_fields`` the number of non-uniform motions (> 0; None instead of a Fields when 0)."""
 
-    pair_start: np.ndarray
-    pair_reac: np.ndarray
-    pair_coef: np.ndarray
-    inv_2s2: np.ndarray
+    code: np.ndarray
+    start: np.ndarray
+    consts: np.ndarray
+    reads: np.ndarray
+    rows: int
+    n_fields: int
+
+
+class Candidates(NamedTuple):
+    """Reactions of an actor (robot) with a partner (stationary element or robot), by the
+    species index ``ab = actor * n_s + partner``: CSR ``start`` int64 [n_s^2 + 1] of ``reac``
+    int64 and ``coef`` float64 (the probability one partner at distance 0 adds; for a rate
+    that depends on position, per unit k); per ab the squared search radius ``r2``
+    [length^2] and the Gaussian weight's ``g`` = 1 / (2 s^2) [1/length^2] (0: a step function,
+    the policy's); per actor species the search ``radius`` [length] (0: no such reaction)
+    and ``coef_max``, the most one partner can add (from the largest k)."""
+
+    start: np.ndarray
+    reac: np.ndarray
+    coef: np.ndarray
+    r2: np.ndarray
+    g: np.ndarray
     radius: np.ndarray
     coef_max: np.ndarray
 
 
 class Switches(NamedTuple):
-    """Unimolecular reactions per species: ``uni_start`` ranges of ``uni_reac`` and ``uni_p``
-    (cumulative-ready per-step probabilities). Rates that depend on position and time
-    (``rate_*``: the fields of :class:`adrswarm.rates.RatePrograms`, flat because parallel loop
-    bodies take no nested tuples): ``uni_var`` bool [n_s], a species with such a unimolecular
-    reaction, whose probabilities are computed per element and step instead of read from
-    ``uni_p``; ``pair_var`` bool [n_s], a robot species with such an encounter reaction, whose
-    ``pair_coef`` entries are then per unit k."""
+    """Unimolecular reactions per species: ``uni_start`` [n_s + 1] ranges of ``uni_reac`` and
+    ``uni_p`` (the step probability of each reaction, ``(1 - exp(-K dt)) k_r / K``)."""
 
     uni_start: np.ndarray
     uni_reac: np.ndarray
     uni_p: np.ndarray
+
+
+class Rates(NamedTuple):
+    """Rates that depend on position and time (None instead when every k is constant): the
+    fields of :class:`adrswarm.rates.RatePrograms` (flat: parallel loop bodies take no nested
+    tuples), ``uni_var`` bool [n_s] a species with such a unimolecular reaction (its switch
+    probabilities are computed per element and step instead of read from ``uni_p``),
+    ``enc_var`` bool [n_s] a robot species with such an encounter with a stationary element
+    (its ``Candidates.coef`` entries are then per unit k)."""
+
     uni_var: np.ndarray
-    pair_var: np.ndarray
-    rate_k: np.ndarray
-    rate_var: np.ndarray
-    rate_ops: np.ndarray
-    rate_args: np.ndarray
-    rate_consts: np.ndarray
-    rate_lengths: np.ndarray
-    any_var: bool
-    rate_stack: int
+    enc_var: np.ndarray
+    k: np.ndarray
+    var: np.ndarray
+    ops: np.ndarray
+    args: np.ndarray
+    consts: np.ndarray
+    lengths: np.ndarray
+    stack: int
 
 
 class Outcomes(NamedTuple):
-    """What each reaction does: the robot's new species, the stationary reactant's new species,
+    """What each reaction does (n_r): the robot's new species ``new_mobile``, the stationary
+    reactant's ``new_static``, the partner robot's ``new_partner`` (all int64, -1: consumed),
     created inert products (``created_start`` ranges of ``created``), the stationary partner's
-    species, and the rate constants."""
+    species ``static_of`` (-1 none), the rate constants ``k`` (their largest value for a rate
+    that depends on position) and the step ``dt`` [time] (such rates are read mid-step)."""
 
     new_mobile: np.ndarray
     new_static: np.ndarray
+    new_partner: np.ndarray
     created_start: np.ndarray
     created: np.ndarray
     static_of: np.ndarray
     k: np.ndarray
-    rates: RatePrograms  # k of the reactions that depend on position and time
-    dt: float  # the step [time]: such rates are read at the middle of a step
+    dt: float
 
 
 class Box(NamedTuple):
@@ -164,6 +198,25 @@ class StationaryCells(NamedTuple):
     nb_list: np.ndarray
 
 
+class PairCells(NamedTuple):
+    """The cell list of the robots of partner species, rebuilt every step, and per-step pair
+    scratch (n robots): ``lower`` [d], ``inv_size`` 1 / cell edge [1/length], ``shape`` int64
+    [d]; ``starts`` int64 [n_cells + 1] and ``order`` int32 [n] as in :mod:`adrswarm.neighbors`
+    (robots of a cell in increasing index); ``listed`` bool [n_s] the partner species;
+    ``pair_choice`` int32 [n] (reaction, -1 none), ``partner`` int32 [n], ``busy`` uint8 [n]
+    (took part in a pair this step)."""
+
+    lower: np.ndarray
+    inv_size: float
+    shape: np.ndarray
+    starts: np.ndarray
+    order: np.ndarray
+    listed: np.ndarray
+    pair_choice: np.ndarray
+    partner: np.ndarray
+    busy: np.ndarray
+
+
 class Settings(NamedTuple):
     """Per-run switches of :func:`advance`."""
 
@@ -172,7 +225,6 @@ class Settings(NamedTuple):
     shortcut: bool
     chunk: int
     parallel: bool
-    field_rows: int
 
 
 class Errors(NamedTuple):
@@ -180,6 +232,8 @@ class Errors(NamedTuple):
 
     code: np.ndarray
     value: np.ndarray
+
+
 _STATIC_STREAM = np.uint64(0x5DEECE66DA3B1F27)
 
 
@@ -295,18 +349,23 @@ def field_block(b0, n, pos, spc, motion_id, mot_uniform, n_fields, code, code_st
             eval_block(code, code_start[N_AXES * m], code_start[N_AXES * m + N_AXES], consts, t, regs, n)
 
 
+
+
 @jit(inline=True)
-def drift(s, d, x0, x1, x2, motion_id, vdt, mot_uniform, regs, j, dt):
-    """``x + v_s(x, t) dt``, the deterministic part of eq. (1); a non-uniform velocity is read
-    from lane j of the block's register file (see :func:`field_block`)."""
-    m = motion_id[s]
-    if mot_uniform[m]:
-        x0 += vdt[s, 0]
-        if d > 1:
-            x1 += vdt[s, 1]
-        if d > 2:
-            x2 += vdt[s, 2]
-        return x0, x1, x2
+def uniform_drift(s, d, x0, x1, x2, vdt):
+    """``x + v_s dt`` for a uniform velocity, the deterministic part of eq. (1)."""
+    x0 += vdt[s, 0]
+    if d > 1:
+        x1 += vdt[s, 1]
+    if d > 2:
+        x2 += vdt[s, 2]
+    return x0, x1, x2
+
+
+@jit(inline=True)
+def field_drift(m, d, x0, x1, x2, regs, j, dt):
+    """``x + v(x, t) dt`` for non-uniform motion m, its velocity read from lane j of the block's
+    register file (see :func:`field_block`)."""
     row = N_AXES + N_AXES * m
     v0 = regs[row, j]
     v1 = regs[row + 1, j] if d > 1 else 0.0
@@ -328,94 +387,175 @@ def image_axis(c, x, r, lo, hi, periodic):
 
 
 @jit(inline=True)
+def image_point(img, d, x0, x1, x2, r, lower, upper, kind_lo):
+    """Periodic image ``img`` (base-3 code, axis 0 first; see :func:`image_axis`) of x:
+    ``(ok, y0, y1, y2)``; ok is False if that image cannot have a neighbour within r."""
+    y0, ok = image_axis(img % 3, x0, r, lower[0], upper[0], kind_lo[0] == PERIODIC)
+    y1, y2 = x1, x2
+    if ok and d > 1:
+        y1, ok = image_axis((img // 3) % 3, x1, r, lower[1], upper[1], kind_lo[1] == PERIODIC)
+    if ok and d > 2:
+        y2, ok = image_axis(img // 9, x2, r, lower[2], upper[2], kind_lo[2] == PERIODIC)
+    return ok, y0, y1, y2
+
+
+@jit(inline=True)
 def axis_cell(x, lo, inv_size, n):
     """Cell index of coordinate x on an axis of n cells, clipped to the grid."""
     return min(max(int(math.floor((x - lo) * inv_size)), 0), n - 1)
 
 
 @jit(inline=True)
-def image_cell(img, d, x0, x1, x2, r, lower, upper, kind_lo, clo, inv_size, cshape):
-    """Periodic image ``img`` (base-3 code, axis 0 first; see :func:`image_axis`) of x:
-    ``(flat cell, y0, y1, y2)``; flat cell -1 if that image cannot have a neighbour within r."""
-    y0, ok0 = image_axis(img % 3, x0, r, lower[0], upper[0], kind_lo[0] == PERIODIC)
-    flat = axis_cell(y0, clo[0], inv_size, cshape[0])
-    y1, ok1, y2, ok2 = x1, True, x2, True
+def point_cell(d, y0, y1, y2, lower, inv_size, shape):
+    """Flat cell (axis 0 fastest) of point y in a cell list of the given shape, clipped to it."""
+    flat = axis_cell(y0, lower[0], inv_size, shape[0])
     if d > 1:
-        y1, ok1 = image_axis((img // 3) % 3, x1, r, lower[1], upper[1], kind_lo[1] == PERIODIC)
-        flat += cshape[0] * axis_cell(y1, clo[1], inv_size, cshape[1])
+        flat += shape[0] * axis_cell(y1, lower[1], inv_size, shape[1])
     if d > 2:
-        y2, ok2 = image_axis(img // 9, x2, r, lower[2], upper[2], kind_lo[2] == PERIODIC)
-        flat += cshape[0] * cshape[1] * axis_cell(y2, clo[2], inv_size, cshape[2])
-    if not (ok0 and ok1 and ok2):
-        flat = -1
-    return flat, y0, y1, y2
+        flat += shape[0] * shape[1] * axis_cell(y2, lower[2], inv_size, shape[2])
+    return flat
 
 
 @jit(inline=True)
-def encounters(s, d, x0, x1, x2, u, cum, r_sel, j_sel, sspc, spos, clo, inv_size, cshape, nb_start, nb_list,
-               pair_start, pair_reac, pair_coef, coef_max, inv_2s2, radius, lower, upper, kind_lo, any_periodic):
-    """Add to ``cum`` the probability of every (reactant, reaction) pair near x.
+def visit_candidates(p0, p1, members, skip, s, n_s, d, y0, y1, y2, cand_pos, cand_spc, start, reac, coef, r2, g, v,
+                     cum, r_sel, j_sel):
+    """Add to ``cum`` the probability of every (partner, reaction) among ``members[p0:p1]``
+    within its radius of y, in list then reaction order; the first whose cumulative sum exceeds
+    v is chosen. Returns ``(cum, r_sel, j_sel)``.
 
-    Pairs are visited in a fixed order (periodic image, then the cell's stencil list, then
-    reaction order); the first whose cumulative interval contains ``u`` is selected. Returns
-    ``(r_sel, j_sel, cum)``. Most robots draw a ``u`` above ``cum + (candidates) * coef_max[s]``,
-    a bound on the total: then nothing can be selected nor exceed 1, so the pairs are skipped
-    (same choice as visiting them; the returned ``cum`` is then only known to be <= 1).
+    The one place a partner's probability is written: ``coef[e] w`` with ``w = exp(-r^2 g)``
+    (the shortcut's Gaussian) or 1 (the policy's step) for squared distance ``r^2 < r2[ab]``,
+    ``ab = s n_s + partner species``. Candidates: positions cand_pos [n, d], species cand_spc
+    (-1: consumed, skipped); skip is a member never visited (the actor itself, or -1);
+    ``start, reac, coef, r2, g`` as in :class:`Candidates`.
     """
-    n_s = inv_2s2.shape[0]
+    for p in range(p0, p1):
+        j = members[p]
+        if j == skip:
+            continue
+        sj = np.int64(cand_spc[j])
+        if sj < 0:
+            continue
+        ab = s * n_s + sj
+        if start[ab] == start[ab + 1]:
+            continue
+        diff = cand_pos[j, 0] - y0
+        dist2 = diff * diff
+        if d > 1:
+            diff = cand_pos[j, 1] - y1
+            dist2 += diff * diff
+        if d > 2:
+            diff = cand_pos[j, 2] - y2
+            dist2 += diff * diff
+        if dist2 >= r2[ab]:
+            continue
+        w = math.exp(-dist2 * g[ab]) if g[ab] > 0.0 else 1.0
+        for e in range(start[ab], start[ab + 1]):
+            cum += coef[e] * w
+            if r_sel < 0 and v < cum:
+                r_sel = reac[e]
+                j_sel = j
+    return cum, r_sel, j_sel
+
+
+@jit(inline=True)
+def encounters(s, d, x0, x1, x2, u, cum, r_sel, j_sel, sspc, spos, clo, inv_size, cshape, nb_start, nb_list, start,
+               reac, coef, r2, g, radius, coef_max, lower, upper, kind_lo, any_periodic):
+    """Add to ``cum`` the probability of every (stationary element, reaction) near x; returns
+    ``(r_sel, j_sel, cum)``, the first whose cumulative interval contains ``u`` selected.
+
+    Partners are visited in a fixed order (periodic image, then the cell's stencil list, then
+    reaction order; :func:`visit_candidates`). Most robots draw a ``u`` above ``cum +
+    (candidates) * coef_max[s]``, a bound on the total: then nothing can be selected nor exceed
+    1, so the partners are skipped (same choice as visiting them; the returned ``cum`` is then
+    only known to be <= 1). Arrays as in :class:`StationaryCells`, :class:`Candidates` and
+    :class:`Box`.
+    """
+    n_s = radius.shape[0]
     r = radius[s]
-    g = inv_2s2[s]
-    r2 = r * r
     n_img = 3**d if any_periodic else 1
     n_cand = 0
     for img in range(n_img):
-        flat, _, _, _ = image_cell(img, d, x0, x1, x2, r, lower, upper, kind_lo, clo, inv_size, cshape)
-        if flat >= 0:
+        ok, y0, y1, y2 = image_point(img, d, x0, x1, x2, r, lower, upper, kind_lo)
+        if ok:
+            flat = point_cell(d, y0, y1, y2, clo, inv_size, cshape)
             n_cand += nb_start[flat + 1] - nb_start[flat]
     bound = cum + n_cand * coef_max[s]
     if bound <= 1.0 and (r_sel >= 0 or u >= bound):
         return r_sel, j_sel, cum
     for img in range(n_img):
-        flat, y0, y1, y2 = image_cell(img, d, x0, x1, x2, r, lower, upper, kind_lo, clo, inv_size, cshape)
-        if flat < 0:
+        ok, y0, y1, y2 = image_point(img, d, x0, x1, x2, r, lower, upper, kind_lo)
+        if not ok:
             continue
-        for p in range(nb_start[flat], nb_start[flat + 1]):
-            j = nb_list[p]
-            sj = sspc[j]
-            if sj < 0:
-                continue
-            key = s * n_s + sj
-            if pair_start[key] == pair_start[key + 1]:
-                continue
-            diff = spos[j, 0] - y0
-            dist2 = diff * diff
-            if d > 1:
-                diff = spos[j, 1] - y1
-                dist2 += diff * diff
-            if d > 2:
-                diff = spos[j, 2] - y2
-                dist2 += diff * diff
-            if dist2 >= r2:
-                continue
-            w = math.exp(-dist2 * g) if g > 0.0 else 1.0
-            for e in range(pair_start[key], pair_start[key + 1]):
-                cum += pair_coef[e] * w
-                if r_sel < 0 and u < cum:
-                    r_sel = pair_reac[e]
-                    j_sel = j
+        flat = point_cell(d, y0, y1, y2, clo, inv_size, cshape)
+        cum, r_sel, j_sel = visit_candidates(nb_start[flat], nb_start[flat + 1], nb_list, -1, s, n_s, d, y0, y1, y2,
+                                             spos, sspc, start, reac, coef, r2, g, u, cum, r_sel, j_sel)
     return r_sel, j_sel, cum
 
 
 @jit(inline=True)
-def switch_probabilities(s, uni, q, t, dt, stack, p_out):
-    """The step probabilities of species s's unimolecular reactions (``uni``: Switches) at q [3]
-    and t (some rate depends on position or time): ``(1 - exp(-K dt)) k_r / K`` into p_out
-    [uni entries]."""
-    uni_start, uni_reac = uni.uni_start, uni.uni_reac
+def neighbour_cell(m, d, c0, c1, c2, shape):
+    """Flat index of neighbour m (base-3 offsets, axis 0 first) of cell (c0, c1, c2); -1 outside."""
+    k0 = c0 + m % 3 - 1
+    if k0 < 0 or k0 >= shape[0]:
+        return -1
+    flat = k0
+    if d > 1:
+        k1 = c1 + (m // 3) % 3 - 1
+        if k1 < 0 or k1 >= shape[1]:
+            return -1
+        flat += shape[0] * k1
+    if d > 2:
+        k2 = c2 + m // 9 - 1
+        if k2 < 0 or k2 >= shape[2]:
+            return -1
+        flat += shape[0] * shape[1] * k2
+    return flat
+
+
+@jit(inline=True)
+def pair_search(i, s, d, x0, x1, x2, v, count_only, pos, spc, start, reac, coef, r2, g, r, n_s, lower_c, inv_size,
+                shape, starts, order, lower, upper, kind_lo, any_periodic):
+    """Visit the robot partners of actor i (species s) at x: ``(candidates, cum, reaction, partner)``.
+
+    Candidates (robots in the cells searched) are counted when ``count_only``; otherwise
+    :func:`visit_candidates` adds the probability of every (partner, reaction) in a fixed order
+    (periodic image, neighbour cell, robot index, reaction order). Arrays as in
+    :class:`Candidates`, :class:`PairCells` and the box; r is the actor's search radius.
+    """
+    n_img = 3**d if any_periodic else 1
+    n_cand = 0
+    cum = 0.0
+    r_sel = -1
+    j_sel = -1
+    for img in range(n_img):
+        ok, y0, y1, y2 = image_point(img, d, x0, x1, x2, r, lower, upper, kind_lo)
+        if not ok:
+            continue
+        c0 = axis_cell(y0, lower_c[0], inv_size, shape[0])
+        c1 = axis_cell(y1, lower_c[1], inv_size, shape[1]) if d > 1 else 0
+        c2 = axis_cell(y2, lower_c[2], inv_size, shape[2]) if d > 2 else 0
+        for m in range(3**d):
+            c = neighbour_cell(m, d, c0, c1, c2, shape)
+            if c < 0:
+                continue
+            if count_only:
+                n_cand += starts[c + 1] - starts[c]
+                continue
+            cum, r_sel, j_sel = visit_candidates(starts[c], starts[c + 1], order, i, s, n_s, d, y0, y1, y2, pos, spc,
+                                                 start, reac, coef, r2, g, v, cum, r_sel, j_sel)
+    return n_cand, cum, r_sel, j_sel
+
+
+@jit(inline=True)
+def switch_probabilities(s, uni_start, uni_reac, rates, q, t, dt, stack, p_out):
+    """The step probabilities of species s's unimolecular reactions at q [3] and t (some rate
+    depends on position or time; ``rates``: :class:`Rates`): ``(1 - exp(-K dt)) k_r / K`` into
+    p_out [uni entries]."""
     total = 0.0
     for e in range(uni_start[s], uni_start[s + 1]):
-        p_out[e] = rate_of(uni_reac[e], uni.rate_k, uni.rate_var, uni.rate_ops, uni.rate_args, uni.rate_consts,
-                           uni.rate_lengths, q, t, stack)
+        p_out[e] = rate_of(uni_reac[e], rates.k, rates.var, rates.ops, rates.args, rates.consts, rates.lengths, q, t,
+                           stack)
         total += p_out[e]
     scale = -math.expm1(-total * dt) / total if total > 0.0 else 0.0
     for e in range(uni_start[s], uni_start[s + 1]):
@@ -423,52 +563,37 @@ def switch_probabilities(s, uni, q, t, dt, stack, p_out):
 
 
 @jit(inline=True)
-def encounter_coefficients(s, n_s, pair_start, pair_reac, pair_coef, uni, q, t, stack, coef_out, max_out):
+def encounter_coefficients(s, n_s, start, reac, coef, rates, q, t, stack, coef_out, max_out):
     """Robot species s's encounter coefficients at q [3] and t (some rate depends on position
-    or time; its programs in ``uni``, Switches): ``pair_coef[e] k_r(q, t)`` into coef_out, and
-    their largest sum over one partner species into ``max_out[s]`` (the bound
-    :func:`encounters` skips with)."""
+    or time; ``rates``: :class:`Rates`): ``coef[e] k_r(q, t)`` into coef_out, and their largest
+    sum over one partner species into ``max_out[s]`` (the bound :func:`encounters` skips with)."""
     top = 0.0
-    for key in range(s * n_s, (s + 1) * n_s):
+    for ab in range(s * n_s, (s + 1) * n_s):
         total = 0.0
-        for e in range(pair_start[key], pair_start[key + 1]):
-            coef_out[e] = pair_coef[e] * rate_of(pair_reac[e], uni.rate_k, uni.rate_var, uni.rate_ops, uni.rate_args,
-                                                 uni.rate_consts, uni.rate_lengths, q, t, stack)
+        for e in range(start[ab], start[ab + 1]):
+            coef_out[e] = coef[e] * rate_of(reac[e], rates.k, rates.var, rates.ops, rates.args, rates.consts,
+                                            rates.lengths, q, t, stack)
             total += coef_out[e]
         top = max(top, total)
     max_out[s] = top
 
 
 @jit(parallel=True)
-def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni, cells, box,
-                any_periodic, shortcut, field_rows, err, err_value):
+def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motion, fields, reactions, uni, rates,
+                cells, box, any_periodic, shortcut, err, err_value):
     """Phase 2 of a step for robots ``lo .. hi - 1``, in the calling thread (see the module docstring).
 
-    Compiled with ``parallel=True`` although it has no parallel loop: numba's parallel pipeline
-    makes this loop many times faster (measured: 21 against 380 ns per robot-step), without
-    waking any thread.
+    ``fields`` (:class:`Fields`) and ``rates`` (:class:`Rates`) may be None: their code is then
+    not compiled. Compiled with ``parallel=True`` although it has no parallel loop: numba's
+    parallel pipeline makes this loop many times faster (measured: 21 against 380 ns per
+    robot-step), without waking any thread.
     """
     # Tuples are unpacked once here: unpacking them per robot costs reference counting.
     d = pos.shape[1]
-    motion_id, sigma, vdt, mot_uniform, code, code_start, code_consts, code_reads, dt = motion
+    motion_id, sigma, vdt, mot_uniform, dt = motion
     t = step * dt
-    uni_start, uni_reac, uni_p, uni_var, pair_var = uni.uni_start, uni.uni_reac, uni.uni_p, uni.uni_var, uni.pair_var
-    pair_start, pair_reac, pair_coef, inv_2s2, radius, coef_max = reactions
-    # Rates that depend on position and time: read at the middle of the step, where the robot
-    # is when it decides (its start for a switch, after its move for an encounter); per-robot
-    # copies of the probabilities (np.empty and loops: see regs below).
-    any_var = uni.any_var
-    t_mid = t + 0.5 * dt
-    q = np.empty(3)
-    stack = np.empty(uni.rate_stack)
-    p_here = np.empty(uni_p.shape[0])
-    coef_here = np.empty(pair_coef.shape[0])
-    max_here = np.empty(coef_max.shape[0])
-    if any_var:
-        for e in range(pair_coef.shape[0]):
-            coef_here[e] = pair_coef[e]
-        for e in range(coef_max.shape[0]):
-            max_here[e] = coef_max[e]
+    uni_start, uni_reac, uni_p = uni
+    start, reac, coef, r2, g, radius, coef_max = reactions
     spos, clo, csize, cshape, nb_start, nb_list = cells
     # A product, not a division, per robot; the cell list's cells are a little larger than the
     # search radius (see state.build_cells), so rounding at a cell edge cannot hide a reactant.
@@ -476,23 +601,33 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
     lower, upper, kind_lo, kind_hi = box
     kstep = step_key(key, step)
     # Robots go in blocks of BLOCK: the non-uniform velocities of a block are evaluated first,
-    # one interpreter pass per instruction over the whole block (field_block).
-    n_fields = np.int64(0)  # not a literal 0: numba would also compile field_block for Literal[int](0)
-    for m in range(mot_uniform.shape[0]):
-        n_fields += not mot_uniform[m]
-    any_field = n_fields > 0
-    # np.empty and explicit loops: in a parallel=True function np.zeros would become a parallel
-    # loop, and this runs inside the caller's prange.
-    regs = np.empty((field_rows, BLOCK if any_field else 1))
-    for r in range(regs.shape[0]):
+    # one interpreter pass per instruction over the whole block (field_block). np.empty and
+    # explicit loops: in a parallel=True function np.zeros would become a parallel loop, and
+    # this runs inside the caller's prange.
+    regs = np.empty((fields.rows if fields is not None else 1, BLOCK if fields is not None else 1))
+    for a in range(regs.shape[0]):
         for c in range(regs.shape[1]):
-            regs[r, c] = 0.0
+            regs[a, c] = 0.0
     present = np.empty(mot_uniform.shape[0], dtype=np.bool_)
+    # Rates that depend on position and time: read at the middle of the step, where the robot
+    # is when it decides (its start for a switch, after its move for an encounter); per-robot
+    # copies of the probabilities.
+    t_mid = t + 0.5 * dt
+    q = np.empty(3)
+    stack = np.empty(rates.stack if rates is not None else 1)
+    p_here = np.empty(uni_p.shape[0])
+    coef_here = np.empty(coef.shape[0])
+    max_here = np.empty(coef_max.shape[0])
+    if rates is not None:
+        for e in range(coef.shape[0]):
+            coef_here[e] = coef[e]
+        for e in range(coef_max.shape[0]):
+            max_here[e] = coef_max[e]
     for b0 in range(lo, hi, BLOCK):
         b1 = min(b0 + BLOCK, hi)
-        if any_field:
-            field_block(b0, b1 - b0, pos, spc, motion_id, mot_uniform, n_fields, code, code_start, code_consts,
-                        code_reads, t, regs, present)
+        if fields is not None:
+            field_block(b0, b1 - b0, pos, spc, motion_id, mot_uniform, fields.n_fields, fields.code, fields.start,
+                        fields.consts, fields.reads, t, regs, present)
         for i in range(b0, b1):
             choice[i] = -1
             if status[i] != ACTIVE:
@@ -501,18 +636,28 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
             st = stream_start(kstep, i)
             u, st = next_uniform(st)
             x0, x1, x2 = load_point(pos, i, d)
-            x0, x1, x2 = drift(s, d, x0, x1, x2, motion_id, vdt, mot_uniform, regs, i - b0, dt)
+            uniform = True
+            if fields is not None:
+                m = motion_id[s]
+                uniform = mot_uniform[m]
+                if not uniform:
+                    x0, x1, x2 = field_drift(m, d, x0, x1, x2, regs, i - b0, dt)
+            if uniform:
+                x0, x1, x2 = uniform_drift(s, d, x0, x1, x2, vdt)
             r_sel = -1
             j_sel = -1
             cum = 0.0
-            if any_var and uni_var[s]:
-                q[0], q[1], q[2] = load_point(pos, i, d)
-                switch_probabilities(s, uni, q, t_mid, dt, stack, p_here)
-                for e in range(uni_start[s], uni_start[s + 1]):
-                    cum += p_here[e]
-                    if r_sel < 0 and u < cum:
-                        r_sel = uni_reac[e]
-            else:
+            constant = True
+            if rates is not None:
+                constant = not rates.uni_var[s]
+                if not constant:
+                    q[0], q[1], q[2] = load_point(pos, i, d)
+                    switch_probabilities(s, uni_start, uni_reac, rates, q, t_mid, dt, stack, p_here)
+                    for e in range(uni_start[s], uni_start[s + 1]):
+                        cum += p_here[e]
+                        if r_sel < 0 and u < cum:
+                            r_sel = uni_reac[e]
+            if constant:
                 for e in range(uni_start[s], uni_start[s + 1]):
                     cum += uni_p[e]
                     if r_sel < 0 and u < cum:
@@ -522,20 +667,22 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
                 x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
                 x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
             if inside and radius[s] > 0.0:
-                if any_var and pair_var[s]:
-                    q[0], q[1], q[2] = x0, x1, x2
-                    encounter_coefficients(s, inv_2s2.shape[0], pair_start, pair_reac, pair_coef, uni, q, t_mid,
-                                           stack, coef_here, max_here)
+                constant = True
+                if rates is not None:
+                    constant = not rates.enc_var[s]
+                    if not constant:
+                        q[0], q[1], q[2] = x0, x1, x2
+                        encounter_coefficients(s, radius.shape[0], start, reac, coef, rates, q, t_mid, stack,
+                                               coef_here, max_here)
+                        r_sel, j_sel, cum = encounters(
+                            s, d, x0, x1, x2, u, cum, r_sel, j_sel, sspc, spos, clo, inv_size, cshape, nb_start,
+                            nb_list, start, reac, coef_here, r2, g, radius, max_here, lower, upper, kind_lo,
+                            any_periodic,
+                        )
+                if constant:
                     r_sel, j_sel, cum = encounters(
                         s, d, x0, x1, x2, u, cum, r_sel, j_sel, sspc, spos, clo, inv_size, cshape, nb_start, nb_list,
-                        pair_start, pair_reac, coef_here, max_here, inv_2s2, radius, lower, upper, kind_lo,
-                        any_periodic,
-                    )
-                else:
-                    r_sel, j_sel, cum = encounters(
-                        s, d, x0, x1, x2, u, cum, r_sel, j_sel, sspc, spos, clo, inv_size, cshape, nb_start, nb_list,
-                        pair_start, pair_reac, pair_coef, coef_max, inv_2s2, radius, lower, upper, kind_lo,
-                        any_periodic,
+                        start, reac, coef, r2, g, radius, coef_max, lower, upper, kind_lo, any_periodic,
                     )
             if not inside:
                 status[i] = LEFT
@@ -557,16 +704,148 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
 
 
 @jit(parallel=True)
-def robot_phase_parallel(step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni, cells, box,
-                         any_periodic, shortcut, chunk, field_rows, err, err_value):
+def robot_phase_parallel(step, key, pos, spc, status, choice, target, sspc, motion, fields, reactions, uni, rates,
+                         cells, box, any_periodic, shortcut, chunk, err, err_value):
     """Phase 2 over chunks of ``chunk`` robots in parallel (the partition does not change results)."""
     n = pos.shape[0]
     n_chunks = (n + chunk - 1) // chunk
     for c in prange(n_chunks):
         robot_range(c * chunk, min(n, (c + 1) * chunk), step, key, pos, spc, status, choice, target, sspc, motion,
-                    reactions, uni, cells, box, any_periodic, shortcut, field_rows, err, err_value)
+                    fields, reactions, uni, rates, cells, box, any_periodic, shortcut, err, err_value)
 
 
+@jit
+def build_robot_cells(pos, spc, status, cells):
+    """Counting sort of the active robots of listed species (``cells``: :class:`PairCells`) into
+    ``cells.starts``/``cells.order`` (robots of a cell in increasing index); two passes over the
+    robots and one over the cells."""
+    lower, inv_size, shape, starts, order, listed = (cells.lower, cells.inv_size, cells.shape, cells.starts,
+                                                     cells.order, cells.listed)
+    d = pos.shape[1]
+    n_cells = starts.shape[0] - 1
+    for c in range(n_cells + 1):
+        starts[c] = 0
+    for i in range(pos.shape[0]):
+        if status[i] == ACTIVE and listed[spc[i]]:
+            x0, x1, x2 = load_point(pos, i, d)
+            starts[point_cell(d, x0, x1, x2, lower, inv_size, shape)] += 1
+    total = 0
+    for c in range(n_cells):
+        total += starts[c]
+        starts[c] = total  # the end of cell c; the fill below walks it back to its start
+    starts[n_cells] = total
+    for i in range(pos.shape[0] - 1, -1, -1):
+        if status[i] == ACTIVE and listed[spc[i]]:
+            x0, x1, x2 = load_point(pos, i, d)
+            c = point_cell(d, x0, x1, x2, lower, inv_size, shape)
+            starts[c] -= 1
+            order[starts[c]] = i
+
+
+@jit(parallel=True)
+def choose_pairs_range(lo, hi, step, key, pos, spc, status, choice, pairs, cells, box, any_periodic, err,
+                       err_value):
+    """Phase 2b for actors ``lo .. hi - 1`` in the calling thread (``parallel=True`` for the
+    same reason as :func:`robot_range`); ``pairs``: :class:`Candidates`, ``cells``: :class:`PairCells`."""
+    # Tuples are unpacked once here, not per robot (see robot_range).
+    d = pos.shape[1]
+    kstep = step_key(key, step)
+    start, reac, coef, r2, g, actor_radius, coef_max = pairs
+    n_s = actor_radius.shape[0]
+    lower_c, inv_size, shape, starts, order = cells.lower, cells.inv_size, cells.shape, cells.starts, cells.order
+    pair_choice, partner = cells.pair_choice, cells.partner
+    lower, upper, kind_lo = box.lower, box.upper, box.kind_lo
+    for i in range(lo, hi):
+        pair_choice[i] = -1
+        if status[i] != ACTIVE:
+            continue
+        s = np.int64(spc[i])
+        if actor_radius[s] <= 0.0:
+            continue
+        u, _ = next_uniform(stream_start(kstep, i))  # the robot's one uniform (phase 2 drew it first)
+        v = 1.0 - u
+        x0, x1, x2 = load_point(pos, i, d)
+        r = actor_radius[s]
+        n_cand, _, _, _ = pair_search(i, s, d, x0, x1, x2, v, True, pos, spc, start, reac, coef, r2, g, r, n_s,
+                                      lower_c, inv_size, shape, starts, order, lower, upper, kind_lo, any_periodic)
+        # Most actors draw v above this bound on their pair probabilities: nothing can be chosen
+        # and the pairs alone stay <= 1, so they are not visited (same outcome as visiting them).
+        if v >= n_cand * coef_max[s]:
+            continue
+        _, cum, r_sel, j_sel = pair_search(i, s, d, x0, x1, x2, v, False, pos, spc, start, reac, coef, r2, g, r, n_s,
+                                           lower_c, inv_size, shape, starts, order, lower, upper, kind_lo,
+                                           any_periodic)
+        if cum > 1.0 or (r_sel >= 0 and choice[i] >= 0):
+            # Pairs above 1, or u in both the bottom and the top interval: the total exceeds 1
+            # (reported: cum, or u + cum, a lower bound on the total).
+            err[0] = ERR_PROBABILITY
+            err[1] = i
+            err[2] = step
+            err_value[0] = cum if cum > 1.0 else u + cum
+        pair_choice[i] = r_sel
+        partner[i] = j_sel
+
+
+@jit(parallel=True)
+def choose_pairs_parallel(step, key, pos, spc, status, choice, pairs, cells, box, any_periodic, chunk, err,
+                          err_value):
+    """Phase 2b over chunks of ``chunk`` actors in parallel (the partition does not change results)."""
+    n = pos.shape[0]
+    n_chunks = (n + chunk - 1) // chunk
+    for c in prange(n_chunks):
+        choose_pairs_range(c * chunk, min(n, (c + 1) * chunk), step, key, pos, spc, status, choice, pairs, cells,
+                           box, any_periodic, err, err_value)
+
+
+@jit
+def resolve_pairs(step, key, robots, cells, outcome, grid, created_counts, box, sigma, shortcut):
+    """Phase 3a: apply the chosen pairs in increasing actor index (``interactions.PAIR_RULE``);
+    returns the conflicts met (pairs that did not fire because a robot had already reacted).
+
+    The actor becomes the reaction's mobile product, the partner its own (``new_partner``; -1:
+    consumed), created products appear at the actor. A partner that had chosen a reaction of its
+    own drops it; under the shortcut, where such a robot has not taken its diffusive step yet,
+    it takes it now (the normals after its one uniform), as in a conflict of ``resolve``.
+    """
+    pos, spc, status, choice, target = robots.pos, robots.spc, robots.status, robots.choice, robots.target
+    pair_choice, partner, busy = cells.pair_choice, cells.partner, cells.busy
+    new_mobile, new_partner = outcome.new_mobile, outcome.new_partner
+    lower, upper, kind_lo, kind_hi = box
+    kstep = step_key(key, step)
+    d = pos.shape[1]
+    for i in range(busy.shape[0]):
+        busy[i] = 0
+    conflicts = 0
+    for i in range(pos.shape[0]):
+        r = pair_choice[i]
+        if r < 0:
+            continue
+        j = partner[i]
+        if busy[i] or busy[j]:
+            conflicts += 1
+            continue
+        busy[i] = 1
+        busy[j] = 1
+        if choice[j] >= 0:
+            if shortcut and target[j] >= 0:
+                x0, x1, x2 = load_point(pos, j, d)
+                _, st = next_uniform(stream_start(kstep, j))
+                x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[spc[j]], st)
+                x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
+                if not inside:
+                    status[j] = LEFT
+                store_point(pos, j, d, x0, x1, x2)
+            choice[j] = -1
+        create_products(r, pos[i], outcome, grid, created_counts)
+        if new_mobile[r] < 0:
+            status[i] = CONSUMED
+        else:
+            spc[i] = new_mobile[r]
+        if new_partner[r] < 0:
+            status[j] = CONSUMED
+        else:
+            spc[j] = new_partner[r]
+    return conflicts
 @jit(inline=True)
 def grid_cell(q, grid):
     """Flat output-grid cell of q [d] (x fastest, C order of ``[nz, ny, nx]``), clipped to the grid."""
@@ -592,9 +871,10 @@ def create_products(r, q, outcome, grid, created_counts):
         created_counts[created[e], cell] += 1
 
 
+
+
 @jit
-def resolve(step, key, pos, spc, status, choice, target, sspc, spos, outcome, reactions, grid, created_counts,
-            box, sigma, shortcut):
+def resolve(step, key, robots, stationary, outcome, reactions, rates, grid, created_counts, box, sigma, shortcut):
     """Phase 3: apply the chosen reactions in robot-index order; returns the conflicts met.
 
     A conflict is a robot whose chosen stationary element was changed earlier in this step by a
@@ -604,12 +884,13 @@ def resolve(step, key, pos, spc, status, choice, target, sspc, spos, outcome, re
     otherwise, or if the element was consumed, it does not react and moves as if it had chosen
     nothing.
     """
-    new_mobile, new_static, static_of, k = outcome.new_mobile, outcome.new_static, outcome.static_of, outcome.k
-    rates = outcome.rates
+    pos, spc, status, choice, target = robots.pos, robots.spc, robots.status, robots.choice, robots.target
+    sspc, spos = stationary.sspc, stationary.spos
+    new_static, static_of, k = outcome.new_static, outcome.static_of, outcome.k
     t_mid = (step + 0.5) * outcome.dt
     q = np.zeros(3)
-    stack = np.empty(rates.stack)
-    pair_start, pair_reac = reactions.pair_start, reactions.pair_reac
+    stack = np.empty(rates.stack if rates is not None else 1)
+    start, reac = reactions.start, reactions.reac
     n_s = sigma.shape[0]
     lower, upper, kind_lo, kind_hi = box
     kstep = step_key(key, step)
@@ -633,17 +914,19 @@ def resolve(step, key, pos, spc, status, choice, target, sspc, spos, outcome, re
                 if cur >= 0:
                     u2, st = next_uniform(st)
                     cum = 0.0
-                    key_sc = s * n_s + cur
+                    ab = s * n_s + cur
                     k_chosen = k[r]
-                    if rates.any_var:  # both rates where the element is, at this step
+                    if rates is not None:  # both rates where the element is, at this step
                         for a in range(d):
                             q[a] = spos[j, a]
                         k_chosen = rate_at(r, rates, q, t_mid, stack)
-                    for e in range(pair_start[key_sc], pair_start[key_sc + 1]):
-                        k_new = rate_at(pair_reac[e], rates, q, t_mid, stack) if rates.any_var else k[pair_reac[e]]
+                    for e in range(start[ab], start[ab + 1]):
+                        k_new = k[reac[e]]
+                        if rates is not None:
+                            k_new = rate_at(reac[e], rates, q, t_mid, stack)
                         cum += k_new / k_chosen
                         if u2 < cum:
-                            r_new = pair_reac[e]
+                            r_new = reac[e]
                             break
                 if r_new < 0:
                     if shortcut:
@@ -660,22 +943,23 @@ def resolve(step, key, pos, spc, status, choice, target, sspc, spos, outcome, re
             create_products(r, spos[j], outcome, grid, created_counts)
         else:
             create_products(r, pos[i], outcome, grid, created_counts)
-        if new_mobile[r] < 0:
+        if outcome.new_mobile[r] < 0:
             status[i] = CONSUMED
         else:
-            spc[i] = new_mobile[r]
+            spc[i] = outcome.new_mobile[r]
     return conflicts
 
 
 @jit
-def static_phase(step, key, sspc, spos, uni, outcome, grid, created_counts):
+def static_phase(step, key, stationary, uni, rates, outcome, grid, created_counts):
     """Phase 1: unimolecular switches of stationary elements, in element order."""
-    uni_start, uni_reac, uni_p, uni_var = uni.uni_start, uni.uni_reac, uni.uni_p, uni.uni_var
+    sspc, spos = stationary.sspc, stationary.spos
+    uni_start, uni_reac, uni_p = uni
     new_static = outcome.new_static
     kstep = step_key(mix64(key ^ _STATIC_STREAM), step)
     t_mid = (step + 0.5) * outcome.dt
     q = np.zeros(3)
-    stack = np.empty(uni.rate_stack)
+    stack = np.empty(rates.stack if rates is not None else 1)
     p_here = uni_p.copy()
     d = spos.shape[1]
     for j in range(sspc.shape[0]):
@@ -683,10 +967,11 @@ def static_phase(step, key, sspc, spos, uni, outcome, grid, created_counts):
         if s < 0 or uni_start[s] == uni_start[s + 1]:
             continue
         u, _ = next_uniform(stream_start(kstep, j))
-        if uni.any_var and uni_var[s]:
-            for a in range(d):
-                q[a] = spos[j, a]
-            switch_probabilities(s, uni, q, t_mid, outcome.dt, stack, p_here)
+        if rates is not None:
+            if rates.uni_var[s]:
+                for a in range(d):
+                    q[a] = spos[j, a]
+                switch_probabilities(s, uni_start, uni_reac, rates, q, t_mid, outcome.dt, stack, p_here)
         cum = 0.0
         for e in range(uni_start[s], uni_start[s + 1]):
             cum += p_here[e]
@@ -698,46 +983,67 @@ def static_phase(step, key, sspc, spos, uni, outcome, grid, created_counts):
 
 
 @jit
-def choose(step, key, robots, stationary, motion, reactions, uni, outcome, cells, box, grid, created_counts,
-           settings, errors):
-    """Phases 1 and 2 of one step (stationary switches, robots move and choose); the caller checks
-    ``errors`` and resolves the choices (:func:`resolve`; with robot pairs first
-    :mod:`adrswarm.micro.interactions`)."""
+def robot_phase(step, key, robots, stationary, motion, fields, reactions, uni, rates, cells, box, settings, errors):
+    """Phase 2 of one step: robots move and choose, in parallel chunks or serially."""
     pos, spc, status, choice, target = robots.pos, robots.spc, robots.status, robots.choice, robots.target
-    sspc, spos = stationary.sspc, stationary.spos
     err, err_value = errors.code, errors.value
-    any_periodic, shortcut, field_rows = settings.any_periodic, settings.shortcut, settings.field_rows
-    if settings.static_unimolecular:
-        static_phase(step, key, sspc, spos, uni, outcome, grid, created_counts)
+    any_periodic, shortcut = settings.any_periodic, settings.shortcut
     # Small runs stay serial: waking every thread each step costs more than their work.
     if settings.parallel:
-        robot_phase_parallel(step, key, pos, spc, status, choice, target, sspc, motion, reactions, uni, cells,
-                             box, any_periodic, shortcut, settings.chunk, field_rows, err, err_value)
+        robot_phase_parallel(step, key, pos, spc, status, choice, target, stationary.sspc, motion, fields, reactions,
+                             uni, rates, cells, box, any_periodic, shortcut, settings.chunk, err, err_value)
     else:
         # np.int64(0), not 0: a literal 0 would make numba compile robot_range a second time
-        robot_range(np.int64(0), pos.shape[0], step, key, pos, spc, status, choice, target, sspc, motion, reactions,
-                    uni, cells, box, any_periodic, shortcut, field_rows, err, err_value)
+        robot_range(np.int64(0), pos.shape[0], step, key, pos, spc, status, choice, target, stationary.sspc, motion,
+                    fields, reactions, uni, rates, cells, box, any_periodic, shortcut, err, err_value)
 
 
 @jit
-def advance(first_step, n_steps, key, robots, stationary, motion, reactions, uni, outcome, cells, box, grid,
-            created_counts, settings, errors):
-    """Run steps ``first_step .. first_step + n_steps - 1``; returns the conflicts met (see resolve).
+def pair_phase(step, key, robots, pairs, pair_cells, outcome, grid, created_counts, box, sigma, settings, errors):
+    """Phases 2b and 3a of one step (robot pairs: rebuild their cell list, choose, resolve);
+    returns the conflicts met, or -1 when ``errors`` was set (nothing resolved then)."""
+    pos, spc, status, choice = robots.pos, robots.spc, robots.status, robots.choice
+    err, err_value = errors.code, errors.value
+    build_robot_cells(pos, spc, status, pair_cells)
+    if settings.parallel:
+        choose_pairs_parallel(step, key, pos, spc, status, choice, pairs, pair_cells, box, settings.any_periodic,
+                              settings.chunk, err, err_value)
+    else:
+        choose_pairs_range(np.int64(0), pos.shape[0], step, key, pos, spc, status, choice, pairs, pair_cells, box,
+                           settings.any_periodic, err, err_value)
+    if err[0] != 0:
+        return -1
+    return resolve_pairs(step, key, robots, pair_cells, outcome, grid, created_counts, box, sigma, settings.shortcut)
 
-    Arguments are the named tuples above; stops after the step in which ``errors.code`` is set.
+
+@jit
+def advance(first_step, n_steps, key, robots, stationary, motion, fields, reactions, uni, rates, outcome, cells, box,
+            grid, created_counts, settings, errors, pairs, pair_cells):
+    """Run steps ``first_step .. first_step + n_steps - 1``; returns the conflicts met (see
+    :func:`resolve` and :func:`resolve_pairs`).
+
+    Arguments are the named tuples above; ``fields``, ``rates`` and ``pairs``/``pair_cells``
+    (robot-robot reactions) may be None. Stops after the step in which ``errors.code`` is set.
     """
-    pos, spc, status, choice, target = robots.pos, robots.spc, robots.status, robots.choice, robots.target
-    sspc, spos = stationary.sspc, stationary.spos
-    err, shortcut, sigma = errors.code, settings.shortcut, motion.sigma
+    err = errors.code
     conflicts = 0
     for step in range(first_step, first_step + n_steps):
-        choose(step, key, robots, stationary, motion, reactions, uni, outcome, cells, box, grid, created_counts,
-               settings, errors)
+        if settings.static_unimolecular:
+            static_phase(step, key, stationary, uni, rates, outcome, grid, created_counts)
+        robot_phase(step, key, robots, stationary, motion, fields, reactions, uni, rates, cells, box, settings,
+                    errors)
         if err[0] != 0:
             return conflicts
-        conflicts += resolve(step, key, pos, spc, status, choice, target, sspc, spos, outcome, reactions, grid,
-                             created_counts, box, sigma, shortcut)
+        if pairs is not None:
+            met = pair_phase(step, key, robots, pairs, pair_cells, outcome, grid, created_counts, box, motion.sigma,
+                             settings, errors)
+            if met < 0:
+                return conflicts
+            conflicts += met
+        conflicts += resolve(step, key, robots, stationary, outcome, reactions, rates, grid, created_counts, box,
+                             motion.sigma, settings.shortcut)
     return conflicts
+
 
 
 @jit

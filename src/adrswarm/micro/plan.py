@@ -92,6 +92,7 @@ class Plan:
     coef_max: np.ndarray
     new_mobile: np.ndarray
     new_static: np.ndarray
+    new_partner: np.ndarray
     created_start: np.ndarray
     created: np.ndarray
     static_of: np.ndarray
@@ -277,7 +278,7 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
 
     from adrswarm.micro.interactions import plan_pairs  # it reads this module's messages
 
-    pair_plan, pair_problems = plan_pairs(scenario, options, robot_pairs, new_partner, sigma)
+    pair_plan, pair_problems = plan_pairs(scenario, options, robot_pairs, sigma)
     problems += pair_problems
     if problems:
         raise ScenarioError(problems)
@@ -319,6 +320,7 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
         coef_max=coef_max,
         new_mobile=new_mobile,
         new_static=new_static,
+        new_partner=new_partner,
         created_start=created_start,
         created=np.array(flat_created, dtype=np.int64),
         static_of=np.where(net.order == 2, net.reactants[:, 1], -1).astype(np.int64),

@@ -92,16 +92,17 @@ class _Interrupt:
 
 
 class KernelArguments(NamedTuple):
-    """The plan's arrays grouped as :func:`adrswarm.micro.compiled.advance` reads them;
-    ``field_rows`` is the rows of the velocity block program's register file."""
+    """The plan's arrays grouped as :func:`adrswarm.micro.compiled.advance` reads them
+    (``fields`` and ``rates`` None when the scenario has no such feature)."""
 
     motion: K.Motion
-    reactions: K.Encounters
+    fields: K.Fields | None
+    reactions: K.Candidates
     uni: K.Switches
+    rates: K.Rates | None
     outcome: K.Outcomes
     box: K.Box
     grid: K.OutputGrid
-    field_rows: int
 
 
 def kernel_arguments(plan: Plan, scenario) -> KernelArguments:
@@ -109,30 +110,35 @@ def kernel_arguments(plan: Plan, scenario) -> KernelArguments:
     # Motion m of the plan is the scenario's m-th motion (plan.motion_id indexes them so).
     fields = [motion.field for motion in scenario.motions.values()]
     velocities = block_program(fields)
+    n_fields = int(np.sum(~plan.mot_uniform))
+    n_s = plan.n_species
+    ab_actor = np.repeat(np.arange(n_s), n_s)
+    rates = plan.rates
     return KernelArguments(
-        motion=K.Motion(
-            motion_id=plan.motion_id, sigma=plan.sigma, vdt=plan.vdt, mot_uniform=plan.mot_uniform,
-            code=velocities.code, code_start=velocities.start, code_consts=velocities.consts,
-            code_reads=velocities.reads, dt=float(plan.dt),
+        motion=K.Motion(motion_id=plan.motion_id, sigma=plan.sigma, vdt=plan.vdt, mot_uniform=plan.mot_uniform,
+                        dt=float(plan.dt)),
+        fields=None if n_fields == 0 else K.Fields(
+            code=velocities.code, start=velocities.start, consts=velocities.consts, reads=velocities.reads,
+            rows=int(velocities.n_rows), n_fields=n_fields,
         ),
-        reactions=K.Encounters(
-            pair_start=plan.pair_start, pair_reac=plan.pair_reac, pair_coef=plan.pair_coef,
-            inv_2s2=plan.inv_2s2 if plan.shortcut else np.zeros_like(plan.inv_2s2), radius=plan.radius,
+        reactions=K.Candidates(
+            start=plan.pair_start, reac=plan.pair_reac, coef=plan.pair_coef,
+            r2=plan.radius[ab_actor] * plan.radius[ab_actor],
+            g=plan.inv_2s2[ab_actor] if plan.shortcut else np.zeros(n_s * n_s), radius=plan.radius,
             coef_max=plan.coef_max,
         ),
-        uni=K.Switches(
-            uni_start=plan.uni_start, uni_reac=plan.uni_reac, uni_p=plan.uni_p, uni_var=plan.uni_var,
-            pair_var=plan.pair_var, rate_k=plan.rates.k, rate_var=plan.rates.var, rate_ops=plan.rates.ops,
-            rate_args=plan.rates.args, rate_consts=plan.rates.consts, rate_lengths=plan.rates.lengths,
-            any_var=plan.rates.any_var, rate_stack=plan.rates.stack,
+        uni=K.Switches(uni_start=plan.uni_start, uni_reac=plan.uni_reac, uni_p=plan.uni_p),
+        rates=None if not rates.any_var else K.Rates(
+            uni_var=plan.uni_var, enc_var=plan.pair_var, k=rates.k, var=rates.var, ops=rates.ops, args=rates.args,
+            consts=rates.consts, lengths=rates.lengths, stack=rates.stack,
         ),
         outcome=K.Outcomes(
-            new_mobile=plan.new_mobile, new_static=plan.new_static, created_start=plan.created_start,
-            created=plan.created, static_of=plan.static_of, k=plan.k, rates=plan.rates, dt=float(plan.dt),
+            new_mobile=plan.new_mobile, new_static=plan.new_static, new_partner=plan.new_partner,
+            created_start=plan.created_start, created=plan.created, static_of=plan.static_of, k=plan.k,
+            dt=float(plan.dt),
         ),
         box=K.Box(lower=plan.lower, upper=plan.upper, kind_lo=plan.kind_lo, kind_hi=plan.kind_hi),
         grid=grid_arrays(scenario.grid),
-        field_rows=velocities.n_rows,
     )
 
 
@@ -173,7 +179,7 @@ class Simulation:
         st, plan, a = self.state, self.plan, self.tuples
         settings = K.Settings(
             any_periodic=plan.any_periodic, static_unimolecular=plan.static_unimolecular, shortcut=plan.shortcut,
-            chunk=self.options.chunk, parallel=self.parallel, field_rows=a.field_rows,
+            chunk=self.options.chunk, parallel=self.parallel,
         )
         with warnings.catch_warnings():
             # The serial robot phase is compiled with parallel=True on purpose (it is faster so)
@@ -183,12 +189,10 @@ class Simulation:
                 st.step, int(n_steps), self.key,
                 K.Robots(pos=st.pos, spc=st.spc, status=st.status, choice=st.choice, target=st.target),
                 K.Stationary(sspc=st.sspc, spos=st.spos),
-                a.motion, a.reactions, a.uni, a.outcome, self.cells, a.box, a.grid, st.created, settings, self.errors,
+                a.motion, a.fields, a.reactions, a.uni, a.rates, a.outcome, self.cells, a.box, a.grid, st.created,
+                settings, self.errors, *(self.pairs or (None, None)),
             )
-            if self.pairs is None:
-                st.conflicts += K.advance(*arguments)
-            else:
-                st.conflicts += interactions.advance(*arguments, *self.pairs)
+            st.conflicts += K.advance(*arguments)
         if self.errors.code[0] != 0:
             raise _probability_error(self.scenario, plan, st, self.errors.code, self.errors.value)
         st.step += int(n_steps)

@@ -4,7 +4,7 @@ checkpoints.
 Memory per robot: ``pos`` 8 d bytes, ``spc`` 1, ``status`` 1, ``choice`` 4, ``target`` 4
 (26 bytes in 2-D). Stationary elements (flowers) sit in a cell list of :mod:`adrswarm.neighbors`
 built once, with each cell's 3^d-neighbourhood candidates listed contiguously
-(``_kernels.stencil_lists``), so a robot's search is one loop and robots far from every
+(:func:`adrswarm.micro.compiled.stencil_lists`), so a robot's search is one loop and robots far from every
 reactant find an empty list.
 """
 
@@ -47,7 +47,7 @@ class MicroState:
 
     pos float64 [n, d]; spc int8 [n]; status uint8 [n]; choice, target int32 [n] (scratch);
     spos float64 [n_st, d]; sspc int8 [n_st]; created int64 [n_s, n_cells];
-    step : the next step to run; conflicts : conflicts met so far (see ``_kernels``).
+    step : the next step to run; conflicts : conflicts met so far (see :func:`adrswarm.micro.compiled.resolve`).
     """
 
     pos: np.ndarray
