@@ -1,5 +1,7 @@
 import math
 import string
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -13,9 +15,8 @@ from adrswarm.expression import (
     BlockProgram,
     Expression,
     ExpressionError,
-    eval_block,
-    eval_program,
 )
+from adrswarm.interpreter import eval_block, eval_program
 from adrswarm.probe import first_nonfinite
 
 UNSAFE = [
@@ -234,3 +235,10 @@ def test_any_text_parses_or_raises_expression_error(text):
         assert "\n" not in str(exc)
         return
     _use(e)
+
+
+def test_reading_a_scenario_never_imports_numba():
+    # the algebra (and the scenario it serves) is apart from the numba interpreters (adrswarm.interpreter)
+    code = "import sys, adrswarm.scenario, adrswarm.expression; print('numba' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False", out.stdout + out.stderr

@@ -113,14 +113,16 @@ LOWER_LAYERS = {
     "adrswarm.numerics": (),
     "adrswarm.probe": (),
     "adrswarm._jit": (),
-    "adrswarm.expression": ("adrswarm._jit",),
+    "adrswarm.expression": (),
+    "adrswarm.interpreter": ("adrswarm._jit", "adrswarm.expression"),
     "adrswarm.neighbors": ("adrswarm._jit",),
     "adrswarm.micro.random": ("adrswarm._jit",),
-    "adrswarm.rates": ("adrswarm._jit", "adrswarm.expression"),
+    "adrswarm.rates": ("adrswarm._jit", "adrswarm.expression", "adrswarm.interpreter"),
 }
 #: the numba modules: arrays and scalars only, never the friendly API
 COMPILED = ("adrswarm.micro.compiled", "adrswarm.macro.sph.compiled", "adrswarm.macro.fv.compiled")
-KERNEL_DEPENDENCIES = ("adrswarm._jit", "adrswarm.numerics", "adrswarm.expression", "adrswarm.neighbors",
+KERNEL_DEPENDENCIES = ("adrswarm._jit", "adrswarm.numerics", "adrswarm.expression", "adrswarm.interpreter",
+                       "adrswarm.neighbors",
                        "adrswarm.micro.random", "adrswarm.rates")
 
 

@@ -35,7 +35,8 @@ def test_comparisons_are_steps_of_one_and_zero():
 
 
 def test_comparison_programs_match_numpy():
-    from adrswarm.expression import BlockProgram, eval_block, eval_program
+    from adrswarm.expression import BlockProgram
+    from adrswarm.interpreter import eval_block, eval_program
 
     exprs = [Expression.parse(s) for s in ("2 * (x < 0.5) + (y >= x)", "(0.2 < x < 0.7) * t", "x > y")]
     pts = np.random.default_rng(0).uniform(0, 1, (50, 2))

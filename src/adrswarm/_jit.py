@@ -30,17 +30,21 @@ prange = numba.prange
 _BOUNDSCHECK = os.environ.get("ADRSWARM_BOUNDSCHECK", "0") == "1"
 
 
-def jit(func=None, *, parallel: bool = False, fastmath: bool = False, cache: bool = True, inline: bool = False):
+def jit(func=None, *, parallel: bool = False, fastmath: bool = False, cache: bool = True, inline: bool = False,
+        error_model: str | None = None):
     """``numba.njit`` with adrswarm's defaults; use as ``@jit`` or ``@jit(parallel=True)``.
 
     fastmath is off by default: it may reorder sums, and results must not depend on the number
     of threads. Kernels that only do element-wise work may opt in. ``inline=True`` inlines a
     helper into its callers at numba IR level: helpers called per element in a hot loop with
-    array arguments are otherwise real calls that cost tens of ns each.
+    array arguments are otherwise real calls that cost tens of ns each. ``error_model="numpy"``
+    makes a division by zero give inf or nan, as numpy does, instead of raising.
     """
     options = dict(cache=cache, nogil=True, parallel=parallel, fastmath=fastmath)
     if inline:
         options["inline"] = "always"
+    if error_model is not None:
+        options["error_model"] = error_model
     if _BOUNDSCHECK:
         options["boundscheck"] = True
 

@@ -2,7 +2,7 @@ r"""Rate constants that depend on position and time, in the form numba kernels r
 
 A reaction's k may be an expression of ``x, y, z, t`` (:mod:`adrswarm.network`). Kernels keep
 their constant fast path: :class:`RatePrograms` flags the variable reactions (``var``), and only
-for those :func:`rate_at` runs the reaction's postfix program (:func:`adrswarm.expression.eval_program`)
+for those :func:`rate_at` runs the reaction's postfix program (:func:`adrswarm.interpreter.eval_program`)
 at the point and time where the reaction happens; for the others it returns ``k[r]``.
 """
 
@@ -13,7 +13,7 @@ from typing import NamedTuple
 import numpy as np
 
 from adrswarm._jit import jit
-from adrswarm.expression import eval_program
+from adrswarm.interpreter import eval_program
 
 __all__ = ["RatePrograms", "rate_programs", "rate_at", "rate_of", "fill_rates"]
 

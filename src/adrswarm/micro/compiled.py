@@ -39,7 +39,8 @@ from typing import NamedTuple
 import numpy as np
 
 from adrswarm._jit import jit, prange
-from adrswarm.expression import N_AXES, eval_block
+from adrswarm.expression import N_AXES
+from adrswarm.interpreter import eval_block
 from adrswarm.micro.random import mix64, next_normal, next_uniform, step_key, stream_start
 from adrswarm.numerics import OPEN, PERIODIC, REFLECTING
 from adrswarm.rates import RatePrograms, rate_at, rate_of

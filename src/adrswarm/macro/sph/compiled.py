@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from adrswarm._jit import jit
-from adrswarm.expression import eval_program
+from adrswarm.interpreter import eval_program
 from adrswarm.neighbors import BUFFER_OVERFLOW, query_radius
 
 #: Normalisation constants c_d of the cubic spline in 1, 2, 3 D: alpha_d = c_d / h^d (eq. (22)).
