@@ -94,6 +94,15 @@ BAD = [
     (mutate("time.t_end", 1.005), "must be a whole number of steps"),
     (mutate("initial[0].region.lower", [0.0]), "initial[0].region must have 2 component(s)"),
     (mutate("motions.m.velocity", [1.0, "x.real"]), "attribute access ('.real') is not allowed"),
+    # strict types: a number in quotes is text, refused where only a number is allowed
+    (mutate("population.n_robots", "10000"), "population.n_robots must be a whole number, not text ('10000'"),
+    (mutate("motions.m.D_act", "0.01"), "motions.m.D_act must be a number, not text ('0.01'"),
+    (mutate("output.cells", ["8", 4]), "output.cells[0] must be a whole number, not text ('8'"),
+    (mutate("time.dt", "0.01"), "time.dt must be a number, not text ('0.01'"),
+    (
+        mutate("options", {"macro": {"fv": {"refine": "2"}}}),
+        "options.macro.fv.refine must be a whole number, not text ('2'",
+    ),
 ]
 
 
@@ -113,6 +122,14 @@ def test_bad_scenario_file_is_reported(tmp_path, data, message):
     result = CliRunner().invoke(main, ["validate", str(path)])
     assert result.exit_code == 1
     assert message in result.output
+
+
+def test_a_rate_in_quotes_is_an_expression_with_the_same_value():
+    # k takes a number or an expression of x, y, z, t; "10000" is the constant expression 10000,
+    # folded to the number at parse time, so the run is the run of k = 10000
+    quoted, plain = Scenario(**mutate("reactions[0].k", "10000")), Scenario(**mutate("reactions[0].k", 10000.0))
+    assert quoted.network.k.tolist() == plain.network.k.tolist() == [10000.0]
+    assert quoted.network.k_expr == plain.network.k_expr
 
 
 def test_validate_lists_every_problem(tmp_path):
