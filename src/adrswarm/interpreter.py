@@ -1,7 +1,9 @@
 """The numba interpreters of expression programs (:mod:`adrswarm.expression`): a postfix
 program at one point (:func:`eval_program`) and block register code over many points at once
 (:func:`eval_block`), sharing one scalar operation (:func:`apply_op`); both give bit-identical
-values. Compiled through the one :func:`adrswarm._jit.jit` wrapper."""
+values. A table inside a program (``OP_TABLE``) is read by :func:`packed_at` from the layout
+:func:`adrswarm.tables.pack` writes. Compiled through the one :func:`adrswarm._jit.jit` wrapper;
+nothing else in the expression and table code imports numba."""
 
 from __future__ import annotations
 
@@ -31,12 +33,112 @@ from adrswarm.expression import (
     OP_SIN,
     OP_SQRT,
     OP_SUB,
+    OP_TABLE,
     OP_TAN,
     OP_TANH,
     OP_VAR,
 )
 
-__all__ = ["apply_op", "eval_program", "eval_block"]
+__all__ = ["apply_op", "eval_program", "eval_block", "packed_at", "packed_at_xyzt"]
+
+
+@jit(inline=True)
+def _cell(data, c0, n, u):
+    """The last node index i <= n - 2 with ``c_i <= u`` (0 below the first node), by bisection
+    over the n coordinates starting at ``data[c0]``."""
+    lo, hi = 0, n - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if data[c0 + mid] <= u:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@jit(inline=True)
+def _axis_lookup(data, c0, n, u, constant, derivative):
+    """Cell index and the weights of nodes i, i + 1 along one axis whose n coordinates start at
+    ``data[c0]``, at coordinate u (clamped outside; NaN stays NaN)."""
+    if u != u:
+        return 0, np.nan, np.nan
+    if n == 1 or constant:
+        w = 0.0 if derivative else 1.0
+        if n == 1 or u < data[c0]:
+            return 0, w, 0.0
+        if u >= data[c0 + n - 1]:
+            return n - 1, w, 0.0
+        return _cell(data, c0, n, u), w, 0.0
+    if u < data[c0]:
+        return 0, (0.0 if derivative else 1.0), 0.0
+    if u > data[c0 + n - 1]:
+        return n - 2, 0.0, (0.0 if derivative else 1.0)
+    lo = _cell(data, c0, n, u)
+    h = data[c0 + lo + 1] - data[c0 + lo]
+    if derivative:
+        return lo, -1.0 / h, 1.0 / h
+    f = (u - data[c0 + lo]) / h
+    return lo, 1.0 - f, f
+
+
+@jit
+def packed_at_xyzt(data, base, x, y, z, t):
+    """The packed table (:func:`adrswarm.tables.pack`) at ``data[base:]``, at point (x, y, z) and time t."""
+    na = int(data[base])
+    constant = data[base + 1 + 3 * na] != 0.0
+    c0 = base + 2 + 3 * na
+    size = 1
+    for a in range(na):
+        size *= int(data[base + 1 + na + a])
+    # per axis (up to four, unused ones inert): cell, weights, stride in the values
+    i0 = i1 = i2 = i3 = 0
+    a0 = a1 = a2 = a3 = 1.0
+    b0 = b1 = b2 = b3 = 0.0
+    s0 = s1 = s2 = s3 = 0
+    stride = size
+    for a in range(na):
+        code = int(data[base + 1 + a])
+        n = int(data[base + 1 + na + a])
+        deriv = data[base + 1 + 2 * na + a] != 0.0
+        u = x if code == 0 else (y if code == 1 else (z if code == 2 else t))
+        i, w0, w1 = _axis_lookup(data, c0, n, u, constant, deriv)
+        stride //= n
+        if a == 0:
+            i0, a0, b0, s0 = i, w0, w1, stride
+        elif a == 1:
+            i1, a1, b1, s1 = i, w0, w1, stride
+        elif a == 2:
+            i2, a2, b2, s2 = i, w0, w1, stride
+        else:
+            i3, a3, b3, s3 = i, w0, w1, stride
+        c0 += n
+    v0 = c0 + i0 * s0 + i1 * s1 + i2 * s2 + i3 * s3
+    total = 0.0
+    for k0 in range(2):
+        w_0 = b0 if k0 else a0
+        if w_0 == 0.0:
+            continue
+        for k1 in range(2):
+            w_1 = w_0 * (b1 if k1 else a1)
+            if w_1 == 0.0:
+                continue
+            for k2 in range(2):
+                w_2 = w_1 * (b2 if k2 else a2)
+                if w_2 == 0.0:
+                    continue
+                for k3 in range(2):
+                    w_3 = w_2 * (b3 if k3 else a3)
+                    if w_3 == 0.0:
+                        continue
+                    total += w_3 * data[v0 + k0 * s0 + k1 * s1 + k2 * s2 + k3 * s3]
+    return total
+
+
+@jit(inline=True)
+def packed_at(data, base, q, t):
+    """:func:`packed_at_xyzt` at point q float64 [d] (axes beyond d read 0)."""
+    d = q.shape[0]
+    return packed_at_xyzt(data, base, q[0] if d > 0 else 0.0, q[1] if d > 1 else 0.0, q[2] if d > 2 else 0.0, t)
 
 
 @jit(inline=True)
@@ -97,6 +199,9 @@ def eval_program(ops, args, consts, q, t, stack):
             j = args[i]
             stack[sp] = t if j == 3 else (q[j] if j < d else 0.0)
             sp += 1
+        elif op == OP_TABLE:
+            stack[sp] = packed_at(consts, args[i], q, t)
+            sp += 1
         elif op <= OP_POW or op >= OP_ATAN2:
             b = stack[sp - 1]
             sp -= 1
@@ -136,6 +241,10 @@ def eval_block(code, lo, hi, consts, t, regs, n):
         out = regs[dst]
         if op == OP_MOVE and ka != K_ROW:  # a constant or t as a whole expression: fill its row
             _operand(regs, ka, ia, consts, t, n, dst)
+            continue
+        if op == OP_TABLE:  # the table at each lane's coordinates (rows 0-2)
+            for j in range(n):
+                out[j] = packed_at_xyzt(consts, ia, regs[0, j], regs[1, j], regs[2, j], t)
             continue
         a = _operand(regs, ka, ia, consts, t, n, spare)
         binary = (OP_ADD <= op <= OP_POW) or op >= OP_ATAN2
