@@ -46,15 +46,28 @@ def test_info_and_help():
         assert name in res.output
 
 
+def test_a_policy_for_another_scenario_is_refused_unless_forced(tmp_path):
+    policy = tmp_path / "policy.json"
+    assert CliRunner().invoke(main, ["policy", "pollination", "--out", str(policy), "-p", "k=4"]).exit_code == 0
+    args = ["run", "pollination", "-m", "wellmixed", "-p", "t_end=0.2", "--policy", str(policy)]
+    res = CliRunner().invoke(main, [*args, "--out", str(tmp_path / "a.nc")])
+    assert res.exit_code == 1 and not (tmp_path / "a.nc").exists()
+    (line,) = [x for x in res.stderr.splitlines() if x.strip()]
+    assert "was exported for scenario 'pollination' (hash " in line and "--force" in line, line
+    res = CliRunner().invoke(main, [*args, "--force", "--out", str(tmp_path / "b.nc")])
+    assert res.exit_code == 0, res.output
+    assert "was exported for scenario" in res.stderr and "running it anyway (--force)" in res.stderr
+
+
 def test_run_under_an_exported_policy(tmp_path):
     policy = tmp_path / "policy.json"
     # The policy fixes per-robot probabilities c_d dt = k m dt / V_e; the same population (so
     # the same m) must give back the same k.
-    res = CliRunner().invoke(main, ["policy", "pollination", "--out", str(policy), "-p", "k=4"])
+    res = CliRunner().invoke(main, ["policy", "pollination", "--out", str(policy), "-p", "k=4", "-p", "t_end=0.1"])
     assert res.exit_code == 0, res.output
     out = tmp_path / "micro.nc"
     args = ["run", "pollination", "--model", "micro", "--out", str(out), "--seed", "1", "--policy", str(policy)]
-    res = CliRunner().invoke(main, args + ["-p", "t_end=0.1"])
+    res = CliRunner().invoke(main, args + ["-p", "t_end=0.1", "-p", "k=4"])
     assert res.exit_code == 0, res.output
     ds = load_result(out)
     sc = scenario_of(ds)

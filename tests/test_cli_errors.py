@@ -49,6 +49,12 @@ def files(tmp_path_factory):
     fast = json.loads(json.dumps(good))
     fast["tasks"][0]["velocity"] = [1e6, 0.0]
     (d / "fast.json").write_text(json.dumps(fast))
+    # a Result whose run broke: no finite value anywhere
+    broken = xr.load_dataset(d / "a.nc")
+    broken["concentration"][:] = np.nan
+    broken["mass"][:] = np.nan
+    save_result(broken, d / "nan.nc")
+    (d / "s.toml").write_text(adrswarm.scenarios.pollination(t_end=0.2).to_toml())
     # A checkpoint of a micro run (seed 5) that CLI runs with another seed or scenario try to resume.
     small = adrswarm.scenarios.pollination(n_robots=400, flowers_per_plant=300, t_end=0.1)
     adrswarm.simulate(small, model="micro", seed=5, checkpoint=d / "ck.nc.ckpt.npz", checkpoint_every=20)
@@ -103,6 +109,16 @@ CASES = [
     ("reproduce-out-file", ["reproduce", "fig2", "--quick", "-o", "{d}/regular"], 2, "is a file"),
     ("reproduce-out-under-file", ["reproduce", "fig2", "--quick", "-o", "{d}/regular/x"], 1, "not a directory"),
     ("unknown-option", ["run", "pollination", "--bogus", "-o", "{o}/r.nc"], 2, "--bogus"),
+    # usage errors of KEY=VALUE pairs exit 2, naming the pair
+    ("param-no-equals", [*WM, "-p", "k3", "-o", "{o}/r.nc"], 2, "--param 'k3' must look like KEY=VALUE"),
+    ("param-on-a-file", ["run", "{d}/s.toml", "-m", "wellmixed", "-p", "k=3", "-o", "{o}/r.nc"], 2,
+     "--param applies to built-in scenarios only"),
+    ("option-value-and-table", [*WM, "-O", "fv=1", "-O", "fv.refine=2", "-o", "{o}/r.nc"], 2,
+     "fv is given both as a value and as a table"),
+    ("policy-other-scenario", [*WM, "--policy", "{d}/policy.json", "-o", "{o}/r.nc"], 1,
+     "was exported for scenario 'pollination'"),
+    ("compare-all-nan", ["compare", "{d}/nan.nc", "{d}/a.nc"], 1, "nan.nc: every value of concentration is NaN"),
+    ("plot-all-nan", ["plot", "{d}/nan.nc", "-o", "{o}/fig"], 1, "nan.nc: every value of concentration is NaN"),
     ("unknown-command", ["rnu"], 2, "rnu"),
 ]
 

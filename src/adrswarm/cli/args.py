@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-__all__ = ["FiniteFloat", "SEED", "check_outputs", "check_folder"]
+__all__ = ["FiniteFloat", "SEED", "check_outputs", "check_folder", "require_numbers"]
 
 #: Seeds are non-negative 63-bit integers (a fresh seed is ``secrets.randbits(63)``).
 SEED = click.IntRange(0, 2**63 - 1)
@@ -56,3 +56,17 @@ def check_folder(path) -> None:
     if not existing.is_dir():
         raise OutputPathError(f"output folder {str(folder)!r}: {str(existing)!r} is not a directory")
     check_writable(existing / "reproduction.md", what="output folder")
+
+
+def require_numbers(ds, path) -> None:
+    """Refuse a Result with no finite value in its fields or masses (a failed run, a damaged
+    file): comparing it prints ``nan`` and drawing it gives blank panels. Exit 1, one line."""
+    import numpy as np
+
+    for name in ("concentration", "mass"):
+        if name in ds and ds[name].size and not np.isfinite(ds[name].values).any():
+            raise click.ClickException(
+                f"{path}: every value of {name} is NaN or infinite, so there is nothing to compare or draw "
+                "(was the run that wrote it stopped or broken?)"
+            )
+

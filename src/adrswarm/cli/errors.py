@@ -6,7 +6,8 @@ failure is reported the same way:
 * a known error (an adrswarm error class such as ``ScenarioError``, ``ExpressionError``,
   ``PolicyError``, ``OutputPathError``; a ``ValueError`` or ``KeyError`` that adrswarm raises on
   purpose; an ``OSError``; text that is not UTF-8) prints one line on stderr and exits 1;
-* a click usage error (unknown option, bad option value) prints one line and exits 2;
+* a click usage error (unknown option, bad option value) or an error marked ``usage_error``
+  (a malformed ``KEY=VALUE``, ``--param`` with a file) prints one line and exits 2;
 * anything else is a bug in adrswarm: one line naming the exception and where to report it,
   exit 70 (``EX_SOFTWARE``);
 * ``--debug`` adds the traceback to both of the last two.
@@ -207,6 +208,9 @@ def fail_cleanly(exc: BaseException, *, debug: bool) -> int:
     if isinstance(exc, click.ClickException):
         click.echo(f"error: {_one_line(exc.format_message())}", err=True)
         return exc.exit_code
+    if getattr(exc, "usage_error", False):  # e.g. a malformed KEY=VALUE (adrswarm.scenarios.AssignmentError)
+        click.echo(f"error: {'; '.join(getattr(exc, 'problems', [])) or describe(exc)}", err=True)
+        return EXIT_USAGE
     if isinstance(exc, (click.Abort, KeyboardInterrupt)):
         click.echo("interrupted", err=True)
         return EXIT_INTERRUPTED

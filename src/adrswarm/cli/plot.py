@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from adrswarm.cli.args import FiniteFloat, check_outputs
+from adrswarm.cli.args import FiniteFloat, check_outputs, require_numbers
 from adrswarm.cli.errors import common_options, say
 
 __all__ = ["plot_cmd", "default_species", "result_labels", "z_option"]
@@ -94,6 +94,8 @@ def plot_cmd(results, species, times, out, shared, difference, z, objective, mas
         fig = plot_sweep(data[0], objective) if kind == "sweep" else plot_convergence(data[0])
         say(f"wrote {save_figure(fig, png)}")
         return
+    for path, ds in zip(results, data):
+        require_numbers(ds, path)
     fields_png, masses_png = Path(f"{prefix}_fields.png"), Path(f"{prefix}_masses.png")
     check_outputs(fields_png, masses_png if masses else None, overwrite=True)  # figures are redrawn
     labels = result_labels(results, data)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import click
 
-from adrswarm.cli.args import SEED, check_outputs
+from adrswarm.cli.args import SEED, check_outputs, require_numbers
 from adrswarm.cli.errors import common_options, describe, note, progress_enabled, say
 
 __all__ = ["run_cmd", "validate_cmd", "info_cmd", "compare_cmd"]
@@ -36,15 +36,19 @@ log = logging.getLogger(__name__)
               help="Micro model: record the positions and species of N robots (chosen by the seed) at every output.")
 @click.option("--allow-large", is_flag=True,
               help="Run even when the memory or step estimate exceeds this machine (refused by default).")
+@click.option("--force", is_flag=True,
+              help="Run a --policy exported for another scenario (refused by default), with a warning.")
 @common_options
 def run_cmd(scenario, model, out, seed, param, options, overwrite, progress, checkpoint_every, resume, policy_file,
-            track, allow_large):
+            track, allow_large, force):
     """Run MODEL on SCENARIO (a TOML file or a built-in name such as 'pollination').
 
     Ctrl-C during a micro run saves the outputs so far to OUT (marked complete = 0) and the
     checkpoint OUT.ckpt.npz; rerun with --resume to finish it. With --policy, the motion,
     switching and sensing settings come from a policy file, so a micro run executes exactly
-    what the robots were sent. OUT.json records the command, options, versions and timing.
+    what the robots were sent; a policy exported for another scenario (its recorded scenario
+    hash differs) is refused unless --force. OUT.json records the command, options, versions
+    and timing.
     """
     from adrswarm._jit import compile_notice
     from adrswarm.atomic import write_text
@@ -67,7 +71,10 @@ def run_cmd(scenario, model, out, seed, param, options, overwrite, progress, che
     if policy_file is not None:
         from adrswarm.policy import apply_policy, load_policy
 
-        sc = apply_policy(sc, load_policy(policy_file))
+        policy = load_policy(policy_file)
+        flown = apply_policy(sc, policy)
+        _check_policy_scenario(policy, sc, policy_file, force)
+        sc = flown
     opts = parse_assignments(options, "--option")
     if track is not None:
         opts["track"] = track
@@ -111,6 +118,19 @@ def run_cmd(scenario, model, out, seed, param, options, overwrite, progress, che
     masses = result["mass"].isel(time=-1)
     summary = ", ".join(f"{s}={float(masses.sel(species=s)):.4g}" for s in result["species"].values)
     say(f"{model} run of {sc.name!r} finished in {wall:.2f} s -> {out}\nfinal masses: {summary}")
+
+
+def _check_policy_scenario(policy, sc, path, force: bool) -> None:
+    """Refuse (or with ``force`` warn about) a policy whose recorded scenario hash is not ``sc``'s."""
+    from adrswarm.policy import PolicyError
+
+    if policy.scenario_hash == sc.hash:
+        return
+    what = (f"{path} was exported for scenario {policy.scenario!r} (hash {policy.scenario_hash[:12]}), not for "
+            f"this one ({sc.name!r}, hash {sc.hash[:12]})")
+    if not force:
+        raise PolicyError([f"{what}; export it again with 'adrswarm policy' or pass --force to run it anyway"])
+    log.warning("%s; running it anyway (--force)", what)
 
 
 @click.command("validate")
@@ -162,7 +182,10 @@ def compare_cmd(a, b, species):
     from adrswarm.compare import compare
     from adrswarm.result import load_result
 
-    cmp = compare(load_result(a), load_result(b))
+    results = [load_result(a), load_result(b)]
+    for path, ds in zip((a, b), results):
+        require_numbers(ds, path)
+    cmp = compare(*results)
     common = [str(s) for s in cmp["species"].values]
     unknown = [s for s in species if s not in common]
     if unknown:

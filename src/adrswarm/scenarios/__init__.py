@@ -20,9 +20,17 @@ __all__ = [
     "builtin_path",
     "parse_assignments",
     "scenario_from_arg",
+    "AssignmentError",
 ]
 
 BUILTINS = {"pollination": pollination}
+
+
+class AssignmentError(ScenarioError):
+    """A command line's ``KEY=VALUE`` pairs that are malformed, or ``--param`` given with a TOML
+    file: a usage error of the command line (exit 2 there), not a problem of a scenario."""
+
+    usage_error = True
 
 
 def builtin_path(name: str):
@@ -56,7 +64,7 @@ def parse_assignments(pairs, what: str) -> dict:
     "fv": {"refine": 4}}`` (values as TOML, else as strings; a dotted key names a nested option).
 
     what : the flag the pairs came from (``"--param"``), named in the errors. Raises
-    :class:`ScenarioError` listing every malformed pair.
+    :class:`AssignmentError` listing every malformed pair.
     """
     import tomllib
 
@@ -87,7 +95,7 @@ def parse_assignments(pairs, what: str) -> dict:
             else:
                 target[leaf] = value
     if problems:
-        raise ScenarioError(problems)
+        raise AssignmentError(problems)
     return out
 
 
@@ -96,5 +104,5 @@ def scenario_from_arg(spec: str, params=()) -> Scenario:
     if spec in BUILTINS and not Path(spec).exists():
         return builtin(spec, **parse_assignments(params, "--param"))
     if params:
-        raise ScenarioError(["--param applies to built-in scenarios only; edit the TOML file instead"])
+        raise AssignmentError([f"--param applies to built-in scenarios only, not to the file {spec!r}; edit the file"])
     return load_scenario(spec)
