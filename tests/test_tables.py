@@ -5,13 +5,13 @@ import numpy as np
 import pytest
 from cf_units import Unit
 
+from adrswarm.interpreter import eval_block, eval_program, packed_at
 from adrswarm.tables import (
     Table,
     TableError,
     TableSpec,
     conversion,
     pack,
-    packed_at,
     parse_units,
     read_netcdf,
     to_dataset,
@@ -208,7 +208,7 @@ def test_netcdf_round_trip(tmp_path):
 
 
 # ---- tables inside expressions: the numpy, postfix and block forms agree, derivatives are exact
-from adrswarm.expression import N_AXES, BlockProgram, Expression, ExpressionError, eval_block, eval_program  # noqa: E402
+from adrswarm.expression import N_AXES, BlockProgram, Expression, ExpressionError  # noqa: E402
 
 
 def _program_values(expr, pts, t):
