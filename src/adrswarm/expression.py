@@ -282,6 +282,8 @@ def _diff(n: tuple, var: str) -> tuple:
         table = n[2]
         if var not in table.axes or var in n[3] or table.interpolation == "constant":
             return ("c", 0.0)
+        if not np.any(np.diff(table.values, axis=table.axes.index(var))):  # flat along var
+            return ("c", 0.0)
         return ("tab", n[1], table, tuple(a for a in table.axes if a in n[3] or a == var))
     if kind in _COMPARE.values():  # a step: zero slope wherever it is differentiable
         return ("c", 0.0)

@@ -45,8 +45,10 @@ class VelocityField:
     components: tuple[Expression, ...]
 
     @classmethod
-    def from_spec(cls, spec) -> VelocityField:
-        return cls(tuple(Expression.parse(c) for c in spec))
+    def from_spec(cls, spec, tables=None) -> VelocityField:
+        """One component per axis: numbers or expression texts, which may read ``tables``
+        (name -> :class:`~adrswarm.tables.Table`)."""
+        return cls(tuple(Expression.parse(c, tables) for c in spec))
 
     @property
     def dim(self) -> int:
@@ -64,6 +66,10 @@ class VelocityField:
     @property
     def is_time_dependent(self) -> bool:
         return any("t" in c.variables() for c in self.components)
+
+    def tables(self) -> dict:
+        """The tables (:class:`~adrswarm.tables.Table`) the components read, by name."""
+        return {name: t for c in self.components for name, t in c.tables().items()}
 
     @property
     def vector(self) -> np.ndarray:

@@ -98,13 +98,13 @@ class Reaction:
     k_expr: Expression | None = None
 
     @classmethod
-    def parse(cls, equation: str, k: float | str, k_max: float = math.nan) -> Reaction:
-        """k: a number, or the text of an expression of x, y, z, t (raises ExpressionError);
-        ``k_max`` is an expression's largest value (an expression that folds to a number is
-        that number)."""
+    def parse(cls, equation: str, k: float | str, k_max: float = math.nan, tables=None) -> Reaction:
+        """k: a number, or the text of an expression of x, y, z, t and the names of ``tables``
+        (name -> :class:`~adrswarm.tables.Table`; raises ExpressionError); ``k_max`` is an
+        expression's largest value (an expression that folds to a number is that number)."""
         reactants, products = parse_equation(equation)
         if isinstance(k, str):
-            expr = Expression.parse(k)
+            expr = Expression.parse(k, tables)
             if not expr.is_constant:
                 return cls(reactants, products, float(k_max), expr)
             k = expr.constant

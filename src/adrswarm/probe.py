@@ -13,6 +13,10 @@ lower bound of the true maximum that a finer probe can only raise.
 ``time`` and ``output_times()`` (a :class:`~adrswarm.scenario.Scenario`); a field is a callable
 ``f(points [n, d], t) -> [n]`` or ``[n, d]`` that tells whether it reads ``t``
 (``Expression.variables()`` or ``VelocityField.is_time_dependent``).
+
+A field that reads tables (:mod:`adrswarm.tables`) is also read at the tables' nodes inside the
+domain and at their times in the run: interpolation stays between node values, so the extremes
+of a table, alone or scaled, are among the probes.
 """
 
 from __future__ import annotations
@@ -29,9 +33,10 @@ N_TIMES = 257
 EVERY_STEP_UP_TO = 4096
 
 
-def points(scenario) -> np.ndarray:
+def points(scenario, field=None) -> np.ndarray:
     """Where fields are read, float64 [n, d] [length]: the lattice over the closed domain joined
-    with the output cell centres (see the module docstring)."""
+    with the output cell centres, and the nodes of the tables ``field`` reads (see the module
+    docstring)."""
     d = scenario.dim
     per_axis = PER_AXIS[d]
     axes = []
@@ -41,7 +46,32 @@ def points(scenario) -> np.ndarray:
         picks = np.unique(np.linspace(0, n - 1, min(n, per_axis)).round().astype(np.int64))
         axes.append(np.union1d(lattice, scenario.grid.axis_centre(a, picks)))
     mesh = np.meshgrid(*axes, indexing="ij")
-    return np.stack([m.ravel() for m in mesh], axis=1)
+    lattice_points = np.stack([m.ravel() for m in mesh], axis=1)
+    nodes = _table_nodes(scenario, field)
+    return lattice_points if nodes is None else np.unique(np.vstack([lattice_points, nodes]), axis=0)
+
+
+def _tables_of(field) -> dict:
+    return field.tables() if field is not None and hasattr(field, "tables") else {}
+
+
+def _table_nodes(scenario, field) -> np.ndarray | None:
+    """The nodes [n, d] of the tables ``field`` reads that lie in the closed domain (a space axis
+    a table lacks takes the domain's ends), or None when it reads none."""
+    tables = _tables_of(field)
+    if not any(set(t.axes) - {"t"} for t in tables.values()):
+        return None
+    lo, hi = scenario.domain.lower, scenario.domain.upper
+    out = []
+    for table in tables.values():
+        axes = []
+        for a in range(scenario.dim):
+            name = "xyz"[a]
+            c = table.coordinate(name) if name in table.axes else np.array([lo[a], hi[a]])
+            axes.append(np.concatenate([[lo[a], hi[a]], c[(c >= lo[a]) & (c <= hi[a])]]))
+        mesh = np.meshgrid(*axes, indexing="ij")
+        out.append(np.stack([m.ravel() for m in mesh], axis=1))
+    return np.vstack(out)
 
 
 def _reads_t(field) -> bool:
@@ -58,6 +88,10 @@ def times(scenario, field=None, *, every_step: bool = False) -> np.ndarray:
         return np.zeros(1)
     t_end, dt = scenario.time.t_end, scenario.time.dt
     extra = [scenario.output_times()]
+    for table in _tables_of(field).values():
+        if "t" in table.axes:
+            c = table.coordinate("t")
+            extra.append(c[(c >= 0.0) & (c <= t_end)])
     if every_step and scenario.time.n_steps <= EVERY_STEP_UP_TO:
         extra.append(dt * np.arange(0.0, scenario.time.n_steps + 0.5, 0.5))
     return np.unique(np.concatenate([np.linspace(0.0, t_end, N_TIMES), *extra]))
@@ -80,7 +114,7 @@ def first_nonfinite(field, pts: np.ndarray, ts) -> tuple[np.ndarray, float] | No
 def max_abs(scenario, field, shift=None) -> np.ndarray:
     """max |f_a - shift_a(t)| per component of a vector field over the probe, float64 [d];
     ``shift(t)`` [d] (e.g. a moving frame's velocity) defaults to zero."""
-    pts = points(scenario)
+    pts = points(scenario, field)
     out = np.zeros(scenario.dim)
     for t in times(scenario, field):
         values = field(pts, float(t))
@@ -96,7 +130,7 @@ def max_speed(scenario, motion) -> float:
     field = motion.field
     if field.is_uniform and not field.is_time_dependent:
         return float(np.linalg.norm(field.vector))
-    pts = points(scenario)
+    pts = points(scenario, field)
     return float(max(np.linalg.norm(field(pts, t), axis=1).max() for t in times(scenario, field)))
 
 

@@ -50,6 +50,8 @@ __all__ = [
     "conversion",
     "read_netcdf",
     "to_dataset",
+    "build_tables",
+    "use_problems",
     "pack",
     "packed_at",
     "packed_at_xyzt",
@@ -219,6 +221,11 @@ class Table:
 
     def __hash__(self):
         return hash(self._digest)
+
+    @property
+    def digest(self) -> str:
+        """sha256 of the grid, values, rules and units: equal tables have equal digests."""
+        return self._digest
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -515,6 +522,64 @@ def _render_units(lp: int, tp: int, length_unit: str, time_unit: str) -> str:
     bottom = [power(length_unit, lp)] * (lp < 0) + [power(time_unit, tp)] * (tp < 0)
     text = " ".join(top) or "1"
     return text + ("/" + " ".join(bottom) if bottom else "")
+
+
+# --------------------------------------------------------------------------- scenario checks
+_RESERVED = ("x", "y", "z", "t", "pi", "e", "sin", "cos", "tan", "exp", "log", "sqrt", "tanh", "abs", "sign",
+             "atan2")
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+def build_tables(specs: dict[str, TableSpec], length_unit: str, time_unit: str, lower, upper,
+                 t_end: float) -> tuple[dict[str, Table], list[str]]:
+    """The valid tables of a scenario in its units, and one problem line per invalid one
+    (``tables.NAME ...``): a bad name, bad data, units, or an ``outside = "error"`` table that
+    does not cover the domain ``lower``..``upper`` [d] [length] and the run [0, t_end] [time]."""
+    tables: dict[str, Table] = {}
+    problems: list[str] = []
+    for name, spec in specs.items():
+        where = f"tables.{name}"
+        if not _NAME.match(name) or name in _RESERVED:
+            problems.append(f"{where}: a table's name must be an identifier other than {', '.join(_RESERVED)}")
+            continue
+        try:
+            table = spec.table(length_unit, time_unit)
+        except TableError as exc:
+            problems.append(f"{where}: {exc}")
+            continue
+        if missing := [a for a in table.axes if a != "t" and AXES.index(a) >= len(lower)]:
+            problems.append(f"{where} has axis {missing[0]}, which a {len(lower)}-D domain does not have")
+            continue
+        if cover := table.coverage_problems(lower, upper, t_end):
+            problems += [f"{where}: {c}" for c in cover]
+            continue
+        tables[name] = table
+    return tables, problems
+
+
+def _dimension_name(dim: tuple[int, int]) -> str:
+    return _render_units(dim[0], dim[1], "length", "time")
+
+
+def use_problems(where: str, expr, dimension: tuple[int, int], *, nonnegative: bool = False) -> list[str]:
+    """Problems of the tables a field's expression ``expr`` reads: each table's stated units
+    must be the field's ``dimension`` (length power, time power) or dimensionless (``"1"``: a
+    factor); with ``nonnegative``, a field that is a table alone must have no negative value
+    (interpolation stays between node values, so the nodes decide)."""
+    out = []
+    for name, table in expr.tables().items():
+        if table.dimension is not None and table.dimension not in (tuple(dimension), (0, 0)):
+            out.append(
+                f"{where} reads tables.{name}, whose units {table.units!r} are {_dimension_name(table.dimension)}; "
+                f"it needs {_dimension_name(dimension)} (or a dimensionless table, units = \"1\")"
+            )
+    if nonnegative and expr.tree[0] == "tab" and not out:
+        table = expr.tree[2]
+        if table.minimum() < 0:
+            at = np.unravel_index(int(np.argmin(table.values)), table.shape)
+            node = ", ".join(f"{a} = {c[i]:g}" for a, c, i in zip(table.axes, table.coords, at))
+            out.append(f"{where} = tables.{expr.tree[1]} must be >= 0, got {table.minimum():g} at ({node})")
+    return out
 
 
 # --------------------------------------------------------------------------- kernels

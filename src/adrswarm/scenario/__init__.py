@@ -37,6 +37,7 @@ from adrswarm.scenario.parts import (
     TimeSpec,
     Units,
 )
+from adrswarm.tables import TableSpec
 
 __all__ = [
     "Scenario",
@@ -53,6 +54,7 @@ __all__ = [
     "TimeSpec",
     "OutputSpec",
     "Units",
+    "TableSpec",
     "Region",
     "BoundaryKind",
     "format_validation_error",

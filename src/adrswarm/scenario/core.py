@@ -9,6 +9,7 @@ import math
 import os
 from dataclasses import replace as _replace_dataclass
 from functools import cached_property
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -33,8 +34,10 @@ from adrswarm.scenario.parts import (
     TimeSpec,
     Units,
     _Model,
+    with_tables,
 )
 from adrswarm.scenario.rules import _rate_samples, _semantic_problems
+from adrswarm.tables import Table, TableSpec, build_tables
 
 
 class Scenario(Summarised, _Model):
@@ -52,6 +55,7 @@ class Scenario(Summarised, _Model):
     time: TimeSpec
     output: OutputSpec
     options: ModelOptions = ModelOptions()
+    tables: dict[str, TableSpec] = {}
     metadata: dict[str, Any] = {}
 
     # ---- construction
@@ -60,9 +64,41 @@ class Scenario(Summarised, _Model):
             super().__init__(**data)
         except ValidationError as exc:
             raise ScenarioError(format_validation_error(exc)) from None
-        problems = _semantic_problems(self)
+        problems = self._bind_tables()
+        broken = [f"unknown name {name!r}" for name in self.tables if name not in self.table_data]
+        # a field naming a table that is itself refused is reported once, with the table
+        problems += [p for p in _semantic_problems(self) if not any(b in p for b in broken)]
         if problems:
             raise ScenarioError(problems)
+
+    def _bind_tables(self) -> list[str]:
+        """Build the declared tables (:func:`adrswarm.tables.build_tables`) and give them to the
+        motions and reactions, whose expressions read them by name; returns the tables' problems."""
+        if not self.tables:
+            return []
+        lower, upper = self.domain.lower, self.domain.upper
+        if len(upper) != len(lower):
+            return []  # the domain's own problem is reported; tables are checked once it is right
+        tables, problems = build_tables(self.tables, self.units.length, self.units.time, lower, upper,
+                                        self.time.t_end)
+        self.__dict__["table_data"] = tables
+        for name, motion in self.motions.items():
+            self.motions[name] = with_tables(motion, tables)
+        for i, rs in enumerate(self.reactions):
+            self.reactions[i] = with_tables(rs, tables)
+        return problems
+
+    @cached_property
+    def table_data(self) -> dict[str, Table]:
+        """The declared tables in the scenario's units, by name (``tables`` holds their specs)."""
+        return {}
+
+    def with_tables(self, **tables: Table) -> Scenario:
+        """A validated copy with the named tables replaced (or added) by these Tables in the
+        scenario's units, e.g. ``s.with_tables(krow=s.table_data["krow"].with_values(v))``."""
+        specs = {name: spec.model_dump() for name, spec in self.tables.items()}
+        specs.update({name: table.to_spec() for name, table in tables.items()})
+        return self.replace(tables=specs)
 
     @classmethod
     def from_dict(cls, data: dict, source: str | None = None) -> Scenario:
@@ -100,8 +136,13 @@ class Scenario(Summarised, _Model):
 
     @property
     def hash(self) -> str:
-        """sha256 of the canonical JSON form: equal scenarios have equal hashes."""
-        blob = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        """sha256 of the canonical JSON form: equal scenarios have equal hashes (a table read
+        from a file counts by its data, so a changed file changes the hash)."""
+        data = self.to_dict()
+        files = {name: self.table_data[name].digest for name, spec in self.tables.items() if spec.file is not None}
+        if files:
+            data["tables_from_files"] = files
+        blob = json.dumps(data, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(blob.encode()).hexdigest()
 
     # ---- derived views (computed once; a Scenario is frozen)
@@ -231,8 +272,16 @@ class Scenario(Summarised, _Model):
 
 
 def load_scenario(path: str | os.PathLike) -> Scenario:
-    """Read and validate a scenario TOML file; raises :class:`ScenarioError` listing all problems."""
-    return Scenario.from_dict(toml.read(path), source=str(path))
+    """Read and validate a scenario TOML file; raises :class:`ScenarioError` listing all problems.
+    A table's relative ``file`` is read from the TOML file's folder (and kept absolute)."""
+    data = toml.read(path)
+    tables = data.get("tables")
+    if isinstance(tables, dict):
+        folder = Path(path).resolve().parent
+        for spec in tables.values():
+            if isinstance(spec, dict) and isinstance(spec.get("file"), str) and not Path(spec["file"]).is_absolute():
+                spec["file"] = str(folder / spec["file"])
+    return Scenario.from_dict(data, source=str(path))
 
 
 def _merged(base: dict, changes: dict) -> dict:

@@ -15,6 +15,7 @@ from adrswarm.geometry import Grid, in_disc, in_rectangle
 from adrswarm.motion import VelocityField
 from adrswarm.network import Reaction
 from adrswarm.options.types import MAX_COUNT, Real, Whole
+from adrswarm.tables import Table
 
 BoundaryKind = Literal["open", "reflecting", "periodic"]
 _NAME_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]*$"
@@ -29,6 +30,23 @@ MAX_STEPS = 10**15  # t_end / dt: step numbers stay exact integers in float64
 
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def bound_tables(part) -> dict[str, Table]:
+    """The tables a scenario bound to one of its parts (a Motion, a ReactionSpec; see
+    :func:`with_tables`), by name; empty for a part outside a scenario."""
+    return part.__dict__.get("_tables", {})
+
+
+def with_tables(part, tables: dict[str, Table]):
+    """A copy of ``part`` whose expressions read ``tables`` by name. They are kept outside the
+    pydantic fields, so equality, dumps and hashes ignore them (the scenario's ``tables`` specs
+    hold the data); a copy, so a part shared by two scenarios reads each one's tables."""
+    copy = part.model_copy()
+    for cached in ("field", "reaction"):
+        copy.__dict__.pop(cached, None)
+    object.__setattr__(copy, "_tables", tables)
+    return copy
 
 
 # --------------------------------------------------------------------------- geometry specs
@@ -103,7 +121,8 @@ Region = Annotated[Rectangle | Disc, Field(discriminator="shape")]
 class Motion(_Model):
     """A motion shared by one or more species: drift ``v(q, t)`` and ``D = D_inh + D_act``.
 
-    velocity : per axis, a number [length/time] or an expression of x, y, z, t.
+    velocity : per axis, a number [length/time] or an expression of x, y, z, t and of the
+        scenario's tables by name (e.g. ``"wind_u + 0.5"``).
     D_inh : inherent noise of the robots [length^2/time]; D_act : noise the controller adds.
     """
 
@@ -117,7 +136,7 @@ class Motion(_Model):
 
     @cached_property
     def field(self) -> VelocityField:
-        return VelocityField.from_spec(self.velocity)
+        return VelocityField.from_spec(self.velocity, bound_tables(self))
 
 
 class SpeciesSpec(_Model):
@@ -137,7 +156,8 @@ class ReactionSpec(_Model):
     """A task switch written as a reaction, ``"B2 + U1 -> B3 + P1"``, with rate constant k.
 
     k : a number >= 0, or an expression of x, y, z, t (a string, e.g. ``"2.0 * (y < 20)"``)
-        that must be finite and >= 0 over the domain and the run.
+        and of the scenario's tables by name (``"krow"``), finite and >= 0 over the domain
+        and the run.
     """
 
     equation: str = Field(max_length=_MAX_EQUATION)
@@ -146,7 +166,7 @@ class ReactionSpec(_Model):
     @cached_property
     def reaction(self) -> Reaction:
         """The parsed reaction; a rate expression's bound ``k`` is NaN here (see Scenario.network)."""
-        return Reaction.parse(self.equation, self.k)
+        return Reaction.parse(self.equation, self.k, tables=bound_tables(self))
 
 
 class InitialCondition(_Model):

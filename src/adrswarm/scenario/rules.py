@@ -12,7 +12,7 @@ from adrswarm import probe
 from adrswarm.expression import Expression, ExpressionError
 from adrswarm.geometry import AXES
 from adrswarm.motion import VelocityField
-from adrswarm.network import NetworkError
+from adrswarm.network import NetworkError, parse_equation
 from adrswarm.scenario.messages import _dimension_problem, _fmt, _vec
 from adrswarm.scenario.parts import (
     MAX_OUTPUT_CELLS,
@@ -22,7 +22,9 @@ from adrswarm.scenario.parts import (
     ReactionSpec,
     Rectangle,
     TimeSpec,
+    bound_tables,
 )
+from adrswarm.tables import use_problems
 
 if TYPE_CHECKING:
     from adrswarm.scenario.core import Scenario
@@ -39,9 +41,12 @@ def _velocity_problems(s: Scenario, name: str, motion: Motion) -> list[str]:
     out, exprs = [], []
     for a, comp in enumerate(motion.velocity):
         try:
-            expr = VelocityField.from_spec([comp]).components[0]
+            expr = VelocityField.from_spec([comp], bound_tables(motion)).components[0]
         except (ExpressionError, ArithmeticError, RecursionError, TypeError) as exc:
             out.append(f"{where}[{a}]: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}")
+            continue
+        if q := use_problems(f"{where}[{a}]", expr, (1, -1)):
+            out += q
             continue
         bad = expr.variables() - set(AXES[:d]) - {"t"}
         if bad:
@@ -52,7 +57,7 @@ def _velocity_problems(s: Scenario, name: str, motion: Motion) -> list[str]:
             exprs.append((a, comp, expr))
     if out or all(expr.is_constant for _, _, expr in exprs):
         return out
-    points = probe.points(s)
+    points = probe.points(s, motion.field)
     for a, comp, expr in exprs:
         at = None if expr.is_constant else probe.first_nonfinite(expr, points, probe.times(s, expr))
         if at is not None:
@@ -81,7 +86,7 @@ def _rate_samples(s: Scenario, expr: Expression) -> tuple[np.ndarray, np.ndarray
     """Where and when a rate expression is checked and bounded: the probe's points [n, d] and
     times [n_t] (:mod:`adrswarm.probe`, with every step for short runs: a rate is integrated
     step by step), and the values there [n_t, n]."""
-    points, times = probe.points(s), probe.times(s, expr, every_step=True)
+    points, times = probe.points(s, expr), probe.times(s, expr, every_step=True)
     values = np.empty((len(times), len(points)))
     for j, t in enumerate(times):
         values[j] = expr(points, float(t))
@@ -93,9 +98,15 @@ def _rate_problems(s: Scenario, i: int, rs: ReactionSpec) -> list[str]:
     >= 0 over the whole domain and the whole run."""
     where, d = f"reactions[{i}].k", s.dim
     try:
-        expr = Expression.parse(rs.k)
+        expr = Expression.parse(rs.k, bound_tables(rs))
     except ExpressionError as exc:
         return [f"{where}: {str(exc).splitlines()[0]}"]
+    try:
+        order = len(parse_equation(rs.equation)[0])
+    except NetworkError:
+        order = 1  # the equation's own problem is reported with it
+    if q := use_problems(where, expr, (d * (order - 1), -1), nonnegative=True):
+        return q
     bad = expr.variables() - set(AXES[:d]) - {"t"}
     if bad:
         return [f"{where} = {rs.k!r} uses {', '.join(sorted(bad))}, not a coordinate of a {d}-D domain (or t)"]
@@ -180,7 +191,7 @@ def _reaction_problems(s: Scenario, names: dict[str, int], sampled: bool) -> lis
 
 def _rate_problems_unsampled(s: Scenario, i: int, rs: ReactionSpec) -> list[str]:
     try:
-        Expression.parse(rs.k)
+        Expression.parse(rs.k, bound_tables(rs))
     except ExpressionError as exc:
         return [f"reactions[{i}].k: {str(exc).splitlines()[0]}"]
     return []
