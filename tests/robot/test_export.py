@@ -139,7 +139,8 @@ def test_the_export_refuses_what_a_robot_cannot_run(tmp_path):
 def test_tables_become_constant_c_tables(interpolation, tmp_path):
     """A velocity and a rate read from fields given as data: the C's lookup equals the tables
     module's own (the one the models read), and the Python runtime's, at points inside and outside."""
-    from adrswarm.tables import Table, pack, packed_at_xyzt
+    from adrswarm.interpreter import packed_at_xyzt
+    from adrswarm.tables import Table, pack
 
     rng = np.random.default_rng(3)
     gust = Table(axes=("x", "t"), coords=(np.array([0.0, 10.0, 25.0, 50.0]), np.linspace(0.0, 6.2, 7)),

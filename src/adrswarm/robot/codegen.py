@@ -344,7 +344,7 @@ double adrs_normal(uint64_t *state) {{
 """
 
 
-# adrswarm.tables.packed_at_xyzt, operation for operation: a packed table (pack) at (x, y, z, t).
+# adrswarm.interpreter.packed_at_xyzt, operation for operation: a packed table (pack) at (x, y, z, t).
 _TABLE_LOOKUP = """
 static int64_t adrs_table_cell(const double *data, int64_t c0, int64_t n, double u) {
     int64_t lo = 0, hi = n - 1;

@@ -112,7 +112,8 @@ _PACKED: dict[tuple[int, tuple], object] = {}
 
 def _table_at(node: tuple, x, t: float) -> float:
     """A table node ("tab", name, Table, derivative axes) at (x, t): the tables module's lookup."""
-    from adrswarm.tables import pack, packed_at_xyzt
+    from adrswarm.interpreter import packed_at_xyzt
+    from adrswarm.tables import pack
 
     key = (id(node[2]), node[3])
     if key not in _PACKED:
