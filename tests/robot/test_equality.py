@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 from twin import policy_scenario, replay
 
@@ -38,15 +39,37 @@ def noisy_pollination(tmp_path) -> Path:
     return path
 
 
-@pytest.mark.parametrize("name", [*CASES, "pollination-noisy"])
+def tabulated_pollination(tmp_path) -> Path:
+    """The built-in with fields given as data: the flight speed a table over t, every encounter
+    rate a piecewise-constant table over y (10 over rows 1-2, 0 over row 3)."""
+    data = load_scenario(builtin_path("pollination")).to_dict()
+    t = np.linspace(0.0, 6.2, 13)
+    data["tables"] = {
+        "gustv": {"axes": ["t"], "t": t.tolist(), "values": (8.2 - 0.8 * np.sin(t) ** 2).tolist()},
+        "rowk": {"axes": ["y"], "y": [0.0, 12.0, 18.0], "values": [10.0, 0.0, 0.0], "interpolation": "constant"},
+    }
+    data["motions"]["flight"]["velocity"] = ["gustv", 0.0]
+    for r in data["reactions"]:
+        r["k"] = "rowk"
+    path = tmp_path / "tables.toml"
+    path.write_text(Scenario.from_dict(data).to_toml())
+    return path
+
+
+VARIANTS = {"pollination-noisy": noisy_pollination, "pollination-tables": tabulated_pollination}
+
+
+@pytest.mark.parametrize("name", [*CASES, *VARIANTS])
 def test_every_decision_equals_the_micro_model(name, tmp_path):
-    if name == "pollination-noisy":
-        path, n_robots, n_track, t_end = noisy_pollination(tmp_path), 400, 40, None
+    if name in VARIANTS:
+        path, n_robots, n_track, t_end = VARIANTS[name](tmp_path), 400, 40, None
     else:
         path, n_robots, n_track, t_end = CASES[name]
-    policy, flown = policy_scenario(load_scenario(path), n_robots=n_robots, t_end=t_end)
-    native = compile_harness(policy, tmp_path)
-    tally = replay(flown, native, Runtime(policy), seed=11, n_track=n_track)
+    scenario = load_scenario(path)
+    policy, flown = policy_scenario(scenario, n_robots=n_robots, t_end=t_end)
+    program = program_of(policy, tables=scenario.table_data)
+    native = compile_harness(program, tmp_path)
+    tally = replay(flown, native, Runtime(program), seed=11, n_track=n_track)
     assert tally.mismatches[:5] == []
     assert tally.decisions >= MIN_DECISIONS
     assert tally.encounters > 0 and tally.sensed > tally.encounters

@@ -169,3 +169,21 @@ def test_tables_become_constant_c_tables(interpolation, tmp_path):
         sensed = [int(k) for k in rng.integers(4, 8, size=3)]
         u = float(rng.uniform(0, 0.2))
         assert native.step(1, x, x, n, sensed, u) == python.step(1, x, x, n, sensed, u)
+
+
+def test_policy_export_reads_tables_from_its_scenario(tmp_path):
+    from test_equality import tabulated_pollination
+
+    scenario = tabulated_pollination(tmp_path)
+    runner = CliRunner()
+    policy = tmp_path / "p.json"
+    assert runner.invoke(main, ["policy", str(scenario), "--out", str(policy)]).exit_code == 0
+    res = runner.invoke(main, ["policy", "export", str(policy), "--to", "c", str(tmp_path / "c")])
+    assert res.exit_code == 1 and "unknown name" in res.output
+    res = runner.invoke(main, ["policy", "export", str(policy), "--to", "c", str(tmp_path / "c"),
+                               "--scenario", str(scenario)])
+    assert res.exit_code == 0, res.output
+    assert "adrs_table(adrs_table_" in (tmp_path / "c" / SOURCE).read_text()
+    res = runner.invoke(main, ["policy", "export", str(policy), "--to", "c", str(tmp_path / "d"),
+                               "--scenario", "pollination"])
+    assert res.exit_code == 1 and "is not the scenario" in res.output
