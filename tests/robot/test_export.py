@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import re
 import subprocess
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -187,3 +188,50 @@ def test_policy_export_reads_tables_from_its_scenario(tmp_path):
     res = runner.invoke(main, ["policy", "export", str(policy), "--to", "c", str(tmp_path / "d"),
                                "--scenario", "pollination"])
     assert res.exit_code == 1 and "is not the scenario" in res.output
+
+
+def test_the_firmware_loop_of_the_docs_compiles_against_the_export(tmp_path):
+    """docs/robots.md's firmware loop, with the robot's own functions stubbed, builds against a
+    real export (so the documented calls and types are the generated ones)."""
+    from adrswarm.robot.native import CFLAGS, compiler
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "robots.md").read_text()
+    loop = re.search(r"```c\n(.*?)```", doc, re.S).group(1)
+    stubs = """
+uint64_t run_seed = 1;
+int32_t my_index = 0;
+void drive(const double velocity[3], double D_act, double dt) { (void)velocity; (void)D_act; (void)dt; }
+void localise(double x[3]) { (void)x; }
+int32_t sense(const double x[3], double r_e, int32_t *kinds, int32_t room) {
+    (void)x; (void)r_e; (void)room; kinds[0] = ADRS_KIND_U1; return 1;
+}
+void act_on(int32_t object, int32_t reaction, int32_t new_kind) { (void)object; (void)reaction; (void)new_kind; }
+void report_coarse_step(void) {}
+void wait_for_next_step(void) {}
+int main(void) { double x[3] = {5.0, 8.0, 0.0}; fly(x, ADRS_TASK_B0, 100); return 0; }
+"""
+    export = tmp_path / "export"
+    compile_policy(from_scenario(builtin("pollination")), export)
+    source = tmp_path / "firmware.c"
+    source.write_text(loop + stubs)
+    flags = [f for f in CFLAGS if f != "-fPIC"]
+    done = subprocess.run([compiler(), *flags, "-I", str(export), "-o", str(tmp_path / "fw"), str(source),
+                           str(export / SOURCE), "-lm"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert subprocess.run([str(tmp_path / "fw")]).returncode == 0
+
+
+def test_the_ros_node_of_the_docs_uses_the_runtime_as_it_is():
+    """docs/robots.md's ROS 2 node parses, and the runtime calls it makes exist with its arguments."""
+    import ast
+    import inspect
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "robots.md").read_text()
+    node = ast.parse(re.search(r"```python\n(.*?)```", doc, re.S).group(1))
+    calls = {(c.func.attr, len(c.args)) for c in ast.walk(node) if isinstance(c, ast.Call)
+             and isinstance(c.func, ast.Attribute) and isinstance(c.func.value, ast.Attribute)
+             and getattr(c.func.value, "attr", "") == "rt"}
+    assert calls == {("command", 3), ("step", 6)}
+    for name, n in calls:
+        assert len(inspect.signature(getattr(Runtime, name)).parameters) - 1 == n
+    assert callable(generator.stream) and callable(generator.next_uniform)
