@@ -88,7 +88,7 @@ _HEADER_TEMPLATE = """\
 #include <stdint.h>
 
 #define ADRS_DIM {dim}
-#define ADRS_DT {dt} /* the step [time]; probabilities are per step */
+#define ADRS_DT {dt} /* {dt_text}: the step [time]; probabilities are per step */
 #define ADRS_N_TASKS {n_tasks}
 #define ADRS_N_KINDS {n_kinds}
 #define ADRS_N_REACTIONS {n_reactions}
@@ -476,10 +476,11 @@ def generate_c(policy, tables: dict | None = None) -> dict[str, str]:
     n_r = len(program.reactions)
     kinds = "\n".join(f"#define ADRS_{'TASK' if i < program.n_tasks else 'KIND'}_{_ident(k)} {i}"
                       for i, k in enumerate(program.kinds))
-    units_note = "length and time as in the policy file"
+    units_note = f"length [{program.units[0] or '?'}], time [{program.units[1] or '?'}]"
     header = _HEADER_TEMPLATE.format(
         name=HEADER, scenario=program.name, hash=program.scenario_hash[:16], version=__version__, units=units_note,
-        dim=program.dim, dt=_num(program.dt), n_tasks=program.n_tasks, n_kinds=len(program.kinds), n_reactions=n_r,
+        dim=program.dim, dt=_num(program.dt), dt_text=repr(program.dt), n_tasks=program.n_tasks,
+        n_kinds=len(program.kinds), n_reactions=n_r,
         uses_position=int(bool(uses & {"x", "y", "z"})), uses_time=int("t" in uses), kinds=kinds,
     )
     zx, zr = ziggurat_tables()

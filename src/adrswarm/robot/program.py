@@ -109,6 +109,7 @@ class RobotProgram:
     tasks: tuple[Task, ...]
     reactions: tuple[str, ...]  # equation of every reaction code (the scenario's reaction index)
     variable_rates: bool
+    units: tuple[str, str] = ("", "")  # (length, time)
 
     @property
     def n_tasks(self) -> int:
@@ -235,4 +236,5 @@ def program_of(policy, tables: dict | None = None) -> RobotProgram:
         tasks=tuple(tasks),
         reactions=tuple(names.get(r, "") for r in range(n_r)),
         variable_rates=any(e.k_expression is not None for e in entries),
+        units=(policy.units.get("length", ""), policy.units.get("time", "")),
     )
