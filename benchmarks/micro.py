@@ -21,7 +21,14 @@ Prints a table and writes JSON (``--json``). Figures:
   same run untracked, outputs every 5 steps (the tracks are gathered at every output), as wall
   and CPU seconds and their ratio (rounds interleaved, the fastest of each kept).
 
-Usage: ``python benchmarks/micro.py [--quick] [--fields] [--tracks] [--json out.json]``
+* ``--against REV [REV ...]``: only the Par 1 flight (row and gap) at 1e5 and 1e6 robots on 1
+  and 2 threads, this tree and each REV (a git worktree of that commit, made under the system's
+  temporary folder if missing) side by side: one child process per tree holds its compiled
+  Simulation, and the parent runs their rounds in turn, keeping each one's fastest round, so
+  the load of other jobs biases every tree alike. Printed as ns per robot-step and as the
+  ratio to this tree.
+
+Usage: ``python benchmarks/micro.py [--quick] [--fields] [--tracks] [--against REV ...] [--json out.json]``
 (``--fields``: only the JIT warm-up and the velocity fields, at 1e6 robots unless ``--quick``;
 ``--tracks``: only the tracks, at 1e5 robots, 1e6 without ``--quick``).
 """
@@ -246,13 +253,116 @@ print(json.dumps({{"n": n, "maxrss_kb": resource.getrusage(resource.RUSAGE_SELF)
 """
 
 
+# One tree's side of --against: builds the Simulations, then for each line "name steps" on stdin
+# runs those steps and prints their wall and CPU seconds. Imports cover older trees' layouts.
+_SIDE = """
+import json, sys
+sys.path.insert(0, {here!r})
+import time
+from micro import scenario, ROW_HIVE, GAP_HIVE
+try:
+    from adrswarm.micro.run import Simulation
+except ImportError:
+    from adrswarm.micro.simulator import Simulation
+try:
+    from adrswarm.options import MicroOptions
+except ImportError:
+    from adrswarm.micro.options import MicroOptions
+from adrswarm._jit import set_threads
+n, threads = {n}, {threads}
+set_threads(threads)
+sims = {{}}
+for name, hive in (("row", ROW_HIVE), ("gap", GAP_HIVE)):
+    sims[name] = Simulation(scenario(n, hive, 0.5), MicroOptions(threads=threads), seed=1)
+    sims[name].advance(1)  # compiled (or loaded) outside the timing
+print("ready", flush=True)
+for line in sys.stdin:
+    name, steps = line.split()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    sims[name].advance(int(steps))
+    print(json.dumps({{"wall": time.perf_counter() - wall0, "cpu": time.process_time() - cpu0}}), flush=True)
+"""
+
+
+def _worktree(rev: str) -> str:
+    """The src folder of a git worktree of ``rev`` (made once, under the temporary folder); a
+    folder holding a checkout is taken as it is."""
+    if os.path.isdir(os.path.join(rev, "src", "adrswarm")):
+        return os.path.join(os.path.abspath(rev), "src")
+    root = subprocess.run(["git", "rev-parse", "--show-toplevel"], capture_output=True, text=True, check=True,
+                          cwd=os.path.dirname(os.path.abspath(__file__))).stdout.strip()
+    full = subprocess.run(["git", "rev-parse", rev], capture_output=True, text=True, check=True, cwd=root).stdout
+    path = os.path.join(tempfile.gettempdir(), f"adrswarm-{full.strip()[:12]}")
+    if not os.path.isdir(path):
+        subprocess.run(["git", "worktree", "add", "--detach", path, rev], capture_output=True, check=True, cwd=root)
+    return os.path.join(path, "src")
+
+
+def time_against(revs: list[str], sizes=(100_000, 1_000_000), thread_counts=(1, 2), rounds: int = 5,
+                 steps: int = 20) -> list[dict]:
+    """ns per robot-step of this tree and of each rev, measured side by side (see the docstring)."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    trees = {"this": os.path.join(os.path.dirname(here), "src")}
+    trees.update({os.path.basename(rev.rstrip("/")): _worktree(rev) for rev in revs})
+    rows = []
+    for n in sizes:
+        for threads in thread_counts:
+            sides = {}
+            for name, src in trees.items():
+                env = dict(os.environ, PYTHONPATH=src, NUMBA_NUM_THREADS=str(max(thread_counts)))
+                sides[name] = subprocess.Popen([sys.executable, "-c", _SIDE.format(here=here, n=n, threads=threads)],
+                                               stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
+            for proc in sides.values():
+                while proc.stdout.readline().strip() != "ready":
+                    if proc.poll() is not None:
+                        raise RuntimeError("a side of --against failed to start")
+            best = {(tree, hive, k): math.inf for tree in sides for hive in ("row", "gap") for k in ("wall", "cpu")}
+            for _ in range(rounds):
+                for tree, proc in sides.items():
+                    for hive in ("row", "gap"):
+                        proc.stdin.write(f"{hive} {steps}\n")
+                        proc.stdin.flush()
+                        got = json.loads(proc.stdout.readline())
+                        for k in ("wall", "cpu"):
+                            best[tree, hive, k] = min(best[tree, hive, k], got[k] / (n * steps) * 1e9)
+            for proc in sides.values():
+                proc.stdin.close()
+                proc.wait()
+            for tree in sides:
+                row = {k: best[tree, "row", k] for k in ("wall", "cpu")}
+                gap = {k: best[tree, "gap", k] for k in ("wall", "cpu")}
+                flight = {k: (row[k] + 2 * gap[k]) / 3 for k in row}
+                rows.append({"tree": tree, "n": n, "threads": threads, "row": row, "gap": gap, "flight": flight})
+    return rows
+
+
+def _print_against(rows: list[dict]) -> None:
+    mine = {(r["n"], r["threads"]): r for r in rows if r["tree"] == "this"}
+    print("tree          N  threads  flight wall ns (x this)  row wall  gap wall  flight cpu ns (x this)")
+    for r in rows:
+        ref = mine[r["n"], r["threads"]]
+        print(f"{r['tree'][:10]:10s} {r['n']:>9,} {r['threads']:>3}  {r['flight']['wall']:8.1f} "
+              f"({r['flight']['wall'] / ref['flight']['wall']:.3f})  {r['row']['wall']:8.1f}  {r['gap']['wall']:8.1f}"
+              f"  {r['flight']['cpu']:8.1f} ({r['flight']['cpu'] / ref['flight']['cpu']:.3f})")
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="N up to 1e5 and no 1e7 run")
     parser.add_argument("--fields", action="store_true", help="only the JIT warm-up and the velocity fields")
     parser.add_argument("--tracks", action="store_true", help="only the cost of robot tracks")
+    parser.add_argument("--against", nargs="+", metavar="REV", help="only this tree against these git revisions")
+    parser.add_argument("--rounds", type=int, default=5, help="rounds of --against (the fastest is kept)")
     parser.add_argument("--json", help="write the figures to this file")
     args = parser.parse_args(argv)
+    if args.against:
+        sizes = (100_000,) if args.quick else (100_000, 1_000_000)
+        report = {"load_average": os.getloadavg(), "against": time_against(args.against, sizes, rounds=args.rounds)}
+        _print_against(report["against"])
+        if args.json:
+            with open(args.json, "w") as fh:
+                json.dump(report, fh, indent=2)
+        return report
     if args.tracks:
         report = {"load_average": os.getloadavg(), "tracks": time_tracks(100_000 if args.quick else 1_000_000)}
         _print_tracks(report["tracks"])

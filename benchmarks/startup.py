@@ -13,7 +13,9 @@ Each run is split into
 * other: the remainder (scenario, saving the Result, exit).
 
 Wall seconds and CPU seconds (this process and its threads) are printed, and cold as a ratio to
-warm measured in the same invocation. ``--src DIR`` runs another source tree (for example an
+warm measured in the same invocation; then the compile CPU of the cold run per kernel
+(exclusive of the kernels it calls, which numba compiles on the way) and how many signatures
+each was compiled for, the costliest first. ``--src DIR`` runs another source tree (for example an
 export of an older commit) with ``PYTHONPATH``; ``--repeat N`` takes the minimum over N rounds.
 
     python benchmarks/startup.py [--model macro|micro] [--src DIR] [--repeat N] [--json OUT]
@@ -37,15 +39,29 @@ from numba.core import event
 
 compiles = []  # (wall, cpu) of each top-level compilation
 depth = [0, 0.0, 0.0]
+stack = []  # [name, cpu at start, cpu of nested compilations] of each compilation under way
+per_kernel = {}  # module.function -> [compilations, exclusive CPU seconds]
+
+def _name(e):
+    f = getattr(e.data.get("dispatcher"), "py_func", None)
+    return f"{f.__module__}.{f.__qualname__}" if f is not None else "?"
 
 class Compiles(event.Listener):
     def on_start(self, e):
         if depth[0] == 0:
             depth[1], depth[2] = time.perf_counter(), time.process_time()
         depth[0] += 1
+        stack.append([_name(e), time.process_time(), 0.0])
 
     def on_end(self, e):
         depth[0] -= 1
+        name, c0, nested = stack.pop()
+        total = time.process_time() - c0
+        entry = per_kernel.setdefault(name, [0, 0.0])
+        entry[0] += 1
+        entry[1] += total - nested
+        if stack:
+            stack[-1][2] += total
         if depth[0] == 0:
             compiles.append((time.perf_counter() - depth[1], time.process_time() - depth[2]))
 
@@ -70,7 +86,7 @@ print(json.dumps({
     "command_wall": t2 - t1, "command_cpu": c2 - c1,
     "run_wall": record["wall_time_s"],
     "compile_wall": sum(w for w, _ in compiles), "compile_cpu": sum(c for _, c in compiles),
-    "n_compiled": len(compiles),
+    "n_compiled": len(compiles), "per_kernel": per_kernel,
 }))
 """
 
@@ -121,6 +137,9 @@ def main() -> None:
     parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = parser.parse_args()
     rounds = [one_round(args.src, args.model) for _ in range(args.repeat)]
+    per_kernel = rounds[0][0].pop("per_kernel")
+    for r in rounds:
+        r[0].pop("per_kernel", None), r[1].pop("per_kernel", None)
     cold = {k: min(r[0][k] for r in rounds) for k in rounds[0][0]}
     warm = {k: min(r[1][k] for r in rounds) for k in rounds[0][1]}
     print(f"adrswarm run pollination {' '.join(COMMANDS[args.model])}: cold (new NUMBA_CACHE_DIR) and warm start, "
@@ -139,8 +158,11 @@ def main() -> None:
         ratio = cold[key] / warm[key] if warm[key] > 0 else float("nan")
         print(f"{label:22}{cold[key]:10.2f}{warm[key]:10.2f}{ratio:11.2f}")
     print(f"{'functions compiled':22}{cold['n_compiled']:10d}{warm['n_compiled']:10d}")
+    print("compile CPU per kernel, cold run (first round; exclusive of the kernels it calls):")
+    for name, (n, cpu) in sorted(per_kernel.items(), key=lambda kv: -kv[1][1])[:25]:
+        print(f"  {cpu:7.2f} s  {n:3d} signature(s)  {name}")
     if args.json is not None:
-        record = {"model": args.model, "cold": cold, "warm": warm, "rounds": args.repeat}
+        record = {"model": args.model, "cold": cold, "warm": warm, "rounds": args.repeat, "per_kernel": per_kernel}
         args.json.write_text(json.dumps(record, indent=2) + "\n")
 
 

@@ -79,11 +79,23 @@ def test_spontaneous_switch_probability(make_box):
     )
     pol = from_scenario(sc, constraints=RobotConstraints())
     probs = {s.equation: s.probability for s in pol.switches}
-    assert probs["A -> B"] == pytest.approx(1 - math.exp(-3.0 * 0.01), rel=1e-12)
-    assert probs["A -> 0"] == pytest.approx(1 - math.exp(-1.0 * 0.01), rel=1e-12)
-    # the task's total switching probability uses K = sum of its rates (model.md 2.3)
-    assert pol.task("A").switch_probability == pytest.approx(1 - math.exp(-4.0 * 0.01), rel=1e-12)
+    # Two spontaneous reactions: the task leaves with 1 - exp(-K dt), K = 4, and takes each
+    # with its share k_r / K (model.md 2.3), not 1 - exp(-k_r dt) each.
+    total = 1 - math.exp(-4.0 * 0.01)
+    assert probs["A -> B"] == pytest.approx(total * 3.0 / 4.0, rel=1e-12)
+    assert probs["A -> 0"] == pytest.approx(total * 1.0 / 4.0, rel=1e-12)
+    assert pol.task("A").switch_probability == pytest.approx(total, rel=1e-12)
+    assert probs["A -> B"] + probs["A -> 0"] == pytest.approx(pol.task("A").switch_probability, rel=1e-12)
     assert pol.task("B").switch_probability == 0.0
+    # exactly what the micro model runs (its per-step probabilities, same formula)
+    from adrswarm.micro.plan import make_plan
+
+    uni = make_plan(sc, sc.options.micro).uni
+    micro = dict(zip(uni.uni_reac.tolist(), uni.uni_p.tolist()))
+    assert micro == {0: probs["A -> B"], 1: probs["A -> 0"]}
+    # apply_policy inverts it task by task: the rate constants come back
+    flown = apply_policy(sc, pol)
+    assert [r.k for r in flown.reactions] == pytest.approx([3.0, 1.0], rel=1e-12)
 
 
 def test_d_act_is_d_minus_inherent_noise_and_negative_is_refused():

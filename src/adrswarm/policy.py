@@ -10,7 +10,8 @@ to the swarm; each robot needs no knowledge of the population:
   probability per step ``c_d dt = k m dt / V_e``, ``V_e`` the volume of the d-ball of radius ``r_e``
   (eq. (6));
 * per **spontaneous** (unimolecular) reaction: the switching probability per step
-  ``1 - exp(-k dt)`` (docs/model.md 7.2).
+  ``(1 - exp(-K dt)) k / K``, K the sum of the task's spontaneous rate constants, as the micro
+  model runs it (``1 - exp(-k dt)`` for a task's only switch; docs/model.md 2.3, 7.2).
 
 A rate constant that depends on position and time (an expression of ``x, y, z, t``) travels as
 that expression (``k_expression``) with the per-step probability it implies, itself an
@@ -36,6 +37,7 @@ from pathlib import Path
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from adrswarm.atomic import write_text
+from adrswarm.encounter import encounter_rule, switch_probabilities, switch_rates
 from adrswarm.info import Summarised
 from adrswarm.network import Reaction
 from adrswarm.numerics import ball_volume, max_speed, min_sensing_radius
@@ -148,7 +150,8 @@ class EncounterPolicy(_Model):
 
 
 class SwitchPolicy(_Model):
-    """One unimolecular reaction: switch spontaneously with ``1 - exp(-k dt)`` per step (with a
+    """One unimolecular reaction: switch spontaneously with ``(1 - exp(-K dt)) k / K`` per step,
+    K the sum over the task's switches (:func:`adrswarm.encounter.switch_probabilities`; with a
     rate expression, ``probability_expression`` at the robot's position and time; ``k`` and
     ``probability`` are then the largest values)."""
 
@@ -199,10 +202,35 @@ class Policy(Summarised, _Model):
         return "\n".join(lines)
 
 
-def flight_speed(scenario: Scenario, motion) -> float:
-    """``max|v| + 2 sigma / dt`` of a motion, ``sigma = sqrt(2 D dt)`` [length/time] (docs/model.md 5.3)."""
+def flight_speed(scenario: Scenario, motion, speed: float | None = None) -> float:
+    """``max|v| + 2 sigma / dt`` of a motion, ``sigma = sqrt(2 D dt)`` [length/time] (docs/model.md 5.3);
+    ``speed`` is its max|v| if already known."""
     dt = scenario.time.dt
-    return max_speed(scenario, motion) + 2.0 * math.sqrt(2.0 * motion.D * dt) / dt
+    speed = max_speed(scenario, motion) if speed is None else speed
+    return speed + 2.0 * math.sqrt(2.0 * motion.D * dt) / dt
+
+
+def _switch_expression(expr: str, task_exprs: list[str], dt: float) -> str:
+    """The step probability of one spontaneous switch of rate ``expr`` among its task's switches
+    of rates ``task_exprs``: ``(1 - exp(-K dt)) k / K`` with K their sum (1 - exp(-k dt) alone)."""
+    if len(task_exprs) == 1:
+        return f"1 - exp(-({expr}) * {dt!r})"
+    total = " + ".join(f"({e})" for e in task_exprs)
+    return f"(1 - exp(-({total}) * {dt!r})) * ({expr}) / ({total})"
+
+
+def _switch_rates(policy: Policy) -> dict[str, float]:
+    """The rate constant of every switch of a policy with constant rates, by equation key,
+    inverting the switch rule task by task (:func:`adrswarm.encounter.switch_rates`)."""
+    by_task: dict[str, list[SwitchPolicy]] = {}
+    for sw in policy.switches:
+        by_task.setdefault(sw.robot, []).append(sw)
+    out = {}
+    for sws in by_task.values():
+        if sum(sw.probability for sw in sws) < 1:
+            ks = switch_rates([sw.probability for sw in sws], policy.dt)
+            out.update({_equation_key(sw.equation): float(k) for sw, k in zip(sws, ks)})
+    return out
 
 
 def _equation_key(equation: str) -> str:
@@ -214,11 +242,16 @@ def _build(scenario: Scenario, constraints: RobotConstraints, r_e: float | None)
     problems: list[str] = []
     dt, d, m = scenario.time.dt, scenario.dim, scenario.mass
     L, T = scenario.units.length, scenario.units.time
-    rate_sum: dict[str, float] = {}
     reactions = [(rs, rs.reaction, k) for rs, k in zip(scenario.reactions, scenario.rate_bounds)]
-    for _, rx, k in reactions:
-        if rx.order == 1:  # with rate expressions, a bound: the sum of the largest values
-            rate_sum[rx.reactants[0]] = rate_sum.get(rx.reactants[0], 0.0) + k
+    # Spontaneous switches per species, as the micro model runs them: (1 - exp(-K dt)) k_r / K
+    # (with rate expressions, at the largest values).
+    spontaneous: dict[str, list[int]] = {}
+    for i, (_, rx, _k) in enumerate(reactions):
+        if rx.order == 1:
+            spontaneous.setdefault(rx.reactants[0], []).append(i)
+    switch_p = {}
+    for rs in spontaneous.values():
+        switch_p.update(zip(rs, switch_probabilities([reactions[i][2] for i in rs], dt)))
 
     tasks = []
     for name in scenario.mobile_species:
@@ -233,7 +266,7 @@ def _build(scenario: Scenario, constraints: RobotConstraints, r_e: float | None)
             )
         D_act = max(D_act, 0.0)
         speed = max_speed(scenario, motion)
-        fs = flight_speed(scenario, motion)
+        fs = flight_speed(scenario, motion, speed)
         vmax = constraints.max_flight_speed
         if vmax is not None and fs > vmax * (1 + _RTOL):
             problems.append(
@@ -254,7 +287,7 @@ def _build(scenario: Scenario, constraints: RobotConstraints, r_e: float | None)
                 D_act=D_act,
                 sigma=math.sqrt(2.0 * D * dt),
                 flight_speed=fs,
-                switch_probability=1.0 - math.exp(-rate_sum.get(name, 0.0) * dt),
+                switch_probability=float(sum(switch_p[i] for i in spontaneous.get(name, []))),
             )
         )
 
@@ -271,14 +304,18 @@ def _build(scenario: Scenario, constraints: RobotConstraints, r_e: float | None)
         if rx.order == 1:
             switches.append(
                 SwitchPolicy(
-                    reaction=i, equation=rx.equation, robot=robot, k=k, probability=1.0 - math.exp(-k * dt),
+                    reaction=i, equation=rx.equation, robot=robot, k=k, probability=float(switch_p[i]),
                     k_expression=expr,
-                    probability_expression=None if expr is None else f"1 - exp(-({expr}) * {dt!r})",
+                    probability_expression=None if expr is None else _switch_expression(expr, [
+                        reactions[j][1].k_expr.text if reactions[j][1].k_expr is not None else repr(reactions[j][2])
+                        for j in spontaneous[robot]
+                    ], dt),
                 )
             )
             continue
         partner = rx.reactants[1] if rx.reactants[0] == robot else rx.reactants[0]
-        radius = default_r_e if default_r_e is not None else math.sqrt(2.0 * scenario.motion_of(robot).D * dt)
+        rule = encounter_rule(False, d, math.sqrt(2.0 * scenario.motion_of(robot).D * dt), r_e=default_r_e)
+        radius = rule.radius
         if radius <= 0:
             problems.append(
                 f"reactions[{i}] ({rx.equation}): sensing radius r_e = sigma = 0 because D = 0; "
@@ -295,9 +332,9 @@ def _build(scenario: Scenario, constraints: RobotConstraints, r_e: float | None)
                 f"reactions[{i}] ({rx.equation}): r_e = {radius:.6g} {L} is above the sensor's "
                 f"r_e_max = {constraints.r_e_max:.6g}"
             )
-        V_e = ball_volume(radius, d)
+        V_e = 1.0 / rule.norm
         c_d = k * m / V_e
-        p = c_d * dt
+        p = rule.probability(k, m, dt)
         if p > 1 + _RTOL:
             where = "" if expr is None else f" at its largest (k = {k:.6g} somewhere in the domain during the run)"
             problems.append(
@@ -418,7 +455,8 @@ def apply_policy(scenario: Scenario, policy: Policy) -> Scenario:
     The copy takes the policy's step ``dt``, each task's velocity, ``D_inh`` and ``D_act``, the
     sensing radius (``options.micro.r_e``, ``encounter = "policy"``), and rate constants that
     reproduce the broadcast probabilities with the scenario's own element mass m:
-    ``k = p V_e / (m dt)`` for encounters and ``k = -ln(1 - p) / dt`` for switches. Reactions are
+    ``k = p V_e / (m dt)`` for encounters and, for the switches of one task, ``k_r = K p_r / P``
+    with ``P = sum p``, ``K = -ln(1 - P) / dt`` (:func:`adrswarm.encounter.switch_rates`). Reactions are
     matched by equation; a task or reaction present on one side only is an error, as is a policy
     whose encounters use different sensing radii (the micro model has one ``r_e``).
     """
@@ -443,6 +481,7 @@ def apply_policy(scenario: Scenario, policy: Policy) -> Scenario:
     data = scenario.to_dict()
     d = scenario.dim
     r_e = radii[-1] if radii else None
+    switch_k = _switch_rates(policy)
     # Rate constants reproduce the per-step probabilities with this scenario's element mass.
     for i, rs in enumerate(data.get("reactions", [])):
         key = _equation_key(rs["equation"])
@@ -460,10 +499,12 @@ def apply_policy(scenario: Scenario, policy: Policy) -> Scenario:
         elif kind == "encounter":
             rs["k"] = entry.decision_probability * ball_volume(r_e, d) / (scenario.mass * dt)
         else:
-            if entry.probability >= 1:
-                problems.append(f"reactions[{i}] ({key}): switching probability {entry.probability} must be < 1")
+            if key not in switch_k:
+                total = sum(sw.probability for sw in policy.switches if sw.robot == entry.robot)
+                problems.append(f"reactions[{i}] ({key}): the switching probabilities of task {entry.robot!r} add up "
+                                f"to {total} per step; they must stay below 1")
                 continue
-            rs["k"] = -math.log1p(-entry.probability) / dt
+            rs["k"] = switch_k[key]
     for key in by_eq:
         if key not in matched:
             problems.append(f"policy reaction {key} is not a reaction of the scenario")

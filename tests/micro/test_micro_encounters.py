@@ -73,10 +73,11 @@ def _edge_points(sim, rng, n=60):
 def test_candidate_search_equals_brute_force(dim, boundary):
     sim = _simulation(dim, boundary)
     plan, st = sim.plan, sim.state
-    reactions, box = sim.tuples.reactions, sim.tuples.box
+    reactions, box = plan.reactions, plan.box
     s = 0  # species A
-    r, g = plan.radius[s], reactions.g[s * plan.n_species + 1]  # the (A, U) Gaussian
-    coef = plan.pair_coef[plan.pair_start[s * plan.n_species + 1]]  # the one (A, U) reaction
+    ab = s * plan.n_species + 1  # (A, U)
+    r, g = reactions.radius[s], reactions.g[ab]
+    coef = reactions.coef[reactions.start[ab]]  # the one (A, U) reaction
     spos = st.spos
     rng = np.random.default_rng(dim)
     for q in _edge_points(sim, rng):

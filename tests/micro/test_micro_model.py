@@ -279,3 +279,65 @@ def test_mass_action_rate_in_1d_and_3d(dim, encounter):
     expected = fraction * 0.2 * n_rob * n
     events = int(res["count"].sel(species="W").values[-1])
     assert abs(events - expected) < 5 * math.sqrt(expected)  # Poisson count, 5 sigma
+
+
+def test_sigterm_stops_like_ctrl_c_with_the_partial_result_and_a_checkpoint(tmp_path, monkeypatch):
+    import os
+    import signal
+
+    from adrswarm.micro import run as simulator
+
+    sc = small_pollination(n_robots=3000, t_end=0.3)
+    whole = adrswarm.simulate(sc, model="micro", seed=21)
+    ckpt = tmp_path / "run.ckpt.npz"
+    advance = simulator.Simulation.advance
+    calls = []
+
+    def advance_then_terminate(self, n_steps):
+        advance(self, n_steps)
+        calls.append(n_steps)
+        if len(calls) == 3:  # what a batch scheduler sends, while the run's handler is installed
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr(simulator.Simulation, "advance", advance_then_terminate)
+    monkeypatch.setattr(simulator, "_ROBOT_STEPS_PER_CALL", 3000 * 20)
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(simulator.RunInterrupted) as info:
+        adrswarm.simulate(sc, model="micro", seed=21, checkpoint=ckpt)
+    assert signal.getsignal(signal.SIGTERM) is before  # the handler is put back
+    partial = info.value.result
+    assert partial.attrs["complete"] == 0 and 0 < partial.sizes["time"] < whole.sizes["time"]
+    np.testing.assert_array_equal(partial["count"].values, whole["count"].values[: partial.sizes["time"]])
+    assert ckpt.exists()
+    monkeypatch.setattr(simulator.Simulation, "advance", advance)
+    resumed = adrswarm.simulate(sc, model="micro", seed=21, checkpoint=ckpt, resume=True)
+    np.testing.assert_array_equal(resumed["count"].values, whole["count"].values)
+
+
+@pytest.mark.parametrize("time, bad", [
+    ({"dt": 0.002, "t_end": 0.3, "output_every": 0.1011}, "0.1011"),  # every output off the step grid
+    ({"dt": 0.002, "t_end": 0.3, "output_times": [0.0, 0.1, 0.1011]}, "0.1011"),
+])
+def test_output_times_off_the_step_grid_are_refused_before_any_work(time, bad):
+    # (t_end itself must already be a whole number of steps: the scenario refuses it)
+    sc = pollination("par1", n_robots=10_000, flowers_per_plant=10).replace(time=time)
+    problems = adrswarm.micro.run.check(sc, MicroOptions())
+    assert len(problems) == 1 and f"output time {bad} is not a multiple of time.dt = 0.002" in problems[0]
+    below = math.floor(float(bad) / 0.002) * 0.002
+    assert f"use {below:.10g} or {below + 0.002:.10g}" in problems[0]
+    with pytest.raises(ScenarioError, match="not a multiple of time.dt"):
+        adrswarm.simulate(sc, model="micro", seed=1)
+    # whole numbers of steps, as floating point gives them (0.1 / 0.002 = 50.000000000000007), pass
+    assert adrswarm.micro.run.check(sc.replace(time={"dt": 0.002, "t_end": 0.3, "output_every": 0.1}),
+                                    MicroOptions()) == []
+
+
+@pytest.mark.parametrize("r_sim", [1e-300, 0.5, 0.0])
+def test_a_shortcut_radius_that_cannot_resolve_the_gaussian_is_refused(r_sim):
+    # r_sim = 1e-300 used to remove every encounter silently (B1 = 0 against 4.97)
+    sc = pollination("par1", n_robots=100, flowers_per_plant=10)
+    with pytest.raises(ScenarioError, match=r"options.micro.r_sim must be >= 1, got"):
+        sc.replace(options={"micro": {"r_sim": r_sim}})
+    with pytest.raises(ValueError, match="greater than or equal to 1"):
+        MicroOptions(r_sim=r_sim)
+    assert MicroOptions(r_sim=1.0).r_sim == 1.0

@@ -143,7 +143,7 @@ def test_results_do_not_depend_on_threads(encounter):
 def test_plan_outcomes_and_errors():
     sim = Simulation(_recruitment(n_s=10, n_c=10, k=0.01), MicroOptions(encounter="policy"), seed=1)
     pp = sim.plan.pairs.arrays
-    assert sim.plan.new_mobile[0] == 1 and sim.plan.new_partner[0] == 1  # S -> C, C stays C
+    assert sim.plan.outcome.new_mobile[0] == 1 and sim.plan.outcome.new_partner[0] == 1  # S -> C, C stays C
     assert sim.plan.pairs.listed.tolist() == [False, True] and pp.radius[0] > 0 and pp.radius[1] == 0
     with pytest.raises(ScenarioError, match=r"c_d dt = k m dt / V_e = .* > 1.*use r_e >="):
         Simulation(_recruitment(n_s=10, n_c=10, k=1e6), MicroOptions(encounter="policy"), seed=1)
@@ -151,7 +151,7 @@ def test_plan_outcomes_and_errors():
         Simulation(_recruitment(n_s=10, n_c=10, k=1e6), MicroOptions(encounter="shortcut"), seed=1)
     consumed = _box_scenario("A + B -> A", 1.0, 5, 5)
     plan = Simulation(consumed, MicroOptions(), seed=1).plan
-    assert plan.new_mobile[0] == 0 and plan.new_partner[0] == -1
+    assert plan.outcome.new_mobile[0] == 0 and plan.outcome.new_partner[0] == -1
 
 
 def test_macro_models_solve_the_logistic_recruitment():

@@ -20,14 +20,13 @@ Every phase reads only the state the previous one left, so results do not depend
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from adrswarm.encounter import encounter_rule
 from adrswarm.micro.compiled import Candidates, PairCells
-from adrswarm.micro.limits import coarse_step_problem
-from adrswarm.numerics import ball_volume
+from adrswarm.micro.limits import coarse_step_problem, largest_per_partner, species_pair_csr, zero_radius_problem
 
 __all__ = ["PairPlan", "PAIR_RULE", "plan_pairs", "pair_arguments"]
 
@@ -67,55 +66,33 @@ def plan_pairs(scenario, options, pairs: dict, sigma: np.ndarray):
     shortcut = options.encounter == "shortcut"
     problems: list[str] = []
     coef = np.zeros(net.n_reactions)
-    key_r2 = np.zeros(n_s * n_s)
-    key_g = np.zeros(n_s * n_s)
+    r2 = np.zeros(n_s * n_s)
+    g = np.zeros(n_s * n_s)
     actor_radius = np.zeros(n_s)
     listed = np.zeros(n_s, dtype=np.bool_)
     r_e_used = []
     for (a, b), rs in sorted(pairs.items()):
-        eq = scenario.reactions[rs[0]].reaction.equation
-        if shortcut:
-            s2 = sigma[a] ** 2 + sigma[b] ** 2
-            if s2 <= 0:
-                problems.append(
-                    f"reactions[{rs[0]}] ({eq!r}): both robots have D = 0, so the shortcut's radius "
-                    "r_sim * sqrt(sigma_a^2 + sigma_b^2) is 0; give a motion D > 0, or use encounter='policy'"
-                )
-                continue
-            radius = options.r_sim * math.sqrt(s2)
-            norm = (2.0 * math.pi * s2) ** (-d / 2)
-            key_g[a * n_s + b] = 1.0 / (2.0 * s2)
-        else:
-            radius = options.r_e if options.r_e is not None else sigma[a]
-            if radius <= 0:
-                problems.append(
-                    f"species {names[a]!r} has D = 0, so the default sensing radius r_e = sigma is 0 for "
-                    f"reactions[{rs[0]}] ({eq!r}): set the option r_e > 0 [length]"
-                )
-                continue
-            norm = 1.0 / ball_volume(radius, d)
-            r_e_used.append(radius)
-        key_r2[a * n_s + b] = radius**2
-        actor_radius[a] = max(actor_radius[a], radius)
+        rule = encounter_rule(shortcut, d, float(sigma[a]), float(sigma[b]), r_e=options.r_e, r_sim=options.r_sim)
+        if rule.radius <= 0:
+            problems.append(zero_radius_problem(scenario, rs[0], names[a], shortcut))
+            continue
+        if not shortcut:
+            r_e_used.append(rule.radius)
+        ab = a * n_s + b
+        r2[ab] = rule.radius * rule.radius
+        g[ab] = rule.g
+        actor_radius[a] = max(actor_radius[a], rule.radius)
         listed[b] = True
         for r in rs:
-            coef[r] = net.k[r] * m * dt * norm
+            coef[r] = rule.probability(net.k[r], m, dt)
             if coef[r] > 1.0:
                 problems.append(coarse_step_problem(scenario, r, coef[r], shortcut, "two robots at distance 0 give",
                                                     "s"))
     if problems:
         return None, problems
-    key_start = np.zeros(n_s * n_s + 1, dtype=np.int64)
-    key_reac: list[int] = []
-    for key in range(n_s * n_s):
-        key_reac.extend(pairs.get((key // n_s, key % n_s), []))
-        key_start[key + 1] = len(key_reac)
-    coef_max = np.zeros(n_s)
-    for (a, _b), rs in pairs.items():
-        coef_max[a] = max(coef_max[a], float(sum(coef[r] for r in rs)))
-    key_reac = np.array(key_reac, dtype=np.int64)
-    arrays = Candidates(start=key_start, reac=key_reac, coef=coef[key_reac], r2=key_r2, g=key_g, radius=actor_radius,
-                        coef_max=coef_max)
+    start, reac = species_pair_csr(pairs, n_s)
+    coef_max = largest_per_partner(pairs, coef, n_s)
+    arrays = Candidates(start=start, reac=reac, coef=coef[reac], r2=r2, g=g, radius=actor_radius, coef_max=coef_max)
     plan = PairPlan(arrays=arrays, listed=listed, max_radius=float(actor_radius.max()),
                     r_e=tuple(sorted(set(r_e_used))))
     return plan, []
@@ -124,14 +101,14 @@ def plan_pairs(scenario, options, pairs: dict, sigma: np.ndarray):
 def pair_arguments(pairs: PairPlan, plan, n_robots: int) -> tuple[Candidates, PairCells]:
     """Kernel tuples and scratch of a run with robot pairs (built once per run)."""
     d = plan.dim
-    extent = plan.upper - plan.lower
+    extent = plan.box.upper - plan.box.lower
     max_cells = max(MIN_CELLS, CELLS_PER_ROBOT * n_robots)
     # 1e-6 wider than the radius, as in state.build_cells: a neighbour within the radius stays in
     # the 3^d cells around the actor's whatever the rounding of the cell index.
     size = max(pairs.max_radius * (1.0 + 1e-6), (float(np.prod(extent)) / max_cells) ** (1.0 / d))
     shape = np.maximum(1, np.ceil(extent / size).astype(np.int64))
     cells = PairCells(
-        lower=np.ascontiguousarray(plan.lower, dtype=np.float64),
+        lower=np.ascontiguousarray(plan.box.lower, dtype=np.float64),
         inv_size=1.0 / size,
         shape=shape,
         starts=np.zeros(int(np.prod(shape)) + 1, dtype=np.int64),

@@ -22,16 +22,19 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.special import gammainc
 
-from adrswarm.micro.limits import coarse_step_problem
-from adrswarm.numerics import PERIODIC, ball_volume, boundary_codes
+from adrswarm.encounter import encounter_rule, switch_probabilities
+from adrswarm.micro.compiled import Box, Candidates, Fields, Motion, Outcomes, Rates, Switches
+from adrswarm.micro.limits import coarse_step_problem, largest_per_partner, species_pair_csr, zero_radius_problem
+from adrswarm.motion import block_program
+from adrswarm.numerics import PERIODIC, boundary_codes
 from adrswarm.options.micro import MicroOptions
-from adrswarm.rates import RatePrograms, rate_programs
+from adrswarm.rates import rate_programs
 from adrswarm.scenario import ScenarioError
 
 if TYPE_CHECKING:
     from adrswarm.micro.interactions import PairPlan
 
-__all__ = ["Plan", "make_plan", "captured_fraction"]
+__all__ = ["Plan", "make_plan", "captured_fraction", "output_step_problems"]
 
 MAX_SPECIES = 127  # species are stored as int8
 
@@ -44,27 +47,15 @@ def captured_fraction(r_sim: float, d: int) -> float:
 
 @dataclass(frozen=True)
 class Plan:
-    """Kernel arrays of one micro run (n_s species, n_r reactions, n_m motions, d axes).
+    """One micro run compiled (n_s species, d axes): the kernels' named tuples of
+    :mod:`adrswarm.micro.compiled` (their fields are documented there) and what the driver reads.
 
-    Per species: ``motion_id`` int64 [n_s] (-1 stationary), ``sigma`` float64 [n_s] [length],
-    ``vdt`` float64 [n_s, d] drift per step of a uniform field [length], ``radius`` float64 [n_s]
-    candidate search radius (0: no bimolecular reaction) [length], ``inv_2s2`` float64 [n_s].
-    Per motion: ``mot_uniform`` bool [n_m]; postfix programs ``ops``/``args`` int64 [n_m, d, L],
-    ``consts`` float64 [n_m, d, C], ``lengths`` int64 [n_m, d].
-    Unimolecular CSR by reactant species: ``uni_start`` [n_s + 1], ``uni_reac``, ``uni_p`` (the
-    step probability of each reaction, ``(1 - exp(-K dt)) k_r / K``).
-    Bimolecular CSR by ``robot * n_s + stationary`` species: ``pair_start`` [n_s^2 + 1],
-    ``pair_reac``, ``pair_coef`` (``k m dt / V_e`` for the policy, ``k m dt (2 pi sigma^2)^(-d/2)``
-    for the shortcut, to be multiplied by ``exp(-r^2 / (2 sigma^2))``); ``coef_max`` float64
-    [n_s], the most one candidate can add to a robot species' step probability.
-    Outcomes per reaction: ``new_mobile``, ``new_static`` int64 [n_r] (-1: consumed) and created
-    products in CSR ``created_start`` [n_r + 1], ``created``; ``static_of`` int64 [n_r] the
-    stationary reactant (-1 if none) and ``k`` float64 [n_r] the rate constants.
-    Rates that depend on position and time: ``rates`` (their programs; ``k`` holds their
-    largest values), ``uni_var`` bool [n_s] (the species' switch probabilities are computed per
-    element and step; its ``uni_p`` entries are unused), ``pair_var`` bool [n_s] (the robot
-    species' ``pair_coef`` entries are per unit k; ``coef_max`` holds the bound from the
-    largest k, checked like a constant k).
+    ``motion``, ``fields`` (None: every velocity uniform), ``reactions`` (encounters with
+    stationary elements), ``uni``, ``rates`` (None: every k constant), ``outcome``, ``box``;
+    ``pairs`` the robot-robot reactions (None: none). ``mobile`` bool [n_s]; ``any_periodic``,
+    ``static_unimolecular`` (stationary elements switch spontaneously); ``max_radius``
+    [length] the largest search radius for stationary partners; ``captured`` the shortcut's
+    Gaussian mass within its radius (1 for the policy); ``r_e`` the policy's sensing radii.
     """
 
     dim: int
@@ -72,48 +63,37 @@ class Plan:
     mass: float
     shortcut: bool
     mobile: np.ndarray
-    motion_id: np.ndarray
-    sigma: np.ndarray
-    vdt: np.ndarray
-    radius: np.ndarray
-    inv_2s2: np.ndarray
-    mot_uniform: np.ndarray
-    ops: np.ndarray
-    args: np.ndarray
-    consts: np.ndarray
-    lengths: np.ndarray
-    stack_size: int
-    uni_start: np.ndarray
-    uni_reac: np.ndarray
-    uni_p: np.ndarray
-    pair_start: np.ndarray
-    pair_reac: np.ndarray
-    pair_coef: np.ndarray
-    coef_max: np.ndarray
-    new_mobile: np.ndarray
-    new_static: np.ndarray
-    new_partner: np.ndarray
-    created_start: np.ndarray
-    created: np.ndarray
-    static_of: np.ndarray
-    k: np.ndarray
-    rates: RatePrograms
-    uni_var: np.ndarray
-    pair_var: np.ndarray
-    lower: np.ndarray
-    upper: np.ndarray
-    kind_lo: np.ndarray
-    kind_hi: np.ndarray
+    motion: Motion
+    fields: Fields | None
+    reactions: Candidates
+    uni: Switches
+    rates: Rates | None
+    outcome: Outcomes
+    box: Box
     any_periodic: bool
     static_unimolecular: bool
     max_radius: float
     captured: float
     r_e: tuple[float, ...]
-    pairs: PairPlan | None = None  # robot-robot reactions (adrswarm.micro.interactions), None: none
+    pairs: PairPlan | None = None
 
     @property
     def n_species(self) -> int:
         return len(self.mobile)
+
+
+def output_step_problems(times: np.ndarray, dt: float) -> list[str]:
+    """The output times [time] that are not a whole number of steps dt: the micro model records
+    its state at step boundaries, so such a time would be labelled with a state it never had."""
+    steps = np.asarray(times, dtype=np.float64) / dt
+    off = np.abs(steps - np.rint(steps)) > 1e-6 * np.maximum(1.0, np.abs(steps))
+    if not off.any():
+        return []
+    t = float(np.asarray(times)[np.argmax(off)])
+    below, above = math.floor(t / dt) * dt, math.ceil(t / dt) * dt
+    return [f"time: output time {t:.10g} is not a multiple of time.dt = {dt:g} ({int(off.sum())} such output "
+            f"time(s)); the micro model records at step boundaries: use {below:.10g} or {above:.10g}, or output "
+            "times (output_every, t_end) that are whole numbers of steps"]
 
 
 def _outcome(reactant: int, products: list[int], mobile: np.ndarray) -> tuple[int, list[int]]:
@@ -137,6 +117,7 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
     problems: list[str] = []
     if n_s > MAX_SPECIES:
         problems.append(f"the micro model supports at most {MAX_SPECIES} species, got {n_s}")
+    problems += output_step_problems(scenario.output_times(), dt)
 
     motion_names = list(scenario.motions)
     motion_id = np.full(n_s, -1, dtype=np.int64)
@@ -152,20 +133,16 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
         if motion.field.is_uniform:
             vdt[s] = motion.field.vector * dt
     n_m = max(1, len(motion_names))
-    programs = [scenario.motions[n].field.compile() for n in motion_names]
-    n_ops = max([p.ops.shape[1] for p in programs] + [1])
-    n_consts = max([p.consts.shape[1] for p in programs] + [1])
-    ops = np.zeros((n_m, d, n_ops), dtype=np.int64)
-    args = np.zeros((n_m, d, n_ops), dtype=np.int64)
-    consts = np.zeros((n_m, d, n_consts))
-    lengths = np.zeros((n_m, d), dtype=np.int64)
     mot_uniform = np.ones(n_m, dtype=np.bool_)
-    for i, p in enumerate(programs):
-        ops[i, :, : p.ops.shape[1]] = p.ops
-        args[i, :, : p.args.shape[1]] = p.args
-        consts[i, :, : p.consts.shape[1]] = p.consts
-        lengths[i] = p.lengths
-        mot_uniform[i] = p.uniform
+    for i, name in enumerate(motion_names):
+        mot_uniform[i] = scenario.motions[name].field.is_uniform
+    n_fields = int(np.sum(~mot_uniform))
+    fields = None
+    if n_fields:
+        # Motion m of the plan is the scenario's m-th motion (motion_id indexes them so).
+        program = block_program([motion.field for motion in scenario.motions.values()])
+        fields = Fields(code=program.code, start=program.start, consts=program.consts, reads=program.reads,
+                        rows=int(program.n_rows), n_fields=n_fields)
 
     uni: list[list[int]] = [[] for _ in range(n_s)]
     pairs: dict[tuple[int, int], list[int]] = {}
@@ -219,17 +196,14 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
 
     var = net.variable  # k of these depends on position or time; net.k holds the largest values
     uni_var = np.array([any(var[r] for r in uni[s]) for s in range(n_s)], dtype=np.bool_)
-    pair_var = np.zeros(n_s, dtype=np.bool_)
+    enc_var = np.zeros(n_s, dtype=np.bool_)
     for (a, _b), rs in pairs.items():
-        pair_var[a] |= any(var[r] for r in rs)
+        enc_var[a] |= any(var[r] for r in rs)
     uni_start = np.zeros(n_s + 1, dtype=np.int64)
     uni_reac, uni_p = [], []
     for s in range(n_s):
-        ks = np.array([net.k[r] for r in uni[s]])
-        total = float(ks.sum()) if len(ks) else 0.0
-        for r, k in zip(uni[s], ks):
-            uni_reac.append(r)
-            uni_p.append(-math.expm1(-total * dt) * k / total if total > 0 else 0.0)
+        uni_reac += uni[s]
+        uni_p += list(switch_probabilities([net.k[r] for r in uni[s]], dt))
         uni_start[s + 1] = len(uni_reac)
 
     shortcut = options.encounter == "shortcut"
@@ -238,41 +212,20 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
     per_k = np.zeros(n_r)  # coef per unit k
     r_e_used = []
     for (a, _b), rs in sorted(pairs.items()):
-        if shortcut:
-            if sigma[a] <= 0:
-                problems.append(
-                    f"species {names[a]!r} has D = 0, so the shortcut's radius r_sim * sigma is 0 for "
-                    f"reactions[{rs[0]}]: give its motion D > 0, or use encounter='policy' with r_e > 0"
-                )
-                continue
-            radius[a] = options.r_sim * sigma[a]
-            norm = (2.0 * math.pi * sigma[a] ** 2) ** (-d / 2)
-        else:
-            r_e = options.r_e if options.r_e is not None else sigma[a]
-            if r_e <= 0:
-                problems.append(
-                    f"species {names[a]!r} has D = 0, so the default sensing radius r_e = sigma is 0 for "
-                    f"reactions[{rs[0]}]: set the option r_e > 0 [length]"
-                )
-                continue
-            radius[a] = r_e
-            norm = 1.0 / ball_volume(r_e, d)
-            r_e_used.append(r_e)
+        rule = encounter_rule(shortcut, d, float(sigma[a]), r_e=options.r_e, r_sim=options.r_sim)
+        if rule.radius <= 0:
+            problems.append(zero_radius_problem(scenario, rs[0], names[a], shortcut))
+            continue
+        radius[a] = rule.radius
+        if not shortcut:
+            r_e_used.append(rule.radius)
         for r in rs:
-            per_k[r] = m * dt * norm
-            coef[r] = net.k[r] * per_k[r]
+            per_k[r] = rule.probability(1.0, m, dt)
+            coef[r] = rule.probability(net.k[r], m, dt)
             if coef[r] > 1.0:
                 problems.append(coarse_step_problem(scenario, r, coef[r], shortcut, variable=bool(var[r])))
-    pair_start = np.zeros(n_s * n_s + 1, dtype=np.int64)
-    pair_reac = []
-    for key in range(n_s * n_s):
-        pair_reac.extend(pairs.get((key // n_s, key % n_s), []))
-        pair_start[key + 1] = len(pair_reac)
-    pair_reac = np.array(pair_reac, dtype=np.int64)
-    # Largest probability one candidate can add for a robot of each species (all its reactions).
-    coef_max = np.zeros(n_s)
-    for (a, _b), rs in pairs.items():
-        coef_max[a] = max(coef_max[a], float(sum(coef[r] for r in rs)))
+    enc_start, enc_reac = species_pair_csr(pairs, n_s)
+    coef_max = largest_per_partner(pairs, coef, n_s)
     # a variable rate's coefficient per unit k: the kernel multiplies by k where the robot is
     unit = np.where(var, per_k, coef)
 
@@ -292,46 +245,37 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
     bounds = scenario.domain.boundaries()
     kind_lo = boundary_codes([lo for lo, _ in bounds])
     kind_hi = boundary_codes([hi for _, hi in bounds])
-    with np.errstate(divide="ignore"):
-        inv_2s2 = np.where(sigma > 0, 1.0 / (2.0 * sigma**2), 0.0)
+    ab_actor = np.repeat(np.arange(n_s), n_s)
+    g = np.zeros(n_s)
+    if shortcut:
+        with np.errstate(divide="ignore"):
+            g = np.where(sigma > 0, 1.0 / (2.0 * sigma**2), 0.0)
+    programs = rate_programs(net)
+    rates = None
+    if programs.any_var:
+        rates = Rates(uni_var=uni_var, enc_var=enc_var, k=programs.k, var=programs.var, ops=programs.ops,
+                      args=programs.args, consts=programs.consts, lengths=programs.lengths, stack=programs.stack)
     return Plan(
         dim=d,
         dt=dt,
         mass=m,
         shortcut=shortcut,
         mobile=mobile,
-        motion_id=motion_id,
-        sigma=sigma,
-        vdt=vdt,
-        radius=radius,
-        inv_2s2=inv_2s2,
-        mot_uniform=mot_uniform,
-        ops=ops,
-        args=args,
-        consts=consts,
-        lengths=lengths,
-        stack_size=int(n_ops) + 1,
-        uni_start=uni_start,
-        uni_reac=np.array(uni_reac, dtype=np.int64),
-        uni_p=np.array(uni_p, dtype=np.float64),
-        pair_start=pair_start,
-        pair_reac=pair_reac,
-        pair_coef=unit[pair_reac] if len(pair_reac) else np.zeros(0),
-        coef_max=coef_max,
-        new_mobile=new_mobile,
-        new_static=new_static,
-        new_partner=new_partner,
-        created_start=created_start,
-        created=np.array(flat_created, dtype=np.int64),
-        static_of=np.where(net.order == 2, net.reactants[:, 1], -1).astype(np.int64),
-        k=net.k.astype(np.float64),
-        rates=rate_programs(net),
-        uni_var=uni_var,
-        pair_var=pair_var,
-        lower=np.asarray(scenario.domain.lower, dtype=np.float64),
-        upper=np.asarray(scenario.domain.upper, dtype=np.float64),
-        kind_lo=kind_lo,
-        kind_hi=kind_hi,
+        motion=Motion(motion_id=motion_id, sigma=sigma, vdt=vdt, mot_uniform=mot_uniform, dt=float(dt)),
+        fields=fields,
+        reactions=Candidates(start=enc_start, reac=enc_reac, coef=unit[enc_reac] if len(enc_reac) else np.zeros(0),
+                             r2=radius[ab_actor] * radius[ab_actor], g=g[ab_actor], radius=radius, coef_max=coef_max),
+        uni=Switches(uni_start=uni_start, uni_reac=np.array(uni_reac, dtype=np.int64),
+                     uni_p=np.array(uni_p, dtype=np.float64)),
+        rates=rates,
+        outcome=Outcomes(
+            new_mobile=new_mobile, new_static=new_static, new_partner=new_partner, created_start=created_start,
+            created=np.array(flat_created, dtype=np.int64),
+            static_of=np.where(net.order == 2, net.reactants[:, 1], -1).astype(np.int64),
+            k=net.k.astype(np.float64), dt=float(dt),
+        ),
+        box=Box(lower=np.asarray(scenario.domain.lower, dtype=np.float64),
+                upper=np.asarray(scenario.domain.upper, dtype=np.float64), kind_lo=kind_lo, kind_hi=kind_hi),
         any_periodic=bool(np.any(kind_lo == PERIODIC)),
         static_unimolecular=any(uni[s] for s in range(n_s) if not mobile[s]),
         max_radius=float(radius.max()) if n_s else 0.0,

@@ -7,9 +7,9 @@ grid at the output times (2.2). The same seed gives bit-identical Results whatev
 threads (counter-based random numbers, a fixed conflict rule: see :mod:`adrswarm.micro.compiled`).
 
 Long runs: a progress bar, checkpoints every ``checkpoint_every`` steps to ``checkpoint`` (npz),
-``resume=True`` to continue from it to the same Result as an uninterrupted run, and Ctrl-C, which
-stops at the next step boundary, writes the checkpoint (if one is configured) and raises
-:class:`RunInterrupted` carrying the Result of the outputs written so far.
+``resume=True`` to continue from it to the same Result as an uninterrupted run, and Ctrl-C or
+SIGTERM, which stop at the next step boundary, write the checkpoint (if one is configured) and
+raise :class:`RunInterrupted` carrying the Result of the outputs written so far.
 """
 
 from __future__ import annotations
@@ -22,7 +22,6 @@ import threading
 import time as _time
 import warnings
 from pathlib import Path
-from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -44,13 +43,12 @@ from adrswarm.micro.state import (
     save_checkpoint,
     verify_checkpoint,
 )
-from adrswarm.motion import block_program
 from adrswarm.options.micro import MicroOptions
 from adrswarm.progress import progress_bar
 from adrswarm.result import left_variable, make_result
 from adrswarm.scenario import ScenarioError
 
-__all__ = ["check", "run", "Simulation", "RunInterrupted", "CONFLICT_RULE", "KernelArguments", "kernel_arguments"]
+__all__ = ["check", "run", "Simulation", "RunInterrupted", "CONFLICT_RULE"]
 
 CONFLICT_RULE = (
     "robots' choices are applied in increasing robot index; a robot whose chosen stationary element "
@@ -63,7 +61,7 @@ _PARALLEL_FROM = 20_000  # fewer robots run serially: waking threads every step 
 
 
 class RunInterrupted(KeyboardInterrupt):
-    """Ctrl-C during a micro run; ``result`` holds the outputs written so far (a valid Result)."""
+    """Ctrl-C or SIGTERM during a micro run; ``result`` holds the outputs written so far (a valid Result)."""
 
     def __init__(self, result: xr.Dataset, checkpoint: str | None):
         super().__init__("micro run interrupted" + (f"; checkpoint written to {checkpoint}" if checkpoint else ""))
@@ -71,75 +69,29 @@ class RunInterrupted(KeyboardInterrupt):
         self.checkpoint = checkpoint
 
 
+#: The signals that stop a run at the next step boundary with its partial Result and checkpoint:
+#: Ctrl-C, and what a batch scheduler or ``docker stop`` sends.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
 class _Interrupt:
-    """Turns SIGINT into a flag checked between kernel calls (main thread only)."""
+    """Turns :data:`STOP_SIGNALS` into a flag checked between kernel calls (main thread only)."""
 
     def __init__(self):
         self.hit = False
-        self._old = None
+        self._old = {}
 
     def __enter__(self):
         if threading.current_thread() is threading.main_thread():
-            self._old = signal.signal(signal.SIGINT, self._handle)
+            self._old = {sig: signal.signal(sig, self._handle) for sig in STOP_SIGNALS}
         return self
 
     def _handle(self, signum, frame):
         self.hit = True
 
     def __exit__(self, *exc):
-        if self._old is not None:
-            signal.signal(signal.SIGINT, self._old)
-
-
-class KernelArguments(NamedTuple):
-    """The plan's arrays grouped as :func:`adrswarm.micro.compiled.advance` reads them
-    (``fields`` and ``rates`` None when the scenario has no such feature)."""
-
-    motion: K.Motion
-    fields: K.Fields | None
-    reactions: K.Candidates
-    uni: K.Switches
-    rates: K.Rates | None
-    outcome: K.Outcomes
-    box: K.Box
-    grid: K.OutputGrid
-
-
-def kernel_arguments(plan: Plan, scenario) -> KernelArguments:
-    """The named kernel tuples of a plan (built once per run)."""
-    # Motion m of the plan is the scenario's m-th motion (plan.motion_id indexes them so).
-    fields = [motion.field for motion in scenario.motions.values()]
-    velocities = block_program(fields)
-    n_fields = int(np.sum(~plan.mot_uniform))
-    n_s = plan.n_species
-    ab_actor = np.repeat(np.arange(n_s), n_s)
-    rates = plan.rates
-    return KernelArguments(
-        motion=K.Motion(motion_id=plan.motion_id, sigma=plan.sigma, vdt=plan.vdt, mot_uniform=plan.mot_uniform,
-                        dt=float(plan.dt)),
-        fields=None if n_fields == 0 else K.Fields(
-            code=velocities.code, start=velocities.start, consts=velocities.consts, reads=velocities.reads,
-            rows=int(velocities.n_rows), n_fields=n_fields,
-        ),
-        reactions=K.Candidates(
-            start=plan.pair_start, reac=plan.pair_reac, coef=plan.pair_coef,
-            r2=plan.radius[ab_actor] * plan.radius[ab_actor],
-            g=plan.inv_2s2[ab_actor] if plan.shortcut else np.zeros(n_s * n_s), radius=plan.radius,
-            coef_max=plan.coef_max,
-        ),
-        uni=K.Switches(uni_start=plan.uni_start, uni_reac=plan.uni_reac, uni_p=plan.uni_p),
-        rates=None if not rates.any_var else K.Rates(
-            uni_var=plan.uni_var, enc_var=plan.pair_var, k=rates.k, var=rates.var, ops=rates.ops, args=rates.args,
-            consts=rates.consts, lengths=rates.lengths, stack=rates.stack,
-        ),
-        outcome=K.Outcomes(
-            new_mobile=plan.new_mobile, new_static=plan.new_static, new_partner=plan.new_partner,
-            created_start=plan.created_start, created=plan.created, static_of=plan.static_of, k=plan.k,
-            dt=float(plan.dt),
-        ),
-        box=K.Box(lower=plan.lower, upper=plan.upper, kind_lo=plan.kind_lo, kind_hi=plan.kind_hi),
-        grid=grid_arrays(scenario.grid),
-    )
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
 
 
 def _probability_error(scenario, plan: Plan, state: MicroState, err, err_value) -> ScenarioError:
@@ -168,7 +120,7 @@ class Simulation:
         self.state = initial_state(scenario, self.plan, self.seed, stationary) if state is None else state
         self.key = seed_key(self.seed)
         self.cells = build_cells(self.state, self.plan)
-        self.tuples = kernel_arguments(self.plan, scenario)
+        self.grid = grid_arrays(scenario.grid)
         self.errors = K.Errors(code=np.zeros(3, dtype=np.int64), value=np.zeros(1))
         n = len(self.state.pos)
         self.pairs = None if self.plan.pairs is None else interactions.pair_arguments(self.plan.pairs, self.plan, n)
@@ -176,7 +128,7 @@ class Simulation:
 
     def advance(self, n_steps: int) -> None:
         """Run ``n_steps`` steps from ``state.step``; raises ScenarioError on a probability > 1."""
-        st, plan, a = self.state, self.plan, self.tuples
+        st, plan = self.state, self.plan
         settings = K.Settings(
             any_periodic=plan.any_periodic, static_unimolecular=plan.static_unimolecular, shortcut=plan.shortcut,
             chunk=self.options.chunk, parallel=self.parallel,
@@ -189,8 +141,8 @@ class Simulation:
                 st.step, int(n_steps), self.key,
                 K.Robots(pos=st.pos, spc=st.spc, status=st.status, choice=st.choice, target=st.target),
                 K.Stationary(sspc=st.sspc, spos=st.spos),
-                a.motion, a.fields, a.reactions, a.uni, a.rates, a.outcome, self.cells, a.box, a.grid, st.created,
-                settings, self.errors, *(self.pairs or (None, None)),
+                plan.motion, plan.fields, plan.reactions, plan.uni, plan.rates, plan.outcome, self.cells, plan.box,
+                self.grid, st.created, settings, self.errors, *(self.pairs or (None, None)),
             )
             st.conflicts += K.advance(*arguments)
         if self.errors.code[0] != 0:
@@ -203,7 +155,7 @@ class Simulation:
         st = self.state
         counts = np.zeros((self.plan.n_species, self.scenario.grid.n_cells), dtype=np.int64)
         left = np.zeros(self.plan.n_species, dtype=np.int64)
-        K.bin_elements(st.pos, st.spc, st.status, st.sspc, st.spos, self.tuples.grid, counts, left)
+        K.bin_elements(st.pos, st.spc, st.status, st.sspc, st.spos, self.grid, counts, left)
         return counts + st.created, left
 
 

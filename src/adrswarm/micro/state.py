@@ -180,13 +180,13 @@ def build_cells(state: MicroState, plan) -> StationaryCells:
             nb_start=np.zeros(2, dtype=np.int64),
             nb_list=np.zeros(0, dtype=np.int32),
         )
-    volume = float(np.prod(plan.upper - plan.lower))
+    volume = float(np.prod(plan.box.upper - plan.box.lower))
     # 1e-6 wider than the radius: the robot kernel finds its cell with a product by 1 / size,
     # a few ulps from the division used here, and the slack keeps every reactant within the
     # radius inside the robot's 3^d neighbourhood (cell coordinates stay below 2^22 so an
     # ulp is < 1e-9 of a cell).
     size = max(plan.max_radius * (1.0 + 1e-6), (volume / MAX_LIST_CELLS) ** (1.0 / d))
-    cl = CellList(state.spos, size, lower=plan.lower, upper=plan.upper)
+    cl = CellList(state.spos, size, lower=plan.box.lower, upper=plan.box.upper)
     nb_start, nb_list = stencil_lists(cl.starts, cl.order, cl.shape)
     return StationaryCells(
         spos=cl.points, lower=cl.lower, cell_size=cl.cell_size, shape=cl.shape, nb_start=nb_start, nb_list=nb_list

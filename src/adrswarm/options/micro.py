@@ -8,10 +8,12 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from adrswarm.options.types import Real, Whole
 
-__all__ = ["MicroOptions", "MAX_TRACK"]
+__all__ = ["MicroOptions", "MAX_TRACK", "MIN_R_SIM"]
 
 #: Most robots a run may track (``track``): the tracks take 8 d + 1 bytes per robot and output.
 MAX_TRACK = 10_000
+#: The smallest shortcut truncation radius [units of sigma] (one standard deviation).
+MIN_R_SIM = 1.0
 
 
 class MicroOptions(BaseModel):
@@ -21,7 +23,8 @@ class MicroOptions(BaseModel):
         "shortcut" (the paper's simulation shortcut with truncation radius r_sim).
     r_sim : float [units of sigma], truncation radius of the shortcut's Gaussian. The default 3
         keeps 98.9 % of the Gaussian in 2-D; the paper's 2 keeps only 1 - exp(-2) = 86.5 %, so
-        the shortcut then under-reacts by that factor against the macro model.
+        the shortcut then under-reacts by that factor against the macro model. At least
+        :data:`MIN_R_SIM`: a smaller radius cannot resolve the Gaussian (at 1 it keeps 39 %).
     r_e : float or None [length], sensing radius of the policy; None means each robot species'
         own sigma = sqrt(2 D dt).
     threads : int or None, numba threads; None uses all cores. Results do not depend on it.
@@ -34,7 +37,7 @@ class MicroOptions(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     encounter: Literal["policy", "shortcut"] = "shortcut"
-    r_sim: Real = Field(3.0, gt=0)
+    r_sim: Real = Field(3.0, ge=MIN_R_SIM)
     r_e: Real | None = Field(None, gt=0)
     threads: Whole | None = Field(None, ge=1)
     chunk: Whole = Field(4096, ge=1)
