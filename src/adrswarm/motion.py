@@ -45,8 +45,10 @@ class VelocityField:
     components: tuple[Expression, ...]
 
     @classmethod
-    def from_spec(cls, spec) -> VelocityField:
-        return cls(tuple(Expression.parse(c) for c in spec))
+    def from_spec(cls, spec, tables=None) -> VelocityField:
+        """One component per axis: numbers or expression texts, which may read ``tables``
+        (name -> :class:`~adrswarm.tables.Table`)."""
+        return cls(tuple(Expression.parse(c, tables) for c in spec))
 
     @property
     def dim(self) -> int:
@@ -65,6 +67,10 @@ class VelocityField:
     def is_time_dependent(self) -> bool:
         return any("t" in c.variables() for c in self.components)
 
+    def tables(self) -> dict:
+        """The tables (:class:`~adrswarm.tables.Table`) the components read, by name."""
+        return {name: t for c in self.components for name, t in c.tables().items()}
+
     @property
     def vector(self) -> np.ndarray:
         """The constant velocity [d] of a uniform field."""
@@ -81,21 +87,6 @@ class VelocityField:
     def divergence(self, points: np.ndarray, t: float = 0.0) -> np.ndarray:
         """div v at points [n, d], shape [n] [1/time]."""
         return self.divergence_expression()(points, t)
-
-    def check_finite(self, lower, upper, t_end: float, where: str, *, divergence: bool = False,
-                     per_axis: int = 9, n_times: int = 5) -> list[str]:
-        """Problems where the field is not finite in the box ``lower``, ``upper`` [d] [length]
-        during [0, t_end] [time]: one message per component at its first bad probe point
-        (see :meth:`Expression.check_finite` for the probes), named ``f"{where}[{a}]"``; with
-        ``divergence``, also the divergence (which the macro model uses), ``f"{where} divergence"``."""
-        probes = {"per_axis": per_axis, "n_times": n_times}
-        problems = []
-        for a, c in enumerate(self.components):
-            problems += c.check_finite(lower, upper, t_end, f"{where}[{a}]", **probes)
-        if divergence and not problems:
-            problems += self.divergence_expression().check_finite(lower, upper, t_end, f"{where} divergence",
-                                                                  **probes)
-        return problems
 
     @property
     def is_divergence_free(self) -> bool:
