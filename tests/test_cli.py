@@ -46,6 +46,20 @@ def test_info_and_help():
         assert name in res.output
 
 
+def test_a_leftover_record_alone_does_not_block_a_run_and_the_hint_is_a_flag(tmp_path):
+    out = tmp_path / "r.nc"
+    args = ["run", "pollination", "-m", "wellmixed", "-p", "t_end=0.2", "--out", str(out)]
+    assert CliRunner().invoke(main, [*args[:-2], "-p", "k=3", "--out", str(out)]).exit_code == 0
+    out.unlink()  # the Result is deleted, its record OUT.json is left: it must not block the next run
+    res = CliRunner().invoke(main, args)
+    assert res.exit_code == 0, res.output
+    assert "k=3" not in (tmp_path / "r.nc.json").read_text()  # the new run's record
+    assert json.loads((tmp_path / "r.nc.json").read_text())["model"] == "wellmixed"
+    again = CliRunner().invoke(main, args)  # now the Result is there: refused, with the flag to pass
+    assert again.exit_code == 1 and "pass --overwrite to replace it" in again.stderr
+    assert "overwrite=True" not in again.output
+
+
 def test_a_policy_for_another_scenario_is_refused_unless_forced(tmp_path):
     policy = tmp_path / "policy.json"
     assert CliRunner().invoke(main, ["policy", "pollination", "--out", str(policy), "-p", "k=4"]).exit_code == 0

@@ -49,6 +49,9 @@ def files(tmp_path_factory):
     fast = json.loads(json.dumps(good))
     fast["tasks"][0]["velocity"] = [1e6, 0.0]
     (d / "fast.json").write_text(json.dumps(fast))
+    nan_speed = json.loads(json.dumps(good))
+    nan_speed["tasks"][0]["velocity"] = [float("nan"), 0.0]
+    (d / "nanv.json").write_text(json.dumps(nan_speed))
     # a Result whose run broke: no finite value anywhere
     broken = xr.load_dataset(d / "a.nc")
     broken["concentration"][:] = np.nan
@@ -87,6 +90,12 @@ CASES = [
     ("policy-list", [*WM, "--policy", "{d}/list.json", "-o", "{o}/r.nc"], 1, "JSON object"),
     ("policy-dt0", [*WM, "--policy", "{d}/dt0.json", "-o", "{o}/r.nc"], 1, "dt"),
     ("policy-too-fast", [*WM, "--policy", "{d}/fast.json", "-o", "{o}/r.nc"], 1, "max_flight_speed"),
+    # the field as the user wrote it, not pydantic's union branches (velocity[0].float, .str)
+    ("policy-nan-velocity", [*WM, "--policy", "{d}/nanv.json", "-o", "{o}/r.nc"], 1,
+     "nanv.json: tasks[0].velocity[0] must be a finite number, got nan"),
+    # a problem that 16 reactions (and 4 tasks) share is one line each, not 16 and 4
+    ("policy-repeated", ["policy", "pollination", "--r-e", "0.001", "-o", "{o}/p.json"], 1,
+     "2 problems with the policy: reactions[0] (B0 + U1 -> B1 + U1) and 15 more (reactions 1-15): decision"),
     ("policy-nan-speed", ["policy", "pollination", "--max-flight-speed", "nan", "-o", "{o}/p.json"], 2, "finite"),
     ("policy-out-under-file", ["policy", "pollination", "-o", "{d}/regular/p.json"], 1, "not a directory"),
     ("run-out-proc", [*WM, "-o", "/proc/x.nc"], 1, "/proc"),

@@ -93,7 +93,9 @@ def test_d_act_is_d_minus_inherent_noise_and_negative_is_refused():
     with pytest.raises(PolicyError) as exc:
         from_scenario(sc, constraints=RobotConstraints(D_inh=0.05))
     assert "D_act = D - D_inh would be negative" in str(exc.value)
-    assert len(exc.value.problems) == 4  # one per robot task
+    # the four robot tasks share the problem word for word: one line names them all
+    assert exc.value.problems[0].startswith("task B0 and 3 more (B1, B2, B3): D = 0.04303")
+    assert len(exc.value.problems) == 1
 
 
 def test_every_violation_is_reported_with_its_reason():
@@ -102,8 +104,9 @@ def test_every_violation_is_reported_with_its_reason():
     problems = policy_problems(sc, limits)
     speed = [p for p in problems if "exceeds max_flight_speed" in p]
     radius = [p for p in problems if "above the sensor's r_e_max" in p]
-    assert len(speed) == 4 and "17.2" in speed[0]
-    assert len(radius) == 16
+    # one line each, naming every task (4) and every encounter (16) it concerns
+    assert len(speed) == 1 and "17.2" in speed[0] and speed[0].startswith("task B0 and 3 more (B1, B2, B3): ")
+    assert len(radius) == 1 and "and 15 more (reactions 1-15)" in radius[0]
     with pytest.raises(PolicyError) as exc:
         from_scenario(sc, constraints=limits)
     assert exc.value.problems == problems
@@ -125,7 +128,8 @@ def test_crowded_canopies_are_refused_when_a_step_could_exceed_probability_one()
     # steps: 268 refused steps at most (the micro model does refuse such a run).
     sc = scenarios.pollination(n_robots=1000, flowers_per_plant=1000)
     problems = policy_problems(sc)
-    assert len(problems) == 4 and "2 partners (P1, P2, U1, U2) within r_e = 0.0082" in problems[0]
+    assert len(problems) == 1 and "2 partners (P1, P2, U1, U2) within r_e = 0.0082" in problems[0]
+    assert problems[0].startswith("task B0 and 3 more (B1, B2, B3): ")
     assert "up to 268 steps of the run would be refused" in problems[0]
     assert policy_problems(sc, r_e=2 * 0.0082) == []  # c_d dt = 0.142: 8 flowers needed, never seen
 
@@ -174,11 +178,12 @@ def _put(path, value):
 @pytest.mark.parametrize(
     "change, message",
     [
-        (_put(["dt"], 0), "dt: input should be greater than 0, got 0"),
-        (_put(["dt"], float("nan")), "dt: input should be a finite number"),
-        (_put(["tasks", 0, "D"], -1.0), "tasks[0].D: input should be greater than or equal to 0"),
-        (_put(["encounters", 0, "r_e"], float("inf")), "encounters[0].r_e: input should be a finite number"),
-        (_put(["switches"], "none"), "switches: input should be a valid list"),
+        # the scenario's one message format (adrswarm.scenario.format_validation_error)
+        (_put(["dt"], 0), "dt must be > 0, got 0"),
+        (_put(["dt"], float("nan")), "dt must be a finite number, got nan"),
+        (_put(["tasks", 0, "D"], -1.0), "tasks[0].D must be >= 0, got -1.0"),
+        (_put(["encounters", 0, "r_e"], float("inf")), "encounters[0].r_e must be a finite number, got inf"),
+        (_put(["switches"], "none"), "switches must be a list, got 'none'"),
         (lambda data: data.pop("mass"), "mass is required"),
     ],
     ids=["dt-zero", "dt-nan", "D-negative", "r_e-inf", "switches-type", "mass-missing"],

@@ -132,6 +132,20 @@ def test_a_rate_in_quotes_is_an_expression_with_the_same_value():
     assert quoted.network.k_expr == plain.network.k_expr
 
 
+def test_a_problem_shared_by_several_items_is_one_line():
+    from adrswarm.scenario.messages import fold_repeats
+
+    lines = [f"reactions[{i}] (A{i} -> B): k is too large" for i in (0, 1, 2, 4)]
+    lines += ["reactions[3] (A3 -> B): k must be >= 0", "task B0: too fast", "task B1: too fast", "other"]
+    assert fold_repeats(lines) == [
+        "reactions[0] (A0 -> B) and 3 more (reactions 1-2, 4): k is too large",
+        "reactions[3] (A3 -> B): k must be >= 0",
+        "task B0 and 1 more (B1): too fast",
+        "other",
+    ]
+    assert ScenarioError(lines).problems == fold_repeats(lines)
+
+
 def test_validate_lists_every_problem(tmp_path):
     data = mutate("reactions[0].k", -1.0)
     data["time"]["dt"] = -0.1

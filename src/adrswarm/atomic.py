@@ -63,11 +63,13 @@ def write_bytes(path: str | os.PathLike, data: bytes) -> None:
         tmp.write_bytes(data)
 
 
-def check_writable(path: str | os.PathLike, *, overwrite: bool = True, what: str = "output") -> Path:
+def check_writable(path: str | os.PathLike, *, overwrite: bool = True, what: str = "output",
+                   hint: str = "overwrite=True") -> Path:
     """Refuse, before any work, an output path that could not be written at the end.
 
     Checks that the parent is an existing, writable directory, that ``path`` is not a directory,
-    and (unless ``overwrite``) that it does not exist yet. Raises :class:`OutputPathError`.
+    and (unless ``overwrite``) that it does not exist yet. Raises :class:`OutputPathError`;
+    ``hint`` is how the caller's user asks to replace a file (the command line: ``--overwrite``).
     Creates nothing.
     """
     target = Path(path)
@@ -75,7 +77,7 @@ def check_writable(path: str | os.PathLike, *, overwrite: bool = True, what: str
     if target.is_dir():
         raise OutputPathError(f"{what} path {str(target)!r} is a directory; give a file name")
     if target.exists() and not overwrite:
-        raise OutputPathError(f"{what} path {str(target)!r} exists; pass --overwrite (or overwrite=True) to replace it")
+        raise OutputPathError(f"{what} path {str(target)!r} exists; pass {hint} to replace it")
     if not parent.exists():
         raise OutputPathError(f"{what} path {str(target)!r}: directory {str(parent)!r} does not exist")
     if not parent.is_dir():

@@ -40,7 +40,8 @@ from adrswarm.info import Summarised
 from adrswarm.network import Reaction
 from adrswarm.numerics import ball_volume, min_sensing_radius
 from adrswarm.probe import max_speed
-from adrswarm.scenario import Scenario, ScenarioError
+from adrswarm.scenario import Scenario, ScenarioError, format_validation_error
+from adrswarm.scenario.messages import fold_repeats
 
 __all__ = [
     "RobotConstraints",
@@ -68,7 +69,7 @@ class PolicyError(ValueError):
     """A policy that cannot be realised; ``problems`` lists every reason, one per line."""
 
     def __init__(self, problems: list[str]):
-        self.problems = list(problems)
+        self.problems = fold_repeats(problems)
         n = len(self.problems)
         super().__init__(f"{n} problem{'s' if n != 1 else ''} with the policy:\n  " + "\n  ".join(self.problems))
 
@@ -101,7 +102,7 @@ class RobotConstraints(_Model):
         try:
             return cls(**{k: table[k] for k in cls.model_fields if k in table})
         except ValidationError as exc:
-            raise PolicyError([f"metadata.{_located(e)}" for e in exc.errors()]) from None
+            raise PolicyError([f"metadata.{p}" for p in format_validation_error(exc)]) from None
 
 
 class TaskPolicy(_Model):
@@ -389,9 +390,11 @@ def _crowding_problems(scenario: Scenario, encounters: list[EncounterPolicy]) ->
 def policy_problems(
     scenario: Scenario, constraints: RobotConstraints | None = None, r_e: float | None = None
 ) -> list[str]:
-    """Every reason the scenario's policy breaks the constraints (empty when it is realisable)."""
+    """Every reason the scenario's policy breaks the constraints (empty when it is realisable),
+    a reason that several tasks or reactions share word for word on one line (as in
+    :class:`PolicyError`)."""
     constraints = RobotConstraints.from_metadata(scenario.metadata) if constraints is None else constraints
-    return _build(scenario, constraints, r_e)[1]
+    return fold_repeats(_build(scenario, constraints, r_e)[1])
 
 
 def from_scenario(scenario: Scenario, constraints: RobotConstraints | None = None, r_e: float | None = None) -> Policy:
@@ -539,13 +542,4 @@ def load_policy(path: str | os.PathLike) -> Policy:
     try:
         return Policy.model_validate(data)
     except ValidationError as exc:
-        raise PolicyError([f"{path}: {_located(e)}" for e in exc.errors()]) from None
-
-
-def _located(error: dict) -> str:
-    """One pydantic error as ``tasks[0].D must be ... , got -1``."""
-    where = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in error["loc"]).lstrip(".") or "policy"
-    if error["type"] == "missing":
-        return f"{where} is required"
-    got = repr(error.get("input"))
-    return f"{where}: {error['msg'][0].lower()}{error['msg'][1:]}, got {got if len(got) <= 60 else got[:57] + '...'}"
+        raise PolicyError([f"{path}: {p}" for p in format_validation_error(exc)]) from None

@@ -43,7 +43,7 @@ def check_outputs(*paths, overwrite: bool) -> None:
 
     for path in paths:
         if path is not None:
-            check_writable(path, overwrite=overwrite)
+            check_writable(path, overwrite=overwrite, hint="--overwrite")
 
 
 def check_folder(path) -> None:

@@ -63,8 +63,10 @@ def run_cmd(scenario, model, out, seed, param, options, overwrite, progress, che
         raise click.UsageError("--checkpoint-every and --resume apply to --model micro only")
     if model != "micro" and track is not None:
         raise click.UsageError("--track applies to --model micro only")
-    # --resume may replace the output of the run it finishes.
-    check_outputs(out, record_path, overwrite=overwrite or resume)
+    # --resume may replace the output of the run it finishes; a record that an earlier run wrote
+    # for a Result since deleted is a leftover, replaced with the new Result's.
+    check_outputs(out, overwrite=overwrite or resume)
+    check_outputs(record_path, overwrite=overwrite or resume or (not out.exists() and _is_record(record_path)))
     if model == "micro":
         check_outputs(checkpoint, overwrite=True)
     sc = scenario_from_arg(scenario, param)
@@ -118,6 +120,15 @@ def run_cmd(scenario, model, out, seed, param, options, overwrite, progress, che
     masses = result["mass"].isel(time=-1)
     summary = ", ".join(f"{s}={float(masses.sel(species=s)):.4g}" for s in result["species"].values)
     say(f"{model} run of {sc.name!r} finished in {wall:.2f} s -> {out}\nfinal masses: {summary}")
+
+
+def _is_record(path: Path) -> bool:
+    """True when ``path`` is a run record as ``run`` writes it (OUT.json), not a file of the user's."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return False
+    return isinstance(data, dict) and {"command", "model", "scenario_hash"} <= data.keys()
 
 
 def _check_policy_scenario(policy, sc, path, force: bool) -> None:

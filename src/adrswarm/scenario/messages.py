@@ -4,16 +4,18 @@ line each (:func:`format_validation_error`), and how numbers and vectors are pri
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 from pydantic import ValidationError
 
 
 class ScenarioError(ValueError):
-    """A scenario that breaks one or more rules; ``problems`` lists each as one line."""
+    """A scenario that breaks one or more rules; ``problems`` lists each as one line (the same
+    problem of several list items folded into one, :func:`fold_repeats`)."""
 
     def __init__(self, problems: list[str], source: str | None = None):
-        self.problems = list(problems)
+        self.problems = fold_repeats(problems)
         self.source = source
         head = f"{source}: " if source else ""
         n = len(self.problems)
@@ -147,3 +149,49 @@ def _dimension_problem(where: str, vector, dim: int) -> str | None:
     if len(vector) != dim:
         return f"{where} must have {dim} component(s) (the domain is {dim}-D), got {len(vector)}"
     return None
+
+
+# "reactions[3] (A + B -> C): rest" or "task B0: rest" -> the field, the item, an optional label, the rest
+_ITEM = re.compile(r"^(?P<field>[A-Za-z_][\w.]*)\[(?P<index>\d+)\](?P<label> \([^()]*\))?(?P<rest>[:;,]? .*)$")
+_NAMED = re.compile(r"^(?P<field>task|motion|species) (?P<index>[A-Za-z_]\w*)(?P<label>)(?P<rest>: .*)$")
+
+
+def _ranges(indices: list[int]) -> str:
+    """``[1, 2, 3, 5]`` as ``"1-3, 5"``."""
+    runs: list[list[int]] = []
+    for i in indices:
+        if runs and i == runs[-1][1] + 1:
+            runs[-1][1] = i
+        else:
+            runs.append([i, i])
+    return ", ".join(f"{a}-{b}" if b > a else f"{a}" for a, b in runs)
+
+
+def fold_repeats(problems: list[str]) -> list[str]:
+    """One line for a problem that several items of a list share word for word after their
+    location: ``reactions[0] (A + U1 -> B): c_d dt > 1`` and the same for ``reactions[1..15]``
+    become ``reactions[0] (A + U1 -> B) and 15 more (reactions 1-15): c_d dt > 1``, and
+    ``task B0: ...`` to ``task B3: ...`` become ``task B0 and 3 more (B1, B2, B3): ...``, at the
+    first one's place; every other line is kept as it is, in order."""
+    groups: dict[tuple[str, str], list[int]] = {}
+    parsed = []
+    for n, line in enumerate(problems):
+        m = _ITEM.match(line) or _NAMED.match(line)
+        parsed.append(m)
+        if m is not None:
+            groups.setdefault((m["field"], m["rest"]), []).append(n)
+    out = []
+    for n, line in enumerate(problems):
+        m = parsed[n]
+        members = groups.get((m["field"], m["rest"])) if m is not None else None
+        if not members or len(members) == 1:
+            out.append(line)
+        elif members[0] == n:
+            others = [parsed[k]["index"] for k in members[1:]]
+            if m.re is _ITEM:
+                head = f"{m['field']}[{m['index']}]{m['label'] or ''}"
+                which = f"{m['field']} {_ranges([int(i) for i in others])}"
+            else:
+                head, which = f"{m['field']} {m['index']}", ", ".join(others)
+            out.append(f"{head} and {len(others)} more ({which}){m['rest']}")
+    return out
