@@ -105,12 +105,14 @@ def test_objectives_on_the_page_are_simulate_plus_the_objective_functions(short)
 def test_violations_too_fast_and_decision_probability_above_one(short):
     assert violations(short) == []
     fast = compute_update(short, controls_for(short), {V: 12.0}, Preview(), time=None)
-    assert len(fast.violations) == 4  # one per task B0..B3, the run is still previewed
+    # one line for the four tasks B0..B3 that share it word for word; the run is still previewed
+    assert len(fast.violations) == 1 and fast.violations[0].startswith("task B0 and 3 more (B1, B2, B3): ")
     assert all("20.2 ft/s exceeds max_flight_speed = 16.4" in v for v in fast.violations)
     assert fast.at_end  # a violation does not stop the preview
     few = adrswarm.scenarios.pollination(n_robots=500, t_end=1.0)  # m x20: c_d dt = 1.14
     lines = violations(few)
-    assert sum("decision probability c_d dt = k m dt / V_e = 1.136" in v for v in lines) == 16
+    (line,) = [v for v in lines if "decision probability c_d dt = k m dt / V_e = 1.136" in v]  # 16 reactions
+    assert "and 15 more (reactions 1-15)" in line
     assert any("partners" in v and "within r_e" in v for v in lines)  # crowded canopies too
 
 
@@ -225,7 +227,7 @@ def test_the_page_object_shows_violations_and_survives_a_bad_upload(short):
         page.sliders[V].value = 12.0
         page.request_update()
         settled(lambda: page.last is not first)
-        assert len(page.last.violations) == 4 and page.violation_box.object.count('class="adr-violation"') == 4
+        assert len(page.last.violations) == 1 and page.violation_box.object.count('class="adr-violation"') == 1
         assert page.policy_download.disabled and page.verify_button.disabled
     finally:
         page.close()

@@ -10,6 +10,7 @@ import pytest
 import adrswarm
 from adrswarm.scenario import Scenario, ScenarioError
 from adrswarm.scenarios import pollination
+from adrswarm.simulate import check
 
 ROBOTS = ["B0", "B1", "B2", "B3"]
 # (method, integrator, dt): the paper's Euler at the scenario's dt, and the RK schemes.
@@ -188,6 +189,14 @@ def test_option_errors():
         adrswarm.simulate(sc, model="macro", method="paper", particle_sets={"wind": {"lower": [0, 0], "upper": [1, 1]}})
     with pytest.raises(ScenarioError, match="must have 2 components"):
         adrswarm.simulate(sc, model="macro", method="paper", particle_sets={"flight": {"lower": [0], "upper": [1]}})
+    # particle sets asked for in the same call as the finite-volume method (the default), which
+    # does not read them: refused before work instead of silently ignored
+    sets = {"flight": {"lower": [-11.0, 0.0], "upper": [15.0, 17.0]}}
+    for kwargs in ({}, {"method": "fv"}):
+        with pytest.raises(ScenarioError, match=r'option particle_sets applies to the SPH methods .* add method="sph"'):
+            adrswarm.simulate(sc, model="macro", particle_sets=sets, **kwargs)
+        assert "particle_sets applies to the SPH methods" in check(sc, model="macro", particle_sets=sets, **kwargs)[0]
+    assert check(sc, model="macro", method="sph", particle_sets=sets) == []
 
 
 def test_default_regions_cover_initial_conditions_with_margin():
