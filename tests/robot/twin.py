@@ -15,9 +15,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import numba
 import numpy as np
 
+from adrswarm._jit import jit
 from adrswarm.micro import compiled as K
 from adrswarm.micro.run import Simulation
 from adrswarm.micro.tracks import chosen_robots
@@ -56,7 +56,7 @@ def _codes(scenario: Scenario, kinds) -> np.ndarray:
     return np.array([kinds.index(n) if n in kinds else -2 for n in scenario.species_names], dtype=np.int64)
 
 
-@numba.njit(cache=True)
+@jit
 def _sense(x, r_e, sspc, spos, lower, cell_size, shape, nb_start, nb_list):
     """Stationary elements within r_e of each x [k, 3], in the micro model's candidate order (its
     cell list, non-periodic): ``(start int64 [k + 1], ids int64)``."""
@@ -89,7 +89,7 @@ def _sense(x, r_e, sspc, spos, lower, cell_size, shape, nb_start, nb_list):
     return start, ids
 
 
-@numba.njit(cache=True)
+@jit
 def _fold_all(x, d, lower, upper, kind_lo, kind_hi):
     """The micro model's walls on each x [k, 3] (in place); returns inside bool [k]."""
     inside = np.empty(x.shape[0], dtype=np.bool_)
@@ -117,8 +117,8 @@ def _kind_when_acting(sim, rt, code, spc0, sspc0, seed, step, i, target, d):
     where = tuple(sim.cells.spos[target]) + (0.0,) * (3 - d)
     for k in np.flatnonzero((st.target[:i] == target) & (st.choice[:i] >= 0)):
         r = int(st.choice[k])
-        if kind == plan.static_of[r]:
-            kind = int(plan.new_static[r])
+        if kind == plan.outcome.static_of[r]:
+            kind = int(plan.outcome.new_static[r])
         elif kind >= 0:
             dec = rt.retarget(int(code[spc0[k]]), r, int(code[kind]), where, step,
                               _second_uniform(rt, seed, step, k, d))
@@ -189,7 +189,7 @@ def _check(native, python, sim, seed, d, rec, ids, kinds, start, conflicts, ever
     x, u, v = np.zeros((n, 3)), np.zeros(n), np.zeros((n, 3))
     native.lib.adrs_batch_move(n, seed, d, task.ctypes.data, robot.ctypes.data, step.ctypes.data,
                                x_start.ctypes.data, x.ctypes.data, u.ctypes.data, v.ctypes.data)
-    box = sim.tuples.box
+    box = sim.plan.box
     inside = _fold_all(x, d, box.lower, box.upper, box.kind_lo, box.kind_hi)
     left = rec["status"] == K.LEFT
     tally.left = int(left.sum())
