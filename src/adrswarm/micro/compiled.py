@@ -880,10 +880,12 @@ def resolve(step, key, robots, stationary, outcome, reactions, rates, grid, crea
 
     A conflict is a robot whose chosen stationary element was changed earlier in this step by a
     robot of lower index. It sees the element's new species: it fires reaction r' of (its
-    species, the new species) with probability k_r' / k_r (one more uniform from its stream, after
-    its normals), which is exact when the rates are equal, as in the pollination network;
-    otherwise, or if the element was consumed, it does not react and moves as if it had chosen
-    nothing.
+    species, the new species) with probability k_r' / k_r (cumulated over r', one more uniform
+    from its stream, after its normals); otherwise, or if the element was consumed, it does not
+    react and moves as if it had chosen nothing. Having drawn r with probability p_r, it so
+    fires r' with p_r k_r' / k_r = p_r', a fresh draw's probability, whenever the k_r' / k_r add
+    up to at most 1 (equal rates, as in the pollination network); above that it fires with
+    probability 1, less than a fresh draw would (the rule saturates: run.CONFLICT_RULE).
     """
     pos, spc, status, choice, target = robots.pos, robots.spc, robots.status, robots.choice, robots.target
     sspc, spos = stationary.sspc, stationary.spos

@@ -53,7 +53,8 @@ __all__ = ["check", "run", "Simulation", "RunInterrupted", "CONFLICT_RULE"]
 CONFLICT_RULE = (
     "robots' choices are applied in increasing robot index; a robot whose chosen stationary element "
     "was changed earlier in the step sees its new species and fires the matching reaction with "
-    "probability k_new / k_chosen (exact for equal rates), else does not react"
+    "probability min(1, k_new / k_chosen), else does not react (exact when k_new <= k_chosen, as for "
+    "equal rates; the rule saturates when k_new > k_chosen, where a fresh draw would fire more often)"
 )
 log = logging.getLogger(__name__)
 _ROBOT_STEPS_PER_CALL = 1 << 22  # bounds the time between progress updates and Ctrl-C checks
