@@ -156,3 +156,53 @@ def test_only_the_command_line_imports_cli_and_click():
     assert {m for m in _importers_of("adrswarm.cli") if not m.startswith("adrswarm.cli")} == {"adrswarm.__main__"}
     uses_click = {m for m, p in MODULES.items() if "import click" in p.read_text()}
     assert {m for m in uses_click if not m.startswith("adrswarm.cli")} == set()
+
+
+#: The layers of the package, lowest first: a module imports only modules of its own layer (the
+#: cycle test keeps those apart) or of a lower one, never upward. A new top-level module or
+#: package is added to the layer it belongs to.
+LAYERS = (
+    ("_version", "_jit", "atomic", "geometry", "info", "numerics", "probe", "progress", "neighbors", "options",
+     "tables"),
+    ("expression",),
+    ("interpreter", "motion", "network"),
+    ("rates",),
+    ("scenario",),
+    ("scenarios", "result"),
+    ("micro", "macro", "wellmixed", "compare", "metrics", "policy"),
+    ("resources", "flight_state"),
+    ("simulate",),
+    ("design",),
+    ("plot", "warmup"),
+    ("app", "reproduce"),
+    ("adrswarm",),  # the package's own __init__: the public API
+    ("cli",),
+    ("__main__",),
+)
+RANK = {name: i for i, layer in enumerate(LAYERS) for name in layer}
+
+
+def _top(module: str) -> str:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else parts[0]
+
+
+def test_every_module_has_a_layer():
+    assert {_top(m) for m in GRAPH} - set(RANK) == set()
+
+
+def _upward(graph) -> list[str]:
+    return sorted(f"{m} -> {d}" for m, deps in graph.items() for d in deps if RANK[_top(d)] > RANK[_top(m)])
+
+
+def test_no_module_imports_from_a_higher_layer():
+    # the checker sees the one upward import the package had (simulate used design's flight state)
+    assert _upward({"adrswarm.simulate": {"adrswarm.design.flight_state"}}) == [
+        "adrswarm.simulate -> adrswarm.design.flight_state"
+    ]
+    assert _upward(GRAPH) == []
+
+
+def test_the_r_e_flag_is_declared_once():
+    declared = [m for m, p in MODULES.items() if '"--r-e"' in p.read_text()]
+    assert declared == ["adrswarm.cli.args"], declared

@@ -161,10 +161,6 @@ class CompiledNetwork:
         """bool [n_r]: the reactions whose k depends on position or time."""
         return np.array([e is not None for e in self.k_expr] or [False] * self.n_reactions, dtype=bool)
 
-    @property
-    def depends_on_position(self) -> bool:
-        return any(e is not None and e.variables() - {"t"} for e in self.k_expr)
-
     def rate_constants(self, t: float = 0.0, points: np.ndarray | None = None) -> np.ndarray:
         """k of every reaction at time ``t`` [time]: float64 [n_r], or [n_r, n] at ``points``
         [n, d] [length]. Without points, a rate that reads x, y or z is evaluated at the origin."""

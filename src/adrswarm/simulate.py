@@ -117,7 +117,7 @@ def simulate(
     ``checkpoint`` a file path, ``checkpoint_every`` steps between checkpoints, ``resume`` to
     continue from the checkpoint to the same Result as an uninterrupted run.
 
-    ``initial``: a :class:`adrswarm.design.flight_state.FlightState` (or a previous Result, read
+    ``initial``: a :class:`adrswarm.flight_state.FlightState` (or a previous Result, read
     by ``FlightState.from_result``) to start from: the scenario's stationary species start where
     that flight left them (every flower keeps its own state in the micro model when the state
     holds elements), the robots start afresh (docs/campaigns.md). ``keep_stationary`` (micro
@@ -131,7 +131,7 @@ def simulate(
     module = model_module(model)
     control = {}
     if initial is not None:
-        from adrswarm.design.flight_state import FlightState
+        from adrswarm.flight_state import FlightState
 
         state = initial if isinstance(initial, FlightState) else FlightState.from_result(initial)
         scenario = state.start(scenario)

@@ -10,7 +10,7 @@ import pytest
 import adrswarm
 from adrswarm.design import objectives as obj
 from adrswarm.design.campaign import FixedPolicy, RecedingHorizon, campaign, load_campaign, moving_region
-from adrswarm.design.flight_state import FlightState, carried_species, markers
+from adrswarm.flight_state import FlightState, carried_species, markers
 from adrswarm.micro.state import StationaryElements
 from adrswarm.scenario import ScenarioError
 

@@ -42,10 +42,6 @@ class LatestJob:
             self._cond.notify_all()
             return self._ticket
 
-    def is_latest(self, ticket: int) -> bool:
-        with self._cond:
-            return ticket == self._ticket
-
     @property
     def busy(self) -> bool:
         """Whether a job runs or waits."""

@@ -90,24 +90,24 @@ class DesignPage:
 
         names = builtin_names()
         self.builtin = pn.widgets.Select(
-            name="Built-in scenario", options=names, value=source if source in names else None, width=280
+            label="Built-in scenario", options=names, value=source if source in names else None, width=280
         )
-        self.upload = pn.widgets.FileInput(accept=".toml", name="Scenario file", css_classes=["adr-upload"])
+        self.upload = pn.widgets.FileInput(accept=".toml", label="Scenario file", css_classes=["adr-upload"])
         self.message = pn.pane.HTML("", css_classes=["adr-message"], sizing_mode="stretch_width")
         self.source_label = pn.pane.HTML("", css_classes=["adr-source"])
         self.preview_note = pn.pane.HTML("", css_classes=["adr-preview-note"], sizing_mode="stretch_width")
         self.slider_box = pn.Column(css_classes=["adr-sliders"])
-        self.time = pn.widgets.DiscreteSlider(name="time", options=[0.0], value=0.0, css_classes=["adr-time"])
-        self.choice = pn.widgets.Select(name="field", options=[ROBOTS], value=ROBOTS, width=220)
+        self.time = pn.widgets.DiscreteSlider(label="time", options=[0.0], value=0.0, css_classes=["adr-time"])
+        self.choice = pn.widgets.Select(label="field", options=[ROBOTS], value=ROBOTS, width=220)
         self.figure = pn.pane.PNG(None, width=620, css_classes=["adr-figure"])
         self.objectives = pn.pane.HTML("", css_classes=["adr-objectives"])
         self.violation_box = pn.pane.HTML("", css_classes=["adr-violations"], sizing_mode="stretch_width")
         self.status = pn.pane.HTML("", css_classes=["adr-status"])
         self.members = pn.widgets.IntInput(
-            name="micro runs", value=4, start=2, end=64, width=120, css_classes=["adr-members"]
+            label="micro runs", value=4, start=2, end=64, width=120, css_classes=["adr-members"]
         )
         self.verify_button = pn.widgets.Button(
-            name="Run micro verification", button_type="primary", css_classes=["adr-verify"]
+            label="Run micro verification", color="primary", css_classes=["adr-verify"]
         )
         self.progress = pn.indicators.Progress(value=0, max=4, visible=False, width=300, css_classes=["adr-progress"])
         self.verification = pn.pane.HTML("", css_classes=["adr-verification"], sizing_mode="stretch_width")
@@ -231,7 +231,7 @@ class DesignPage:
         else:
             low, high, value, code = v.lower, v.upper, control.value, _LINEAR_FORMAT
         return pn.widgets.FloatSlider(
-            name=f"{control.label}{unit}",
+            label=f"{control.label}{unit}",
             start=low,
             end=high,
             value=value,

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-__all__ = ["FiniteFloat", "SEED", "check_outputs", "check_folder", "require_numbers"]
+__all__ = ["FiniteFloat", "SEED", "check_outputs", "check_folder", "require_numbers", "r_e_option"]
 
 #: Seeds are non-negative 63-bit integers (a fresh seed is ``secrets.randbits(63)``).
 SEED = click.IntRange(0, 2**63 - 1)
@@ -34,6 +34,12 @@ class FiniteFloat(click.ParamType):
         if self.low is not None and (number <= self.low if self.strict else number < self.low):
             self.fail(f"must be {'>' if self.strict else '>='} {self.low:g}, got {number:g}", param, ctx)
         return number
+
+
+def r_e_option(what: str = "Sensing radius"):
+    """``--r-e``, the sensing radius of a policy [length], declared once for every command."""
+    return click.option("--r-e", "r_e", type=FiniteFloat(0, strict=True), default=None,
+                        help=f"{what} [length] (default: options.micro.r_e, else sigma).")
 
 
 def check_outputs(*paths, overwrite: bool) -> None:

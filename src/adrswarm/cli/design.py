@@ -18,7 +18,7 @@ from pathlib import Path
 
 import click
 
-from adrswarm.cli.args import SEED, FiniteFloat, check_outputs
+from adrswarm.cli.args import SEED, FiniteFloat, check_outputs, r_e_option
 from adrswarm.cli.errors import common_options, progress_enabled, say
 
 __all__ = ["sweep_cmd", "optimize_cmd"]
@@ -210,13 +210,7 @@ def _parse_variable(text: str):
     "--verify", type=click.IntRange(min=0), default=0, help="Micro-model ensemble size to verify the optimum."
 )
 @click.option("--verify-seed", type=SEED, default=0, show_default=True, help="Seed of the verification ensemble.")
-@click.option(
-    "--r-e",
-    "r_e",
-    type=FiniteFloat(0, strict=True),
-    default=None,
-    help="Sensing radius of the exported and verified policy [length] (default: options.micro.r_e, else sigma).",
-)
+@r_e_option("Sensing radius of the exported and verified policy")
 @click.option(
     "--policy",
     "policy_out",

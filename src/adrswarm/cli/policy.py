@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from adrswarm.cli.args import FiniteFloat, check_outputs
+from adrswarm.cli.args import FiniteFloat, check_outputs, r_e_option
 from adrswarm.cli.errors import common_options, say
 from adrswarm.policy import RobotConstraints, from_scenario, save_policy
 
@@ -23,13 +23,7 @@ __all__ = ["policy_cmd"]
     default=None,
     help="Robot top speed [length/time] (default: scenario metadata).",
 )
-@click.option(
-    "--r-e",
-    "r_e",
-    type=FiniteFloat(0, strict=True),
-    default=None,
-    help="Sensing radius [length] (default: options.micro.r_e, else sigma).",
-)
+@r_e_option()
 @click.option(
     "--r-e-min", type=FiniteFloat(0), default=None, help="Smallest sensing radius the sensor supports [length]."
 )

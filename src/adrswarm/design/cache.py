@@ -47,9 +47,7 @@ def default_cache_dir() -> Path:
 def source_fingerprint(root: str | os.PathLike | None = None) -> str:
     """sha256 hex of every ``*.py`` file under ``root`` (default: the installed adrswarm package),
     names and contents, in sorted order. Computed once per process (about 1 ms)."""
-    import adrswarm
-
-    root = Path(adrswarm.__file__).parent if root is None else Path(root)
+    root = Path(__file__).resolve().parent.parent if root is None else Path(root)  # src/adrswarm
     digest = hashlib.sha256()
     for path in sorted(root.rglob("*.py")):
         digest.update(path.relative_to(root).as_posix().encode() + b"\0")

@@ -2,7 +2,7 @@ r"""Multi-flight campaigns with feedback (docs/campaigns.md).
 
 A campaign flies ``flights`` flights over one field. Each flight starts the robots at the hive
 again, carries the stationary state (the flowers) over from the previous flight
-(:class:`~adrswarm.design.flight_state.FlightState`), and may lose robots: in flight through the
+(:class:`~adrswarm.flight_state.FlightState`), and may lose robots: in flight through the
 scenario's own reactions (a failure rate, ``B_i -> X``), between flights a fraction
 ``lost_fraction`` of those that came home. A *controller* picks each flight's decision
 variables:
@@ -33,9 +33,9 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from adrswarm.design.flight_state import FlightState
 from adrswarm.design.objectives import Objective
 from adrswarm.design.variables import InfeasibleDesign, ScenarioTemplate, Variable, as_template
+from adrswarm.flight_state import FlightState
 from adrswarm.progress import progress_bar
 from adrswarm.scenario import Scenario, ScenarioError
 

@@ -258,7 +258,7 @@ def run(
         the scenario's initial counts; see :func:`adrswarm.micro.state.initial_state`).
     keep_stationary : add the final stationary elements to the Result, ``stationary_position
         (element, axis)`` [length] and ``stationary_species(element)`` (index into ``species``),
-        so that a later flight can start from them (:mod:`adrswarm.design.flight_state`).
+        so that a later flight can start from them (:mod:`adrswarm.flight_state`).
     Extra Result content: ``left(time, species)`` the mass of the elements that left through open
     sides by each output time, ``count_left`` their number (they are frozen there and no longer
     interact; ``mass`` and ``count`` cover the elements inside); attrs

@@ -69,7 +69,7 @@ def reproduce(
     LocalCluster of ``workers`` processes). ``stand_in`` (development only) maps a model to the one run in its place,
     e.g. ``{"micro": "wellmixed"}``; the report's header then says its numbers are not the models'.
     """
-    from adrswarm import __version__
+    from adrswarm._version import __version__
     from adrswarm.reproduce.common import Context, MissingRun
     from adrswarm.reproduce.plan import plan_for
     from adrswarm.reproduce.report import load_sections, write_report

@@ -208,7 +208,8 @@ def measure_and_analyse(ctx: Context) -> Section:
             "The shape (ratio growing linearly in N, macro cost independent of N) is the claim that transfers.",
         )
     )
-    p = np.polyfit(np.log(ns[ns >= 1000]), np.log(tau_micro[ns >= 1000]), 1)[0] if np.sum(ns >= 1000) > 1 else np.nan
+    big = (ns >= 1000) & (tau_micro > 0)  # a run below the clock's resolution has no logarithm
+    p = np.polyfit(np.log(ns[big]), np.log(tau_micro[big]), 1)[0] if np.sum(big) > 1 else np.nan
     sec.notes.append(f"tau_micro grows as N^{p:.2f} for N >= 1000 (linear cost would be N^1).")
     return sec
 

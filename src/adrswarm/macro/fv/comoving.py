@@ -435,13 +435,9 @@ class ComovingSolver:
                         mob[g.lo : g.hi],
                     )
         out = np.empty((len(self.is_mob),) + coarse)
-        out[self.is_mob] = mob[self.net_order_inverse()]
+        out[self.is_mob] = mob[self.net.mobile_rows]  # robot-array rows in the scenario's order
         out[~self.is_mob] = fixed
         return out.reshape((len(self.is_mob),) + coarse[3 - self.dim :])
-
-    def net_order_inverse(self) -> np.ndarray:
-        """Robot-array rows in the scenario's order of mobile species."""
-        return self.net.mobile_rows
 
     def _inside_and_total(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Per robot-array row: summed concentration inside the domain, and in all."""
