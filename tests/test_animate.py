@@ -4,6 +4,7 @@ fields and tracked robots, one colour scale per species over the whole flight, A
 
 from __future__ import annotations
 
+import gc
 import os
 
 import numpy as np
@@ -49,6 +50,8 @@ def test_gif_has_one_frame_per_output_time_and_frames_change(flight, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["flight.gif"]  # no temporary left behind
 
 
+# the frames are set and read one by one here, never played, which matplotlib warns about
+@pytest.mark.filterwarnings("ignore:Animation was deleted without rendering anything")
 def test_each_frame_shows_that_output_with_one_scale_for_the_flight(flight):
     a, b = flight
     anim = animate([a, b], species=["B0", "B1"])
@@ -71,6 +74,8 @@ def test_each_frame_shows_that_output_with_one_scale_for_the_flight(flight):
         dots = fig.axes[0].collections[0].get_offsets()
         np.testing.assert_array_equal(np.asarray(dots), a["positions"].values[t][flying])
         assert f"t = {a['time'].values[t]:.3g} s" in fig._suptitle.get_text()
+    del anim, fig, ims, dots
+    gc.collect()  # deleted here, under this test's filter, not in a later test
 
 
 def test_one_d_and_three_d_results_animate(tmp_path):
@@ -82,6 +87,8 @@ def test_one_d_and_three_d_results_animate(tmp_path):
     anim = animate(r, z=0.9)  # the 3-D Result: the top cell is drawn
     np.testing.assert_array_equal(anim._fig.axes[0].get_images()[0].get_array(),
                                   r["concentration"].values[0, 0, -1])
+    # shown as a notebook shows it (matplotlib warns when an animation is deleted undrawn)
+    assert anim.to_jshtml().count("data:image/png;base64") == r.sizes["time"]
 
 
 def test_formats_that_cannot_be_written_are_refused_first(flight, tmp_path, monkeypatch):
