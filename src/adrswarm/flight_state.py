@@ -63,7 +63,7 @@ def carried_species(scenario: Scenario) -> tuple[str, ...]:
 class FlightState:
     """The state one flight leaves for the next (see the module docstring).
 
-    species : the carried species; fields float64 [len(species), *grid shape] [mass/length^d];
+    species : the carried species; fields float64 ``[len(species), *grid shape]`` [mass/length^d];
     cells, lower, upper : the output grid it lives on; mass : element mass m [mass];
     robots : robots that can fly again [1]; elements : the stationary elements (micro) or None,
     with species codes indexing ``all_species``; time : the flight time it was read at [time].

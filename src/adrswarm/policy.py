@@ -110,7 +110,7 @@ class TaskPolicy(_Model):
 
     velocity : per axis, a number [length/time] or an expression of x, y, z, t.
     D, D_inh, D_act : [length^2/time]; sigma = sqrt(2 D dt) [length];
-    flight_speed : max |v| + 2 sigma / dt [length/time] (max over the domain and the run).
+    flight_speed : ``max |v| + 2 sigma / dt`` [length/time] (max over the domain and the run).
     switch_probability : probability per step that the robot switches spontaneously,
         ``1 - exp(-K dt)`` with K the sum of its unimolecular rate constants.
     """

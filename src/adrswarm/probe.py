@@ -112,7 +112,7 @@ def first_nonfinite(field, pts: np.ndarray, ts) -> tuple[np.ndarray, float] | No
 
 
 def max_abs(scenario, field, shift=None) -> np.ndarray:
-    """max |f_a - shift_a(t)| per component of a vector field over the probe, float64 [d];
+    """``max |f_a - shift_a(t)|`` per component of a vector field over the probe, float64 [d];
     ``shift(t)`` [d] (e.g. a moving frame's velocity) defaults to zero."""
     pts = points(scenario, field)
     out = np.zeros(scenario.dim)
@@ -125,7 +125,7 @@ def max_abs(scenario, field, shift=None) -> np.ndarray:
 
 
 def max_speed(scenario, motion) -> float:
-    """max |v| of a motion over the domain and the run [length/time]: exact for a uniform steady
+    """``max |v|`` of a motion over the domain and the run [length/time]: exact for a uniform steady
     field, the largest value on the probe otherwise."""
     field = motion.field
     if field.is_uniform and not field.is_time_dependent:
@@ -135,7 +135,7 @@ def max_speed(scenario, motion) -> float:
 
 
 def max_speed_per_axis(scenario, fields) -> np.ndarray:
-    """max |v_a| per axis over several velocity fields, the domain and the run, float64 [d]."""
+    """``max |v_a|`` per axis over several velocity fields, the domain and the run, float64 [d]."""
     speeds = np.zeros(scenario.dim)
     for field in fields:
         speeds = np.maximum(speeds, max_abs(scenario, field))

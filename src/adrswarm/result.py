@@ -101,7 +101,7 @@ def make_result(
 ) -> xr.Dataset:
     """Assemble a Result.
 
-    times : [n_t] [time]; concentration : [n_t, n_s, *grid.shape]; mass : [n_t, n_s];
+    times : [n_t] [time]; concentration : ``[n_t, n_s, *grid.shape]``; mass : [n_t, n_s];
     count : [n_t, n_s] or None; options : the model's numerical settings (JSON-serialisable).
     The Result is marked ``complete = 1``; a model that returns the outputs of an interrupted
     run sets ``complete = 0`` (:func:`load_result` warns on such files).

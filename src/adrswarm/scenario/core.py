@@ -231,7 +231,7 @@ class Scenario(Summarised, _Model):
 
     def initial_concentration(self, points: np.ndarray | None = None) -> np.ndarray:
         """Initial concentrations [n_s, n_points] at points [n_points, d] (default: the output
-        grid's cell centres, then shape [n_s, *grid.shape])."""
+        grid's cell centres, then shape ``[n_s, *grid.shape]``)."""
         on_grid = points is None
         pts = self.grid.centers() if on_grid else np.atleast_2d(points)
         out = np.zeros((len(self.species), len(pts)))
@@ -241,7 +241,7 @@ class Scenario(Summarised, _Model):
         return out.reshape((len(names),) + self.grid.shape) if on_grid else out
 
     def initial_counts(self) -> np.ndarray:
-        """Elements per output cell (docs/model.md 2.5): int64 [n_s, *grid.shape].
+        """Elements per output cell (docs/model.md 2.5): int64 ``[n_s, *grid.shape]``.
 
         Each cell gets ``x V_c / m`` rounded, except that rounding is done by largest remainder
         so each species' total is its exact total rounded (1e4 robots give 10 000 robots, not the
