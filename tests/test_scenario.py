@@ -86,7 +86,7 @@ BAD = [
         mutate("domain.boundary", [["periodic", "open"], "open"]),
         "domain.boundary[0]: periodic must apply to both sides",
     ),
-    (mutate("options", {"micro": {"r_sim": -1.0}}), "options.micro.r_sim must be > 0, got -1.0"),
+    (mutate("options", {"micro": {"r_sim": -1.0}}), "options.micro.r_sim must be >= 1, got -1.0"),
     (
         mutate("domain.boundary", "sticky"),
         "domain.boundary must be one of 'open', 'reflecting' or 'periodic', got 'sticky'",
