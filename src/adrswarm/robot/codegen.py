@@ -443,7 +443,7 @@ def generate_c(policy, tables: dict | None = None) -> dict[str, str]:
     """``{file name: text}`` of the C export of a Policy (or its RobotProgram); ``tables`` (name
     -> Table) are the fields given as data its expressions read, written as constant tables.
     Raises :class:`ExportError` for what a robot cannot run."""
-    from adrswarm import __version__
+    from adrswarm._version import __version__
     from adrswarm.micro.random import ZIGGURAT_R
 
     program: RobotProgram = policy if isinstance(policy, RobotProgram) else program_of(policy, tables)
