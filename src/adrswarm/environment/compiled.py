@@ -1,0 +1,148 @@
+r"""The numba code of obstacles: a robot's step reflected off walls (2-D).
+
+Kernel contract
+---------------
+Walls (:class:`Walls`) are straight segments and circles, each with the free side known:
+``seg`` float64 [n_seg, 4] = (a_x, a_y, e_x, e_y) from vertex ``a`` along ``e = b - a`` with
+the free side on the left, ``seg_inv2`` [n_seg] = 1 / |e|^2; ``disc`` float64 [n_disc, 3] =
+(c_x, c_y, r), free outside. ``kind`` int8 [n_seg + n_disc] is REFLECT or ABSORB per wall (segments
+first). They are binned once in a uniform cell list (``lower`` [2], ``inv_size``, ``shape``
+int64 [2] (nx, ny), wall ``items`` of flat cell c in ``items[starts[c]:starts[c + 1]]``, each
+wall in every cell its bounding box touches).
+
+:func:`wall_step` takes a robot from p to q (both [length]) as a straight flight: the first wall
+the segment p-q crosses from its free side is hit; a reflecting wall mirrors the rest of the
+flight about the wall's tangent at the hit point (specular reflection) and the flight goes on from
+there, up to ``MAX_BOUNCES`` walls in one step; an absorbing wall stops the robot at the hit
+point, ``eps`` [length] off the wall on its free side. It reads only its arguments and returns
+``(x, y, absorbed)``: the same on any thread.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from adrswarm._jit import jit
+
+REFLECT, ABSORB = 1, 2
+MAX_BOUNCES = 64
+_S_TOL = 1e-9  # a hit within this fraction past a segment's end counts (no leaks at vertices)
+
+
+class Walls(NamedTuple):
+    """The walls and their cell list (see the module docstring); ``active`` False: no walls."""
+
+    seg: np.ndarray
+    seg_inv2: np.ndarray
+    disc: np.ndarray
+    kind: np.ndarray
+    lower: np.ndarray
+    inv_size: float
+    shape: np.ndarray
+    starts: np.ndarray
+    items: np.ndarray
+    eps: float
+    active: bool
+
+
+@jit(inline=True)
+def _cell(x, lo, inv, n):
+    return min(max(int(math.floor((x - lo) * inv)), 0), n - 1)
+
+
+@jit
+def first_hit(walls, px, py, qx, qy):
+    """``(t, wall, nx, ny)``: the first wall crossed by p -> q from its free side, at p + t (q - p),
+    with its unit normal n pointing to the free side; wall -1 if none."""
+    seg, inv2, disc = walls.seg, walls.seg_inv2, walls.disc
+    n_seg = seg.shape[0]
+    lo, inv, shape = walls.lower, walls.inv_size, walls.shape
+    ix0 = _cell(min(px, qx), lo[0], inv, shape[0])
+    ix1 = _cell(max(px, qx), lo[0], inv, shape[0])
+    iy0 = _cell(min(py, qy), lo[1], inv, shape[1])
+    iy1 = _cell(max(py, qy), lo[1], inv, shape[1])
+    dx, dy = qx - px, qy - py
+    best_t, best, bnx, bny = 2.0, -1, 0.0, 0.0
+    for iy in range(iy0, iy1 + 1):
+        for ix in range(ix0, ix1 + 1):
+            c = iy * shape[0] + ix
+            for k in range(walls.starts[c], walls.starts[c + 1]):
+                w = walls.items[k]
+                if w < n_seg:
+                    ax, ay, ex, ey = seg[w, 0], seg[w, 1], seg[w, 2], seg[w, 3]
+                    dp = ex * (py - ay) - ey * (px - ax)
+                    dq = ex * (qy - ay) - ey * (qx - ax)
+                    if dp < 0.0 or dq >= 0.0:
+                        continue
+                    t = dp / (dp - dq)
+                    if t >= best_t:
+                        continue
+                    s = ((px + t * dx - ax) * ex + (py + t * dy - ay) * ey) * inv2[w]
+                    if s < -_S_TOL or s > 1.0 + _S_TOL:
+                        continue
+                    scale = math.sqrt(inv2[w])
+                    best_t, best, bnx, bny = t, w, -ey * scale, ex * scale
+                else:
+                    j = w - n_seg
+                    cx, cy, r = disc[j, 0], disc[j, 1], disc[j, 2]
+                    fx, fy = px - cx, py - cy
+                    a = dx * dx + dy * dy
+                    b = fx * dx + fy * dy
+                    cc = fx * fx + fy * fy - r * r
+                    if b >= 0.0 or a == 0.0:
+                        continue  # moving away from the centre: cannot enter
+                    if cc < 0.0:
+                        t = 0.0  # started a rounding error inside: stopped where it is
+                    else:
+                        disc2 = b * b - a * cc
+                        if disc2 < 0.0:
+                            continue
+                        t = (-b - math.sqrt(disc2)) / a
+                    if t > 1.0 or t >= best_t:
+                        continue
+                    hx, hy = fx + t * dx, fy + t * dy
+                    norm = math.sqrt(hx * hx + hy * hy)
+                    if norm == 0.0:
+                        continue
+                    best_t, best, bnx, bny = t, w, hx / norm, hy / norm
+    return best_t, best, bnx, bny
+
+
+@jit
+def wall_step(walls, px, py, qx, qy):
+    """The flight p -> q with every wall on the way applied: ``(x, y, absorbed)`` [length]."""
+    for _ in range(MAX_BOUNCES):
+        t, w, nx, ny = first_hit(walls, px, py, qx, qy)
+        if w < 0:
+            return qx, qy, False
+        hx, hy = px + t * (qx - px), py + t * (qy - py)
+        if walls.kind[w] == ABSORB:
+            return hx + walls.eps * nx, hy + walls.eps * ny, True
+        depth = (qx - hx) * nx + (qy - hy) * ny  # < 0: how far behind the wall q lies
+        qx -= 2.0 * depth * nx
+        qy -= 2.0 * depth * ny
+        px, py = hx, hy
+    # A flight caught between walls for MAX_BOUNCES hits ends at its last hit point, off the wall.
+    return px + walls.eps * nx, py + walls.eps * ny, False
+
+
+@jit
+def wall_steps(walls, start, end, out, absorbed):
+    """:func:`wall_step` for rows of start, end [n, 2] into out [n, 2] and absorbed bool [n]
+    (tests and the Python side; the step loop calls :func:`wall_step` per robot)."""
+    for i in range(start.shape[0]):
+        x, y, a = wall_step(walls, start[i, 0], start[i, 1], end[i, 0], end[i, 1])
+        out[i, 0] = x
+        out[i, 1] = y
+        absorbed[i] = a
+
+
+def no_walls() -> Walls:
+    """The empty wall set (``active`` False): the step loop then skips the wall code."""
+    return Walls(
+        np.zeros((0, 4)), np.zeros(0), np.zeros((0, 3)), np.zeros(0, dtype=np.int8), np.zeros(2), 1.0,
+        np.ones(2, dtype=np.int64), np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int32), 0.0, False,
+    )
