@@ -27,6 +27,8 @@ import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from adrswarm.atomic import write_text
+from adrswarm.environment import Environment, MapSpec, Obstacle, Outline
+from adrswarm.environment.checks import build_environment, environment_problems, has_environment
 from adrswarm.expression import Expression, ExpressionError
 from adrswarm.geometry import AXES, Grid, in_disc, in_rectangle
 from adrswarm.info import Summarised
@@ -297,6 +299,9 @@ class Scenario(Summarised, _Model):
     population: Population
     time: TimeSpec
     output: OutputSpec
+    obstacles: list[Obstacle] = []
+    outline: Outline | None = None
+    map: MapSpec | None = None
     options: ModelOptions = ModelOptions()
     metadata: dict[str, Any] = {}
 
@@ -390,6 +395,19 @@ class Scenario(Summarised, _Model):
     def grid(self) -> Grid:
         return Grid(self.domain.lower, self.domain.upper, self.output.cells)
 
+    @cached_property
+    def environment(self) -> Environment:
+        """Obstacles, outline and map (:mod:`adrswarm.environment`); empty when none is given."""
+        return build_environment(self)
+
+    @property
+    def free_cells(self) -> np.ndarray | None:
+        """bool [n_cells] (x fastest): output cells whose centre no obstacle blocks; None without
+        obstacles, outline or map (every cell is free)."""
+        if not has_environment(self):
+            return None
+        return self.environment.free_centres(self.grid)
+
     def motion_of(self, species: str) -> Motion | None:
         spec = self.species[self.species_names.index(species)]
         return self.motions[spec.motion] if spec.motion is not None else None
@@ -405,6 +423,8 @@ class Scenario(Summarised, _Model):
         """Output cells whose centre lies in the initial condition's region, counted in memory
         that does not grow with the grid (validation of a 1e5 x 1e5 grid must not build it)."""
         grid, regions = self.grid, ic.regions
+        if self.free_cells is not None:  # only free cells hold elements
+            return int(np.count_nonzero(ic.contains(grid.centers()) & self.free_cells))
         boxes = [_cell_box(grid, r) for r in regions]
         if all(_boxes_apart(a, b) for i, a in enumerate(boxes) for b in boxes[i + 1 :]):
             return sum(r.count_cells(grid) for r in regions)
@@ -443,6 +463,8 @@ class Scenario(Summarised, _Model):
         names = self.species_names
         for ic in self.initial:
             out[names.index(ic.species)] += np.where(ic.contains(pts), self.initial_value(ic), 0.0)
+        if has_environment(self):  # nothing starts in an obstacle
+            out *= (self.free_cells if on_grid else ~self.environment.blocked(pts))[None, :]
         return out.reshape((len(names),) + self.grid.shape) if on_grid else out
 
     def initial_counts(self) -> np.ndarray:
@@ -486,6 +508,9 @@ def load_scenario(path: str | os.PathLike) -> Scenario:
         raise ScenarioError([f"file not found: {path}"], str(path)) from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError([f"not valid TOML: {exc}"], str(path)) from None
+    if isinstance(data.get("map"), dict) and isinstance(data["map"].get("file"), str):
+        # a map file is named relative to the scenario file
+        data["map"]["file"] = str(path.parent / data["map"]["file"])
     return Scenario.from_dict(data, source=str(path))
 
 
@@ -919,6 +944,8 @@ def _semantic_problems(s: Scenario) -> list[str]:
         p.append("species must list at least one species")
 
     p += _reaction_problems(s, names, grid_ok and time_ok)
+    if grid_ok:  # before anything reads the free cells
+        p += environment_problems(s)
 
     for i, ic in enumerate(s.initial):
         where = f"initial[{i}]"

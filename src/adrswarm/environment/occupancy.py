@@ -37,7 +37,7 @@ class MapSpec(_Spec):
     kind: WallKind = "reflecting"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # holds an array: compared by identity
 class OccupancyMap:
     """A read map: ``blocked`` bool [ny, nx] with row 0 at the lowest y (flipped from the image),
     ``origin`` [2] the lower-left corner and ``resolution`` the pixel size [length]."""

@@ -29,7 +29,7 @@ __all__ = ["Environment", "REFLECT", "ABSORB"]
 _CODE = {"reflecting": REFLECT, "absorbing": ABSORB}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # compared by identity: it holds arrays and a cache
 class Environment:
     """Obstacles, outline and map over the box ``lower .. upper`` [length] of ``dim`` axes;
     ``box_reflecting`` bool [d, 2] marks the box's reflecting sides (walls too, once there are
@@ -43,6 +43,7 @@ class Environment:
     occupancy: OccupancyMap | None = None
     map_kind: str = "reflecting"
     box_reflecting: tuple = field(default=())
+    _cache: dict = field(default_factory=dict, repr=False)
 
     @property
     def empty(self) -> bool:
@@ -60,6 +61,15 @@ class Environment:
         for mask, code in parts:
             np.maximum(out, np.where(mask, np.int8(code), np.int8(0)), out=out)
         return out
+
+    def free_centres(self, grid) -> np.ndarray:
+        """bool [n_cells] (x fastest), read-only: the cells of ``grid`` whose centre is free."""
+        key = ("free", grid)
+        if key not in self._cache:
+            mask = ~self.blocked(grid.centers())
+            mask.flags.writeable = False
+            self._cache[key] = mask
+        return self._cache[key]
 
     def blocked(self, points: np.ndarray) -> np.ndarray:
         """bool [n]: points [n, d] inside an obstacle, outside the outline or in a map's wall."""
