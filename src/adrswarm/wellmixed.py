@@ -2,7 +2,8 @@ r"""The well-mixed model: the spatially uniform limit of eq. (7), integrated wit
 
 Every species is spread evenly over the domain, so its concentration is its initial total mass
 divided by the domain volume, and the ADR system reduces to the ODEs ``dx/dt = R(K, x)``.
-Rate constants may depend on time (``K(t)``); a rate that depends on position has no
+Reflecting obstacles, an outline or a map only shrink the volume to the free part; absorbing
+ones are refused. Rate constants may depend on time (``K(t)``); a rate that depends on position has no
 well-mixed meaning (there is no position) and is refused by :func:`check`.
 """
 
@@ -26,16 +27,34 @@ __all__ = ["check", "run", "initial_state"]
 
 
 def initial_state(scenario) -> np.ndarray:
-    """Uniform initial concentration [n_s]: total initial mass over the domain volume."""
+    """Uniform initial concentration [n_s]: total initial mass over the domain volume (with
+    reflecting obstacles, an outline or a map: over the free volume, the output cells whose
+    centre is free, as every model counts it)."""
     x0 = scenario.initial_concentration()
     mass = x0.reshape(len(x0), -1).sum(axis=1) * scenario.grid.cell_volume
-    return mass / scenario.domain.volume
+    return mass / free_volume(scenario)
+
+
+def free_volume(scenario) -> float:
+    """The volume elements can be in [length^d]: the domain's, less the blocked output cells."""
+    free = scenario.free_cells
+    if free is None:
+        return scenario.domain.volume
+    return float(np.count_nonzero(free)) * scenario.grid.cell_volume
 
 
 def check(scenario, options: WellMixedOptions) -> list[str]:
     """Every reason the well-mixed model cannot run ``scenario``: rate constants that depend on
     position (time is fine)."""
     problems = []
+    absorbing = [f"obstacles[{i}]" for i, ob in enumerate(scenario.obstacles) if ob.kind == "absorbing"]
+    absorbing += [name for name in ("outline", "map") if getattr(scenario, name) is not None
+                  and getattr(scenario, name).kind == "absorbing"]
+    if absorbing:
+        problems.append(
+            f"{', '.join(absorbing)}: absorbing walls remove robots at a rate set by where they are, which the "
+            "well-mixed model cannot know; use the micro or macro model (reflecting walls only shrink its volume)"
+        )
     for i, expr in enumerate(scenario.network.k_expr):
         if expr is not None and (names := sorted(expr.variables() - {"t"})):
             problems.append(
@@ -64,12 +83,14 @@ def run(scenario, *, seed=None, progress=False, options: WellMixedOptions) -> xr
     wall = _time.perf_counter() - start
     shape = (len(times), network.n_species) + (1,) * scenario.dim
     concentration = np.broadcast_to(x.reshape(shape), (len(times), network.n_species) + scenario.grid.shape)
+    if scenario.free_cells is not None:  # nothing in blocked cells
+        concentration = concentration * scenario.free_cells.reshape(scenario.grid.shape)
     return make_result(
         scenario,
         "wellmixed",
         times,
         concentration,
-        x * scenario.domain.volume,
+        x * free_volume(scenario),
         options=options.model_dump(),
         seed=None,
         wall_time=wall,

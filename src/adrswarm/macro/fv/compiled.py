@@ -378,43 +378,74 @@ def _limited_slope(a, b, limiter):
 
 
 @jit(parallel=True)
-def flux_last_axis(x, u, D, h, mode, limiter, out, line_outflow):
+def flux_last_axis(x, u, D, h, mode, limiter, out, line_outflow, blocked, walls):
     r"""Add ``-(F_{i+1/2} - F_{i-1/2}) / h`` along the last axis of ``x`` [a, b, n] to ``out``.
 
     F = u+ x_L + u- x_R - D (x_{i+1} - x_i) / h with MUSCL states ``x_L``, ``x_R`` (limited
     slopes) and face velocities ``u`` [a, b, n + 1] (normal component [length/time]). Beyond the
     ends: OPEN a zero concentration (elements that cross leave), PERIODIC,
-    REFLECTING (mirror values; the caller sets the wall velocities to 0). Lines run in
-    parallel; ``line_outflow`` float64 [>= a * b] is scratch. Returns the outflow through the
-    ends, summed line by line in order (the same on any number of threads), divided by h
-    [conc/time].
+    REFLECTING (mirror values; the caller sets the wall velocities to 0). With ``walls`` True,
+    ``blocked`` int8 [a, b, n] marks cells inside obstacles (0 free, 1 reflecting, 2 absorbing):
+    a face between a free and a blocked cell carries nothing if reflecting; if absorbing, it is a
+    sink held at zero concentration (the outward advective flux plus ``2 D x / h``), counted
+    with the outflow; a free cell's slope toward a blocked neighbour is zero (a mirror). Lines
+    run in parallel; ``line_outflow`` float64 [>= a * b] is scratch. Returns the outflow through
+    the ends and absorbing faces, summed line by line in order (the same on any number of
+    threads), divided by h [conc/time].
     """
     na, nb, n = x.shape
     for line in prange(na * nb):
         ia = line // nb
         ib = line % nb
         cell = np.empty(n + 4)
+        kind = np.zeros(n + 4, dtype=np.int8)
         for i in range(-2, n + 2):
             if 0 <= i < n:
                 v = x[ia, ib, i]
+                if walls:
+                    kind[i + 2] = blocked[ia, ib, i]
             elif mode == OPEN:
                 v = 0.0
             else:
                 v = x[ia, ib, _wrap(i, n, mode)]
+                if walls:
+                    kind[i + 2] = blocked[ia, ib, _wrap(i, n, mode)]
             cell[i + 2] = v
         # limited slope of cells -1 .. n (slope[i + 1]), each used by its two faces
         slope = np.empty(n + 2)
         for i in range(n + 2):
-            slope[i] = _limited_slope(cell[i + 1] - cell[i], cell[i + 2] - cell[i + 1], limiter)
+            lo_diff = cell[i + 1] - cell[i]
+            hi_diff = cell[i + 2] - cell[i + 1]
+            if walls:
+                if kind[i] != 0:
+                    lo_diff = 0.0
+                if kind[i + 2] != 0:
+                    hi_diff = 0.0
+            slope[i] = _limited_slope(lo_diff, hi_diff, limiter)
         prev = 0.0
         lost = 0.0
         for f in range(n + 1):
             # face f lies between cells f - 1 and f (indices shifted by 2 in ``cell``)
             c_m1 = cell[f + 1]
             c_0 = cell[f + 2]
+            vel = u[ia, ib, f]
+            k_m1 = kind[f + 1]
+            k_0 = kind[f + 2]
+            if walls and (k_m1 != 0 or k_0 != 0):
+                flux = 0.0
+                if k_m1 == 0 and k_0 == 2:  # free, then an absorbing obstacle
+                    flux = (vel if vel > 0.0 else 0.0) * c_m1 + 2.0 * D * c_m1 / h
+                    lost += flux / h
+                elif k_m1 == 2 and k_0 == 0:
+                    flux = (vel if vel < 0.0 else 0.0) * c_0 - 2.0 * D * c_0 / h
+                    lost -= flux / h
+                # the blocked cell gets nothing: what reaches an absorbing face is gone
+                if f > 0 and k_m1 == 0:
+                    out[ia, ib, f - 1] -= (flux - prev) / h
+                prev = 0.0 if k_0 != 0 else flux
+                continue
             left = c_m1 + 0.5 * slope[f]
             right = c_0 - 0.5 * slope[f + 1]
-            vel = u[ia, ib, f]
             flux = vel * left if vel > 0.0 else vel * right
             if not ((f == 0 or f == n) and mode == REFLECTING):
                 flux -= D * (c_0 - c_m1) / h

@@ -20,7 +20,8 @@ import numpy as np
 
 from adrswarm.macro.fv import compiled as _k
 from adrswarm.macro.fv.diffusion import ExactDiffusion
-from adrswarm.macro.fv.grid import block_mean, pad3, refined_initial
+from adrswarm.environment.checks import has_environment
+from adrswarm.macro.fv.grid import block_mean, obstacle_cells, pad3, refined_initial
 from adrswarm.macro.fv.reactions import split_network, where
 from adrswarm.numerics import PERIODIC, REFLECTING, TABLEAUX, boundary_codes, steps_to_cover
 
@@ -41,6 +42,9 @@ class FluxSolver:
         # One grid for everything: treat every species as "stationary" in the kernel's sense.
         self.net = split_network(scenario.network, np.zeros(len(names), dtype=bool))
         self.x = np.ascontiguousarray(refined_initial(scenario, fv.refine))
+        # obstacles: int8 [NZ, NY, NX] kinds of the fine cells (a [1, 1, 1] stand-in without)
+        self.walls = has_environment(scenario)
+        self.blocked = obstacle_cells(scenario, fv.refine, self.x) if self.walls else np.zeros((1, 1, 1), np.int8)
         self._buffers = tuple(np.empty_like(self.x) for _ in range(3))  # RK sums, rates, stage: reused
         self.h = pad3(plan.cell_size, 1.0)
         self.volume = float(np.prod(self.h[:d]))
@@ -117,6 +121,8 @@ class FluxSolver:
                         self.limiter,
                         out[s].transpose(perm),
                         self.line_outflow,
+                        self.blocked.transpose(perm),
+                        self.walls,
                     )
         if self.net.n_reactions:
             _k.add_reaction_rates(x, out, self.net.fixed, where(self.lower, self.h, self.dim, t))

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from adrswarm.geometry import Grid
 from adrswarm.macro.fv import compiled as _k
 
-__all__ = ["pad3", "refined_initial", "block_mean"]
+__all__ = ["pad3", "refined_initial", "block_mean", "obstacle_cells"]
 
 
 def pad3(values, fill) -> np.ndarray:
@@ -27,6 +28,25 @@ def refined_initial(scenario, refine: int) -> np.ndarray:
     for ax in range(1, d + 1):
         x0 = np.repeat(x0, refine, axis=ax)
     return x0.reshape((x0.shape[0],) + (1,) * (3 - d) + x0.shape[1:])
+
+
+def obstacle_cells(scenario, refine: int, x: np.ndarray) -> np.ndarray:
+    """The fine cells' obstacle kinds int8 [NZ, NY, NX] (0 free, else REFLECT or ABSORB of
+    :mod:`adrswarm.environment`, by the fine cell's centre), with the initial fields x [ns, NZ,
+    NY, NX] moved, in place, off blocked fine cells onto the free fine cells of the same output
+    cell (so each output cell keeps the mass the scenario gives it, as the micro model places its
+    robots in the cell's free part)."""
+    d = scenario.dim
+    grid = scenario.grid
+    fine = Grid(grid.lower, grid.upper, tuple(c * refine for c in grid.cells))
+    kinds = scenario.environment.blocked_kind(fine.centers()).reshape(x.shape[1:])
+    free = (kinds == 0).astype(np.float64)
+    share = block_mean(free[None], refine, d)  # free fraction of each output cell [1, nz, ny, nx]
+    scale = np.where(share > 0, 1.0 / np.where(share > 0, share, 1.0), 0.0)
+    for ax in range(1, d + 1):
+        scale = np.repeat(scale, refine, axis=4 - ax)
+    x *= scale * free[None]
+    return np.ascontiguousarray(kinds)
 
 
 def block_mean(field: np.ndarray, refine: int, dim: int, shift=(0, 0, 0), weight: float = 1.0, out=None):

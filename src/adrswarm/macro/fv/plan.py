@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from adrswarm.environment.checks import has_environment
 from adrswarm.numerics import TABLEAUX, loss_rates, max_speed_per_axis, probe_points, probe_times
 from adrswarm.scenario import ScenarioError
 
@@ -65,7 +66,22 @@ def _plan(scenario, options) -> tuple[Plan | None, list[str]]:
         )
         return None, problems
     scheme = fv.advection
-    if scheme == "auto":
+    walls = has_environment(scenario)
+    if walls and scheme == "comoving":
+        problems.append(
+            "options.macro.fv.advection = 'comoving' cannot model obstacles, an outline or a map (a moving grid "
+            "has no fixed walls); use 'flux' or 'auto'"
+        )
+    if walls and fv.diffusion == "split":
+        problems.append(
+            "options.macro.fv.diffusion = 'split' cannot model obstacles (the lattice heat kernel crosses walls); "
+            "use 'coupled' or 'auto'"
+        )
+    if problems:
+        return None, problems
+    if walls and scheme == "auto":
+        scheme, reason = "flux", "obstacles: fluxes on a fixed grid whose cells inside obstacles are closed"
+    elif scheme == "auto":
         scheme = "comoving"
         reason = (
             "every mobile species shares one uniform, constant velocity"
@@ -99,7 +115,7 @@ def _plan(scenario, options) -> tuple[Plan | None, list[str]]:
         # With diffusion split off (solved exactly, any step is stable) only advection bounds it.
         diffusive = 4.0 * D * sum(1.0 / ha**2 for ha in h)
         advective = 2.0 * sum(speeds[a] / h[a] for a in range(scenario.dim))
-        split = fv.diffusion == "split" or (fv.diffusion == "auto" and diffusive > advective)
+        split = not walls and (fv.diffusion == "split" or (fv.diffusion == "auto" and diffusive > advective))
         rate = advective + (0.0 if split else diffusive)
         if rate > 0:
             limits.append(0.9 * TABLEAUX[fv.reaction_integrator].beta / rate)

@@ -28,6 +28,7 @@ import time as _time
 
 import numpy as np
 
+from adrswarm.environment.checks import has_environment
 from adrswarm.macro.sph.particles import ParticleSet
 from adrswarm.macro.sph.smoothing import CubicSpline
 from adrswarm.macro.sph.system import SPHSystem
@@ -188,6 +189,11 @@ def build_system(scenario, options: MacroOptions) -> SPHSystem:
 def check(scenario, options: MacroOptions) -> list[str]:
     """Every reason the SPH method cannot run ``scenario`` with ``options`` (empty: it can)."""
     problems = []
+    if has_environment(scenario):
+        problems.append(
+            "obstacles, outline and map are not implemented by the SPH solver (walls need mirror particles); "
+            "use method='fv'"
+        )
     for a, (lo, hi) in enumerate(scenario.domain.boundaries()):
         for side, kind in (("lower", lo), ("upper", hi)):
             if kind == "reflecting":
