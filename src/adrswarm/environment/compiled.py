@@ -3,18 +3,19 @@ r"""The numba code of obstacles: a robot's step reflected off walls (2-D).
 Kernel contract
 ---------------
 Walls (:class:`Walls`) are straight segments and circles, each with the free side known:
-``seg`` float64 [n_seg, 4] = (a_x, a_y, e_x, e_y) from vertex ``a`` along ``e = b - a`` with
-the free side on the left, ``seg_inv2`` [n_seg] = 1 / |e|^2; ``disc`` float64 [n_disc, 3] =
-(c_x, c_y, r), free outside. ``kind`` int8 [n_seg + n_disc] is REFLECT or ABSORB per wall (segments
-first). They are binned once in a uniform cell list (``lower`` [2], ``inv_size``, ``shape``
-int64 [2] (nx, ny), wall ``items`` of flat cell c in ``items[starts[c]:starts[c + 1]]``, each
-wall in every cell its bounding box touches).
+``wall_seg`` float64 [n_seg, 4] = (a_x, a_y, e_x, e_y) from vertex ``a`` along ``e = b - a`` with
+the free side on the left, ``wall_inv2`` [n_seg] = 1 / |e|^2; ``wall_disc`` float64 [n_disc, 3]
+= (c_x, c_y, r), free outside. ``wall_kind`` int8 [n_seg + n_disc] is REFLECT or ABSORB per wall (segments
+first). They are binned once in a uniform cell list (``wall_lower`` [2], ``wall_inv`` (1 / cell
+size), ``wall_shape`` int64 [2] (nx, ny); the walls of flat cell c are
+``wall_items[wall_starts[c]:wall_starts[c + 1]]``, each wall in every cell its bounding box
+touches).
 
 :func:`wall_step` takes a robot from p to q (both [length]) as a straight flight: the first wall
 the segment p-q crosses from its free side is hit; a reflecting wall mirrors the rest of the
 flight about the wall's tangent at the hit point (specular reflection) and the flight goes on from
 there, up to ``MAX_BOUNCES`` walls in one step; an absorbing wall stops the robot at the hit
-point, ``eps`` [length] off the wall on its free side. It reads only its arguments and returns
+point, ``wall_eps`` [length] off the wall on its free side. It reads only its arguments and returns
 ``(x, y, absorbed)``: the same on any thread.
 """
 
@@ -33,19 +34,21 @@ _S_TOL = 1e-9  # a hit within this fraction past a segment's end counts (no leak
 
 
 class Walls(NamedTuple):
-    """The walls and their cell list (see the module docstring); ``active`` False: no walls."""
+    """The walls and their cell list (see the module docstring; every field is prefixed
+    ``wall_`` so that a model's own tuple may carry them alongside its fields, as the micro
+    model's Box does); ``wall_active`` False: no walls."""
 
-    seg: np.ndarray
-    seg_inv2: np.ndarray
-    disc: np.ndarray
-    kind: np.ndarray
-    lower: np.ndarray
-    inv_size: float
-    shape: np.ndarray
-    starts: np.ndarray
-    items: np.ndarray
-    eps: float
-    active: bool
+    wall_seg: np.ndarray
+    wall_inv2: np.ndarray
+    wall_disc: np.ndarray
+    wall_kind: np.ndarray
+    wall_lower: np.ndarray
+    wall_inv: float
+    wall_shape: np.ndarray
+    wall_starts: np.ndarray
+    wall_items: np.ndarray
+    wall_eps: float
+    wall_active: bool
 
 
 @jit(inline=True)
@@ -57,9 +60,10 @@ def _cell(x, lo, inv, n):
 def first_hit(walls, px, py, qx, qy):
     """``(t, wall, nx, ny)``: the first wall crossed by p -> q from its free side, at p + t (q - p),
     with its unit normal n pointing to the free side; wall -1 if none."""
-    seg, inv2, disc = walls.seg, walls.seg_inv2, walls.disc
+    seg, inv2, disc = walls.wall_seg, walls.wall_inv2, walls.wall_disc
     n_seg = seg.shape[0]
-    lo, inv, shape = walls.lower, walls.inv_size, walls.shape
+    lo, inv, shape = walls.wall_lower, walls.wall_inv, walls.wall_shape
+    starts, items = walls.wall_starts, walls.wall_items
     ix0 = _cell(min(px, qx), lo[0], inv, shape[0])
     ix1 = _cell(max(px, qx), lo[0], inv, shape[0])
     iy0 = _cell(min(py, qy), lo[1], inv, shape[1])
@@ -69,8 +73,8 @@ def first_hit(walls, px, py, qx, qy):
     for iy in range(iy0, iy1 + 1):
         for ix in range(ix0, ix1 + 1):
             c = iy * shape[0] + ix
-            for k in range(walls.starts[c], walls.starts[c + 1]):
-                w = walls.items[k]
+            for k in range(starts[c], starts[c + 1]):
+                w = items[k]
                 if w < n_seg:
                     ax, ay, ex, ey = seg[w, 0], seg[w, 1], seg[w, 2], seg[w, 3]
                     dp = ex * (py - ay) - ey * (px - ax)
@@ -119,14 +123,14 @@ def wall_step(walls, px, py, qx, qy):
         if w < 0:
             return qx, qy, False
         hx, hy = px + t * (qx - px), py + t * (qy - py)
-        if walls.kind[w] == ABSORB:
-            return hx + walls.eps * nx, hy + walls.eps * ny, True
+        if walls.wall_kind[w] == ABSORB:
+            return hx + walls.wall_eps * nx, hy + walls.wall_eps * ny, True
         depth = (qx - hx) * nx + (qy - hy) * ny  # < 0: how far behind the wall q lies
         qx -= 2.0 * depth * nx
         qy -= 2.0 * depth * ny
         px, py = hx, hy
     # A flight caught between walls for MAX_BOUNCES hits ends at its last hit point, off the wall.
-    return px + walls.eps * nx, py + walls.eps * ny, False
+    return px + walls.wall_eps * nx, py + walls.wall_eps * ny, False
 
 
 @jit

@@ -151,15 +151,35 @@ class Environment:
         np.add.at(starts, cells + 1, 1)
         e = seg[:, 2:] - seg[:, :2]
         return Walls(
-            seg=np.ascontiguousarray(np.hstack([seg[:, :2], e])),
-            seg_inv2=1.0 / np.sum(e * e, axis=1),
-            disc=np.ascontiguousarray(disc),
-            kind=np.concatenate([kind, dkind]).astype(np.int8),
-            lower=lo,
-            inv_size=float(inv),
-            shape=shape,
-            starts=np.cumsum(starts),
-            items=np.ascontiguousarray(items[order]),
-            eps=eps,
-            active=True,
+            wall_seg=np.ascontiguousarray(np.hstack([seg[:, :2], e])),
+            wall_inv2=1.0 / np.sum(e * e, axis=1),
+            wall_disc=np.ascontiguousarray(disc),
+            wall_kind=np.concatenate([kind, dkind]).astype(np.int8),
+            wall_lower=lo,
+            wall_inv=float(inv),
+            wall_shape=shape,
+            wall_starts=np.cumsum(starts),
+            wall_items=np.ascontiguousarray(items[order]),
+            wall_eps=eps,
+            wall_active=True,
         )
+
+
+def resample_free(points: np.ndarray, grid, env: Environment, key: int) -> None:
+    """Move, in place, every point [n, d] that lies in an obstacle to a uniform point of the
+    free part of its own output cell of ``grid`` (rejection; seeded by ``key``, so placement is
+    reproducible). A cell holds points only if its centre is free, so its free part is not empty."""
+    bad = np.flatnonzero(env.blocked(points)) if len(points) else np.zeros(0, dtype=np.int64)
+    if not len(bad):
+        return
+    spacing = grid.spacing
+    corner = np.asarray(grid.lower) + spacing * np.floor((points[bad] - np.asarray(grid.lower)) / spacing)
+    rng = np.random.default_rng([int(key) & (2**63 - 1), 0x0B57AC1E])
+    for _ in range(10_000):
+        trial = corner + spacing * rng.uniform(size=corner.shape)
+        ok = ~env.blocked(trial)
+        points[bad[ok]] = trial[ok]
+        bad, corner = bad[~ok], corner[~ok]
+        if not len(bad):
+            return
+    raise ValueError(f"{len(bad)} elements found no free point in their output cell")

@@ -39,6 +39,7 @@ from typing import NamedTuple
 import numpy as np
 
 from adrswarm._jit import jit, prange
+from adrswarm.environment.compiled import Walls, wall_step
 from adrswarm.expression import N_AXES, eval_block
 from adrswarm.micro.random import mix64, next_normal, next_uniform, step_key, stream_start
 from adrswarm.numerics import OPEN, PERIODIC, REFLECTING
@@ -135,13 +136,14 @@ class Outcomes(NamedTuple):
     dt: float  # the step [time]: such rates are read at the middle of a step
 
 
-class Box(NamedTuple):
-    """The domain: ``lower``, ``upper`` [d] and the boundary codes of each side."""
-
-    lower: np.ndarray
-    upper: np.ndarray
-    kind_lo: np.ndarray
-    kind_hi: np.ndarray
+#: The domain: ``lower``, ``upper`` [d] and the boundary codes of each side; then the obstacles'
+#: walls, the fields of :class:`adrswarm.environment.compiled.Walls` (2-D; ``wall_active`` False
+#: without obstacles). One flat tuple: parallel loop bodies take no nested tuples.
+Box = NamedTuple(
+    "Box",
+    [("lower", np.ndarray), ("upper", np.ndarray), ("kind_lo", np.ndarray), ("kind_hi", np.ndarray)]
+    + list(Walls.__annotations__.items()),
+)
 
 
 class OutputGrid(NamedTuple):
@@ -248,6 +250,18 @@ def fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi):
     if inside and d > 2:
         x2, inside = fold(x2, lower[2], upper[2], kind_lo[2], kind_hi[2])
     return x0, x1, x2, inside
+
+
+@jit(inline=True)
+def settle(d, p0, p1, x0, x1, x2, box):
+    """``(x0, x1, x2, inside)``: the flight from (p0, p1) to x off the obstacles' walls (if any;
+    :func:`adrswarm.environment.compiled.wall_step`), then folded into the box; inside is False
+    if it crossed an open side or stopped at an absorbing wall (both count as left)."""
+    absorbed = False
+    if box.wall_active:
+        x0, x1, absorbed = wall_step(box, p0, p1, x0, x1)
+    x0, x1, x2, inside = fold_point(d, x0, x1, x2, box.lower, box.upper, box.kind_lo, box.kind_hi)
+    return x0, x1, x2, inside and not absorbed
 
 
 @jit(inline=True)
@@ -473,7 +487,7 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
     # A product, not a division, per robot; the cell list's cells are a little larger than the
     # search radius (see state.build_cells), so rounding at a cell edge cannot hide a reactant.
     inv_size = 1.0 / csize
-    lower, upper, kind_lo, kind_hi = box
+    lower, upper, kind_lo = box.lower, box.upper, box.kind_lo
     kstep = step_key(key, step)
     # Robots go in blocks of BLOCK: the non-uniform velocities of a block are evaluated first,
     # one interpreter pass per instruction over the whole block (field_block).
@@ -501,6 +515,7 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
             st = stream_start(kstep, i)
             u, st = next_uniform(st)
             x0, x1, x2 = load_point(pos, i, d)
+            p0, p1 = x0, x1  # where the flight starts (walls)
             x0, x1, x2 = drift(s, d, x0, x1, x2, motion_id, vdt, mot_uniform, regs, i - b0, dt)
             r_sel = -1
             j_sel = -1
@@ -520,7 +535,11 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
             inside = True
             if not shortcut:
                 x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
-                x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
+                x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box)
+            elif box.wall_active:  # the shortcut's drift is a flight of its own
+                x0, x1, absorbed = wall_step(box, p0, p1, x0, x1)
+                inside = not absorbed
+                p0, p1 = x0, x1
             if inside and radius[s] > 0.0:
                 if any_var and pair_var[s]:
                     q[0], q[1], q[2] = x0, x1, x2
@@ -549,7 +568,7 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
                 target[i] = j_sel
                 if shortcut and j_sel < 0:
                     x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
-                    x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
+                    x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box)
                     if not inside:
                         status[i] = LEFT
                         choice[i] = -1
@@ -611,7 +630,6 @@ def resolve(step, key, pos, spc, status, choice, target, sspc, spos, outcome, re
     stack = np.empty(rates.stack)
     pair_start, pair_reac = reactions.pair_start, reactions.pair_reac
     n_s = sigma.shape[0]
-    lower, upper, kind_lo, kind_hi = box
     kstep = step_key(key, step)
     d = pos.shape[1]
     conflicts = 0
@@ -627,6 +645,7 @@ def resolve(step, key, pos, spc, status, choice, target, sspc, spos, outcome, re
                 conflicts += 1
                 # its diffusive step: the normals after its one uniform
                 x0, x1, x2 = load_point(pos, i, d)
+                p0, p1 = x0, x1
                 _, st = next_uniform(stream_start(kstep, i))
                 x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
                 r_new = -1
@@ -647,7 +666,7 @@ def resolve(step, key, pos, spc, status, choice, target, sspc, spos, outcome, re
                             break
                 if r_new < 0:
                     if shortcut:
-                        x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
+                        x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box)
                         if not inside:
                             status[i] = LEFT
                         store_point(pos, i, d, x0, x1, x2)

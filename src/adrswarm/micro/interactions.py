@@ -40,10 +40,10 @@ from adrswarm.micro.compiled import (
     axis_cell,
     choose,
     create_products,
-    fold_point,
     image_axis,
     load_point,
     resolve,
+    settle,
     store_point,
 )
 from adrswarm.micro.limits import coarse_step_problem
@@ -390,7 +390,6 @@ def resolve_pairs(step, key, robots, pairs, cells, outcome, grid, created_counts
     pos, spc, status, choice, target = robots.pos, robots.spc, robots.status, robots.choice, robots.target
     pair_choice, partner, busy = cells.pair_choice, cells.partner, cells.busy
     new_mobile, new_partner = outcome.new_mobile, pairs.new_partner
-    lower, upper, kind_lo, kind_hi = box
     kstep = step_key(key, step)
     d = pos.shape[1]
     for i in range(busy.shape[0]):
@@ -409,9 +408,10 @@ def resolve_pairs(step, key, robots, pairs, cells, outcome, grid, created_counts
         if choice[j] >= 0:
             if shortcut and target[j] >= 0:
                 x0, x1, x2 = load_point(pos, j, d)
+                p0, p1 = x0, x1
                 _, st = next_uniform(stream_start(kstep, j))
                 x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[spc[j]], st)
-                x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
+                x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box)
                 if not inside:
                     status[j] = LEFT
                 store_point(pos, j, d, x0, x1, x2)

@@ -30,6 +30,7 @@ import xarray as xr
 from numba.core.errors import NumbaPerformanceWarning
 
 from adrswarm._jit import get_threads, set_threads
+from adrswarm.environment.checks import has_environment
 from adrswarm.micro import compiled as K
 from adrswarm.micro import interactions, tracks
 from adrswarm.micro.plan import Plan, make_plan
@@ -104,6 +105,13 @@ class KernelArguments(NamedTuple):
     field_rows: int
 
 
+def step_length(plan: Plan) -> float:
+    """A long robot step [length]: the largest drift v dt plus 4 sigma (the walls' cell size)."""
+    sigma = float(np.max(plan.sigma, initial=0.0))
+    drift = float(np.max(np.abs(plan.vdt), initial=0.0))
+    return drift + 4.0 * sigma
+
+
 def kernel_arguments(plan: Plan, scenario) -> KernelArguments:
     """The named kernel tuples of a plan (built once per run)."""
     # Motion m of the plan is the scenario's m-th motion (plan.motion_id indexes them so).
@@ -130,7 +138,8 @@ def kernel_arguments(plan: Plan, scenario) -> KernelArguments:
             new_mobile=plan.new_mobile, new_static=plan.new_static, created_start=plan.created_start,
             created=plan.created, static_of=plan.static_of, k=plan.k, rates=plan.rates, dt=float(plan.dt),
         ),
-        box=K.Box(lower=plan.lower, upper=plan.upper, kind_lo=plan.kind_lo, kind_hi=plan.kind_hi),
+        box=K.Box(lower=plan.lower, upper=plan.upper, kind_lo=plan.kind_lo, kind_hi=plan.kind_hi,
+                  **scenario.environment.walls(step_length(plan))._asdict()),
         grid=grid_arrays(scenario.grid),
         field_rows=velocities.n_rows,
     )
@@ -225,6 +234,8 @@ def _option_problems(scenario, options: MicroOptions) -> list[str]:
 def check(scenario, options: MicroOptions) -> list[str]:
     """Every reason the micro model cannot run ``scenario`` with ``options`` (empty: it can)."""
     problems = _option_problems(scenario, options)
+    if has_environment(scenario) and scenario.dim != 2:
+        problems.append("obstacles: the micro model's walls are 2-D; 3-D obstacles run in the macro model (fv)")
     try:
         make_plan(scenario, options)
     except ScenarioError as exc:

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from adrswarm.atomic import write_bytes
+from adrswarm.environment.walls import resample_free
 from adrswarm.micro.compiled import ACTIVE, CONSUMED, LEFT, OutputGrid, StationaryCells, place_uniform, stencil_lists
 from adrswarm.micro.random import mix64, seed_key, step_key
 from adrswarm.neighbors import CellList
@@ -154,6 +155,8 @@ def initial_state(scenario, plan, seed: int, stationary: StationaryElements | No
             stop = start + int(c.sum())
             group_key = np.uint64(step_key(np.uint64(mix64(key)), np.uint64(2**32 + code * 97 + s)))
             p_out[start:stop] = _place(c, gt, group_key)
+            if scenario.free_cells is not None:  # placed in the free part of their cells
+                resample_free(p_out[start:stop], scenario.grid, scenario.environment, int(group_key))
             s_out[start:stop] = s
             start = stop
     return MicroState(

@@ -18,9 +18,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from adrswarm.environment.checks import has_environment
 from adrswarm.macro.fv import compiled as _k
 from adrswarm.macro.fv.diffusion import ExactDiffusion
-from adrswarm.environment.checks import has_environment
 from adrswarm.macro.fv.grid import block_mean, obstacle_cells, pad3, refined_initial
 from adrswarm.macro.fv.reactions import split_network, where
 from adrswarm.numerics import PERIODIC, REFLECTING, TABLEAUX, boundary_codes, steps_to_cover
