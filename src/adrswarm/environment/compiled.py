@@ -9,7 +9,8 @@ the free side on the left, ``wall_inv2`` [n_seg] = 1 / |e|^2; ``wall_disc`` floa
 first). They are binned once in a uniform cell list (``wall_lower`` [2], ``wall_inv`` (1 / cell
 size), ``wall_shape`` int64 [2] (nx, ny); the walls of flat cell c are
 ``wall_items[wall_starts[c]:wall_starts[c + 1]]``, each wall in every cell its bounding box
-touches).
+touches); ``wall_near`` uint8 [n_cells] flags the cells that have a wall in their 3 x 3
+neighbourhood.
 
 :func:`wall_step` takes a robot from p to q (both [length]) as a straight flight: the first wall
 the segment p-q crosses from its free side is hit; a reflecting wall mirrors the rest of the
@@ -47,6 +48,7 @@ class Walls(NamedTuple):
     wall_shape: np.ndarray
     wall_starts: np.ndarray
     wall_items: np.ndarray
+    wall_near: np.ndarray
     wall_eps: float
     wall_active: bool
 
@@ -56,7 +58,7 @@ def _cell(x, lo, inv, n):
     return min(max(int(math.floor((x - lo) * inv)), 0), n - 1)
 
 
-@jit
+@jit(inline=True)
 def first_hit(walls, px, py, qx, qy):
     """``(t, wall, nx, ny)``: the first wall crossed by p -> q from its free side, at p + t (q - p),
     with its unit normal n pointing to the free side; wall -1 if none."""
@@ -115,7 +117,28 @@ def first_hit(walls, px, py, qx, qy):
     return best_t, best, bnx, bny
 
 
-@jit
+@jit(inline=True)
+def near_walls(walls, px, py, qx, qy):
+    """Whether the flight p -> q may meet a wall: a flight shorter than a cell on both axes stays
+    in the 3 x 3 cells around p's, so p's cell's flag ``wall_near`` (set where any of those
+    cells holds a wall) decides it; a longer one checks every cell of its bounding box. Most
+    flights are short and far from walls: then :func:`wall_step` is not called."""
+    lo, inv, shape = walls.wall_lower, walls.wall_inv, walls.wall_shape
+    if abs(qx - px) * inv < 1.0 and abs(qy - py) * inv < 1.0:
+        return walls.wall_near[_cell(py, lo[1], inv, shape[1]) * shape[0] + _cell(px, lo[0], inv, shape[0])] != 0
+    starts = walls.wall_starts
+    ix0 = _cell(min(px, qx), lo[0], inv, shape[0])
+    ix1 = _cell(max(px, qx), lo[0], inv, shape[0])
+    iy0 = _cell(min(py, qy), lo[1], inv, shape[1])
+    iy1 = _cell(max(py, qy), lo[1], inv, shape[1])
+    for iy in range(iy0, iy1 + 1):
+        row = iy * shape[0]
+        if starts[row + ix1 + 1] > starts[row + ix0]:
+            return True
+    return False
+
+
+@jit(inline=True)
 def wall_step(walls, px, py, qx, qy):
     """The flight p -> q with every wall on the way applied: ``(x, y, absorbed)`` [length]."""
     for _ in range(MAX_BOUNCES):
@@ -148,5 +171,6 @@ def no_walls() -> Walls:
     """The empty wall set (``active`` False): the step loop then skips the wall code."""
     return Walls(
         np.zeros((0, 4)), np.zeros(0), np.zeros((0, 3)), np.zeros(0, dtype=np.int8), np.zeros(2), 1.0,
-        np.ones(2, dtype=np.int64), np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int32), 0.0, False,
+        np.ones(2, dtype=np.int64), np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int32), np.zeros(1, np.uint8),
+        0.0, False,
     )

@@ -27,6 +27,7 @@ from adrswarm.environment.shapes import (
 __all__ = ["Environment", "REFLECT", "ABSORB"]
 
 _CODE = {"reflecting": REFLECT, "absorbing": ABSORB}
+MAX_WALL_CELLS = 1 << 20  # cells of the walls' cell list (8 MB of starts)
 
 
 @dataclass(frozen=True, eq=False)  # compared by identity: it holds arrays and a cache
@@ -121,15 +122,19 @@ class Environment:
         return seg, kind, disc, np.asarray(dkinds, dtype=np.int8)
 
     def walls(self, step_length: float = 0.0) -> Walls:
-        """The micro kernel's :class:`Walls`, binned in cells of about the larger of a typical
-        step ``step_length`` [length] and the spacing that gives a few walls per cell."""
+        """The micro kernel's :class:`Walls`, binned in cells of a quarter of the median wall length
+        (a disc's radius counts as its length), but at least two typical steps ``step_length``
+        [length] and at most ``MAX_WALL_CELLS`` cells: a robot away from every wall then finds
+        its cells empty and tests no wall at all."""
         if self.empty or self.dim != 2:
             return no_walls()
         seg, kind, disc, dkind = self.segments()
         lo, hi = np.asarray(self.lower, dtype=np.float64), np.asarray(self.upper, dtype=np.float64)
         span = hi - lo
         n_items = len(seg) + len(disc)
-        size = max(math.sqrt(span[0] * span[1] / (4.0 * n_items)), float(step_length), float(span.max()) / 2048)
+        lengths = np.concatenate([np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]), disc[:, 2]])
+        size = max(0.25 * float(np.median(lengths)), 2.0 * float(step_length),
+                   math.sqrt(span[0] * span[1] / MAX_WALL_CELLS))
         shape = np.maximum(np.ceil(span / size).astype(np.int64), 1)
         inv = 1.0 / size
         eps = 1e-9 * float(span.max())
@@ -150,6 +155,10 @@ class Environment:
         starts = np.zeros(int(shape.prod()) + 1, dtype=np.int64)
         np.add.at(starts, cells + 1, 1)
         e = seg[:, 2:] - seg[:, :2]
+        has = (np.diff(np.cumsum(starts)) > 0).reshape(shape[1], shape[0])
+        near = np.pad(has, 1)
+        near = np.max([near[1 + dy : near.shape[0] - 1 + dy, 1 + dx : near.shape[1] - 1 + dx]
+                       for dy in (-1, 0, 1) for dx in (-1, 0, 1)], axis=0)
         return Walls(
             wall_seg=np.ascontiguousarray(np.hstack([seg[:, :2], e])),
             wall_inv2=1.0 / np.sum(e * e, axis=1),
@@ -160,6 +169,7 @@ class Environment:
             wall_shape=shape,
             wall_starts=np.cumsum(starts),
             wall_items=np.ascontiguousarray(items[order]),
+            wall_near=np.ascontiguousarray(near.ravel().astype(np.uint8)),
             wall_eps=eps,
             wall_active=True,
         )

@@ -39,7 +39,7 @@ from typing import NamedTuple
 import numpy as np
 
 from adrswarm._jit import jit, prange
-from adrswarm.environment.compiled import Walls, wall_step
+from adrswarm.environment.compiled import Walls, near_walls, wall_step
 from adrswarm.expression import N_AXES, eval_block
 from adrswarm.micro.random import mix64, next_normal, next_uniform, step_key, stream_start
 from adrswarm.numerics import OPEN, PERIODIC, REFLECTING
@@ -258,7 +258,7 @@ def settle(d, p0, p1, x0, x1, x2, box):
     :func:`adrswarm.environment.compiled.wall_step`), then folded into the box; inside is False
     if it crossed an open side or stopped at an absorbing wall (both count as left)."""
     absorbed = False
-    if box.wall_active:
+    if box.wall_active and near_walls(box, p0, p1, x0, x1):
         x0, x1, absorbed = wall_step(box, p0, p1, x0, x1)
     x0, x1, x2, inside = fold_point(d, x0, x1, x2, box.lower, box.upper, box.kind_lo, box.kind_hi)
     return x0, x1, x2, inside and not absorbed
@@ -536,7 +536,7 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
             if not shortcut:
                 x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
                 x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box)
-            elif box.wall_active:  # the shortcut's drift is a flight of its own
+            elif box.wall_active and near_walls(box, p0, p1, x0, x1):  # the shortcut's drift: a flight
                 x0, x1, absorbed = wall_step(box, p0, p1, x0, x1)
                 inside = not absorbed
                 p0, p1 = x0, x1
