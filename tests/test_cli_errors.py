@@ -49,6 +49,15 @@ def files(tmp_path_factory):
     fast = json.loads(json.dumps(good))
     fast["tasks"][0]["velocity"] = [1e6, 0.0]
     (d / "fast.json").write_text(json.dumps(fast))
+    nan_speed = json.loads(json.dumps(good))
+    nan_speed["tasks"][0]["velocity"] = [float("nan"), 0.0]
+    (d / "nanv.json").write_text(json.dumps(nan_speed))
+    # a Result whose run broke: no finite value anywhere
+    broken = xr.load_dataset(d / "a.nc")
+    broken["concentration"][:] = np.nan
+    broken["mass"][:] = np.nan
+    save_result(broken, d / "nan.nc")
+    (d / "s.toml").write_text(adrswarm.scenarios.pollination(t_end=0.2).to_toml())
     # A checkpoint of a micro run (seed 5) that CLI runs with another seed or scenario try to resume.
     small = adrswarm.scenarios.pollination(n_robots=400, flowers_per_plant=300, t_end=0.1)
     adrswarm.simulate(small, model="micro", seed=5, checkpoint=d / "ck.nc.ckpt.npz", checkpoint_every=20)
@@ -81,6 +90,12 @@ CASES = [
     ("policy-list", [*WM, "--policy", "{d}/list.json", "-o", "{o}/r.nc"], 1, "JSON object"),
     ("policy-dt0", [*WM, "--policy", "{d}/dt0.json", "-o", "{o}/r.nc"], 1, "dt"),
     ("policy-too-fast", [*WM, "--policy", "{d}/fast.json", "-o", "{o}/r.nc"], 1, "max_flight_speed"),
+    # the field as the user wrote it, not pydantic's union branches (velocity[0].float, .str)
+    ("policy-nan-velocity", [*WM, "--policy", "{d}/nanv.json", "-o", "{o}/r.nc"], 1,
+     "nanv.json: tasks[0].velocity[0] must be a finite number, got nan"),
+    # a problem that 16 reactions (and 4 tasks) share is one line each, not 16 and 4
+    ("policy-repeated", ["policy", "pollination", "--r-e", "0.001", "-o", "{o}/p.json"], 1,
+     "2 problems with the policy: reactions[0] (B0 + U1 -> B1 + U1) and 15 more (reactions 1-15): decision"),
     ("policy-nan-speed", ["policy", "pollination", "--max-flight-speed", "nan", "-o", "{o}/p.json"], 2, "finite"),
     ("policy-out-under-file", ["policy", "pollination", "-o", "{d}/regular/p.json"], 1, "not a directory"),
     ("run-out-proc", [*WM, "-o", "/proc/x.nc"], 1, "/proc"),
@@ -103,6 +118,16 @@ CASES = [
     ("reproduce-out-file", ["reproduce", "fig2", "--quick", "-o", "{d}/regular"], 2, "is a file"),
     ("reproduce-out-under-file", ["reproduce", "fig2", "--quick", "-o", "{d}/regular/x"], 1, "not a directory"),
     ("unknown-option", ["run", "pollination", "--bogus", "-o", "{o}/r.nc"], 2, "--bogus"),
+    # usage errors of KEY=VALUE pairs exit 2, naming the pair
+    ("param-no-equals", [*WM, "-p", "k3", "-o", "{o}/r.nc"], 2, "--param 'k3' must look like KEY=VALUE"),
+    ("param-on-a-file", ["run", "{d}/s.toml", "-m", "wellmixed", "-p", "k=3", "-o", "{o}/r.nc"], 2,
+     "--param applies to built-in scenarios only"),
+    ("option-value-and-table", [*WM, "-O", "fv=1", "-O", "fv.refine=2", "-o", "{o}/r.nc"], 2,
+     "fv is given both as a value and as a table"),
+    ("policy-other-scenario", [*WM, "--policy", "{d}/policy.json", "-o", "{o}/r.nc"], 1,
+     "was exported for scenario 'pollination'"),
+    ("compare-all-nan", ["compare", "{d}/nan.nc", "{d}/a.nc"], 1, "nan.nc: every value of concentration is NaN"),
+    ("plot-all-nan", ["plot", "{d}/nan.nc", "-o", "{o}/fig"], 1, "nan.nc: every value of concentration is NaN"),
     ("unknown-command", ["rnu"], 2, "rnu"),
 ]
 

@@ -17,7 +17,8 @@ Tables enter a scenario under ``[tables.NAME]`` (:class:`TableSpec`: inline coor
 values, or a CF NetCDF file) and fields refer to them by name inside their expressions, e.g.
 ``k = "krow"`` or ``velocity = ["wind_u + 0.5", "wind_v"]`` (:mod:`adrswarm.expression`).
 Kernels read them through :func:`pack` (the table as float64 data inside an expression's
-constants) and :func:`packed_at` (a small jitted lookup, no Python per point).
+constants) and :func:`adrswarm.interpreter.packed_at` (a small jitted lookup, no Python per
+point), so that this module, like the expressions that read it, never imports numba.
 
 Units: coordinates and values carry unit strings (``"m"``, ``"km"``, ``"ft"``, ``"s"``,
 ``"min"``, ``"h"``, ``"m/s"``, ``"m s-1"``, ``"m^2/s"``, ``"1/s"``, ``"1"``); known length and
@@ -37,8 +38,6 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from adrswarm._jit import jit
-
 __all__ = [
     "Table",
     "TableError",
@@ -50,9 +49,9 @@ __all__ = [
     "conversion",
     "read_netcdf",
     "to_dataset",
+    "build_tables",
+    "use_problems",
     "pack",
-    "packed_at",
-    "packed_at_xyzt",
 ]
 
 AXES = ("x", "y", "z", "t")
@@ -219,6 +218,11 @@ class Table:
 
     def __hash__(self):
         return hash(self._digest)
+
+    @property
+    def digest(self) -> str:
+        """sha256 of the grid, values, rules and units: equal tables have equal digests."""
+        return self._digest
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -517,112 +521,71 @@ def _render_units(lp: int, tp: int, length_unit: str, time_unit: str) -> str:
     return text + ("/" + " ".join(bottom) if bottom else "")
 
 
-# --------------------------------------------------------------------------- kernels
+# --------------------------------------------------------------------------- scenario checks
+_RESERVED = ("x", "y", "z", "t", "pi", "e", "sin", "cos", "tan", "exp", "log", "sqrt", "tanh", "abs", "sign",
+             "atan2")
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+def build_tables(specs: dict[str, TableSpec], length_unit: str, time_unit: str, lower, upper,
+                 t_end: float) -> tuple[dict[str, Table], list[str]]:
+    """The valid tables of a scenario in its units, and one problem line per invalid one
+    (``tables.NAME ...``): a bad name, bad data, units, or an ``outside = "error"`` table that
+    does not cover the domain ``lower``..``upper`` [d] [length] and the run [0, t_end] [time]."""
+    tables: dict[str, Table] = {}
+    problems: list[str] = []
+    for name, spec in specs.items():
+        where = f"tables.{name}"
+        if not _NAME.match(name) or name in _RESERVED:
+            problems.append(f"{where}: a table's name must be an identifier other than {', '.join(_RESERVED)}")
+            continue
+        try:
+            table = spec.table(length_unit, time_unit)
+        except TableError as exc:
+            problems.append(f"{where}: {exc}")
+            continue
+        if missing := [a for a in table.axes if a != "t" and AXES.index(a) >= len(lower)]:
+            problems.append(f"{where} has axis {missing[0]}, which a {len(lower)}-D domain does not have")
+            continue
+        if cover := table.coverage_problems(lower, upper, t_end):
+            problems += [f"{where}: {c}" for c in cover]
+            continue
+        tables[name] = table
+    return tables, problems
+
+
+def _dimension_name(dim: tuple[int, int]) -> str:
+    return _render_units(dim[0], dim[1], "length", "time")
+
+
+def use_problems(where: str, expr, dimension: tuple[int, int], *, nonnegative: bool = False) -> list[str]:
+    """Problems of the tables a field's expression ``expr`` reads: each table's stated units
+    must be the field's ``dimension`` (length power, time power) or dimensionless (``"1"``: a
+    factor); with ``nonnegative``, a field that is a table alone must have no negative value
+    (interpolation stays between node values, so the nodes decide)."""
+    out = []
+    for name, table in expr.tables().items():
+        if table.dimension is not None and table.dimension not in (tuple(dimension), (0, 0)):
+            out.append(
+                f"{where} reads tables.{name}, whose units {table.units!r} are {_dimension_name(table.dimension)}; "
+                f"it needs {_dimension_name(dimension)} (or a dimensionless table, units = \"1\")"
+            )
+    if nonnegative and expr.tree[0] == "tab" and not out:
+        table = expr.tree[2]
+        if table.minimum() < 0:
+            at = np.unravel_index(int(np.argmin(table.values)), table.shape)
+            node = ", ".join(f"{a} = {c[i]:g}" for a, c, i in zip(table.axes, table.coords, at))
+            out.append(f"{where} = tables.{expr.tree[1]} must be >= 0, got {table.minimum():g} at ({node})")
+    return out
+
+
+# --------------------------------------------------------------------------- the kernels' layout
 def pack(table: Table, derivative: tuple[str, ...] = ()) -> np.ndarray:
-    """The table as float64 data for :func:`packed_at`: ``[n_a, axis codes [n_a], sizes [n_a],
-    derivative flags [n_a], interpolation (0 linear, 1 constant), coordinates..., values...]``
+    """The table as float64 data for :func:`adrswarm.interpreter.packed_at`: ``[n_a, axis codes
+    [n_a], sizes [n_a], derivative flags [n_a], interpolation (0 linear, 1 constant), coordinates..., values...]``
     (values in C order)."""
     na = len(table.axes)
     head = [na, *(AXES.index(a) for a in table.axes), *table.shape,
             *(1.0 if a in derivative else 0.0 for a in table.axes),
             0.0 if table.interpolation == "linear" else 1.0]
     return np.concatenate([np.array(head, dtype=np.float64), *table.coords, table.values.ravel()])
-
-
-@jit(inline=True)
-def _cell(data, c0, n, u):
-    """The last node index i <= n - 2 with ``c_i <= u`` (0 below the first node), by bisection
-    over the n coordinates starting at ``data[c0]``."""
-    lo, hi = 0, n - 1
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if data[c0 + mid] <= u:
-            lo = mid
-        else:
-            hi = mid
-    return lo
-
-
-@jit(inline=True)
-def _axis_lookup(data, c0, n, u, constant, derivative):
-    """Cell index and the weights of nodes i, i + 1 along one axis whose n coordinates start at
-    ``data[c0]``, at coordinate u (clamped outside; NaN stays NaN)."""
-    if u != u:
-        return 0, np.nan, np.nan
-    if n == 1 or constant:
-        w = 0.0 if derivative else 1.0
-        if n == 1 or u < data[c0]:
-            return 0, w, 0.0
-        if u >= data[c0 + n - 1]:
-            return n - 1, w, 0.0
-        return _cell(data, c0, n, u), w, 0.0
-    if u < data[c0]:
-        return 0, (0.0 if derivative else 1.0), 0.0
-    if u > data[c0 + n - 1]:
-        return n - 2, 0.0, (0.0 if derivative else 1.0)
-    lo = _cell(data, c0, n, u)
-    h = data[c0 + lo + 1] - data[c0 + lo]
-    if derivative:
-        return lo, -1.0 / h, 1.0 / h
-    f = (u - data[c0 + lo]) / h
-    return lo, 1.0 - f, f
-
-
-@jit
-def packed_at_xyzt(data, base, x, y, z, t):
-    """The packed table (:func:`pack`) at ``data[base:]``, at point (x, y, z) and time t."""
-    na = int(data[base])
-    constant = data[base + 1 + 3 * na] != 0.0
-    c0 = base + 2 + 3 * na
-    size = 1
-    for a in range(na):
-        size *= int(data[base + 1 + na + a])
-    # per axis (up to four, unused ones inert): cell, weights, stride in the values
-    i0 = i1 = i2 = i3 = 0
-    a0 = a1 = a2 = a3 = 1.0
-    b0 = b1 = b2 = b3 = 0.0
-    s0 = s1 = s2 = s3 = 0
-    stride = size
-    for a in range(na):
-        code = int(data[base + 1 + a])
-        n = int(data[base + 1 + na + a])
-        deriv = data[base + 1 + 2 * na + a] != 0.0
-        u = x if code == 0 else (y if code == 1 else (z if code == 2 else t))
-        i, w0, w1 = _axis_lookup(data, c0, n, u, constant, deriv)
-        stride //= n
-        if a == 0:
-            i0, a0, b0, s0 = i, w0, w1, stride
-        elif a == 1:
-            i1, a1, b1, s1 = i, w0, w1, stride
-        elif a == 2:
-            i2, a2, b2, s2 = i, w0, w1, stride
-        else:
-            i3, a3, b3, s3 = i, w0, w1, stride
-        c0 += n
-    v0 = c0 + i0 * s0 + i1 * s1 + i2 * s2 + i3 * s3
-    total = 0.0
-    for k0 in range(2):
-        w_0 = b0 if k0 else a0
-        if w_0 == 0.0:
-            continue
-        for k1 in range(2):
-            w_1 = w_0 * (b1 if k1 else a1)
-            if w_1 == 0.0:
-                continue
-            for k2 in range(2):
-                w_2 = w_1 * (b2 if k2 else a2)
-                if w_2 == 0.0:
-                    continue
-                for k3 in range(2):
-                    w_3 = w_2 * (b3 if k3 else a3)
-                    if w_3 == 0.0:
-                        continue
-                    total += w_3 * data[v0 + k0 * s0 + k1 * s1 + k2 * s2 + k3 * s3]
-    return total
-
-
-@jit(inline=True)
-def packed_at(data, base, q, t):
-    """:func:`packed_at_xyzt` at point q float64 [d] (axes beyond d read 0)."""
-    d = q.shape[0]
-    return packed_at_xyzt(data, base, q[0] if d > 0 else 0.0, q[1] if d > 1 else 0.0, q[2] if d > 2 else 0.0, t)
