@@ -16,6 +16,8 @@ import numpy as np
 from pydantic import BaseModel, ValidationError
 
 from adrswarm.atomic import write_text
+from adrswarm.environment import Environment, MapSpec, Obstacle, Outline
+from adrswarm.environment.checks import build_environment, has_environment
 from adrswarm.geometry import Grid
 from adrswarm.info import Summarised
 from adrswarm.network import CompiledNetwork, compile_network
@@ -54,6 +56,9 @@ class Scenario(Summarised, _Model):
     population: Population
     time: TimeSpec
     output: OutputSpec
+    obstacles: list[Obstacle] = []
+    outline: Outline | None = None
+    map: MapSpec | None = None
     options: ModelOptions = ModelOptions()
     tables: dict[str, TableSpec] = {}
     metadata: dict[str, Any] = {}
@@ -185,6 +190,19 @@ class Scenario(Summarised, _Model):
     def grid(self) -> Grid:
         return Grid(self.domain.lower, self.domain.upper, self.output.cells)
 
+    @cached_property
+    def environment(self) -> Environment:
+        """Obstacles, outline and map (:mod:`adrswarm.environment`); empty when none is given."""
+        return build_environment(self)
+
+    @property
+    def free_cells(self) -> np.ndarray | None:
+        """bool [n_cells] (x fastest): output cells whose centre no obstacle blocks; None without
+        obstacles, outline or map (every cell is free)."""
+        if not has_environment(self):
+            return None
+        return self.environment.free_centres(self.grid)
+
     def motion_of(self, species: str) -> Motion | None:
         spec = self.species[self.species_names.index(species)]
         return self.motions[spec.motion] if spec.motion is not None else None
@@ -200,6 +218,8 @@ class Scenario(Summarised, _Model):
         """Output cells whose centre lies in the initial condition's region, counted in memory
         that does not grow with the grid (validation of a 1e5 x 1e5 grid must not build it)."""
         grid, regions = self.grid, ic.regions
+        if self.free_cells is not None:  # only free cells hold elements
+            return int(np.count_nonzero(ic.contains(grid.centers()) & self.free_cells))
         boxes = [_cell_box(grid, r) for r in regions]
         if all(_boxes_apart(a, b) for i, a in enumerate(boxes) for b in boxes[i + 1 :]):
             return sum(r.count_cells(grid) for r in regions)
@@ -238,6 +258,8 @@ class Scenario(Summarised, _Model):
         names = self.species_names
         for ic in self.initial:
             out[names.index(ic.species)] += np.where(ic.contains(pts), self.initial_value(ic), 0.0)
+        if has_environment(self):  # nothing starts in an obstacle
+            out *= (self.free_cells if on_grid else ~self.environment.blocked(pts))[None, :]
         return out.reshape((len(names),) + self.grid.shape) if on_grid else out
 
     def initial_counts(self) -> np.ndarray:

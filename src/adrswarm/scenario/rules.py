@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from adrswarm import probe
+from adrswarm.environment.checks import environment_problems
 from adrswarm.expression import Expression, ExpressionError
 from adrswarm.geometry import AXES
 from adrswarm.motion import VelocityField
@@ -256,6 +257,8 @@ def _semantic_problems(s: Scenario) -> list[str]:
         p.append("species must list at least one species")
 
     p += _reaction_problems(s, names, grid_ok and time_ok)
+    if grid_ok:  # before anything reads the free cells
+        p += environment_problems(s)
 
     for i, ic in enumerate(s.initial):
         where = f"initial[{i}]"
