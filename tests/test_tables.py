@@ -77,6 +77,21 @@ def test_compiled_lookup_equals_numpy(interpolation, derivative):
         want = table.evaluate(points, t, derivative)
         got = np.array([packed_at(data, 5, q, t) for q in points])
         np.testing.assert_allclose(got, want, rtol=1e-14, atol=1e-14)
+        coordinates = {"x": points[:, 0], "y": points[:, 1], "t": t}
+        np.testing.assert_allclose(table.compiled_at(coordinates, derivative), want, rtol=1e-14, atol=1e-14)
+
+
+@pytest.mark.parametrize("interpolation", ["linear", "constant"])
+def test_evenly_spaced_axes_find_their_cell_at_and_beside_every_node(interpolation):
+    """Evenly spaced axes compute the cell from 1 / spacing (0.1 is not a float64): at each
+    node and one ulp to either side the cell must be the one bisection finds."""
+    xs = np.linspace(0.0, 1.0, 11)
+    table = Table(("x",), (xs,), RNG.normal(size=11), interpolation=interpolation)
+    u = np.concatenate([xs, np.nextafter(xs, -np.inf), np.nextafter(xs, np.inf)])
+    data = table.packed()
+    got = np.array([packed_at(data, 0, np.array([v]), 0.0) for v in u])
+    np.testing.assert_allclose(got, table.evaluate(u[:, None]), rtol=1e-15, atol=1e-15)
+    np.testing.assert_allclose(table.compiled_at({"x": u}), table.at({"x": u}), rtol=1e-15, atol=1e-15)
 
 
 def test_compiled_lookup_reads_zero_beyond_the_points_dimension():

@@ -160,3 +160,21 @@ def test_a_piecewise_constant_schedule_in_micro_and_macro():
         frac = (mass.isel(species=0) / mass.isel(species=0, time=0)).values
         tol = 2.0 * 0.01 if model == "macro" else 5 * np.sqrt(exact * (1 - exact) / 4000) + 1e-12
         assert np.all(np.abs(frac - exact) <= tol), (model, frac, exact)
+
+
+# --------------------------------------------------------------------------- policy
+def test_the_policy_carries_tables_as_data_and_applies_them(tmp_path):
+    from adrswarm.policy import apply_policy, from_scenario, load_policy, save_policy
+
+    s = two_species(**TABULATED)
+    policy = from_scenario(s)
+    assert set(policy.tables) == {"u", "w", "kk"}  # kt is declared but read by no field
+    assert policy.tables["kk"]["values"] == s.table_data["kk"].values.tolist()
+    assert policy.tasks[0].velocity == ("u", "w") and policy.switches[0].k_expression == "kk"
+    back = load_policy(save_policy(policy, tmp_path / "p.json"))
+    assert back == policy
+    flown = apply_policy(s.replace(tables={}, motions={"m": {"velocity": [0.0, 0.0]}}, reactions=[
+        {"equation": "A -> B", "k": 1.0}]), back)
+    assert flown.table_data["kk"] == s.table_data["kk"]
+    pts = np.random.default_rng(1).uniform(0, 1, (10, 2))
+    np.testing.assert_array_equal(flown.motions["m"].field(pts, 0.2), s.motions["m"].field(pts, 0.2))

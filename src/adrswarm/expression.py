@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from adrswarm.tables import Table, pack, packed_at, packed_at_xyzt
+from adrswarm.tables import Table, packed_at, packed_at_xyzt
 
 __all__ = [
     "Expression",
@@ -353,7 +353,7 @@ def _eval_tree(n: tuple, env: dict):
     if kind == "v":
         return env[n[1]]
     if kind == "tab":
-        return n[2].at(env, n[3])
+        return n[2].compiled_at(env, n[3])
     if kind == "neg":
         return -_eval_tree(n[1], env)
     if kind == "f":
@@ -401,7 +401,7 @@ def _to_program(n: tuple, ops: list[int], args: list[int], consts: list[float]) 
     if kind == "tab":
         ops.append(OP_TABLE)
         args.append(len(consts))
-        consts.extend(pack(n[2], n[3]).tolist())
+        consts.extend(n[2].packed(n[3]).tolist())
         return
     for child in _children(n):
         _to_program(child, ops, args, consts)
@@ -572,7 +572,7 @@ class BlockProgram:
                 return (K_TIME, 0) if n[1] == "t" else (K_ROW, axis)
             if kind == "tab":  # a table reads the lanes' coordinates: its data among the constants
                 operands = [(K_CONST, len(consts))]
-                consts.extend(pack(n[2], n[3]).tolist())
+                consts.extend(n[2].packed(n[3]).tolist())
                 op = OP_TABLE
                 tables_read.update(n[2].axes)
             elif kind in ("c", "v"):  # a leaf as a whole expression: moved into its result row

@@ -19,6 +19,11 @@ expression the robot evaluates where it is (``decision_expression`` ``k(x, t) m 
 ``decision_probability`` and ``probability`` are then their largest values over the domain and
 the run, and the constraint checks read those, as for a constant k.
 
+A velocity or rate that reads tables (fields given as data, :mod:`adrswarm.tables`) travels as
+its expression, which names them, and the policy carries the tables themselves as data
+(``tables``: their inline form in the scenario's units, grid, values and interpolation rule),
+so a robot looks the value up where it is rather than evaluating a formula that stands for it.
+
 Robot limits are data (:class:`RobotConstraints`); :func:`from_scenario` reports every violation
 at once in a :class:`PolicyError` and never clips. :func:`apply_policy` goes the other way: it
 writes a policy into a scenario so that its micro run with ``encounter="policy"`` executes exactly
@@ -177,6 +182,7 @@ class Policy(Summarised, _Model):
     encounters: list[EncounterPolicy]
     switches: list[SwitchPolicy]
     constraints: RobotConstraints
+    tables: dict[str, dict] = {}  # the tables the expressions read: adrswarm.tables.TableSpec form
 
     def task(self, species: str) -> TaskPolicy:
         for t in self.tasks:
@@ -197,6 +203,9 @@ class Policy(Summarised, _Model):
             lines.append(f"  [{e.reaction}] {e.equation}: r_e = {e.r_e:.4g} {L}, c_d dt = {e.decision_probability:.4g}")
         for s in self.switches:
             lines.append(f"  [{s.reaction}] {s.equation}: p/step = {s.probability:.4g}")
+        for name, spec in self.tables.items():
+            grid = " x ".join(f"{a}[{len(spec[a])}]" for a in spec["axes"])
+            lines.append(f"  table {name}: {grid}, {spec['interpolation']}")
         return "\n".join(lines)
 
 
@@ -330,7 +339,14 @@ def _build(scenario: Scenario, constraints: RobotConstraints, r_e: float | None)
                 f"{robot} meeting {partner}: the {n} reactions' decision probabilities add up to {total:.6g} > 1"
             )
     problems.extend(_crowding_problems(scenario, encounters))
+    read = {}  # the tables the velocities and rates read, by name
+    for species in scenario.mobile_species:
+        read.update(scenario.motion_of(species).field.tables())
+    for _, rx, _ in reactions:
+        if rx.k_expr is not None:
+            read.update(rx.k_expr.tables())
     policy = Policy(
+        tables={name: table.to_spec() for name, table in sorted(read.items())},
         scenario=scenario.name,
         scenario_hash=scenario.hash,
         dim=d,
@@ -442,6 +458,8 @@ def apply_policy(scenario: Scenario, policy: Policy) -> Scenario:
     matched = set()
     dt = policy.dt
     data = scenario.to_dict()
+    if policy.tables:  # the tables the policy's expressions read, as the policy carries them
+        data["tables"] = {**data.get("tables", {}), **policy.tables}
     d = scenario.dim
     r_e = radii[-1] if radii else None
     # Rate constants reproduce the per-step probabilities with this scenario's element mass.

@@ -288,6 +288,31 @@ class Table:
             out += weight * self.values[tuple(index)]
         return out
 
+    def packed(self, derivative: tuple[str, ...] = ()) -> np.ndarray:
+        """:func:`pack` of this table, computed once per derivative (read-only)."""
+        cache = self.__dict__.setdefault("_packed", {})
+        key = tuple(a for a in self.axes if a in derivative)
+        if key not in cache:
+            data = pack(self, key)
+            data.setflags(write=False)
+            cache[key] = data
+        return cache[key]
+
+    def compiled_at(self, coordinates: dict[str, Any], derivative: tuple[str, ...] = ()) -> np.ndarray:
+        """:meth:`at` by the kernels' own lookup (:func:`packed_at_xyzt`) in one compiled loop
+        over the points: what expressions use on arrays (the models' numpy paths, the probe)."""
+        arrays = [np.asarray(coordinates.get(a, 0.0), dtype=np.float64) for a in AXES]
+        shape = np.broadcast_shapes(*(arrays[AXES.index(a)].shape for a in self.axes))
+        x, y, z = (np.ascontiguousarray(np.broadcast_to(u, shape)).ravel() if a in self.axes and u.ndim
+                   else np.zeros(1) if a not in self.axes else u.reshape(1)
+                   for a, u in zip("xyz", arrays[:3]))
+        t = float(np.asarray(arrays[3]).ravel()[0]) if arrays[3].size else 0.0
+        if arrays[3].size > 1:  # times per point: the numpy reference
+            return self.at(coordinates, derivative)
+        out = np.empty(int(np.prod(shape, dtype=np.int64)))
+        _packed_points(self.packed(derivative), x, y, z, t, out)
+        return out.reshape(shape)
+
     def evaluate(self, points, t: float = 0.0, derivative: tuple[str, ...] = ()) -> np.ndarray:
         """The field at points float64 [n, d] [length] (columns x, y, z; axes beyond d read 0,
         as in the kernels) and time t [time]: float64 [n]."""
@@ -585,19 +610,31 @@ def use_problems(where: str, expr, dimension: tuple[int, int], *, nonnegative: b
 # --------------------------------------------------------------------------- kernels
 def pack(table: Table, derivative: tuple[str, ...] = ()) -> np.ndarray:
     """The table as float64 data for :func:`packed_at`: ``[n_a, axis codes [n_a], sizes [n_a],
-    derivative flags [n_a], interpolation (0 linear, 1 constant), coordinates..., values...]``
-    (values in C order)."""
+    derivative flags [n_a], 1 / spacing of evenly spaced axes (else 0) [n_a], interpolation
+    (0 linear, 1 constant), coordinates..., values...]`` (values in C order)."""
     na = len(table.axes)
+    even = []
+    for c in table.coords:
+        h = (c[-1] - c[0]) / (len(c) - 1) if len(c) > 1 else 0.0
+        even.append(1.0 / h if len(c) > 1 and np.allclose(np.diff(c), h, rtol=1e-12, atol=0.0) else 0.0)
     head = [na, *(AXES.index(a) for a in table.axes), *table.shape,
-            *(1.0 if a in derivative else 0.0 for a in table.axes),
+            *(1.0 if a in derivative else 0.0 for a in table.axes), *even,
             0.0 if table.interpolation == "linear" else 1.0]
     return np.concatenate([np.array(head, dtype=np.float64), *table.coords, table.values.ravel()])
 
 
 @jit(inline=True)
-def _cell(data, c0, n, u):
-    """The last node index i <= n - 2 with ``c_i <= u`` (0 below the first node), by bisection
-    over the n coordinates starting at ``data[c0]``."""
+def _cell(data, c0, n, u, inv_h):
+    """The last node index i <= n - 2 with ``c_i <= u`` (0 below the first node) among the n
+    coordinates starting at ``data[c0]``: computed from ``inv_h`` (1 / spacing) on an evenly
+    spaced axis, checked against the nodes (rounding), by bisection otherwise."""
+    if inv_h > 0.0:
+        i = min(max(int((u - data[c0]) * inv_h), 0), n - 2)
+        if data[c0 + i] > u and i > 0:
+            i -= 1
+        elif i < n - 2 and data[c0 + i + 1] <= u:
+            i += 1
+        return i
     lo, hi = 0, n - 1
     while hi - lo > 1:
         mid = (lo + hi) // 2
@@ -609,7 +646,7 @@ def _cell(data, c0, n, u):
 
 
 @jit(inline=True)
-def _axis_lookup(data, c0, n, u, constant, derivative):
+def _axis_lookup(data, c0, n, u, constant, derivative, inv_h):
     """Cell index and the weights of nodes i, i + 1 along one axis whose n coordinates start at
     ``data[c0]``, at coordinate u (clamped outside; NaN stays NaN)."""
     if u != u:
@@ -620,12 +657,12 @@ def _axis_lookup(data, c0, n, u, constant, derivative):
             return 0, w, 0.0
         if u >= data[c0 + n - 1]:
             return n - 1, w, 0.0
-        return _cell(data, c0, n, u), w, 0.0
+        return _cell(data, c0, n, u, inv_h), w, 0.0
     if u < data[c0]:
         return 0, (0.0 if derivative else 1.0), 0.0
     if u > data[c0 + n - 1]:
         return n - 2, 0.0, (0.0 if derivative else 1.0)
-    lo = _cell(data, c0, n, u)
+    lo = _cell(data, c0, n, u, inv_h)
     h = data[c0 + lo + 1] - data[c0 + lo]
     if derivative:
         return lo, -1.0 / h, 1.0 / h
@@ -633,12 +670,12 @@ def _axis_lookup(data, c0, n, u, constant, derivative):
     return lo, 1.0 - f, f
 
 
-@jit
+@jit(inline=True)
 def packed_at_xyzt(data, base, x, y, z, t):
     """The packed table (:func:`pack`) at ``data[base:]``, at point (x, y, z) and time t."""
     na = int(data[base])
-    constant = data[base + 1 + 3 * na] != 0.0
-    c0 = base + 2 + 3 * na
+    constant = data[base + 1 + 4 * na] != 0.0
+    c0 = base + 2 + 4 * na
     size = 1
     for a in range(na):
         size *= int(data[base + 1 + na + a])
@@ -653,7 +690,7 @@ def packed_at_xyzt(data, base, x, y, z, t):
         n = int(data[base + 1 + na + a])
         deriv = data[base + 1 + 2 * na + a] != 0.0
         u = x if code == 0 else (y if code == 1 else (z if code == 2 else t))
-        i, w0, w1 = _axis_lookup(data, c0, n, u, constant, deriv)
+        i, w0, w1 = _axis_lookup(data, c0, n, u, constant, deriv, data[base + 1 + 3 * na + a])
         stride //= n
         if a == 0:
             i0, a0, b0, s0 = i, w0, w1, stride
@@ -684,6 +721,15 @@ def packed_at_xyzt(data, base, x, y, z, t):
                         continue
                     total += w_3 * data[v0 + k0 * s0 + k1 * s1 + k2 * s2 + k3 * s3]
     return total
+
+
+@jit
+def _packed_points(data, x, y, z, t, out):
+    """out[i] = the packed table (at ``data[0:]``) at (x[i], y[i], z[i]) and time t; an array of
+    length 1 stands for the same coordinate at every point."""
+    for i in range(out.shape[0]):
+        out[i] = packed_at_xyzt(data, 0, x[i if x.shape[0] > 1 else 0], y[i if y.shape[0] > 1 else 0],
+                                z[i if z.shape[0] > 1 else 0], t)
 
 
 @jit(inline=True)

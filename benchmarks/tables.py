@@ -1,0 +1,97 @@
+"""Cost of fields given as tables (docs/model.md 1.2) against constant fields and formulas.
+
+Pollination (Par 1). Each variant gives the same field three ways, so every run has the same
+robots, encounters and masses, and only the evaluation differs:
+
+* ``k``: every encounter rate 10 as a number, as a piecewise-constant table per row
+  (``krow``, y with 4 nodes) and as the formula ``10.0 * (y < 100)``;
+* ``v``: the flight velocity as numbers ``[8.2, 0]``, as linear tables over x, y, t on the
+  8 x 3 x 4 control grid of issue 22 (values 8.2 and 0 at every node: a field the schemes
+  must treat as varying in space and time) and as the formulas ``8.2 + 0 * x * t`` written
+  so that they are not folded (``8.2 + 1e-30 * x * t``, ``1e-30 * y * t``).
+
+Prints, per model, the CPU time of each variant and its ratio to the constant one measured in
+the same run (rounds interleaved, the fastest round of each kept, so other jobs on the machine
+bias all alike): micro in ns per robot-step of ``--robots`` robots over ``--steps`` steps of the
+first row, compilation outside the timing; macro (FV, the default method) in CPU seconds of a
+run to ``--t-end``.
+
+Usage: ``python benchmarks/tables.py [--robots 100000] [--steps 100] [--t-end 1.0] [--rounds 3]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import adrswarm
+from adrswarm import simulate
+from adrswarm.micro.run import Simulation
+
+X_NODES = np.linspace(0.0, 50.0, 9)  # 8 x 3 cells over the orchard, 4 time intervals of the flight
+Y_NODES = np.linspace(0.0, 18.0, 4)
+T_NODES = np.linspace(0.0, 6.2, 5)
+
+
+def _grid_table(value: float) -> dict:
+    values = np.full((len(X_NODES), len(Y_NODES), len(T_NODES)), value)
+    return {"axes": ["x", "y", "t"], "x": X_NODES.tolist(), "y": Y_NODES.tolist(), "t": T_NODES.tolist(),
+            "values": values.tolist(), "units": "ft/s"}
+
+
+KROW = {"axes": ["y"], "y": [0.0, 6.0, 12.0, 18.0], "values": [10.0] * 4, "interpolation": "constant",
+        "units": "ft^2 s-1"}  # a bimolecular rate in 2-D: length^2/(mass time), mass in the scenario's own unit
+VARIANTS = {
+    "constant": ({}, 10.0, [8.2, 0.0]),
+    "k table": ({"krow": KROW}, "krow", [8.2, 0.0]),
+    "k formula": ({}, "10.0 * (y < 100)", [8.2, 0.0]),
+    "v table": ({"vx": _grid_table(8.2), "vy": _grid_table(0.0)}, 10.0, ["vx", "vy"]),
+    "v formula": ({}, 10.0, ["8.2 + 1e-30 * x * t", "1e-30 * y * t"]),
+}
+
+
+def scenario(tables: dict, k, velocity, n_robots: int, t_end: float):
+    data = adrswarm.scenarios.pollination(params="par1", n_robots=n_robots).to_dict()
+    for r in data["reactions"]:
+        r["k"] = k
+    data["motions"]["flight"]["velocity"] = velocity
+    data["tables"] = tables
+    data["time"] = {"dt": 0.002, "t_end": t_end, "output_every": t_end}
+    return adrswarm.Scenario.from_dict(data)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--robots", type=int, default=100_000)
+    parser.add_argument("--steps", type=int, default=100)
+    parser.add_argument("--t-end", type=float, default=1.0)
+    parser.add_argument("--rounds", type=int, default=3)
+    a = parser.parse_args()
+    sims, macro = {}, {}
+    for name, (tables, k, velocity) in VARIANTS.items():
+        sc = scenario(tables, k, velocity, a.robots, a.t_end)
+        sims[name] = Simulation(sc, sc.options.micro, seed=1)
+        sims[name].advance(150)  # compiled outside the timing; the swarm reaches the first row
+        macro[name] = sc
+        simulate(sc, model="macro")
+    micro_ns = {name: float("inf") for name in VARIANTS}
+    macro_s = {name: float("inf") for name in VARIANTS}
+    for _ in range(a.rounds):
+        for name in VARIANTS:
+            c0 = time.process_time()
+            sims[name].advance(a.steps)
+            micro_ns[name] = min(micro_ns[name], (time.process_time() - c0) / (a.steps * a.robots) * 1e9)
+            c0 = time.process_time()
+            simulate(macro[name], model="macro")
+            macro_s[name] = min(macro_s[name], time.process_time() - c0)
+    print(f"micro: {a.robots} robots, {a.steps} steps over the first row; macro: FV to t = {a.t_end} s")
+    print(f"{'field':>10} {'micro ns/robot-step':>20} {'x constant':>10} {'macro CPU s':>12} {'x constant':>10}")
+    for name in VARIANTS:
+        print(f"{name:>10} {micro_ns[name]:20.1f} {micro_ns[name] / micro_ns['constant']:10.2f} "
+              f"{macro_s[name]:12.2f} {macro_s[name] / macro_s['constant']:10.2f}")
+
+
+if __name__ == "__main__":
+    main()
