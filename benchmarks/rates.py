@@ -34,6 +34,36 @@ def scenario(k, n_robots: int, t_end: float):
     return adrswarm.Scenario.from_dict(data)
 
 
+def measure(scenarios: dict, robots: int, steps: int, rounds: int) -> tuple[dict, dict]:
+    """Per named scenario: micro ns per robot-step over ``steps`` steps after 150 (compiled
+    outside the timing; the swarm reaches the first row) and macro CPU seconds of a whole run,
+    rounds interleaved and the fastest round of each kept."""
+    sims = {}
+    for name, sc in scenarios.items():
+        sims[name] = Simulation(sc, sc.options.micro, seed=1)
+        sims[name].advance(150)
+        simulate(sc, model="macro")
+    micro_ns = {name: float("inf") for name in scenarios}
+    macro_s = {name: float("inf") for name in scenarios}
+    for _ in range(rounds):
+        for name, sc in scenarios.items():
+            c0 = time.process_time()
+            sims[name].advance(steps)
+            micro_ns[name] = min(micro_ns[name], (time.process_time() - c0) / (steps * robots) * 1e9)
+            c0 = time.process_time()
+            simulate(sc, model="macro")
+            macro_s[name] = min(macro_s[name], time.process_time() - c0)
+    return micro_ns, macro_s
+
+
+def report(what: str, micro_ns: dict, macro_s: dict, baseline: str = "constant") -> None:
+    """The table of times and their ratios to ``baseline``."""
+    print(f"{what:>10} {'micro ns/robot-step':>20} {'x ' + baseline:>10} {'macro CPU s':>12} {'x ' + baseline:>10}")
+    for name in micro_ns:
+        print(f"{name:>10} {micro_ns[name]:20.1f} {micro_ns[name] / micro_ns[baseline]:10.2f} "
+              f"{macro_s[name]:12.2f} {macro_s[name] / macro_s[baseline]:10.2f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--robots", type=int, default=100_000)
@@ -41,28 +71,10 @@ def main() -> None:
     parser.add_argument("--t-end", type=float, default=1.0)
     parser.add_argument("--rounds", type=int, default=3)
     a = parser.parse_args()
-    sims, macro = {}, {}
-    for name, k in VARIANTS.items():
-        sc = scenario(k, a.robots, a.t_end)
-        sims[name] = Simulation(sc, sc.options.micro, seed=1)
-        sims[name].advance(150)  # compiled outside the timing; the swarm reaches the first row
-        macro[name] = sc
-        simulate(sc, model="macro")
-    micro_ns = {name: float("inf") for name in VARIANTS}
-    macro_s = {name: float("inf") for name in VARIANTS}
-    for _ in range(a.rounds):
-        for name in VARIANTS:
-            c0 = time.process_time()
-            sims[name].advance(a.steps)
-            micro_ns[name] = min(micro_ns[name], (time.process_time() - c0) / (a.steps * a.robots) * 1e9)
-            c0 = time.process_time()
-            simulate(macro[name], model="macro")
-            macro_s[name] = min(macro_s[name], time.process_time() - c0)
+    scenarios = {name: scenario(k, a.robots, a.t_end) for name, k in VARIANTS.items()}
+    micro_ns, macro_s = measure(scenarios, a.robots, a.steps, a.rounds)
     print(f"micro: {a.robots} robots, {a.steps} steps over the first row; macro: FV to t = {a.t_end} s")
-    print(f"{'rate':>10} {'micro ns/robot-step':>20} {'x constant':>10} {'macro CPU s':>12} {'x constant':>10}")
-    for name in VARIANTS:
-        print(f"{name:>10} {micro_ns[name]:20.1f} {micro_ns[name] / micro_ns['constant']:10.2f} "
-              f"{macro_s[name]:12.2f} {macro_s[name] / macro_s['constant']:10.2f}")
+    report("rate", micro_ns, macro_s)
 
 
 if __name__ == "__main__":

@@ -22,13 +22,15 @@ Usage: ``python benchmarks/tables.py [--robots 100000] [--steps 100] [--t-end 1.
 from __future__ import annotations
 
 import argparse
-import time
+import sys
+from pathlib import Path
 
 import numpy as np
 
 import adrswarm
-from adrswarm import simulate
-from adrswarm.micro.run import Simulation
+
+sys.path.insert(0, str(Path(__file__).parent))
+from rates import measure, report  # noqa: E402  (the same timing loop as the rate benchmark)
 
 X_NODES = np.linspace(0.0, 50.0, 9)  # 8 x 3 cells over the orchard, 4 time intervals of the flight
 Y_NODES = np.linspace(0.0, 18.0, 4)
@@ -69,28 +71,13 @@ def main() -> None:
     parser.add_argument("--t-end", type=float, default=1.0)
     parser.add_argument("--rounds", type=int, default=3)
     a = parser.parse_args()
-    sims, macro = {}, {}
-    for name, (tables, k, velocity) in VARIANTS.items():
-        sc = scenario(tables, k, velocity, a.robots, a.t_end)
-        sims[name] = Simulation(sc, sc.options.micro, seed=1)
-        sims[name].advance(150)  # compiled outside the timing; the swarm reaches the first row
-        macro[name] = sc
-        simulate(sc, model="macro")
-    micro_ns = {name: float("inf") for name in VARIANTS}
-    macro_s = {name: float("inf") for name in VARIANTS}
-    for _ in range(a.rounds):
-        for name in VARIANTS:
-            c0 = time.process_time()
-            sims[name].advance(a.steps)
-            micro_ns[name] = min(micro_ns[name], (time.process_time() - c0) / (a.steps * a.robots) * 1e9)
-            c0 = time.process_time()
-            simulate(macro[name], model="macro")
-            macro_s[name] = min(macro_s[name], time.process_time() - c0)
+    scenarios = {name: scenario(*variant, a.robots, a.t_end) for name, variant in VARIANTS.items()}
+    micro_ns, macro_s = measure(scenarios, a.robots, a.steps, a.rounds)
     print(f"micro: {a.robots} robots, {a.steps} steps over the first row; macro: FV to t = {a.t_end} s")
-    print(f"{'field':>10} {'micro ns/robot-step':>20} {'x constant':>10} {'macro CPU s':>12} {'x constant':>10}")
-    for name in VARIANTS:
-        print(f"{name:>10} {micro_ns[name]:20.1f} {micro_ns[name] / micro_ns['constant']:10.2f} "
-              f"{macro_s[name]:12.2f} {macro_s[name] / macro_s['constant']:10.2f}")
+    report("field", micro_ns, macro_s)
+    for table, formula in (("k table", "k formula"), ("v table", "v formula")):
+        print(f"{table} / {formula}: micro {micro_ns[table] / micro_ns[formula]:.2f}, "
+              f"macro {macro_s[table] / macro_s[formula]:.2f}")
 
 
 if __name__ == "__main__":
