@@ -179,3 +179,9 @@ def test_the_policy_carries_tables_as_data_and_applies_them(tmp_path):
     assert flown.table_data["kk"] == s.table_data["kk"]
     pts = np.random.default_rng(1).uniform(0, 1, (10, 2))
     np.testing.assert_array_equal(flown.motions["m"].field(pts, 0.2), s.motions["m"].field(pts, 0.2))
+
+
+def test_sph_refuses_a_velocity_with_jumps_in_space():
+    step = {"vs": {"axes": ["x"], "x": [0.0, 0.5], "values": [0.1, 0.3], "interpolation": "constant"}}
+    with pytest.raises(ScenarioError, match=r"tables.vs, piecewise constant in x: SPH moves mass with div v"):
+        simulate(two_species(["vs", 0.0], 0.0, step), model="macro", method="sph")

@@ -195,6 +195,15 @@ def check(scenario, options: MacroOptions) -> list[str]:
                     f"domain.boundary: 'reflecting' on the {side} side of axis {a} is not implemented by the SPH "
                     "solver (it needs mirror particles); use 'open' or 'periodic', or method='fv'"
                 )
+    for name, motion in scenario.motions.items():
+        for table_name, table in motion.field.tables().items():
+            steps = [a for a in table.axes if a != "t" and len(table.coordinate(a)) > 1]
+            if table.interpolation == "constant" and steps:
+                problems.append(
+                    f"motions.{name}.velocity reads tables.{table_name}, piecewise constant in {', '.join(steps)}: "
+                    "SPH moves mass with div v, which has no value at the table's jumps; use interpolation = "
+                    "\"linear\" or method='fv' (whose fluxes through cell faces take jumps)"
+                )
     if options.method == "paper":
         if options.integrator != "euler":
             problems.append(
