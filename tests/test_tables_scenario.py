@@ -185,3 +185,13 @@ def test_sph_refuses_a_velocity_with_jumps_in_space():
     step = {"vs": {"axes": ["x"], "x": [0.0, 0.5], "values": [0.1, 0.3], "interpolation": "constant"}}
     with pytest.raises(ScenarioError, match=r"tables.vs, piecewise constant in x: SPH moves mass with div v"):
         simulate(two_species(["vs", 0.0], 0.0, step), model="macro", method="sph")
+
+
+def test_the_design_page_slides_the_numbers_and_keeps_the_tables():
+    from adrswarm.app.controls import build, controls_for
+
+    s = two_species(**TABULATED)
+    controls = controls_for(s)
+    assert [c.name for c in controls] == ["motions.m.D_act", "population.n_robots", "time.t_end"]
+    moved = build(s, controls, {"motions.m.D_act": 0.02})
+    assert moved.motions["m"].D_act == 0.02 and moved.table_data == s.table_data

@@ -6,6 +6,8 @@ the scenario has now:
 
 * rate constants: one control per distinct value of ``k``, setting every reaction that has it
   (``reactions[0].k``, ``reactions[1].k``, ...; the pollination scenario's 16 visits share one);
+  a rate given as an expression or read from tables (fields given as data) is not a number to
+  slide, and keeps its field while the other sliders move;
 * velocities: each motion's numeric, non-zero components (``motions.flight.velocity[0]``);
   a component given as an expression of x, y, z, t is not a number to slide;
 * diffusion: each motion's ``D_act`` (``D = D_inh + D_act``);
@@ -61,7 +63,8 @@ def _rate_controls(scenario: Scenario) -> list[Control]:
     unit = scenario.units
     by_value: dict[float, list[int]] = {}
     for i, rs in enumerate(scenario.reactions):
-        by_value.setdefault(float(rs.k), []).append(i)
+        if not isinstance(rs.k, str):
+            by_value.setdefault(float(rs.k), []).append(i)
     controls = []
     for k, indices in by_value.items():
         targets = tuple(f"reactions[{i}].k" for i in indices)
