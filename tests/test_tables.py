@@ -5,13 +5,13 @@ import numpy as np
 import pytest
 from cf_units import Unit
 
+from adrswarm.interpreter import eval_block, eval_program, packed_at
 from adrswarm.tables import (
     Table,
     TableError,
     TableSpec,
     conversion,
     pack,
-    packed_at,
     parse_units,
     read_netcdf,
     to_dataset,
@@ -77,8 +77,6 @@ def test_compiled_lookup_equals_numpy(interpolation, derivative):
         want = table.evaluate(points, t, derivative)
         got = np.array([packed_at(data, 5, q, t) for q in points])
         np.testing.assert_allclose(got, want, rtol=1e-14, atol=1e-14)
-        coordinates = {"x": points[:, 0], "y": points[:, 1], "t": t}
-        np.testing.assert_allclose(table.compiled_at(coordinates, derivative), want, rtol=1e-14, atol=1e-14)
 
 
 @pytest.mark.parametrize("interpolation", ["linear", "constant"])
@@ -91,7 +89,6 @@ def test_evenly_spaced_axes_find_their_cell_at_and_beside_every_node(interpolati
     data = table.packed()
     got = np.array([packed_at(data, 0, np.array([v]), 0.0) for v in u])
     np.testing.assert_allclose(got, table.evaluate(u[:, None]), rtol=1e-15, atol=1e-15)
-    np.testing.assert_allclose(table.compiled_at({"x": u}), table.at({"x": u}), rtol=1e-15, atol=1e-15)
 
 
 def test_compiled_lookup_reads_zero_beyond_the_points_dimension():
@@ -223,7 +220,7 @@ def test_netcdf_round_trip(tmp_path):
 
 
 # ---- tables inside expressions: the numpy, postfix and block forms agree, derivatives are exact
-from adrswarm.expression import N_AXES, BlockProgram, Expression, ExpressionError, eval_block, eval_program  # noqa: E402
+from adrswarm.expression import N_AXES, BlockProgram, Expression, ExpressionError  # noqa: E402
 
 
 def _program_values(expr, pts, t):
@@ -272,3 +269,16 @@ def test_a_linear_table_equals_its_expression_with_its_derivatives():
 def test_an_unknown_table_name_is_refused():
     with pytest.raises(ExpressionError, match="unknown name 'wind'"):
         Expression.parse("wind + 1", {"w": linear_table()})
+
+
+def test_a_field_of_tables_on_arrays_equals_its_numpy_reference():
+    """VelocityField evaluates tables on arrays with the kernels' block code; the numpy form of
+    each component is the reference (a table alone, and in arithmetic)."""
+    from adrswarm.motion import VelocityField
+
+    tables = {"w": linear_table(), "k": linear_table(interpolation="constant")}
+    field = VelocityField.from_spec(["w", "0.5 * k + sin(x) * w", 1.5], tables)
+    pts = RNG.uniform([-1.0, -3.0], [5.0, 3.0], size=(5000, 2))  # more than one block of 4096
+    for t in (0.0, 6.0, 11.0):
+        want = np.stack([c(pts, t) for c in field.components], axis=1)
+        np.testing.assert_allclose(field(pts, t), want, rtol=1e-14, atol=1e-13)

@@ -17,7 +17,8 @@ Tables enter a scenario under ``[tables.NAME]`` (:class:`TableSpec`: inline coor
 values, or a CF NetCDF file) and fields refer to them by name inside their expressions, e.g.
 ``k = "krow"`` or ``velocity = ["wind_u + 0.5", "wind_v"]`` (:mod:`adrswarm.expression`).
 Kernels read them through :func:`pack` (the table as float64 data inside an expression's
-constants) and :func:`packed_at` (a small jitted lookup, no Python per point).
+constants) and :func:`adrswarm.interpreter.packed_at` (a small jitted lookup, no Python per
+point), so that this module, like the expressions that read it, never imports numba.
 
 Units: coordinates and values carry unit strings (``"m"``, ``"km"``, ``"ft"``, ``"s"``,
 ``"min"``, ``"h"``, ``"m/s"``, ``"m s-1"``, ``"m^2/s"``, ``"1/s"``, ``"1"``); known length and
@@ -37,8 +38,6 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from adrswarm._jit import jit
-
 __all__ = [
     "Table",
     "TableError",
@@ -53,8 +52,6 @@ __all__ = [
     "build_tables",
     "use_problems",
     "pack",
-    "packed_at",
-    "packed_at_xyzt",
 ]
 
 AXES = ("x", "y", "z", "t")
@@ -297,21 +294,6 @@ class Table:
             data.setflags(write=False)
             cache[key] = data
         return cache[key]
-
-    def compiled_at(self, coordinates: dict[str, Any], derivative: tuple[str, ...] = ()) -> np.ndarray:
-        """:meth:`at` by the kernels' own lookup (:func:`packed_at_xyzt`) in one compiled loop
-        over the points: what expressions use on arrays (the models' numpy paths, the probe)."""
-        arrays = [np.asarray(coordinates.get(a, 0.0), dtype=np.float64) for a in AXES]
-        shape = np.broadcast_shapes(*(arrays[AXES.index(a)].shape for a in self.axes))
-        x, y, z = (np.ascontiguousarray(np.broadcast_to(u, shape)).ravel() if a in self.axes and u.ndim
-                   else np.zeros(1) if a not in self.axes else u.reshape(1)
-                   for a, u in zip("xyz", arrays[:3]))
-        t = float(np.asarray(arrays[3]).ravel()[0]) if arrays[3].size else 0.0
-        if arrays[3].size > 1:  # times per point: the numpy reference
-            return self.at(coordinates, derivative)
-        out = np.empty(int(np.prod(shape, dtype=np.int64)))
-        _packed_points(self.packed(derivative), x, y, z, t, out)
-        return out.reshape(shape)
 
     def evaluate(self, points, t: float = 0.0, derivative: tuple[str, ...] = ()) -> np.ndarray:
         """The field at points float64 [n, d] [length] (columns x, y, z; axes beyond d read 0,
@@ -607,11 +589,11 @@ def use_problems(where: str, expr, dimension: tuple[int, int], *, nonnegative: b
     return out
 
 
-# --------------------------------------------------------------------------- kernels
+# --------------------------------------------------------------------------- the kernels' layout
 def pack(table: Table, derivative: tuple[str, ...] = ()) -> np.ndarray:
-    """The table as float64 data for :func:`packed_at`: ``[n_a, axis codes [n_a], sizes [n_a],
-    derivative flags [n_a], 1 / spacing of evenly spaced axes (else 0) [n_a], interpolation
-    (0 linear, 1 constant), coordinates..., values...]`` (values in C order)."""
+    """The table as float64 data for :func:`adrswarm.interpreter.packed_at`: ``[n_a, axis codes
+    [n_a], sizes [n_a], derivative flags [n_a], 1 / spacing of evenly spaced axes (else 0) [n_a],
+    interpolation (0 linear, 1 constant), coordinates..., values...]`` (values in C order)."""
     na = len(table.axes)
     even = []
     for c in table.coords:
@@ -621,119 +603,3 @@ def pack(table: Table, derivative: tuple[str, ...] = ()) -> np.ndarray:
             *(1.0 if a in derivative else 0.0 for a in table.axes), *even,
             0.0 if table.interpolation == "linear" else 1.0]
     return np.concatenate([np.array(head, dtype=np.float64), *table.coords, table.values.ravel()])
-
-
-@jit(inline=True)
-def _cell(data, c0, n, u, inv_h):
-    """The last node index i <= n - 2 with ``c_i <= u`` (0 below the first node) among the n
-    coordinates starting at ``data[c0]``: computed from ``inv_h`` (1 / spacing) on an evenly
-    spaced axis, checked against the nodes (rounding), by bisection otherwise."""
-    if inv_h > 0.0:
-        i = min(max(int((u - data[c0]) * inv_h), 0), n - 2)
-        if data[c0 + i] > u and i > 0:
-            i -= 1
-        elif i < n - 2 and data[c0 + i + 1] <= u:
-            i += 1
-        return i
-    lo, hi = 0, n - 1
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if data[c0 + mid] <= u:
-            lo = mid
-        else:
-            hi = mid
-    return lo
-
-
-@jit(inline=True)
-def _axis_lookup(data, c0, n, u, constant, derivative, inv_h):
-    """Cell index and the weights of nodes i, i + 1 along one axis whose n coordinates start at
-    ``data[c0]``, at coordinate u (clamped outside; NaN stays NaN)."""
-    if u != u:
-        return 0, np.nan, np.nan
-    if n == 1 or constant:
-        w = 0.0 if derivative else 1.0
-        if n == 1 or u < data[c0]:
-            return 0, w, 0.0
-        if u >= data[c0 + n - 1]:
-            return n - 1, w, 0.0
-        return _cell(data, c0, n, u, inv_h), w, 0.0
-    if u < data[c0]:
-        return 0, (0.0 if derivative else 1.0), 0.0
-    if u > data[c0 + n - 1]:
-        return n - 2, 0.0, (0.0 if derivative else 1.0)
-    lo = _cell(data, c0, n, u, inv_h)
-    h = data[c0 + lo + 1] - data[c0 + lo]
-    if derivative:
-        return lo, -1.0 / h, 1.0 / h
-    f = (u - data[c0 + lo]) / h
-    return lo, 1.0 - f, f
-
-
-@jit(inline=True)
-def packed_at_xyzt(data, base, x, y, z, t):
-    """The packed table (:func:`pack`) at ``data[base:]``, at point (x, y, z) and time t."""
-    na = int(data[base])
-    constant = data[base + 1 + 4 * na] != 0.0
-    c0 = base + 2 + 4 * na
-    size = 1
-    for a in range(na):
-        size *= int(data[base + 1 + na + a])
-    # per axis (up to four, unused ones inert): cell, weights, stride in the values
-    i0 = i1 = i2 = i3 = 0
-    a0 = a1 = a2 = a3 = 1.0
-    b0 = b1 = b2 = b3 = 0.0
-    s0 = s1 = s2 = s3 = 0
-    stride = size
-    for a in range(na):
-        code = int(data[base + 1 + a])
-        n = int(data[base + 1 + na + a])
-        deriv = data[base + 1 + 2 * na + a] != 0.0
-        u = x if code == 0 else (y if code == 1 else (z if code == 2 else t))
-        i, w0, w1 = _axis_lookup(data, c0, n, u, constant, deriv, data[base + 1 + 3 * na + a])
-        stride //= n
-        if a == 0:
-            i0, a0, b0, s0 = i, w0, w1, stride
-        elif a == 1:
-            i1, a1, b1, s1 = i, w0, w1, stride
-        elif a == 2:
-            i2, a2, b2, s2 = i, w0, w1, stride
-        else:
-            i3, a3, b3, s3 = i, w0, w1, stride
-        c0 += n
-    v0 = c0 + i0 * s0 + i1 * s1 + i2 * s2 + i3 * s3
-    total = 0.0
-    for k0 in range(2):
-        w_0 = b0 if k0 else a0
-        if w_0 == 0.0:
-            continue
-        for k1 in range(2):
-            w_1 = w_0 * (b1 if k1 else a1)
-            if w_1 == 0.0:
-                continue
-            for k2 in range(2):
-                w_2 = w_1 * (b2 if k2 else a2)
-                if w_2 == 0.0:
-                    continue
-                for k3 in range(2):
-                    w_3 = w_2 * (b3 if k3 else a3)
-                    if w_3 == 0.0:
-                        continue
-                    total += w_3 * data[v0 + k0 * s0 + k1 * s1 + k2 * s2 + k3 * s3]
-    return total
-
-
-@jit
-def _packed_points(data, x, y, z, t, out):
-    """out[i] = the packed table (at ``data[0:]``) at (x[i], y[i], z[i]) and time t; an array of
-    length 1 stands for the same coordinate at every point."""
-    for i in range(out.shape[0]):
-        out[i] = packed_at_xyzt(data, 0, x[i if x.shape[0] > 1 else 0], y[i if y.shape[0] > 1 else 0],
-                                z[i if z.shape[0] > 1 else 0], t)
-
-
-@jit(inline=True)
-def packed_at(data, base, q, t):
-    """:func:`packed_at_xyzt` at point q float64 [d] (axes beyond d read 0)."""
-    d = q.shape[0]
-    return packed_at_xyzt(data, base, q[0] if d > 0 else 0.0, q[1] if d > 1 else 0.0, q[2] if d > 2 else 0.0, t)
