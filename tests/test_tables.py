@@ -79,6 +79,18 @@ def test_compiled_lookup_equals_numpy(interpolation, derivative):
         np.testing.assert_allclose(got, want, rtol=1e-14, atol=1e-14)
 
 
+@pytest.mark.parametrize("interpolation", ["linear", "constant"])
+def test_evenly_spaced_axes_find_their_cell_at_and_beside_every_node(interpolation):
+    """Evenly spaced axes compute the cell from 1 / spacing (0.1 is not a float64): at each
+    node and one ulp to either side the cell must be the one bisection finds."""
+    xs = np.linspace(0.0, 1.0, 11)
+    table = Table(("x",), (xs,), RNG.normal(size=11), interpolation=interpolation)
+    u = np.concatenate([xs, np.nextafter(xs, -np.inf), np.nextafter(xs, np.inf)])
+    data = table.packed()
+    got = np.array([packed_at(data, 0, np.array([v]), 0.0) for v in u])
+    np.testing.assert_allclose(got, table.evaluate(u[:, None]), rtol=1e-15, atol=1e-15)
+
+
 def test_compiled_lookup_reads_zero_beyond_the_points_dimension():
     table = Table(("x", "z"), (np.array([0.0, 2.0]), np.array([0.0, 1.0])), np.array([[1.0, 5.0], [3.0, 9.0]]))
     # a 1-D point: z reads 0
@@ -257,3 +269,16 @@ def test_a_linear_table_equals_its_expression_with_its_derivatives():
 def test_an_unknown_table_name_is_refused():
     with pytest.raises(ExpressionError, match="unknown name 'wind'"):
         Expression.parse("wind + 1", {"w": linear_table()})
+
+
+def test_a_field_of_tables_on_arrays_equals_its_numpy_reference():
+    """VelocityField evaluates tables on arrays with the kernels' block code; the numpy form of
+    each component is the reference (a table alone, and in arithmetic)."""
+    from adrswarm.motion import VelocityField
+
+    tables = {"w": linear_table(), "k": linear_table(interpolation="constant")}
+    field = VelocityField.from_spec(["w", "0.5 * k + sin(x) * w", 1.5], tables)
+    pts = RNG.uniform([-1.0, -3.0], [5.0, 3.0], size=(5000, 2))  # more than one block of 4096
+    for t in (0.0, 6.0, 11.0):
+        want = np.stack([c(pts, t) for c in field.components], axis=1)
+        np.testing.assert_allclose(field(pts, t), want, rtol=1e-14, atol=1e-13)

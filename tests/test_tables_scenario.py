@@ -106,6 +106,7 @@ def test_netcdf_tables_are_read_relative_to_the_scenario(tmp_path):
         ({"tables": {**TABLES, "kk": {**TABLES["kk"], "x": XS[::-1].tolist()}}}, "x must be strictly increasing"),
         ({"tables": {**TABLES, "kk": {**TABLES["kk"], "units": "1/fortnight"}}}, "unknown unit 'fortnight'"),
         ({"tables": {**TABLES, "kk": {**TABLES["kk"], "values": [[1.0]]}}}, "values must have shape [14, 3]"),
+        ({"D": "kt"}, "motions.m.D_act = 'kt': a D_act that varies (a table or an expression) is not supported"),
     ],
 )
 def test_bad_tables_are_refused_before_any_work(change, message):
@@ -160,3 +161,37 @@ def test_a_piecewise_constant_schedule_in_micro_and_macro():
         frac = (mass.isel(species=0) / mass.isel(species=0, time=0)).values
         tol = 2.0 * 0.01 if model == "macro" else 5 * np.sqrt(exact * (1 - exact) / 4000) + 1e-12
         assert np.all(np.abs(frac - exact) <= tol), (model, frac, exact)
+
+
+# --------------------------------------------------------------------------- policy
+def test_the_policy_carries_tables_as_data_and_applies_them(tmp_path):
+    from adrswarm.policy import apply_policy, from_scenario, load_policy, save_policy
+
+    s = two_species(**TABULATED)
+    policy = from_scenario(s)
+    assert set(policy.tables) == {"u", "w", "kk"}  # kt is declared but read by no field
+    assert policy.tables["kk"]["values"] == s.table_data["kk"].values.tolist()
+    assert policy.tasks[0].velocity == ("u", "w") and policy.switches[0].k_expression == "kk"
+    back = load_policy(save_policy(policy, tmp_path / "p.json"))
+    assert back == policy
+    flown = apply_policy(s.replace(tables={}, motions={"m": {"velocity": [0.0, 0.0]}}, reactions=[
+        {"equation": "A -> B", "k": 1.0}]), back)
+    assert flown.table_data["kk"] == s.table_data["kk"]
+    pts = np.random.default_rng(1).uniform(0, 1, (10, 2))
+    np.testing.assert_array_equal(flown.motions["m"].field(pts, 0.2), s.motions["m"].field(pts, 0.2))
+
+
+def test_sph_refuses_a_velocity_with_jumps_in_space():
+    step = {"vs": {"axes": ["x"], "x": [0.0, 0.5], "values": [0.1, 0.3], "interpolation": "constant"}}
+    with pytest.raises(ScenarioError, match=r"tables.vs, piecewise constant in x: SPH moves mass with div v"):
+        simulate(two_species(["vs", 0.0], 0.0, step), model="macro", method="sph")
+
+
+def test_the_design_page_slides_the_numbers_and_keeps_the_tables():
+    from adrswarm.app.controls import build, controls_for
+
+    s = two_species(**TABULATED)
+    controls = controls_for(s)
+    assert [c.name for c in controls] == ["motions.m.D_act", "population.n_robots", "time.t_end"]
+    moved = build(s, controls, {"motions.m.D_act": 0.02})
+    assert moved.motions["m"].D_act == 0.02 and moved.table_data == s.table_data

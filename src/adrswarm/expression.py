@@ -43,7 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adrswarm.tables import Table, pack
+from adrswarm.tables import Table
 
 __all__ = [
     "Expression",
@@ -398,7 +398,7 @@ def _to_program(n: tuple, ops: list[int], args: list[int], consts: list[float]) 
     if kind == "tab":
         ops.append(OP_TABLE)
         args.append(len(consts))
-        consts.extend(pack(n[2], n[3]).tolist())
+        consts.extend(n[2].packed(n[3]).tolist())
         return
     for child in _children(n):
         _to_program(child, ops, args, consts)
@@ -569,7 +569,7 @@ class BlockProgram:
                 return (K_TIME, 0) if n[1] == "t" else (K_ROW, axis)
             if kind == "tab":  # a table reads the lanes' coordinates: its data among the constants
                 operands = [(K_CONST, len(consts))]
-                consts.extend(pack(n[2], n[3]).tolist())
+                consts.extend(n[2].packed(n[3]).tolist())
                 op = OP_TABLE
                 tables_read.update(n[2].axes)
             elif kind in ("c", "v"):  # a leaf as a whole expression: moved into its result row

@@ -77,9 +77,30 @@ class VelocityField:
         return np.array([c.constant for c in self.components])
 
     def __call__(self, points: np.ndarray, t: float = 0.0) -> np.ndarray:
-        """Velocity at points [n, d], shape [n, d] [length/time]."""
-        points = np.atleast_2d(points)
+        """Velocity at points [n, d], shape [n, d] [length/time]. A field that reads tables is
+        evaluated by the kernels' own block code (:func:`adrswarm.interpreter.eval_block`), in
+        compiled loops over the points, rather than table by table in numpy."""
+        points = np.atleast_2d(np.asarray(points, dtype=np.float64))
+        if self.tables():
+            return self._block_values(points, float(t))
         return np.stack([c(points, t) for c in self.components], axis=1)
+
+    def _block_values(self, points: np.ndarray, t: float, block: int = 4096) -> np.ndarray:
+        from adrswarm.interpreter import eval_block  # numba only once a table is read on arrays
+
+        program = self.__dict__.get("_all_components")
+        if program is None:
+            program = BlockProgram.build(list(self.components))
+            object.__setattr__(self, "_all_components", program)  # a cache of a frozen field
+        n, d = points.shape
+        out = np.empty((n, self.dim))
+        regs = np.zeros((program.n_rows, max(1, min(n, block))))
+        for start in range(0, n, block):
+            m = min(block, n - start)
+            regs[:d, :m] = points[start : start + m, :N_AXES].T
+            eval_block(program.code, 0, len(program.code), program.consts, t, regs, m)
+            out[start : start + m] = regs[N_AXES : N_AXES + self.dim, :m].T
+        return out
 
     def divergence_expression(self) -> Expression:
         return Expression.sum([c.derivative(VARIABLES[a]) for a, c in enumerate(self.components)])

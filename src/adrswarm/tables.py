@@ -285,6 +285,16 @@ class Table:
             out += weight * self.values[tuple(index)]
         return out
 
+    def packed(self, derivative: tuple[str, ...] = ()) -> np.ndarray:
+        """:func:`pack` of this table, computed once per derivative (read-only)."""
+        cache = self.__dict__.setdefault("_packed", {})
+        key = tuple(a for a in self.axes if a in derivative)
+        if key not in cache:
+            data = pack(self, key)
+            data.setflags(write=False)
+            cache[key] = data
+        return cache[key]
+
     def evaluate(self, points, t: float = 0.0, derivative: tuple[str, ...] = ()) -> np.ndarray:
         """The field at points float64 [n, d] [length] (columns x, y, z; axes beyond d read 0,
         as in the kernels) and time t [time]: float64 [n]."""
@@ -582,10 +592,14 @@ def use_problems(where: str, expr, dimension: tuple[int, int], *, nonnegative: b
 # --------------------------------------------------------------------------- the kernels' layout
 def pack(table: Table, derivative: tuple[str, ...] = ()) -> np.ndarray:
     """The table as float64 data for :func:`adrswarm.interpreter.packed_at`: ``[n_a, axis codes
-    [n_a], sizes [n_a], derivative flags [n_a], interpolation (0 linear, 1 constant), coordinates..., values...]``
-    (values in C order)."""
+    [n_a], sizes [n_a], derivative flags [n_a], 1 / spacing of evenly spaced axes (else 0) [n_a],
+    interpolation (0 linear, 1 constant), coordinates..., values...]`` (values in C order)."""
     na = len(table.axes)
+    even = []
+    for c in table.coords:
+        h = (c[-1] - c[0]) / (len(c) - 1) if len(c) > 1 else 0.0
+        even.append(1.0 / h if len(c) > 1 and np.allclose(np.diff(c), h, rtol=1e-12, atol=0.0) else 0.0)
     head = [na, *(AXES.index(a) for a in table.axes), *table.shape,
-            *(1.0 if a in derivative else 0.0 for a in table.axes),
+            *(1.0 if a in derivative else 0.0 for a in table.axes), *even,
             0.0 if table.interpolation == "linear" else 1.0]
     return np.concatenate([np.array(head, dtype=np.float64), *table.coords, table.values.ravel()])
