@@ -24,7 +24,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-__all__ = ["ControlField", "Constant", "Controls", "AXES"]
+__all__ = ["ControlField", "Constant", "Controls", "AXES", "apply_controls"]
 
 AXES = ("x", "y", "z", "t")
 
@@ -72,6 +72,8 @@ class ControlField:
             problems.append(f"interpolation must be 'constant' or 'linear', got {self.interpolation!r}")
         if len(set(self.axes)) != len(self.axes) or any(a not in AXES for a in self.axes):
             problems.append(f"axes must be distinct names among {AXES}, got {self.axes}")
+        elif list(self.axes) != sorted(self.axes, key=AXES.index):
+            problems.append(f"axes must be in the order x, y, z, t, got {self.axes}")
         coords = tuple(np.asarray(c, dtype=np.float64) for c in self.coords)
         object.__setattr__(self, "coords", coords)
         values = np.asarray(self.values, dtype=np.float64)
@@ -156,6 +158,26 @@ class ControlField:
 
     def with_values(self, values) -> ControlField:
         return replace(self, values=np.asarray(values, dtype=np.float64).reshape(self.values.shape))
+
+    def table(self):
+        """The field as an :class:`adrswarm.tables.Table` that reads exactly the same values
+        (``"constant"``: one node per cell at its lower edge; both rules clamp beyond the ends)."""
+        from adrswarm.tables import Table
+
+        nodes = tuple(c[:-1] if self.interpolation == "constant" else c for c in self.coords)
+        return Table(self.axes, nodes, self.values, self.interpolation, "clamp")
+
+    @classmethod
+    def from_table(cls, target, table, lower=-np.inf, upper=np.inf, name: str = "") -> ControlField:
+        """Every entry of ``table`` (a :class:`adrswarm.tables.Table` that clamps) as a control."""
+        if table.outside != "clamp":
+            raise ValueError(f"control {name or target}: the table must clamp beyond its ends (outside='clamp')")
+        coords = []
+        for c in table.coords:
+            if table.interpolation == "constant":  # the last node's cell reaches past every point: any upper edge
+                c = np.append(c, c[-1] + (c[-1] - c[-2] if len(c) > 1 else 1.0))
+            coords.append(c)
+        return cls(target, table.axes, tuple(coords), np.array(table.values), table.interpolation, lower, upper, name)
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper bound of every value, flattened like ``values.ravel()``."""
@@ -248,3 +270,40 @@ class Controls:
             else:
                 out += [f"{c.label}[{', '.join(map(str, idx))}]" for idx in np.ndindex(c.values.shape)]
         return out
+
+
+def _table_name(prefix: str, label: str) -> str:
+    slug = "".join(ch if ch.isalnum() else "_" for ch in label).strip("_") or "field"
+    return f"{prefix}_{slug}"
+
+
+def apply_controls(scenario, controls: Controls, prefix: str = "design"):
+    """A copy of ``scenario`` that runs the controls in every model: each field becomes an inline
+    table ``<prefix>_<label>`` read by the velocity component or the rate constants it
+    replaces, each constant its number. The copy is validated like any scenario."""
+    from adrswarm.scenario import Scenario
+
+    data = scenario.to_dict()
+    tables = data.setdefault("tables", {})
+    for c in controls.items:
+        kind = c.target[0]
+        if isinstance(c, ControlField):
+            name = _table_name(prefix, c.label)
+            t = c.table()
+            spec = {"axes": list(t.axes), "values": t.values.tolist(), "interpolation": t.interpolation,
+                    "outside": "clamp"}
+            spec.update({a: [float(v) for v in co] for a, co in zip(t.axes, t.coords)})
+            tables[name] = spec
+            if kind == "velocity":
+                velocity = list(data["motions"][c.target[1]]["velocity"])
+                velocity[int(c.target[2])] = name
+                data["motions"][c.target[1]]["velocity"] = velocity
+            else:
+                for r in c.target[1]:
+                    data["reactions"][int(r)]["k"] = name
+        elif kind == "k":
+            for r in c.target[1]:
+                data["reactions"][int(r)]["k"] = float(c.value)
+        else:
+            data["motions"][c.target[1]]["D_act"] = float(c.value)
+    return Scenario.from_dict(data)

@@ -29,7 +29,8 @@ import math
 import numpy as np
 
 from adrswarm.adjoint.controls import ControlField, Controls
-from adrswarm.numerics import OPEN, PERIODIC, REFLECTING, TABLEAUX, loss_rates, max_speed_per_axis, steps_to_cover
+from adrswarm.numerics import OPEN, PERIODIC, REFLECTING, TABLEAUX, loss_rates, steps_to_cover
+from adrswarm.probe import max_speed_per_axis
 from adrswarm.scenario import ScenarioError
 
 __all__ = ["FluxModel", "memory_estimate", "jax_module"]
@@ -67,6 +68,13 @@ def _ghost_index(n: int, mode: int) -> tuple[np.ndarray, np.ndarray]:
             j = j if j < n else period - 1 - j
         idx[i + 2] = j
     return idx, mask
+
+
+def _sum(terms):
+    out = terms[0]
+    for t in terms[1:]:
+        out = out + t
+    return out
 
 
 def _fix_faces(u: np.ndarray, ax: int, mode: int) -> np.ndarray:
@@ -118,12 +126,21 @@ def _schedule(times: np.ndarray, dt_max: float) -> _Steps:
     return _Steps(np.array(ts), np.array(dts), np.array(slots, dtype=np.int64), at_start)
 
 
-def memory_estimate(n_cells: int, n_species: int, n_steps: int, stages: int, chunk: int | None = None) -> int:
-    """Bytes the reverse pass keeps: one state per chunk plus one chunk's stage values, with a
-    factor 2 for XLA's temporaries [bytes]."""
+#: Largest reverse-pass tape kept whole [bytes]; above it the steps are checkpointed in chunks.
+TAPE_BUDGET = 512 * 2**20
+
+
+def memory_estimate(n_cells: int, n_species: int, n_steps: int, stages: int, chunk: int | None = None,
+                    whole: bool = False) -> int:
+    """Bytes the reverse pass keeps [bytes]: with checkpointed chunks one state per chunk plus one
+    chunk's stage values; ``whole``: every step's stage values. A factor 4 covers the
+    intermediate arrays of a stage (MUSCL states, fluxes) that XLA keeps."""
     chunk = chunk or max(1, math.isqrt(max(n_steps, 1)))
     state = 8 * n_cells * n_species
-    return int(2 * state * (math.ceil(n_steps / chunk) + chunk * (stages + 2)))
+    per_step = 4 * (stages + 2)
+    if whole:
+        return int(state * n_steps * per_step)
+    return int(state * (math.ceil(n_steps / chunk) + chunk * per_step))
 
 
 class FluxModel:
@@ -138,7 +155,8 @@ class FluxModel:
     ``fv={"dt": model.dt_max}`` to get the same steps.
     """
 
-    def __init__(self, scenario, controls: Controls | None = None, *, fv: dict | None = None, chunk=None):
+    def __init__(self, scenario, controls: Controls | None = None, *, fv: dict | None = None, chunk=None,
+                 checkpoint: bool | None = None):
         from adrswarm.macro.fv.flux import FluxSolver
         from adrswarm.macro.fv.plan import plan
 
@@ -169,6 +187,9 @@ class FluxModel:
         self.shape = self.x0.shape[1:]
         n = int(len(self.steps.t))
         self.chunk = int(chunk or max(1, math.isqrt(max(n, 1))))
+        # Checkpoint chunks only when the whole tape would not fit (it costs one more forward pass).
+        tape = memory_estimate(int(np.prod(self.shape)), self.x0.shape[0], n, len(self.rk_c), chunk=n, whole=True)
+        self.checkpoint = tape > TAPE_BUDGET if checkpoint is None else bool(checkpoint)
         self._setup_transport(sc, solver)
         self._setup_reactions(sc, solver)
         self._compiled = {}
@@ -373,13 +394,17 @@ class FluxModel:
         ctrl_u = {(m, a): ci for m, (_, axes) in enumerate(self.transport) for a, _, _, ci, _ in axes if ci is not None}
         W_k = {i: jnp.asarray(w) for i, w in self.k_weights.items()}
         k_fixed = [k if isinstance(k, float) else jnp.asarray(k) for k in self.k_fixed]
-        ghosts = {a: (jnp.asarray(i), jnp.asarray(mk)) for a, (i, mk) in self.ghosts.items()}
+        ghosts = self.ghosts
         wall = {}  # reflecting axes: no diffusive flux through the two end faces
         for a in range(self.dim):
             if modes[a] == REFLECTING:
                 f = np.arange(self.shape[2 - a] + 1)
                 wall[a] = jnp.asarray(np.where((f == 0) | (f == self.shape[2 - a]), 0.0, 1.0))
-        members_of = [jnp.asarray(members) for members, _ in self.transport]
+        groups = []  # each motion's rows of the state: a slice when contiguous
+        for members, _ in self.transport:
+            lo, hi = int(members[0]), int(members[-1]) + 1
+            contiguous = list(members) == list(range(lo, hi))
+            groups.append((slice(lo, hi) if contiguous else np.asarray(members), [int(i) for i in members]))
         entries = [[(int(s), float(self.stoich[r, s])) for s in np.flatnonzero(self.stoich[r])]
                    for r in range(len(self.k_fixed))]
         ns = self.x0.shape[0]
@@ -400,7 +425,13 @@ class FluxModel:
             xl = jnp.moveaxis(x, ax, -1)
             ul = jnp.moveaxis(u, ax - 1, -1)[None]
             idx, mask = ghosts[a]
-            cell = jnp.take(xl, idx, axis=-1) * mask
+            n = xl.shape[-1]
+
+            def ghost(i):
+                j = int(idx[i])
+                return xl[..., j : j + 1] if mask[i] else jnp.zeros(xl.shape[:-1] + (1,))
+
+            cell = jnp.concatenate([ghost(0), ghost(1), xl, ghost(n + 2), ghost(n + 3)], axis=-1)
             slope = slope_of(cell[..., 1:-1] - cell[..., :-2], cell[..., 2:] - cell[..., 1:-1])
             left = cell[..., 1:-2] + 0.5 * slope[..., :-1]
             right = cell[..., 2:-1] - 0.5 * slope[..., 1:]
@@ -413,10 +444,10 @@ class FluxModel:
 
         def rhs(x, inputs, j, params):
             mats, consts, D = params
-            out = jnp.zeros_like(x)
-            for m, members in enumerate(members_of):
-                xm = x[members]
-                acc = jnp.zeros_like(xm)
+            terms = [[] for _ in range(ns)]
+            for m, (rows, members) in enumerate(groups):
+                xm = x[rows]
+                acc = None
                 for a in range(self.dim):
                     if (m, a) in fixed_u:
                         u = fixed_u[(m, a)]
@@ -425,9 +456,11 @@ class FluxModel:
                         u = W_u[(m, a)] @ (mats[ci] @ inputs[f"tw{ci}"][j])
                     else:
                         u = inputs[f"u{m}_{a}"][j]
-                    acc = acc + axis_rate(xm, u, D[members], a)
-                out = out.at[members].add(acc)
-            adds = [[] for _ in range(ns)]
+                    rate = axis_rate(xm, u, D[rows], a)
+                    acc = rate if acc is None else acc + rate
+                if acc is not None:
+                    for i, s_ in enumerate(members):
+                        terms[s_].append(acc[i])
             for r, ent in enumerate(entries):
                 ci = self.k_controls.get(r)
                 if ci is None:
@@ -440,12 +473,10 @@ class FluxModel:
                 rate = k * x[a_]
                 if b_ >= 0:
                     rate = rate * x[b_]
-                for s, v in ent:
-                    adds[s].append(v * rate)
-            if any(adds):
-                react = jnp.stack([sum(terms) if terms else jnp.zeros(x.shape[1:]) for terms in adds])
-                out = out + react
-            return out
+                for s_, v in ent:
+                    terms[s_].append(v * rate)
+            zero = jnp.zeros(x.shape[1:])
+            return jnp.stack([_sum(t) if t else zero for t in terms])
 
         def step(carry, inputs, params):
             x, fields = carry
@@ -489,7 +520,8 @@ class FluxModel:
                 start = [i for i, s in enumerate(fields_at) if s < self.steps.n_outputs_at_start]
                 for i in start:
                     fields0 = fields0.at[i].set(x0)
-            (_, fields), masses = lax.scan(jax.checkpoint(chunk_body), (x0, fields0), xs)
+            body = jax.checkpoint(chunk_body) if self.checkpoint else chunk_body
+            (_, fields), masses = lax.scan(body, (x0, fields0), xs)
             masses = masses.reshape((n_chunks * chunk, ns))[:n_steps]
             m0 = jnp.sum(x0, axis=(1, 2, 3)) * volume
             return jnp.concatenate([m0[None], masses])[self._mass_rows()], fields
@@ -550,4 +582,5 @@ class FluxModel:
 
     def memory_bytes(self) -> int:
         """Estimated memory of one value-and-gradient evaluation [bytes] (:func:`memory_estimate`)."""
-        return memory_estimate(int(np.prod(self.shape)), self.x0.shape[0], self.n_steps, len(self.rk_c), self.chunk)
+        return memory_estimate(int(np.prod(self.shape)), self.x0.shape[0], self.n_steps, len(self.rk_c), self.chunk,
+                               whole=not self.checkpoint)
