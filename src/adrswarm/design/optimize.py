@@ -9,6 +9,9 @@ Methods:
   gradient's ``n + 1`` points are evaluated in parallel.
 * ``"Nelder-Mead"``, ``"Powell"`` -- scipy's bounded derivative-free local methods (serial).
 * ``"bounded"`` -- scipy's bounded scalar minimiser (Brent), for one variable.
+* ``"gradient"`` -- optimal control of whole fields by gradients of the macro model: the
+  variables are :class:`adrswarm.adjoint.Controls` (fields on grids and constants); see
+  :func:`adrswarm.design.optimal_control.optimize_controls` (options in ``gradient``).
 
 The search runs in the unit cube (each variable mapped by :meth:`Variable.to_unit`, linear or
 log). The result is a Dataset over ``evaluation`` (every point tried, in order) with the variable
@@ -35,7 +38,7 @@ from adrswarm.progress import progress_bar
 
 __all__ = ["optimize", "check_arguments", "METHODS", "best_point"]
 
-METHODS = ("cma", "L-BFGS-B", "Nelder-Mead", "Powell", "bounded")
+METHODS = ("cma", "L-BFGS-B", "Nelder-Mead", "Powell", "bounded", "gradient")
 _FD_STEP = 1e-4  # forward-difference step in the unit cube
 
 
@@ -248,6 +251,7 @@ def optimize(
     workers: int | None = None,
     processes: bool = False,
     progress: bool = False,
+    gradient: Mapping | None = None,
 ) -> xr.Dataset:
     r"""Find the variables that optimise ``objective`` (its sense: max or min).
 
@@ -260,9 +264,20 @@ def optimize(
     ties, constraints, cache, client, scheduler, workers, processes : as in
     :func:`adrswarm.design.sweep`.
 
+    gradient : options of ``method="gradient"`` (``solver``, ``limits``, ``smoothness``, ``fv``,
+    ``checkpoint``, ``resume``), which takes :class:`adrswarm.adjoint.Controls` as ``variables``
+    and runs no cluster.
+
     Every argument is checked (:func:`check_arguments`) and the first point built before a
     cluster is started.
     """
+    if method == "gradient":
+        from adrswarm.design.optimal_control import optimize_controls
+
+        return optimize_controls(scenario, variables, objective, budget=budget, tol=tol, progress=progress,
+                                 **dict(gradient or {}))
+    if gradient:
+        raise ValueError(f"gradient options apply to method='gradient' only, not {method!r}")
     variables = list(variables)
     check_arguments(
         variables,
