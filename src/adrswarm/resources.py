@@ -13,7 +13,10 @@ needs, item by item, and its number of steps, without building any field or part
 - macro FV: the fine cells (output cells times ``refine^d``; the co-moving robot grid reaches
   ``margin`` spreads ``sqrt(2 D t_end)`` beyond the robots on open axes) per species, times the
   scheme's working copies (:data:`FV_COPIES`);
-- well-mixed: the Result only (``solve_ivp`` chooses its own steps).
+- well-mixed: the Result only (``solve_ivp`` chooses its own steps);
+- gradients of the macro model (:func:`gradient_estimate`, adrswarm.adjoint): the reverse
+  pass's tape, every step's stage values or, checkpointed, one state per chunk and one chunk's
+  stages (:func:`adrswarm.adjoint.flux.memory_estimate`).
 
 :func:`problems` compares it with the machine: memory above :data:`MEMORY_FRACTION` of the total
 RAM, or more than :data:`MAX_STEPS` steps, is refused with the estimate in the message unless
@@ -42,6 +45,7 @@ __all__ = [
     "BYTES_PER_ELEMENT",
     "BYTES_PER_PAIR_ROBOT",
     "FV_COPIES",
+    "gradient_estimate",
 ]
 
 #: Share of the machine's total RAM one run may plan to use without ``allow_large``.
@@ -234,6 +238,21 @@ def estimate(scenario: Scenario, model: str, options, *, steps: bool = True) -> 
         dt = scenario.time.dt if options.dt is None else options.dt
         n_steps, steps_why = scenario.time.t_end / dt, f"time.t_end / dt = {scenario.time.t_end!r} / {dt!r}"
     return Estimate(model, memory, why, float(n_steps), steps_why)
+
+
+def gradient_estimate(scenario: Scenario, tape_bytes: float, n_cells: int, n_steps: int, checkpoint: bool,
+                      chunk: int) -> Estimate:
+    """Memory and steps of one value-and-gradient evaluation of the differentiable macro model:
+    its tape ``tape_bytes`` (checkpointed in chunks of ``chunk`` steps or whole), the state's
+    working copies and the Result."""
+    memory, why = {}, {}
+    memory["Result"], why["Result"] = _result_bytes(scenario)
+    memory["FV cells"] = n_cells * len(scenario.species) * 8.0 * FV_COPIES["flux"]
+    why["FV cells"] = f"{n_cells:.3g} finite-volume cells per species (flux scheme)"
+    memory["gradient tape"] = float(tape_bytes)
+    why["gradient tape"] = (f"the reverse pass over {n_steps} steps "
+                            + (f"(checkpointed in chunks of {chunk})" if checkpoint else "(kept whole)"))
+    return Estimate("macro gradient", memory, why, float(n_steps), f"{n_steps} finite-volume steps")
 
 
 def problems(est: Estimate, *, memory: int | None = None) -> list[str]:

@@ -73,3 +73,21 @@ def test_designed_scenario_runs_the_controls():
     designed = apply_controls(base, controls)
     assert designed.motions["flight"].velocity == ("design_vx", "design_vy")
     _agree(model, designed)
+
+
+def test_gradient_memory_is_estimated_and_refused_before_work(monkeypatch):
+    from adrswarm import resources
+    from adrswarm.adjoint.flux import memory_estimate
+
+    scenario = pollination()
+    model = FluxModel(scenario, fv={"refine": 2})
+    est = model.resource_estimate()
+    cells = 100 * 36
+    assert est.memory["gradient tape"] == memory_estimate(cells, 9, model.n_steps, 4, model.chunk,
+                                                          whole=not model.checkpoint)
+    # checkpointing keeps the tape far below the whole one
+    assert est.memory["gradient tape"] < 0.1 * memory_estimate(cells, 9, model.n_steps, 4, whole=True)
+    monkeypatch.setattr(resources, "machine_memory", lambda: int(est.total))
+    with pytest.raises(resources.ResourceError, match="gradient tape"):
+        FluxModel(scenario, fv={"refine": 2})
+    FluxModel(scenario, fv={"refine": 2}, allow_large=True)

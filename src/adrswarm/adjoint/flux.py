@@ -18,7 +18,10 @@ time intervals), so the model is smooth in them except where the scheme itself i
 Memory: the steps run as a scan over chunks of ``chunk`` steps, each chunk under
 :func:`jax.checkpoint`, so the reverse pass stores one state per chunk and recomputes a chunk's
 states while it goes back through it: about ``(n_steps / chunk + chunk (stages + 2))`` states
-instead of ``n_steps (stages + 2)`` (:func:`memory_estimate`).
+instead of ``n_steps (stages + 2)`` (:func:`memory_estimate`, included in
+:func:`adrswarm.resources.gradient_estimate`; a run above the machine's memory is refused
+before work unless ``allow_large``). Chunks are used only when the whole tape exceeds
+:data:`TAPE_BUDGET`, since they cost one more forward pass.
 """
 
 from __future__ import annotations
@@ -130,12 +133,17 @@ def _schedule(times: np.ndarray, dt_max: float) -> _Steps:
 TAPE_BUDGET = 512 * 2**20
 
 
+def _best_chunk(n_steps: int, stages: int) -> int:
+    """The chunk that minimises :func:`memory_estimate`: ``sqrt(n_steps / per_step)``."""
+    return max(1, round(math.sqrt(max(n_steps, 1) / (4 * (stages + 2)))))
+
+
 def memory_estimate(n_cells: int, n_species: int, n_steps: int, stages: int, chunk: int | None = None,
                     whole: bool = False) -> int:
     """Bytes the reverse pass keeps [bytes]: with checkpointed chunks one state per chunk plus one
     chunk's stage values; ``whole``: every step's stage values. A factor 4 covers the
     intermediate arrays of a stage (MUSCL states, fluxes) that XLA keeps."""
-    chunk = chunk or max(1, math.isqrt(max(n_steps, 1)))
+    chunk = chunk or _best_chunk(n_steps, stages)
     state = 8 * n_cells * n_species
     per_step = 4 * (stages + 2)
     if whole:
@@ -156,7 +164,7 @@ class FluxModel:
     """
 
     def __init__(self, scenario, controls: Controls | None = None, *, fv: dict | None = None, chunk=None,
-                 checkpoint: bool | None = None):
+                 checkpoint: bool | None = None, allow_large: bool = False):
         from adrswarm.macro.fv.flux import FluxSolver
         from adrswarm.macro.fv.plan import plan
 
@@ -186,10 +194,16 @@ class FluxModel:
         self.rk_c, self.rk_b = solver.rk_c, solver.rk_b
         self.shape = self.x0.shape[1:]
         n = int(len(self.steps.t))
-        self.chunk = int(chunk or max(1, math.isqrt(max(n, 1))))
+        self.chunk = int(chunk or _best_chunk(n, len(self.rk_c)))
         # Checkpoint chunks only when the whole tape would not fit (it costs one more forward pass).
         tape = memory_estimate(int(np.prod(self.shape)), self.x0.shape[0], n, len(self.rk_c), chunk=n, whole=True)
         self.checkpoint = tape > TAPE_BUDGET if checkpoint is None else bool(checkpoint)
+        if not allow_large:
+            from adrswarm import resources
+
+            found = resources.problems(self.resource_estimate())
+            if found:
+                raise resources.ResourceError(found)
         self._setup_transport(sc, solver)
         self._setup_reactions(sc, solver)
         self._compiled = {}
@@ -579,6 +593,13 @@ class FluxModel:
     @property
     def n_steps(self) -> int:
         return int(len(self.steps.t))
+
+    def resource_estimate(self):
+        """:func:`adrswarm.resources.gradient_estimate` of one value-and-gradient evaluation."""
+        from adrswarm.resources import gradient_estimate
+
+        return gradient_estimate(self.scenario, self.memory_bytes(), int(np.prod(self.shape)), self.n_steps,
+                                 self.checkpoint, self.chunk)
 
     def memory_bytes(self) -> int:
         """Estimated memory of one value-and-gradient evaluation [bytes] (:func:`memory_estimate`)."""
