@@ -1,0 +1,244 @@
+r"""Optimal-control design on the orchard (issue 22 item 4, docs/optimal-control.md).
+
+Par 1, 1e4 robots, t_end = 6.2 s. The controls: the flight velocity v_x on 8 x 3 cells of the
+orchard in 4 intervals of the flight (96 values, bounds [V_MIN, v_max] with v_max the flight
+speed left by Par 1's noise, 8.2 ft/s) and one k per row (4 values, [K_MIN, K_MAX]): 100 controls.
+
+1. Cost: one forward run of the differentiated model (JAX flux scheme) against value and whole
+   gradient, best of a few in the same run; also against the numba flux scheme's run at the
+   same resolution and the default macro run (co-moving, refine 8).
+2. Designs, each from Par 1: the ratio eta_poll / eta_waste by L-BFGS-B; eta_poll with eta_waste
+   <= Par 1's eta_waste by SLSQP. CMA-ES over the paper's constants (k, v, with D tied to the
+   top speed as in Table I) and CMA-ES over the same 100 controls, each with the gradient
+   ratio design's cost in forward-run equivalents.
+3. Every design verified on the default macro model and by a micro ensemble (95 % intervals).
+
+    python benchmarks/optimal_control.py                 # the default run: a few minutes
+    python benchmarks/optimal_control.py --budget 40 --members 8 --figure docs/figures/optimal_control.png
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import time
+
+import numpy as np
+
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+
+from adrswarm import simulate  # noqa: E402
+from adrswarm.adjoint import Constant, ControlField, Controls  # noqa: E402
+from adrswarm.adjoint.controls import apply_controls  # noqa: E402
+from adrswarm.adjoint.gradient import Gradient  # noqa: E402
+from adrswarm.design import objectives as O  # noqa: E402
+from adrswarm.design.ensemble import ensemble  # noqa: E402
+from adrswarm.design.optimal_control import Limit, design_scenario, flight_speed_limit, optimize_controls  # noqa: E402
+from adrswarm.design.sweep import var_name  # noqa: E402
+from adrswarm.metrics import eta_poll, eta_waste  # noqa: E402
+from adrswarm.scenarios import pollination  # noqa: E402
+from adrswarm.scenarios.pollination import constrained_D  # noqa: E402
+
+V_MIN, K_MIN, K_MAX = 1.0, 0.5, 60.0
+ROW_EDGES = np.array([0.0, 13.0, 25.0, 37.0, 50.0])  # one k per row (rows at x = 7, 19, 31, 43)
+
+
+def field_controls(scenario, v0, k0):
+    t_end = scenario.time.t_end
+    vmax = flight_speed_limit(scenario, "flight")
+    vx = ControlField(("velocity", "flight", 0), ("x", "y", "t"),
+                      (np.linspace(0, 50, 9), np.linspace(0, 18, 4), np.linspace(0, t_end, 5)),
+                      np.full((8, 3, 4), min(v0, vmax)), lower=V_MIN, upper=vmax, name="vx")
+    k = ControlField(("rate", tuple(range(16))), ("x",), (ROW_EDGES,), np.full(4, k0), lower=K_MIN, upper=K_MAX,
+                     name="k")
+    return Controls((vx, k))
+
+
+def best_of(f, n=3):
+    out = math.inf
+    for _ in range(n):
+        t = time.perf_counter()
+        f()
+        out = min(out, time.perf_counter() - t)
+    return out
+
+
+def metrics_of(masses, species):
+    m = {s: masses[-1, species.index(s)] for s in species}
+    m0 = m["U1"] + m["U2"] + m["P1"] + m["P2"]
+    return (m["P1"] + m["P2"]) / m0, m["W"] / m0
+
+
+def cma_search(model, to_vector, x0, lo, hi, budget, seed, target=None):
+    """CMA-ES (the cma package) on the forward model, maximising the ratio; returns the best
+    point, its ratio and the evaluation at which ``target`` was first reached (or None)."""
+    import cma
+
+    species = list(model.species)
+    lo, hi = np.asarray(lo), np.asarray(hi)
+    es = cma.CMAEvolutionStrategy(list((np.asarray(x0) - lo) / (hi - lo)), 0.3,
+                                  {"bounds": [0, 1], "maxfevals": budget, "seed": seed + 1, "verbose": -9})
+    best, best_x, n, reached = -math.inf, None, 0, None
+    while not es.stop() and n < budget:
+        X = es.ask()
+        f = []
+        for u in X:
+            x = lo + (hi - lo) * np.asarray(u)
+            poll, waste = metrics_of(model.masses(to_vector(x)), species)
+            r = poll / waste if waste > 0 else 0.0
+            n += 1
+            if r > best:
+                best, best_x = r, x
+            if target is not None and reached is None and r >= target:
+                reached = n
+            f.append(-r)
+        es.tell(X, f)
+    return best_x, best, reached, n
+
+
+def verify(scenario, members, seed):
+    """Default macro model and a micro ensemble: (ratio, eta_poll, eta_waste) and the intervals."""
+    macro = simulate(scenario, "macro")
+    out = {"macro": (float(eta_poll(macro, 6.2) / eta_waste(macro, 6.2)), float(eta_poll(macro, 6.2)),
+                     float(eta_waste(macro, 6.2)))}
+    objs = [O.ratio(6.2), O.eta_poll(6.2), O.eta_waste(6.2)]
+    ens = ensemble(scenario, objs, n=members, seed=seed, workers=1)
+    keys = [var_name(o.name) for o in objs]
+    out["micro"] = [(float(ens[f"{k}_mean"]), float(ens[f"{k}_low"]), float(ens[f"{k}_high"])) for k in keys]
+    return out
+
+
+def figure(ds, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    v = ds["design_vx"].values  # [8, 3, 4]
+    t = ds["vx_t"].values
+    fig, axes = plt.subplots(1, 5, figsize=(15, 2.8), gridspec_kw={"width_ratios": [1, 1, 1, 1, 0.9]})
+    for j in range(4):
+        ax = axes[j]
+        im = ax.imshow(v[:, :, j].T, origin="lower", extent=(0, 50, 0, 18), vmin=V_MIN, vmax=v.max(),
+                       cmap="viridis", aspect="auto")
+        for x in (7, 19, 31, 43):
+            for y in (3, 9, 15):
+                ax.add_patch(plt.Rectangle((x - 2, y - 2), 4, 4, fill=False, ec="w", lw=0.6))
+        end = t[j + 1] if j + 1 < len(t) else 6.2
+        ax.set_title(f"v_x, t in [{t[j]:.2f}, {end:.2f}) s", fontsize=9)
+        ax.set_xlabel("x [ft]")
+        if j == 0:
+            ax.set_ylabel("y [ft]")
+    fig.colorbar(im, ax=axes[:4], label="v_x [ft/s]", fraction=0.02)
+    k = ds["design_k"].values
+    axes[4].bar(np.arange(4), k, color="C1")
+    axes[4].axhline(10.0, color="k", lw=0.8, ls="--", label="Par 1")
+    axes[4].set_xticks(range(4), ["row 1", "row 2", "row 3", "row 4"], fontsize=8)
+    axes[4].set_ylabel("k")
+    axes[4].legend(fontsize=8)
+    axes[4].set_title("k per row", fontsize=9)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--refine", type=int, default=1, help="FV cells per output cell of the differentiated model")
+    ap.add_argument("--budget", type=int, default=25, help="value-and-gradient evaluations per gradient design")
+    ap.add_argument("--members", type=int, default=4, help="micro runs per verified design")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--figure", default=None, help="write the designed fields (PNG) here")
+    ap.add_argument("--json", default=None, help="write the table's numbers (JSON) here")
+    a = ap.parse_args(argv)
+    fv = {"refine": a.refine}
+    s = pollination("par1", n_robots=10_000)
+    species = list(s.species_names)
+    controls = field_controls(s, 8.2, 10.0)
+
+    # 1. cost of value and gradient against one forward run, in the same run
+    g = Gradient(s, controls, "ratio@6.2", fv=fv)
+    p = controls.vector()
+    g.value(p), g.value_and_grad(p)  # compile
+    t_fwd = best_of(lambda: g.value(p))
+    t_vg = best_of(lambda: g.value_and_grad(p))
+    t_numba = best_of(lambda: simulate(s, "macro", fv={**fv, "advection": "flux", "diffusion": "coupled",
+                                                           "dt": g.model.dt_max}), 2)
+    t_default = best_of(lambda: simulate(s, "macro"), 2)
+    ratio_vg = t_vg / t_fwd
+    print(f"cost: forward (JAX flux, refine {a.refine}, {g.model.n_steps} steps) {t_fwd:.3f} s, value+gradient "
+          f"({controls.size} controls) {t_vg:.3f} s: ratio {ratio_vg:.2f}; numba flux forward {t_numba:.3f} s "
+          f"(ratio {t_vg / t_numba:.2f}); default macro run {t_default:.3f} s (ratio {t_vg / t_default:.2f}); "
+          f"memory estimate {g.model.memory_bytes() / 2**20:.0f} MiB (checkpoint {g.model.checkpoint})")
+
+    base_poll, base_waste = metrics_of(g.model.masses(p), species)
+    rows = {}
+    t0 = time.perf_counter()
+    A = optimize_controls(s, controls, "ratio@6.2", budget=a.budget, smoothness=(1e-3, 1e-3), fv=fv)
+    cost_A = a.budget * ratio_vg
+    rows["gradient: ratio (100 controls)"] = (A, cost_A, time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    B = optimize_controls(s, controls, "eta_poll@6.2", limits=[Limit("eta_waste@6.2", upper=float(base_waste))],
+                          solver="SLSQP", budget=a.budget, smoothness=(1e-3, 1e-3), fv=fv)
+    rows[f"gradient: eta_poll, eta_waste <= {base_waste:.4f}"] = (B, a.budget * ratio_vg * 1.5,
+                                                                    time.perf_counter() - t0)
+    best_A = json.loads(A.attrs["best"])["ratio@6.2"]
+    budget_fwd = int(round(cost_A))
+
+    # CMA-ES over the paper's constants: v and k, D tied to the top speed (Table I's rule)
+    dt = s.time.dt
+    v_hi = 14.0
+    paper = Controls((
+        ControlField(("velocity", "flight", 0), ("t",), (np.array([0.0, 6.2]),), np.array([8.2]), lower=V_MIN,
+                     upper=v_hi, name="v"),
+        Constant(("k", tuple(range(16))), 10.0, K_MIN, K_MAX, name="k"),
+        Constant(("D_act", "flight"), constrained_D(8.2, dt), 0.0, constrained_D(V_MIN, dt), name="D"),
+    ))
+    from adrswarm.adjoint.flux import FluxModel
+
+    pm = FluxModel(s, paper, fv=fv)
+    t0 = time.perf_counter()
+    x, best_paper, _, n_paper = cma_search(pm, lambda x: np.array([x[0], x[1], constrained_D(x[0], dt)]),
+                                           [8.2, 10.0], [V_MIN, K_MIN], [v_hi, K_MAX], budget_fwd, a.seed)
+    C = paper.with_vector([x[0], x[1], constrained_D(x[0], dt)])
+    rows["CMA-ES: paper's (k, v, D)"] = (C, n_paper, time.perf_counter() - t0)
+    # CMA-ES over the same 100 controls
+    fm = FluxModel(s, controls, fv=fv)
+    lo, hi = controls.bounds()
+    t0 = time.perf_counter()
+    x, best_full, reached, n_full = cma_search(fm, lambda x: x, p, lo, hi, budget_fwd, a.seed, target=best_A)
+    rows["CMA-ES: same 100 controls"] = (controls.with_vector(x), n_full, time.perf_counter() - t0)
+
+    print(f"\nbudget: {a.budget} gradient evaluations = {cost_A:.0f} forward-run equivalents; CMA-ES over the 100 "
+          f"controls reached the gradient design's ratio {best_A:.4g}: "
+          f"{'after ' + str(reached) + ' forward runs' if reached else 'no, not within ' + str(n_full)}")
+    table = []
+    base = s
+    designs = [("Par 1 (k = 10, v = 8.2)", base, None, 0)]
+    for name, (obj, cost, _wall) in rows.items():
+        designed = design_scenario(obj) if hasattr(obj, "attrs") else apply_controls(s, obj)
+        designs.append((name, designed, obj, cost))
+    for name, designed, _obj, cost in designs:
+        res = verify(designed, a.members, a.seed)
+        table.append((name, cost, res))
+    print("\n| design | cost [forward runs] | macro ratio | macro eta_poll | macro eta_waste | micro ratio (95 %) "
+          "| micro eta_poll (95 %) | micro eta_waste (95 %) |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name, cost, res in table:
+        mr, mp, mw = res["macro"]
+        micro = " | ".join(f"{m:.4g} [{lo_:.4g}, {hi_:.4g}]" for m, lo_, hi_ in res["micro"])
+        print(f"| {name} | {cost:.0f} | {mr:.4g} | {mp:.4g} | {mw:.4g} | {micro} |")
+    if a.figure:
+        figure(A, a.figure)
+        print(f"figure: {a.figure}")
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump({"cost": {"forward": t_fwd, "value_and_grad": t_vg, "numba_flux": t_numba,
+                                "default_macro": t_default},
+                       "table": [(n, c, r) for n, c, r in table],
+                       "design_vx": A["design_vx"].values.tolist(), "design_k": A["design_k"].values.tolist(),
+                       "base": [base_poll, base_waste]}, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
