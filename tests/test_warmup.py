@@ -8,7 +8,7 @@ import sys
 import numba
 import pytest
 
-from adrswarm.warmup import VARIANTS, WARM_STEPS, _shortened, cached_kernels, warm_cases, warm_up
+from adrswarm.warmup import VARIANTS, WARM_STEPS, _groups, _shortened, cached_kernels, warm_cases, warm_up
 from box_scenarios import box_scenario
 
 
@@ -43,3 +43,11 @@ def test_info_reports_the_kernel_cache():
     out = subprocess.run([sys.executable, "-m", "adrswarm.cli", "info"], capture_output=True, text=True, check=True)
     assert "kernel cache" in out.stdout
     assert "micro  kernels" in out.stdout and "macro  kernels" in out.stdout
+
+
+def test_the_first_scenario_compiles_the_shared_kernels_first():
+    phases = _groups(warm_cases(["a.toml", "b.toml", "c.toml"]))
+    assert [len(groups) for groups in phases] == [2, 4]  # micro and macro of a; then b and c, each model
+    assert {case.scenario for group in phases[0] for case in group} == {"a.toml"}
+    for group in phases[1]:
+        assert len({(case.scenario, case.model) for case in group}) == 1

@@ -4,7 +4,7 @@ numba compiles a kernel the first time it is called with a new type signature an
 machine code on disk (``__pycache__`` beside the sources, or ``NUMBA_CACHE_DIR``). A user's first
 ``adrswarm run`` pays that compilation; so does every process of a test suite or a Dask cluster
 that starts before the cache holds the kernel. :func:`warm_up` runs each scenario through each
-model for a few steps, one process per model (``workers`` at a time), so that the kernels a run of
+model for a few steps in a few processes (``workers`` at a time), so that the kernels a run of
 those scenarios calls are compiled once and every later process loads them from the cache.
 
 A case's run is the scenario's own, cut to ``WARM_STEPS`` steps with one output time at the end:
@@ -90,31 +90,40 @@ def _run_group(cases: list[WarmCase]) -> list[Outcome]:
     return [_run_case(case) for case in cases]
 
 
+def _groups(cases: list[WarmCase]) -> list[list[list[WarmCase]]]:
+    """The cases in two phases of groups, each group run in one process: first the first
+    scenario's cases, one group per model (they compile the kernels every scenario shares); then
+    one group per other scenario and model, which compile only their own specialisations."""
+    phases: list[dict[tuple[str, str], list[WarmCase]]] = [{}, {}]
+    first = cases[0].scenario if cases else None
+    for case in cases:
+        phase = 0 if case.scenario == first else 1
+        phases[phase].setdefault((case.scenario if phase else "", case.model), []).append(case)
+    return [list(groups.values()) for groups in phases if groups]
+
+
 def warm_up(scenarios: list[str], workers: int | None = None, progress: bool = False) -> list[Outcome]:
-    """Compile the kernels that ``scenarios`` use in every model, one process per model at a time
-    (``workers`` at most, default the number of cores); returns ``(label, seconds, skipped reason
-    or None)`` per case."""
+    """Compile the kernels that ``scenarios`` use in every model, in processes of their own
+    (``workers`` at once, default the number of cores; see :func:`_groups`); returns
+    ``(label, seconds, skipped reason or None)`` per case."""
     import multiprocessing
 
     from adrswarm.progress import progress_bar
 
-    cases = warm_cases(scenarios)
-    groups: dict[str, list[WarmCase]] = {}
-    for case in cases:
-        groups.setdefault(case.model, []).append(case)
-    workers = max(1, min(workers or os.cpu_count() or 1, len(groups)))
+    phases = _groups(warm_cases(scenarios))
+    workers = max(1, workers or os.cpu_count() or 1)
     out = []
     # Fresh "spawn" processes: a forked child of a process whose numba threads already run
     # would be unsafe, and each group should compile for itself.
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        futures = [pool.submit(_run_group, group) for group in groups.values()]
-        with progress_bar(progress, total=len(futures), desc="warm-up", unit="model") as bar:
-            for future in as_completed(futures):
-                for label, seconds, skipped in future.result():
-                    log.info("warm-up %s: %.1f s%s", label, seconds, f" (skipped: {skipped})" if skipped else "")
-                    out.append((label, seconds, skipped))
-                bar.update(1)
+        with progress_bar(progress, total=sum(map(len, phases)), desc="warm-up", unit="group") as bar:
+            for groups in phases:
+                for future in as_completed([pool.submit(_run_group, group) for group in groups]):
+                    for label, seconds, skipped in future.result():
+                        log.info("warm-up %s: %.1f s%s", label, seconds, f" (skipped: {skipped})" if skipped else "")
+                        out.append((label, seconds, skipped))
+                    bar.update(1)
     return sorted(out)
 
 
