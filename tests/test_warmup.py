@@ -51,3 +51,12 @@ def test_the_first_scenario_compiles_the_shared_kernels_first():
     assert {case.scenario for group in phases[0] for case in group} == {"a.toml"}
     for group in phases[1]:
         assert len({(case.scenario, case.model) for case in group}) == 1
+
+
+def test_a_scenario_that_cannot_be_read_is_skipped_with_its_reason(tmp_path):
+    from adrswarm.warmup import WarmCase, _run_case
+
+    path = tmp_path / "broken.toml"
+    path.write_text('name = "broken"\n')
+    label, _, skipped = _run_case(WarmCase(str(path), "macro"))
+    assert "broken.toml" in label and skipped

@@ -73,11 +73,11 @@ def _run_case(case: WarmCase) -> Outcome:
     from adrswarm.simulate import check, simulate
 
     start = time.perf_counter()
-    scenario = _shortened(scenario_from_arg(case.scenario))
-    problems = check(scenario, case.model, **case.options)
-    if problems:  # this model or option does not serve the scenario: nothing to compile
-        return case.label, time.perf_counter() - start, problems[0]
-    try:
+    try:  # a scenario this model cannot run (or that cannot be read) has nothing to compile
+        scenario = _shortened(scenario_from_arg(case.scenario))
+        problems = check(scenario, case.model, **case.options)
+        if problems:
+            return case.label, time.perf_counter() - start, problems[0]
         simulate(scenario, case.model, seed=0, **case.options)
     except ScenarioError as exc:
         return case.label, time.perf_counter() - start, exc.problems[0]
