@@ -58,7 +58,7 @@ def cases():
         "micro_foraging": (forage, "micro", 5, {}),
         # more robots than the parallel threshold (chunks in parallel when threads > 1)
         "micro_parallel": (_pollination(0.5).replace(population={"n_robots": 40000}), "micro", 13, {}),
-        "micro_parallel_recruitment": (_example("recruitment", 0.5, 40000), "micro", 15, {}),
+        "micro_parallel_recruitment": (_example("recruitment", 0.4, 40000), "micro", 15, {}),
         # robot pairs, reflecting sides, non-uniform velocities
         "micro_recruitment_shortcut": (_example("recruitment", 1.0, 4000), "micro", 7, {"encounter": "shortcut"}),
         "micro_recruitment_policy": (_example("recruitment", 1.0, 4000), "micro", 7, {"encounter": "policy"}),

@@ -95,3 +95,26 @@ def test_the_shortcut_searches_at_the_drifted_position_even_beyond_an_open_side(
     sim.advance(1)
     created = int(sim.bin()[0][2].sum())
     assert abs(created - p.sum()) < 5 * math.sqrt((p * (1 - p)).sum()), (created, p.sum())
+
+
+def test_a_draw_in_both_the_stationary_and_the_pair_interval_stops_the_run():
+    # One robot A with a flower U and a robot B within r_e = 0.1, each adding 0.6 (policy, a step
+    # function): bottom [0, 0.6), top [0.4, 1); a u in [0.4, 0.6) shows the total 1.2 > 1 and
+    # stops the run, which happens in a step with probability 0.2 (100 steps: 1 - 0.8^100). A u
+    # outside the overlap cannot show it (the stationary total is not kept: docs/model.md 2.6).
+    m, dt, r_e = 1e-3, 0.01, 0.1
+    k = 0.6 * math.pi * r_e**2 / (m * dt)
+    cell = {"shape": "rectangle", "lower": [0.5, 0.5], "upper": [0.55, 0.55]}
+    sc = Scenario.from_dict({
+        "domain": {"lower": [0.0, 0.0], "upper": [1.0, 1.0], "boundary": "reflecting"},
+        "motions": {"m": {"velocity": [0.0, 0.0], "D_act": 1e-12}},
+        "species": [{"name": "A", "motion": "m"}, {"name": "B", "motion": "m"}, {"name": "U"}, {"name": "W"}],
+        "reactions": [{"equation": "A + U -> A + U + W", "k": k}, {"equation": "A + B -> A + B + W", "k": k}],
+        "initial": [{"species": s, "region": cell, "count": 1} for s in ("A", "B", "U")],
+        "population": {"mass": m},
+        "time": {"dt": dt, "t_end": 100 * dt},
+        "output": {"cells": [20, 20]},
+        "options": {"micro": {"encounter": "policy", "r_e": r_e}},
+    })
+    with pytest.raises(adrswarm.ScenarioError, match=r"robot 0 \(A\) has a total reaction probability of 1\.\d+ > 1"):
+        adrswarm.simulate(sc, model="micro", seed=1)

@@ -36,9 +36,11 @@ function, :func:`visit_candidates`, over :class:`Candidates`: reactions by ``act
 partner`` species index, with a squared radius and a Gaussian weight per such index.
 
 Features a scenario does not use cost neither compile time nor time per step: their argument
-is ``None`` (``fields``: every velocity uniform; ``rates``: every k constant; ``pairs`` and
-``pair_cells``: no robot-robot reaction), and numba removes the branches under ``x is not None``
-when it compiles for a None argument, so each scenario compiles the one specialisation it uses.
+is ``None`` (``fields``: every velocity uniform; ``rates``: every k constant; ``static_uni``: no
+stationary element switches spontaneously; ``deferred``: the policy's order of a step, not the
+shortcut's; ``pairs`` and ``pair_cells``: no robot-robot reaction), and numba removes the
+branches under ``x is not None`` when it compiles for a None argument, so each scenario
+compiles the one specialisation it uses.
 
 Kernel arguments are grouped in named tuples (below), built by :func:`adrswarm.micro.plan.make_plan`.
 Errors inside kernels are not raised: ``Errors.code`` int64 [3] gets ``(code, robot, step)``
@@ -219,11 +221,10 @@ class PairCells(NamedTuple):
 
 
 class Settings(NamedTuple):
-    """Per-run switches of :func:`advance`."""
+    """Per-run switches of :func:`advance` (read at run time; the choices that change the code
+    compiled are its None-or-array arguments)."""
 
     any_periodic: bool
-    static_unimolecular: bool
-    shortcut: bool
     chunk: int
     parallel: bool
 
@@ -581,13 +582,16 @@ def encounter_coefficients(s, n_s, start, reac, coef, rates, q, t, stack, coef_o
 
 @jit(parallel=True)
 def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motion, fields, reactions, uni, rates,
-                cells, box, any_periodic, shortcut, err, err_value):
+                cells, box, any_periodic, deferred, err, err_value):
     """Phase 2 of a step for robots ``lo .. hi - 1``, in the calling thread (see the module docstring).
 
     ``fields`` (:class:`Fields`) and ``rates`` (:class:`Rates`) may be None: their code is then
-    not compiled. Compiled with ``parallel=True`` although it has no parallel loop: numba's
-    parallel pipeline makes this loop many times faster (measured: 21 against 380 ns per
-    robot-step), without waking any thread.
+    not compiled. ``deferred`` is ``motion.sigma`` under the shortcut, whose random part waits
+    until no reaction fired, and None under the policy, whose robots take their whole step
+    before they search (each run compiles only its own order). Compiled with ``parallel=True``
+    although it has no parallel loop: numba's parallel pipeline makes this loop many times
+    faster (measured: 21 against 380 ns per robot-step; again in this form, 44 against 511 ns
+    at 1e5 robots), without waking any thread.
     """
     # Tuples are unpacked once here: unpacking them per robot costs reference counting.
     d = pos.shape[1]
@@ -664,7 +668,7 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
                     if r_sel < 0 and u < cum:
                         r_sel = uni_reac[e]
             inside = True
-            if not shortcut:
+            if deferred is None:
                 x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
                 x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
             if inside and radius[s] > 0.0:
@@ -695,24 +699,25 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
                     err_value[0] = cum
                 choice[i] = r_sel
                 target[i] = j_sel
-                if shortcut and j_sel < 0:
-                    x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
-                    x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
-                    if not inside:
-                        status[i] = LEFT
-                        choice[i] = -1
+                if deferred is not None:
+                    if j_sel < 0:
+                        x0, x1, x2, st = add_noise(d, x0, x1, x2, deferred[s], st)
+                        x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
+                        if not inside:
+                            status[i] = LEFT
+                            choice[i] = -1
             store_point(pos, i, d, x0, x1, x2)
 
 
 @jit(parallel=True)
 def robot_phase_parallel(step, key, pos, spc, status, choice, target, sspc, motion, fields, reactions, uni, rates,
-                         cells, box, any_periodic, shortcut, chunk, err, err_value):
+                         cells, box, any_periodic, deferred, chunk, err, err_value):
     """Phase 2 over chunks of ``chunk`` robots in parallel (the partition does not change results)."""
     n = pos.shape[0]
     n_chunks = (n + chunk - 1) // chunk
     for c in prange(n_chunks):
         robot_range(c * chunk, min(n, (c + 1) * chunk), step, key, pos, spc, status, choice, target, sspc, motion,
-                    fields, reactions, uni, rates, cells, box, any_periodic, shortcut, err, err_value)
+                    fields, reactions, uni, rates, cells, box, any_periodic, deferred, err, err_value)
 
 
 @jit
@@ -799,14 +804,15 @@ def choose_pairs_parallel(step, key, pos, spc, status, choice, pairs, cells, box
 
 
 @jit
-def resolve_pairs(step, key, robots, cells, outcome, grid, created_counts, box, sigma, shortcut):
+def resolve_pairs(step, key, robots, cells, outcome, grid, created_counts, box, sigma, deferred):
     """Phase 3a: apply the chosen pairs in increasing actor index (``interactions.PAIR_RULE``);
     returns the conflicts met (pairs that did not fire because a robot had already reacted).
 
     The actor becomes the reaction's mobile product, the partner its own (``new_partner``; -1:
     consumed), created products appear at the actor. A partner that had chosen a reaction of its
     own drops it; under the shortcut, where such a robot has not taken its diffusive step yet,
-    it takes it now (the normals after its one uniform), as in a conflict of ``resolve``.
+    it takes it now (the normals after its one uniform), as in a conflict of ``resolve``
+    (``deferred``: see :func:`robot_range`).
     """
     pos, spc, status, choice, target = robots.pos, robots.spc, robots.status, robots.choice, robots.target
     pair_choice, partner, busy = cells.pair_choice, cells.partner, cells.busy
@@ -828,14 +834,15 @@ def resolve_pairs(step, key, robots, cells, outcome, grid, created_counts, box, 
         busy[i] = 1
         busy[j] = 1
         if choice[j] >= 0:
-            if shortcut and target[j] >= 0:
-                x0, x1, x2 = load_point(pos, j, d)
-                _, st = next_uniform(stream_start(kstep, j))
-                x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[spc[j]], st)
-                x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
-                if not inside:
-                    status[j] = LEFT
-                store_point(pos, j, d, x0, x1, x2)
+            if deferred is not None:
+                if target[j] >= 0:
+                    x0, x1, x2 = load_point(pos, j, d)
+                    _, st = next_uniform(stream_start(kstep, j))
+                    x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[spc[j]], st)
+                    x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
+                    if not inside:
+                        status[j] = LEFT
+                    store_point(pos, j, d, x0, x1, x2)
             choice[j] = -1
         create_products(r, pos[i], outcome, grid, created_counts)
         if new_mobile[r] < 0:
@@ -875,17 +882,18 @@ def create_products(r, q, outcome, grid, created_counts):
 
 
 @jit
-def resolve(step, key, robots, stationary, outcome, reactions, rates, grid, created_counts, box, sigma, shortcut):
+def resolve(step, key, robots, stationary, outcome, reactions, rates, grid, created_counts, box, sigma, deferred):
     """Phase 3: apply the chosen reactions in robot-index order; returns the conflicts met.
 
     A conflict is a robot whose chosen stationary element was changed earlier in this step by a
     robot of lower index. It sees the element's new species: it fires reaction r' of (its
     species, the new species) with probability k_r' / k_r (cumulated over r', one more uniform
     from its stream, after its normals); otherwise, or if the element was consumed, it does not
-    react and moves as if it had chosen nothing. Having drawn r with probability p_r, it so
-    fires r' with p_r k_r' / k_r = p_r', a fresh draw's probability, whenever the k_r' / k_r add
-    up to at most 1 (equal rates, as in the pollination network); above that it fires with
-    probability 1, less than a fresh draw would (the rule saturates: run.CONFLICT_RULE).
+    react and moves as if it had chosen nothing (``deferred``: see :func:`robot_range`). Having
+    drawn r with probability p_r, it so fires r' with p_r k_r' / k_r = p_r', a fresh draw's
+    probability, whenever the k_r' / k_r add up to at most 1 (equal rates, as in the
+    pollination network); above that it fires with probability 1, less than a fresh draw would
+    (the rule saturates: run.CONFLICT_RULE).
     """
     pos, spc, status, choice, target = robots.pos, robots.spc, robots.status, robots.choice, robots.target
     sspc, spos = stationary.sspc, stationary.spos
@@ -932,7 +940,7 @@ def resolve(step, key, robots, stationary, outcome, reactions, rates, grid, crea
                             r_new = reac[e]
                             break
                 if r_new < 0:
-                    if shortcut:
+                    if deferred is not None:
                         x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
                         if not inside:
                             status[i] = LEFT
@@ -940,7 +948,7 @@ def resolve(step, key, robots, stationary, outcome, reactions, rates, grid, crea
                     continue
                 r = r_new
             sspc[j] = new_static[r]
-            if shortcut:
+            if deferred is not None:
                 for a in range(d):
                     pos[i, a] = spos[j, a]
             create_products(r, spos[j], outcome, grid, created_counts)
@@ -986,23 +994,25 @@ def static_phase(step, key, stationary, uni, rates, outcome, grid, created_count
 
 
 @jit
-def robot_phase(step, key, robots, stationary, motion, fields, reactions, uni, rates, cells, box, settings, errors):
+def robot_phase(step, key, robots, stationary, motion, fields, reactions, uni, rates, cells, box, settings, errors,
+                deferred):
     """Phase 2 of one step: robots move and choose, in parallel chunks or serially."""
     pos, spc, status, choice, target = robots.pos, robots.spc, robots.status, robots.choice, robots.target
     err, err_value = errors.code, errors.value
-    any_periodic, shortcut = settings.any_periodic, settings.shortcut
+    any_periodic = settings.any_periodic
     # Small runs stay serial: waking every thread each step costs more than their work.
     if settings.parallel:
         robot_phase_parallel(step, key, pos, spc, status, choice, target, stationary.sspc, motion, fields, reactions,
-                             uni, rates, cells, box, any_periodic, shortcut, settings.chunk, err, err_value)
+                             uni, rates, cells, box, any_periodic, deferred, settings.chunk, err, err_value)
     else:
         # np.int64(0), not 0: a literal 0 would make numba compile robot_range a second time
         robot_range(np.int64(0), pos.shape[0], step, key, pos, spc, status, choice, target, stationary.sspc, motion,
-                    fields, reactions, uni, rates, cells, box, any_periodic, shortcut, err, err_value)
+                    fields, reactions, uni, rates, cells, box, any_periodic, deferred, err, err_value)
 
 
 @jit
-def pair_phase(step, key, robots, pairs, pair_cells, outcome, grid, created_counts, box, sigma, settings, errors):
+def pair_phase(step, key, robots, pairs, pair_cells, outcome, grid, created_counts, box, sigma, settings, errors,
+               deferred):
     """Phases 2b and 3a of one step (robot pairs: rebuild their cell list, choose, resolve);
     returns the conflicts met, or -1 when ``errors`` was set (nothing resolved then)."""
     pos, spc, status, choice = robots.pos, robots.spc, robots.status, robots.choice
@@ -1016,35 +1026,37 @@ def pair_phase(step, key, robots, pairs, pair_cells, outcome, grid, created_coun
                            settings.any_periodic, err, err_value)
     if err[0] != 0:
         return -1
-    return resolve_pairs(step, key, robots, pair_cells, outcome, grid, created_counts, box, sigma, settings.shortcut)
+    return resolve_pairs(step, key, robots, pair_cells, outcome, grid, created_counts, box, sigma, deferred)
 
 
 @jit
 def advance(first_step, n_steps, key, robots, stationary, motion, fields, reactions, uni, rates, outcome, cells, box,
-            grid, created_counts, settings, errors, pairs, pair_cells):
+            grid, created_counts, settings, errors, static_uni, deferred, pairs, pair_cells):
     """Run steps ``first_step .. first_step + n_steps - 1``; returns the conflicts met (see
     :func:`resolve` and :func:`resolve_pairs`).
 
-    Arguments are the named tuples above; ``fields``, ``rates`` and ``pairs``/``pair_cells``
-    (robot-robot reactions) may be None. Stops after the step in which ``errors.code`` is set.
+    Arguments are the named tuples above; ``fields``, ``rates``, ``static_uni`` (``uni`` when
+    stationary elements switch spontaneously), ``deferred`` (see :func:`robot_range`) and
+    ``pairs``/``pair_cells`` (robot-robot reactions) may be None, and only the code of what is
+    not None is compiled. Stops after the step in which ``errors.code`` is set.
     """
     err = errors.code
     conflicts = 0
     for step in range(first_step, first_step + n_steps):
-        if settings.static_unimolecular:
-            static_phase(step, key, stationary, uni, rates, outcome, grid, created_counts)
+        if static_uni is not None:
+            static_phase(step, key, stationary, static_uni, rates, outcome, grid, created_counts)
         robot_phase(step, key, robots, stationary, motion, fields, reactions, uni, rates, cells, box, settings,
-                    errors)
+                    errors, deferred)
         if err[0] != 0:
             return conflicts
         if pairs is not None:
             met = pair_phase(step, key, robots, pairs, pair_cells, outcome, grid, created_counts, box, motion.sigma,
-                             settings, errors)
+                             settings, errors, deferred)
             if met < 0:
                 return conflicts
             conflicts += met
         conflicts += resolve(step, key, robots, stationary, outcome, reactions, rates, grid, created_counts, box,
-                             motion.sigma, settings.shortcut)
+                             motion.sigma, deferred)
     return conflicts
 
 

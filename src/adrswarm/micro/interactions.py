@@ -26,7 +26,7 @@ import numpy as np
 
 from adrswarm.encounter import encounter_rule
 from adrswarm.micro.compiled import Candidates, PairCells
-from adrswarm.micro.limits import coarse_step_problem, largest_per_partner, species_pair_csr, zero_radius_problem
+from adrswarm.micro.limits import coarse_step_problem, largest_per_partner, species_csr, zero_radius_problem
 
 __all__ = ["PairPlan", "PAIR_RULE", "plan_pairs", "pair_arguments"]
 
@@ -90,7 +90,7 @@ def plan_pairs(scenario, options, pairs: dict, sigma: np.ndarray):
                                                     "s"))
     if problems:
         return None, problems
-    start, reac = species_pair_csr(pairs, n_s)
+    start, reac = species_csr(pairs, n_s)
     coef_max = largest_per_partner(pairs, coef, n_s)
     arrays = Candidates(start=start, reac=reac, coef=coef[reac], r2=r2, g=g, radius=actor_radius, coef_max=coef_max)
     plan = PairPlan(arrays=arrays, listed=listed, max_radius=float(actor_radius.max()),

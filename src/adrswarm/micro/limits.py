@@ -10,26 +10,26 @@ import numpy as np
 
 from adrswarm.numerics import min_sensing_radius
 
-__all__ = ["species_pair_csr", "largest_per_partner", "coarse_step_problem", "zero_radius_problem"]
+__all__ = ["species_csr", "largest_per_partner", "coarse_step_problem", "zero_radius_problem"]
 
 
-def species_pair_csr(pairs: dict, n_s: int) -> tuple[np.ndarray, np.ndarray]:
-    """``pairs`` {(actor, partner) species: [reactions]} as ``(start int64 [n_s^2 + 1], reac
+def species_csr(by_species: dict, n_s: int) -> tuple[np.ndarray, np.ndarray]:
+    """``by_species`` {(actor, partner) species: [reactions]} as ``(start int64 [n_s^2 + 1], reac
     int64)``: the reactions of species index ``ab = actor * n_s + partner`` are
     ``reac[start[ab]:start[ab + 1]]``."""
     start = np.zeros(n_s * n_s + 1, dtype=np.int64)
     reac: list[int] = []
     for ab in range(n_s * n_s):
-        reac.extend(pairs.get((ab // n_s, ab % n_s), []))
+        reac.extend(by_species.get((ab // n_s, ab % n_s), []))
         start[ab + 1] = len(reac)
     return start, np.array(reac, dtype=np.int64)
 
 
-def largest_per_partner(pairs: dict, coef: np.ndarray, n_s: int) -> np.ndarray:
+def largest_per_partner(by_species: dict, coef: np.ndarray, n_s: int) -> np.ndarray:
     """float64 [n_s]: the most one partner can add to an actor species' step probability (the
     sum of coef [n_r] over the reactions of one partner species, at its largest)."""
     top = np.zeros(n_s)
-    for (a, _b), rs in pairs.items():
+    for (a, _b), rs in by_species.items():
         top[a] = max(top[a], float(sum(coef[r] for r in rs)))
     return top
 

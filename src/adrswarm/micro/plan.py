@@ -24,7 +24,7 @@ from scipy.special import gammainc
 
 from adrswarm.encounter import encounter_rule, switch_probabilities
 from adrswarm.micro.compiled import Box, Candidates, Fields, Motion, Outcomes, Rates, Switches
-from adrswarm.micro.limits import coarse_step_problem, largest_per_partner, species_pair_csr, zero_radius_problem
+from adrswarm.micro.limits import coarse_step_problem, largest_per_partner, species_csr, zero_radius_problem
 from adrswarm.motion import block_program
 from adrswarm.numerics import PERIODIC, boundary_codes
 from adrswarm.options.micro import MicroOptions
@@ -145,7 +145,7 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
                         rows=int(program.n_rows), n_fields=n_fields)
 
     uni: list[list[int]] = [[] for _ in range(n_s)]
-    pairs: dict[tuple[int, int], list[int]] = {}
+    encounters: dict[tuple[int, int], list[int]] = {}  # with a stationary partner
     robot_pairs: dict[tuple[int, int], list[int]] = {}
     new_partner = np.full(n_r, -1, dtype=np.int64)
     new_mobile = np.full(n_r, -1, dtype=np.int64)
@@ -177,7 +177,7 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
         elif b >= 0:
             new_b, rest = _outcome(b, rest, mobile)
             new_mobile[r], new_static[r] = new_a, new_b
-            pairs.setdefault((a, b), []).append(r)
+            encounters.setdefault((a, b), []).append(r)
         else:
             uni[a].append(r)
             (new_mobile if mobile[a] else new_static)[r] = new_a
@@ -197,7 +197,7 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
     var = net.variable  # k of these depends on position or time; net.k holds the largest values
     uni_var = np.array([any(var[r] for r in uni[s]) for s in range(n_s)], dtype=np.bool_)
     enc_var = np.zeros(n_s, dtype=np.bool_)
-    for (a, _b), rs in pairs.items():
+    for (a, _b), rs in encounters.items():
         enc_var[a] |= any(var[r] for r in rs)
     uni_start = np.zeros(n_s + 1, dtype=np.int64)
     uni_reac, uni_p = [], []
@@ -211,7 +211,7 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
     coef = np.zeros(n_r)
     per_k = np.zeros(n_r)  # coef per unit k
     r_e_used = []
-    for (a, _b), rs in sorted(pairs.items()):
+    for (a, _b), rs in sorted(encounters.items()):
         rule = encounter_rule(shortcut, d, float(sigma[a]), r_e=options.r_e, r_sim=options.r_sim)
         if rule.radius <= 0:
             problems.append(zero_radius_problem(scenario, rs[0], names[a], shortcut))
@@ -224,8 +224,8 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
             coef[r] = rule.probability(net.k[r], m, dt)
             if coef[r] > 1.0:
                 problems.append(coarse_step_problem(scenario, r, coef[r], shortcut, variable=bool(var[r])))
-    enc_start, enc_reac = species_pair_csr(pairs, n_s)
-    coef_max = largest_per_partner(pairs, coef, n_s)
+    enc_start, enc_reac = species_csr(encounters, n_s)
+    coef_max = largest_per_partner(encounters, coef, n_s)
     # a variable rate's coefficient per unit k: the kernel multiplies by k where the robot is
     unit = np.where(var, per_k, coef)
 

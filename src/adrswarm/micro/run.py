@@ -130,10 +130,7 @@ class Simulation:
     def advance(self, n_steps: int) -> None:
         """Run ``n_steps`` steps from ``state.step``; raises ScenarioError on a probability > 1."""
         st, plan = self.state, self.plan
-        settings = K.Settings(
-            any_periodic=plan.any_periodic, static_unimolecular=plan.static_unimolecular, shortcut=plan.shortcut,
-            chunk=self.options.chunk, parallel=self.parallel,
-        )
+        settings = K.Settings(any_periodic=plan.any_periodic, chunk=self.options.chunk, parallel=self.parallel)
         with warnings.catch_warnings():
             # The serial robot phase is compiled with parallel=True on purpose (it is faster so)
             # and numba warns, at compile time only, that it found nothing to parallelize.
@@ -143,7 +140,8 @@ class Simulation:
                 K.Robots(pos=st.pos, spc=st.spc, status=st.status, choice=st.choice, target=st.target),
                 K.Stationary(sspc=st.sspc, spos=st.spos),
                 plan.motion, plan.fields, plan.reactions, plan.uni, plan.rates, plan.outcome, self.cells, plan.box,
-                self.grid, st.created, settings, self.errors, *(self.pairs or (None, None)),
+                self.grid, st.created, settings, self.errors, plan.uni if plan.static_unimolecular else None,
+                plan.motion.sigma if plan.shortcut else None, *(self.pairs or (None, None)),
             )
             st.conflicts += K.advance(*arguments)
         if self.errors.code[0] != 0:
