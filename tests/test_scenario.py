@@ -86,7 +86,7 @@ BAD = [
         mutate("domain.boundary", [["periodic", "open"], "open"]),
         "domain.boundary[0]: periodic must apply to both sides",
     ),
-    (mutate("options", {"micro": {"r_sim": -1.0}}), "options.micro.r_sim must be > 0, got -1.0"),
+    (mutate("options", {"micro": {"r_sim": -1.0}}), "options.micro.r_sim must be >= 1, got -1.0"),
     (
         mutate("domain.boundary", "sticky"),
         "domain.boundary must be one of 'open', 'reflecting' or 'periodic', got 'sticky'",
@@ -130,6 +130,20 @@ def test_a_rate_in_quotes_is_an_expression_with_the_same_value():
     quoted, plain = Scenario(**mutate("reactions[0].k", "10000")), Scenario(**mutate("reactions[0].k", 10000.0))
     assert quoted.network.k.tolist() == plain.network.k.tolist() == [10000.0]
     assert quoted.network.k_expr == plain.network.k_expr
+
+
+def test_a_problem_shared_by_several_items_is_one_line():
+    from adrswarm.scenario.messages import fold_repeats
+
+    lines = [f"reactions[{i}] (A{i} -> B): k is too large" for i in (0, 1, 2, 4)]
+    lines += ["reactions[3] (A3 -> B): k must be >= 0", "task B0: too fast", "task B1: too fast", "other"]
+    assert fold_repeats(lines) == [
+        "reactions[0] (A0 -> B) and 3 more (reactions 1-2, 4): k is too large",
+        "reactions[3] (A3 -> B): k must be >= 0",
+        "task B0 and 1 more (B1): too fast",
+        "other",
+    ]
+    assert ScenarioError(lines).problems == fold_repeats(lines)
 
 
 def test_validate_lists_every_problem(tmp_path):

@@ -20,6 +20,11 @@ expression the robot evaluates where it is (``decision_expression`` ``k(x, t) m 
 ``decision_probability`` and ``probability`` are then their largest values over the domain and
 the run, and the constraint checks read those, as for a constant k.
 
+A velocity or rate that reads tables (fields given as data, :mod:`adrswarm.tables`) travels as
+its expression, which names them, and the policy carries the tables themselves as data
+(``tables``: their inline form in the scenario's units, grid, values and interpolation rule),
+so a robot looks the value up where it is rather than evaluating a formula that stands for it.
+
 Robot limits are data (:class:`RobotConstraints`); :func:`from_scenario` reports every violation
 at once in a :class:`PolicyError` and never clips. :func:`apply_policy` goes the other way: it
 writes a policy into a scenario so that its micro run with ``encounter="policy"`` executes exactly
@@ -42,7 +47,8 @@ from adrswarm.info import Summarised
 from adrswarm.network import Reaction
 from adrswarm.numerics import ball_volume, min_sensing_radius
 from adrswarm.probe import max_speed
-from adrswarm.scenario import Scenario, ScenarioError
+from adrswarm.scenario import Scenario, ScenarioError, format_validation_error
+from adrswarm.scenario.messages import fold_repeats
 
 __all__ = [
     "RobotConstraints",
@@ -70,7 +76,7 @@ class PolicyError(ValueError):
     """A policy that cannot be realised; ``problems`` lists every reason, one per line."""
 
     def __init__(self, problems: list[str]):
-        self.problems = list(problems)
+        self.problems = fold_repeats(problems)
         n = len(self.problems)
         super().__init__(f"{n} problem{'s' if n != 1 else ''} with the policy:\n  " + "\n  ".join(self.problems))
 
@@ -103,7 +109,7 @@ class RobotConstraints(_Model):
         try:
             return cls(**{k: table[k] for k in cls.model_fields if k in table})
         except ValidationError as exc:
-            raise PolicyError([f"metadata.{_located(e)}" for e in exc.errors()]) from None
+            raise PolicyError([f"metadata.{p}" for p in format_validation_error(exc)]) from None
 
 
 class TaskPolicy(_Model):
@@ -111,7 +117,7 @@ class TaskPolicy(_Model):
 
     velocity : per axis, a number [length/time] or an expression of x, y, z, t.
     D, D_inh, D_act : [length^2/time]; sigma = sqrt(2 D dt) [length];
-    flight_speed : max |v| + 2 sigma / dt [length/time] (max over the domain and the run).
+    flight_speed : ``max |v| + 2 sigma / dt`` [length/time] (max over the domain and the run).
     switch_probability : probability per step that the robot switches spontaneously,
         ``1 - exp(-K dt)`` with K the sum of its unimolecular rate constants.
     """
@@ -180,6 +186,7 @@ class Policy(Summarised, _Model):
     encounters: list[EncounterPolicy]
     switches: list[SwitchPolicy]
     constraints: RobotConstraints
+    tables: dict[str, dict] = {}  # the tables the expressions read: adrswarm.tables.TableSpec form
 
     def task(self, species: str) -> TaskPolicy:
         for t in self.tasks:
@@ -200,7 +207,19 @@ class Policy(Summarised, _Model):
             lines.append(f"  [{e.reaction}] {e.equation}: r_e = {e.r_e:.4g} {L}, c_d dt = {e.decision_probability:.4g}")
         for s in self.switches:
             lines.append(f"  [{s.reaction}] {s.equation}: p/step = {s.probability:.4g}")
+        for name, spec in self.tables.items():
+            grid = " x ".join(f"{a}[{len(spec[a])}]" for a in spec["axes"])
+            lines.append(f"  table {name}: {grid}, {spec['interpolation']}")
         return "\n".join(lines)
+
+
+def __getattr__(name: str):
+    # The robot runtime (adrswarm.robot) imports on first use: most users of policies never need it.
+    if name == "Runtime":
+        from adrswarm.robot.runtime import Runtime
+
+        return Runtime
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def flight_speed(scenario: Scenario, motion, speed: float | None = None) -> float:
@@ -367,7 +386,14 @@ def _build(scenario: Scenario, constraints: RobotConstraints, r_e: float | None)
                 f"{robot} meeting {partner}: the {n} reactions' decision probabilities add up to {total:.6g} > 1"
             )
     problems.extend(_crowding_problems(scenario, encounters))
+    read = {}  # the tables the velocities and rates read, by name
+    for species in scenario.mobile_species:
+        read.update(scenario.motion_of(species).field.tables())
+    for _, rx, _ in reactions:
+        if rx.k_expr is not None:
+            read.update(rx.k_expr.tables())
     policy = Policy(
+        tables={name: table.to_spec() for name, table in sorted(read.items())},
         scenario=scenario.name,
         scenario_hash=scenario.hash,
         dim=d,
@@ -426,9 +452,11 @@ def _crowding_problems(scenario: Scenario, encounters: list[EncounterPolicy]) ->
 def policy_problems(
     scenario: Scenario, constraints: RobotConstraints | None = None, r_e: float | None = None
 ) -> list[str]:
-    """Every reason the scenario's policy breaks the constraints (empty when it is realisable)."""
+    """Every reason the scenario's policy breaks the constraints (empty when it is realisable),
+    a reason that several tasks or reactions share word for word on one line (as in
+    :class:`PolicyError`)."""
     constraints = RobotConstraints.from_metadata(scenario.metadata) if constraints is None else constraints
-    return _build(scenario, constraints, r_e)[1]
+    return fold_repeats(_build(scenario, constraints, r_e)[1])
 
 
 def from_scenario(scenario: Scenario, constraints: RobotConstraints | None = None, r_e: float | None = None) -> Policy:
@@ -480,6 +508,8 @@ def apply_policy(scenario: Scenario, policy: Policy) -> Scenario:
     matched = set()
     dt = policy.dt
     data = scenario.to_dict()
+    if policy.tables:  # the tables the policy's expressions read, as the policy carries them
+        data["tables"] = {**data.get("tables", {}), **policy.tables}
     d = scenario.dim
     r_e = radii[-1] if radii else None
     switch_k = _switch_rates(policy)
@@ -580,13 +610,4 @@ def load_policy(path: str | os.PathLike) -> Policy:
     try:
         return Policy.model_validate(data)
     except ValidationError as exc:
-        raise PolicyError([f"{path}: {_located(e)}" for e in exc.errors()]) from None
-
-
-def _located(error: dict) -> str:
-    """One pydantic error as ``tasks[0].D must be ... , got -1``."""
-    where = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in error["loc"]).lstrip(".") or "policy"
-    if error["type"] == "missing":
-        return f"{where} is required"
-    got = repr(error.get("input"))
-    return f"{where}: {error['msg'][0].lower()}{error['msg'][1:]}, got {got if len(got) <= 60 else got[:57] + '...'}"
+        raise PolicyError([f"{path}: {p}" for p in format_validation_error(exc)]) from None

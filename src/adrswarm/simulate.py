@@ -80,9 +80,16 @@ def _with_options(scenario: Scenario, model: str, options: dict) -> Scenario:
     if not options:
         return scenario
     try:
-        return scenario.with_options(model, **options)
+        changed = scenario.with_options(model, **options)
     except ScenarioError as exc:
         raise ScenarioError([p.replace("options.", "option ", 1) for p in exc.problems]) from None
+    if model == "macro" and "particle_sets" in options and changed.options.macro.method == "fv":
+        # asked for in this very call, so not a setting the scenario keeps for its SPH runs
+        raise ScenarioError([
+            'option particle_sets applies to the SPH methods (method = "sph" or "paper"); the finite-volume '
+            'method (method = "fv", the default) does not read it: add method="sph" or drop particle_sets'
+        ])
+    return changed
 
 
 def simulate(
@@ -110,7 +117,7 @@ def simulate(
     ``checkpoint`` a file path, ``checkpoint_every`` steps between checkpoints, ``resume`` to
     continue from the checkpoint to the same Result as an uninterrupted run.
 
-    ``initial``: a :class:`adrswarm.design.flight_state.FlightState` (or a previous Result, read
+    ``initial``: a :class:`adrswarm.flight_state.FlightState` (or a previous Result, read
     by ``FlightState.from_result``) to start from: the scenario's stationary species start where
     that flight left them (every flower keeps its own state in the micro model when the state
     holds elements), the robots start afresh (docs/campaigns.md). ``keep_stationary`` (micro
@@ -124,7 +131,7 @@ def simulate(
     module = model_module(model)
     control = {}
     if initial is not None:
-        from adrswarm.design.flight_state import FlightState
+        from adrswarm.flight_state import FlightState
 
         state = initial if isinstance(initial, FlightState) else FlightState.from_result(initial)
         scenario = state.start(scenario)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-__all__ = ["FiniteFloat", "SEED", "check_outputs", "check_folder", "require_numbers"]
+__all__ = ["FiniteFloat", "SEED", "check_outputs", "check_folder", "require_numbers", "r_e_option"]
 
 #: Seeds are non-negative 63-bit integers (a fresh seed is ``secrets.randbits(63)``).
 SEED = click.IntRange(0, 2**63 - 1)
@@ -36,6 +36,12 @@ class FiniteFloat(click.ParamType):
         return number
 
 
+def r_e_option(what: str = "Sensing radius"):
+    """``--r-e``, the sensing radius of a policy [length], declared once for every command."""
+    return click.option("--r-e", "r_e", type=FiniteFloat(0, strict=True), default=None,
+                        help=f"{what} [length] (default: options.micro.r_e, else sigma).")
+
+
 def check_outputs(*paths, overwrite: bool) -> None:
     """Refuse, before any work, every output that could not be written at the end
     (:func:`adrswarm.atomic.check_writable`); ``None`` entries are skipped."""
@@ -43,7 +49,7 @@ def check_outputs(*paths, overwrite: bool) -> None:
 
     for path in paths:
         if path is not None:
-            check_writable(path, overwrite=overwrite)
+            check_writable(path, overwrite=overwrite, hint="--overwrite")
 
 
 def check_folder(path) -> None:

@@ -55,6 +55,7 @@ from typing import NamedTuple
 import numpy as np
 
 from adrswarm._jit import jit, prange
+from adrswarm.environment.compiled import Walls, near_walls, wall_step
 from adrswarm.expression import N_AXES
 from adrswarm.interpreter import eval_block
 from adrswarm.micro.random import mix64, next_normal, next_uniform, step_key, stream_start
@@ -172,13 +173,14 @@ class Outcomes(NamedTuple):
     dt: float
 
 
-class Box(NamedTuple):
-    """The domain: ``lower``, ``upper`` [d] and the boundary codes of each side."""
-
-    lower: np.ndarray
-    upper: np.ndarray
-    kind_lo: np.ndarray
-    kind_hi: np.ndarray
+#: The domain: ``lower``, ``upper`` [d] and the boundary codes of each side; then the obstacles'
+#: walls, the fields of :class:`adrswarm.environment.compiled.Walls` (2-D; ``wall_active`` False
+#: without obstacles). One flat tuple: parallel loop bodies take no nested tuples.
+Box = NamedTuple(
+    "Box",
+    [("lower", np.ndarray), ("upper", np.ndarray), ("kind_lo", np.ndarray), ("kind_hi", np.ndarray)]
+    + list(Walls.__annotations__.items()),
+)
 
 
 class OutputGrid(NamedTuple):
@@ -304,6 +306,18 @@ def fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi):
     if inside and d > 2:
         x2, inside = fold(x2, lower[2], upper[2], kind_lo[2], kind_hi[2])
     return x0, x1, x2, inside
+
+
+@jit(inline=True)
+def settle(d, p0, p1, x0, x1, x2, box):
+    """``(x0, x1, x2, inside)``: the flight from (p0, p1) to x off the obstacles' walls (if any;
+    :func:`adrswarm.environment.compiled.wall_step`), then folded into the box; inside is False
+    if it crossed an open side or stopped at an absorbing wall (both count as left)."""
+    absorbed = False
+    if box.wall_active and near_walls(box, p0, p1, x0, x1):
+        x0, x1, absorbed = wall_step(box, p0, p1, x0, x1)
+    x0, x1, x2, inside = fold_point(d, x0, x1, x2, box.lower, box.upper, box.kind_lo, box.kind_hi)
+    return x0, x1, x2, inside and not absorbed
 
 
 @jit(inline=True)
@@ -603,7 +617,7 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
     # A product, not a division, per robot; the cell list's cells are a little larger than the
     # search radius (see state.build_cells), so rounding at a cell edge cannot hide a reactant.
     inv_size = 1.0 / csize
-    lower, upper, kind_lo, kind_hi = box
+    lower, upper, kind_lo = box.lower, box.upper, box.kind_lo
     kstep = step_key(key, step)
     # Robots go in blocks of BLOCK: the non-uniform velocities of a block are evaluated first,
     # one interpreter pass per instruction over the whole block (field_block). np.empty and
@@ -641,6 +655,7 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
             st = stream_start(kstep, i)
             u, st = next_uniform(st)
             x0, x1, x2 = load_point(pos, i, d)
+            p0, p1 = x0, x1  # where the flight starts (walls)
             uniform = True
             if fields is not None:
                 m = motion_id[s]
@@ -670,7 +685,11 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
             inside = True
             if deferred is None:
                 x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
-                x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
+                x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box)
+            elif box.wall_active and near_walls(box, p0, p1, x0, x1):  # the shortcut's drift: a flight
+                x0, x1, absorbed = wall_step(box, p0, p1, x0, x1)
+                inside = not absorbed
+                p0, p1 = x0, x1
             if inside and radius[s] > 0.0:
                 constant = True
                 if rates is not None:
@@ -702,7 +721,7 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
                 if deferred is not None:
                     if j_sel < 0:
                         x0, x1, x2, st = add_noise(d, x0, x1, x2, deferred[s], st)
-                        x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
+                        x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box)
                         if not inside:
                             status[i] = LEFT
                             choice[i] = -1
@@ -817,7 +836,6 @@ def resolve_pairs(step, key, robots, cells, outcome, grid, created_counts, box, 
     pos, spc, status, choice, target = robots.pos, robots.spc, robots.status, robots.choice, robots.target
     pair_choice, partner, busy = cells.pair_choice, cells.partner, cells.busy
     new_mobile, new_partner = outcome.new_mobile, outcome.new_partner
-    lower, upper, kind_lo, kind_hi = box
     kstep = step_key(key, step)
     d = pos.shape[1]
     for i in range(busy.shape[0]):
@@ -837,9 +855,10 @@ def resolve_pairs(step, key, robots, cells, outcome, grid, created_counts, box, 
             if deferred is not None:
                 if target[j] >= 0:
                     x0, x1, x2 = load_point(pos, j, d)
+                    p0, p1 = x0, x1
                     _, st = next_uniform(stream_start(kstep, j))
                     x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[spc[j]], st)
-                    x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
+                    x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box)
                     if not inside:
                         status[j] = LEFT
                     store_point(pos, j, d, x0, x1, x2)
@@ -903,7 +922,6 @@ def resolve(step, key, robots, stationary, outcome, reactions, rates, grid, crea
     stack = np.empty(rates.stack if rates is not None else 1)
     start, reac = reactions.start, reactions.reac
     n_s = sigma.shape[0]
-    lower, upper, kind_lo, kind_hi = box
     kstep = step_key(key, step)
     d = pos.shape[1]
     conflicts = 0
@@ -919,6 +937,7 @@ def resolve(step, key, robots, stationary, outcome, reactions, rates, grid, crea
                 conflicts += 1
                 # its diffusive step: the normals after its one uniform
                 x0, x1, x2 = load_point(pos, i, d)
+                p0, p1 = x0, x1
                 _, st = next_uniform(stream_start(kstep, i))
                 x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
                 r_new = -1
@@ -941,7 +960,7 @@ def resolve(step, key, robots, stationary, outcome, reactions, rates, grid, crea
                             break
                 if r_new < 0:
                     if deferred is not None:
-                        x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
+                        x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box)
                         if not inside:
                             status[i] = LEFT
                         store_point(pos, i, d, x0, x1, x2)

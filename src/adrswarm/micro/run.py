@@ -29,6 +29,7 @@ import xarray as xr
 from numba.core.errors import NumbaPerformanceWarning
 
 from adrswarm._jit import get_threads, set_threads
+from adrswarm.environment.checks import has_environment
 from adrswarm.micro import compiled as K
 from adrswarm.micro import interactions, tracks
 from adrswarm.micro.plan import Plan, make_plan
@@ -180,6 +181,8 @@ def _option_problems(scenario, options: MicroOptions) -> list[str]:
 def check(scenario, options: MicroOptions) -> list[str]:
     """Every reason the micro model cannot run ``scenario`` with ``options`` (empty: it can)."""
     problems = _option_problems(scenario, options)
+    if has_environment(scenario) and scenario.dim != 2:
+        problems.append("obstacles: the micro model's walls are 2-D; 3-D obstacles run in the macro model (fv)")
     try:
         make_plan(scenario, options)
     except ScenarioError as exc:
@@ -209,7 +212,7 @@ def run(
         the scenario's initial counts; see :func:`adrswarm.micro.state.initial_state`).
     keep_stationary : add the final stationary elements to the Result, ``stationary_position
         (element, axis)`` [length] and ``stationary_species(element)`` (index into ``species``),
-        so that a later flight can start from them (:mod:`adrswarm.design.flight_state`).
+        so that a later flight can start from them (:mod:`adrswarm.flight_state`).
     Extra Result content: ``left(time, species)`` the mass of the elements that left through open
     sides by each output time, ``count_left`` their number (they are frozen there and no longer
     interact; ``mass`` and ``count`` cover the elements inside); attrs

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from adrswarm import probe
+from adrswarm.environment.checks import environment_problems
 from adrswarm.expression import Expression, ExpressionError
 from adrswarm.geometry import AXES
 from adrswarm.motion import VelocityField
@@ -239,6 +240,12 @@ def _semantic_problems(s: Scenario) -> list[str]:
     time_ok = not p
 
     for name, motion in s.motions.items():
+        if isinstance(motion.D_act, str):
+            p.append(
+                f"motions.{name}.D_act = {motion.D_act!r}: a D_act that varies (a table or an expression) is not "
+                "supported; give a number [length^2/time] (docs/model.md 1.2)"
+            )
+            continue
         if (q := _dimension_problem(f"motions.{name}.velocity", motion.velocity, d)) is not None:
             p.append(q)
         elif grid_ok and time_ok:
@@ -256,6 +263,8 @@ def _semantic_problems(s: Scenario) -> list[str]:
         p.append("species must list at least one species")
 
     p += _reaction_problems(s, names, grid_ok and time_ok)
+    if grid_ok:  # before anything reads the free cells
+        p += environment_problems(s)
 
     for i, ic in enumerate(s.initial):
         where = f"initial[{i}]"

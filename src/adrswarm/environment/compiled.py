@@ -1,0 +1,176 @@
+r"""The numba code of obstacles: a robot's step reflected off walls (2-D).
+
+Kernel contract
+---------------
+Walls (:class:`Walls`) are straight segments and circles, each with the free side known:
+``wall_seg`` float64 [n_seg, 4] = (a_x, a_y, e_x, e_y) from vertex ``a`` along ``e = b - a`` with
+the free side on the left, ``wall_inv2`` [n_seg] = 1 / |e|^2; ``wall_disc`` float64 [n_disc, 3]
+= (c_x, c_y, r), free outside. ``wall_kind`` int8 [n_seg + n_disc] is REFLECT or ABSORB per wall (segments
+first). They are binned once in a uniform cell list (``wall_lower`` [2], ``wall_inv`` (1 / cell
+size), ``wall_shape`` int64 [2] (nx, ny); the walls of flat cell c are
+``wall_items[wall_starts[c]:wall_starts[c + 1]]``, each wall in every cell its bounding box
+touches); ``wall_near`` uint8 [n_cells] flags the cells that have a wall in their 3 x 3
+neighbourhood.
+
+:func:`wall_step` takes a robot from p to q (both [length]) as a straight flight: the first wall
+the segment p-q crosses from its free side is hit; a reflecting wall mirrors the rest of the
+flight about the wall's tangent at the hit point (specular reflection) and the flight goes on from
+there, up to ``MAX_BOUNCES`` walls in one step; an absorbing wall stops the robot at the hit
+point, ``wall_eps`` [length] off the wall on its free side. It reads only its arguments and returns
+``(x, y, absorbed)``: the same on any thread.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from adrswarm._jit import jit
+
+REFLECT, ABSORB = 1, 2
+MAX_BOUNCES = 64
+_S_TOL = 1e-9  # a hit within this fraction past a segment's end counts (no leaks at vertices)
+
+
+class Walls(NamedTuple):
+    """The walls and their cell list (see the module docstring; every field is prefixed
+    ``wall_`` so that a model's own tuple may carry them alongside its fields, as the micro
+    model's Box does); ``wall_active`` False: no walls."""
+
+    wall_seg: np.ndarray
+    wall_inv2: np.ndarray
+    wall_disc: np.ndarray
+    wall_kind: np.ndarray
+    wall_lower: np.ndarray
+    wall_inv: float
+    wall_shape: np.ndarray
+    wall_starts: np.ndarray
+    wall_items: np.ndarray
+    wall_near: np.ndarray
+    wall_eps: float
+    wall_active: bool
+
+
+@jit(inline=True)
+def _cell(x, lo, inv, n):
+    return min(max(int(math.floor((x - lo) * inv)), 0), n - 1)
+
+
+@jit(inline=True)
+def first_hit(walls, px, py, qx, qy):
+    """``(t, wall, nx, ny)``: the first wall crossed by p -> q from its free side, at p + t (q - p),
+    with its unit normal n pointing to the free side; wall -1 if none."""
+    seg, inv2, disc = walls.wall_seg, walls.wall_inv2, walls.wall_disc
+    n_seg = seg.shape[0]
+    lo, inv, shape = walls.wall_lower, walls.wall_inv, walls.wall_shape
+    starts, items = walls.wall_starts, walls.wall_items
+    ix0 = _cell(min(px, qx), lo[0], inv, shape[0])
+    ix1 = _cell(max(px, qx), lo[0], inv, shape[0])
+    iy0 = _cell(min(py, qy), lo[1], inv, shape[1])
+    iy1 = _cell(max(py, qy), lo[1], inv, shape[1])
+    dx, dy = qx - px, qy - py
+    best_t, best, bnx, bny = 2.0, -1, 0.0, 0.0
+    for iy in range(iy0, iy1 + 1):
+        for ix in range(ix0, ix1 + 1):
+            c = iy * shape[0] + ix
+            for k in range(starts[c], starts[c + 1]):
+                w = items[k]
+                if w < n_seg:
+                    ax, ay, ex, ey = seg[w, 0], seg[w, 1], seg[w, 2], seg[w, 3]
+                    dp = ex * (py - ay) - ey * (px - ax)
+                    dq = ex * (qy - ay) - ey * (qx - ax)
+                    if dp < 0.0 or dq >= 0.0:
+                        continue
+                    t = dp / (dp - dq)
+                    if t >= best_t:
+                        continue
+                    s = ((px + t * dx - ax) * ex + (py + t * dy - ay) * ey) * inv2[w]
+                    if s < -_S_TOL or s > 1.0 + _S_TOL:
+                        continue
+                    scale = math.sqrt(inv2[w])
+                    best_t, best, bnx, bny = t, w, -ey * scale, ex * scale
+                else:
+                    j = w - n_seg
+                    cx, cy, r = disc[j, 0], disc[j, 1], disc[j, 2]
+                    fx, fy = px - cx, py - cy
+                    a = dx * dx + dy * dy
+                    b = fx * dx + fy * dy
+                    cc = fx * fx + fy * fy - r * r
+                    if b >= 0.0 or a == 0.0:
+                        continue  # moving away from the centre: cannot enter
+                    if cc < 0.0:
+                        t = 0.0  # started a rounding error inside: stopped where it is
+                    else:
+                        disc2 = b * b - a * cc
+                        if disc2 < 0.0:
+                            continue
+                        t = (-b - math.sqrt(disc2)) / a
+                    if t > 1.0 or t >= best_t:
+                        continue
+                    hx, hy = fx + t * dx, fy + t * dy
+                    norm = math.sqrt(hx * hx + hy * hy)
+                    if norm == 0.0:
+                        continue
+                    best_t, best, bnx, bny = t, w, hx / norm, hy / norm
+    return best_t, best, bnx, bny
+
+
+@jit(inline=True)
+def near_walls(walls, px, py, qx, qy):
+    """Whether the flight p -> q may meet a wall: a flight shorter than a cell on both axes stays
+    in the 3 x 3 cells around p's, so p's cell's flag ``wall_near`` (set where any of those
+    cells holds a wall) decides it; a longer one checks every cell of its bounding box. Most
+    flights are short and far from walls: then :func:`wall_step` is not called."""
+    lo, inv, shape = walls.wall_lower, walls.wall_inv, walls.wall_shape
+    if abs(qx - px) * inv < 1.0 and abs(qy - py) * inv < 1.0:
+        return walls.wall_near[_cell(py, lo[1], inv, shape[1]) * shape[0] + _cell(px, lo[0], inv, shape[0])] != 0
+    starts = walls.wall_starts
+    ix0 = _cell(min(px, qx), lo[0], inv, shape[0])
+    ix1 = _cell(max(px, qx), lo[0], inv, shape[0])
+    iy0 = _cell(min(py, qy), lo[1], inv, shape[1])
+    iy1 = _cell(max(py, qy), lo[1], inv, shape[1])
+    for iy in range(iy0, iy1 + 1):
+        row = iy * shape[0]
+        if starts[row + ix1 + 1] > starts[row + ix0]:
+            return True
+    return False
+
+
+@jit(inline=True)
+def wall_step(walls, px, py, qx, qy):
+    """The flight p -> q with every wall on the way applied: ``(x, y, absorbed)`` [length]."""
+    for _ in range(MAX_BOUNCES):
+        t, w, nx, ny = first_hit(walls, px, py, qx, qy)
+        if w < 0:
+            return qx, qy, False
+        hx, hy = px + t * (qx - px), py + t * (qy - py)
+        if walls.wall_kind[w] == ABSORB:
+            return hx + walls.wall_eps * nx, hy + walls.wall_eps * ny, True
+        depth = (qx - hx) * nx + (qy - hy) * ny  # < 0: how far behind the wall q lies
+        qx -= 2.0 * depth * nx
+        qy -= 2.0 * depth * ny
+        px, py = hx, hy
+    # A flight caught between walls for MAX_BOUNCES hits ends at its last hit point, off the wall.
+    return px + walls.wall_eps * nx, py + walls.wall_eps * ny, False
+
+
+@jit
+def wall_steps(walls, start, end, out, absorbed):
+    """:func:`wall_step` for rows of start, end [n, 2] into out [n, 2] and absorbed bool [n]
+    (tests and the Python side; the step loop calls :func:`wall_step` per robot)."""
+    for i in range(start.shape[0]):
+        x, y, a = wall_step(walls, start[i, 0], start[i, 1], end[i, 0], end[i, 1])
+        out[i, 0] = x
+        out[i, 1] = y
+        absorbed[i] = a
+
+
+def no_walls() -> Walls:
+    """The empty wall set (``active`` False): the step loop then skips the wall code."""
+    return Walls(
+        np.zeros((0, 4)), np.zeros(0), np.zeros((0, 3)), np.zeros(0, dtype=np.int8), np.zeros(2), 1.0,
+        np.ones(2, dtype=np.int64), np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int32), np.zeros(1, np.uint8),
+        0.0, False,
+    )
