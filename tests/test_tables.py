@@ -83,12 +83,12 @@ def test_compiled_lookup_equals_numpy(interpolation, derivative):
 def test_evenly_spaced_axes_find_their_cell_at_and_beside_every_node(interpolation):
     """Evenly spaced axes compute the cell from 1 / spacing (0.1 is not a float64): at each
     node and one ulp to either side the cell must be the one bisection finds."""
-    xs = np.linspace(0.0, 1.0, 11)
+    xs = np.linspace(0.0, 1.0, 11)  # evenly spaced
     table = Table(("x",), (xs,), RNG.normal(size=11), interpolation=interpolation)
     u = np.concatenate([xs, np.nextafter(xs, -np.inf), np.nextafter(xs, np.inf)])
     data = table.packed()
     got = np.array([packed_at(data, 0, np.array([v]), 0.0) for v in u])
-    np.testing.assert_allclose(got, table.evaluate(u[:, None]), rtol=1e-15, atol=1e-15)
+    np.testing.assert_allclose(got, table.evaluate(u[:, None]), rtol=1e-14, atol=1e-14)  # a few ulps of the weight
 
 
 def test_compiled_lookup_reads_zero_beyond_the_points_dimension():

@@ -70,6 +70,17 @@ def _axis_lookup(data, c0, n, u, constant, derivative, inv_h):
     ``data[c0]``, at coordinate u (clamped outside; NaN stays NaN)."""
     if u != u:
         return 0, np.nan, np.nan
+    if inv_h > 0.0 and not constant:  # evenly spaced and linear: cell and weight from one product
+        f = (u - data[c0]) * inv_h
+        if f < 0.0:
+            return 0, (0.0 if derivative else 1.0), 0.0
+        if f > n - 1.0:
+            return n - 2, 0.0, (0.0 if derivative else 1.0)
+        i = min(int(f), n - 2)
+        if derivative:
+            return i, -inv_h, inv_h
+        w1 = f - i
+        return i, 1.0 - w1, w1
     if n == 1 or constant:
         w = 0.0 if derivative else 1.0
         if n == 1 or u < data[c0]:
@@ -90,55 +101,43 @@ def _axis_lookup(data, c0, n, u, constant, derivative, inv_h):
 
 
 @jit(inline=True)
+def _slot(data, base, a, na, constant, x, y, z, t):
+    """Axis slot a of a packed table: (offset of its cell in the values, the weights of its two
+    nodes, the step to the second node); the step is 0 where the second weight is always 0 (an
+    inert slot, a >= n_a, is (0, 1, 0, 0); a piecewise-constant or one-node axis), so every
+    corner read stays inside the values and the corner sum needs no branch."""
+    if a >= na:
+        return 0, 1.0, 0.0, 0
+    h = base + 3 + 6 * a
+    code = int(data[h])
+    u = x if code == 0 else (y if code == 1 else (z if code == 2 else t))
+    n = int(data[h + 1])
+    stride = int(data[h + 5])
+    i, w0, w1 = _axis_lookup(data, base + int(data[h + 4]), n, u, constant, data[h + 2] != 0.0, data[h + 3])
+    return i * stride, w0, w1, (0 if constant or n == 1 else stride)
+
+
+@jit(inline=True)
 def packed_at_xyzt(data, base, x, y, z, t):
-    """The packed table (:func:`adrswarm.tables.pack`) at ``data[base:]``, at point (x, y, z) and time t."""
+    """The packed table (:func:`adrswarm.tables.pack`) at ``data[base:]``, at point (x, y, z)
+    and time t: the weighted sum over the corners of its cell (up to four axes; the slots
+    beyond its axes are inert)."""
     na = int(data[base])
-    constant = data[base + 1 + 4 * na] != 0.0
-    c0 = base + 2 + 4 * na
-    size = 1
-    for a in range(na):
-        size *= int(data[base + 1 + na + a])
-    # per axis (up to four, unused ones inert): cell, weights, stride in the values
-    i0 = i1 = i2 = i3 = 0
-    a0 = a1 = a2 = a3 = 1.0
-    b0 = b1 = b2 = b3 = 0.0
-    s0 = s1 = s2 = s3 = 0
-    stride = size
-    for a in range(na):
-        code = int(data[base + 1 + a])
-        n = int(data[base + 1 + na + a])
-        deriv = data[base + 1 + 2 * na + a] != 0.0
-        u = x if code == 0 else (y if code == 1 else (z if code == 2 else t))
-        i, w0, w1 = _axis_lookup(data, c0, n, u, constant, deriv, data[base + 1 + 3 * na + a])
-        stride //= n
-        if a == 0:
-            i0, a0, b0, s0 = i, w0, w1, stride
-        elif a == 1:
-            i1, a1, b1, s1 = i, w0, w1, stride
-        elif a == 2:
-            i2, a2, b2, s2 = i, w0, w1, stride
-        else:
-            i3, a3, b3, s3 = i, w0, w1, stride
-        c0 += n
-    v0 = c0 + i0 * s0 + i1 * s1 + i2 * s2 + i3 * s3
+    constant = data[base + 1] != 0.0
+    o0, a0, b0, s0 = _slot(data, base, 0, na, constant, x, y, z, t)
+    o1, a1, b1, s1 = _slot(data, base, 1, na, constant, x, y, z, t)
+    o2, a2, b2, s2 = _slot(data, base, 2, na, constant, x, y, z, t)
+    o3, a3, b3, s3 = _slot(data, base, 3, na, constant, x, y, z, t)
+    v0 = base + int(data[base + 2]) + o0 + o1 + o2 + o3
     total = 0.0
     for k0 in range(2):
         w_0 = b0 if k0 else a0
-        if w_0 == 0.0:
-            continue
         for k1 in range(2):
             w_1 = w_0 * (b1 if k1 else a1)
-            if w_1 == 0.0:
-                continue
             for k2 in range(2):
                 w_2 = w_1 * (b2 if k2 else a2)
-                if w_2 == 0.0:
-                    continue
                 for k3 in range(2):
-                    w_3 = w_2 * (b3 if k3 else a3)
-                    if w_3 == 0.0:
-                        continue
-                    total += w_3 * data[v0 + k0 * s0 + k1 * s1 + k2 * s2 + k3 * s3]
+                    total += w_2 * (b3 if k3 else a3) * data[v0 + k0 * s0 + k1 * s1 + k2 * s2 + k3 * s3]
     return total
 
 

@@ -591,15 +591,19 @@ def use_problems(where: str, expr, dimension: tuple[int, int], *, nonnegative: b
 
 # --------------------------------------------------------------------------- the kernels' layout
 def pack(table: Table, derivative: tuple[str, ...] = ()) -> np.ndarray:
-    """The table as float64 data for :func:`adrswarm.interpreter.packed_at`: ``[n_a, axis codes
-    [n_a], sizes [n_a], derivative flags [n_a], 1 / spacing of evenly spaced axes (else 0) [n_a],
-    interpolation (0 linear, 1 constant), coordinates..., values...]`` (values in C order)."""
+    """The table as float64 data for :func:`adrswarm.interpreter.packed_at`: ``[n_a,
+    interpolation (0 linear, 1 constant), offset of the values, then per axis (code 0-3 for
+    x, y, z, t; n nodes; derivative flag; 1 / spacing when evenly spaced, else 0; offset of its
+    coordinates; stride in the values), coordinates..., values...]`` (offsets from the start,
+    values in C order)."""
     na = len(table.axes)
-    even = []
-    for c in table.coords:
+    head_size = 3 + 6 * na
+    strides = [int(np.prod(table.shape[k + 1 :], dtype=np.int64)) for k in range(na)]
+    head, offset = [na, 0.0 if table.interpolation == "linear" else 1.0, 0.0], head_size
+    for k, (a, c) in enumerate(zip(table.axes, table.coords)):
         h = (c[-1] - c[0]) / (len(c) - 1) if len(c) > 1 else 0.0
-        even.append(1.0 / h if len(c) > 1 and np.allclose(np.diff(c), h, rtol=1e-12, atol=0.0) else 0.0)
-    head = [na, *(AXES.index(a) for a in table.axes), *table.shape,
-            *(1.0 if a in derivative else 0.0 for a in table.axes), *even,
-            0.0 if table.interpolation == "linear" else 1.0]
+        even = 1.0 / h if len(c) > 1 and np.allclose(np.diff(c), h, rtol=1e-12, atol=0.0) else 0.0
+        head += [AXES.index(a), len(c), 1.0 if a in derivative else 0.0, even, offset, strides[k]]
+        offset += len(c)
+    head[2] = offset
     return np.concatenate([np.array(head, dtype=np.float64), *table.coords, table.values.ravel()])
