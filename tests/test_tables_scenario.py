@@ -195,3 +195,25 @@ def test_the_design_page_slides_the_numbers_and_keeps_the_tables():
     assert [c.name for c in controls] == ["motions.m.D_act", "population.n_robots", "time.t_end"]
     moved = build(s, controls, {"motions.m.D_act": 0.02})
     assert moved.motions["m"].D_act == 0.02 and moved.table_data == s.table_data
+
+
+def test_the_wind_example_file_is_what_its_script_writes(tmp_path):
+    """examples/make_wind.py reproduces examples/wind.nc, and the scenario reads it in feet."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    subprocess.run([sys.executable, str(root / "examples" / "make_wind.py"), "--out", str(tmp_path / "wind.nc")],
+                   check=True, capture_output=True)
+    from adrswarm.tables import read_netcdf
+
+    for variable in ("eastward_wind", "northward_wind"):
+        made, committed = read_netcdf(tmp_path / "wind.nc", variable), read_netcdf(root / "examples" / "wind.nc",
+                                                                                  variable)
+        assert made[0] == committed[0] and made[1:] == committed[1:]
+    s = load_scenario(root / "examples" / "pollination-windfield.toml")
+    u = s.table_data["wind_v"]
+    np.testing.assert_allclose(u.coordinate("x")[-1], 16.0 / 0.3048)  # 16 m in ft
+    # the gust's full 0.25 m/s times the across-orchard profile at the nodes next to x = 7.5 m
+    assert u.units == "ft/s" and u.maximum() == pytest.approx(0.25 * (1 - 0.5 * (0.5 / 7.5) ** 2) / 0.3048, rel=1e-6)
