@@ -275,7 +275,10 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
             k=net.k.astype(np.float64), dt=float(dt),
         ),
         box=Box(lower=np.asarray(scenario.domain.lower, dtype=np.float64),
-                upper=np.asarray(scenario.domain.upper, dtype=np.float64), kind_lo=kind_lo, kind_hi=kind_hi),
+                upper=np.asarray(scenario.domain.upper, dtype=np.float64), kind_lo=kind_lo, kind_hi=kind_hi,
+                # obstacles: binned in cells of at least two long steps (drift plus 4 sigma)
+                **scenario.environment.walls(float(np.max(np.abs(vdt), initial=0.0) + 4 * sigma.max(initial=0.0)))
+                ._asdict()),
         any_periodic=bool(np.any(kind_lo == PERIODIC)),
         static_unimolecular=any(uni[s] for s in range(n_s) if not mobile[s]),
         max_radius=float(radius.max()) if n_s else 0.0,

@@ -41,8 +41,12 @@ def read(path: str | os.PathLike) -> dict:
     path = Path(path)
     try:
         with open(path, "rb") as fh:
-            return tomllib.load(fh)
+            data = tomllib.load(fh)
     except FileNotFoundError:
         raise ScenarioError([f"file not found: {path}"], str(path)) from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError([f"not valid TOML: {exc}"], str(path)) from None
+    if isinstance(data.get("map"), dict) and isinstance(data["map"].get("file"), str):
+        # a map file is named relative to the scenario file
+        data["map"]["file"] = str(path.parent / data["map"]["file"])
+    return data
