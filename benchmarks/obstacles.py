@@ -6,7 +6,12 @@ Figures (``python benchmarks/obstacles.py [--quick] [--json out.json]``):
   10 octagons (8 edges each) in two layouts (``LAYOUTS``), against the same swarm without them,
   rounds interleaved and the fastest of each kept (``best_ns_per_robot_step`` of ``micro.py``),
   so other jobs on the machine bias all alike; the ratios are the figures (the issue asks <= 1.5).
-* **accuracy and cost** (see :func:`accuracy_table`).
+* **accuracy and cost** (:func:`accuracy_table`): on ``examples/pollination-barn.toml`` (P1, P2,
+  W at the end) and ``examples/foraging-arena.toml`` (every species' mass at the end), the FV
+  model at the examples' ``refine`` against a finer one (the converged PDE, ``--refine-ref``),
+  the robots per region (the output cells' masses summed over quarters of the field), a micro
+  ensemble (``--seeds`` runs of ``--robots`` robots: mean and standard error over seeds) against
+  the FV model, and each flight's wall time against the same flight without obstacles.
 """
 
 from __future__ import annotations
@@ -66,11 +71,79 @@ def micro_cost(n_robots: int, rounds: int, steps: int, threads: int = 1) -> dict
     return best
 
 
+def _masses(r, names):
+    return np.array([float(r["mass"].sel(species=n).values[-1]) for n in names])
+
+
+def _quarters(r, mobile):
+    """Robot concentration summed per quarter of the field (2 x 2 blocks of output cells) at the
+    end [4]; ``mobile``: the robot species' names."""
+    names = list(r["species"].values.astype(str))
+    field = r["concentration"].values[-1][[names.index(n) for n in mobile]].sum(axis=0)
+    ny, nx = field.shape
+    return np.array([field[: ny // 2, : nx // 2].sum(), field[: ny // 2, nx // 2 :].sum(),
+                     field[ny // 2 :, : nx // 2].sum(), field[ny // 2 :, nx // 2 :].sum()])
+
+
+def accuracy_table(name: str, names, refine_ref: int, seeds: int, robots: int) -> dict:
+    """One example's rows of the table (see the module docstring)."""
+    import adrswarm
+    from adrswarm.scenario import load_scenario
+
+    s = load_scenario(HERE.parent / "examples" / f"{name}.toml")
+    s = s.replace(population={"n_robots": robots})
+    t0 = time.perf_counter()
+    fv = adrswarm.simulate(s, model="macro", method="fv")
+    t_fv = time.perf_counter() - t0
+    ref = adrswarm.simulate(s.with_options("macro", fv={"refine": refine_ref}), model="macro", method="fv")
+    free = s.replace(obstacles=[], outline=None, map=None)
+    t0 = time.perf_counter()
+    adrswarm.simulate(free, model="macro", method="fv", fv={"advection": "flux"})
+    t_fv_free = time.perf_counter() - t0
+    runs, t_micro, t_micro_free = [], 0.0, 0.0
+    for seed in range(seeds):
+        t0 = time.perf_counter()
+        runs.append(adrswarm.simulate(s, model="micro", seed=seed))
+        t_micro += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        adrswarm.simulate(free, model="micro", seed=seed)
+        t_micro_free += time.perf_counter() - t0
+    m_fv, m_ref = _masses(fv, names), _masses(ref, names)
+    m_micro = np.array([_masses(r, names) for r in runs])
+    mean, se = m_micro.mean(axis=0), m_micro.std(axis=0, ddof=1) / np.sqrt(seeds) if seeds > 1 else 0 * m_fv
+    q_fv, q_ref = _quarters(fv, s.mobile_species), _quarters(ref, s.mobile_species)
+    return {
+        "example": name, "species": list(names),
+        "fv_vs_converged": list(np.abs(m_fv - m_ref) / np.maximum(np.abs(m_ref), 1e-300)),
+        "regions_fv_vs_converged": list(np.abs(q_fv - q_ref) / max(q_ref.sum(), 1e-300)),
+        "micro_mean": list(mean), "micro_se": list(se), "fv": list(m_fv),
+        "micro_vs_fv": list(np.abs(mean - m_fv) / np.maximum(np.abs(m_fv), 1e-300)),
+        "micro_vs_fv_allowed": list(0.01 + 3 * np.asarray(se) / np.maximum(np.abs(m_fv), 1e-300)),
+        "fv_seconds": t_fv, "fv_free_seconds": t_fv_free, "fv_cost_ratio": t_fv / t_fv_free,
+        "micro_seconds": t_micro / seeds, "micro_cost_ratio": t_micro / t_micro_free,
+    }
+
+
+def _print_accuracy(row: dict) -> None:
+    print(f"{row['example']}: FV cost {row['fv_seconds']:.1f} s ({row['fv_cost_ratio']:.2f}x without obstacles), "
+          f"micro {row['micro_seconds']:.1f} s per run ({row['micro_cost_ratio']:.2f}x)")
+    print(f"  {'species':8s} {'FV':>10s} {'FV-conv':>8s} {'micro':>10s} {'+-SE':>8s} {'mic-FV':>8s} {'allowed':>8s}")
+    for i, n in enumerate(row["species"]):
+        print(f"  {n:8s} {row['fv'][i]:10.4g} {row['fv_vs_converged'][i]:8.2%} {row['micro_mean'][i]:10.4g} "
+              f"{row['micro_se'][i]:8.2g} {row['micro_vs_fv'][i]:8.2%} {row['micro_vs_fv_allowed'][i]:8.2%}")
+    print("  robots per quarter of the field, FV against converged: "
+          + ", ".join(f"{e:.2%}" for e in row["regions_fv_vs_converged"]))
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="1e5 robots, fewer rounds")
     parser.add_argument("--rounds", type=int, help="interleaved timing rounds (default 5, 3 with --quick)")
     parser.add_argument("--json", help="write the figures to this file")
+    parser.add_argument("--accuracy", action="store_true", help="also the accuracy and cost table (long)")
+    parser.add_argument("--refine-ref", type=int, default=8, help="refine of the converged FV reference")
+    parser.add_argument("--seeds", type=int, default=4, help="micro runs per example")
+    parser.add_argument("--robots", type=int, default=30_000, help="robots per micro run")
     args = parser.parse_args(argv)
     report = {"load_average": os.getloadavg()}
     t0 = time.perf_counter()
@@ -80,8 +153,15 @@ def main(argv=None) -> dict:
     print(f"  without obstacles {cost['free']['cpu_ns']:6.1f} ns per robot-step (cpu)")
     for name in LAYOUTS:
         c = cost[name]
-        print(f"  10 octagons, {name:8s} {c['cpu_ns']:6.1f} ns   ratio {c['cpu_ratio']:.2f} (wall {c['wall_ratio']:.2f})")
+        print(f"  10 octagons, {name:8s} {c['cpu_ns']:6.1f} ns   ratio {c['cpu_ratio']:.2f} "
+              f"(wall {c['wall_ratio']:.2f})")
     print("  (the issue asks <= 1.5 with 10 polygons of 8 edges)")
+    if args.accuracy:
+        report["accuracy"] = []
+        for name, names in (("pollination-barn", ("P1", "P2", "W")), ("foraging-arena", ("S", "C", "I", "D"))):
+            row = accuracy_table(name, names, args.refine_ref, args.seeds, args.robots)
+            _print_accuracy(row)
+            report["accuracy"].append(row)
     report["seconds"] = time.perf_counter() - t0
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=2))

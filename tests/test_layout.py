@@ -119,14 +119,15 @@ LOWER_LAYERS = {
     "adrswarm.neighbors": ("adrswarm._jit",),
     "adrswarm.micro.random": ("adrswarm._jit",),
     "adrswarm.rates": ("adrswarm._jit", "adrswarm.expression", "adrswarm.interpreter", "adrswarm.tables"),
-    "adrswarm.environment.compiled": ("adrswarm._jit",),
+    "adrswarm.environment.arrays": (),
+    "adrswarm.environment.compiled": ("adrswarm._jit", "adrswarm.environment.arrays"),
 }
 #: the numba modules: arrays and scalars only, never the friendly API
 COMPILED = ("adrswarm.micro.compiled", "adrswarm.macro.sph.compiled", "adrswarm.macro.fv.compiled",
             "adrswarm.environment.compiled")
 KERNEL_DEPENDENCIES = ("adrswarm._jit", "adrswarm.numerics", "adrswarm.expression", "adrswarm.interpreter",
                        "adrswarm.neighbors", "adrswarm.micro.random", "adrswarm.rates", "adrswarm.tables",
-                       "adrswarm.environment.compiled")
+                       "adrswarm.environment.arrays", "adrswarm.environment.compiled")
 
 
 def _allowed(dep: str, prefixes) -> bool:

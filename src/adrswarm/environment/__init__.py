@@ -1,4 +1,4 @@
-"""Real environments: obstacles, a field outline and occupancy-grid maps (docs/model.md 11).
+"""Real environments: obstacles, a field outline and occupancy-grid maps (docs/model.md 14).
 
 ``shapes`` (obstacle and outline specs, plane geometry), ``occupancy`` (the ROS ``map_server``
 format), ``walls`` (:class:`Environment`: blocked points, the micro model's walls),

@@ -2,7 +2,7 @@ r"""The numba code of obstacles: a robot's step reflected off walls (2-D).
 
 Kernel contract
 ---------------
-Walls (:class:`Walls`) are straight segments and circles, each with the free side known:
+Walls (:class:`adrswarm.environment.arrays.Walls`) are straight segments and circles, each with the free side known:
 ``wall_seg`` float64 [n_seg, 4] = (a_x, a_y, e_x, e_y) from vertex ``a`` along ``e = b - a`` with
 the free side on the left, ``wall_inv2`` [n_seg] = 1 / |e|^2; ``wall_disc`` float64 [n_disc, 3]
 = (c_x, c_y, r), free outside. ``wall_kind`` int8 [n_seg + n_disc] is REFLECT or ABSORB per wall (segments
@@ -23,34 +23,12 @@ point, ``wall_eps`` [length] off the wall on its free side. It reads only its ar
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
-
-import numpy as np
 
 from adrswarm._jit import jit
+from adrswarm.environment.arrays import ABSORB
 
-REFLECT, ABSORB = 1, 2
 MAX_BOUNCES = 64
 _S_TOL = 1e-9  # a hit within this fraction past a segment's end counts (no leaks at vertices)
-
-
-class Walls(NamedTuple):
-    """The walls and their cell list (see the module docstring; every field is prefixed
-    ``wall_`` so that a model's own tuple may carry them alongside its fields, as the micro
-    model's Box does); ``wall_active`` False: no walls."""
-
-    wall_seg: np.ndarray
-    wall_inv2: np.ndarray
-    wall_disc: np.ndarray
-    wall_kind: np.ndarray
-    wall_lower: np.ndarray
-    wall_inv: float
-    wall_shape: np.ndarray
-    wall_starts: np.ndarray
-    wall_items: np.ndarray
-    wall_near: np.ndarray
-    wall_eps: float
-    wall_active: bool
 
 
 @jit(inline=True)
@@ -165,12 +143,3 @@ def wall_steps(walls, start, end, out, absorbed):
         out[i, 0] = x
         out[i, 1] = y
         absorbed[i] = a
-
-
-def no_walls() -> Walls:
-    """The empty wall set (``active`` False): the step loop then skips the wall code."""
-    return Walls(
-        np.zeros((0, 4)), np.zeros(0), np.zeros((0, 3)), np.zeros(0, dtype=np.int8), np.zeros(2), 1.0,
-        np.ones(2, dtype=np.int64), np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int32), np.zeros(1, np.uint8),
-        0.0, False,
-    )

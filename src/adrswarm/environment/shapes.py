@@ -9,7 +9,7 @@ bounds the field inside the domain box: outside it is blocked like an obstacle o
 Membership follows ``adrswarm.geometry``: a rectangle holds ``lower <= q < upper``, a disc
 ``|q - c| < r``; a polygon holds the points strictly inside it by the even-odd rule (a point on
 an edge counts as inside or outside as the rounding of the ray test decides; robots are kept a
-rounding distance off every edge, docs/model.md 11).
+rounding distance off every edge, docs/model.md 14).
 """
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from adrswarm.environment.compiled import ABSORB, REFLECT, Walls, no_walls
+from adrswarm.environment.arrays import ABSORB, REFLECT, Walls, no_walls
 from adrswarm.environment.occupancy import OccupancyMap
 from adrswarm.environment.shapes import (
     DiscObstacle,

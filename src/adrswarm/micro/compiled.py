@@ -53,7 +53,8 @@ from typing import NamedTuple
 import numpy as np
 
 from adrswarm._jit import jit, prange
-from adrswarm.environment.compiled import Walls, near_walls, wall_step
+from adrswarm.environment.arrays import Walls
+from adrswarm.environment.compiled import near_walls, wall_step
 from adrswarm.expression import N_AXES
 from adrswarm.interpreter import eval_block
 from adrswarm.micro.random import mix64, next_normal, next_uniform, step_key, stream_start
@@ -172,7 +173,7 @@ class Outcomes(NamedTuple):
 
 
 #: The domain: ``lower``, ``upper`` [d] and the boundary codes of each side; then the obstacles'
-#: walls, the fields of :class:`adrswarm.environment.compiled.Walls` (2-D; ``wall_active`` False
+#: walls, the fields of :class:`adrswarm.environment.arrays.Walls` (2-D; ``wall_active`` False
 #: without obstacles). One flat tuple: parallel loop bodies take no nested tuples.
 Box = NamedTuple(
     "Box",

@@ -42,6 +42,7 @@ from adrswarm.plot.common import (
     upper_limit,
     z_index,
 )
+from adrswarm.plot.walls import draw_environment
 from adrswarm.progress import progress_bar
 
 __all__ = ["animate", "AnimationError", "FORMATS", "flight_frames"]
@@ -222,6 +223,7 @@ def _build(results, labels, names, frames, difference, z, dim, cmap) -> tuple[Fi
                     label = f"{s} difference [{unit_c}]" if is_diff else f"{s} [{unit_c}]"
                     fig.colorbar(im, ax=ax if is_diff else list(axes[i, : len(results)]), label=label, shrink=0.85)
                 updaters.append((im, lambda t, im=im, data=data: im.set_data(data[t])))
+                draw_environment(ax, ref, z)
             ax.set_title(f"{labels[0]} - {labels[1]}: {s}" if is_diff else f"{labels[j]}: {s}", fontsize=9)
             if not is_diff and tracked[j] is not None:
                 tracked[j].add_to(ax)

@@ -30,6 +30,7 @@ from adrswarm.plot.common import (
     upper_limit,
     z_index,
 )
+from adrswarm.plot.walls import draw_environment
 
 __all__ = ["plot_fields", "panel_list", "plot_profiles"]
 
@@ -102,12 +103,14 @@ def plot_fields(
         vmax = vmax_all if shared == "all" else upper_limit(row)
         for j, f in enumerate(row):
             im = _image(axes[i, j], f, extent, 0.0, vmax, cmap)
+            draw_environment(axes[i, j], results[j], z)
             axes[i, j].set_title(f"{labels[j]}: {s}, t = {t:g} {units_t}{where}", fontsize=9)
         fig.colorbar(im, ax=list(axes[i, : len(results)]), label=f"{s} [{units_c}]", shrink=0.9)
         if difference:
             dmax = dmax_all if shared == "all" else symmetric_limit([diffs[i]])
             ax = axes[i, -1]
             im = _image(ax, diffs[i], extent, -dmax, dmax, DIVERGING)
+            draw_environment(ax, results[0], z)
             ax.set_title(f"{labels[0]} - {labels[1]}: {s}, t = {t:g} {units_t}", fontsize=9)
             fig.colorbar(im, ax=ax, label=f"difference [{units_c}]", shrink=0.9)
     for ax in axes.ravel():
