@@ -15,6 +15,7 @@ import xarray as xr
 from matplotlib.figure import Figure
 
 from adrswarm.metrics import time_index
+from adrswarm.plot.walls import draw_environment
 from adrswarm.scenario import Scenario
 
 __all__ = ["ROBOTS", "field_choices", "field_png"]
@@ -57,6 +58,7 @@ def field_png(result: xr.Dataset, scenario: Scenario, choice: str, t: float, dpi
         vmax = top if top > 0 else 1.0  # an empty field (every robot gone) keeps a readable scale
         image = ax.imshow(field, origin="lower", extent=extent, cmap="viridis", vmin=0.0, vmax=vmax, aspect="equal")
         fig.colorbar(image, cax=fig.add_axes((0.88, 0.15, 0.025, 0.75)), label=units_c)
+        draw_environment(ax, result)  # obstacles, outline and map walls over the field
         ax.set_xlabel(f"x [{L}]")
         ax.set_ylabel(f"y [{L}]")
     ax.set_title(f"{choice} at t = {t:g} {scenario.units.time} (macro preview)")

@@ -23,7 +23,7 @@ from adrswarm.app.downloads import file_stem, policy_bytes, scenario_bytes
 from adrswarm.app.figure import ROBOTS, field_choices
 from adrswarm.app.jobs import LatestJob
 from adrswarm.app.preview import Preview
-from adrswarm.app.sources import KNOWN_ERRORS, builtin_names, load_source, load_upload, one_line
+from adrswarm.app.sources import KNOWN_ERRORS, builtin_names, load_map_upload, load_source, load_upload, one_line
 from adrswarm.app.update import Update, compute_update
 from adrswarm.app.verification import Verification, verify
 from adrswarm.scenario import Scenario
@@ -93,6 +93,8 @@ class DesignPage:
             name="Built-in scenario", options=names, value=source if source in names else None, width=280
         )
         self.upload = pn.widgets.FileInput(accept=".toml", name="Scenario file", css_classes=["adr-upload"])
+        self.map_upload = pn.widgets.FileInput(accept=".yaml,.yml,.pgm,.png", multiple=True, name="Map (YAML + image)",
+                                               css_classes=["adr-map-upload"])
         self.message = pn.pane.HTML("", css_classes=["adr-message"], sizing_mode="stretch_width")
         self.source_label = pn.pane.HTML("", css_classes=["adr-source"])
         self.preview_note = pn.pane.HTML("", css_classes=["adr-preview-note"], sizing_mode="stretch_width")
@@ -122,6 +124,7 @@ class DesignPage:
 
         self.builtin.param.watch(self._on_builtin, "value")
         self.upload.param.watch(self._on_upload, "value")
+        self.map_upload.param.watch(self._on_map_upload, "value")
         self.time.param.watch(self._on_time, "value_throttled")
         self.choice.param.watch(self._on_time, "value")
         self.verify_button.on_click(self._on_verify)
@@ -136,6 +139,8 @@ class DesignPage:
             pn.pane.Markdown("## adrswarm design"),
             self.builtin,
             self.upload,
+            pn.pane.Markdown("Occupancy map (ROS map_server: the YAML and its PGM or PNG)"),
+            self.map_upload,
             self.source_label,
             self.message,
             pn.pane.Markdown("### Decision variables"),
@@ -279,6 +284,18 @@ class DesignPage:
         self.show_message()
         self.builtin.value = None
         self.set_scenario(scenario, filename)
+
+    def _on_map_upload(self, event) -> None:
+        if not event.new:
+            return
+        names = self.map_upload.filename or []
+        try:
+            scenario = load_map_upload(self.scenario, dict(zip(names, event.new)))
+        except KNOWN_ERRORS as exc:
+            self.show_message(self.describe(exc))
+            return
+        self.show_message()
+        self.set_scenario(scenario, f"{self.scenario.name} with the map {next(n for n in names if 'yam' in n)}")
 
     # ------------------------------------------------------------------ preview
     def _on_move(self, event) -> None:

@@ -16,13 +16,15 @@ from pathlib import Path
 
 from adrswarm.scenario import Scenario
 
-__all__ = ["load_source", "load_upload", "one_line", "builtin_names", "KNOWN_ERRORS"]
+__all__ = ["load_source", "load_upload", "load_map_upload", "one_line", "builtin_names", "KNOWN_ERRORS"]
 
 #: What bad input raises (scenario rules, unreadable files, non-UTF-8 text, refused values).
 KNOWN_ERRORS = (ValueError, KeyError, OSError, UnicodeError)
 
 #: Largest upload accepted [bytes]; scenario files are a few kB.
 MAX_UPLOAD = 1_000_000
+#: Largest map upload [bytes, YAML and image together]: a 4000 x 4000 pixel PGM.
+MAX_MAP_UPLOAD = 20_000_000
 
 
 def builtin_names() -> list[str]:
@@ -57,3 +59,27 @@ def load_upload(filename: str, data: bytes) -> Scenario:
             return load_scenario(path)
         except ScenarioError as exc:  # named as the user named it, not by the temporary path
             raise ScenarioError(exc.problems, name) from None
+
+
+def load_map_upload(scenario: Scenario, files: dict[str, bytes]) -> Scenario:
+    """``scenario`` with an uploaded occupancy map as its ``map``: ``files`` maps file names to
+    bytes, one ``.yaml`` (``map_server`` format) and the image it names (PGM or PNG). They are
+    kept in a private temporary directory for as long as the server runs (the models read the
+    map when they start); a map that cannot be read is refused with its one-line reason."""
+    from adrswarm.environment import read_map
+    from adrswarm.scenario import ScenarioError
+
+    names = {Path(name).name: data for name, data in files.items()}
+    yamls = [n for n in names if n.lower().endswith((".yaml", ".yml"))]
+    if len(yamls) != 1:
+        raise ScenarioError([f"a map upload needs one .yaml file and its image, got {sorted(names) or 'none'}"])
+    if sum(len(d) for d in names.values()) > MAX_MAP_UPLOAD:
+        raise ScenarioError([f"map files above {MAX_MAP_UPLOAD} bytes in all are refused"])
+    directory = Path(tempfile.mkdtemp(prefix="adrswarm-map-"))
+    for name, data in names.items():
+        (directory / name).write_bytes(data)
+    path = directory / yamls[0]
+    read_map(path, where=yamls[0])  # refused here, in the map's own words, before the scenario is
+    data = scenario.to_dict()
+    data["map"] = {"file": str(path), "kind": data.get("map", {}).get("kind", "reflecting")}
+    return Scenario.from_dict(data, source=yamls[0])
