@@ -43,9 +43,17 @@ __all__ = ["apply_op", "eval_program", "eval_block", "packed_at", "packed_at_xyz
 
 
 @jit(inline=True)
-def _cell(data, c0, n, u):
-    """The last node index i <= n - 2 with ``c_i <= u`` (0 below the first node), by bisection
-    over the n coordinates starting at ``data[c0]``."""
+def _cell(data, c0, n, u, inv_h):
+    """The last node index i <= n - 2 with ``c_i <= u`` (0 below the first node) among the n
+    coordinates starting at ``data[c0]``: computed from ``inv_h`` (1 / spacing) on an evenly
+    spaced axis, checked against the nodes (rounding), by bisection otherwise."""
+    if inv_h > 0.0:
+        i = min(max(int((u - data[c0]) * inv_h), 0), n - 2)
+        if data[c0 + i] > u and i > 0:
+            i -= 1
+        elif i < n - 2 and data[c0 + i + 1] <= u:
+            i += 1
+        return i
     lo, hi = 0, n - 1
     while hi - lo > 1:
         mid = (lo + hi) // 2
@@ -57,7 +65,7 @@ def _cell(data, c0, n, u):
 
 
 @jit(inline=True)
-def _axis_lookup(data, c0, n, u, constant, derivative):
+def _axis_lookup(data, c0, n, u, constant, derivative, inv_h):
     """Cell index and the weights of nodes i, i + 1 along one axis whose n coordinates start at
     ``data[c0]``, at coordinate u (clamped outside; NaN stays NaN)."""
     if u != u:
@@ -68,12 +76,12 @@ def _axis_lookup(data, c0, n, u, constant, derivative):
             return 0, w, 0.0
         if u >= data[c0 + n - 1]:
             return n - 1, w, 0.0
-        return _cell(data, c0, n, u), w, 0.0
+        return _cell(data, c0, n, u, inv_h), w, 0.0
     if u < data[c0]:
         return 0, (0.0 if derivative else 1.0), 0.0
     if u > data[c0 + n - 1]:
         return n - 2, 0.0, (0.0 if derivative else 1.0)
-    lo = _cell(data, c0, n, u)
+    lo = _cell(data, c0, n, u, inv_h)
     h = data[c0 + lo + 1] - data[c0 + lo]
     if derivative:
         return lo, -1.0 / h, 1.0 / h
@@ -81,12 +89,12 @@ def _axis_lookup(data, c0, n, u, constant, derivative):
     return lo, 1.0 - f, f
 
 
-@jit
+@jit(inline=True)
 def packed_at_xyzt(data, base, x, y, z, t):
     """The packed table (:func:`adrswarm.tables.pack`) at ``data[base:]``, at point (x, y, z) and time t."""
     na = int(data[base])
-    constant = data[base + 1 + 3 * na] != 0.0
-    c0 = base + 2 + 3 * na
+    constant = data[base + 1 + 4 * na] != 0.0
+    c0 = base + 2 + 4 * na
     size = 1
     for a in range(na):
         size *= int(data[base + 1 + na + a])
@@ -101,7 +109,7 @@ def packed_at_xyzt(data, base, x, y, z, t):
         n = int(data[base + 1 + na + a])
         deriv = data[base + 1 + 2 * na + a] != 0.0
         u = x if code == 0 else (y if code == 1 else (z if code == 2 else t))
-        i, w0, w1 = _axis_lookup(data, c0, n, u, constant, deriv)
+        i, w0, w1 = _axis_lookup(data, c0, n, u, constant, deriv, data[base + 1 + 3 * na + a])
         stride //= n
         if a == 0:
             i0, a0, b0, s0 = i, w0, w1, stride

@@ -54,7 +54,8 @@ __all__ = ["check", "run", "Simulation", "RunInterrupted", "CONFLICT_RULE"]
 CONFLICT_RULE = (
     "robots' choices are applied in increasing robot index; a robot whose chosen stationary element "
     "was changed earlier in the step sees its new species and fires the matching reaction with "
-    "probability k_new / k_chosen (exact for equal rates), else does not react"
+    "probability min(1, k_new / k_chosen), else does not react (exact when k_new <= k_chosen, as for "
+    "equal rates; the rule saturates when k_new > k_chosen, where a fresh draw would fire more often)"
 )
 log = logging.getLogger(__name__)
 _ROBOT_STEPS_PER_CALL = 1 << 22  # bounds the time between progress updates and Ctrl-C checks
@@ -213,7 +214,7 @@ def run(
         the scenario's initial counts; see :func:`adrswarm.micro.state.initial_state`).
     keep_stationary : add the final stationary elements to the Result, ``stationary_position
         (element, axis)`` [length] and ``stationary_species(element)`` (index into ``species``),
-        so that a later flight can start from them (:mod:`adrswarm.design.flight_state`).
+        so that a later flight can start from them (:mod:`adrswarm.flight_state`).
     Extra Result content: ``left(time, species)`` the mass of the elements that left through open
     sides by each output time, ``count_left`` their number (they are frozen there and no longer
     interact; ``mass`` and ``count`` cover the elements inside); attrs
