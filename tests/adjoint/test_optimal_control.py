@@ -80,3 +80,14 @@ def test_bad_arguments_are_refused_before_work():
         optimize_controls(scenario, controls, objective, budget=0)
     with pytest.raises(ValueError, match="resume needs a checkpoint"):
         optimize_controls(scenario, controls, objective, resume=True)
+
+
+def test_optimize_routes_method_gradient():
+    from adrswarm.design.optimize import METHODS, optimize
+
+    scenario, controls, objective = _problem()
+    assert "gradient" in METHODS
+    with pytest.raises(ValueError, match="solver must be one of"):
+        optimize(scenario, controls, objective, method="gradient", gradient={"solver": "newton"})
+    with pytest.raises(ValueError, match="apply to method='gradient' only"):
+        optimize(scenario, [], objective, method="cma", gradient={"solver": "SLSQP"})

@@ -73,6 +73,32 @@ def _ghost_index(n: int, mode: int) -> tuple[np.ndarray, np.ndarray]:
     return idx, mask
 
 
+_VAN_LEER = []
+
+
+def _van_leer():
+    """van Leer's slope ``2 a b / (a + b)`` (for a b > 0) with its derivatives written as
+    ``2 (b / (a + b))^2`` and ``2 (a / (a + b))^2``: bounded by 2, where the derivative JAX
+    would form, ``2 b^2 / (a + b)^2``, underflows to 0/0 in the far tails of a swarm."""
+    if not _VAN_LEER:
+        jax, _ = jax_module()
+
+        @jax.custom_jvp
+        def slope(a, b):
+            return 2.0 * a * b / (a + b)
+
+        @slope.defjvp
+        def _(primals, tangents):
+            a, b = primals
+            da, db = tangents
+            den = a + b
+            ra, rb = a / den, b / den
+            return 2.0 * a * b / den, 2.0 * (rb * rb * da + ra * ra * db)
+
+        _VAN_LEER.append(slope)
+    return _VAN_LEER[0]
+
+
 def _sum(terms):
     out = terms[0]
     for t in terms[1:]:
@@ -430,7 +456,7 @@ class FluxModel:
             if limiter == 1:
                 s = jnp.where(jnp.abs(a) < jnp.abs(b), a, b)
             else:
-                s = 2.0 * a * b / jnp.where(pos, a + b, 1.0)
+                s = _van_leer()(jnp.where(pos, a, 1.0), jnp.where(pos, b, 1.0))
             return jnp.where(pos, s, 0.0)
 
         def axis_rate(x, u, D, a):
