@@ -91,3 +91,26 @@ def test_gradient_memory_is_estimated_and_refused_before_work(monkeypatch):
     with pytest.raises(resources.ResourceError, match="gradient tape"):
         FluxModel(scenario, fv={"refine": 2})
     FluxModel(scenario, fv={"refine": 2}, allow_large=True)
+
+
+def test_designed_scenario_flies_in_the_micro_model_and_as_a_policy():
+    """The design is data every model reads: the micro model flies its tables, the exported
+    policy carries them (and refuses a k past c_d dt <= 1, as for any scenario)."""
+    from adrswarm.design.optimal_control import flight_speed_limit, rate_limit
+    from adrswarm.policy import from_scenario
+
+    base = pollination(n_robots=500, t_end=0.6)
+    vmax = flight_speed_limit(base, "flight")
+    assert vmax == pytest.approx(16.4 - 2 * np.sqrt(2 * base.motions["flight"].D * 0.002) / 0.002)
+    vx = ControlField(("velocity", "flight", 0), ("x", "t"), (np.linspace(0, 50, 3), np.array([0.0, 0.3, 0.6])),
+                      np.array([[8.0, 4.0], [6.0, 2.0]]), lower=0.0, upper=vmax, name="vx")
+    designed = apply_controls(base, Controls((vx,)))
+    micro = simulate(designed, "micro", seed=1)
+    x = micro["concentration"].sel(species=["B0", "B1", "B2", "B3"]).sum("species")
+    assert float(x.isel(time=-1).sum()) > 0
+    policy = from_scenario(designed)
+    assert policy is not None
+    k_max = rate_limit(base, 0)
+    too_fast = Constant(("k", tuple(range(16))), 1.01 * k_max, 0.0, 2 * k_max, name="k")
+    with pytest.raises(ValueError, match="c_d dt"):
+        from_scenario(apply_controls(base, Controls((too_fast,))))
