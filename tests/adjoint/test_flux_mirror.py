@@ -99,7 +99,7 @@ def test_designed_scenario_flies_in_the_micro_model_and_as_a_policy():
     from adrswarm.design.optimal_control import flight_speed_limit, rate_limit
     from adrswarm.policy import from_scenario
 
-    base = pollination(n_robots=500, t_end=0.6)
+    base = pollination(t_end=0.6)  # 1e4 robots: the micro step probabilities of Par 1
     vmax = flight_speed_limit(base, "flight")
     assert vmax == pytest.approx(16.4 - 2 * np.sqrt(2 * base.motions["flight"].D * 0.002) / 0.002)
     vx = ControlField(("velocity", "flight", 0), ("x", "t"), (np.linspace(0, 50, 3), np.array([0.0, 0.3, 0.6])),
