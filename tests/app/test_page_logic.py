@@ -64,6 +64,18 @@ def test_sliders_of_a_file_follow_its_reactions_and_motions(make_box):
                      "population.n_robots", "time.t_end"]
 
 
+def test_the_page_opens_on_the_field_and_time_that_show_the_design(make_box):
+    from adrswarm.app.figure import ROBOTS, opening_view
+
+    # pollination: the pollinated flowers of cultivar 1 (made by encounters, placed by no initial
+    # condition) at the last time, not the robots, who have left the field by then
+    assert opening_view(adrswarm.scenarios.pollination(t_end=1.0)) == ("P1", None)
+    # robots only switching task: no product to show, so the robots mid-flight
+    tasks = make_box(species=[{"name": "A", "motion": "m"}, {"name": "B", "motion": "m"}],
+                     reactions=[("A -> B", 2.0)], motions={"m": {"velocity": [0.1, 0.0]}})
+    assert opening_view(tasks) == (ROBOTS, tasks.time.t_end / 2)
+
+
 def test_building_applies_the_values_and_leaves_the_rest(short):
     controls = controls_for(short)
     k = controls[0].name

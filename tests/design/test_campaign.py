@@ -178,3 +178,26 @@ def test_cli_flies_a_fixed_lane_and_reports_errors_in_one_line(tmp_path):
     assert res.exit_code != 0 and "[0, 1)" in res.output and "Traceback" not in res.output
     res = CliRunner().invoke(main, [*base, "--fixed", "initial0_y", "--out", str(tmp_path / "x")])
     assert res.exit_code != 0 and "NAME=NUMBER" in res.output
+
+
+def test_the_campaign_figure_shows_the_robot_count_only_when_robots_are_lost():
+    import numpy as np
+    import xarray as xr
+
+    from adrswarm.design.campaign_plot import campaign_figure
+
+    def summary(robots):
+        n = len(robots)
+        return xr.Dataset(
+            {"progress": ("flight", np.linspace(0.2, 0.8, n)), "predicted": ("flight", np.full(n, np.nan)),
+             "total_waste": ("flight", np.arange(n, dtype=float)), "robots_flown": ("flight", np.array(robots))},
+            coords={"flight": np.arange(1, n + 1)}, attrs={"target": "none"},
+        )
+
+    steady = campaign_figure([summary([2000, 2000, 2000])], ["fixed"])
+    assert len(steady.axes) == 2 and [a.get_title() for a in steady.axes] == ["measured (o), predicted (x)",
+                                                                              "cumulative waste"]
+    # one campaign of two loses robots: the panel is back, with both campaigns' counts
+    lossy = campaign_figure([summary([2000, 2000, 2000]), summary([2000, 1900, 1805])], ["fixed", "lossy"])
+    assert len(lossy.axes) == 3 and lossy.axes[2].get_title() == "robots flown"
+    assert [list(line.get_ydata()) for line in lossy.axes[2].get_lines()] == [[2000] * 3, [2000, 1900, 1805]]

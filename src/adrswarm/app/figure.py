@@ -17,10 +17,24 @@ from matplotlib.figure import Figure
 from adrswarm.metrics import time_index
 from adrswarm.scenario import Scenario
 
-__all__ = ["ROBOTS", "field_choices", "field_png"]
+__all__ = ["ROBOTS", "field_choices", "field_png", "opening_view"]
 
 #: The choice that sums every mobile species.
 ROBOTS = "robots (all tasks)"
+
+
+def opening_view(scenario: Scenario) -> tuple[str, float | None]:
+    """The field and time [time] the page opens on, the ones that show a design's effect: the
+    first stationary species that reactions create and no initial condition places (the
+    pollinated flowers of cultivar 1) at the last output time (None); with none, the robots in
+    mid-flight, at ``t_end / 2``."""
+    stoich = scenario.network.stoich  # [n_r, n_s]
+    placed = {ic.species for ic in scenario.initial}
+    for s, name in enumerate(scenario.species_names):
+        created = bool((stoich[:, s] > 0).any()) if stoich.size else False
+        if name not in scenario.mobile_species and name not in placed and created:
+            return name, None
+    return ROBOTS, scenario.time.t_end / 2
 
 
 def field_choices(scenario: Scenario) -> list[str]:

@@ -20,7 +20,7 @@ from collections.abc import Callable
 
 from adrswarm.app.controls import Control, controls_for
 from adrswarm.app.downloads import file_stem, policy_bytes, scenario_bytes
-from adrswarm.app.figure import ROBOTS, field_choices
+from adrswarm.app.figure import ROBOTS, field_choices, opening_view
 from adrswarm.app.jobs import LatestJob
 from adrswarm.app.preview import Preview
 from adrswarm.app.sources import KNOWN_ERRORS, builtin_names, load_source, load_upload, one_line
@@ -85,7 +85,8 @@ class DesignPage:
         self.last: Update | None = None
         self.last_verification: Verification | None = None
         self._moved_at = _time.perf_counter()
-        self._time_shown = False  # until the first preview, show its last output time
+        self._time_shown = False  # until the first preview, show the opening view's time
+        self._opening_time: float | None = None
         self._closed = False
 
         names = builtin_names()
@@ -210,7 +211,7 @@ class DesignPage:
         self.preview_note.object = f'<span class="adr-note">{note}</span>'
         choices = field_choices(scenario)
         self.choice.options = choices
-        self.choice.value = ROBOTS
+        self.choice.value, self._opening_time = opening_view(scenario)
         stem = file_stem(scenario)
         self.policy_download.filename = f"{stem}-policy.json"
         self.scenario_download.filename = f"{stem}.toml"
@@ -292,7 +293,7 @@ class DesignPage:
         """Queue the preview of the sliders' design (the latest request wins)."""
         self._moved_at = _time.perf_counter()
         scenario, controls, values = self.scenario, list(self.controls), self.values()
-        time, choice = (self.time.value if self._time_shown else None), self.choice.value
+        time, choice = (self.time.value if self._time_shown else self._opening_time), self.choice.value
         self.status.object = '<span class="adr-busy">computing the preview…</span>'
         self.preview_job.submit(
             lambda: compute_update(scenario, controls, values, self.preview, time, choice, self.describe),
