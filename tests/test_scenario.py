@@ -206,3 +206,28 @@ def test_velocity_divergence():
     pts = np.array([[1.0, 2.0], [0.5, 0.5]])
     np.testing.assert_allclose(field.divergence(pts), pts[:, 1] - 1.0)
     assert not field.is_divergence_free and Scenario.from_dict(BASE).motion_of("A").field.is_divergence_free
+
+
+def test_shipped_examples_state_only_the_options_they_change():
+    # an option pinned at its default goes stale when the default changes: examples leave it out
+    import tomllib
+    from pathlib import Path
+
+    from adrswarm.options import ModelOptions
+
+    defaults = ModelOptions().model_dump()
+
+    def pinned(table: dict, default: dict, where: str):
+        for key, value in table.items():
+            if key == "particle_sets" or key not in default:
+                continue
+            if isinstance(value, dict):
+                yield from pinned(value, default[key], f"{where}.{key}")
+            elif value == default[key] or (isinstance(default[key], tuple) and tuple(value) == default[key]):
+                yield f"{where}.{key} = {value!r}"
+
+    examples = sorted((Path(__file__).resolve().parent.parent / "examples").glob("*.toml"))
+    assert examples
+    for path in examples:
+        data = tomllib.loads(path.read_text())
+        assert list(pinned(data.get("options", {}), defaults, f"{path.name}: options")) == []
