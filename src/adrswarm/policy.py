@@ -42,7 +42,7 @@ from adrswarm.info import Summarised
 from adrswarm.network import Reaction
 from adrswarm.numerics import ball_volume, min_sensing_radius
 from adrswarm.probe import max_speed
-from adrswarm.scenario import Scenario, ScenarioError, format_validation_error
+from adrswarm.scenario import Motion, ReactionSpec, Scenario, ScenarioError, format_validation_error
 from adrswarm.scenario.messages import fold_repeats
 
 __all__ = [
@@ -491,15 +491,18 @@ def apply_policy(scenario: Scenario, policy: Policy) -> Scenario:
     by_eq.update({_equation_key(s.equation): ("switch", s) for s in policy.switches})
     matched = set()
     dt = policy.dt
-    data = scenario.to_dict()
     d = scenario.dim
     r_e = radii[-1] if radii else None
     switch_k = _switch_rates(policy)
-    # Rate constants reproduce the per-step probabilities with this scenario's element mass.
-    for i, rs in enumerate(data.get("reactions", [])):
-        key = _equation_key(rs["equation"])
-        if not set(Reaction.parse(rs["equation"], 0.0).reactants) & set(mobile):
-            continue  # no robot takes part: not in the policy, kept as it is
+    # Rate constants reproduce the per-step probabilities with this scenario's element mass; the
+    # parsed reactions are edited, not written out and read again.
+    reactions = []
+    for i, rs in enumerate(scenario.reactions):
+        rx = rs.reaction
+        key = rx.equation
+        if not set(rx.reactants) & set(mobile):
+            reactions.append(rs)  # no robot takes part: not in the policy, kept as it is
+            continue
         if key not in by_eq:
             problems.append(f"reactions[{i}] ({key}) has no entry in the policy")
             continue
@@ -508,16 +511,17 @@ def apply_policy(scenario: Scenario, policy: Policy) -> Scenario:
         if entry.k_expression is not None:
             # k(x, t) itself: the policy's probabilities at each place and time with its own mass
             ratio = policy.mass / scenario.mass if kind == "encounter" else 1.0
-            rs["k"] = entry.k_expression if ratio == 1.0 else f"({entry.k_expression}) * {ratio!r}"
+            k = entry.k_expression if ratio == 1.0 else f"({entry.k_expression}) * {ratio!r}"
         elif kind == "encounter":
-            rs["k"] = entry.decision_probability * ball_volume(r_e, d) / (scenario.mass * dt)
+            k = entry.decision_probability * ball_volume(r_e, d) / (scenario.mass * dt)
         else:
             if key not in switch_k:
                 total = sum(sw.probability for sw in policy.switches if sw.robot == entry.robot)
                 problems.append(f"reactions[{i}] ({key}): the switching probabilities of task {entry.robot!r} add up "
                                 f"to {total} per step; they must stay below 1")
                 continue
-            rs["k"] = switch_k[key]
+            k = switch_k[key]
+        reactions.append(ReactionSpec(equation=rs.equation, k=k))
     for key in by_eq:
         if key not in matched:
             problems.append(f"policy reaction {key} is not a reaction of the scenario")
@@ -526,33 +530,30 @@ def apply_policy(scenario: Scenario, policy: Policy) -> Scenario:
 
     # One motion per distinct task motion; a scenario motion shared by tasks that the policy
     # moves differently is split per species.
-    motions: dict[str, dict] = {}
-    species = data["species"]
+    motions: dict[str, Motion] = {}
     groups: dict[str, list[str]] = {}
-    for sp in species:
-        if sp.get("motion") is not None:
-            groups.setdefault(sp["motion"], []).append(sp["name"])
-    for sp in species:
-        if sp.get("motion") is None:
+    for sp in scenario.species:
+        if sp.motion is not None:
+            groups.setdefault(sp.motion, []).append(sp.name)
+    species = []
+    for sp in scenario.species:
+        if sp.motion is None:
+            species.append(sp)
             continue
-        t = tasks[sp["name"]]
-        spec = {"velocity": list(t.velocity), "D_inh": t.D_inh, "D_act": t.D_act}
-        members = groups[sp["motion"]]
+        t = tasks[sp.name]
         same = all(
-            (tasks[o].velocity, tasks[o].D_inh, tasks[o].D_act) == (t.velocity, t.D_inh, t.D_act) for o in members
+            (tasks[o].velocity, tasks[o].D_inh, tasks[o].D_act) == (t.velocity, t.D_inh, t.D_act)
+            for o in groups[sp.motion]
         )
-        name = sp["motion"] if same else f"{sp['motion']}_{sp['name']}"
-        motions[name] = spec
-        sp["motion"] = name
-    data["motions"] = motions
-    data["time"]["dt"] = dt
-    micro = dict(data.get("options", {}).get("micro", {}))
-    micro["encounter"] = "policy"
-    if r_e is not None:
-        micro["r_e"] = r_e
-    data.setdefault("options", {})["micro"] = micro
+        name = sp.motion if same else f"{sp.motion}_{sp.name}"
+        motions[name] = Motion(velocity=tuple(t.velocity), D_inh=t.D_inh, D_act=t.D_act)
+        species.append(sp if name == sp.motion else sp.model_copy(update={"motion": name}))
+    micro = {"encounter": "policy", **({"r_e": r_e} if r_e is not None else {})}
     try:
-        flown = Scenario.from_dict(data)
+        options = scenario.options.model_dump()
+        options["micro"] = {**options["micro"], **micro}
+        flown = scenario.replace(reactions=reactions, motions=motions, species=species, options=options,
+                                 time=scenario.time.model_copy(update={"dt": dt}))
     except ScenarioError as exc:
         raise PolicyError([f"applying the policy makes an invalid scenario: {p}" for p in exc.problems]) from None
     # The file may have been edited: what will be flown must still meet the policy's own robot
