@@ -22,7 +22,8 @@ import numpy as np
 
 import adrswarm
 from adrswarm.design import objectives as obj
-from adrswarm.design.campaign import FixedPolicy, RecedingHorizon, best_fixed_policy, campaign, moving_region
+from adrswarm.design.best_fixed import best_fixed_policy
+from adrswarm.design.campaign import FixedPolicy, RecedingHorizon, campaign, moving_region
 
 
 def main(argv=None):

@@ -16,8 +16,10 @@ variables:
 :func:`campaign` returns the summary Dataset over ``flight`` (decision values, robots flown, the
 measured ``progress`` and ``waste`` of every flight, the prediction the controller planned with)
 and, with ``out``, writes every flight's Result and the summary as NetCDF.
-:func:`best_fixed_policy` finds the fixed policy to compare with, by a campaign of each candidate
-on the planning model.
+The controllers live in :mod:`adrswarm.design.controllers`, the ties between flights in
+:mod:`adrswarm.design.campaign_ties`, the files in :mod:`adrswarm.design.campaign_io` and
+:func:`~adrswarm.design.best_fixed.best_fixed_policy` (the fixed policy to compare with) in
+:mod:`adrswarm.design.best_fixed`; their names are importable from here too.
 """
 
 from __future__ import annotations
@@ -27,180 +29,33 @@ import logging
 import math
 import time as _time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
+from adrswarm.design.campaign_io import load_campaign, save_campaign
+from adrswarm.design.campaign_ties import CarryOver, KeepRegionSize, moving_region
+from adrswarm.design.controllers import FixedPolicy, RecedingHorizon
 from adrswarm.design.objectives import Objective
-from adrswarm.design.variables import InfeasibleDesign, ScenarioTemplate, Variable, as_template
+from adrswarm.design.variables import as_template
 from adrswarm.flight_state import FlightState
 from adrswarm.progress import progress_bar
-from adrswarm.scenario import Scenario, ScenarioError
+from adrswarm.scenario import ScenarioError
 
 __all__ = [
     "campaign",
-    "best_fixed_policy",
+    "flights_to_target",
     "FixedPolicy",
     "RecedingHorizon",
     "CarryOver",
     "KeepRegionSize",
     "moving_region",
-    "flights_to_target",
     "save_campaign",
     "load_campaign",
 ]
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class CarryOver:
-    """A tie (applied after a design point is built) that starts the flight from ``state``
-    (its robots fly): :meth:`FlightState.start`. Lets the optimisers plan the next flight."""
-
-    state: FlightState
-
-    def apply(self, scenario: Scenario) -> Scenario:
-        try:
-            return self.state.start(scenario)
-        except ScenarioError as exc:
-            raise InfeasibleDesign(exc.problems) from None
-
-
-@dataclass(frozen=True)
-class KeepRegionSize:
-    """A tie that keeps an initial region's size while a variable moves its lower corner:
-    ``upper = lower + size`` for ``initial[index]`` (a single box); size [length] per axis, None
-    to leave an axis alone. The hive lane of a pollination campaign is ``initial[0].region.lower[1]``."""
-
-    index: int
-    size: tuple[float | None, ...]
-
-    @classmethod
-    def of(cls, scenario: Scenario, index: int) -> KeepRegionSize:
-        """Keep the size that ``initial[index]``'s box has in ``scenario``."""
-        if not 0 <= index < len(scenario.initial):
-            raise ScenarioError([f"initial[{index}] does not exist (the scenario has {len(scenario.initial)})"])
-        region = scenario.initial[index].region
-        if isinstance(region, list) or not hasattr(region, "upper"):
-            raise ScenarioError([f"initial[{index}].region must be a single rectangle to keep its size"])
-        return cls(index, tuple(float(u - lo) for lo, u in zip(region.lower, region.upper)))
-
-    def apply(self, scenario: Scenario) -> Scenario:
-        data = scenario.to_dict()
-        try:
-            region = data["initial"][self.index]["region"]
-        except IndexError:
-            raise InfeasibleDesign([f"initial[{self.index}] does not exist"]) from None
-        if isinstance(region, list) or region.get("shape") != "rectangle":
-            raise InfeasibleDesign([f"initial[{self.index}].region must be a single rectangle to keep its size"])
-        region["upper"] = [lo + s if s is not None else up
-                           for lo, up, s in zip(region["lower"], region["upper"], self.size)]
-        try:
-            return Scenario.from_dict(data)
-        except ScenarioError as exc:
-            raise InfeasibleDesign(exc.problems) from None
-
-
-def moving_region(scenario: Scenario, index: int, axis: int, lower: float, upper: float, name: str | None = None):
-    """Make the lower corner of ``initial[index]``'s box a decision variable along ``axis`` (0 = x),
-    in ``[lower, upper]``, keeping the box's size: ``(template, variable, tie)``.
-
-    The template's box spans ``[lower, upper + size)`` on that axis, so that every value builds
-    a valid scenario; the tie (:class:`KeepRegionSize`, apply it after the variable) then gives
-    the box its size again. The pollination hive lane is ``moving_region(plan, 0, 1, 0, 15)``.
-    """
-    keep = KeepRegionSize.of(scenario, index)
-    data = scenario.to_dict()
-    region = data["initial"][index]["region"]
-    region["lower"][axis], region["upper"][axis] = float(lower), float(upper) + keep.size[axis]
-    size = tuple(s if a == axis else None for a, s in enumerate(keep.size))
-    label = name or f"initial{index}_{'xyz'[axis]}"
-    variable = Variable(label, float(lower), float(upper), targets=(f"initial[{index}].region.lower[{axis}]",))
-    return ScenarioTemplate(base=Scenario.from_dict(data)), variable, KeepRegionSize(index, size)
-
-
-@dataclass(frozen=True)
-class FixedPolicy:
-    """The same decision values every flight; ``assignment`` {name or path: value}."""
-
-    assignment: Mapping[str, float]
-
-    def plan(self, state: FlightState | None, template, ties) -> tuple[dict, dict]:
-        return dict(self.assignment), {}
-
-    def describe(self) -> str:
-        return "fixed " + json.dumps(dict(self.assignment), sort_keys=True)
-
-
-@dataclass(frozen=True)
-class RecedingHorizon:
-    """Plan each flight from the observed state by optimising ``variables`` for ``objective``
-    on ``model`` (default the macro model), started from that state.
-
-    method : one of :data:`adrswarm.design.optimize.METHODS` (``budget`` runs, ``x0`` the first
-        point) or ``"grid"``: every combination of ``budget`` evenly spaced values per variable
-        (:func:`adrswarm.design.sweep`; sure to find the best of a piecewise-constant objective,
-        such as a hive lane that moves by whole output cells). options : the planning model's
-        options. fixed : values that are not decided (applied before the variables).
-    Planning runs are not cached (each plan starts from a new state).
-    """
-
-    variables: tuple[Variable, ...]
-    objective: Objective
-    model: str = "macro"
-    method: str = "grid"
-    budget: int = 16
-    options: Mapping = field(default_factory=dict)
-    fixed: Mapping[str, float] = field(default_factory=dict)
-    x0: Mapping[str, float] | None = None
-    seed: int = 0
-
-    def __post_init__(self):
-        from adrswarm.design.optimize import METHODS
-
-        if self.method not in METHODS + ("grid",):
-            raise ValueError(f"method must be one of {', '.join(METHODS + ('grid',))}, got {self.method!r}")
-        if self.method == "grid" and any(len(v.targets) != 1 for v in self.variables):
-            raise ValueError("method 'grid' needs variables that set one target each")
-        least = 2 if self.method == "grid" else 1
-        if isinstance(self.budget, bool) or not isinstance(self.budget, int) or self.budget < least:
-            raise ValueError(f"budget must be a whole number >= {least}, got {self.budget!r}")
-
-    def plan(self, state: FlightState | None, template, ties) -> tuple[dict, dict]:
-        from adrswarm.design.optimize import best_point, optimize
-        from adrswarm.design.sweep import best, sweep
-
-        if template.builtin is not None:
-            start = ScenarioTemplate(builtin=template.builtin, arguments={**template.arguments, **self.fixed})
-        else:
-            start = ScenarioTemplate(base=template.build(dict(self.fixed)))
-        all_ties = tuple(ties) + ((CarryOver(state),) if state is not None else ())
-        common = {"model": self.model, "options": self.options, "ties": all_ties, "cache": False, "workers": 1}
-        if self.method == "grid":
-            axes = {v.targets[0]: list(np.linspace(v.lower, v.upper, self.budget)) for v in self.variables}
-            study = sweep(start, axes, [self.objective], **common)
-            found = best(study, self.objective.name)
-            values = {v.name: found[v.targets[0]] for v in self.variables}
-            runs = int(np.prod([len(a) for a in axes.values()]))
-        else:
-            study = optimize(start, self.variables, self.objective, method=self.method, budget=self.budget,
-                             x0=self.x0, seed=self.seed, **common)
-            found = best_point(study)
-            values = {v.name: found[v.name] for v in self.variables}
-            runs = int(study.sizes["evaluation"])
-        assignment = {**self.fixed}
-        for v in self.variables:
-            for target in v.targets:
-                assignment[target] = values[v.name]
-        return assignment, {"predicted": found[self.objective.name], "evaluations": runs}
-
-    def describe(self) -> str:
-        names = ", ".join(f"{v.name} in [{v.lower:g}, {v.upper:g}]" for v in self.variables)
-        return (f"receding horizon: {self.method} ({self.budget} {self.model} runs) over {names} "
-                f"for {self.objective.name}")
 
 
 def _check(flights, target, lost_fraction, model) -> None:
@@ -384,63 +239,3 @@ def _summary(rows, controller, progress_objective, waste_objective, target, mode
         "decisions": json.dumps(names),
     })
     return ds
-
-
-def save_campaign(ds: xr.Dataset, path, overwrite: bool = False) -> Path:
-    """Write a campaign summary to NetCDF atomically (variable names with ``:`` are kept as attributes)."""
-    from adrswarm.atomic import atomic_path
-    from adrswarm.result import ENGINE
-
-    path = Path(path)
-    if path.exists() and not overwrite:
-        raise FileExistsError(f"{path} exists; pass overwrite=True (CLI: --overwrite) to replace it")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    renamed = ds.rename({v: v.replace(":", "_") for v in ds.data_vars if ":" in v})
-    for v in ds.data_vars:
-        if ":" in v:
-            renamed[v.replace(":", "_")].attrs["decision"] = v.split(":", 1)[1]
-    with atomic_path(path) as tmp:
-        renamed.to_netcdf(tmp, engine=ENGINE)
-    return path
-
-
-def load_campaign(path) -> xr.Dataset:
-    """Read a summary written by :func:`save_campaign` (decision variables named ``decision:NAME`` again)."""
-    from adrswarm.result import ENGINE
-
-    with xr.open_dataset(path, engine=ENGINE) as ds:
-        ds = ds.load()
-    return ds.rename({v: f"decision:{ds[v].attrs['decision']}" for v in ds.data_vars if "decision" in ds[v].attrs})
-
-
-def best_fixed_policy(
-    plan,
-    candidates: Sequence[Mapping[str, float]],
-    *,
-    flights: int,
-    progress_objective: Objective,
-    waste_objective: Objective | None = None,
-    target: float | None = None,
-    model: str = "macro",
-    options: Mapping | None = None,
-    ties: Sequence = (),
-    lost_fraction: float = 0.0,
-) -> tuple[dict, list[xr.Dataset]]:
-    """The best of ``candidates`` (fixed assignments) flown as whole campaigns on ``model``:
-    fewest flights to ``target``, then the best final progress, then the least total waste.
-    Returns ``(assignment, summaries)``, one summary per candidate."""
-    if not candidates:
-        raise ValueError("give at least one candidate fixed policy")
-    summaries, keys = [], []
-    sign = 1.0 if progress_objective.sense == "max" else -1.0
-    for candidate in candidates:
-        ds = campaign(plan, FixedPolicy(dict(candidate)), flights=flights, progress_objective=progress_objective,
-                      waste_objective=waste_objective, target=None, model=model, options=options, ties=ties,
-                      lost_fraction=lost_fraction)
-        values = ds["progress"].values
-        reached = flights_to_target(values, target, progress_objective.sense) if target is not None else None
-        waste = float(ds["total_waste"].values[(reached or len(values)) - 1]) if waste_objective else 0.0
-        keys.append((reached if reached is not None else math.inf, -sign * float(values[-1]), waste))
-        summaries.append(ds)
-    best = min(range(len(candidates)), key=lambda j: keys[j])
-    return dict(candidates[best]), summaries
