@@ -124,12 +124,12 @@ class Motion(_Model):
     velocity : per axis, a number [length/time] or an expression of x, y, z, t and of the
         scenario's tables by name (e.g. ``"wind_u + 0.5"``).
     D_inh : inherent noise of the robots [length^2/time]; D_act : noise the controller adds
-        (a number; a table or expression is refused with its reason, docs/model.md 1.2).
+        (a number: a table's name or an expression is refused as text, docs/model.md 1.2).
     """
 
     velocity: tuple[Real | str, ...] = Field(min_length=1, max_length=3)
     D_inh: Real = Field(0.0, ge=0)
-    D_act: Annotated[Real, Field(ge=0)] | str = 0.0
+    D_act: Real = Field(0.0, ge=0)
 
     @property
     def D(self) -> float:

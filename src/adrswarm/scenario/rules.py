@@ -240,12 +240,6 @@ def _semantic_problems(s: Scenario) -> list[str]:
     time_ok = not p
 
     for name, motion in s.motions.items():
-        if isinstance(motion.D_act, str):
-            p.append(
-                f"motions.{name}.D_act = {motion.D_act!r}: a D_act that varies (a table or an expression) is not "
-                "supported; give a number [length^2/time] (docs/model.md 1.2)"
-            )
-            continue
         if (q := _dimension_problem(f"motions.{name}.velocity", motion.velocity, d)) is not None:
             p.append(q)
         elif grid_ok and time_ok:
