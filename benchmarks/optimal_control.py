@@ -150,6 +150,7 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--figure", default=None, help="write the designed fields (PNG) here")
     ap.add_argument("--json", default=None, help="write the table's numbers (JSON) here")
+    ap.add_argument("--save", default=None, help="write every design's scenario (TOML) into this directory")
     a = ap.parse_args(argv)
     fv = {"refine": a.refine}
     s = pollination("par1", n_robots=10_000)
@@ -183,6 +184,10 @@ def main(argv=None):
     rows[f"gradient: eta_poll, eta_waste <= {base_waste:.4f}"] = (B, a.budget * ratio_vg * 1.5,
                                                                     time.perf_counter() - t0)
     best_A = json.loads(A.attrs["best"])["ratio@6.2"]
+    print(f"gradient ratio design: {A.attrs['best']} ({A.attrs['message']}); Par 1 on this model: "
+          f"ratio {base_poll / base_waste:.4g}, eta_poll {base_poll:.4g}, eta_waste {base_waste:.4g}", flush=True)
+    if a.figure:
+        figure(A, a.figure)
     budget_fwd = int(round(cost_A))
 
     # CMA-ES over the paper's constants: v and k, D tied to the top speed (Table I's rule)
@@ -218,9 +223,15 @@ def main(argv=None):
     for name, (obj, cost, _wall) in rows.items():
         designed = design_scenario(obj) if hasattr(obj, "attrs") else apply_controls(s, obj)
         designs.append((name, designed, obj, cost))
+    if a.save:
+        os.makedirs(a.save, exist_ok=True)
+        for i, (_name, designed, _obj, _cost) in enumerate(designs):
+            designed.to_toml(os.path.join(a.save, f"design{i}.toml"))
+        print(f"designs saved in {a.save}", flush=True)
     for name, designed, _obj, cost in designs:
         res = verify(designed, a.members, a.seed)
         table.append((name, cost, res))
+        print(f"verified {name}: {res}", flush=True)
     print("\n| design | cost [forward runs] | macro ratio | macro eta_poll | macro eta_waste | micro ratio (95 %) "
           "| micro eta_poll (95 %) | micro eta_waste (95 %) |")
     print("|---|---|---|---|---|---|---|---|")
@@ -228,9 +239,6 @@ def main(argv=None):
         mr, mp, mw = res["macro"]
         micro = " | ".join(f"{m:.4g} [{lo_:.4g}, {hi_:.4g}]" for m, lo_, hi_ in res["micro"])
         print(f"| {name} | {cost:.0f} | {mr:.4g} | {mp:.4g} | {mw:.4g} | {micro} |")
-    if a.figure:
-        figure(A, a.figure)
-        print(f"figure: {a.figure}")
     if a.json:
         with open(a.json, "w") as f:
             json.dump({"cost": {"forward": t_fwd, "value_and_grad": t_vg, "numba_flux": t_numba,
