@@ -893,6 +893,15 @@ def create_products(r, q, outcome, grid, created_counts):
 
 
 
+@jit(inline=True)
+def conflict_share(k_new, k_chosen):
+    """The conflict rule's k_new / k_chosen; where the chosen rate is 0 at the element, a reaction
+    with k_new > 0 takes the whole interval (inf) and one with k_new = 0 none (0, not 0 / 0)."""
+    if k_chosen == 0.0:
+        return math.inf if k_new > 0.0 else 0.0
+    return k_new / k_chosen
+
+
 @jit
 def resolve(step, key, robots, stationary, outcome, reactions, rates, grid, created_counts, box, sigma, shortcut):
     """Phase 3: apply the chosen reactions in robot-index order; returns the conflicts met.
@@ -904,7 +913,9 @@ def resolve(step, key, robots, stationary, outcome, reactions, rates, grid, crea
     react and moves as if it had chosen nothing. Having drawn r with probability p_r, it so
     fires r' with p_r k_r' / k_r = p_r', a fresh draw's probability, whenever the k_r' / k_r add
     up to at most 1 (equal rates, as in the pollination network); above that it fires with
-    probability 1, less than a fresh draw would (the rule saturates: run.CONFLICT_RULE).
+    probability 1, less than a fresh draw would (the rule saturates: run.CONFLICT_RULE). A
+    position-dependent k_r that is 0 where the element is counts as the limit k_r -> 0
+    (:func:`conflict_share`).
     """
     pos, spc, status, choice, target = robots.pos, robots.spc, robots.status, robots.choice, robots.target
     sspc, spos = stationary.sspc, stationary.spos
@@ -946,7 +957,7 @@ def resolve(step, key, robots, stationary, outcome, reactions, rates, grid, crea
                         k_new = k[reac[e]]
                         if rates is not None:
                             k_new = rate_at(reac[e], rates, q, t_mid, stack)
-                        cum += k_new / k_chosen
+                        cum += conflict_share(k_new, k_chosen)
                         if u2 < cum:
                             r_new = reac[e]
                             break
