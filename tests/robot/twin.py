@@ -47,6 +47,7 @@ class Tally:
     sensed: int = 0  # robot-steps that sensed at least one object
     python: int = 0  # robot-steps also decided by the Python runtime
     conflicts: int = 0  # retargets (another robot changed the object first)
+    flowers: int = 0  # objects chosen by tracked robots, their species after the step rebuilt
     left: int = 0  # robots that left through an open side
     mismatches: list = field(default_factory=list)
 
@@ -140,6 +141,7 @@ def replay(scenario: Scenario, native, python, seed: int, n_track: int, every: i
     robots = chosen_robots(len(st.pos), n_track, seed)
     rec = {k: [] for k in ("task", "robot", "step", "x_start", "x", "status", "choice", "target", "after")}
     sensed_kinds, sensed_ids, sensed_counts, conflicts, base = [], [], [], [], 0
+    flowers, flower_bad = 0, []
     for step in range(scenario.time.n_steps):
         pos0, spc0, status0, sspc0 = st.pos.copy(), st.spc.copy(), st.status.copy(), st.sspc.copy()
         sim.advance(1)
@@ -152,12 +154,19 @@ def replay(scenario: Scenario, native, python, seed: int, n_track: int, every: i
         left = st.status[live] == K.LEFT
         start, ids = _sense(x, np.where(left, 0.0, r_e[task]), sspc0, cells.spos, cells.lower, cells.cell_size,
                             cells.shape, cells.nb_start, cells.nb_list)
-        for j in np.flatnonzero(st.target[live] >= 0):  # rare: another robot may have changed it first
+        for j in np.flatnonzero(st.target[live] >= 0):  # another robot may have changed it first
             i = int(live[j])
             now, where = _kind_when_acting(sim, native, code, spc0, sspc0, seed, step, i, int(st.target[i]), d)
             if now != sspc0[st.target[i]]:
                 conflicts.append((base + int(j), int(code[now]) if now >= 0 else -1, where,
                                   _second_uniform(native, seed, step, i, d)))
+        for target in np.unique(st.target[live][st.target[live] >= 0]):
+            # every robot that chose it, resolved in robot order by the runtime's conflict rule,
+            # leaves it in the species the micro model left it in
+            after, _ = _kind_when_acting(sim, native, code, spc0, sspc0, seed, step, len(st.pos), int(target), d)
+            flowers += 1
+            if after != st.sspc[target]:
+                flower_bad.append(("object", step, int(target), int(after), int(st.sspc[target])))
         x_start = np.zeros((len(live), 3))
         x_start[:, :d] = pos0[live]
         for key, value in (("task", task), ("robot", live), ("step", np.full(len(live), step)),
@@ -170,8 +179,11 @@ def replay(scenario: Scenario, native, python, seed: int, n_track: int, every: i
         sensed_counts.append(np.diff(start))
         base += len(live)
     start = np.concatenate([[0], np.cumsum(np.concatenate(sensed_counts))]).astype(np.int64)
-    return _check(native, python, sim, seed, d, {k: np.concatenate(v) for k, v in rec.items()},
-                  np.concatenate(sensed_ids), np.concatenate(sensed_kinds), start, conflicts, every)
+    tally = _check(native, python, sim, seed, d, {k: np.concatenate(v) for k, v in rec.items()},
+                   np.concatenate(sensed_ids), np.concatenate(sensed_kinds), start, conflicts, every)
+    tally.flowers = flowers
+    tally.mismatches += flower_bad[:5]
+    return tally
 
 
 def _c(a, dtype):

@@ -268,6 +268,13 @@ int adrs_step(int32_t task, const double x_start[3], const double x[3], int64_t 
     return adrs_decided(task, chosen, object, x, n, cum > 1.0 ? ADRS_OVERFULL : ADRS_OK, out);
 }}
 
+/* The conflict rule's k_new / k_chosen; a chosen rate that is 0 where the object is counts as its
+ * limit: a reaction with k_new > 0 takes the whole interval, one with k_new = 0 none. */
+static double adrs_share(double k_new, double k_chosen) {{
+    if (k_chosen == 0.0) return k_new > 0.0 ? HUGE_VAL : 0.0;
+    return k_new / k_chosen;
+}}
+
 int adrs_retarget(int32_t task, int32_t reaction, int32_t kind_now, const double x[3], int64_t n,
                   double u2, adrs_decision *out) {{
     const double t_mid = (double)n * ADRS_DT + 0.5 * ADRS_DT;
@@ -283,7 +290,7 @@ int adrs_retarget(int32_t task, int32_t reaction, int32_t kind_now, const double
         for (c = adrs_encounter_start[task]; c < adrs_switch_start[task + 1]; c++) {{
             if (adrs_choices[c].partner != kind_now) continue;
             e = adrs_choices[c].expr;
-            cum += ((ADRS_VARIABLE_RATES && e >= 0) ? adrs_eval(e, x, t_mid) : adrs_choices[c].k) / k_chosen;
+            cum += adrs_share((ADRS_VARIABLE_RATES && e >= 0) ? adrs_eval(e, x, t_mid) : adrs_choices[c].k, k_chosen);
             if (u2 < cum) {{
                 chosen = c;
                 break;

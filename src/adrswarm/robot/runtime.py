@@ -68,6 +68,14 @@ def _div(a: float, b: float) -> float:
         return math.nan if a == 0.0 or a != a else math.copysign(math.inf, a) * math.copysign(1.0, b)
 
 
+def share(k_new: float, k_chosen: float) -> float:
+    """The conflict rule's k_new / k_chosen (micro.compiled.conflict_share): a chosen rate that is
+    0 where the object is counts as its limit, inf for k_new > 0 and 0 for k_new = 0."""
+    if k_chosen == 0.0:
+        return math.inf if k_new > 0.0 else 0.0
+    return k_new / k_chosen
+
+
 def _pow(a: float, b: float) -> float:
     try:
         return math.pow(a, b)
@@ -230,7 +238,7 @@ class Runtime:
 
             k_chosen, cum = rate(picked[0]), 0.0
             for c in spec.encounters_with(kind_now):
-                cum += _div(rate(c), k_chosen)  # IEEE, as C: k_chosen can be 0 where the object is
+                cum += share(rate(c), k_chosen)
                 if u2 < cum:
                     chosen = c
                     break
