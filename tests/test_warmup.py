@@ -8,7 +8,7 @@ import sys
 import numba
 import pytest
 
-from adrswarm.warmup import VARIANTS, WARM_STEPS, _shortened, cached_kernels, warm_cases, warm_up
+from adrswarm.warmup import VARIANTS, WARM_STEPS, _groups, _shortened, cached_kernels, warm_cases, warm_up
 from box_scenarios import box_scenario
 
 
@@ -43,3 +43,20 @@ def test_info_reports_the_kernel_cache():
     out = subprocess.run([sys.executable, "-m", "adrswarm.cli", "info"], capture_output=True, text=True, check=True)
     assert "kernel cache" in out.stdout
     assert "micro  kernels" in out.stdout and "macro  kernels" in out.stdout
+
+
+def test_the_first_scenario_compiles_the_shared_kernels_first():
+    phases = _groups(warm_cases(["a.toml", "b.toml", "c.toml"]))
+    assert [len(groups) for groups in phases] == [2, 4]  # micro and macro of a; then b and c, each model
+    assert {case.scenario for group in phases[0] for case in group} == {"a.toml"}
+    for group in phases[1]:
+        assert len({(case.scenario, case.model) for case in group}) == 1
+
+
+def test_a_scenario_that_cannot_be_read_is_skipped_with_its_reason(tmp_path):
+    from adrswarm.warmup import WarmCase, _run_case
+
+    path = tmp_path / "broken.toml"
+    path.write_text('name = "broken"\n')
+    label, _, skipped = _run_case(WarmCase(str(path), "macro"))
+    assert "broken.toml" in label and skipped

@@ -20,10 +20,10 @@ from collections.abc import Callable
 
 from adrswarm.app.controls import Control, controls_for
 from adrswarm.app.downloads import file_stem, policy_bytes, scenario_bytes
-from adrswarm.app.figure import ROBOTS, field_choices
+from adrswarm.app.figure import ROBOTS, field_choices, opening_view
 from adrswarm.app.jobs import LatestJob
 from adrswarm.app.preview import Preview
-from adrswarm.app.sources import KNOWN_ERRORS, builtin_names, load_source, load_upload, one_line
+from adrswarm.app.sources import KNOWN_ERRORS, builtin_names, load_map_upload, load_source, load_upload, one_line
 from adrswarm.app.update import Update, compute_update
 from adrswarm.app.verification import Verification, verify
 from adrswarm.scenario import Scenario
@@ -85,7 +85,8 @@ class DesignPage:
         self.last: Update | None = None
         self.last_verification: Verification | None = None
         self._moved_at = _time.perf_counter()
-        self._time_shown = False  # until the first preview, show its last output time
+        self._time_shown = False  # until the first preview, show the opening view's time
+        self._opening_time: float | None = None
         self._closed = False
 
         names = builtin_names()
@@ -93,6 +94,8 @@ class DesignPage:
             label="Built-in scenario", options=names, value=source if source in names else None, width=280
         )
         self.upload = pn.widgets.FileInput(accept=".toml", label="Scenario file", css_classes=["adr-upload"])
+        self.map_upload = pn.widgets.FileInput(accept=".yaml,.yml,.pgm,.png", multiple=True,
+                                               label="Map (YAML + image)", css_classes=["adr-map-upload"])
         self.message = pn.pane.HTML("", css_classes=["adr-message"], sizing_mode="stretch_width")
         self.source_label = pn.pane.HTML("", css_classes=["adr-source"])
         self.preview_note = pn.pane.HTML("", css_classes=["adr-preview-note"], sizing_mode="stretch_width")
@@ -122,6 +125,7 @@ class DesignPage:
 
         self.builtin.param.watch(self._on_builtin, "value")
         self.upload.param.watch(self._on_upload, "value")
+        self.map_upload.param.watch(self._on_map_upload, "value")
         self.time.param.watch(self._on_time, "value_throttled")
         self.choice.param.watch(self._on_time, "value")
         self.verify_button.on_click(self._on_verify)
@@ -136,6 +140,8 @@ class DesignPage:
             pn.pane.Markdown("## adrswarm design"),
             self.builtin,
             self.upload,
+            pn.pane.Markdown("Occupancy map (ROS map_server: the YAML and its PGM or PNG)"),
+            self.map_upload,
             self.source_label,
             self.message,
             pn.pane.Markdown("### Decision variables"),
@@ -210,7 +216,7 @@ class DesignPage:
         self.preview_note.object = f'<span class="adr-note">{note}</span>'
         choices = field_choices(scenario)
         self.choice.options = choices
-        self.choice.value = ROBOTS
+        self.choice.value, self._opening_time = opening_view(scenario)
         stem = file_stem(scenario)
         self.policy_download.filename = f"{stem}-policy.json"
         self.scenario_download.filename = f"{stem}.toml"
@@ -280,6 +286,18 @@ class DesignPage:
         self.builtin.value = None
         self.set_scenario(scenario, filename)
 
+    def _on_map_upload(self, event) -> None:
+        if not event.new:
+            return
+        names = self.map_upload.filename or []
+        try:
+            scenario = load_map_upload(self.scenario, dict(zip(names, event.new)))
+        except KNOWN_ERRORS as exc:
+            self.show_message(self.describe(exc))
+            return
+        self.show_message()
+        self.set_scenario(scenario, f"{self.scenario.name} with the map {next(n for n in names if 'yam' in n)}")
+
     # ------------------------------------------------------------------ preview
     def _on_move(self, event) -> None:
         self.show_message()  # an earlier refusal (a bad file) no longer concerns what is shown
@@ -292,7 +310,7 @@ class DesignPage:
         """Queue the preview of the sliders' design (the latest request wins)."""
         self._moved_at = _time.perf_counter()
         scenario, controls, values = self.scenario, list(self.controls), self.values()
-        time, choice = (self.time.value if self._time_shown else None), self.choice.value
+        time, choice = (self.time.value if self._time_shown else self._opening_time), self.choice.value
         self.status.object = '<span class="adr-busy">computing the preview…</span>'
         self.preview_job.submit(
             lambda: compute_update(scenario, controls, values, self.preview, time, choice, self.describe),
