@@ -28,6 +28,7 @@ import time as _time
 
 import numpy as np
 
+from adrswarm.environment.checks import has_environment
 from adrswarm.macro.sph.particles import ParticleSet
 from adrswarm.macro.sph.smoothing import CubicSpline
 from adrswarm.macro.sph.system import SPHSystem
@@ -188,12 +189,26 @@ def build_system(scenario, options: MacroOptions) -> SPHSystem:
 def check(scenario, options: MacroOptions) -> list[str]:
     """Every reason the SPH method cannot run ``scenario`` with ``options`` (empty: it can)."""
     problems = []
+    if has_environment(scenario):
+        problems.append(
+            "obstacles, outline and map are not implemented by the SPH solver (walls need mirror particles); "
+            "use method='fv'"
+        )
     for a, (lo, hi) in enumerate(scenario.domain.boundaries()):
         for side, kind in (("lower", lo), ("upper", hi)):
             if kind == "reflecting":
                 problems.append(
                     f"domain.boundary: 'reflecting' on the {side} side of axis {a} is not implemented by the SPH "
                     "solver (it needs mirror particles); use 'open' or 'periodic', or method='fv'"
+                )
+    for name, motion in scenario.motions.items():
+        for table_name, table in motion.field.tables().items():
+            steps = [a for a in table.axes if a != "t" and len(table.coordinate(a)) > 1]
+            if table.interpolation == "constant" and steps:
+                problems.append(
+                    f"motions.{name}.velocity reads tables.{table_name}, piecewise constant in {', '.join(steps)}: "
+                    "SPH moves mass with div v, which has no value at the table's jumps; use interpolation = "
+                    "\"linear\" or method='fv' (whose fluxes through cell faces take jumps)"
                 )
     if options.method == "paper":
         if options.integrator != "euler":
