@@ -168,15 +168,15 @@ def test_only_the_command_line_imports_cli_and_click():
 LAYERS = (
     ("_version", "_jit", "atomic", "geometry", "info", "numerics", "probe", "progress", "neighbors", "options",
      "tables"),
-    ("expression",),
+    ("expression", "environment"),  # environment: obstacles, outlines and maps as data (numba only in compiled)
     ("interpreter", "motion", "network"),
     ("rates", "encounter"),
     ("scenario",),
     ("scenarios", "result"),
     ("micro", "macro", "wellmixed", "compare", "metrics", "policy", "robot"),
-    ("resources", "flight_state", "adjoint"),
+    ("resources", "flight_state"),
     ("simulate",),
-    ("design",),
+    ("design", "adjoint"),  # gradients of design objectives, used by design's optimal control
     ("plot", "warmup"),
     ("app", "reproduce"),
     ("adrswarm",),  # the package's own __init__: the public API
