@@ -328,22 +328,26 @@ def time_against(revs: list[str], sizes=(100_000, 1_000_000), thread_counts=(1, 
             for proc in sides.values():
                 proc.stdin.close()
                 proc.wait()
+            done = []
             for tree in sides:
                 row = {k: best[tree, "row", k] for k in ("wall", "cpu")}
                 gap = {k: best[tree, "gap", k] for k in ("wall", "cpu")}
                 flight = {k: (row[k] + 2 * gap[k]) / 3 for k in row}
-                rows.append({"tree": tree, "n": n, "threads": threads, "row": row, "gap": gap, "flight": flight})
+                done.append({"tree": tree, "n": n, "threads": threads, "row": row, "gap": gap, "flight": flight})
+            _print_against(done, header=not rows)  # as each (N, threads) finishes
+            rows += done
     return rows
 
 
-def _print_against(rows: list[dict]) -> None:
+def _print_against(rows: list[dict], header: bool = True) -> None:
     mine = {(r["n"], r["threads"]): r for r in rows if r["tree"] == "this"}
-    print("tree          N  threads  flight wall ns (x this)  row wall  gap wall  flight cpu ns (x this)")
+    if header:
+        print("tree          N  threads  flight wall ns (x this)  row wall  gap wall  flight cpu ns (x this)")
     for r in rows:
         ref = mine[r["n"], r["threads"]]
         print(f"{r['tree'][:10]:10s} {r['n']:>9,} {r['threads']:>3}  {r['flight']['wall']:8.1f} "
               f"({r['flight']['wall'] / ref['flight']['wall']:.3f})  {r['row']['wall']:8.1f}  {r['gap']['wall']:8.1f}"
-              f"  {r['flight']['cpu']:8.1f} ({r['flight']['cpu'] / ref['flight']['cpu']:.3f})")
+              f"  {r['flight']['cpu']:8.1f} ({r['flight']['cpu'] / ref['flight']['cpu']:.3f})", flush=True)
 
 
 def main(argv=None) -> dict:
@@ -358,7 +362,6 @@ def main(argv=None) -> dict:
     if args.against:
         sizes = (100_000,) if args.quick else (100_000, 1_000_000)
         report = {"load_average": os.getloadavg(), "against": time_against(args.against, sizes, rounds=args.rounds)}
-        _print_against(report["against"])
         if args.json:
             with open(args.json, "w") as fh:
                 json.dump(report, fh, indent=2)

@@ -26,7 +26,7 @@ def _total_probability(s, q, sspc, cells, reactions, box, any_periodic):
     """Total pair probability of species s at q [d] (u = 0 makes the search visit every pair)."""
     spos, clo, csize, cshape, nb_start, nb_list = cells
     start, reac, coef, r2, g, radius, coef_max = reactions
-    lower, upper, kind_lo, kind_hi = box
+    lower, upper, kind_lo = box.lower, box.upper, box.kind_lo
     d = q.shape[0]
     x1 = q[1] if d > 1 else 0.0
     x2 = q[2] if d > 2 else 0.0
