@@ -174,9 +174,9 @@ LAYERS = (
     ("scenario",),
     ("scenarios", "result"),
     ("micro", "macro", "wellmixed", "compare", "metrics", "policy", "robot"),
-    ("resources", "flight_state", "adjoint"),
+    ("resources", "flight_state"),
     ("simulate",),
-    ("design",),
+    ("design", "adjoint"),  # gradients of design objectives, used by design's optimal control
     ("plot", "warmup"),
     ("app", "reproduce"),
     ("adrswarm",),  # the package's own __init__: the public API
