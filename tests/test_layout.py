@@ -119,15 +119,15 @@ LOWER_LAYERS = {
     "adrswarm.neighbors": ("adrswarm._jit",),
     "adrswarm.micro.random": ("adrswarm._jit",),
     "adrswarm.rates": ("adrswarm._jit", "adrswarm.expression", "adrswarm.interpreter", "adrswarm.tables"),
-    "adrswarm.environment.compiled": ("adrswarm._jit", "adrswarm.environment.codes"),
-    "adrswarm.environment.codes": (),
+    "adrswarm.environment.arrays": (),
+    "adrswarm.environment.compiled": ("adrswarm._jit", "adrswarm.environment.arrays"),
 }
 #: the numba modules: arrays and scalars only, never the friendly API
 COMPILED = ("adrswarm.micro.compiled", "adrswarm.macro.sph.compiled", "adrswarm.macro.fv.compiled",
             "adrswarm.environment.compiled")
 KERNEL_DEPENDENCIES = ("adrswarm._jit", "adrswarm.numerics", "adrswarm.expression", "adrswarm.interpreter",
                        "adrswarm.neighbors", "adrswarm.micro.random", "adrswarm.rates", "adrswarm.tables",
-                       "adrswarm.environment.compiled", "adrswarm.environment.codes")
+                       "adrswarm.environment.arrays", "adrswarm.environment.compiled")
 
 
 def _allowed(dep: str, prefixes) -> bool:
@@ -167,7 +167,7 @@ def test_only_the_command_line_imports_cli_and_click():
 #: package is added to the layer it belongs to.
 LAYERS = (
     ("_version", "_jit", "atomic", "geometry", "info", "numerics", "probe", "progress", "neighbors", "options",
-     "tables", "environment"),
+     "tables"),
     ("expression",),
     ("interpreter", "motion", "network"),
     ("rates", "encounter"),

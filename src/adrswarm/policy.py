@@ -507,8 +507,6 @@ def apply_policy(scenario: Scenario, policy: Policy) -> Scenario:
     by_eq.update({_equation_key(s.equation): ("switch", s) for s in policy.switches})
     matched = set()
     dt = policy.dt
-    # the tables the policy's expressions read, as the policy carries them
-    tables = {**scenario.to_dict().get("tables", {}), **policy.tables} if policy.tables else None
     d = scenario.dim
     r_e = radii[-1] if radii else None
     switch_k = _switch_rates(policy)
@@ -570,9 +568,10 @@ def apply_policy(scenario: Scenario, policy: Policy) -> Scenario:
     try:
         options = scenario.options.model_dump()
         options["micro"] = {**options["micro"], **micro}
-        changes = {"tables": tables} if tables is not None else {}
+        # the tables the policy's expressions read, as the policy carries them
+        tables = {"tables": {**scenario.to_dict().get("tables", {}), **policy.tables}} if policy.tables else {}
         flown = scenario.replace(reactions=reactions, motions=motions, species=species, options=options,
-                                 time=scenario.time.model_copy(update={"dt": dt}), **changes)
+                                 time=scenario.time.model_copy(update={"dt": dt}), **tables)
     except ScenarioError as exc:
         raise PolicyError([f"applying the policy makes an invalid scenario: {p}" for p in exc.problems]) from None
     # The file may have been edited: what will be flown must still meet the policy's own robot

@@ -11,11 +11,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from adrswarm.environment.codes import ABSORB, REFLECT
+from adrswarm.environment.arrays import ABSORB, REFLECT, Walls, no_walls
 from adrswarm.environment.occupancy import OccupancyMap
 from adrswarm.environment.shapes import (
     DiscObstacle,
@@ -24,9 +23,6 @@ from adrswarm.environment.shapes import (
     RectangleObstacle,
     signed_area,
 )
-
-if TYPE_CHECKING:
-    from adrswarm.environment.compiled import Walls
 
 __all__ = ["Environment", "REFLECT", "ABSORB"]
 
@@ -130,8 +126,6 @@ class Environment:
         (a disc's radius counts as its length), but at least two typical steps ``step_length``
         [length] and at most ``MAX_WALL_CELLS`` cells: a robot away from every wall then finds
         its cells empty and tests no wall at all."""
-        from adrswarm.environment.compiled import Walls, no_walls  # numba: only when a kernel needs them
-
         if self.empty or self.dim != 2:
             return no_walls()
         seg, kind, disc, dkind = self.segments()
