@@ -167,7 +167,7 @@ def test_only_the_command_line_imports_cli_and_click():
 #: package is added to the layer it belongs to.
 LAYERS = (
     ("_version", "_jit", "atomic", "geometry", "info", "numerics", "probe", "progress", "neighbors", "options",
-     "tables"),
+     "tables", "environment"),
     ("expression",),
     ("interpreter", "motion", "network"),
     ("rates", "encounter"),

@@ -63,7 +63,8 @@ def test_every_conflict_resolves_as_in_the_micro_model(k, tmp_path):
 
 def test_a_zero_rate_where_the_flower_is_does_not_stop_the_micro_model():
     # before micro.compiled.conflict_share, k_new / k_chosen raised ZeroDivisionError in numba
-    # here (a robot at x < 0.5 that chose a flower at x >= 0.5 and conflicts). The rule counts k_chosen = 0 as its limit:
+    # here (a robot at x < 0.5 that chose a flower at x >= 0.5 and conflicts). The rule counts
+    # k_chosen = 0 as its limit:
     # a matching reaction with k_new > 0 fires, one with k_new = 0 adds nothing.
     scenario = crowd("x < 0.5", t_end=1.0)
     flown = apply_policy(scenario, from_scenario(scenario))
