@@ -363,14 +363,38 @@ static int64_t adrs_table_cell(const double *data, int64_t c0, int64_t n, double
     return lo;
 }
 
-/* cell index and the weights of nodes i, i + 1 along one axis (clamped outside; NaN stays NaN) */
+/* cell index and the weights of nodes i, i + 1 along one axis whose n coordinates start at
+   data[c0], at coordinate u (clamped outside; NaN stays NaN); inv_h > 0: evenly spaced */
 static int64_t adrs_table_axis(const double *data, int64_t c0, int64_t n, double u, int constant, int derivative,
-                               double *w0, double *w1) {
+                               double inv_h, double *w0, double *w1) {
     int64_t lo;
     double h, f;
     if (u != u) {
         *w0 = *w1 = NAN;
         return 0;
+    }
+    if (inv_h > 0.0 && !constant) {
+        f = (u - data[c0]) * inv_h;
+        if (f < 0.0) {
+            *w0 = derivative ? 0.0 : 1.0;
+            *w1 = 0.0;
+            return 0;
+        }
+        if (f > n - 1.0) {
+            *w0 = 0.0;
+            *w1 = derivative ? 0.0 : 1.0;
+            return n - 2;
+        }
+        lo = (int64_t)f;
+        if (lo > n - 2) lo = n - 2;
+        if (derivative) {
+            *w0 = -inv_h;
+            *w1 = inv_h;
+            return lo;
+        }
+        *w1 = f - lo;
+        *w0 = 1.0 - *w1;
+        return lo;
     }
     if (n == 1 || constant) {
         *w0 = derivative ? 0.0 : 1.0;
@@ -402,36 +426,33 @@ static int64_t adrs_table_axis(const double *data, int64_t c0, int64_t n, double
     return lo;
 }
 
+/* the packed table (adrswarm.tables.pack: [n_a, constant, offset of the values, then per axis
+   code, n, derivative, 1/spacing or 0, offset of its coordinates, stride], coordinates, values)
+   at (x, y, z, t): the weighted sum over the 16 corners of its cell in the order
+   adrswarm.interpreter.packed_at_xyzt sums them (inert slots have weights 1, 0 and step 0) */
 static double adrs_table(const double *data, double x, double y, double z, double t) {
-    int64_t na = (int64_t)data[0], c0 = 2 + 3 * na, size = 1, stride, a, v0;
-    int constant = data[1 + 3 * na] != 0.0, k0, k1, k2, k3;
-    int64_t i[4] = {0, 0, 0, 0}, s[4] = {0, 0, 0, 0};
+    int64_t na = (int64_t)data[0], a, v0;
+    int constant = data[1] != 0.0, k0, k1, k2, k3;
+    int64_t o[4] = {0, 0, 0, 0}, s[4] = {0, 0, 0, 0};
     double w0[4] = {1.0, 1.0, 1.0, 1.0}, w1[4] = {0.0, 0.0, 0.0, 0.0}, total = 0.0;
-    for (a = 0; a < na; a++) size *= (int64_t)data[1 + na + a];
-    stride = size;
-    for (a = 0; a < na; a++) {
-        int code = (int)data[1 + a];
-        int64_t n = (int64_t)data[1 + na + a];
+    for (a = 0; a < na && a < 4; a++) {
+        const double *h = data + 3 + 6 * a;
+        int code = (int)h[0];
+        int64_t n = (int64_t)h[1], stride = (int64_t)h[5];
         double u = code == 0 ? x : (code == 1 ? y : (code == 2 ? z : t));
-        i[a] = adrs_table_axis(data, c0, n, u, constant, data[1 + 2 * na + a] != 0.0, &w0[a], &w1[a]);
-        stride /= n;
-        s[a] = stride;
-        c0 += n;
+        int64_t i = adrs_table_axis(data, (int64_t)h[4], n, u, constant, h[2] != 0.0, h[3], &w0[a], &w1[a]);
+        o[a] = i * stride;
+        s[a] = (constant || n == 1) ? 0 : stride;
     }
-    v0 = c0 + i[0] * s[0] + i[1] * s[1] + i[2] * s[2] + i[3] * s[3];
+    v0 = (int64_t)data[2] + o[0] + o[1] + o[2] + o[3];
     for (k0 = 0; k0 < 2; k0++) {
         double a0 = k0 ? w1[0] : w0[0];
-        if (a0 == 0.0) continue;
         for (k1 = 0; k1 < 2; k1++) {
             double a1 = a0 * (k1 ? w1[1] : w0[1]);
-            if (a1 == 0.0) continue;
             for (k2 = 0; k2 < 2; k2++) {
                 double a2 = a1 * (k2 ? w1[2] : w0[2]);
-                if (a2 == 0.0) continue;
                 for (k3 = 0; k3 < 2; k3++) {
-                    double a3 = a2 * (k3 ? w1[3] : w0[3]);
-                    if (a3 == 0.0) continue;
-                    total += a3 * data[v0 + k0 * s[0] + k1 * s[1] + k2 * s[2] + k3 * s[3]];
+                    total += a2 * (k3 ? w1[3] : w0[3]) * data[v0 + k0 * s[0] + k1 * s[1] + k2 * s[2] + k3 * s[3]];
                 }
             }
         }
