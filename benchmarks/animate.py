@@ -31,8 +31,9 @@ def main(argv=None) -> dict:
     from adrswarm.scenarios import pollination
     from adrswarm.simulate import simulate
 
-    sc = pollination("par1", n_robots=2000, flowers_per_plant=160, t_end=1.0, output_every=0.1,
-                     hive=((4.0, 7.0), (6.0, 10.0)))
+    sc = pollination(
+        "par1", n_robots=2000, flowers_per_plant=160, t_end=1.0, output_every=0.1, hive=((4.0, 7.0), (6.0, 10.0))
+    )
     a = simulate(sc, model="micro", seed=1, track=100)
     b = make_result(sc, "half", a["time"].values, 0.5 * a["concentration"].values, 0.5 * a["mass"].values)
     names = _species([a, b], ["B0", "B1"])
@@ -55,14 +56,20 @@ def main(argv=None) -> dict:
             best["blitted"] = min(best["blitted"], (time.perf_counter() - t0) / n)
             fig, draw = figure()
             t0 = time.perf_counter()
-            _animation(fig, draw, n, 8.0).save(Path(d) / "full.gif", writer=animation.PillowWriter(fps=8),
-                                               dpi=args.dpi)
+            _animation(fig, draw, n, 8.0).save(Path(d) / "full.gif", writer=animation.PillowWriter(fps=8), dpi=args.dpi)
             best["redrawn"] = min(best["redrawn"], (time.perf_counter() - t0) / n)
-    report = {"frames": n, "dpi": args.dpi, "load_average": os.getloadavg()[0], **{f"{k}_s_per_frame": v
-              for k, v in best.items()}, "speed_up": best["redrawn"] / best["blitted"]}
-    print(f"animate, {n} frames of 6 panels at dpi {args.dpi} (load average {report['load_average']:.1f}): "
-          f"blitted {best['blitted']:.3f} s per frame, redrawn whole {best['redrawn']:.3f} s per frame: "
-          f"{report['speed_up']:.1f}x faster")
+    report = {
+        "frames": n,
+        "dpi": args.dpi,
+        "load_average": os.getloadavg()[0],
+        **{f"{k}_s_per_frame": v for k, v in best.items()},
+        "speed_up": best["redrawn"] / best["blitted"],
+    }
+    print(
+        f"animate, {n} frames of 6 panels at dpi {args.dpi} (load average {report['load_average']:.1f}): "
+        f"blitted {best['blitted']:.3f} s per frame, redrawn whole {best['redrawn']:.3f} s per frame: "
+        f"{report['speed_up']:.1f}x faster"
+    )
     return report
 
 

@@ -45,42 +45,66 @@ def main(argv=None):
     ties = [keep]
     lane_path = lane.targets[0]
     macro = {"fv": {"refine": args.refine}}
-    common = {"flights": args.flights, "progress_objective": obj.eta_poll(), "waste_objective": obj.eta_waste(),
-              "ties": ties, "lost_fraction": args.lost_fraction}
+    common = {
+        "flights": args.flights,
+        "progress_objective": obj.eta_poll(),
+        "waste_objective": obj.eta_waste(),
+        "ties": ties,
+        "lost_fraction": args.lost_fraction,
+    }
 
     start, stop, step = (float(x) for x in args.lanes.split(":"))
     lanes = list(np.arange(start, stop + step / 2, step))
     t0 = time.perf_counter()
-    best, macro_fixed = best_fixed_policy(template, [{lane_path: y} for y in lanes], target=args.target,
-                                            options=macro, **common)
+    best, macro_fixed = best_fixed_policy(
+        template, [{lane_path: y} for y in lanes], target=args.target, options=macro, **common
+    )
     t_sweep = time.perf_counter() - t0
-    print(f"fixed lanes tried on macro ({len(lanes)} campaigns of {args.flights} flights, {t_sweep:.1f} s): "
-          + ", ".join(f"{y:g}: {float(ds['progress'].values[-1]):.4f}" for y, ds in zip(lanes, macro_fixed)))
+    print(
+        f"fixed lanes tried on macro ({len(lanes)} campaigns of {args.flights} flights, {t_sweep:.1f} s): "
+        + ", ".join(f"{y:g}: {float(ds['progress'].values[-1]):.4f}" for y, ds in zip(lanes, macro_fixed))
+    )
     print(f"best fixed lane: {best[lane_path]:g} ft")
 
     out = None if args.out is None else __import__("pathlib").Path(args.out)
     runs = {}
     for name, controller in (
-        ("feedback", RecedingHorizon((lane,), obj.eta_poll(), method="grid", budget=args.budget,
-                                       options=macro)),
+        ("feedback", RecedingHorizon((lane,), obj.eta_poll(), method="grid", budget=args.budget, options=macro)),
         ("fixed", FixedPolicy(best)),
     ):
-        runs[name] = campaign(template, controller, target=args.target, model="micro", seed=args.seed,
-                                out=None if out is None else out / name, overwrite=True, **common)
+        runs[name] = campaign(
+            template,
+            controller,
+            target=args.target,
+            model="micro",
+            seed=args.seed,
+            out=None if out is None else out / name,
+            overwrite=True,
+            **common,
+        )
 
     for name, ds in runs.items():
         print(f"\n{name}: {ds.attrs['controller']}")
         print("flight  lane[ft]  robots  pollinated  predicted  waste    total waste  plan[s]  flight[s]  plan/flight")
         for i in range(ds.sizes["flight"]):
             plan_t, fly_t = float(ds["plan_time_s"][i]), float(ds["flight_time_s"][i])
-            print(f"{i + 1:>6}  {float(ds['decision:' + lane_path][i]):8.3f}  {float(ds['robots_flown'][i]):6.0f}  "
-                  f"{float(ds['progress'][i]):10.4f}  {float(ds['predicted'][i]):9.4f}  {float(ds['waste'][i]):.4f}"
-                  f"   {float(ds['total_waste'][i]):10.4f}  {plan_t:7.1f}  {fly_t:9.1f}  {plan_t / fly_t:11.2f}")
-        print(f"flights to {args.target:g}: {ds.attrs['flights_to_target']}; final pollinated "
-              f"{float(ds['progress'][-1]):.4f}; total waste {float(ds['total_waste'][-1]):.4f}")
-    summary = {name: {"flights_to_target": ds.attrs["flights_to_target"],
-                      "pollinated": [round(float(v), 5) for v in ds["progress"].values],
-                      "total_waste": round(float(ds["total_waste"][-1]), 5)} for name, ds in runs.items()}
+            print(
+                f"{i + 1:>6}  {float(ds['decision:' + lane_path][i]):8.3f}  {float(ds['robots_flown'][i]):6.0f}  "
+                f"{float(ds['progress'][i]):10.4f}  {float(ds['predicted'][i]):9.4f}  {float(ds['waste'][i]):.4f}"
+                f"   {float(ds['total_waste'][i]):10.4f}  {plan_t:7.1f}  {fly_t:9.1f}  {plan_t / fly_t:11.2f}"
+            )
+        print(
+            f"flights to {args.target:g}: {ds.attrs['flights_to_target']}; final pollinated "
+            f"{float(ds['progress'][-1]):.4f}; total waste {float(ds['total_waste'][-1]):.4f}"
+        )
+    summary = {
+        name: {
+            "flights_to_target": ds.attrs["flights_to_target"],
+            "pollinated": [round(float(v), 5) for v in ds["progress"].values],
+            "total_waste": round(float(ds["total_waste"][-1]), 5),
+        }
+        for name, ds in runs.items()
+    }
     print("\n" + json.dumps(summary))
     if out is not None:
         from adrswarm.design.campaign_plot import plot_campaign

@@ -136,7 +136,8 @@ def time_tracks(n_robots: int, rounds: int = 3, steps: int = 100) -> dict:
     from adrswarm.simulate import simulate
 
     sc = scenario(n_robots, ROW_HIVE, steps * 0.002).replace(
-        time={"dt": 0.002, "t_end": steps * 0.002, "output_every": 5 * 0.002})
+        time={"dt": 0.002, "t_end": steps * 0.002, "output_every": 5 * 0.002}
+    )
     track = min(MAX_TRACK, n_robots)
     cases = {"untracked": {}, "tracked": {"track": track}}
     for options in cases.values():
@@ -163,10 +164,18 @@ def time_tracks(n_robots: int, rounds: int = 3, steps: int = 100) -> dict:
         t1 = time.perf_counter()
         sim.advance(1)
         gather, step = min(gather, t1 - t0), min(step, time.perf_counter() - t1)
-    return {"n": n_robots, "track": track, "outputs": int(r.sizes["time"]), "steps": steps, **best,
-            "wall_ratio": best["tracked"]["wall_s"] / best["untracked"]["wall_s"],
-            "cpu_ratio": best["tracked"]["cpu_s"] / best["untracked"]["cpu_s"],
-            "gather_ms": gather * 1e3, "step_ms": step * 1e3, "gather_per_step": gather / step}
+    return {
+        "n": n_robots,
+        "track": track,
+        "outputs": int(r.sizes["time"]),
+        "steps": steps,
+        **best,
+        "wall_ratio": best["tracked"]["wall_s"] / best["untracked"]["wall_s"],
+        "cpu_ratio": best["tracked"]["cpu_s"] / best["untracked"]["cpu_s"],
+        "gather_ms": gather * 1e3,
+        "step_ms": step * 1e3,
+        "gather_per_step": gather / step,
+    }
 
 
 def sampler_speed(n: int = 20_000_000) -> dict:
@@ -289,8 +298,13 @@ def _worktree(rev: str) -> str:
     folder holding a checkout is taken as it is."""
     if os.path.isdir(os.path.join(rev, "src", "adrswarm")):
         return os.path.join(os.path.abspath(rev), "src")
-    root = subprocess.run(["git", "rev-parse", "--show-toplevel"], capture_output=True, text=True, check=True,
-                          cwd=os.path.dirname(os.path.abspath(__file__))).stdout.strip()
+    root = subprocess.run(
+        ["git", "rev-parse", "--show-toplevel"],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=os.path.dirname(os.path.abspath(__file__)),
+    ).stdout.strip()
     full = subprocess.run(["git", "rev-parse", rev], capture_output=True, text=True, check=True, cwd=root).stdout
     path = os.path.join(tempfile.gettempdir(), f"adrswarm-{full.strip()[:12]}")
     if not os.path.isdir(path):
@@ -298,8 +312,9 @@ def _worktree(rev: str) -> str:
     return os.path.join(path, "src")
 
 
-def time_against(revs: list[str], sizes=(100_000, 1_000_000), thread_counts=(1, 2), rounds: int = 5,
-                 steps: int = 20) -> list[dict]:
+def time_against(
+    revs: list[str], sizes=(100_000, 1_000_000), thread_counts=(1, 2), rounds: int = 5, steps: int = 20
+) -> list[dict]:
     """ns per robot-step of this tree and of each rev, measured side by side (see the docstring)."""
     here = os.path.dirname(os.path.abspath(__file__))
     trees = {"this": os.path.join(os.path.dirname(here), "src")}
@@ -310,8 +325,13 @@ def time_against(revs: list[str], sizes=(100_000, 1_000_000), thread_counts=(1, 
             sides = {}
             for name, src in trees.items():
                 env = dict(os.environ, PYTHONPATH=src, NUMBA_NUM_THREADS=str(max(thread_counts)))
-                sides[name] = subprocess.Popen([sys.executable, "-c", _SIDE.format(here=here, n=n, threads=threads)],
-                                               stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
+                sides[name] = subprocess.Popen(
+                    [sys.executable, "-c", _SIDE.format(here=here, n=n, threads=threads)],
+                    stdin=subprocess.PIPE,
+                    stdout=subprocess.PIPE,
+                    text=True,
+                    env=env,
+                )
             for proc in sides.values():
                 while proc.stdout.readline().strip() != "ready":
                     if proc.poll() is not None:
@@ -345,9 +365,12 @@ def _print_against(rows: list[dict], header: bool = True) -> None:
         print("tree          N  threads  flight wall ns (x this)  row wall  gap wall  flight cpu ns (x this)")
     for r in rows:
         ref = mine[r["n"], r["threads"]]
-        print(f"{r['tree'][:10]:10s} {r['n']:>9,} {r['threads']:>3}  {r['flight']['wall']:8.1f} "
-              f"({r['flight']['wall'] / ref['flight']['wall']:.3f})  {r['row']['wall']:8.1f}  {r['gap']['wall']:8.1f}"
-              f"  {r['flight']['cpu']:8.1f} ({r['flight']['cpu'] / ref['flight']['cpu']:.3f})", flush=True)
+        print(
+            f"{r['tree'][:10]:10s} {r['n']:>9,} {r['threads']:>3}  {r['flight']['wall']:8.1f} "
+            f"({r['flight']['wall'] / ref['flight']['wall']:.3f})  {r['row']['wall']:8.1f}  {r['gap']['wall']:8.1f}"
+            f"  {r['flight']['cpu']:8.1f} ({r['flight']['cpu'] / ref['flight']['cpu']:.3f})",
+            flush=True,
+        )
 
 
 def main(argv=None) -> dict:
@@ -383,15 +406,22 @@ def main(argv=None) -> dict:
     with tempfile.TemporaryDirectory() as cache:
         cold = _child(_WARMUP, {"NUMBA_CACHE_DIR": cache})
         warm = _child(_WARMUP, {"NUMBA_CACHE_DIR": cache})
-    report["jit"] = {"cold_first_run_s": cold["first_run_s"], "cached_first_run_s": warm["first_run_s"],
-                     "compiled_second_run_s": warm["second_run_s"], "cold_field_after_s": cold["field_run_s"],
-                     "cached_field_after_s": warm["field_run_s"]}
+    report["jit"] = {
+        "cold_first_run_s": cold["first_run_s"],
+        "cached_first_run_s": warm["first_run_s"],
+        "compiled_second_run_s": warm["second_run_s"],
+        "cold_field_after_s": cold["field_run_s"],
+        "cached_field_after_s": warm["field_run_s"],
+    }
 
     field_n = 100_000 if args.quick else 1_000_000
     report["fields"] = {"n": field_n, "threads": cores, "timing": time_fields(field_n, cores)}
     for name, f in report["fields"]["timing"].items():
-        print(f"fields N={field_n:,} threads={cores}: {name:9s} {f['cpu_ns']:6.1f} ns cpu ({f['cpu_ratio']:.2f}x), "
-              f"{f['wall_ns']:6.1f} ns wall ({f['wall_ratio']:.2f}x)", flush=True)
+        print(
+            f"fields N={field_n:,} threads={cores}: {name:9s} {f['cpu_ns']:6.1f} ns cpu ({f['cpu_ratio']:.2f}x), "
+            f"{f['wall_ns']:6.1f} ns wall ({f['wall_ratio']:.2f}x)",
+            flush=True,
+        )
 
     for n in sizes:
         for threads in sorted({1, cores}):
@@ -399,9 +429,12 @@ def main(argv=None) -> dict:
             gap = time_run(n, threads, GAP_HIVE)
             flight = {k: (row[k] + 2 * gap[k]) / 3 for k in row}
             report["speed"].append({"n": n, "threads": threads, "row": row, "gap": gap, "flight": flight})
-            print(f"N={n:>9,} threads={threads}: row {row['wall_ns']:7.1f} ns wall ({row['cpu_ns']:6.1f} cpu), "
-                  f"gap {gap['wall_ns']:7.1f} ({gap['cpu_ns']:6.1f}), flight {flight['wall_ns']:7.1f} "
-                  f"({flight['cpu_ns']:6.1f})", flush=True)
+            print(
+                f"N={n:>9,} threads={threads}: row {row['wall_ns']:7.1f} ns wall ({row['cpu_ns']:6.1f} cpu), "
+                f"gap {gap['wall_ns']:7.1f} ({gap['cpu_ns']:6.1f}), flight {flight['wall_ns']:7.1f} "
+                f"({flight['cpu_ns']:6.1f})",
+                flush=True,
+            )
 
     report["tracks"] = time_tracks(100_000 if args.quick else 1_000_000)
     report["sampler_ns"] = sampler_speed()
@@ -409,9 +442,13 @@ def main(argv=None) -> dict:
         small = _child(_MEMORY.format(here=here, n=1_000_000))
         big = _child(_MEMORY.format(here=here, n=10_000_000))
         per_robot = (big["maxrss_kb"] - small["maxrss_kb"]) * 1024 / 9e6
-        report["memory"] = {"maxrss_1e6_kb": small["maxrss_kb"], "maxrss_1e7_kb": big["maxrss_kb"],
-                            "bytes_per_robot": per_robot, "run_1e7_100_steps_s": big["run_100_steps_s"],
-                            "setup_1e7_s": big["setup_s"]}
+        report["memory"] = {
+            "maxrss_1e6_kb": small["maxrss_kb"],
+            "maxrss_1e7_kb": big["maxrss_kb"],
+            "bytes_per_robot": per_robot,
+            "run_1e7_100_steps_s": big["run_100_steps_s"],
+            "setup_1e7_s": big["setup_s"],
+        }
 
     _print_table(report)
     if args.json:
@@ -421,40 +458,54 @@ def main(argv=None) -> dict:
 
 
 def _print_table(r: dict) -> None:
-    print(f"\nmicro model, pollination Par 1, 1e4 flowers/plant, {r['steps']} steps; "
-          f"{r['cores']} cores, load average {r['load_average'][0]:.1f}")
+    print(
+        f"\nmicro model, pollination Par 1, 1e4 flowers/plant, {r['steps']} steps; "
+        f"{r['cores']} cores, load average {r['load_average'][0]:.1f}"
+    )
     print("ns per robot-step (wall / cpu):")
     print(f"{'N':>10} {'threads':>7} {'over a row':>17} {'between rows':>17} {'flight mean':>17}")
     for s in r["speed"]:
         cells = [f"{s[k]['wall_ns']:7.1f} / {s[k]['cpu_ns']:6.1f}" for k in ("row", "gap", "flight")]
         print(f"{s['n']:>10,} {s['threads']:>7} " + " ".join(f"{c:>17}" for c in cells))
     j = r["jit"]
-    print(f"JIT warm-up: first run {j['cold_first_run_s']:.1f} s with an empty cache, "
-          f"{j['cached_first_run_s']:.2f} s in a second process (cache), {j['compiled_second_run_s']:.3f} s after")
-    print(f"  field scenario after a constant one in the same process: {j['cold_field_after_s']:.3f} s "
-          f"(empty cache), {j['cached_field_after_s']:.3f} s (cache)")
+    print(
+        f"JIT warm-up: first run {j['cold_first_run_s']:.1f} s with an empty cache, "
+        f"{j['cached_first_run_s']:.2f} s in a second process (cache), {j['compiled_second_run_s']:.3f} s after"
+    )
+    print(
+        f"  field scenario after a constant one in the same process: {j['cold_field_after_s']:.3f} s "
+        f"(empty cache), {j['cached_field_after_s']:.3f} s (cache)"
+    )
     f = r["fields"]
-    print(f"velocity fields, swarm between rows, N={f['n']:,}, {f['threads']} threads (fastest of 5 interleaved "
-          f"rounds), ns per robot-step cpu / wall and ratio to the constant velocity:")
+    print(
+        f"velocity fields, swarm between rows, N={f['n']:,}, {f['threads']} threads (fastest of 5 interleaved "
+        f"rounds), ns per robot-step cpu / wall and ratio to the constant velocity:"
+    )
     for name, v in f["timing"].items():
-        print(f"  {name:9s} {' '.join(FIELDS[name]):32s} {v['cpu_ns']:6.1f} / {v['wall_ns']:6.1f}  "
-              f"{v['cpu_ratio']:.2f}x / {v['wall_ratio']:.2f}x")
+        print(
+            f"  {name:9s} {' '.join(FIELDS[name]):32s} {v['cpu_ns']:6.1f} / {v['wall_ns']:6.1f}  "
+            f"{v['cpu_ratio']:.2f}x / {v['wall_ratio']:.2f}x"
+        )
     _print_tracks(r["tracks"])
     z = r["sampler_ns"]
     print(f"normal sampler: ziggurat {z['ziggurat']:.2f} ns, Box-Muller {z['box_muller']:.2f} ns per draw (1 thread)")
     if "memory" in r:
         m = r["memory"]
-        print(f"peak memory: {m['bytes_per_robot']:.1f} bytes per robot (RSS 1e6: {m['maxrss_1e6_kb'] / 1024:.0f} MB, "
-              f"1e7: {m['maxrss_1e7_kb'] / 1024:.0f} MB); 1e7 robots x 100 steps: {m['run_1e7_100_steps_s']:.1f} s "
-              f"(setup {m['setup_1e7_s']:.1f} s)")
+        print(
+            f"peak memory: {m['bytes_per_robot']:.1f} bytes per robot (RSS 1e6: {m['maxrss_1e6_kb'] / 1024:.0f} MB, "
+            f"1e7: {m['maxrss_1e7_kb'] / 1024:.0f} MB); 1e7 robots x 100 steps: {m['run_1e7_100_steps_s']:.1f} s "
+            f"(setup {m['setup_1e7_s']:.1f} s)"
+        )
 
 
 def _print_tracks(t: dict) -> None:
-    print(f"robot tracks: N={t['n']:,}, {t['steps']} steps, {t['outputs']} outputs: untracked "
-          f"{t['untracked']['wall_s']:.3f} s wall / {t['untracked']['cpu_s']:.3f} s cpu, track={t['track']:,} "
-          f"{t['tracked']['wall_s']:.3f} / {t['tracked']['cpu_s']:.3f} s: {t['wall_ratio']:.3f}x wall, "
-          f"{t['cpu_ratio']:.3f}x cpu; one gather of the tracks {t['gather_ms']:.2f} ms = "
-          f"{t['gather_per_step']:.4f} of one step ({t['step_ms']:.1f} ms)")
+    print(
+        f"robot tracks: N={t['n']:,}, {t['steps']} steps, {t['outputs']} outputs: untracked "
+        f"{t['untracked']['wall_s']:.3f} s wall / {t['untracked']['cpu_s']:.3f} s cpu, track={t['track']:,} "
+        f"{t['tracked']['wall_s']:.3f} / {t['tracked']['cpu_s']:.3f} s: {t['wall_ratio']:.3f}x wall, "
+        f"{t['cpu_ratio']:.3f}x cpu; one gather of the tracks {t['gather_ms']:.2f} ms = "
+        f"{t['gather_per_step']:.4f} of one step ({t['step_ms']:.1f} ms)"
+    )
 
 
 if __name__ == "__main__":

@@ -35,17 +35,21 @@ def scenario(n_robots: int, recruit: bool):
     mass = 1.0 / n_robots
     sigma2 = 2 * 0.01 * 0.01
     k = PAIR_PROBABILITY * math.pi * sigma2 / (mass * 0.01)  # c_d dt = k m dt / V_e
-    return Scenario.from_dict({
-        "domain": {"lower": [0.0, 0.0], "upper": [side, side], "boundary": "periodic"},
-        "motions": {"m": {"velocity": [0.0, 0.0], "D_act": 0.01}},
-        "species": [{"name": "S", "motion": "m"}, {"name": "C", "motion": "m"}],
-        "reactions": [{"equation": "S + C -> C + C", "k": k}] if recruit else [],
-        "initial": [{"species": "S", "region": box, "count": n_robots // 2},
-                    {"species": "C", "region": box, "count": n_robots - n_robots // 2}],
-        "population": {"mass": mass},
-        "time": {"dt": 0.01, "t_end": 1000.0},
-        "output": {"cells": [8, 8]},
-    })
+    return Scenario.from_dict(
+        {
+            "domain": {"lower": [0.0, 0.0], "upper": [side, side], "boundary": "periodic"},
+            "motions": {"m": {"velocity": [0.0, 0.0], "D_act": 0.01}},
+            "species": [{"name": "S", "motion": "m"}, {"name": "C", "motion": "m"}],
+            "reactions": [{"equation": "S + C -> C + C", "k": k}] if recruit else [],
+            "initial": [
+                {"species": "S", "region": box, "count": n_robots // 2},
+                {"species": "C", "region": box, "count": n_robots - n_robots // 2},
+            ],
+            "population": {"mass": mass},
+            "time": {"dt": 0.01, "t_end": 1000.0},
+            "output": {"cells": [8, 8]},
+        }
+    )
 
 
 def measure(n_robots: int, encounter: str, threads: int, rounds: int, steps: int) -> dict:
@@ -68,9 +72,18 @@ def measure(n_robots: int, encounter: str, threads: int, rounds: int, steps: int
         for _ in range(steps):
             compiled.build_robot_cells(st.pos, st.spc, st.status, cells)
         cell_ns = min(cell_ns, (time.perf_counter() - wall0) / (n_robots * steps) * 1e9)
-    out = {"n_robots": n_robots, "encounter": encounter, "threads": threads, "steps": steps, "rounds": rounds,
-           "with": best["with"], "without": best["without"], "cells_wall_ns": cell_ns,
-           "conflicts": int(st.conflicts), "carriers": int((st.spc == 1).sum())}
+    out = {
+        "n_robots": n_robots,
+        "encounter": encounter,
+        "threads": threads,
+        "steps": steps,
+        "rounds": rounds,
+        "with": best["with"],
+        "without": best["without"],
+        "cells_wall_ns": cell_ns,
+        "conflicts": int(st.conflicts),
+        "carriers": int((st.spc == 1).sum()),
+    }
     for k in ("wall", "cpu"):
         out[f"{k}_ratio"] = best["with"][f"{k}_ns"] / best["without"][f"{k}_ns"]
     out["cells_share"] = cell_ns / best["with"]["wall_ns"]
@@ -87,14 +100,19 @@ def main(argv=None) -> list[dict]:
     args = parser.parse_args(argv)
     sizes = [100_000] if args.quick else [100_000, 1_000_000]
     rows = []
-    print(f"{'N':>9} {'encounter':>9} {'with ns':>8} {'without ns':>10} {'ratio':>6} {'cpu ratio':>9} "
-          f"{'cells':>6}  (ns per robot-step, wall; {args.threads} threads)")
+    print(
+        f"{'N':>9} {'encounter':>9} {'with ns':>8} {'without ns':>10} {'ratio':>6} {'cpu ratio':>9} "
+        f"{'cells':>6}  (ns per robot-step, wall; {args.threads} threads)"
+    )
     for n in sizes:
         for encounter in ("policy", "shortcut"):
             r = measure(n, encounter, args.threads, rounds=3, steps=max(5, 2_000_000 // n))
             rows.append(r)
-            print(f"{n:>9} {encounter:>9} {r['with']['wall_ns']:>8.1f} {r['without']['wall_ns']:>10.1f} "
-                  f"{r['wall_ratio']:>6.2f} {r['cpu_ratio']:>9.2f} {r['cells_share']:>6.1%}", flush=True)
+            print(
+                f"{n:>9} {encounter:>9} {r['with']['wall_ns']:>8.1f} {r['without']['wall_ns']:>10.1f} "
+                f"{r['wall_ratio']:>6.2f} {r['cpu_ratio']:>9.2f} {r['cells_share']:>6.1%}",
+                flush=True,
+            )
     if args.json:
         write_text(args.json, json.dumps(rows, indent=1))
     return rows

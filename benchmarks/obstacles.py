@@ -34,8 +34,18 @@ sys.path.insert(0, str(HERE))
 #: of its width meets one and is held against it by the drift); "wall": a column of them right
 #: across its path (the worst case: four fifths of the swarm pressed against walls every step).
 LAYOUTS = {
-    "orchard": [(13.0, 8.5), (15.0, 3.0), (13.0, 15.0), (25.0, 3.0), (25.0, 9.0), (25.0, 15.0), (37.0, 3.0),
-                (37.0, 9.0), (37.0, 15.0), (48.0, 9.0)],
+    "orchard": [
+        (13.0, 8.5),
+        (15.0, 3.0),
+        (13.0, 15.0),
+        (25.0, 3.0),
+        (25.0, 9.0),
+        (25.0, 15.0),
+        (37.0, 3.0),
+        (37.0, 9.0),
+        (37.0, 15.0),
+        (48.0, 9.0),
+    ],
     "wall": [(x, y) for x in (13.0, 15.0) for y in (6.5, 7.75, 9.0, 10.25, 11.5)],
 }
 
@@ -81,8 +91,14 @@ def _quarters(r, mobile):
     names = list(r["species"].values.astype(str))
     field = r["concentration"].values[-1][[names.index(n) for n in mobile]].sum(axis=0)
     ny, nx = field.shape
-    return np.array([field[: ny // 2, : nx // 2].sum(), field[: ny // 2, nx // 2 :].sum(),
-                     field[ny // 2 :, : nx // 2].sum(), field[ny // 2 :, nx // 2 :].sum()])
+    return np.array(
+        [
+            field[: ny // 2, : nx // 2].sum(),
+            field[: ny // 2, nx // 2 :].sum(),
+            field[ny // 2 :, : nx // 2].sum(),
+            field[ny // 2 :, nx // 2 :].sum(),
+        ]
+    )
 
 
 def accuracy_table(name: str, names, refine_ref: int, seeds: int, robots: int) -> dict:
@@ -113,26 +129,38 @@ def accuracy_table(name: str, names, refine_ref: int, seeds: int, robots: int) -
     mean, se = m_micro.mean(axis=0), m_micro.std(axis=0, ddof=1) / np.sqrt(seeds) if seeds > 1 else 0 * m_fv
     q_fv, q_ref = _quarters(fv, s.mobile_species), _quarters(ref, s.mobile_species)
     return {
-        "example": name, "species": list(names),
+        "example": name,
+        "species": list(names),
         "fv_vs_converged": list(np.abs(m_fv - m_ref) / np.maximum(np.abs(m_ref), 1e-300)),
         "regions_fv_vs_converged": list(np.abs(q_fv - q_ref) / max(q_ref.sum(), 1e-300)),
-        "micro_mean": list(mean), "micro_se": list(se), "fv": list(m_fv),
+        "micro_mean": list(mean),
+        "micro_se": list(se),
+        "fv": list(m_fv),
         "micro_vs_fv": list(np.abs(mean - m_fv) / np.maximum(np.abs(m_fv), 1e-300)),
         "micro_vs_fv_allowed": list(0.01 + 3 * np.asarray(se) / np.maximum(np.abs(m_fv), 1e-300)),
-        "fv_seconds": t_fv, "fv_free_seconds": t_fv_free, "fv_cost_ratio": t_fv / t_fv_free,
-        "micro_seconds": t_micro / seeds, "micro_cost_ratio": t_micro / t_micro_free,
+        "fv_seconds": t_fv,
+        "fv_free_seconds": t_fv_free,
+        "fv_cost_ratio": t_fv / t_fv_free,
+        "micro_seconds": t_micro / seeds,
+        "micro_cost_ratio": t_micro / t_micro_free,
     }
 
 
 def _print_accuracy(row: dict) -> None:
-    print(f"{row['example']}: FV cost {row['fv_seconds']:.1f} s ({row['fv_cost_ratio']:.2f}x without obstacles), "
-          f"micro {row['micro_seconds']:.1f} s per run ({row['micro_cost_ratio']:.2f}x)")
+    print(
+        f"{row['example']}: FV cost {row['fv_seconds']:.1f} s ({row['fv_cost_ratio']:.2f}x without obstacles), "
+        f"micro {row['micro_seconds']:.1f} s per run ({row['micro_cost_ratio']:.2f}x)"
+    )
     print(f"  {'species':8s} {'FV':>10s} {'FV-conv':>8s} {'micro':>10s} {'+-SE':>8s} {'mic-FV':>8s} {'allowed':>8s}")
     for i, n in enumerate(row["species"]):
-        print(f"  {n:8s} {row['fv'][i]:10.4g} {row['fv_vs_converged'][i]:8.2%} {row['micro_mean'][i]:10.4g} "
-              f"{row['micro_se'][i]:8.2g} {row['micro_vs_fv'][i]:8.2%} {row['micro_vs_fv_allowed'][i]:8.2%}")
-    print("  robots per quarter of the field, FV against converged: "
-          + ", ".join(f"{e:.2%}" for e in row["regions_fv_vs_converged"]))
+        print(
+            f"  {n:8s} {row['fv'][i]:10.4g} {row['fv_vs_converged'][i]:8.2%} {row['micro_mean'][i]:10.4g} "
+            f"{row['micro_se'][i]:8.2g} {row['micro_vs_fv'][i]:8.2%} {row['micro_vs_fv_allowed'][i]:8.2%}"
+        )
+    print(
+        "  robots per quarter of the field, FV against converged: "
+        + ", ".join(f"{e:.2%}" for e in row["regions_fv_vs_converged"])
+    )
 
 
 def main(argv=None) -> dict:
@@ -153,8 +181,9 @@ def main(argv=None) -> dict:
     print(f"  without obstacles {cost['free']['cpu_ns']:6.1f} ns per robot-step (cpu)")
     for name in LAYOUTS:
         c = cost[name]
-        print(f"  10 octagons, {name:8s} {c['cpu_ns']:6.1f} ns   ratio {c['cpu_ratio']:.2f} "
-              f"(wall {c['wall_ratio']:.2f})")
+        print(
+            f"  10 octagons, {name:8s} {c['cpu_ns']:6.1f} ns   ratio {c['cpu_ratio']:.2f} (wall {c['wall_ratio']:.2f})"
+        )
     print("  (the issue asks <= 1.5 with 10 polygons of 8 edges)")
     if args.accuracy:
         report["accuracy"] = []

@@ -48,11 +48,18 @@ ROW_EDGES = np.array([0.0, 13.0, 25.0, 37.0, 50.0])  # one k per row (rows at x 
 def field_controls(scenario, v0, k0):
     t_end = scenario.time.t_end
     vmax = flight_speed_limit(scenario, "flight")
-    vx = ControlField(("velocity", "flight", 0), ("x", "y", "t"),
-                      (np.linspace(0, 50, 9), np.linspace(0, 18, 4), np.linspace(0, t_end, 5)),
-                      np.full((8, 3, 4), min(v0, vmax)), lower=V_MIN, upper=vmax, name="vx")
-    k = ControlField(("rate", tuple(range(16))), ("x",), (ROW_EDGES,), np.full(4, k0), lower=K_MIN, upper=K_MAX,
-                     name="k")
+    vx = ControlField(
+        ("velocity", "flight", 0),
+        ("x", "y", "t"),
+        (np.linspace(0, 50, 9), np.linspace(0, 18, 4), np.linspace(0, t_end, 5)),
+        np.full((8, 3, 4), min(v0, vmax)),
+        lower=V_MIN,
+        upper=vmax,
+        name="vx",
+    )
+    k = ControlField(
+        ("rate", tuple(range(16))), ("x",), (ROW_EDGES,), np.full(4, k0), lower=K_MIN, upper=K_MAX, name="k"
+    )
     return Controls((vx, k))
 
 
@@ -78,8 +85,11 @@ def cma_search(model, to_vector, x0, lo, hi, budget, seed, target=None):
 
     species = list(model.species)
     lo, hi = np.asarray(lo), np.asarray(hi)
-    es = cma.CMAEvolutionStrategy(list((np.asarray(x0) - lo) / (hi - lo)), 0.3,
-                                  {"bounds": [0, 1], "maxfevals": budget, "seed": seed + 1, "verbose": -9})
+    es = cma.CMAEvolutionStrategy(
+        list((np.asarray(x0) - lo) / (hi - lo)),
+        0.3,
+        {"bounds": [0, 1], "maxfevals": budget, "seed": seed + 1, "verbose": -9},
+    )
     best, best_x, n, reached = -math.inf, None, 0, None
     while not es.stop() and n < budget:
         X = es.ask()
@@ -101,8 +111,13 @@ def cma_search(model, to_vector, x0, lo, hi, budget, seed, target=None):
 def verify(scenario, members, seed):
     """Default macro model and a micro ensemble: (ratio, eta_poll, eta_waste) and the intervals."""
     macro = simulate(scenario, "macro")
-    out = {"macro": (float(eta_poll(macro, 6.2) / eta_waste(macro, 6.2)), float(eta_poll(macro, 6.2)),
-                     float(eta_waste(macro, 6.2)))}
+    out = {
+        "macro": (
+            float(eta_poll(macro, 6.2) / eta_waste(macro, 6.2)),
+            float(eta_poll(macro, 6.2)),
+            float(eta_waste(macro, 6.2)),
+        )
+    }
     objs = [O.ratio(6.2), O.eta_poll(6.2), O.eta_waste(6.2)]
     ens = ensemble(scenario, objs, n=members, seed=seed, workers=1)
     keys = [var_name(o.name) for o in objs]
@@ -121,8 +136,9 @@ def figure(ds, path):
     fig, axes = plt.subplots(1, 5, figsize=(15, 2.8), gridspec_kw={"width_ratios": [1, 1, 1, 1, 0.9]})
     for j in range(4):
         ax = axes[j]
-        im = ax.imshow(v[:, :, j].T, origin="lower", extent=(0, 50, 0, 18), vmin=V_MIN, vmax=v.max(),
-                       cmap="viridis", aspect="auto")
+        im = ax.imshow(
+            v[:, :, j].T, origin="lower", extent=(0, 50, 0, 18), vmin=V_MIN, vmax=v.max(), cmap="viridis", aspect="auto"
+        )
         for x in (7, 19, 31, 43):
             for y in (3, 9, 15):
                 ax.add_patch(plt.Rectangle((x - 2, y - 2), 4, 4, fill=False, ec="w", lw=0.6))
@@ -163,14 +179,17 @@ def main(argv=None):
     g.value(p), g.value_and_grad(p)  # compile
     t_fwd = best_of(lambda: g.value(p))
     t_vg = best_of(lambda: g.value_and_grad(p))
-    t_numba = best_of(lambda: simulate(s, "macro", fv={**fv, "advection": "flux", "diffusion": "coupled",
-                                                           "dt": g.model.dt_max}), 2)
+    t_numba = best_of(
+        lambda: simulate(s, "macro", fv={**fv, "advection": "flux", "diffusion": "coupled", "dt": g.model.dt_max}), 2
+    )
     t_default = best_of(lambda: simulate(s, "macro"), 2)
     ratio_vg = t_vg / t_fwd
-    print(f"cost: forward (JAX flux, refine {a.refine}, {g.model.n_steps} steps) {t_fwd:.3f} s, value+gradient "
-          f"({controls.size} controls) {t_vg:.3f} s: ratio {ratio_vg:.2f}; numba flux forward {t_numba:.3f} s "
-          f"(ratio {t_vg / t_numba:.2f}); default macro run {t_default:.3f} s (ratio {t_vg / t_default:.2f}); "
-          f"memory estimate {g.model.memory_bytes() / 2**20:.0f} MiB (checkpoint {g.model.checkpoint})")
+    print(
+        f"cost: forward (JAX flux, refine {a.refine}, {g.model.n_steps} steps) {t_fwd:.3f} s, value+gradient "
+        f"({controls.size} controls) {t_vg:.3f} s: ratio {ratio_vg:.2f}; numba flux forward {t_numba:.3f} s "
+        f"(ratio {t_vg / t_numba:.2f}); default macro run {t_default:.3f} s (ratio {t_vg / t_default:.2f}); "
+        f"memory estimate {g.model.memory_bytes() / 2**20:.0f} MiB (checkpoint {g.model.checkpoint})"
+    )
 
     base_poll, base_waste = metrics_of(g.model.masses(p), species)
     rows = {}
@@ -179,13 +198,27 @@ def main(argv=None):
     cost_A = a.budget * ratio_vg
     rows["gradient: ratio (100 controls)"] = (A, cost_A, time.perf_counter() - t0)
     t0 = time.perf_counter()
-    B = optimize_controls(s, controls, "eta_poll@6.2", limits=[Limit("eta_waste@6.2", upper=float(base_waste))],
-                          solver="SLSQP", budget=a.budget, smoothness=(1e-3, 1e-3), fv=fv)
-    rows[f"gradient: eta_poll, eta_waste <= {base_waste:.4f}"] = (B, a.budget * ratio_vg * 1.5,
-                                                                    time.perf_counter() - t0)
+    B = optimize_controls(
+        s,
+        controls,
+        "eta_poll@6.2",
+        limits=[Limit("eta_waste@6.2", upper=float(base_waste))],
+        solver="SLSQP",
+        budget=a.budget,
+        smoothness=(1e-3, 1e-3),
+        fv=fv,
+    )
+    rows[f"gradient: eta_poll, eta_waste <= {base_waste:.4f}"] = (
+        B,
+        a.budget * ratio_vg * 1.5,
+        time.perf_counter() - t0,
+    )
     best_A = json.loads(A.attrs["best"])["ratio@6.2"]
-    print(f"gradient ratio design: {A.attrs['best']} ({A.attrs['message']}); Par 1 on this model: "
-          f"ratio {base_poll / base_waste:.4g}, eta_poll {base_poll:.4g}, eta_waste {base_waste:.4g}", flush=True)
+    print(
+        f"gradient ratio design: {A.attrs['best']} ({A.attrs['message']}); Par 1 on this model: "
+        f"ratio {base_poll / base_waste:.4g}, eta_poll {base_poll:.4g}, eta_waste {base_waste:.4g}",
+        flush=True,
+    )
     if a.figure:
         figure(A, a.figure)
     budget_fwd = int(round(cost_A))
@@ -193,18 +226,34 @@ def main(argv=None):
     # CMA-ES over the paper's constants: v and k, D tied to the top speed (Table I's rule)
     dt = s.time.dt
     v_hi = 14.0
-    paper = Controls((
-        ControlField(("velocity", "flight", 0), ("t",), (np.array([0.0, 6.2]),), np.array([8.2]), lower=V_MIN,
-                     upper=v_hi, name="v"),
-        Constant(("k", tuple(range(16))), 10.0, K_MIN, K_MAX, name="k"),
-        Constant(("D_act", "flight"), constrained_D(8.2, dt), 0.0, constrained_D(V_MIN, dt), name="D"),
-    ))
+    paper = Controls(
+        (
+            ControlField(
+                ("velocity", "flight", 0),
+                ("t",),
+                (np.array([0.0, 6.2]),),
+                np.array([8.2]),
+                lower=V_MIN,
+                upper=v_hi,
+                name="v",
+            ),
+            Constant(("k", tuple(range(16))), 10.0, K_MIN, K_MAX, name="k"),
+            Constant(("D_act", "flight"), constrained_D(8.2, dt), 0.0, constrained_D(V_MIN, dt), name="D"),
+        )
+    )
     from adrswarm.adjoint.flux import FluxModel
 
     pm = FluxModel(s, paper, fv=fv)
     t0 = time.perf_counter()
-    x, best_paper, _, n_paper = cma_search(pm, lambda x: np.array([x[0], x[1], constrained_D(x[0], dt)]),
-                                           [8.2, 10.0], [V_MIN, K_MIN], [v_hi, K_MAX], budget_fwd, a.seed)
+    x, best_paper, _, n_paper = cma_search(
+        pm,
+        lambda x: np.array([x[0], x[1], constrained_D(x[0], dt)]),
+        [8.2, 10.0],
+        [V_MIN, K_MIN],
+        [v_hi, K_MAX],
+        budget_fwd,
+        a.seed,
+    )
     C = paper.with_vector([x[0], x[1], constrained_D(x[0], dt)])
     rows["CMA-ES: paper's (k, v, D)"] = (C, n_paper, time.perf_counter() - t0)
     # CMA-ES over the same 100 controls
@@ -214,9 +263,11 @@ def main(argv=None):
     x, best_full, reached, n_full = cma_search(fm, lambda x: x, p, lo, hi, budget_fwd, a.seed, target=best_A)
     rows["CMA-ES: same 100 controls"] = (controls.with_vector(x), n_full, time.perf_counter() - t0)
 
-    print(f"\nbudget: {a.budget} gradient evaluations = {cost_A:.0f} forward-run equivalents; CMA-ES over the 100 "
-          f"controls reached the gradient design's ratio {best_A:.4g}: "
-          f"{'after ' + str(reached) + ' forward runs' if reached else 'no, not within ' + str(n_full)}")
+    print(
+        f"\nbudget: {a.budget} gradient evaluations = {cost_A:.0f} forward-run equivalents; CMA-ES over the 100 "
+        f"controls reached the gradient design's ratio {best_A:.4g}: "
+        f"{'after ' + str(reached) + ' forward runs' if reached else 'no, not within ' + str(n_full)}"
+    )
     table = []
     base = s
     designs = [("Par 1 (k = 10, v = 8.2)", base, None, 0)]
@@ -232,8 +283,10 @@ def main(argv=None):
         res = verify(designed, a.members, a.seed)
         table.append((name, cost, res))
         print(f"verified {name}: {res}", flush=True)
-    print("\n| design | cost [forward runs] | macro ratio | macro eta_poll | macro eta_waste | micro ratio (95 %) "
-          "| micro eta_poll (95 %) | micro eta_waste (95 %) |")
+    print(
+        "\n| design | cost [forward runs] | macro ratio | macro eta_poll | macro eta_waste | micro ratio (95 %) "
+        "| micro eta_poll (95 %) | micro eta_waste (95 %) |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for name, cost, res in table:
         mr, mp, mw = res["macro"]
@@ -241,11 +294,22 @@ def main(argv=None):
         print(f"| {name} | {cost:.0f} | {mr:.4g} | {mp:.4g} | {mw:.4g} | {micro} |")
     if a.json:
         with open(a.json, "w") as f:
-            json.dump({"cost": {"forward": t_fwd, "value_and_grad": t_vg, "numba_flux": t_numba,
-                                "default_macro": t_default},
-                       "table": [(n, c, r) for n, c, r in table],
-                       "design_vx": A["design_vx"].values.tolist(), "design_k": A["design_k"].values.tolist(),
-                       "base": [base_poll, base_waste]}, f, indent=1)
+            json.dump(
+                {
+                    "cost": {
+                        "forward": t_fwd,
+                        "value_and_grad": t_vg,
+                        "numba_flux": t_numba,
+                        "default_macro": t_default,
+                    },
+                    "table": [(n, c, r) for n, c, r in table],
+                    "design_vx": A["design_vx"].values.tolist(),
+                    "design_k": A["design_k"].values.tolist(),
+                    "base": [base_poll, base_waste],
+                },
+                f,
+                indent=1,
+            )
 
 
 if __name__ == "__main__":

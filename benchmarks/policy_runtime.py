@@ -98,14 +98,30 @@ def code_size(directory: Path, opt: str) -> int:
 def decision_ns(directory: Path, scenario: Scenario, n: int, rounds: int) -> tuple[float, float]:
     lo, hi = scenario.domain.lower, scenario.domain.upper
     source = BENCH_C
-    for name, value in (("LO0", lo[0]), ("LO1", lo[1] if len(lo) > 1 else 0.0),
-                        ("HI0", hi[0]), ("HI1", hi[1] if len(hi) > 1 else 0.0)):
+    for name, value in (
+        ("LO0", lo[0]),
+        ("LO1", lo[1] if len(lo) > 1 else 0.0),
+        ("HI0", hi[0]),
+        ("HI1", hi[1] if len(hi) > 1 else 0.0),
+    ):
         source = re.sub(rf"\b{name}\b", repr(float(value)), source)
     (directory / "bench.c").write_text(source)
     exe = directory / "bench"
     flags = [f for f in CFLAGS if f not in ("-pedantic", "-fPIC")]
-    subprocess.run([compiler(), *flags, "-I", str(directory), "-o", str(exe), str(directory / "bench.c"),
-                    str(directory / SOURCE), "-lm"], check=True)
+    subprocess.run(
+        [
+            compiler(),
+            *flags,
+            "-I",
+            str(directory),
+            "-o",
+            str(exe),
+            str(directory / "bench.c"),
+            str(directory / SOURCE),
+            "-lm",
+        ],
+        check=True,
+    )
     out = subprocess.run([str(exe), str(n), str(rounds)], capture_output=True, text=True, check=True).stdout.split()
     return float(out[0]), float(out[1])
 
@@ -128,8 +144,11 @@ def main() -> None:
     parser.add_argument("--decisions", type=int, default=2_000_000)
     parser.add_argument("--rounds", type=int, default=5)
     args = parser.parse_args()
-    print(f"{'policy':18s} {'-O2 bytes':>9s} {'-Os bytes':>9s} {'decision ns':>11s} {'draws ns':>8s} "
-          f"{'micro step ns':>13s} {'decision/micro':>14s}", flush=True)
+    print(
+        f"{'policy':18s} {'-O2 bytes':>9s} {'-Os bytes':>9s} {'decision ns':>11s} {'draws ns':>8s} "
+        f"{'micro step ns':>13s} {'decision/micro':>14s}",
+        flush=True,
+    )
     for name, path in POLICIES.items():
         scenario = load_scenario(path)
         policy = from_scenario(scenario)

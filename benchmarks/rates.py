@@ -60,8 +60,10 @@ def report(what: str, micro_ns: dict, macro_s: dict, baseline: str = "constant")
     """The table of times and their ratios to ``baseline``."""
     print(f"{what:>10} {'micro ns/robot-step':>20} {'x ' + baseline:>10} {'macro CPU s':>12} {'x ' + baseline:>10}")
     for name in micro_ns:
-        print(f"{name:>10} {micro_ns[name]:20.1f} {micro_ns[name] / micro_ns[baseline]:10.2f} "
-              f"{macro_s[name]:12.2f} {macro_s[name] / macro_s[baseline]:10.2f}")
+        print(
+            f"{name:>10} {micro_ns[name]:20.1f} {micro_ns[name] / micro_ns[baseline]:10.2f} "
+            f"{macro_s[name]:12.2f} {macro_s[name] / macro_s[baseline]:10.2f}"
+        )
 
 
 def main() -> None:

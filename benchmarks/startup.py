@@ -142,8 +142,10 @@ def main() -> None:
         r[0].pop("per_kernel", None), r[1].pop("per_kernel", None)
     cold = {k: min(r[0][k] for r in rounds) for k in rounds[0][0]}
     warm = {k: min(r[1][k] for r in rounds) for k in rounds[0][1]}
-    print(f"adrswarm run pollination {' '.join(COMMANDS[args.model])}: cold (new NUMBA_CACHE_DIR) and warm start, "
-          f"min of {args.repeat} round(s), src {args.src or 'installed'}")
+    print(
+        f"adrswarm run pollination {' '.join(COMMANDS[args.model])}: cold (new NUMBA_CACHE_DIR) and warm start, "
+        f"min of {args.repeat} round(s), src {args.src or 'installed'}"
+    )
     print(f"{'':22}{'cold':>10}{'warm':>10}{'cold/warm':>11}")
     rows = [
         ("total wall [s]", "total_wall"),

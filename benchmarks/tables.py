@@ -39,12 +39,23 @@ T_NODES = np.linspace(0.0, 6.2, 5)
 
 def _grid_table(value: float) -> dict:
     values = np.full((len(X_NODES), len(Y_NODES), len(T_NODES)), value)
-    return {"axes": ["x", "y", "t"], "x": X_NODES.tolist(), "y": Y_NODES.tolist(), "t": T_NODES.tolist(),
-            "values": values.tolist(), "units": "ft/s"}
+    return {
+        "axes": ["x", "y", "t"],
+        "x": X_NODES.tolist(),
+        "y": Y_NODES.tolist(),
+        "t": T_NODES.tolist(),
+        "values": values.tolist(),
+        "units": "ft/s",
+    }
 
 
-KROW = {"axes": ["y"], "y": [0.0, 6.0, 12.0, 18.0], "values": [10.0] * 4, "interpolation": "constant",
-        "units": "ft^2 s-1"}  # a bimolecular rate in 2-D: length^2/(mass time), mass in the scenario's own unit
+KROW = {
+    "axes": ["y"],
+    "y": [0.0, 6.0, 12.0, 18.0],
+    "values": [10.0] * 4,
+    "interpolation": "constant",
+    "units": "ft^2 s-1",
+}  # a bimolecular rate in 2-D: length^2/(mass time), mass in the scenario's own unit
 VARIANTS = {
     "constant": ({}, 10.0, [8.2, 0.0]),
     "k table": ({"krow": KROW}, "krow", [8.2, 0.0]),
@@ -76,8 +87,10 @@ def main() -> None:
     print(f"micro: {a.robots} robots, {a.steps} steps over the first row; macro: FV to t = {a.t_end} s")
     report("field", micro_ns, macro_s)
     for table, formula in (("k table", "k formula"), ("v table", "v formula")):
-        print(f"{table} / {formula}: micro {micro_ns[table] / micro_ns[formula]:.2f}, "
-              f"macro {macro_s[table] / macro_s[formula]:.2f}")
+        print(
+            f"{table} / {formula}: micro {micro_ns[table] / micro_ns[formula]:.2f}, "
+            f"macro {macro_s[table] / macro_s[formula]:.2f}"
+        )
 
 
 if __name__ == "__main__":

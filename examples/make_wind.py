@@ -47,12 +47,20 @@ def main() -> None:
     a = parser.parse_args()
     eastward, northward = wind()
     grid = ("x", "y", "t"), (X, Y, T)
-    tables = {"eastward_wind": Table(*grid, eastward, units="m s-1"),
-              "northward_wind": Table(*grid, northward, units="m s-1")}
-    ds = to_dataset(tables, {"x": "m", "y": "m", "t": "seconds since 2026-05-01 09:00:00"},
-                    standard_names={name: name for name in tables},
-                    attrs={"title": "Wind over the blueberry orchard (synthetic, for adrswarm's example)",
-                           "source": "examples/make_wind.py", "history": "written by examples/make_wind.py"})
+    tables = {
+        "eastward_wind": Table(*grid, eastward, units="m s-1"),
+        "northward_wind": Table(*grid, northward, units="m s-1"),
+    }
+    ds = to_dataset(
+        tables,
+        {"x": "m", "y": "m", "t": "seconds since 2026-05-01 09:00:00"},
+        standard_names={name: name for name in tables},
+        attrs={
+            "title": "Wind over the blueberry orchard (synthetic, for adrswarm's example)",
+            "source": "examples/make_wind.py",
+            "history": "written by examples/make_wind.py",
+        },
+    )
     ds = ds.transpose("t", "y", "x")
     ds["t"].attrs["long_name"] = "time since the swarm's launch"
     with atomic_path(a.out) as tmp:  # a crash leaves no half file

@@ -24,8 +24,9 @@ from box_scenarios import box_scenario
 @pytest.fixture(scope="module")
 def flight():
     """A tracked micro flight over a row of flowers and the same fields halved (a known A - B)."""
-    sc = pollination("par1", n_robots=300, flowers_per_plant=200, t_end=0.5, output_every=0.1,
-                     hive=((4.0, 7.0), (6.0, 10.0)))
+    sc = pollination(
+        "par1", n_robots=300, flowers_per_plant=200, t_end=0.5, output_every=0.1, hive=((4.0, 7.0), (6.0, 10.0))
+    )
     a = simulate(sc, model="micro", seed=2, track=30)
     b = make_result(sc, "half", a["time"].values, 0.5 * a["concentration"].values, 0.5 * a["mass"].values)
     return a, b
@@ -63,7 +64,7 @@ def test_each_frame_shows_that_output_with_one_scale_for_the_flight(flight):
         anim._func(t)
         for row, s in enumerate(["B0", "B1"]):
             field = conc.sel(species=s).values
-            a_im, b_im, d_im = ims[3 * row: 3 * row + 3]
+            a_im, b_im, d_im = ims[3 * row : 3 * row + 3]
             np.testing.assert_array_equal(a_im.get_array(), field[t])
             np.testing.assert_array_equal(d_im.get_array(), field[t] - 0.5 * field[t])
             assert a_im.get_clim() == b_im.get_clim() == (0.0, pytest.approx(float(field.max())))
@@ -85,8 +86,7 @@ def test_one_d_and_three_d_results_animate(tmp_path):
         path = animate(r, tmp_path / f"d{dim}.gif", dpi=30)
         assert len(frames_of(path)) == r.sizes["time"] == 3
     anim = animate(r, z=0.9)  # the 3-D Result: the top cell is drawn
-    np.testing.assert_array_equal(anim._fig.axes[0].get_images()[0].get_array(),
-                                  r["concentration"].values[0, 0, -1])
+    np.testing.assert_array_equal(anim._fig.axes[0].get_images()[0].get_array(), r["concentration"].values[0, 0, -1])
     # shown as a notebook shows it (matplotlib warns when an animation is deleted undrawn)
     assert anim.to_jshtml().count("data:image/png;base64") == r.sizes["time"]
 
@@ -116,8 +116,9 @@ def test_animate_command(flight, tmp_path):
     a, b = flight
     pa, pb = save_result(a, tmp_path / "a.nc"), save_result(b, tmp_path / "b.nc")
     out = tmp_path / "f.gif"
-    res = CliRunner().invoke(main, ["animate", str(pa), str(pb), "-o", str(out), "-s", "B0", "--fps", "4",
-                                    "--dpi", "30", "--no-difference"])
+    res = CliRunner().invoke(
+        main, ["animate", str(pa), str(pb), "-o", str(out), "-s", "B0", "--fps", "4", "--dpi", "30", "--no-difference"]
+    )
     assert res.exit_code == 0, res.output
     assert len(frames_of(out)) == 6
     bad = CliRunner().invoke(main, ["animate", str(pa), "-o", str(tmp_path / "f.avi")])

@@ -16,7 +16,9 @@ DOCS = Path(__file__).resolve().parent.parent / "docs" / "api"
 def test_the_api_reference_builds_without_a_warning(tmp_path):
     run = subprocess.run(
         [sys.executable, "-m", "sphinx", "-E", "-W", "--keep-going", "-q", "-b", "html", str(DOCS), str(tmp_path)],
-        capture_output=True, text=True, timeout=600,
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     assert run.returncode == 0, run.stderr
     assert run.stderr.strip() == "", run.stderr

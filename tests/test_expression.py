@@ -169,8 +169,14 @@ def test_block_program_is_bit_identical_to_the_postfix_program():
         ops, args, consts = e.program()
         stack = np.empty(len(ops) + 1)
         with np.errstate(all="ignore"):
-            expected = np.array([eval_program(ops, args, consts, q, 0.7, stack) if e.text != "(x - 1) / (y - 1)"
-                                 else (q[0] - 1) / (q[1] - 1) for q in pts])
+            expected = np.array(
+                [
+                    eval_program(ops, args, consts, q, 0.7, stack)
+                    if e.text != "(x - 1) / (y - 1)"
+                    else (q[0] - 1) / (q[1] - 1)
+                    for q in pts
+                ]
+            )
         np.testing.assert_array_equal(values[k], expected, err_msg=e.text)
         np.testing.assert_allclose(values[k], e(pts, 0.7), rtol=1e-13, err_msg=e.text)
     assert np.isnan(values[-1][-1])  # the division by zero gave nan instead of raising
@@ -189,8 +195,9 @@ def test_constants_fold():
 
 # --------------------------------------------------------------------------- property tests
 _ATOMS = st.sampled_from(["x", "y", "z", "t", "pi", "e", "0", "1", "2", "0.5", "1e308", "1e-320", "400", "-1", "q"])
-_TEXT = st.text(alphabet=string.ascii_letters[:30] + string.digits + "+-*/().,_ e'[]=<>!%&|~^@:;{}\"\\\0\n",
-                max_size=120)
+_TEXT = st.text(
+    alphabet=string.ascii_letters[:30] + string.digits + "+-*/().,_ e'[]=<>!%&|~^@:;{}\"\\\0\n", max_size=120
+)
 
 
 def _call(name, args):
@@ -201,13 +208,17 @@ _EXPRS = st.recursive(
     _ATOMS,
     lambda inner: st.one_of(
         st.tuples(inner, st.sampled_from(["+", "-", "*", "/", "**", "//", "%", "<", "and"]), inner).map(
-            lambda p: f"({p[0]} {p[1]} {p[2]})"),
+            lambda p: f"({p[0]} {p[1]} {p[2]})"
+        ),
         st.tuples(st.sampled_from(["-", "+", "not ", "~"]), inner).map(lambda p: p[0] + p[1]),
-        st.tuples(st.sampled_from(["sin", "cos", "tan", "exp", "log", "sqrt", "tanh", "abs", "sign", "atan2",
-                                   "foo"]), st.lists(inner, min_size=0, max_size=3)).map(lambda p: _call(*p)),
+        st.tuples(
+            st.sampled_from(["sin", "cos", "tan", "exp", "log", "sqrt", "tanh", "abs", "sign", "atan2", "foo"]),
+            st.lists(inner, min_size=0, max_size=3),
+        ).map(lambda p: _call(*p)),
         st.tuples(st.integers(1, 2000), inner).map(lambda p: "-" * p[0] + p[1]),
         st.tuples(st.integers(1, 200), inner, st.sampled_from(["+", "*", "**"])).map(
-            lambda p: p[2].join([p[1]] * p[0])),
+            lambda p: p[2].join([p[1]] * p[0])
+        ),
     ),
     max_leaves=40,
 )

@@ -123,11 +123,24 @@ LOWER_LAYERS = {
     "adrswarm.environment.compiled": ("adrswarm._jit", "adrswarm.environment.arrays"),
 }
 #: the numba modules: arrays and scalars only, never the friendly API
-COMPILED = ("adrswarm.micro.compiled", "adrswarm.macro.sph.compiled", "adrswarm.macro.fv.compiled",
-            "adrswarm.environment.compiled")
-KERNEL_DEPENDENCIES = ("adrswarm._jit", "adrswarm.numerics", "adrswarm.expression", "adrswarm.interpreter",
-                       "adrswarm.neighbors", "adrswarm.micro.random", "adrswarm.rates", "adrswarm.tables",
-                       "adrswarm.environment.arrays", "adrswarm.environment.compiled")
+COMPILED = (
+    "adrswarm.micro.compiled",
+    "adrswarm.macro.sph.compiled",
+    "adrswarm.macro.fv.compiled",
+    "adrswarm.environment.compiled",
+)
+KERNEL_DEPENDENCIES = (
+    "adrswarm._jit",
+    "adrswarm.numerics",
+    "adrswarm.expression",
+    "adrswarm.interpreter",
+    "adrswarm.neighbors",
+    "adrswarm.micro.random",
+    "adrswarm.rates",
+    "adrswarm.tables",
+    "adrswarm.environment.arrays",
+    "adrswarm.environment.compiled",
+)
 
 
 def _allowed(dep: str, prefixes) -> bool:
@@ -148,8 +161,16 @@ def test_compiled_code_never_imports_the_api(module):
 
 
 def test_scenario_imports_no_model():
-    models = ("adrswarm.micro", "adrswarm.macro", "adrswarm.wellmixed", "adrswarm.simulate", "adrswarm.design",
-              "adrswarm.policy", "adrswarm.cli", "adrswarm.result")
+    models = (
+        "adrswarm.micro",
+        "adrswarm.macro",
+        "adrswarm.wellmixed",
+        "adrswarm.simulate",
+        "adrswarm.design",
+        "adrswarm.policy",
+        "adrswarm.cli",
+        "adrswarm.result",
+    )
     package = [m for m in GRAPH if _allowed(m, ("adrswarm.scenario",))]
     assert len(package) > 1, package
     assert not [d for m in package for d in GRAPH[m] if _allowed(d, models)]
@@ -166,8 +187,20 @@ def test_only_the_command_line_imports_cli_and_click():
 #: cycle test keeps those apart) or of a lower one, never upward. A new top-level module or
 #: package is added to the layer it belongs to.
 LAYERS = (
-    ("_version", "_jit", "atomic", "geometry", "info", "numerics", "probe", "progress", "neighbors", "options",
-     "tables", "environment"),
+    (
+        "_version",
+        "_jit",
+        "atomic",
+        "geometry",
+        "info",
+        "numerics",
+        "probe",
+        "progress",
+        "neighbors",
+        "options",
+        "tables",
+        "environment",
+    ),
     ("expression",),
     ("interpreter", "motion", "network"),
     ("rates", "encounter"),

@@ -78,7 +78,7 @@ def test_difference_column_is_a_minus_b_on_a_symmetric_diverging_scale(pair):
     ims = _images(fig)
     assert len(ims) == 12  # 4 rows x (A, B, A - B)
     for row, (s, t) in enumerate(panel_list(["U1", "B0"], [0.5, 1.0])):
-        da, db, diff = ims[3 * row: 3 * row + 3]
+        da, db, diff = ims[3 * row : 3 * row + 3]
         want = (a["concentration"] - b["concentration"]).sel(species=s, time=t).values
         np.testing.assert_array_equal(diff.get_array(), want)
         lo, hi = diff.get_clim()
@@ -121,13 +121,18 @@ def _chains():
     from adrswarm import Scenario
 
     region = {"shape": "rectangle", "lower": [0.0], "upper": [1.0]}
-    return Scenario.from_dict({
-        "name": "chain", "domain": {"lower": [0.0], "upper": [1.0]},
-        "species": [{"name": n} for n in "ABC"],
-        "reactions": [{"equation": "A -> B", "k": 1.0}, {"equation": "B -> C", "k": 1.0}],
-        "initial": [{"species": "A", "region": region, "concentration": 1.0}],
-        "population": {"mass": 1.0}, "time": {"dt": 0.01, "t_end": 0.5}, "output": {"cells": [1]},
-    })
+    return Scenario.from_dict(
+        {
+            "name": "chain",
+            "domain": {"lower": [0.0], "upper": [1.0]},
+            "species": [{"name": n} for n in "ABC"],
+            "reactions": [{"equation": "A -> B", "k": 1.0}, {"equation": "B -> C", "k": 1.0}],
+            "initial": [{"species": "A", "region": region, "concentration": 1.0}],
+            "population": {"mass": 1.0},
+            "time": {"dt": 0.01, "t_end": 0.5},
+            "output": {"cells": [1]},
+        }
+    )
 
 
 @pytest.fixture(scope="module")
@@ -140,13 +145,34 @@ def studies(tmp_path_factory):
     cache = tmp_path_factory.mktemp("cache")
     b = Objective("B", lambda r: float(r["mass"].sel(species="B").values[-1]), "max")
     with open_client(workers=2, processes=False) as client:
-        one = sweep("pollination", {"v": [7.0, 8.2, 9.0]}, [objectives.ratio(6.2)], model="wellmixed",
-                    constraints=RobotConstraints(max_flight_speed=16.4), cache=cache, client=client,
-                    options={"rtol": 1e-6})
-        two = sweep(_chains(), {"reactions[0].k": [0.5, 1.0, 2.0, 4.0], "reactions[1].k": [0.5, 1.0, 2.0]}, [b],
-                    model="wellmixed", cache=cache, client=client)
-        opt = optimize(_chains(), [Variable("k", 0.1, 10.0, targets=("reactions[0].k", "reactions[1].k"))], b,
-                       method="bounded", budget=12, model="wellmixed", cache=cache, client=client)
+        one = sweep(
+            "pollination",
+            {"v": [7.0, 8.2, 9.0]},
+            [objectives.ratio(6.2)],
+            model="wellmixed",
+            constraints=RobotConstraints(max_flight_speed=16.4),
+            cache=cache,
+            client=client,
+            options={"rtol": 1e-6},
+        )
+        two = sweep(
+            _chains(),
+            {"reactions[0].k": [0.5, 1.0, 2.0, 4.0], "reactions[1].k": [0.5, 1.0, 2.0]},
+            [b],
+            model="wellmixed",
+            cache=cache,
+            client=client,
+        )
+        opt = optimize(
+            _chains(),
+            [Variable("k", 0.1, 10.0, targets=("reactions[0].k", "reactions[1].k"))],
+            b,
+            method="bounded",
+            budget=12,
+            model="wellmixed",
+            cache=cache,
+            client=client,
+        )
     return one, two, opt
 
 

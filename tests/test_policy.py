@@ -277,7 +277,6 @@ def test_policy_command_writes_json_and_refuses_an_unflyable_design(tmp_path):
     assert looser.exit_code == 0, looser.output
 
 
-
 @pytest.mark.slow
 def test_micro_run_from_a_policy_file_reproduces_the_macro_prediction(tmp_path):
     from adrswarm import simulate

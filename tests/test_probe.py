@@ -14,8 +14,11 @@ BASE = {
     "motions": {"m": {"velocity": [1.0, 0.0]}},
     "species": [{"name": "A", "motion": "m"}],
     "initial": [
-        {"species": "A", "region": {"shape": "rectangle", "lower": [0.0, 0.0], "upper": [1.0, 1.0]},
-         "concentration": 1.0},
+        {
+            "species": "A",
+            "region": {"shape": "rectangle", "lower": [0.0, 0.0], "upper": [1.0, 1.0]},
+            "concentration": 1.0,
+        },
     ],
     "population": {"n_robots": 100},
     "time": {"dt": 0.01, "t_end": 2.0, "output_times": [0.0, 0.37, 2.0]},
@@ -44,10 +47,14 @@ def test_points_hold_every_corner_and_every_cell_centre_of_a_small_grid():
 
 
 def test_points_of_a_large_grid_stay_small_and_reach_both_ends():
-    s = _scenario(domain={"lower": [0.0], "upper": [1.0]}, motions={"m": {"velocity": [1.0]}},
-                  initial=[{"species": "A", "region": {"shape": "rectangle", "lower": [0.0], "upper": [0.5]},
-                            "concentration": 1.0}],
-                  output={"cells": [10**7]})
+    s = _scenario(
+        domain={"lower": [0.0], "upper": [1.0]},
+        motions={"m": {"velocity": [1.0]}},
+        initial=[
+            {"species": "A", "region": {"shape": "rectangle", "lower": [0.0], "upper": [0.5]}, "concentration": 1.0}
+        ],
+        output={"cells": [10**7]},
+    )
     pts = probe.points(s)[:, 0]
     assert len(pts) <= 2 * 257  # no grid of 1e7 centres is built
     h = 1e-7

@@ -69,13 +69,19 @@ def _decay(k, dim=1, t_end=1.0, dt=0.01, cells=10, **extra):
 @pytest.mark.parametrize(
     "k, message",
     [
-        ("1 - 2 * x", r"reactions\[0\]\.k = '1 - 2 \* x' must be >= 0 everywhere in the domain \[0\.0\] \.\. "
-                      r"\[1\.0\] during the run \[0, 1\.0\], but is -0\.0078125 at \(x\) = \(0\.50390625\), t = 0"),
+        (
+            "1 - 2 * x",
+            r"reactions\[0\]\.k = '1 - 2 \* x' must be >= 0 everywhere in the domain \[0\.0\] \.\. "
+            r"\[1\.0\] during the run \[0, 1\.0\], but is -0\.0078125 at \(x\) = \(0\.50390625\), t = 0",
+        ),
         ("1 / x", r"reactions\[0\]\.k = '1 / x' must be finite everywhere .* but is inf at \(x\) = \(0\.0\), t = 0"),
         ("y", r"reactions\[0\]\.k = 'y' uses y, not a coordinate of a 1-D domain"),
         ("sin(", r"reactions\[0\]\.k: cannot parse"),
-        ("0.5 - t", r"reactions\[0\]\.k = '0\.5 - t' must be >= 0 .* but is -0\.00\d+ at \(x\) = \(0\.0\), "
-                    r"t = 0\.50\d+"),
+        (
+            "0.5 - t",
+            r"reactions\[0\]\.k = '0\.5 - t' must be >= 0 .* but is -0\.00\d+ at \(x\) = \(0\.0\), "
+            r"t = 0\.50\d+",
+        ),
         ("-1", r"reactions\[0\]\.k = '-1' must be >= 0, got -1"),
     ],
 )
@@ -107,8 +113,11 @@ def test_wellmixed_follows_a_time_schedule_and_refuses_position():
         r = simulate(_decay(k, dim=2, t_end=1.0), model="wellmixed")
         t = r["time"].values
         np.testing.assert_allclose(r["mass"].sel(species="A").values, np.exp(-integral(t)), rtol=1e-5)
-    with pytest.raises(ScenarioError, match=r"reactions\[0\]\.k = '1 \+ x' depends on position \(x\); the "
-                                            "well-mixed model has no positions"):
+    with pytest.raises(
+        ScenarioError,
+        match=r"reactions\[0\]\.k = '1 \+ x' depends on position \(x\); the "
+        "well-mixed model has no positions",
+    ):
         simulate(_decay("1 + x", dim=2), model="wellmixed")
 
 
@@ -151,8 +160,9 @@ def test_macro_fv_moving_robots_meet_a_position_dependent_rate():
         reactions=[("A -> 0", "2 * (x < 0.5)")],
         motions={"m": {"velocity": [1.0], "D_act": 0.0}},
         domain={"lower": [0.0], "upper": [2.0], "boundary": "open"},
-        initial=[{"species": "A", "region": {"shape": "rectangle", "lower": [0.0], "upper": [0.5]},
-                  "concentration": 1.0}],
+        initial=[
+            {"species": "A", "region": {"shape": "rectangle", "lower": [0.0], "upper": [0.5]}, "concentration": 1.0}
+        ],
         time={"dt": 0.01, "t_end": 0.5, "output_every": 0.25},
         output={"cells": [40]},
     ).with_options("macro", fv={"refine": 4})
@@ -240,7 +250,8 @@ def test_pollination_rows_micro_and_macro_agree():
     initial = [ic.model_dump() for ic in full.initial]
     initial[0]["concentration"] *= 0.3
     sc = full.replace(
-        population={"mass": full.mass}, initial=initial,
+        population={"mass": full.mass},
+        initial=initial,
         time={"dt": 0.002, "t_end": 4.0, "output_times": [0.0, 4.0]},
     ).with_options("micro", r_sim=4.0)
     assert int(sc.initial_counts()[0].sum()) == 3000

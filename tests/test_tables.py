@@ -117,10 +117,14 @@ def test_with_values_keeps_the_grid_and_validates():
         ({"axes": ("x",), "coords": ([0, 2, 1],), "values": np.zeros(3)}, "strictly increasing, got 2 then 1"),
         ({"axes": ("x",), "coords": ([0, 1, 1],), "values": np.zeros(3)}, "strictly increasing"),
         ({"axes": ("x",), "coords": ([0, np.inf],), "values": np.zeros(2)}, "x must be finite"),
-        ({"axes": ("x",), "coords": ([0, 1],), "values": [1.0, np.nan]},
-         r"values must be finite, got nan at index \[1\]"),
-        ({"axes": ("x", "y"), "coords": ([0, 1], [0, 1, 2]), "values": np.zeros((3, 2))},
-         r"values must have shape \[2, 3\]"),
+        (
+            {"axes": ("x",), "coords": ([0, 1],), "values": [1.0, np.nan]},
+            r"values must be finite, got nan at index \[1\]",
+        ),
+        (
+            {"axes": ("x", "y"), "coords": ([0, 1], [0, 1, 2]), "values": np.zeros((3, 2))},
+            r"values must have shape \[2, 3\]",
+        ),
         ({"axes": ("x",), "coords": ([0, 1],), "values": [1, 2], "interpolation": "cubic"}, "interpolation must be"),
         ({"axes": ("x",), "coords": ([0, 1],), "values": [1, 2], "outside": "wrap"}, "outside must be"),
         ({"axes": ("x",), "coords": ([0, 1], [0, 1]), "values": [1, 2]}, "1 axes need 1 coordinate arrays"),
@@ -144,12 +148,15 @@ def test_coverage_with_outside_error():
     step = Table(("t",), ([0.0, 1.0],), [1.0, 2.0], interpolation="constant", outside="error")
     assert step.coverage_problems([0.0], [1.0], 100.0) == []
     # an axis the domain does not have
-    assert "which a 1-D domain does not have" in Table(("y",), ([0.0, 1.0],), [1, 2], outside="error") \
-        .coverage_problems([0.0], [1.0], 1.0)[0]
+    assert (
+        "which a 1-D domain does not have"
+        in Table(("y",), ([0.0, 1.0],), [1, 2], outside="error").coverage_problems([0.0], [1.0], 1.0)[0]
+    )
 
 
-@pytest.mark.parametrize("text", ["m/s", "m s-1", "km/h", "ft/min", "m^2/s", "m2 s-1", "1/s", "s-1", "mi/h",
-                                  "m**2/s", "cm.s-1", "1"])
+@pytest.mark.parametrize(
+    "text", ["m/s", "m s-1", "km/h", "ft/min", "m^2/s", "m2 s-1", "1/s", "s-1", "mi/h", "m**2/s", "cm.s-1", "1"]
+)
 def test_units_agree_with_udunits(text):
     lp, tp, factor = parse_units(text)
     si = Unit("m").__pow__(lp) * Unit("s").__pow__(tp) if (lp or tp) else Unit("1")
@@ -171,8 +178,14 @@ def test_spec_round_trip_and_unit_conversion():
     spec = TableSpec(**table.to_spec())
     assert spec.table() == table
     # coordinates in km and minutes, values in km/h, into a metre-second scenario
-    converted = TableSpec(axes=["x", "t"], x=[0.0, 1.0], t=[0.0, 2.0], values=[[0.0, 3.6], [7.2, 36.0]],
-                          units="km/h", coordinate_units={"x": "km", "t": "min"}).table("m", "s")
+    converted = TableSpec(
+        axes=["x", "t"],
+        x=[0.0, 1.0],
+        t=[0.0, 2.0],
+        values=[[0.0, 3.6], [7.2, 36.0]],
+        units="km/h",
+        coordinate_units={"x": "km", "t": "min"},
+    ).table("m", "s")
     np.testing.assert_allclose(converted.coords[0], [0.0, 1000.0])
     np.testing.assert_allclose(converted.coords[1], [0.0, 120.0])
     np.testing.assert_allclose(converted.values, [[0.0, 1.0], [2.0, 10.0]])
@@ -203,8 +216,11 @@ def test_netcdf_round_trip(tmp_path):
     X, Y, T = np.meshgrid(xs, ys, ts, indexing="ij")
     u = Table(("x", "y", "t"), (xs, ys, ts), multilinear(X, Y, T), units="m s-1")
     v = u.with_values(-u.values)
-    ds = to_dataset({"u": u, "v": v}, {"x": "km", "y": "km", "t": "minutes since 2026-05-01 00:00:00"},
-                    standard_names={"u": "eastward_wind", "v": "northward_wind"})
+    ds = to_dataset(
+        {"u": u, "v": v},
+        {"x": "km", "y": "km", "t": "minutes since 2026-05-01 00:00:00"},
+        standard_names={"u": "eastward_wind", "v": "northward_wind"},
+    )
     # CF order is t, y, x: the reader puts the axes back into x, y, z, t order
     ds.transpose("t", "y", "x").to_netcdf(tmp_path / "wind.nc", engine="h5netcdf")
     back, units, value_units = read_netcdf(tmp_path / "wind.nc", "northward_wind")
@@ -258,8 +274,9 @@ def test_a_linear_table_equals_its_expression_with_its_derivatives():
     pts = RNG.uniform([0.0, -2.0], [4.0, 2.0], size=(100, 2))
     for var in ("x", "y", "t"):
         np.testing.assert_allclose(tab.derivative(var)(pts, 3.0), formula.derivative(var)(pts, 3.0), atol=1e-12)
-        np.testing.assert_allclose(_program_values(tab.derivative(var), pts, 3.0),
-                                   formula.derivative(var)(pts, 3.0), atol=1e-12)
+        np.testing.assert_allclose(
+            _program_values(tab.derivative(var), pts, 3.0), formula.derivative(var)(pts, 3.0), atol=1e-12
+        )
     # mixed second derivative of a bilinear cell is the xy coefficient; twice along x is 0
     np.testing.assert_allclose(tab.derivative("x").derivative("y")(pts, 2.0), 0.1 + 0.003 * 2.0, atol=1e-12)
     assert tab.derivative("x").derivative("x").is_constant

@@ -29,20 +29,46 @@ def _grid(f, a, b):
 
 
 TABLES = {
-    "u": {"axes": ["x", "y"], "x": XS.tolist(), "y": YS.tolist(), "values": _grid(lambda x, y: 0.2 + 0.1 * y, XS, YS),
-          "units": "m/s"},
-    "w": {"axes": ["x", "y"], "x": XS.tolist(), "y": YS.tolist(),
-          "values": _grid(lambda x, y: -0.1 + 0.05 * x, XS, YS)},
-    "kk": {"axes": ["x", "t"], "x": XS.tolist(), "t": TS.tolist(),
-           "values": _grid(lambda x, t: 0.5 + 0.03 * x + 0.2 * t, XS, TS), "units": "1/s"},
-    "kt": {"axes": ["t"], "t": TS.tolist(), "values": (0.5 + 0.2 * TS).tolist(), "interpolation": "linear",
-           "outside": "error", "units": "s-1"},
+    "u": {
+        "axes": ["x", "y"],
+        "x": XS.tolist(),
+        "y": YS.tolist(),
+        "values": _grid(lambda x, y: 0.2 + 0.1 * y, XS, YS),
+        "units": "m/s",
+    },
+    "w": {
+        "axes": ["x", "y"],
+        "x": XS.tolist(),
+        "y": YS.tolist(),
+        "values": _grid(lambda x, y: -0.1 + 0.05 * x, XS, YS),
+    },
+    "kk": {
+        "axes": ["x", "t"],
+        "x": XS.tolist(),
+        "t": TS.tolist(),
+        "values": _grid(lambda x, t: 0.5 + 0.03 * x + 0.2 * t, XS, TS),
+        "units": "1/s",
+    },
+    "kt": {
+        "axes": ["t"],
+        "t": TS.tolist(),
+        "values": (0.5 + 0.2 * TS).tolist(),
+        "interpolation": "linear",
+        "outside": "error",
+        "units": "s-1",
+    },
 }
 
 
 def two_species(velocity, k, tables=None, D=0.01, **extra):
-    return box_scenario(2, reactions=[("A -> B", k)], species=[{"name": "A", "motion": "m"}, {"name": "B"}],
-                        motions={"m": {"velocity": velocity, "D_act": D}}, tables=tables or {}, **extra)
+    return box_scenario(
+        2,
+        reactions=[("A -> B", k)],
+        species=[{"name": "A", "motion": "m"}, {"name": "B"}],
+        motions={"m": {"velocity": velocity, "D_act": D}},
+        tables=tables or {},
+        **extra,
+    )
 
 
 TABULATED = dict(velocity=["u", "w"], k="kk", tables=TABLES)
@@ -72,36 +98,48 @@ def test_with_tables_builds_a_new_scenario_from_values():
 def test_netcdf_tables_are_read_relative_to_the_scenario(tmp_path):
     u = Table(("x", "y"), (XS / 1000.0, YS / 1000.0), np.array(TABLES["u"]["values"]) * 3.6, units="km/h")
     w = Table(("x", "y"), (XS / 1000.0, YS / 1000.0), np.array(TABLES["w"]["values"]) * 3.6, units="km/h")
-    to_dataset({"u": u, "v": w}, {"x": "km", "y": "km"},
-               standard_names={"u": "eastward_wind", "v": "northward_wind"}).to_netcdf(tmp_path / "wind.nc",
-                                                                                    engine="h5netcdf")
+    to_dataset(
+        {"u": u, "v": w}, {"x": "km", "y": "km"}, standard_names={"u": "eastward_wind", "v": "northward_wind"}
+    ).to_netcdf(tmp_path / "wind.nc", engine="h5netcdf")
     nc = str(tmp_path / "wind.nc")
-    s = two_species(["u", "w"], K_TEXT, {"u": {"file": nc, "variable": "eastward_wind"},
-                                          "w": {"file": nc, "variable": "northward_wind"}})
+    s = two_species(
+        ["u", "w"],
+        K_TEXT,
+        {"u": {"file": nc, "variable": "eastward_wind"}, "w": {"file": nc, "variable": "northward_wind"}},
+    )
     path = tmp_path / "s.toml"
     path.write_text(s.to_toml().replace(nc, "wind.nc"))  # a relative file is read beside the scenario
     back = load_scenario(path)
     np.testing.assert_allclose(back.table_data["u"].coords[0], XS)
     np.testing.assert_allclose(back.table_data["u"].values, np.array(TABLES["u"]["values"]), rtol=1e-14)
     pts = np.random.default_rng(0).uniform(0, 1, (20, 2))
-    np.testing.assert_allclose(back.motions["m"].field(pts, 0.3), two_species(**FORMULA).motions["m"].field(pts),
-                               atol=1e-14)
+    np.testing.assert_allclose(
+        back.motions["m"].field(pts, 0.3), two_species(**FORMULA).motions["m"].field(pts), atol=1e-14
+    )
 
 
 @pytest.mark.parametrize(
     "change, message",
     [
         ({"k": "nope"}, "reactions[0].k: 'nope': unknown name 'nope'"),
-        ({"velocity": ["kk", "w"]}, "motions.m.velocity[0] reads tables.kk, whose units '1/s' are 1/time; it needs "
-                                    "length/time"),
+        (
+            {"velocity": ["kk", "w"]},
+            "motions.m.velocity[0] reads tables.kk, whose units '1/s' are 1/time; it needs length/time",
+        ),
         ({"k": "u"}, "reactions[0].k reads tables.u, whose units 'm/s' are length/time; it needs 1/time"),
-        ({"tables": {**TABLES, "kk": {**TABLES["kk"], "values": (-np.array(TABLES["kk"]["values"])).tolist()}}},
-         "reactions[0].k = tables.kk must be >= 0, got -0.9"),
-        ({"tables": {**TABLES, "kt": {**TABLES["kt"], "t": [0.0, 0.5, 0.9]}}},
-         "tables.kt: t = 0 .. 0.9 does not cover the run (0 .. 1) and outside = \"error\""),
+        (
+            {"tables": {**TABLES, "kk": {**TABLES["kk"], "values": (-np.array(TABLES["kk"]["values"])).tolist()}}},
+            "reactions[0].k = tables.kk must be >= 0, got -0.9",
+        ),
+        (
+            {"tables": {**TABLES, "kt": {**TABLES["kt"], "t": [0.0, 0.5, 0.9]}}},
+            'tables.kt: t = 0 .. 0.9 does not cover the run (0 .. 1) and outside = "error"',
+        ),
         ({"tables": {**TABLES, "sin": TABLES["kt"]}}, "tables.sin: a table's name must be an identifier other than"),
-        ({"tables": {**TABLES, "z3": {"axes": ["z"], "z": [0.0, 1.0], "values": [1.0, 2.0]}}},
-         "tables.z3 has axis z, which a 2-D domain does not have"),
+        (
+            {"tables": {**TABLES, "z3": {"axes": ["z"], "z": [0.0, 1.0], "values": [1.0, 2.0]}}},
+            "tables.z3 has axis z, which a 2-D domain does not have",
+        ),
         ({"tables": {**TABLES, "f": {"file": "/no/such/file.nc", "variable": "u"}}}, "does not exist"),
         ({"tables": {**TABLES, "kk": {**TABLES["kk"], "x": XS[::-1].tolist()}}}, "x must be strictly increasing"),
         ({"tables": {**TABLES, "kk": {**TABLES["kk"], "units": "1/fortnight"}}}, "unknown unit 'fortnight'"),
@@ -155,8 +193,9 @@ def test_a_piecewise_constant_schedule_in_micro_and_macro():
     exact = np.exp(-2.0 * np.clip(s.output_times() - 0.5, 0.0, None))
     for model in ("macro", "micro"):
         r = simulate(s, model=model, seed=5)
-        np.testing.assert_array_equal(r["concentration"].values,
-                                      simulate(formula, model=model, seed=5)["concentration"].values)
+        np.testing.assert_array_equal(
+            r["concentration"].values, simulate(formula, model=model, seed=5)["concentration"].values
+        )
         mass = r["concentration"].sum(dim=[d for d in r["concentration"].dims if d not in ("time", "species")])
         frac = (mass.isel(species=0) / mass.isel(species=0, time=0)).values
         tol = 2.0 * 0.01 if model == "macro" else 5 * np.sqrt(exact * (1 - exact) / 4000) + 1e-12
@@ -174,8 +213,10 @@ def test_the_policy_carries_tables_as_data_and_applies_them(tmp_path):
     assert policy.tasks[0].velocity == ("u", "w") and policy.switches[0].k_expression == "kk"
     back = load_policy(save_policy(policy, tmp_path / "p.json"))
     assert back == policy
-    flown = apply_policy(s.replace(tables={}, motions={"m": {"velocity": [0.0, 0.0]}}, reactions=[
-        {"equation": "A -> B", "k": 1.0}]), back)
+    flown = apply_policy(
+        s.replace(tables={}, motions={"m": {"velocity": [0.0, 0.0]}}, reactions=[{"equation": "A -> B", "k": 1.0}]),
+        back,
+    )
     assert flown.table_data["kk"] == s.table_data["kk"]
     pts = np.random.default_rng(1).uniform(0, 1, (10, 2))
     np.testing.assert_array_equal(flown.motions["m"].field(pts, 0.2), s.motions["m"].field(pts, 0.2))
@@ -204,13 +245,18 @@ def test_the_wind_example_file_is_what_its_script_writes(tmp_path):
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
-    subprocess.run([sys.executable, str(root / "examples" / "make_wind.py"), "--out", str(tmp_path / "wind.nc")],
-                   check=True, capture_output=True)
+    subprocess.run(
+        [sys.executable, str(root / "examples" / "make_wind.py"), "--out", str(tmp_path / "wind.nc")],
+        check=True,
+        capture_output=True,
+    )
     from adrswarm.tables import read_netcdf
 
     for variable in ("eastward_wind", "northward_wind"):
-        made, committed = read_netcdf(tmp_path / "wind.nc", variable), read_netcdf(root / "examples" / "wind.nc",
-                                                                                  variable)
+        made, committed = (
+            read_netcdf(tmp_path / "wind.nc", variable),
+            read_netcdf(root / "examples" / "wind.nc", variable),
+        )
         assert made[0] == committed[0] and made[1:] == committed[1:]
     s = load_scenario(root / "examples" / "pollination-windfield.toml")
     u = s.table_data["wind_v"]

@@ -30,8 +30,15 @@ prange = numba.prange
 _BOUNDSCHECK = os.environ.get("ADRSWARM_BOUNDSCHECK", "0") == "1"
 
 
-def jit(func=None, *, parallel: bool = False, fastmath: bool = False, cache: bool = True, inline: bool = False,
-        error_model: str | None = None):
+def jit(
+    func=None,
+    *,
+    parallel: bool = False,
+    fastmath: bool = False,
+    cache: bool = True,
+    inline: bool = False,
+    error_model: str | None = None,
+):
     """``numba.njit`` with adrswarm's defaults; use as ``@jit`` or ``@jit(parallel=True)``.
 
     fastmath is off by default: it may reorder sums, and results must not depend on the number

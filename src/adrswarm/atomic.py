@@ -63,8 +63,9 @@ def write_bytes(path: str | os.PathLike, data: bytes) -> None:
         tmp.write_bytes(data)
 
 
-def check_writable(path: str | os.PathLike, *, overwrite: bool = True, what: str = "output",
-                   hint: str = "overwrite=True") -> Path:
+def check_writable(
+    path: str | os.PathLike, *, overwrite: bool = True, what: str = "output", hint: str = "overwrite=True"
+) -> Path:
     """Refuse, before any work, an output path that could not be written at the end.
 
     Checks that the parent is an existing, writable directory, that ``path`` is not a directory,

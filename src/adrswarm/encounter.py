@@ -46,8 +46,9 @@ class EncounterRule:
         return k * (m * dt * self.norm)
 
 
-def encounter_rule(shortcut: bool, d: int, sigma_a: float, sigma_b: float = 0.0, r_e: float | None = None,
-                   r_sim: float = 3.0) -> EncounterRule:
+def encounter_rule(
+    shortcut: bool, d: int, sigma_a: float, sigma_b: float = 0.0, r_e: float | None = None, r_sim: float = 3.0
+) -> EncounterRule:
     """The rule of an actor of step ``sigma_a`` [length] meeting a partner of step ``sigma_b``
     (0: stationary) in d dimensions; ``r_e`` [length] the policy's sensing radius (None:
     ``sigma_a``), ``r_sim`` the shortcut's truncation [in units of s]."""

@@ -75,8 +75,17 @@ OP_TABLE = 22  # a table (a leaf): its packed data starts at consts[arg] (adrswa
 _FUNC_OPS = {name: 8 + i for i, name in enumerate(FUNCTIONS)}  # in the order of the names above
 _BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
 _COMPARE = {ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">="}
-_ARITH_OPS = {"+": OP_ADD, "-": OP_SUB, "*": OP_MUL, "/": OP_DIV, "**": OP_POW,
-              "<": OP_LT, "<=": OP_LE, ">": OP_GT, ">=": OP_GE}
+_ARITH_OPS = {
+    "+": OP_ADD,
+    "-": OP_SUB,
+    "*": OP_MUL,
+    "/": OP_DIV,
+    "**": OP_POW,
+    "<": OP_LT,
+    "<=": OP_LE,
+    ">": OP_GT,
+    ">=": OP_GE,
+}
 
 
 class ExpressionError(ValueError):
@@ -428,9 +437,7 @@ class Expression:
         if not isinstance(text, str):
             raise ExpressionError(f"expected a number or an expression string, got {_show(repr(text))}")
         if len(text) > MAX_LENGTH:
-            raise ExpressionError(
-                f"{_show(text)} has {len(text)} characters; at most {MAX_LENGTH} are allowed"
-            )
+            raise ExpressionError(f"{_show(text)} has {len(text)} characters; at most {MAX_LENGTH} are allowed")
         try:
             parsed = ast.parse(text.strip(), mode="eval")
         except SyntaxError as exc:

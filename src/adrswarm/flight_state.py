@@ -112,9 +112,16 @@ class FlightState:
         if fields is None:
             fields = np.zeros((0,) + grid.shape)
         return cls(
-            species=carried, fields=fields, cells=tuple(int(c) for c in grid.cells),
-            lower=tuple(float(x) for x in grid.lower), upper=tuple(float(x) for x in grid.upper), mass=m,
-            robots=robots, all_species=names, elements=elements, time=float(last["time"]),
+            species=carried,
+            fields=fields,
+            cells=tuple(int(c) for c in grid.cells),
+            lower=tuple(float(x) for x in grid.lower),
+            upper=tuple(float(x) for x in grid.upper),
+            mass=m,
+            robots=robots,
+            all_species=names,
+            elements=elements,
+            time=float(last["time"]),
         )
 
     def problems(self, scenario: Scenario) -> list[str]:
@@ -124,15 +131,21 @@ class FlightState:
         if tuple(int(c) for c in grid.cells) != self.cells or not (
             np.allclose(grid.lower, self.lower) and np.allclose(grid.upper, self.upper)
         ):
-            p.append(f"the flight state lives on a {'x'.join(map(str, self.cells))} grid over {list(self.lower)} .. "
-                     f"{list(self.upper)}, the scenario's is {'x'.join(map(str, grid.cells))} over "
-                     f"{list(grid.lower)} .. {list(grid.upper)}")
+            p.append(
+                f"the flight state lives on a {'x'.join(map(str, self.cells))} grid over {list(self.lower)} .. "
+                f"{list(self.upper)}, the scenario's is {'x'.join(map(str, grid.cells))} over "
+                f"{list(grid.lower)} .. {list(grid.upper)}"
+            )
         if tuple(scenario.species_names) != self.all_species:
-            p.append(f"the flight state has species {', '.join(self.all_species)}, the scenario "
-                     f"{', '.join(scenario.species_names)} (they must be the same, in the same order)")
+            p.append(
+                f"the flight state has species {', '.join(self.all_species)}, the scenario "
+                f"{', '.join(scenario.species_names)} (they must be the same, in the same order)"
+            )
         elif carried_species(scenario) != self.species:
-            p.append(f"the flight state carries {', '.join(self.species)}, the scenario's carried stationary species "
-                     f"are {', '.join(carried_species(scenario))}")
+            p.append(
+                f"the flight state carries {', '.join(self.species)}, the scenario's carried stationary species "
+                f"are {', '.join(carried_species(scenario))}"
+            )
         return p
 
     def with_robots(self, robots: float) -> FlightState:
@@ -163,13 +176,19 @@ class FlightState:
                 counted += ic.get("count", 0) or 0
             elif ic["species"] not in carried:
                 kept.append(ic)
-        by_concentration = sum(plan.initial_value(plan.initial[i]) * plan._cells_in(plan.initial[i])
-                               for i, ic in enumerate(plan.initial)
-                               if plan.motion_of(ic.species) is not None and ic.concentration is not None)
+        by_concentration = sum(
+            plan.initial_value(plan.initial[i]) * plan._cells_in(plan.initial[i])
+            for i, ic in enumerate(plan.initial)
+            if plan.motion_of(ic.species) is not None and ic.concentration is not None
+        )
         by_concentration *= plan.grid.cell_volume
         if n < counted or (n > counted and by_concentration <= 0):
-            raise ScenarioError([f"n_robots ({n}) cannot be placed like the plan's robots ({counted} by count, "
-                                 f"{'some' if by_concentration > 0 else 'none'} by concentration)"])
+            raise ScenarioError(
+                [
+                    f"n_robots ({n}) cannot be placed like the plan's robots ({counted} by count, "
+                    f"{'some' if by_concentration > 0 else 'none'} by concentration)"
+                ]
+            )
         factor = (n - counted) * self.mass / by_concentration if by_concentration > 0 else 0.0
         for ic in robots:
             if ic.get("concentration") is not None:
@@ -196,9 +215,17 @@ class FlightState:
                     if value > 0:
                         cell = (i,) + tuple(reversed(index))  # axis order x, y, z
                         stop = (j,) + tuple(c + 1 for c in reversed(index))
-                        out.append({"species": name, "concentration": value, "region": {
-                            "shape": "rectangle", "lower": [float(x) for x in lower + h * np.array(cell)],
-                            "upper": [float(x) for x in lower + h * np.array(stop)]}})
+                        out.append(
+                            {
+                                "species": name,
+                                "concentration": value,
+                                "region": {
+                                    "shape": "rectangle",
+                                    "lower": [float(x) for x in lower + h * np.array(cell)],
+                                    "upper": [float(x) for x in lower + h * np.array(stop)],
+                                },
+                            }
+                        )
                     i = j
         return out
 
@@ -211,7 +238,15 @@ def _binned(scenario: Scenario, elements: StationaryElements, names, carried, m:
     grid = scenario.grid
     counts = np.zeros((len(names), grid.n_cells), dtype=np.int64)
     d = scenario.dim
-    bin_elements(np.zeros((0, d)), np.zeros(0, np.int8), np.zeros(0, np.uint8), elements.species,
-                 elements.position, grid_arrays(grid), counts, np.zeros(len(names), np.int64))
+    bin_elements(
+        np.zeros((0, d)),
+        np.zeros(0, np.int8),
+        np.zeros(0, np.uint8),
+        elements.species,
+        elements.position,
+        grid_arrays(grid),
+        counts,
+        np.zeros(len(names), np.int64),
+    )
     rows = [counts[names.index(s)] for s in carried]
     return (np.array(rows, dtype=np.float64) * (m / grid.cell_volume)).reshape((len(carried),) + grid.shape)

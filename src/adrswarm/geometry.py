@@ -150,8 +150,9 @@ class Grid:
 
             def inside(i, offsets=offsets):
                 # the same float operations, in the same order (axis 0 first), as in_disc's row sum
-                terms = [((self.axis_centre(run, i) - center[run]) if a == run else offsets[a]) ** 2
-                         for a in range(self.dim)]
+                terms = [
+                    ((self.axis_centre(run, i) - center[run]) if a == run else offsets[a]) ** 2 for a in range(self.dim)
+                ]
                 acc = terms[0]
                 for term in terms[1:]:
                     acc = acc + term

@@ -70,8 +70,8 @@ def summary_html(summary: str) -> str:
     list (indentation dropped, text escaped)."""
     head, *rest = summary.splitlines() or [""]
     items = "".join(f"<li>{html.escape(line.strip())}</li>" for line in rest if line.strip())
-    body = f"<ul style=\"margin: 0.2em 0\">{items}</ul>" if items else ""
-    return f"<div class=\"adrswarm-summary\"><strong>{html.escape(head)}</strong>{body}</div>"
+    body = f'<ul style="margin: 0.2em 0">{items}</ul>' if items else ""
+    return f'<div class="adrswarm-summary"><strong>{html.escape(head)}</strong>{body}</div>'
 
 
 class Summarised:

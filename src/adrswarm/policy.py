@@ -324,12 +324,22 @@ def _build(scenario: Scenario, constraints: RobotConstraints, r_e: float | None)
         if rx.order == 1:
             switches.append(
                 SwitchPolicy(
-                    reaction=i, equation=rx.equation, robot=robot, k=k, probability=float(switch_p[i]),
+                    reaction=i,
+                    equation=rx.equation,
+                    robot=robot,
+                    k=k,
+                    probability=float(switch_p[i]),
                     k_expression=expr,
-                    probability_expression=None if expr is None else _switch_expression(expr, [
-                        reactions[j][1].k_expr.text if reactions[j][1].k_expr is not None else repr(reactions[j][2])
-                        for j in spontaneous[robot]
-                    ], dt),
+                    probability_expression=None
+                    if expr is None
+                    else _switch_expression(
+                        expr,
+                        [
+                            reactions[j][1].k_expr.text if reactions[j][1].k_expr is not None else repr(reactions[j][2])
+                            for j in spontaneous[robot]
+                        ],
+                        dt,
+                    ),
                 )
             )
             continue
@@ -533,8 +543,10 @@ def apply_policy(scenario: Scenario, policy: Policy) -> Scenario:
         else:
             if key not in switch_k:
                 total = sum(sw.probability for sw in policy.switches if sw.robot == entry.robot)
-                problems.append(f"reactions[{i}] ({key}): the switching probabilities of task {entry.robot!r} add up "
-                                f"to {total} per step; they must stay below 1")
+                problems.append(
+                    f"reactions[{i}] ({key}): the switching probabilities of task {entry.robot!r} add up "
+                    f"to {total} per step; they must stay below 1"
+                )
                 continue
             k = switch_k[key]
         reactions.append(ReactionSpec(equation=rs.equation, k=k))
@@ -570,8 +582,14 @@ def apply_policy(scenario: Scenario, policy: Policy) -> Scenario:
         options["micro"] = {**options["micro"], **micro}
         # the tables the policy's expressions read, as the policy carries them
         tables = {"tables": {**scenario.to_dict().get("tables", {}), **policy.tables}} if policy.tables else {}
-        flown = scenario.replace(reactions=reactions, motions=motions, species=species, options=options,
-                                 time=scenario.time.model_copy(update={"dt": dt}), **tables)
+        flown = scenario.replace(
+            reactions=reactions,
+            motions=motions,
+            species=species,
+            options=options,
+            time=scenario.time.model_copy(update={"dt": dt}),
+            **tables,
+        )
     except ScenarioError as exc:
         raise PolicyError([f"applying the policy makes an invalid scenario: {p}" for p in exc.problems]) from None
     # The file may have been edited: what will be flown must still meet the policy's own robot

@@ -240,8 +240,9 @@ def estimate(scenario: Scenario, model: str, options, *, steps: bool = True) -> 
     return Estimate(model, memory, why, float(n_steps), steps_why)
 
 
-def gradient_estimate(scenario: Scenario, tape_bytes: float, n_cells: int, n_steps: int, checkpoint: bool,
-                      chunk: int) -> Estimate:
+def gradient_estimate(
+    scenario: Scenario, tape_bytes: float, n_cells: int, n_steps: int, checkpoint: bool, chunk: int
+) -> Estimate:
     """Memory and steps of one value-and-gradient evaluation of the differentiable macro model:
     its tape ``tape_bytes`` (checkpointed in chunks of ``chunk`` steps or whole), the state's
     working copies and the Result."""
@@ -250,8 +251,9 @@ def gradient_estimate(scenario: Scenario, tape_bytes: float, n_cells: int, n_ste
     memory["FV cells"] = n_cells * len(scenario.species) * 8.0 * FV_COPIES["flux"]
     why["FV cells"] = f"{n_cells:.3g} finite-volume cells per species (flux scheme)"
     memory["gradient tape"] = float(tape_bytes)
-    why["gradient tape"] = (f"the reverse pass over {n_steps} steps "
-                            + (f"(checkpointed in chunks of {chunk})" if checkpoint else "(kept whole)"))
+    why["gradient tape"] = f"the reverse pass over {n_steps} steps " + (
+        f"(checkpointed in chunks of {chunk})" if checkpoint else "(kept whole)"
+    )
     return Estimate("macro gradient", memory, why, float(n_steps), f"{n_steps} finite-volume steps")
 
 

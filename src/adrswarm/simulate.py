@@ -85,10 +85,12 @@ def _with_options(scenario: Scenario, model: str, options: dict) -> Scenario:
         raise ScenarioError([p.replace("options.", "option ", 1) for p in exc.problems]) from None
     if model == "macro" and "particle_sets" in options and changed.options.macro.method == "fv":
         # asked for in this very call, so not a setting the scenario keeps for its SPH runs
-        raise ScenarioError([
-            'option particle_sets applies to the SPH methods (method = "sph" or "paper"); the finite-volume '
-            'method (method = "fv", the default) does not read it: add method="sph" or drop particle_sets'
-        ])
+        raise ScenarioError(
+            [
+                'option particle_sets applies to the SPH methods (method = "sph" or "paper"); the finite-volume '
+                'method (method = "fv", the default) does not read it: add method="sph" or drop particle_sets'
+            ]
+        )
     return changed
 
 

@@ -68,12 +68,38 @@ class TableError(ValueError):
 
 # --------------------------------------------------------------------------- units
 # Known units: factor to the SI unit of their dimension (metre, second).
-_LENGTH = {"m": 1.0, "meter": 1.0, "meters": 1.0, "metre": 1.0, "metres": 1.0, "km": 1e3, "cm": 1e-2,
-           "mm": 1e-3, "ft": 0.3048, "foot": 0.3048, "feet": 0.3048, "in": 0.0254, "yd": 0.9144,
-           "mi": 1609.344}
-_TIME = {"s": 1.0, "sec": 1.0, "second": 1.0, "seconds": 1.0, "min": 60.0, "minute": 60.0, "minutes": 60.0,
-         "h": 3600.0, "hr": 3600.0, "hour": 3600.0, "hours": 3600.0, "d": 86400.0, "day": 86400.0,
-         "days": 86400.0}
+_LENGTH = {
+    "m": 1.0,
+    "meter": 1.0,
+    "meters": 1.0,
+    "metre": 1.0,
+    "metres": 1.0,
+    "km": 1e3,
+    "cm": 1e-2,
+    "mm": 1e-3,
+    "ft": 0.3048,
+    "foot": 0.3048,
+    "feet": 0.3048,
+    "in": 0.0254,
+    "yd": 0.9144,
+    "mi": 1609.344,
+}
+_TIME = {
+    "s": 1.0,
+    "sec": 1.0,
+    "second": 1.0,
+    "seconds": 1.0,
+    "min": 60.0,
+    "minute": 60.0,
+    "minutes": 60.0,
+    "h": 3600.0,
+    "hr": 3600.0,
+    "hour": 3600.0,
+    "hours": 3600.0,
+    "d": 86400.0,
+    "day": 86400.0,
+    "days": 86400.0,
+}
 _TOKEN = re.compile(r"^([A-Za-z]+)(?:(?:\^|\*\*)?([+-]?\d+))?$")
 
 
@@ -180,8 +206,10 @@ class Table:
             if c.ndim != 1 or len(c) < 1:
                 raise TableError(f"{a} must be a 1-D array of at least one number, got shape {list(c.shape)}")
             if not np.all(np.isfinite(c)):
-                raise TableError(f"{a} must be finite, got {c[~np.isfinite(c)][0]} at index "
-                                 f"{int(np.flatnonzero(~np.isfinite(c))[0])}")
+                raise TableError(
+                    f"{a} must be finite, got {c[~np.isfinite(c)][0]} at index "
+                    f"{int(np.flatnonzero(~np.isfinite(c))[0])}"
+                )
             if np.any(np.diff(c) <= 0):
                 i = int(np.flatnonzero(np.diff(c) <= 0)[0])
                 raise TableError(f"{a} must be strictly increasing, got {c[i]:g} then {c[i + 1]:g} at index {i + 1}")
@@ -192,8 +220,9 @@ class Table:
         except (TypeError, ValueError):
             raise TableError(f"values must be a (nested) array of numbers of shape {list(shape)}") from None
         if values.shape != shape:
-            raise TableError(f"values must have shape {list(shape)} (one per node of {', '.join(axes)}), "
-                             f"got {list(values.shape)}")
+            raise TableError(
+                f"values must have shape {list(shape)} (one per node of {', '.join(axes)}), got {list(values.shape)}"
+            )
         if values.size > MAX_VALUES:
             raise TableError(f"values has {values.size} entries; at most {MAX_VALUES:.0e}")
         if not np.all(np.isfinite(values)):
@@ -236,11 +265,17 @@ class Table:
         v = np.asarray(values, dtype=np.float64)
         if v.size != self.values.size:
             raise TableError(f"values must have {self.values.size} entries (shape {list(self.shape)}), got {v.size}")
-        return Table(self.axes, self.coords, v.reshape(self.shape), self.interpolation, self.outside, self.units,
-                     self.dimension)
+        return Table(
+            self.axes, self.coords, v.reshape(self.shape), self.interpolation, self.outside, self.units, self.dimension
+        )
 
-    def scaled(self, factor: float, coordinate_factors: dict[str, float] | None = None,
-               units: str | None = None, dimension: tuple[int, int] | None = None) -> Table:
+    def scaled(
+        self,
+        factor: float,
+        coordinate_factors: dict[str, float] | None = None,
+        units: str | None = None,
+        dimension: tuple[int, int] | None = None,
+    ) -> Table:
         """Values times ``factor``, each axis' coordinates times its factor (unit conversion),
         with the given ``units`` and ``dimension``."""
         f = coordinate_factors or {}
@@ -323,8 +358,8 @@ class Table:
             if c[0] > lo + tol or top < hi - tol:
                 what = "the run" if a == "t" else f"the domain along {a}"
                 out.append(
-                    f"{a} = {c[0]:g} .. {c[-1]:g} does not cover {what} ({lo:g} .. {hi:g}) and outside = \"error\"; "
-                    "extend the table or set outside = \"clamp\""
+                    f'{a} = {c[0]:g} .. {c[-1]:g} does not cover {what} ({lo:g} .. {hi:g}) and outside = "error"; '
+                    'extend the table or set outside = "clamp"'
                 )
         return out
 
@@ -355,10 +390,24 @@ class Table:
 
 # --------------------------------------------------------------------------- NetCDF
 _CF_AXIS = {"X": "x", "Y": "y", "Z": "z", "T": "t"}
-_AXIS_NAMES = {"x": "x", "y": "y", "z": "z", "t": "t", "time": "t", "lon": "x", "lat": "y",
-               "height": "z", "altitude": "z"}
-_STANDARD_NAMES = {"projection_x_coordinate": "x", "projection_y_coordinate": "y", "height": "z",
-                   "altitude": "z", "time": "t"}
+_AXIS_NAMES = {
+    "x": "x",
+    "y": "y",
+    "z": "z",
+    "t": "t",
+    "time": "t",
+    "lon": "x",
+    "lat": "y",
+    "height": "z",
+    "altitude": "z",
+}
+_STANDARD_NAMES = {
+    "projection_x_coordinate": "x",
+    "projection_y_coordinate": "y",
+    "height": "z",
+    "altitude": "z",
+    "time": "t",
+}
 
 
 def _axis_of(name: str, attrs: dict) -> str | None:
@@ -390,11 +439,15 @@ def read_netcdf(path: str | os.PathLike, variable: str) -> tuple[Table, dict[str
         ]
         if not names:
             listed = ", ".join(f"{n} ({ds[n].attrs.get('standard_name', 'no standard_name')})" for n in ds.data_vars)
-            raise TableError(f"file {str(path)!r} has no variable named or with standard_name {variable!r}; "
-                             f"it has {listed or 'no variables'}")
+            raise TableError(
+                f"file {str(path)!r} has no variable named or with standard_name {variable!r}; "
+                f"it has {listed or 'no variables'}"
+            )
         if len(names) > 1:
-            raise TableError(f"file {str(path)!r}: {len(names)} variables have standard_name {variable!r} "
-                             f"({', '.join(names)}); name one")
+            raise TableError(
+                f"file {str(path)!r}: {len(names)} variables have standard_name {variable!r} "
+                f"({', '.join(names)}); name one"
+            )
         var = ds[names[0]]
         axes, coords, units = [], [], {}
         for dim in var.dims:
@@ -402,8 +455,10 @@ def read_netcdf(path: str | os.PathLike, variable: str) -> tuple[Table, dict[str
                 raise TableError(f"file {str(path)!r}: dimension {dim!r} of {names[0]!r} has no coordinate variable")
             axis = _axis_of(str(dim), ds[dim].attrs)
             if axis is None:
-                raise TableError(f"file {str(path)!r}: coordinate {dim!r} is not an x, y, z or t axis (give it an "
-                                 "axis attribute X, Y, Z or T)")
+                raise TableError(
+                    f"file {str(path)!r}: coordinate {dim!r} is not an x, y, z or t axis (give it an "
+                    "axis attribute X, Y, Z or T)"
+                )
             if axis in axes:
                 raise TableError(f"file {str(path)!r}: two dimensions of {names[0]!r} are axis {axis}")
             u = ds[dim].attrs.get("units")
@@ -419,8 +474,13 @@ def read_netcdf(path: str | os.PathLike, variable: str) -> tuple[Table, dict[str
     return table, units, (str(value_units) if value_units is not None else None)
 
 
-def to_dataset(tables: dict[str, Table], coordinate_units: dict[str, str], *,
-               standard_names: dict[str, str] | None = None, attrs: dict | None = None):
+def to_dataset(
+    tables: dict[str, Table],
+    coordinate_units: dict[str, str],
+    *,
+    standard_names: dict[str, str] | None = None,
+    attrs: dict | None = None,
+):
     """A CF dataset holding ``tables`` (all on the same grid) as variables named by the keys;
     coordinates carry ``units`` (from ``coordinate_units``, per axis), ``axis`` and
     ``standard_name``; variables carry their table's ``units`` and the ``standard_names`` given.
@@ -501,8 +561,9 @@ class TableSpec(BaseModel):
                 values = np.asarray(self.values, dtype=np.float64)
             except (TypeError, ValueError):
                 raise TableError("values must be a (nested) array of numbers, one per node") from None
-            raw = Table(tuple(self.axes), tuple(getattr(self, a) for a in self.axes), values, self.interpolation,
-                        self.outside)
+            raw = Table(
+                tuple(self.axes), tuple(getattr(self, a) for a in self.axes), values, self.interpolation, self.outside
+            )
             axis_units = dict(self.coordinate_units)
             value_units = self.units
         factors = {}
@@ -523,8 +584,10 @@ class TableSpec(BaseModel):
 
 def _render_units(lp: int, tp: int, length_unit: str, time_unit: str) -> str:
     """The unit string of length^lp time^tp in the scenario's units, e.g. ``"m/s"``, ``"1/s"``."""
+
     def power(name, p):
         return name if abs(p) == 1 else f"{name}^{abs(p)}"
+
     top = [power(length_unit, lp)] * (lp > 0) + [power(time_unit, tp)] * (tp > 0)
     bottom = [power(length_unit, lp)] * (lp < 0) + [power(time_unit, tp)] * (tp < 0)
     text = " ".join(top) or "1"
@@ -532,13 +595,13 @@ def _render_units(lp: int, tp: int, length_unit: str, time_unit: str) -> str:
 
 
 # --------------------------------------------------------------------------- scenario checks
-_RESERVED = ("x", "y", "z", "t", "pi", "e", "sin", "cos", "tan", "exp", "log", "sqrt", "tanh", "abs", "sign",
-             "atan2")
+_RESERVED = ("x", "y", "z", "t", "pi", "e", "sin", "cos", "tan", "exp", "log", "sqrt", "tanh", "abs", "sign", "atan2")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
-def build_tables(specs: dict[str, TableSpec], length_unit: str, time_unit: str, lower, upper,
-                 t_end: float) -> tuple[dict[str, Table], list[str]]:
+def build_tables(
+    specs: dict[str, TableSpec], length_unit: str, time_unit: str, lower, upper, t_end: float
+) -> tuple[dict[str, Table], list[str]]:
     """The valid tables of a scenario in its units, and one problem line per invalid one
     (``tables.NAME ...``): a bad name, bad data, units, or an ``outside = "error"`` table that
     does not cover the domain ``lower``..``upper`` [d] [length] and the run [0, t_end] [time]."""
@@ -578,7 +641,7 @@ def use_problems(where: str, expr, dimension: tuple[int, int], *, nonnegative: b
         if table.dimension is not None and table.dimension not in (tuple(dimension), (0, 0)):
             out.append(
                 f"{where} reads tables.{name}, whose units {table.units!r} are {_dimension_name(table.dimension)}; "
-                f"it needs {_dimension_name(dimension)} (or a dimensionless table, units = \"1\")"
+                f'it needs {_dimension_name(dimension)} (or a dimensionless table, units = "1")'
             )
     if nonnegative and expr.tree[0] == "tab" and not out:
         table = expr.tree[2]

@@ -48,8 +48,11 @@ def check(scenario, options: WellMixedOptions) -> list[str]:
     position (time is fine)."""
     problems = []
     absorbing = [f"obstacles[{i}]" for i, ob in enumerate(scenario.obstacles) if ob.kind == "absorbing"]
-    absorbing += [name for name in ("outline", "map") if getattr(scenario, name) is not None
-                  and getattr(scenario, name).kind == "absorbing"]
+    absorbing += [
+        name
+        for name in ("outline", "map")
+        if getattr(scenario, name) is not None and getattr(scenario, name).kind == "absorbing"
+    ]
     if absorbing:
         problems.append(
             f"{', '.join(absorbing)}: absorbing walls remove robots at a rate set by where they are, which the "
@@ -74,11 +77,14 @@ def run(scenario, *, seed=None, progress=False, options: WellMixedOptions) -> xr
         x = np.repeat(x0[None, :], len(times), axis=0)
     else:
         if network.variable.any():
+
             def rhs(t, y):
                 return network.rates(y, network.rate_constants(t))
         else:
+
             def rhs(_t, y):
                 return network.rates(y)
+
         x = _integrate(rhs, x0, scenario.time.t_end, times, options)
     wall = _time.perf_counter() - start
     shape = (len(times), network.n_species) + (1,) * scenario.dim
@@ -114,8 +120,9 @@ def _integrate(rhs, x0: np.ndarray, t_end: float, times: np.ndarray, options: We
                 log.warning("well-mixed: %s failed (%s); integrated by %s instead", methods[0], messages[0], method)
             return sol.y.T
         messages.append(sol.message)
-    raise ScenarioError([
-        f"the well-mixed ODEs could not be integrated: {'; '.join(f'{m}: {t}' for m, t in zip(methods, messages))}"
-        " (the rate constants may be too far apart for options.wellmixed.rtol / atol)"
-    ])
-
+    raise ScenarioError(
+        [
+            f"the well-mixed ODEs could not be integrated: {'; '.join(f'{m}: {t}' for m, t in zip(methods, messages))}"
+            " (the rate constants may be too far apart for options.wellmixed.rtol / atol)"
+        ]
+    )

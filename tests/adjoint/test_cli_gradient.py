@@ -24,9 +24,13 @@ def test_specs():
     c = parse_constant("D_act.flight=0:0.05:0.02", s)
     assert c.target == ("D_act", "flight") and c.value == 0.02
     assert parse_limit("eta_waste@6.2<=0.3").upper == 0.3
-    for bad, match in [("v.flight.q=x2:0:1", "v.MOTION.AXIS"), ("v.flight.x=x0:0:1", "cell count"),
-                       ("v.flight.x=x2:1:0", "LOW must be below HIGH"), ("k.99=x2:0:1", r"\[0, 15\]"),
-                       ("v.hover.x=x2:0:1", "no motion")]:
+    for bad, match in [
+        ("v.flight.q=x2:0:1", "v.MOTION.AXIS"),
+        ("v.flight.x=x0:0:1", "cell count"),
+        ("v.flight.x=x2:1:0", "LOW must be below HIGH"),
+        ("k.99=x2:0:1", r"\[0, 15\]"),
+        ("v.hover.x=x2:0:1", "no motion"),
+    ]:
         with pytest.raises(ValueError, match=match):
             parse_field(bad, s)
     with pytest.raises(ValueError, match="OBJECTIVE<=BOUND"):
@@ -35,9 +39,27 @@ def test_specs():
 
 def test_optimize_gradient_command(tmp_path):
     out = tmp_path / "design.nc"
-    args = ["optimize", "pollination", "-p", "t_end=0.6", "--objective", "mass[B1]@0.6", "--method", "gradient",
-            "--field", "v.flight.x=x2,t2:1:8.2", "--constant", "k=0.5:60", "--refine", "1", "--budget", "3",
-            "-o", str(out), "--no-progress"]
+    args = [
+        "optimize",
+        "pollination",
+        "-p",
+        "t_end=0.6",
+        "--objective",
+        "mass[B1]@0.6",
+        "--method",
+        "gradient",
+        "--field",
+        "v.flight.x=x2,t2:1:8.2",
+        "--constant",
+        "k=0.5:60",
+        "--refine",
+        "1",
+        "--budget",
+        "3",
+        "-o",
+        str(out),
+        "--no-progress",
+    ]
     r = CliRunner().invoke(main, args)
     assert r.exit_code == 0, r.output
     ds = xr.open_dataset(out)

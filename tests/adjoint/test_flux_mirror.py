@@ -33,8 +33,17 @@ def _short(scenario, n_outputs=4):
 
 def _agree(model, scenario, p=None):
     masses, fields = model.masses(p), model.fields(p)
-    ref = simulate(scenario, "macro", fv={"refine": model.fv.refine, "advection": "flux", "diffusion": "coupled",
-                                         "dt": model.dt_max, "limiter": model.fv.limiter})
+    ref = simulate(
+        scenario,
+        "macro",
+        fv={
+            "refine": model.fv.refine,
+            "advection": "flux",
+            "diffusion": "coupled",
+            "dt": model.dt_max,
+            "limiter": model.fv.limiter,
+        },
+    )
     assert ref.attrs["fv_scheme"] == "flux" and ref.attrs["fv_dt_max"] == model.dt_max
     m_ref, c_ref = ref["mass"].values, ref["concentration"].values
     assert np.max(np.abs(masses - m_ref)) <= RTOL * np.max(np.abs(m_ref))
@@ -60,13 +69,34 @@ def test_designed_scenario_runs_the_controls():
     base = _short(pollination(), 12)
     rng = np.random.default_rng(3)
     t_end = base.time.t_end
-    vx = ControlField(("velocity", "flight", 0), ("x", "y", "t"),
-                      (np.linspace(0, 50, 9), np.linspace(0, 18, 4), np.linspace(0, t_end, 5)),
-                      rng.uniform(4, 8, (8, 3, 4)), lower=0.0, upper=8.2, name="vx")
-    vy = ControlField(("velocity", "flight", 1), ("x", "y"), (np.linspace(0, 50, 3), np.linspace(0, 18, 3)),
-                      rng.uniform(-1, 1, (3, 3)), "linear", lower=-2.0, upper=2.0, name="vy")
-    k = ControlField(("rate", tuple(range(16))), ("x",), (np.array([0, 13, 25, 37, 50.0]),),
-                     rng.uniform(5, 15, 4), lower=0.0, upper=50.0, name="k")
+    vx = ControlField(
+        ("velocity", "flight", 0),
+        ("x", "y", "t"),
+        (np.linspace(0, 50, 9), np.linspace(0, 18, 4), np.linspace(0, t_end, 5)),
+        rng.uniform(4, 8, (8, 3, 4)),
+        lower=0.0,
+        upper=8.2,
+        name="vx",
+    )
+    vy = ControlField(
+        ("velocity", "flight", 1),
+        ("x", "y"),
+        (np.linspace(0, 50, 3), np.linspace(0, 18, 3)),
+        rng.uniform(-1, 1, (3, 3)),
+        "linear",
+        lower=-2.0,
+        upper=2.0,
+        name="vy",
+    )
+    k = ControlField(
+        ("rate", tuple(range(16))),
+        ("x",),
+        (np.array([0, 13, 25, 37, 50.0]),),
+        rng.uniform(5, 15, 4),
+        lower=0.0,
+        upper=50.0,
+        name="k",
+    )
     D = Constant(("D_act", "flight"), 0.02, 0.0, 0.05, name="D")
     controls = Controls((vx, vy, k, D))
     model = FluxModel(base, controls, fv={"refine": 1})
@@ -83,8 +113,9 @@ def test_gradient_memory_is_estimated_and_refused_before_work(monkeypatch):
     model = FluxModel(scenario, fv={"refine": 2})
     est = model.resource_estimate()
     cells = 100 * 36
-    assert est.memory["gradient tape"] == memory_estimate(cells, 9, model.n_steps, 4, model.chunk,
-                                                          whole=not model.checkpoint)
+    assert est.memory["gradient tape"] == memory_estimate(
+        cells, 9, model.n_steps, 4, model.chunk, whole=not model.checkpoint
+    )
     # checkpointing keeps the tape far below the whole one
     assert est.memory["gradient tape"] < 0.1 * memory_estimate(cells, 9, model.n_steps, 4, whole=True)
     monkeypatch.setattr(resources, "machine_memory", lambda: int(est.total))
@@ -102,8 +133,15 @@ def test_designed_scenario_flies_in_the_micro_model_and_as_a_policy():
     base = pollination(t_end=0.6)  # 1e4 robots: the micro step probabilities of Par 1
     vmax = flight_speed_limit(base, "flight")
     assert vmax == pytest.approx(16.4 - 2 * np.sqrt(2 * base.motions["flight"].D * 0.002) / 0.002)
-    vx = ControlField(("velocity", "flight", 0), ("x", "t"), (np.linspace(0, 50, 3), np.array([0.0, 0.3, 0.6])),
-                      np.array([[8.0, 4.0], [6.0, 2.0]]), lower=0.0, upper=vmax, name="vx")
+    vx = ControlField(
+        ("velocity", "flight", 0),
+        ("x", "t"),
+        (np.linspace(0, 50, 3), np.array([0.0, 0.3, 0.6])),
+        np.array([[8.0, 4.0], [6.0, 2.0]]),
+        lower=0.0,
+        upper=vmax,
+        name="vx",
+    )
     designed = apply_controls(base, Controls((vx,)))
     micro = simulate(designed, "micro", seed=1)
     x = micro["concentration"].sel(species=["B0", "B1", "B2", "B3"]).sum("species")

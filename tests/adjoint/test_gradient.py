@@ -26,11 +26,24 @@ TOL = {"upwind": 1e-6, "vanleer": 1e-4}
 
 
 def _controls(t_end, rng):
-    vx = ControlField(("velocity", "flight", 0), ("x", "y", "t"),
-                      (np.linspace(0, 50, 9), np.linspace(0, 18, 4), np.linspace(0, t_end, 5)),
-                      6.0 + rng.uniform(-1, 1, (8, 3, 4)), lower=1.0, upper=8.2, name="vx")
-    k = ControlField(("rate", tuple(range(16))), ("x",), (np.array([0, 13, 25, 37, 50.0]),),
-                     10 + rng.uniform(-2, 2, 4), lower=0.0, upper=100.0, name="k")
+    vx = ControlField(
+        ("velocity", "flight", 0),
+        ("x", "y", "t"),
+        (np.linspace(0, 50, 9), np.linspace(0, 18, 4), np.linspace(0, t_end, 5)),
+        6.0 + rng.uniform(-1, 1, (8, 3, 4)),
+        lower=1.0,
+        upper=8.2,
+        name="vx",
+    )
+    k = ControlField(
+        ("rate", tuple(range(16))),
+        ("x",),
+        (np.array([0, 13, 25, 37, 50.0]),),
+        10 + rng.uniform(-2, 2, 4),
+        lower=0.0,
+        upper=100.0,
+        name="k",
+    )
     D = Constant(("D_act", "flight"), 0.0168, 0.0, 0.05, name="D")
     return Controls((vx, k, D))
 

@@ -30,13 +30,15 @@ def _problem():
     scenario = box_scenario(
         dim=1,
         domain={"lower": [0.0], "upper": [20.0]},
-        initial=[{"species": "A", "region": {"shape": "rectangle", "lower": [4.0], "upper": [6.0]},
-                  "concentration": 1.0}],
+        initial=[
+            {"species": "A", "region": {"shape": "rectangle", "lower": [4.0], "upper": [6.0]}, "concentration": 1.0}
+        ],
         time={"dt": 0.01, "t_end": T, "output_every": 0.5},
         output={"cells": [40]},
     )
-    v = ControlField(("velocity", "m", 0), ("t",), (np.linspace(0, T, 5),), np.full(4, 1.0),
-                     lower=0.0, upper=6.0, name="v")
+    v = ControlField(
+        ("velocity", "m", 0), ("t",), (np.linspace(0, T, 5),), np.full(4, 1.0), lower=0.0, upper=6.0, name="v"
+    )
 
     def miss(tr):
         c = tr.concentration("A")[0, 0]
@@ -50,8 +52,15 @@ def _problem():
 def test_steers_the_swarm_to_the_target(tmp_path):
     scenario, controls, objective = _problem()
     path = tmp_path / "run.json"
-    ds = optimize_controls(scenario, controls, objective, budget=60, smoothness=(0.0, 1e-3),
-                           fv={"refine": 1, "limiter": "upwind"}, checkpoint=path)
+    ds = optimize_controls(
+        scenario,
+        controls,
+        objective,
+        budget=60,
+        smoothness=(0.0, 1e-3),
+        fv={"refine": 1, "limiter": "upwind"},
+        checkpoint=path,
+    )
     v = ds["design_v"].values
     assert np.allclose(v, 3.5, atol=2e-3), v
     assert ds["objective"].values.min() < 1e-5
@@ -61,13 +70,29 @@ def test_steers_the_swarm_to_the_target(tmp_path):
     assert designed.motions["m"].velocity == ("design_v",)
     assert np.allclose(designed.table_data["design_v"].values, v, rtol=0, atol=0)
     # resume: the stored evaluations replay bit for bit, to the same design, and none is recomputed
-    again = optimize_controls(scenario, controls, objective, budget=60, smoothness=(0.0, 1e-3),
-                              fv={"refine": 1, "limiter": "upwind"}, checkpoint=path, resume=True)
+    again = optimize_controls(
+        scenario,
+        controls,
+        objective,
+        budget=60,
+        smoothness=(0.0, 1e-3),
+        fv={"refine": 1, "limiter": "upwind"},
+        checkpoint=path,
+        resume=True,
+    )
     assert again["from_checkpoint"].values.all()
     assert np.array_equal(again["design_v"].values, v)
     # a checkpoint of another problem is not trusted
-    other = optimize_controls(scenario, controls, objective, budget=3, smoothness=(0.0, 2e-3),
-                              fv={"refine": 1, "limiter": "upwind"}, checkpoint=path, resume=True)
+    other = optimize_controls(
+        scenario,
+        controls,
+        objective,
+        budget=3,
+        smoothness=(0.0, 2e-3),
+        fv={"refine": 1, "limiter": "upwind"},
+        checkpoint=path,
+        resume=True,
+    )
     assert not other["from_checkpoint"].values.any()
     assert json.loads(path.read_text())["evaluations"]  # rewritten for the new problem
 

@@ -116,8 +116,10 @@ def test_the_design_page_in_a_browser(served, tmp_path, monkeypatch):
                 _until(lambda old=before_png: page.locator(figure).get_attribute("src") != old, "the figure")
             title = _text(page, "." + css_class("motions.flight.velocity[0]") + " .bk-slider-title")
             v = float(title.rsplit(":", 1)[1])
-            print(f"\nslider move -> objective shown: {statistics.median(times):.2f} s median of {len(times)} "
-                  f"({', '.join(f'{t:.2f}' for t in times)} s)")
+            print(
+                f"\nslider move -> objective shown: {statistics.median(times):.2f} s median of {len(times)} "
+                f"({', '.join(f'{t:.2f}' for t in times)} s)"
+            )
 
             # a bad file: the CLI's message, and the page carries on
             bad = b'name = "x"\n[time]\ndt = 0\n'

@@ -60,8 +60,14 @@ def test_sliders_of_a_file_follow_its_reactions_and_motions(make_box):
     )
     names = [c.name for c in controls_for(sc)]
     # distinct rate constants: one slider each; an expression is not a number to slide
-    assert names == ["reactions[0].k", "reactions[1].k", "motions.m.velocity[1]", "motions.m.D_act",
-                     "population.n_robots", "time.t_end"]
+    assert names == [
+        "reactions[0].k",
+        "reactions[1].k",
+        "motions.m.velocity[1]",
+        "motions.m.D_act",
+        "population.n_robots",
+        "time.t_end",
+    ]
 
 
 def test_the_page_opens_on_the_field_and_time_that_show_the_design(make_box):
@@ -71,8 +77,11 @@ def test_the_page_opens_on_the_field_and_time_that_show_the_design(make_box):
     # condition) at the last time, not the robots, who have left the field by then
     assert opening_view(adrswarm.scenarios.pollination(t_end=1.0)) == ("P1", None)
     # robots only switching task: no product to show, so the robots mid-flight
-    tasks = make_box(species=[{"name": "A", "motion": "m"}, {"name": "B", "motion": "m"}],
-                     reactions=[("A -> B", 2.0)], motions={"m": {"velocity": [0.1, 0.0]}})
+    tasks = make_box(
+        species=[{"name": "A", "motion": "m"}, {"name": "B", "motion": "m"}],
+        reactions=[("A -> B", 2.0)],
+        motions={"m": {"velocity": [0.1, 0.0]}},
+    )
     assert opening_view(tasks) == (ROBOTS, tasks.time.t_end / 2)
 
 

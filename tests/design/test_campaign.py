@@ -92,8 +92,9 @@ def test_mismatched_state_is_refused_before_any_run(micro_flight):
         state.start(foraging)
     wrong = StationaryElements(position=state.elements.position[1:], species=state.elements.species[1:])
     with pytest.raises(ScenarioError, match="counts per output cell"):
-        adrswarm.simulate(state.start(small()), model="micro", seed=1, initial=FlightState(
-            **{**state.__dict__, "elements": wrong}))
+        adrswarm.simulate(
+            state.start(small()), model="micro", seed=1, initial=FlightState(**{**state.__dict__, "elements": wrong})
+        )
     with pytest.raises(ValueError, match="micro model only"):
         adrswarm.simulate(small(), model="macro", keep_stationary=True)
 
@@ -133,9 +134,18 @@ def test_campaign_with_feedback_flies_its_plans_and_writes_every_flight(tmp_path
     ties = [keep]
     method = "bounded" if lost else "grid"  # both planners: Brent (optimize) and a sweep of lanes
     controller = RecedingHorizon((lane,), obj.eta_poll(), method=method, budget=2, options={"fv": {"refine": 1}})
-    ds = campaign(template, controller, flights=2, progress_objective=obj.eta_poll(),
-                    waste_objective=obj.eta_waste(), target=0.99, ties=ties, lost_fraction=lost, seed=1,
-                    out=tmp_path)
+    ds = campaign(
+        template,
+        controller,
+        flights=2,
+        progress_objective=obj.eta_poll(),
+        waste_objective=obj.eta_waste(),
+        target=0.99,
+        ties=ties,
+        lost_fraction=lost,
+        seed=1,
+        out=tmp_path,
+    )
     assert ds.sizes["flight"] == 2 and ds.attrs["flights_to_target"] == "not reached"
     assert ds["robots_flown"].values[0] == 300
     assert ds["robots_flown"].values[1] == round(ds["robots_home"].values[0] * (1 - lost))
@@ -155,8 +165,9 @@ def test_campaign_with_feedback_flies_its_plans_and_writes_every_flight(tmp_path
 
 def test_campaign_arguments_are_checked():
     with pytest.raises(ScenarioError) as err:
-        campaign(small(), FixedPolicy({}), flights=0, progress_objective=obj.eta_poll(), lost_fraction=1.0,
-                   model="nope")
+        campaign(
+            small(), FixedPolicy({}), flights=0, progress_objective=obj.eta_poll(), lost_fraction=1.0, model="nope"
+        )
     text = str(err.value)
     assert "flights" in text and "lost_fraction" in text and "model" in text
 
@@ -189,14 +200,21 @@ def test_the_campaign_figure_shows_the_robot_count_only_when_robots_are_lost():
     def summary(robots):
         n = len(robots)
         return xr.Dataset(
-            {"progress": ("flight", np.linspace(0.2, 0.8, n)), "predicted": ("flight", np.full(n, np.nan)),
-             "total_waste": ("flight", np.arange(n, dtype=float)), "robots_flown": ("flight", np.array(robots))},
-            coords={"flight": np.arange(1, n + 1)}, attrs={"target": "none"},
+            {
+                "progress": ("flight", np.linspace(0.2, 0.8, n)),
+                "predicted": ("flight", np.full(n, np.nan)),
+                "total_waste": ("flight", np.arange(n, dtype=float)),
+                "robots_flown": ("flight", np.array(robots)),
+            },
+            coords={"flight": np.arange(1, n + 1)},
+            attrs={"target": "none"},
         )
 
     steady = campaign_figure([summary([2000, 2000, 2000])], ["fixed"])
-    assert len(steady.axes) == 2 and [a.get_title() for a in steady.axes] == ["measured (o), predicted (x)",
-                                                                              "cumulative waste"]
+    assert len(steady.axes) == 2 and [a.get_title() for a in steady.axes] == [
+        "measured (o), predicted (x)",
+        "cumulative waste",
+    ]
     # one campaign of two loses robots: the panel is back, with both campaigns' counts
     lossy = campaign_figure([summary([2000, 2000, 2000]), summary([2000, 1900, 1805])], ["fixed", "lossy"])
     assert len(lossy.axes) == 3 and lossy.axes[2].get_title() == "robots flown"

@@ -134,7 +134,6 @@ def test_k_sweep_wellmixed_equals_direct_runs(client, tmp_path):
     assert best(ds, "ratio@6.2")["k"] == 11.0
 
 
-
 @pytest.mark.slow
 def test_k_sweep_macro_has_the_shape_of_fig6(client, tmp_path):
     ks = [1.0, 3.0, 6.0, 15.0]

@@ -39,9 +39,13 @@ def test_in_polygon_against_the_exact_area():
 
 def test_environment_blocked_kinds():
     env = Environment(
-        2, (0.0, 0.0), (10.0, 10.0),
-        obstacles=(PolygonObstacle(vertices=SQUARE), PolygonObstacle(vertices=[(5, 5), (6, 5), (6, 6)],
-                                                                     kind="absorbing")),
+        2,
+        (0.0, 0.0),
+        (10.0, 10.0),
+        obstacles=(
+            PolygonObstacle(vertices=SQUARE),
+            PolygonObstacle(vertices=[(5, 5), (6, 5), (6, 6)], kind="absorbing"),
+        ),
         outline=Outline(vertices=[(0, 0), (9, 0), (9, 9), (0, 9)]),
     )
     kinds = env.blocked_kind(np.array([[0.5, 0.5], [5.9, 5.1], [3, 3], [9.5, 1]]))
@@ -50,8 +54,14 @@ def test_environment_blocked_kinds():
 
 def _write_map(tmp_path, pixels, **meta):
     write_pgm(tmp_path / "m.pgm", pixels)
-    fields = {"image": "m.pgm", "resolution": 0.5, "origin": [1.0, 2.0, 0.0], "negate": 0,
-              "occupied_thresh": 0.65, "free_thresh": 0.196} | meta
+    fields = {
+        "image": "m.pgm",
+        "resolution": 0.5,
+        "origin": [1.0, 2.0, 0.0],
+        "negate": 0,
+        "occupied_thresh": 0.65,
+        "free_thresh": 0.196,
+    } | meta
     text = "\n".join(f"{k}: {v}" for k, v in fields.items())
     (tmp_path / "m.yaml").write_text(text)
     return tmp_path / "m.yaml"
@@ -62,8 +72,7 @@ def test_map_reading_orientation_thresholds_and_walls(tmp_path):
     pix = np.array([[0, 254, 254, 254], [254, 205, 254, 254], [254, 254, 254, 0]], dtype=np.uint8)
     m = read_map(_write_map(tmp_path, pix))
     # unknown (205: occupancy 0.196 is not below free_thresh) is blocked like occupied
-    assert m.blocked.tolist() == [[False, False, False, True], [False, True, False, False],
-                                  [True, False, False, False]]
+    assert m.blocked.tolist() == [[False, False, False, True], [False, True, False, False], [True, False, False, False]]
     assert np.allclose(m.upper, [3.0, 3.5])
     assert m.contains(np.array([[1.1, 3.4], [1.1, 2.1], [0.0, 0.0]])).tolist() == [True, False, True]
     # walls: the free area's perimeter, each segment with free on its left
@@ -73,8 +82,12 @@ def test_map_reading_orientation_thresholds_and_walls(tmp_path):
     # perimeter in pixel edges: every free pixel side facing a blocked pixel or the border
     b = np.pad(m.blocked, 1, constant_values=True)
     f = np.pad(free, 1)
-    sides = (f[1:-1, 1:-1] & b[:-2, 1:-1]).sum() + (f[1:-1, 1:-1] & b[2:, 1:-1]).sum() + \
-        (f[1:-1, 1:-1] & b[1:-1, :-2]).sum() + (f[1:-1, 1:-1] & b[1:-1, 2:]).sum()
+    sides = (
+        (f[1:-1, 1:-1] & b[:-2, 1:-1]).sum()
+        + (f[1:-1, 1:-1] & b[2:, 1:-1]).sum()
+        + (f[1:-1, 1:-1] & b[1:-1, :-2]).sum()
+        + (f[1:-1, 1:-1] & b[1:-1, 2:]).sum()
+    )
     assert length == pytest.approx(sides * 0.5)
     mid = 0.5 * (e[:, :2] + e[:, 2:])
     left = np.stack([-(e[:, 3] - e[:, 1]), e[:, 2] - e[:, 0]], axis=1)

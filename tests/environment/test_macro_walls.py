@@ -27,8 +27,12 @@ def _solver(s, **fv):
 
 
 def test_mass_conserved_to_rounding_in_a_closed_domain_with_holes():
-    s = box_scenario(domain=CLOSED, obstacles=HOLES, time={"dt": 0.01, "t_end": 2.0, "output_every": 0.5},
-                     motions={"m": {"velocity": ["0.3 * sin(6 * y)", "0.2 * cos(5 * x)"], "D_act": 0.005}})
+    s = box_scenario(
+        domain=CLOSED,
+        obstacles=HOLES,
+        time={"dt": 0.01, "t_end": 2.0, "output_every": 0.5},
+        motions={"m": {"velocity": ["0.3 * sin(6 * y)", "0.2 * cos(5 * x)"], "D_act": 0.005}},
+    )
     r = adrswarm.simulate(s, model="macro", method="fv", fv={"refine": 4})
     mass = r["mass"].values[:, 0]
     # float64 sums over 1.6e4 cells and 1e3 steps: rounding ~ 1e-16 per operation
@@ -42,10 +46,19 @@ def test_mass_conserved_to_rounding_in_a_closed_domain_with_holes():
 
 
 def test_pure_diffusion_tends_to_uniform_over_the_free_area():
-    s = box_scenario(domain=CLOSED, obstacles=HOLES, time={"dt": 0.01, "t_end": 120.0, "output_times": [120.0]},
-                     initial=[{"species": "A", "concentration": 1.0,
-                               "region": {"shape": "rectangle", "lower": [0.0, 0.0], "upper": [0.2, 1.0]}}],
-                     motions={"m": {"velocity": [0.0, 0.0], "D_act": 0.02}})
+    s = box_scenario(
+        domain=CLOSED,
+        obstacles=HOLES,
+        time={"dt": 0.01, "t_end": 120.0, "output_times": [120.0]},
+        initial=[
+            {
+                "species": "A",
+                "concentration": 1.0,
+                "region": {"shape": "rectangle", "lower": [0.0, 0.0], "upper": [0.2, 1.0]},
+            }
+        ],
+        motions={"m": {"velocity": [0.0, 0.0], "D_act": 0.02}},
+    )
     solver = _solver(s, refine=2)
     total = solver.x.sum()
     free = solver.blocked == 0
@@ -93,8 +106,10 @@ def test_drift_against_a_reflecting_wall_gives_the_exponential_layer(refine):
 def _annulus_mean_exit_time(a, b, D):
     """Mean exit time through an absorbing circle r = a inside a reflecting one r = b, averaged
     over a uniform start: T(r) = ((a^2 - r^2) + 2 b^2 ln(r / a)) / (4 D) solves D lap T = -1."""
+
     def t_of(r):
         return ((a * a - r * r) + 2 * b * b * np.log(r / a)) / (4 * D)
+
     integral, _ = quad(lambda r: t_of(r) * 2 * np.pi * r, a, b)
     return integral / (np.pi * (b * b - a * a))
 

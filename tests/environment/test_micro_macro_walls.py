@@ -18,8 +18,13 @@ def test_a_drift_held_by_an_obstacle_micro_against_fv():
         domain={"lower": [0.0, 0.0], "upper": [4.0, 1.0], "boundary": [["open", "open"], "reflecting"]},
         obstacles=[{"shape": "rectangle", "lower": [1.0, 0.3], "upper": [1.5, 0.7]}],
         motions={"m": {"velocity": [1.0, 0.0], "D_act": 0.01}},
-        initial=[{"species": "A", "concentration": 1.0,
-                  "region": {"shape": "rectangle", "lower": [0.0, 0.0], "upper": [0.5, 1.0]}}],
+        initial=[
+            {
+                "species": "A",
+                "concentration": 1.0,
+                "region": {"shape": "rectangle", "lower": [0.0, 0.0], "upper": [0.5, 1.0]},
+            }
+        ],
         population={"n_robots": n},
         time={"dt": 0.005, "t_end": 2.0, "output_times": [2.0]},
         output={"cells": [40, 10]},

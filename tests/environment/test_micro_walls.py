@@ -21,8 +21,12 @@ HOLES = [
 
 @pytest.mark.parametrize("encounter", ["policy", "shortcut"])
 def test_closed_domain_with_holes_keeps_every_robot_outside_them(encounter):
-    s = box_scenario(domain=CLOSED, obstacles=HOLES, population={"n_robots": 5000},
-                     motions={"m": {"velocity": ["0.3 * sin(6 * y)", 0.2], "D_act": 0.02}})
+    s = box_scenario(
+        domain=CLOSED,
+        obstacles=HOLES,
+        population={"n_robots": 5000},
+        motions={"m": {"velocity": ["0.3 * sin(6 * y)", 0.2], "D_act": 0.02}},
+    )
     sim = Simulation(s, MicroOptions(encounter=encounter), seed=3)
     env = s.environment
     assert not env.blocked(sim.state.pos).any()  # placed in the free part of each cell

@@ -19,10 +19,14 @@ def _result(s):
 
 
 def test_every_kind_is_drawn():
-    s = box_scenario(obstacles=[{"shape": "rectangle", "lower": [0.1, 0.1], "upper": [0.2, 0.2]},
-                                {"shape": "disc", "center": [0.7, 0.7], "radius": 0.1, "kind": "absorbing"},
-                                {"shape": "polygon", "vertices": [[0.4, 0.1], [0.6, 0.1], [0.5, 0.3]]}],
-                     outline={"vertices": [[0, 0], [1, 0], [1, 1], [0.1, 1]]})
+    s = box_scenario(
+        obstacles=[
+            {"shape": "rectangle", "lower": [0.1, 0.1], "upper": [0.2, 0.2]},
+            {"shape": "disc", "center": [0.7, 0.7], "radius": 0.1, "kind": "absorbing"},
+            {"shape": "polygon", "vertices": [[0.4, 0.1], [0.6, 0.1], [0.5, 0.3]]},
+        ],
+        outline={"vertices": [[0, 0], [1, 0], [1, 1], [0.1, 1]]},
+    )
     r = _result(s)
     ax = Figure().subplots()
     assert draw_environment(ax, r) == 4
@@ -33,8 +37,9 @@ def test_every_kind_is_drawn():
 
 
 def test_3d_footprints_follow_the_slice():
-    s = box_scenario(dim=3, obstacles=[{"shape": "prism", "vertices": [[0.2, 0.2], [0.4, 0.2], [0.3, 0.4]],
-                                        "z": [0.0, 0.3]}])
+    s = box_scenario(
+        dim=3, obstacles=[{"shape": "prism", "vertices": [[0.2, 0.2], [0.4, 0.2], [0.3, 0.4]], "z": [0.0, 0.3]}]
+    )
     r = _result(s)
     assert draw_environment(Figure().subplots(), r, z=0.1) == 1
     assert draw_environment(Figure().subplots(), r, z=0.8) == 0

@@ -35,9 +35,13 @@ def test_initial_mass_only_on_free_cells_and_counts_exact():
 
 
 def test_3d_box_and_prism():
-    s = box_scenario(dim=3, obstacles=[{"shape": "rectangle", "lower": [0.0, 0.0, 0.0], "upper": [0.2, 0.2, 0.2]},
-                                       {"shape": "prism", "vertices": [[0.5, 0.5], [0.9, 0.5], [0.7, 0.9]],
-                                        "z": [0.0, 0.5]}])
+    s = box_scenario(
+        dim=3,
+        obstacles=[
+            {"shape": "rectangle", "lower": [0.0, 0.0, 0.0], "upper": [0.2, 0.2, 0.2]},
+            {"shape": "prism", "vertices": [[0.5, 0.5], [0.9, 0.5], [0.7, 0.9]], "z": [0.0, 0.5]},
+        ],
+    )
     blocked = s.environment.blocked(np.array([[0.1, 0.1, 0.1], [0.7, 0.6, 0.25], [0.7, 0.6, 0.75]]))
     assert blocked.tolist() == [True, True, False]
 
@@ -45,22 +49,42 @@ def test_3d_box_and_prism():
 @pytest.mark.parametrize(
     "extra, message",
     [
-        ({"obstacles": [{"shape": "polygon", "vertices": [[0, 0], [1, 1], [1, 0], [0, 1]]}]},
-         "obstacles[0].vertices is self-intersecting"),
+        (
+            {"obstacles": [{"shape": "polygon", "vertices": [[0, 0], [1, 1], [1, 0], [0, 1]]}]},
+            "obstacles[0].vertices is self-intersecting",
+        ),
         ({"obstacles": [{"shape": "polygon", "vertices": [[0, 0], [0.5, 0], [1, 0]]}]}, "degenerate"),
-        ({"obstacles": [{"shape": "rectangle", "lower": [0.5, 0.5], "upper": [0.4, 0.9]}]},
-         "obstacles[0].lower must be < upper"),
+        (
+            {"obstacles": [{"shape": "rectangle", "lower": [0.5, 0.5], "upper": [0.4, 0.9]}]},
+            "obstacles[0].lower must be < upper",
+        ),
         ({"obstacles": [{"shape": "prism", "vertices": [[0, 0], [1, 0], [0, 1]], "z": [0, 1]}]}, "a prism is 3-D"),
-        ({"obstacles": [{"shape": "rectangle", "lower": [-1, -1], "upper": [2, 2]}]},
-         "the field has no free output cell"),
-        ({"obstacles": [BARN], "initial": [{"species": "A", "count": 10, "region": {
-            "shape": "rectangle", "lower": [0.42, 0.42], "upper": [0.58, 0.58]}}]},
-         "initial[0].region lies entirely inside obstacles"),
+        (
+            {"obstacles": [{"shape": "rectangle", "lower": [-1, -1], "upper": [2, 2]}]},
+            "the field has no free output cell",
+        ),
+        (
+            {
+                "obstacles": [BARN],
+                "initial": [
+                    {
+                        "species": "A",
+                        "count": 10,
+                        "region": {"shape": "rectangle", "lower": [0.42, 0.42], "upper": [0.58, 0.58]},
+                    }
+                ],
+            },
+            "initial[0].region lies entirely inside obstacles",
+        ),
         ({"outline": {"vertices": [[0, 0], [2, 0], [0, 1]]}}, "outline reaches outside the domain"),
-        ({"obstacles": [BARN], "domain": {"lower": [0, 0], "upper": [1, 1], "boundary": "periodic"}},
-         "periodic sides cannot be combined"),
-        ({"obstacles": [{"shape": "disc", "center": [0.5, 0.5], "radius": 0.1, "kind": "sticky"}]},
-         "obstacles[0].kind must be one of 'reflecting' or 'absorbing'"),
+        (
+            {"obstacles": [BARN], "domain": {"lower": [0, 0], "upper": [1, 1], "boundary": "periodic"}},
+            "periodic sides cannot be combined",
+        ),
+        (
+            {"obstacles": [{"shape": "disc", "center": [0.5, 0.5], "radius": 0.1, "kind": "sticky"}]},
+            "obstacles[0].kind must be one of 'reflecting' or 'absorbing'",
+        ),
         ({"map": {"file": "/nonexistent/arena.yaml"}}, "no map YAML"),
     ],
 )

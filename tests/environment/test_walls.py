@@ -60,8 +60,12 @@ def test_reflection_is_specular_and_keeps_the_flight_length():
     out, _ = _flights(env, np.array([[2.0, 5.0]]), np.array([[4.5, 5.0]]))
     assert np.allclose(out, [[3.5, 5.0]], atol=1e-12)
     # into a corner (two walls in one step): both components reversed
-    env = Environment(2, *BOX, box_reflecting=((True, True), (True, True)),
-                      obstacles=(RectangleObstacle(lower=(8.0, 8.0), upper=(9.0, 9.0)),))
+    env = Environment(
+        2,
+        *BOX,
+        box_reflecting=((True, True), (True, True)),
+        obstacles=(RectangleObstacle(lower=(8.0, 8.0), upper=(9.0, 9.0)),),
+    )
     out, _ = _flights(env, np.array([[9.5, 9.5]]), np.array([[10.3, 10.2]]))
     assert np.allclose(out, [[9.7, 9.8]], atol=1e-12)
 

@@ -118,9 +118,14 @@ def test_an_unreadable_checkpoint_is_refused(made, tmp_path, content):
 def test_checkpoint_metadata_must_be_a_table(made, tmp_path):
     state, outputs, _ = load_checkpoint(made[2])
     buffer = io.BytesIO()
-    np.savez(buffer, **{f: getattr(state, f) for f in ("pos", "spc", "status", "spos", "sspc", "created")},
-             out_counts=outputs["counts"], out_left=outputs["left"], scalars=np.array([30, 0]),
-             meta=np.array(json.dumps([1, 2])))
+    np.savez(
+        buffer,
+        **{f: getattr(state, f) for f in ("pos", "spc", "status", "spos", "sspc", "created")},
+        out_counts=outputs["counts"],
+        out_left=outputs["left"],
+        scalars=np.array([30, 0]),
+        meta=np.array(json.dumps([1, 2])),
+    )
     path = tmp_path / "list-meta.ckpt.npz"
     path.write_bytes(buffer.getvalue())
     with pytest.raises(CheckpointError, match="metadata is not a table"):
@@ -152,8 +157,25 @@ def test_ctrl_c_in_the_cli_saves_a_partial_result_that_resume_completes(tmp_path
         def hit(self, value):
             pass
 
-    args = ["run", "pollination", "-m", "micro", "--seed", "5", "--no-progress", "-p", "n_robots=400",
-            "-p", "flowers_per_plant=300", "-p", "t_end=0.1", "-p", "output_every=0.02", "-o", str(tmp_path / "r.nc")]
+    args = [
+        "run",
+        "pollination",
+        "-m",
+        "micro",
+        "--seed",
+        "5",
+        "--no-progress",
+        "-p",
+        "n_robots=400",
+        "-p",
+        "flowers_per_plant=300",
+        "-p",
+        "t_end=0.1",
+        "-p",
+        "output_every=0.02",
+        "-o",
+        str(tmp_path / "r.nc"),
+    ]
     monkeypatch.setattr(simulator, "_Interrupt", StopAtTheSecondCheck)
     monkeypatch.setattr(simulator, "_ROBOT_STEPS_PER_CALL", 400 * 10)
     res = CliRunner().invoke(main, args)

@@ -8,8 +8,21 @@ from click.testing import CliRunner
 from adrswarm.cli import main
 from adrswarm.result import load_result
 
-ARGS = ["run", "pollination", "-m", "micro", "--seed", "5", "--no-progress", "-p", "n_robots=400",
-        "-p", "flowers_per_plant=300", "-p", "t_end=0.2"]
+ARGS = [
+    "run",
+    "pollination",
+    "-m",
+    "micro",
+    "--seed",
+    "5",
+    "--no-progress",
+    "-p",
+    "n_robots=400",
+    "-p",
+    "flowers_per_plant=300",
+    "-p",
+    "t_end=0.2",
+]
 
 
 def test_checkpointed_run_equals_plain_run_and_cleans_up(tmp_path):

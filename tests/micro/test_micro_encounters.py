@@ -30,24 +30,55 @@ def _total_probability(s, q, sspc, cells, reactions, box, any_periodic):
     d = q.shape[0]
     x1 = q[1] if d > 1 else 0.0
     x2 = q[2] if d > 2 else 0.0
-    _, _, cum = K.encounters(s, d, q[0], x1, x2, 0.0, 0.0, -1, -1, sspc, spos, clo, 1.0 / csize, cshape,
-                             nb_start, nb_list, start, reac, coef, r2, g, radius, coef_max, lower, upper, kind_lo,
-                             any_periodic)
+    _, _, cum = K.encounters(
+        s,
+        d,
+        q[0],
+        x1,
+        x2,
+        0.0,
+        0.0,
+        -1,
+        -1,
+        sspc,
+        spos,
+        clo,
+        1.0 / csize,
+        cshape,
+        nb_start,
+        nb_list,
+        start,
+        reac,
+        coef,
+        r2,
+        g,
+        radius,
+        coef_max,
+        lower,
+        upper,
+        kind_lo,
+        any_periodic,
+    )
     return cum
 
 
 def _simulation(dim, boundary, n_static=3000, seed=4):
     box = {"shape": "rectangle", "lower": [0.0] * dim, "upper": [1.0] * dim}
-    sc = Scenario.from_dict({
-        "domain": {"lower": [0.0] * dim, "upper": [1.0] * dim, "boundary": boundary},
-        "motions": {"m": {"velocity": [0.0] * dim, "D_act": 0.05 if dim > 1 else 0.002}},
-        "species": [{"name": "A", "motion": "m"}, {"name": "U"}, {"name": "W"}],
-        "reactions": [{"equation": "A + U -> A + U + W", "k": 1.0}],
-        "initial": [{"species": "A", "region": box, "count": 10}, {"species": "U", "region": box, "count": n_static}],
-        "population": {"mass": 1e-4},
-        "time": {"dt": 0.01, "t_end": 0.01},
-        "output": {"cells": [2] * dim},
-    })
+    sc = Scenario.from_dict(
+        {
+            "domain": {"lower": [0.0] * dim, "upper": [1.0] * dim, "boundary": boundary},
+            "motions": {"m": {"velocity": [0.0] * dim, "D_act": 0.05 if dim > 1 else 0.002}},
+            "species": [{"name": "A", "motion": "m"}, {"name": "U"}, {"name": "W"}],
+            "reactions": [{"equation": "A + U -> A + U + W", "k": 1.0}],
+            "initial": [
+                {"species": "A", "region": box, "count": 10},
+                {"species": "U", "region": box, "count": n_static},
+            ],
+            "population": {"mass": 1e-4},
+            "time": {"dt": 0.01, "t_end": 0.01},
+            "output": {"cells": [2] * dim},
+        }
+    )
     return Simulation(sc, MicroOptions(encounter="shortcut"), seed)
 
 

@@ -19,8 +19,23 @@ from adrswarm.options import MicroOptions
 from adrswarm.scenarios import pollination
 
 
-def scenario(*, velocity=(0.0, 0.0), D=0.01, boundary="open", size=1.0, robots=1000, start=None, reactions=(),
-             statics=(), mass=None, dt=0.01, t_end=0.5, cells=10, output_every=0.1, extra_species=()):
+def scenario(
+    *,
+    velocity=(0.0, 0.0),
+    D=0.01,
+    boundary="open",
+    size=1.0,
+    robots=1000,
+    start=None,
+    reactions=(),
+    statics=(),
+    mass=None,
+    dt=0.01,
+    t_end=0.5,
+    cells=10,
+    output_every=0.1,
+    extra_species=(),
+):
     """A 2-D box with mobile A (plus ``extra_species``) and optional stationary species.
 
     start : (lower, upper) of the region the robots start in (default: the whole box);
@@ -28,23 +43,26 @@ def scenario(*, velocity=(0.0, 0.0), D=0.01, boundary="open", size=1.0, robots=1
     """
     lo, hi = start or ((0.0, 0.0), (size, size))
     box = {"shape": "rectangle", "lower": [0.0, 0.0], "upper": [size, size]}
-    initial = [{"species": "A", "region": {"shape": "rectangle", "lower": list(lo), "upper": list(hi)},
-                "count": robots}]
+    initial = [
+        {"species": "A", "region": {"shape": "rectangle", "lower": list(lo), "upper": list(hi)}, "count": robots}
+    ]
     initial += [{"species": name, "region": box, "count": n} for name, n in statics]
     species = [{"name": "A", "motion": "m"}] + [{"name": n, "motion": "m"} for n in extra_species]
     species += [{"name": n} for n, _ in statics]
     names = {n for eq, _ in reactions for side in eq.split("->") for n in side.replace("+", " ").split()}
     species += [{"name": n} for n in sorted(names - {s["name"] for s in species}) if n != "0"]
-    return Scenario.from_dict({
-        "domain": {"lower": [0.0, 0.0], "upper": [size, size], "boundary": boundary},
-        "motions": {"m": {"velocity": list(velocity), "D_act": D}},
-        "species": species,
-        "reactions": [{"equation": eq, "k": k} for eq, k in reactions],
-        "initial": initial,
-        "population": {"mass": mass or 1.0 / robots},
-        "time": {"dt": dt, "t_end": t_end, "output_every": output_every},
-        "output": {"cells": [cells, cells]},
-    })
+    return Scenario.from_dict(
+        {
+            "domain": {"lower": [0.0, 0.0], "upper": [size, size], "boundary": boundary},
+            "motions": {"m": {"velocity": list(velocity), "D_act": D}},
+            "species": species,
+            "reactions": [{"equation": eq, "k": k} for eq, k in reactions],
+            "initial": initial,
+            "population": {"mass": mass or 1.0 / robots},
+            "time": {"dt": dt, "t_end": t_end, "output_every": output_every},
+            "output": {"cells": [cells, cells]},
+        }
+    )
 
 
 def run_steps(sc, n, seed=1, **options):
@@ -110,8 +128,14 @@ def test_open_boundary_counts_who_left():
 def test_unimolecular_decay_follows_exp_minus_kt():
     """A -> B (robot) and U -> V (stationary): survival exp(-k t) per element (binomial 5 sigma)."""
     k_a, k_u = 1.5, 0.7
-    sc = scenario(robots=20_000, statics=(("U", 20_000),), reactions=(("A -> B", k_a), ("U -> V", k_u)),
-                  extra_species=("B",), t_end=1.0, boundary="reflecting")
+    sc = scenario(
+        robots=20_000,
+        statics=(("U", 20_000),),
+        reactions=(("A -> B", k_a), ("U -> V", k_u)),
+        extra_species=("B",),
+        t_end=1.0,
+        boundary="reflecting",
+    )
     res = adrswarm.simulate(sc, model="micro", seed=5)
     t = res["time"].values
     for name, other, k in (("A", "B", k_a), ("U", "V", k_u)):
@@ -137,8 +161,16 @@ def test_encounters_give_the_mass_action_rate(encounter, r_sim, fraction):
     mass = 1e-3
     x_u = mass * n_u  # [mass / area] in the unit box
     k = 0.2 / (x_u * dt)  # k x_U dt = 0.2 per robot-step
-    sc = scenario(D=0.005, boundary="periodic", robots=n_rob, statics=(("U", n_u),), mass=mass, dt=dt,
-                  t_end=n * dt, reactions=(("A + U -> A + U + W", k),))
+    sc = scenario(
+        D=0.005,
+        boundary="periodic",
+        robots=n_rob,
+        statics=(("U", n_u),),
+        mass=mass,
+        dt=dt,
+        t_end=n * dt,
+        reactions=(("A + U -> A + U + W", k),),
+    )
     res = adrswarm.simulate(sc, model="micro", seed=6, encounter=encounter, r_sim=r_sim)
     assert res.attrs["captured_gaussian_fraction"] == pytest.approx(fraction, abs=1e-6)
     assert fraction == pytest.approx(captured_fraction(r_sim, 2) if encounter == "shortcut" else 1.0)
@@ -151,8 +183,15 @@ def test_encounters_give_the_mass_action_rate(encounter, r_sim, fraction):
 @pytest.mark.parametrize("encounter", ["policy", "shortcut"])
 def test_switching_reaction_conserves_elements(encounter):
     """A + U -> B + P: robots switch and flowers turn over; A + B and U + P stay constant."""
-    sc = scenario(D=0.005, boundary="reflecting", robots=3000, statics=(("U", 20_000),), mass=1e-3,
-                  reactions=(("A + U -> B + P", 1.0), ("B + U -> B + P", 1.0)), extra_species=("B",))
+    sc = scenario(
+        D=0.005,
+        boundary="reflecting",
+        robots=3000,
+        statics=(("U", 20_000),),
+        mass=1e-3,
+        reactions=(("A + U -> B + P", 1.0), ("B + U -> B + P", 1.0)),
+        extra_species=("B",),
+    )
     res = adrswarm.simulate(sc, model="micro", seed=7, encounter=encounter)
     c = res["count"]
     assert np.all(c.sel(species="A") + c.sel(species="B") == 3000)
@@ -178,8 +217,15 @@ def test_bad_encounter_settings_are_refused_before_work():
 
 def test_a_too_coarse_step_is_an_error_not_a_clip():
     """Many reactants at once push the step's total probability above 1."""
-    sc = scenario(D=0.005, boundary="periodic", robots=200, statics=(("U", 100_000),), mass=1e-3,
-                  reactions=(("A + U -> A + U + W", 3.0),), t_end=0.05)
+    sc = scenario(
+        D=0.005,
+        boundary="periodic",
+        robots=200,
+        statics=(("U", 100_000),),
+        mass=1e-3,
+        reactions=(("A + U -> A + U + W", 3.0),),
+        t_end=0.05,
+    )
     with pytest.raises(ScenarioError, match="total reaction probability .* > 1"):
         adrswarm.simulate(sc, model="micro", seed=1, encounter="policy")
 
@@ -187,8 +233,15 @@ def test_a_too_coarse_step_is_an_error_not_a_clip():
 # --------------------------------------------------------------------------- reproducibility
 def small_pollination(n_robots=25_000, t_end=0.6):
     # The hive just left of the first row, so robots meet flowers within the short run.
-    return pollination("par1", n_robots=n_robots, flowers_per_plant=2000, t_end=t_end,
-                       hive=((4.0, 7.0), (6.0, 10.0)), row_x=(7.0, 11.0, 31.0, 43.0), row_cultivars=(2, 1, 2, 1))
+    return pollination(
+        "par1",
+        n_robots=n_robots,
+        flowers_per_plant=2000,
+        t_end=t_end,
+        hive=((4.0, 7.0), (6.0, 10.0)),
+        row_x=(7.0, 11.0, 31.0, 43.0),
+        row_cultivars=(2, 1, 2, 1),
+    )
 
 
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 numba threads")
@@ -264,16 +317,18 @@ def test_mass_action_rate_in_1d_and_3d(dim, encounter):
     box = {"shape": "rectangle", "lower": [0.0] * dim, "upper": [1.0] * dim}
     x_u = mass * n_u
     k = 0.2 / (x_u * dt)
-    sc = Scenario.from_dict({
-        "domain": {"lower": [0.0] * dim, "upper": [1.0] * dim, "boundary": "periodic"},
-        "motions": {"m": {"velocity": [0.1] * dim, "D_act": D}},
-        "species": [{"name": "A", "motion": "m"}, {"name": "U"}, {"name": "W"}],
-        "reactions": [{"equation": "A + U -> A + U + W", "k": k}],
-        "initial": [{"species": "A", "region": box, "count": n_rob}, {"species": "U", "region": box, "count": n_u}],
-        "population": {"mass": mass},
-        "time": {"dt": dt, "t_end": n * dt},
-        "output": {"cells": [4] * dim},
-    })
+    sc = Scenario.from_dict(
+        {
+            "domain": {"lower": [0.0] * dim, "upper": [1.0] * dim, "boundary": "periodic"},
+            "motions": {"m": {"velocity": [0.1] * dim, "D_act": D}},
+            "species": [{"name": "A", "motion": "m"}, {"name": "U"}, {"name": "W"}],
+            "reactions": [{"equation": "A + U -> A + U + W", "k": k}],
+            "initial": [{"species": "A", "region": box, "count": n_rob}, {"species": "U", "region": box, "count": n_u}],
+            "population": {"mass": mass},
+            "time": {"dt": dt, "t_end": n * dt},
+            "output": {"cells": [4] * dim},
+        }
+    )
     res = adrswarm.simulate(sc, model="micro", seed=8, encounter=encounter)
     fraction = captured_fraction(3.0, dim) if encounter == "shortcut" else 1.0
     expected = fraction * 0.2 * n_rob * n
@@ -314,10 +369,13 @@ def test_sigterm_stops_like_ctrl_c_with_the_partial_result_and_a_checkpoint(tmp_
     np.testing.assert_array_equal(resumed["count"].values, whole["count"].values)
 
 
-@pytest.mark.parametrize("time, bad", [
-    ({"dt": 0.002, "t_end": 0.3, "output_every": 0.1011}, "0.1011"),  # every output off the step grid
-    ({"dt": 0.002, "t_end": 0.3, "output_times": [0.0, 0.1, 0.1011]}, "0.1011"),
-])
+@pytest.mark.parametrize(
+    "time, bad",
+    [
+        ({"dt": 0.002, "t_end": 0.3, "output_every": 0.1011}, "0.1011"),  # every output off the step grid
+        ({"dt": 0.002, "t_end": 0.3, "output_times": [0.0, 0.1, 0.1011]}, "0.1011"),
+    ],
+)
 def test_output_times_off_the_step_grid_are_refused_before_any_work(time, bad):
     # (t_end itself must already be a whole number of steps: the scenario refuses it)
     sc = pollination("par1", n_robots=10_000, flowers_per_plant=10).replace(time=time)
@@ -328,8 +386,10 @@ def test_output_times_off_the_step_grid_are_refused_before_any_work(time, bad):
     with pytest.raises(ScenarioError, match="not a multiple of time.dt"):
         adrswarm.simulate(sc, model="micro", seed=1)
     # whole numbers of steps, as floating point gives them (0.1 / 0.002 = 50.000000000000007), pass
-    assert adrswarm.micro.run.check(sc.replace(time={"dt": 0.002, "t_end": 0.3, "output_every": 0.1}),
-                                    MicroOptions()) == []
+    assert (
+        adrswarm.micro.run.check(sc.replace(time={"dt": 0.002, "t_end": 0.3, "output_every": 0.1}), MicroOptions())
+        == []
+    )
 
 
 @pytest.mark.parametrize("r_sim", [1e-300, 0.5, 0.0])

@@ -20,20 +20,25 @@ def _crowd(k_second: float, n_robots: int = 2000, p_first: float = 0.4) -> Scena
     m, dt, V_e = 1e-3, 0.01, 0.4  # V_e = 2 r_e in 1-D
     k_first = p_first * V_e / (m * dt)
     near = {"shape": "rectangle", "lower": [0.45], "upper": [0.55]}  # 10 output cells, within r_e of U
-    return Scenario.from_dict({
-        "domain": {"lower": [0.0], "upper": [1.0], "boundary": "reflecting"},
-        "motions": {"m": {"velocity": [0.0], "D_act": 1e-8}},
-        "species": [{"name": "A", "motion": "m"}, {"name": "U"}, {"name": "P"}, {"name": "W"}],
-        "reactions": [{"equation": "A + U -> A + P", "k": k_first},
-                      {"equation": "A + P -> A + P + W", "k": k_first * k_second}],
-        "initial": [{"species": "A", "region": near, "count": n_robots},
-                    {"species": "U", "region": {"shape": "rectangle", "lower": [0.49], "upper": [0.5]},
-                     "count": 1}],
-        "population": {"mass": m},
-        "time": {"dt": dt, "t_end": dt},
-        "output": {"cells": [100]},
-        "options": {"micro": {"encounter": "policy", "r_e": 0.2}},
-    })
+    return Scenario.from_dict(
+        {
+            "domain": {"lower": [0.0], "upper": [1.0], "boundary": "reflecting"},
+            "motions": {"m": {"velocity": [0.0], "D_act": 1e-8}},
+            "species": [{"name": "A", "motion": "m"}, {"name": "U"}, {"name": "P"}, {"name": "W"}],
+            "reactions": [
+                {"equation": "A + U -> A + P", "k": k_first},
+                {"equation": "A + P -> A + P + W", "k": k_first * k_second},
+            ],
+            "initial": [
+                {"species": "A", "region": near, "count": n_robots},
+                {"species": "U", "region": {"shape": "rectangle", "lower": [0.49], "upper": [0.5]}, "count": 1},
+            ],
+            "population": {"mass": m},
+            "time": {"dt": dt, "t_end": dt},
+            "output": {"cells": [100]},
+            "options": {"micro": {"encounter": "policy", "r_e": 0.2}},
+        }
+    )
 
 
 @pytest.mark.parametrize("seed", [1, 2])
@@ -71,25 +76,27 @@ def test_the_shortcut_searches_at_the_drifted_position_even_beyond_an_open_side(
     from adrswarm.options import MicroOptions
 
     dt, D, v, m, k = 0.01, 0.005, 2.5, 1e-3, 50.0
-    sc = Scenario.from_dict({
-        "domain": {"lower": [0.0], "upper": [1.0], "boundary": "open"},
-        "motions": {"m": {"velocity": [v], "D_act": D}},
-        "species": [{"name": "A", "motion": "m"}, {"name": "U"}, {"name": "W"}],
-        "reactions": [{"equation": "A + U -> A + U + W", "k": k}],
-        "initial": [{"species": "A", "region": {"shape": "rectangle", "lower": [0.98], "upper": [0.99]},
-                     "count": 4000},
-                    {"species": "U", "region": {"shape": "rectangle", "lower": [0.99], "upper": [1.0]},
-                     "count": 20}],
-        "population": {"mass": m},
-        "time": {"dt": dt, "t_end": dt},
-        "output": {"cells": [100]},
-    })
+    sc = Scenario.from_dict(
+        {
+            "domain": {"lower": [0.0], "upper": [1.0], "boundary": "open"},
+            "motions": {"m": {"velocity": [v], "D_act": D}},
+            "species": [{"name": "A", "motion": "m"}, {"name": "U"}, {"name": "W"}],
+            "reactions": [{"equation": "A + U -> A + U + W", "k": k}],
+            "initial": [
+                {"species": "A", "region": {"shape": "rectangle", "lower": [0.98], "upper": [0.99]}, "count": 4000},
+                {"species": "U", "region": {"shape": "rectangle", "lower": [0.99], "upper": [1.0]}, "count": 20},
+            ],
+            "population": {"mass": m},
+            "time": {"dt": dt, "t_end": dt},
+            "output": {"cells": [100]},
+        }
+    )
     sim = Simulation(sc, MicroOptions(encounter="shortcut"), seed=5)
     sigma = math.sqrt(2 * D * dt)
     q = sim.state.pos[:, 0] + v * dt
     assert (q > 1.0).all()  # every robot searches from beyond the open side
     r = sim.state.spos[None, :, 0] - q[:, None]
-    w = np.where(np.abs(r) < 3.0 * sigma, np.exp(-r**2 / (2 * sigma**2)), 0.0)
+    w = np.where(np.abs(r) < 3.0 * sigma, np.exp(-(r**2) / (2 * sigma**2)), 0.0)
     p = k * m * dt / math.sqrt(2 * math.pi * sigma**2) * w.sum(axis=1)
     assert p.max() < 1 and p.sum() > 100
     sim.advance(1)
@@ -105,16 +112,18 @@ def test_a_draw_in_both_the_stationary_and_the_pair_interval_stops_the_run():
     m, dt, r_e = 1e-3, 0.01, 0.1
     k = 0.6 * math.pi * r_e**2 / (m * dt)
     cell = {"shape": "rectangle", "lower": [0.5, 0.5], "upper": [0.55, 0.55]}
-    sc = Scenario.from_dict({
-        "domain": {"lower": [0.0, 0.0], "upper": [1.0, 1.0], "boundary": "reflecting"},
-        "motions": {"m": {"velocity": [0.0, 0.0], "D_act": 1e-12}},
-        "species": [{"name": "A", "motion": "m"}, {"name": "B", "motion": "m"}, {"name": "U"}, {"name": "W"}],
-        "reactions": [{"equation": "A + U -> A + U + W", "k": k}, {"equation": "A + B -> A + B + W", "k": k}],
-        "initial": [{"species": s, "region": cell, "count": 1} for s in ("A", "B", "U")],
-        "population": {"mass": m},
-        "time": {"dt": dt, "t_end": 100 * dt},
-        "output": {"cells": [20, 20]},
-        "options": {"micro": {"encounter": "policy", "r_e": r_e}},
-    })
+    sc = Scenario.from_dict(
+        {
+            "domain": {"lower": [0.0, 0.0], "upper": [1.0, 1.0], "boundary": "reflecting"},
+            "motions": {"m": {"velocity": [0.0, 0.0], "D_act": 1e-12}},
+            "species": [{"name": "A", "motion": "m"}, {"name": "B", "motion": "m"}, {"name": "U"}, {"name": "W"}],
+            "reactions": [{"equation": "A + U -> A + U + W", "k": k}, {"equation": "A + B -> A + B + W", "k": k}],
+            "initial": [{"species": s, "region": cell, "count": 1} for s in ("A", "B", "U")],
+            "population": {"mass": m},
+            "time": {"dt": dt, "t_end": 100 * dt},
+            "output": {"cells": [20, 20]},
+            "options": {"micro": {"encounter": "policy", "r_e": r_e}},
+        }
+    )
     with pytest.raises(adrswarm.ScenarioError, match=r"robot 0 \(A\) has a total reaction probability of 1\.\d+ > 1"):
         adrswarm.simulate(sc, model="micro", seed=1)

@@ -33,16 +33,18 @@ def _box_scenario(equation, k, n_a, n_b, *, D=0.01, dt=0.01, t_end=0.5, mass=1e-
     initial = [{"species": "A", "region": BOX, "count": n_a}]
     if n_b:
         initial.append({"species": "B", "region": BOX, "count": n_b})
-    return Scenario.from_dict({
-        "domain": {"lower": [0.0, 0.0], "upper": [1.0, 1.0], "boundary": boundary},
-        "motions": {"m": {"velocity": [0.0, 0.0], "D_act": D}},
-        "species": species,
-        "reactions": [{"equation": equation, "k": k}],
-        "initial": initial,
-        "population": {"mass": mass},
-        "time": {"dt": dt, "t_end": t_end},
-        "output": {"cells": [2, 2]},
-    })
+    return Scenario.from_dict(
+        {
+            "domain": {"lower": [0.0, 0.0], "upper": [1.0, 1.0], "boundary": boundary},
+            "motions": {"m": {"velocity": [0.0, 0.0], "D_act": D}},
+            "species": species,
+            "reactions": [{"equation": equation, "k": k}],
+            "initial": initial,
+            "population": {"mass": mass},
+            "time": {"dt": dt, "t_end": t_end},
+            "output": {"cells": [2, 2]},
+        }
+    )
 
 
 def _pair_weights(pos_a, pos_b, radius, g, same):
@@ -113,20 +115,25 @@ def test_pairs_chosen_with_exact_probabilities_and_mass_action(encounter, equati
 
 
 def _recruitment(n_s=16000, n_c=8000, k=2.0, boundary="periodic", t_end=0.2):
-    return Scenario.from_dict({
-        "domain": {"lower": [0.0, 0.0], "upper": [1.0, 1.0], "boundary": boundary},
-        "motions": {"m": {"velocity": [0.1, 0.0], "D_act": 0.01}},
-        "species": [{"name": "S", "motion": "m"}, {"name": "C", "motion": "m"}],
-        "reactions": [{"equation": "S + C -> C + C", "k": k}],
-        "initial": [
-            {"species": "S", "region": BOX, "count": n_s},
-            {"species": "C", "region": {"shape": "rectangle", "lower": [0.0, 0.0], "upper": [0.5, 1.0]},
-             "count": n_c},
-        ],
-        "population": {"mass": 1.0 / (n_s + n_c)},
-        "time": {"dt": 0.01, "t_end": t_end, "output_every": t_end / 2},
-        "output": {"cells": [4, 4]},
-    })
+    return Scenario.from_dict(
+        {
+            "domain": {"lower": [0.0, 0.0], "upper": [1.0, 1.0], "boundary": boundary},
+            "motions": {"m": {"velocity": [0.1, 0.0], "D_act": 0.01}},
+            "species": [{"name": "S", "motion": "m"}, {"name": "C", "motion": "m"}],
+            "reactions": [{"equation": "S + C -> C + C", "k": k}],
+            "initial": [
+                {"species": "S", "region": BOX, "count": n_s},
+                {
+                    "species": "C",
+                    "region": {"shape": "rectangle", "lower": [0.0, 0.0], "upper": [0.5, 1.0]},
+                    "count": n_c,
+                },
+            ],
+            "population": {"mass": 1.0 / (n_s + n_c)},
+            "time": {"dt": 0.01, "t_end": t_end, "output_every": t_end / 2},
+            "output": {"cells": [4, 4]},
+        }
+    )
 
 
 @pytest.mark.parametrize("encounter", ["policy", "shortcut"])
@@ -159,9 +166,12 @@ def test_macro_models_solve_the_logistic_recruitment():
     mass, x = 1 its concentration; N and C0 are each method's own initial masses (SPH's particles
     sample the uniform field's mass to about 2 %, the concentrations exactly)."""
     sc = _recruitment().replace(
-        initial=[{"species": "S", "region": BOX, "concentration": 0.8}, {"species": "C", "region": BOX,
-                                                                          "concentration": 0.2}],
-        population={"n_robots": 1000}, time={"dt": 0.01, "t_end": 1.0, "output_every": 0.5},
+        initial=[
+            {"species": "S", "region": BOX, "concentration": 0.8},
+            {"species": "C", "region": BOX, "concentration": 0.2},
+        ],
+        population={"n_robots": 1000},
+        time={"dt": 0.01, "t_end": 1.0, "output_every": 0.5},
         motions={"m": {"velocity": [0.0, 0.0], "D_act": 0.01}},
     )
     t = sc.output_times()
@@ -227,7 +237,8 @@ def test_a_robot_pair_with_a_variable_rate_is_refused_before_work():
     from adrswarm.scenario import ScenarioError
     from box_scenarios import box_scenario
 
-    sc = box_scenario(species=[{"name": "A", "motion": "m"}, {"name": "B", "motion": "m"}],
-                      reactions=[("A + B -> B + B", "1 + x")])
+    sc = box_scenario(
+        species=[{"name": "A", "motion": "m"}, {"name": "B", "motion": "m"}], reactions=[("A + B -> B + B", "1 + x")]
+    )
     with pytest.raises(ScenarioError, match=r"reactions\[0\].*between two robots.*only constant k"):
         simulate(sc, model="micro", seed=1)

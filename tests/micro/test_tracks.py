@@ -22,8 +22,16 @@ def short_field(n_robots=300, t_end=3.0):
     """Robots meet two rows of flowers, then leave the 20 ft field through its open right side
     (flowers per plant in proportion to the robots: the reaction probability per step stays < 1)."""
     flowers = max(1, n_robots // 12)
-    return pollination("par1", n_robots=n_robots, flowers_per_plant=flowers, t_end=t_end, field_size=(20.0, 18.0),
-                       hive=((4.0, 7.0), (6.0, 10.0)), row_x=(7.0, 15.0), row_cultivars=(1, 2))
+    return pollination(
+        "par1",
+        n_robots=n_robots,
+        flowers_per_plant=flowers,
+        t_end=t_end,
+        field_size=(20.0, 18.0),
+        hive=((4.0, 7.0), (6.0, 10.0)),
+        row_x=(7.0, 15.0),
+        row_cultivars=(1, 2),
+    )
 
 
 def n_robots(sc) -> int:
@@ -54,8 +62,9 @@ def test_tracking_every_robot_rebuilds_the_binned_counts(every_robot):
     grid = sc.grid
     assert r.sizes["robot"] == n_robots(sc) and np.array_equal(r["robot"].values, np.arange(n_robots(sc)))
     pos, code = r["positions"].values, r["robot_species"].values
-    per_cell = np.rint(r["concentration"].values.reshape(r.sizes["time"], r.sizes["species"], -1)
-                       * grid.cell_volume / sc.mass).astype(np.int64)
+    per_cell = np.rint(
+        r["concentration"].values.reshape(r.sizes["time"], r.sizes["species"], -1) * grid.cell_volume / sc.mass
+    ).astype(np.int64)
     mobile = [i for i, s in enumerate(sc.species) if s.mobile]
     for t in range(r.sizes["time"]):
         for s in mobile:
@@ -142,9 +151,15 @@ def test_resume_carries_the_tracks(tmp_path):
         adrswarm.simulate(sc, model="micro", seed=SEED, track=41, checkpoint=path, resume=True)
 
 
-@pytest.mark.parametrize(("value", "expected"), [
-    (-1, "track"), (MAX_TRACK + 1, "track"), (1.5, "track"), (True, "track"),
-])
+@pytest.mark.parametrize(
+    ("value", "expected"),
+    [
+        (-1, "track"),
+        (MAX_TRACK + 1, "track"),
+        (1.5, "track"),
+        (True, "track"),
+    ],
+)
 def test_bad_track_values_are_refused_naming_the_option(value, expected):
     with pytest.raises(ScenarioError, match=expected):
         adrswarm.simulate(short_field(), model="micro", seed=1, track=value)
@@ -172,8 +187,24 @@ def test_run_command_tracks(tmp_path):
     from adrswarm.cli import main
 
     out = tmp_path / "t.nc"
-    args = ["run", "pollination", "--model", "micro", "-p", "n_robots=300", "-p", "flowers_per_plant=25",
-            "-p", "t_end=0.2", "--seed", "4", "--track", "7", "-o", str(out)]
+    args = [
+        "run",
+        "pollination",
+        "--model",
+        "micro",
+        "-p",
+        "n_robots=300",
+        "-p",
+        "flowers_per_plant=25",
+        "-p",
+        "t_end=0.2",
+        "--seed",
+        "4",
+        "--track",
+        "7",
+        "-o",
+        str(out),
+    ]
     res = CliRunner().invoke(main, args)
     assert res.exit_code == 0, res.output
     r = adrswarm.load_result(out)

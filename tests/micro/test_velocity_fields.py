@@ -17,15 +17,17 @@ def field_scenario(velocities: dict[str, list], robots: int, dt: float = 0.01, t
     """A 2-D box [0, 10]^2 (reflecting) with one noiseless species per motion, spread uniformly."""
     box = {"shape": "rectangle", "lower": [2.0, 2.0], "upper": [8.0, 8.0]}
     names = [f"A{i}" for i in range(len(velocities))]
-    return Scenario.from_dict({
-        "domain": {"lower": [0.0, 0.0], "upper": [10.0, 10.0], "boundary": "reflecting"},
-        "motions": {m: {"velocity": v, "D_act": 0.0} for m, v in velocities.items()},
-        "species": [{"name": n, "motion": m} for n, m in zip(names, velocities)],
-        "initial": [{"species": n, "region": box, "count": robots} for n in names],
-        "population": {"mass": 1.0 / robots},
-        "time": {"dt": dt, "t_end": t_end, "output_every": t_end},
-        "output": {"cells": [5, 5]},
-    })
+    return Scenario.from_dict(
+        {
+            "domain": {"lower": [0.0, 0.0], "upper": [10.0, 10.0], "boundary": "reflecting"},
+            "motions": {m: {"velocity": v, "D_act": 0.0} for m, v in velocities.items()},
+            "species": [{"name": n, "motion": m} for n, m in zip(names, velocities)],
+            "initial": [{"species": n, "region": box, "count": robots} for n in names],
+            "population": {"mass": 1.0 / robots},
+            "time": {"dt": dt, "t_end": t_end, "output_every": t_end},
+            "output": {"cells": [5, 5]},
+        }
+    )
 
 
 def euler(sc: Scenario, pos: np.ndarray, spc: np.ndarray, n_steps: int) -> np.ndarray:
@@ -42,8 +44,11 @@ def euler(sc: Scenario, pos: np.ndarray, spc: np.ndarray, n_steps: int) -> np.nd
 
 
 # Linear fields: numpy and the kernel do the same IEEE operations, so positions must be equal.
-LINEAR = {"rotation": ["-0.4 * (y - 5)", "0.4 * (x - 5)"], "homing": ["-0.5 * (x - 5)", "-0.5 * (y - 5)"],
-          "mixed": ["1.5", "0.1 * x * t - y / 20"]}
+LINEAR = {
+    "rotation": ["-0.4 * (y - 5)", "0.4 * (x - 5)"],
+    "homing": ["-0.5 * (x - 5)", "-0.5 * (y - 5)"],
+    "mixed": ["1.5", "0.1 * x * t - y / 20"],
+}
 
 
 @pytest.mark.parametrize("name", list(LINEAR))

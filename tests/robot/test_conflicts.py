@@ -23,25 +23,34 @@ def crowd(k: str | None = None, t_end: float = 10.0, n_robots: int = 400) -> Sce
     retarget with k_new / k_chosen = 1/2 (A chose U, finds P) and 2 (B chose P, finds U: the
     rule saturates). ``k``: every encounter rate times this factor of x, y (None: 1)."""
     f = "" if k is None else f" * ({k})"
-    return Scenario.from_dict({
-        "domain": {"lower": [0.0, 0.0], "upper": [1.0, 1.0], "boundary": "reflecting"},
-        "motions": {"m": {"velocity": [0.0, 0.0], "D_act": 1e-4}},
-        "species": [{"name": "A", "motion": "m"}, {"name": "B", "motion": "m"}, {"name": "U"}, {"name": "P"},
-                    {"name": "W"}],
-        "reactions": [{"equation": "A + U -> B + P", "k": f"{A}{f}"},
-                      {"equation": "A + P -> B + P", "k": f"{A / 2}{f}"},
-                      {"equation": "B + P -> A + U", "k": f"{A}{f}"},
-                      {"equation": "B + U -> A + U + W", "k": f"{2 * A}{f}"},
-                      {"equation": "B -> A", "k": 1.0}],
-        "initial": [{"species": "A", "region": {"shape": "disc", "center": [0.5, 0.5], "radius": 0.2},
-                     "count": n_robots},
-                    {"species": "U", "region": {"shape": "disc", "center": [0.5, 0.5], "radius": 0.2},
-                     "count": 30}],
-        "population": {"mass": 1e-3},
-        "time": {"dt": 0.01, "t_end": t_end, "output_every": t_end},
-        "output": {"cells": [10, 10]},
-        "options": {"micro": {"encounter": "policy", "r_e": 0.1}},
-    })
+    return Scenario.from_dict(
+        {
+            "domain": {"lower": [0.0, 0.0], "upper": [1.0, 1.0], "boundary": "reflecting"},
+            "motions": {"m": {"velocity": [0.0, 0.0], "D_act": 1e-4}},
+            "species": [
+                {"name": "A", "motion": "m"},
+                {"name": "B", "motion": "m"},
+                {"name": "U"},
+                {"name": "P"},
+                {"name": "W"},
+            ],
+            "reactions": [
+                {"equation": "A + U -> B + P", "k": f"{A}{f}"},
+                {"equation": "A + P -> B + P", "k": f"{A / 2}{f}"},
+                {"equation": "B + P -> A + U", "k": f"{A}{f}"},
+                {"equation": "B + U -> A + U + W", "k": f"{2 * A}{f}"},
+                {"equation": "B -> A", "k": 1.0},
+            ],
+            "initial": [
+                {"species": "A", "region": {"shape": "disc", "center": [0.5, 0.5], "radius": 0.2}, "count": n_robots},
+                {"species": "U", "region": {"shape": "disc", "center": [0.5, 0.5], "radius": 0.2}, "count": 30},
+            ],
+            "population": {"mass": 1e-3},
+            "time": {"dt": 0.01, "t_end": t_end, "output_every": t_end},
+            "output": {"cells": [10, 10]},
+            "options": {"micro": {"encounter": "policy", "r_e": 0.1}},
+        }
+    )
 
 
 # "x < 0.5": the rates are 0 over half the flowers, so a robot at x < 0.5 that chose a flower at

@@ -111,8 +111,12 @@ def test_policy_export_command(tmp_path):
     assert generate_c(load_policy(policy))[SOURCE] == (tmp_path / "c" / SOURCE).read_text()
     again = runner.invoke(main, ["policy", "export", str(policy), "--to", "c", str(tmp_path / "c")])
     assert again.exit_code == 1 and "--overwrite" in again.output
-    assert runner.invoke(main, ["policy", "export", str(policy), "--to", "c", str(tmp_path / "c"),
-                                "--overwrite"]).exit_code == 0
+    assert (
+        runner.invoke(
+            main, ["policy", "export", str(policy), "--to", "c", str(tmp_path / "c"), "--overwrite"]
+        ).exit_code
+        == 0
+    )
     (tmp_path / "file").write_text("")
     res = runner.invoke(main, ["policy", "export", str(policy), "--to", "c", str(tmp_path / "file")])
     assert res.exit_code != 0 and "file" in res.output
@@ -144,14 +148,21 @@ def test_tables_become_constant_c_tables(interpolation, tmp_path):
     from adrswarm.tables import Table, pack
 
     rng = np.random.default_rng(3)
-    gust = Table(axes=("x", "t"), coords=(np.array([0.0, 10.0, 25.0, 50.0]), np.linspace(0.0, 6.2, 7)),
-                 values=rng.uniform(7.0, 9.0, (4, 7)), interpolation=interpolation)
-    patch = Table(axes=("x", "y"), coords=(np.linspace(0.0, 50.0, 11), np.array([0.0, 6.0, 12.0, 18.0])),
-                  values=rng.uniform(0.0, 10.0, (11, 4)), interpolation=interpolation)
+    gust = Table(
+        axes=("x", "t"),
+        coords=(np.array([0.0, 10.0, 25.0, 50.0]), np.linspace(0.0, 6.2, 7)),
+        values=rng.uniform(7.0, 9.0, (4, 7)),
+        interpolation=interpolation,
+    )
+    patch = Table(
+        axes=("x", "y"),
+        coords=(np.linspace(0.0, 50.0, 11), np.array([0.0, 6.0, 12.0, 18.0])),
+        values=rng.uniform(0.0, 10.0, (11, 4)),
+        interpolation=interpolation,
+    )
     base = from_scenario(builtin("pollination"))
     tasks = [t.model_copy(update={"velocity": ("gust + 0.1", "0.5 * patch")}) for t in base.tasks]
-    encounters = [e.model_copy(update={"k_expression": "patch", "decision_expression": None})
-                  for e in base.encounters]
+    encounters = [e.model_copy(update={"k_expression": "patch", "decision_expression": None}) for e in base.encounters]
     policy = base.model_copy(update={"tasks": tasks, "encounters": encounters})
     tables = {"gust": gust, "patch": patch}
     with pytest.raises(ExportError, match="unknown name .patch."):
@@ -181,12 +192,14 @@ def test_policy_export_reads_tables_from_its_scenario(tmp_path):
     assert runner.invoke(main, ["policy", str(scenario), "--out", str(policy)]).exit_code == 0
     res = runner.invoke(main, ["policy", "export", str(policy), "--to", "c", str(tmp_path / "c")])
     assert res.exit_code == 1 and "unknown name" in res.output
-    res = runner.invoke(main, ["policy", "export", str(policy), "--to", "c", str(tmp_path / "c"),
-                               "--scenario", str(scenario)])
+    res = runner.invoke(
+        main, ["policy", "export", str(policy), "--to", "c", str(tmp_path / "c"), "--scenario", str(scenario)]
+    )
     assert res.exit_code == 0, res.output
     assert "adrs_table(adrs_table_" in (tmp_path / "c" / SOURCE).read_text()
-    res = runner.invoke(main, ["policy", "export", str(policy), "--to", "c", str(tmp_path / "d"),
-                               "--scenario", "pollination"])
+    res = runner.invoke(
+        main, ["policy", "export", str(policy), "--to", "c", str(tmp_path / "d"), "--scenario", "pollination"]
+    )
     assert res.exit_code == 1 and "is not the scenario" in res.output
 
 
@@ -215,8 +228,11 @@ int main(void) { double x[3] = {5.0, 8.0, 0.0}; fly(x, ADRS_TASK_B0, 100); retur
     source = tmp_path / "firmware.c"
     source.write_text(loop + stubs)
     flags = [f for f in CFLAGS if f != "-fPIC"]
-    done = subprocess.run([compiler(), *flags, "-I", str(export), "-o", str(tmp_path / "fw"), str(source),
-                           str(export / SOURCE), "-lm"], capture_output=True, text=True)
+    done = subprocess.run(
+        [compiler(), *flags, "-I", str(export), "-o", str(tmp_path / "fw"), str(source), str(export / SOURCE), "-lm"],
+        capture_output=True,
+        text=True,
+    )
     assert done.returncode == 0, done.stderr
     assert subprocess.run([str(tmp_path / "fw")]).returncode == 0
 
@@ -228,9 +244,14 @@ def test_the_ros_node_of_the_docs_uses_the_runtime_as_it_is():
 
     doc = (Path(__file__).resolve().parents[2] / "docs" / "robots.md").read_text()
     node = ast.parse(re.search(r"```python\n(.*?)```", doc, re.S).group(1))
-    calls = {(c.func.attr, len(c.args)) for c in ast.walk(node) if isinstance(c, ast.Call)
-             and isinstance(c.func, ast.Attribute) and isinstance(c.func.value, ast.Attribute)
-             and getattr(c.func.value, "attr", "") == "rt"}
+    calls = {
+        (c.func.attr, len(c.args))
+        for c in ast.walk(node)
+        if isinstance(c, ast.Call)
+        and isinstance(c.func, ast.Attribute)
+        and isinstance(c.func.value, ast.Attribute)
+        and getattr(c.func.value, "attr", "") == "rt"
+    }
     assert calls == {("command", 3), ("step", 6)}
     for name, n in calls:
         assert len(inspect.signature(getattr(Runtime, name)).parameters) - 1 == n

@@ -36,11 +36,14 @@ def test_the_harness_swarm_has_the_micro_masses(name, tmp_path):
     se_count, se_left = flight.standard_errors()
     # The micro run is an independent sample of the same law: the difference of the two has
     # standard error sqrt(2) SE, SE = sqrt(n) s from the harness robots' contributions.
-    for got, want, se, what in ((flight.counts * m, mass, se_count * m, "mass"),
-                                (flight.left * m, left, se_left * m, "left")):
+    for got, want, se, what in (
+        (flight.counts * m, mass, se_count * m, "mass"),
+        (flight.left * m, left, se_left * m, "left"),
+    ):
         for s, name_s in enumerate(flight.species):
             tol = 3 * math.sqrt(2) * se[s]
-            assert abs(got[s] - want[s]) <= tol, f"{what} of {name_s}: harness {got[s]:.6g}, micro {want[s]:.6g}, " \
-                                                 f"3 SE = {tol:.3g}"
+            assert abs(got[s] - want[s]) <= tol, (
+                f"{what} of {name_s}: harness {got[s]:.6g}, micro {want[s]:.6g}, 3 SE = {tol:.3g}"
+            )
     # something happened: robots reacted, so the comparison is not between two unchanged states
     assert flight.contributions.any() and np.any(flight.counts != flight.contributions.sum(axis=0))

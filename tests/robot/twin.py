@@ -95,8 +95,9 @@ def _fold_all(x, d, lower, upper, kind_lo, kind_hi):
     """The micro model's walls on each x [k, 3] (in place); returns inside bool [k]."""
     inside = np.empty(x.shape[0], dtype=np.bool_)
     for i in range(x.shape[0]):
-        x[i, 0], x[i, 1], x[i, 2], inside[i] = K.fold_point(d, x[i, 0], x[i, 1], x[i, 2], lower, upper,
-                                                           kind_lo, kind_hi)
+        x[i, 0], x[i, 1], x[i, 2], inside[i] = K.fold_point(
+            d, x[i, 0], x[i, 1], x[i, 2], lower, upper, kind_lo, kind_hi
+        )
     return inside
 
 
@@ -121,8 +122,9 @@ def _kind_when_acting(sim, rt, code, spc0, sspc0, seed, step, i, target, d):
         if kind == plan.outcome.static_of[r]:
             kind = int(plan.outcome.new_static[r])
         elif kind >= 0:
-            dec = rt.retarget(int(code[spc0[k]]), r, int(code[kind]), where, step,
-                              _second_uniform(rt, seed, step, k, d))
+            dec = rt.retarget(
+                int(code[spc0[k]]), r, int(code[kind]), where, step, _second_uniform(rt, seed, step, k, d)
+            )
             if dec.reaction >= 0:
                 kind = species[dec.object_kind] if dec.object_kind >= 0 else -1
     return kind, where
@@ -152,14 +154,29 @@ def replay(scenario: Scenario, native, python, seed: int, n_track: int, every: i
         x = np.zeros((len(live), 3))
         x[:, :d] = st.pos[live]
         left = st.status[live] == K.LEFT
-        start, ids = _sense(x, np.where(left, 0.0, r_e[task]), sspc0, cells.spos, cells.lower, cells.cell_size,
-                            cells.shape, cells.nb_start, cells.nb_list)
+        start, ids = _sense(
+            x,
+            np.where(left, 0.0, r_e[task]),
+            sspc0,
+            cells.spos,
+            cells.lower,
+            cells.cell_size,
+            cells.shape,
+            cells.nb_start,
+            cells.nb_list,
+        )
         for j in np.flatnonzero(st.target[live] >= 0):  # another robot may have changed it first
             i = int(live[j])
             now, where = _kind_when_acting(sim, native, code, spc0, sspc0, seed, step, i, int(st.target[i]), d)
             if now != sspc0[st.target[i]]:
-                conflicts.append((base + int(j), int(code[now]) if now >= 0 else -1, where,
-                                  _second_uniform(native, seed, step, i, d)))
+                conflicts.append(
+                    (
+                        base + int(j),
+                        int(code[now]) if now >= 0 else -1,
+                        where,
+                        _second_uniform(native, seed, step, i, d),
+                    )
+                )
         for target in np.unique(st.target[live][st.target[live] >= 0]):
             # every robot that chose it, resolved in robot order by the runtime's conflict rule,
             # leaves it in the species the micro model left it in
@@ -169,18 +186,36 @@ def replay(scenario: Scenario, native, python, seed: int, n_track: int, every: i
                 flower_bad.append(("object", step, int(target), int(after), int(st.sspc[target])))
         x_start = np.zeros((len(live), 3))
         x_start[:, :d] = pos0[live]
-        for key, value in (("task", task), ("robot", live), ("step", np.full(len(live), step)),
-                           ("x_start", x_start), ("x", x), ("status", st.status[live]),
-                           ("choice", st.choice[live]), ("target", st.target[live]),
-                           ("after", np.where(st.status[live] == K.ACTIVE, code[st.spc[live]], -1))):
+        for key, value in (
+            ("task", task),
+            ("robot", live),
+            ("step", np.full(len(live), step)),
+            ("x_start", x_start),
+            ("x", x),
+            ("status", st.status[live]),
+            ("choice", st.choice[live]),
+            ("target", st.target[live]),
+            ("after", np.where(st.status[live] == K.ACTIVE, code[st.spc[live]], -1)),
+        ):
             rec[key].append(value)
         sensed_ids.append(ids)
         sensed_kinds.append(code[sspc0[ids]])
         sensed_counts.append(np.diff(start))
         base += len(live)
     start = np.concatenate([[0], np.cumsum(np.concatenate(sensed_counts))]).astype(np.int64)
-    tally = _check(native, python, sim, seed, d, {k: np.concatenate(v) for k, v in rec.items()},
-                   np.concatenate(sensed_ids), np.concatenate(sensed_kinds), start, conflicts, every)
+    tally = _check(
+        native,
+        python,
+        sim,
+        seed,
+        d,
+        {k: np.concatenate(v) for k, v in rec.items()},
+        np.concatenate(sensed_ids),
+        np.concatenate(sensed_kinds),
+        start,
+        conflicts,
+        every,
+    )
     tally.flowers = flowers
     tally.mismatches += flower_bad[:5]
     return tally
@@ -199,8 +234,18 @@ def _check(native, python, sim, seed, d, rec, ids, kinds, start, conflicts, ever
     step, robot = _c(rec["step"], np.int64), _c(rec["robot"], np.int64)
     # 1. the move: the export's command and the stream's normals, through the micro model's walls
     x, u, v = np.zeros((n, 3)), np.zeros(n), np.zeros((n, 3))
-    native.lib.adrs_batch_move(n, seed, d, task.ctypes.data, robot.ctypes.data, step.ctypes.data,
-                               x_start.ctypes.data, x.ctypes.data, u.ctypes.data, v.ctypes.data)
+    native.lib.adrs_batch_move(
+        n,
+        seed,
+        d,
+        task.ctypes.data,
+        robot.ctypes.data,
+        step.ctypes.data,
+        x_start.ctypes.data,
+        x.ctypes.data,
+        u.ctypes.data,
+        v.ctypes.data,
+    )
     box = sim.plan.box
     inside = _fold_all(x, d, box.lower, box.upper, box.kind_lo, box.kind_hi)
     left = rec["status"] == K.LEFT
@@ -210,16 +255,33 @@ def _check(native, python, sim, seed, d, rec, ids, kinds, start, conflicts, ever
     # 2. the decisions, from the micro model's position (robots that left decide nothing)
     out = np.zeros((n, 5), dtype=np.int32)
     kinds_c, start_c = _c(kinds, np.int32), _c(start, np.int64)
-    native.lib.adrs_batch_step(n, task.ctypes.data, x_start.ctypes.data, x_micro.ctypes.data, step.ctypes.data,
-                               start_c.ctypes.data, kinds_c.ctypes.data, u.ctypes.data, out.ctypes.data)
+    native.lib.adrs_batch_step(
+        n,
+        task.ctypes.data,
+        x_start.ctypes.data,
+        x_micro.ctypes.data,
+        step.ctypes.data,
+        start_c.ctypes.data,
+        kinds_c.ctypes.data,
+        u.ctypes.data,
+        out.ctypes.data,
+    )
     acted = out[:, 2] >= 0
     target = np.full(n, -1, dtype=np.int64)
     target[acted] = ids[start[:-1][acted] + out[acted, 2]]
     chosen = np.where(left, -1, out[:, 1])
     target = np.where(left, -1, target)
     bad = np.flatnonzero((chosen != rec["choice"]) | (target != rec["target"]))
-    tally.mismatches += [("choice", int(step[i]), int(robot[i]), (int(chosen[i]), int(target[i])),
-                          (int(rec["choice"][i]), int(rec["target"][i]))) for i in bad[:5]]
+    tally.mismatches += [
+        (
+            "choice",
+            int(step[i]),
+            int(robot[i]),
+            (int(chosen[i]), int(target[i])),
+            (int(rec["choice"][i]), int(rec["target"][i])),
+        )
+        for i in bad[:5]
+    ]
     new_task = np.where(left, rec["after"], out[:, 0])
     for i, kind_now, where, u2 in conflicts:  # the conflict rule, by the export's retarget
         dec = native.retarget(int(task[i]), int(out[i, 1]), kind_now, where, int(step[i]), u2)
@@ -228,8 +290,7 @@ def _check(native, python, sim, seed, d, rec, ids, kinds, start, conflicts, ever
         new_task[i] = dec.task
     tally.conflicts = len(conflicts)
     bad = np.flatnonzero(new_task != rec["after"])
-    tally.mismatches += [("task", int(step[i]), int(robot[i]), int(new_task[i]), int(rec["after"][i]))
-                         for i in bad[:5]]
+    tally.mismatches += [("task", int(step[i]), int(robot[i]), int(new_task[i]), int(rec["after"][i])) for i in bad[:5]]
     tally.reactions = int((chosen >= 0).sum())
     tally.encounters = int((target >= 0).sum())
     tally.sensed = int((np.diff(start) > 0).sum())
@@ -238,9 +299,14 @@ def _check(native, python, sim, seed, d, rec, ids, kinds, start, conflicts, ever
     for i in pick:
         s = int(step[i])
         cmd = python.command(int(task[i]), x_start[i], s)
-        dec = python.step(int(task[i]), x_start[i], x_micro[i], s, kinds[start[i]:start[i + 1]].tolist(), float(u[i]))
-        same = cmd.velocity == tuple(v[i]) and (dec.task, dec.reaction, dec.object, dec.object_kind, dec.status) == \
-            tuple(int(c) for c in out[i])
+        dec = python.step(int(task[i]), x_start[i], x_micro[i], s, kinds[start[i] : start[i + 1]].tolist(), float(u[i]))
+        same = cmd.velocity == tuple(v[i]) and (
+            dec.task,
+            dec.reaction,
+            dec.object,
+            dec.object_kind,
+            dec.status,
+        ) == tuple(int(c) for c in out[i])
         same = same and dec.command == native.command(dec.task, x_micro[i], s + 1)
         if not same:
             tally.mismatches.append(("python runtime", s, int(robot[i])))

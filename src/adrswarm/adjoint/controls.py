@@ -198,8 +198,9 @@ class Constant:
 
     def __post_init__(self):
         if not self.target or self.target[0] not in ("k", "D_act"):
-            raise ValueError(f"constant {self.label}: target must be ('k', reactions) or ('D_act', motion), "
-                             f"got {self.target!r}")
+            raise ValueError(
+                f"constant {self.label}: target must be ('k', reactions) or ('D_act', motion), got {self.target!r}"
+            )
         if not np.isfinite(self.value):
             raise ValueError(f"constant {self.label}: value must be finite, got {self.value!r}")
 
@@ -290,8 +291,12 @@ def apply_controls(scenario, controls: Controls, prefix: str = "design"):
         if isinstance(c, ControlField):
             name = _table_name(prefix, c.label)
             t = c.table()
-            spec = {"axes": list(t.axes), "values": t.values.tolist(), "interpolation": t.interpolation,
-                    "outside": "clamp"}
+            spec = {
+                "axes": list(t.axes),
+                "values": t.values.tolist(),
+                "interpolation": t.interpolation,
+                "outside": "clamp",
+            }
             spec.update({a: [float(v) for v in co] for a, co in zip(t.axes, t.coords)})
             tables[name] = spec
             if kind == "velocity":

@@ -164,8 +164,9 @@ def _best_chunk(n_steps: int, stages: int) -> int:
     return max(1, round(math.sqrt(max(n_steps, 1) / (4 * (stages + 2)))))
 
 
-def memory_estimate(n_cells: int, n_species: int, n_steps: int, stages: int, chunk: int | None = None,
-                    whole: bool = False) -> int:
+def memory_estimate(
+    n_cells: int, n_species: int, n_steps: int, stages: int, chunk: int | None = None, whole: bool = False
+) -> int:
     """Bytes the reverse pass keeps [bytes]: with checkpointed chunks one state per chunk plus one
     chunk's stage values; ``whole``: every step's stage values. A factor 4 covers the
     intermediate arrays of a stage (MUSCL states, fluxes) that XLA keeps."""
@@ -189,8 +190,16 @@ class FluxModel:
     ``fv={"dt": model.dt_max}`` to get the same steps.
     """
 
-    def __init__(self, scenario, controls: Controls | None = None, *, fv: dict | None = None, chunk=None,
-                 checkpoint: bool | None = None, allow_large: bool = False):
+    def __init__(
+        self,
+        scenario,
+        controls: Controls | None = None,
+        *,
+        fv: dict | None = None,
+        chunk=None,
+        checkpoint: bool | None = None,
+        allow_large: bool = False,
+    ):
         from adrswarm.macro.fv.flux import FluxSolver
         from adrswarm.macro.fv.plan import plan
 
@@ -276,8 +285,11 @@ class FluxModel:
         return any(c.target[0] in ("rate", "k") and r in c.target[1] for c in self.controls.items)
 
     def _velocity_control(self, motion: str, axis: int):
-        found = [c for c in self.controls.items if c.target[0] == "velocity" and c.target[1] == motion
-                 and int(c.target[2]) == axis]
+        found = [
+            c
+            for c in self.controls.items
+            if c.target[0] == "velocity" and c.target[1] == motion and int(c.target[2]) == axis
+        ]
         return found[-1] if found else None
 
     def _control_step_limit(self, sc, p) -> float:
@@ -427,10 +439,18 @@ class FluxModel:
             for a, _, per, _, _ in axes:
                 if per is not None:
                     xs[f"u{m}_{a}"] = padded(per)
-        fixed_u = {(m, a): jnp.asarray(u) for m, (_, axes) in enumerate(self.transport)
-                   for a, u, _, _, _ in axes if u is not None}
-        W_u = {(m, a): jnp.asarray(W) for m, (_, axes) in enumerate(self.transport)
-               for a, _, _, ci, W in axes if W is not None}
+        fixed_u = {
+            (m, a): jnp.asarray(u)
+            for m, (_, axes) in enumerate(self.transport)
+            for a, u, _, _, _ in axes
+            if u is not None
+        }
+        W_u = {
+            (m, a): jnp.asarray(W)
+            for m, (_, axes) in enumerate(self.transport)
+            for a, _, _, ci, W in axes
+            if W is not None
+        }
         ctrl_u = {(m, a): ci for m, (_, axes) in enumerate(self.transport) for a, _, _, ci, _ in axes if ci is not None}
         W_k = {i: jnp.asarray(w) for i, w in self.k_weights.items()}
         k_fixed = [k if isinstance(k, float) else jnp.asarray(k) for k in self.k_fixed]
@@ -445,8 +465,10 @@ class FluxModel:
             lo, hi = int(members[0]), int(members[-1]) + 1
             contiguous = list(members) == list(range(lo, hi))
             groups.append((slice(lo, hi) if contiguous else np.asarray(members), [int(i) for i in members]))
-        entries = [[(int(s), float(self.stoich[r, s])) for s in np.flatnonzero(self.stoich[r])]
-                   for r in range(len(self.k_fixed))]
+        entries = [
+            [(int(s), float(self.stoich[r, s])) for s in np.flatnonzero(self.stoich[r])]
+            for r in range(len(self.k_fixed))
+        ]
         ns = self.x0.shape[0]
 
         def slope_of(a, b):
@@ -624,10 +646,17 @@ class FluxModel:
         """:func:`adrswarm.resources.gradient_estimate` of one value-and-gradient evaluation."""
         from adrswarm.resources import gradient_estimate
 
-        return gradient_estimate(self.scenario, self.memory_bytes(), int(np.prod(self.shape)), self.n_steps,
-                                 self.checkpoint, self.chunk)
+        return gradient_estimate(
+            self.scenario, self.memory_bytes(), int(np.prod(self.shape)), self.n_steps, self.checkpoint, self.chunk
+        )
 
     def memory_bytes(self) -> int:
         """Estimated memory of one value-and-gradient evaluation [bytes] (:func:`memory_estimate`)."""
-        return memory_estimate(int(np.prod(self.shape)), self.x0.shape[0], self.n_steps, len(self.rk_c), self.chunk,
-                               whole=not self.checkpoint)
+        return memory_estimate(
+            int(np.prod(self.shape)),
+            self.x0.shape[0],
+            self.n_steps,
+            len(self.rk_c),
+            self.chunk,
+            whole=not self.checkpoint,
+        )

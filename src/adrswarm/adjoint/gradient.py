@@ -133,15 +133,24 @@ class Gradient:
     calls reuse the compiled function.
     """
 
-    def __init__(self, scenario, controls: Controls, objectives, *, fv: dict | None = None, chunk=None,
-                 checkpoint: bool | None = None):
+    def __init__(
+        self,
+        scenario,
+        controls: Controls,
+        objectives,
+        *,
+        fv: dict | None = None,
+        chunk=None,
+        checkpoint: bool | None = None,
+    ):
         many = isinstance(objectives, Sequence) and not isinstance(objectives, str)
         items = list(objectives) if many else [objectives]
         self.objectives = [as_gradient_objective(o, scenario) for o in items]
         self.model = FluxModel(scenario, controls, fv=fv, chunk=chunk, checkpoint=checkpoint)
         self.controls = self.model.controls
-        probe = Trajectory(np.ones((len(self.model.times), len(self.model.species))), self.model.times,
-                           self.model.species)
+        probe = Trajectory(
+            np.ones((len(self.model.times), len(self.model.species))), self.model.times, self.model.species
+        )
         for o in self.objectives:  # read each once: unknown species or times fail before any work
             if not o.fields:
                 o.func(probe)
@@ -169,6 +178,7 @@ class Gradient:
             elif kind == "grad":
                 self._fns[kind] = jax.jit(jax.value_and_grad(lambda p: values(p)[0]))
             else:  # all values and their Jacobian, by one forward and one backward pass per objective
+
                 def vj(p):
                     v, pullback = jax.vjp(values, p)
                     rows = [pullback(np.eye(len(self.objectives))[i])[0] for i in range(len(self.objectives))]

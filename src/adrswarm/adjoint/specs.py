@@ -98,8 +98,9 @@ def parse_field(spec: str, scenario) -> ControlField:
     else:
         raise ValueError(f"{spec!r}: the target is v.MOTION.AXIS or k[.R1,R2,...], got {head!r}")
     value = _start(low, high, start, current)
-    return ControlField(full, tuple(axes), tuple(coords), np.full(counts, value), "constant", low, high,
-                        name=head.replace(".", "_"))
+    return ControlField(
+        full, tuple(axes), tuple(coords), np.full(counts, value), "constant", low, high, name=head.replace(".", "_")
+    )
 
 
 def parse_constant(spec: str, scenario) -> Constant:
@@ -111,14 +112,24 @@ def parse_constant(spec: str, scenario) -> Constant:
     head = target.strip()
     if head == "k" or head.startswith("k."):
         reactions = _reactions(spec, head, scenario)
-        return Constant(("k", reactions), _start(low, high, start, scenario.reactions[reactions[0]].k), low, high,
-                        name=head.replace(".", "_"))
+        return Constant(
+            ("k", reactions),
+            _start(low, high, start, scenario.reactions[reactions[0]].k),
+            low,
+            high,
+            name=head.replace(".", "_"),
+        )
     if head.startswith("D_act."):
         motion = head.split(".", 1)[1]
         if motion not in scenario.motions:
             raise ValueError(f"{spec!r}: no motion {motion!r} (motions: {', '.join(scenario.motions)})")
-        return Constant(("D_act", motion), _start(low, high, start, scenario.motions[motion].D_act), low, high,
-                        name=head.replace(".", "_"))
+        return Constant(
+            ("D_act", motion),
+            _start(low, high, start, scenario.motions[motion].D_act),
+            low,
+            high,
+            name=head.replace(".", "_"),
+        )
     raise ValueError(f"{spec!r}: a constant is k[.R1,R2,...] or D_act.MOTION, got {head!r}")
 
 

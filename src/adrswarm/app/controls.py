@@ -73,8 +73,10 @@ def _rate_controls(scenario: Scenario) -> list[Control]:
             label = f"k of {scenario.reactions[indices[0]].equation}"
         else:
             name = f"k[{','.join(map(str, indices))}]"
-            label = f"k of {len(indices)} reactions" if len(indices) == len(scenario.reactions) else (
-                f"k of reactions {', '.join(map(str, indices))}"
+            label = (
+                f"k of {len(indices)} reactions"
+                if len(indices) == len(scenario.reactions)
+                else (f"k of reactions {', '.join(map(str, indices))}")
             )
         if k > 0:
             variable = _log_variable(name, k, targets)

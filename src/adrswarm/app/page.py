@@ -94,8 +94,9 @@ class DesignPage:
             label="Built-in scenario", options=names, value=source if source in names else None, width=280
         )
         self.upload = pn.widgets.FileInput(accept=".toml", label="Scenario file", css_classes=["adr-upload"])
-        self.map_upload = pn.widgets.FileInput(accept=".yaml,.yml,.pgm,.png", multiple=True,
-                                               label="Map (YAML + image)", css_classes=["adr-map-upload"])
+        self.map_upload = pn.widgets.FileInput(
+            accept=".yaml,.yml,.pgm,.png", multiple=True, label="Map (YAML + image)", css_classes=["adr-map-upload"]
+        )
         self.message = pn.pane.HTML("", css_classes=["adr-message"], sizing_mode="stretch_width")
         self.source_label = pn.pane.HTML("", css_classes=["adr-source"])
         self.preview_note = pn.pane.HTML("", css_classes=["adr-preview-note"], sizing_mode="stretch_width")
@@ -340,7 +341,7 @@ class DesignPage:
         if update.violations:
             self.violation_box.object = (
                 f'<div class="adr-violation-list"><b>{len(update.violations)} robot-constraint violation'
-                f'{"s" if len(update.violations) != 1 else ""}:</b><ul>'
+                f"{'s' if len(update.violations) != 1 else ''}:</b><ul>"
                 + _lines(update.violations, "adr-violation")
                 + "</ul></div>"
             )
@@ -405,7 +406,7 @@ class DesignPage:
         rows = "".join(
             f'<tr><td>{html.escape(r.name)}</td><td class="adr-prediction">{_fmt(r.prediction)}</td>'
             f'<td class="adr-mean">{_fmt(r.mean)}</td><td class="adr-ci">[{_fmt(r.low)}, {_fmt(r.high)}]</td>'
-            f'<td>{"yes" if r.inside else "no"}</td></tr>'
+            f"<td>{'yes' if r.inside else 'no'}</td></tr>"
             for r in result.rows
         )
         self.verification.object = (

@@ -119,4 +119,3 @@ def verify(
         level,
         _time.perf_counter() - start,
     )
-

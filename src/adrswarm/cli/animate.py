@@ -16,15 +16,25 @@ __all__ = ["animate_cmd"]
 @click.command("animate")
 @click.argument("result", type=click.Path(exists=True, dir_okay=False))
 @click.argument("other", required=False, type=click.Path(exists=True, dir_okay=False))
-@click.option("--out", "-o", type=click.Path(dir_okay=False), required=True,
-              help="Animation file: .gif (always available) or .mp4 (needs ffmpeg).")
-@click.option("--species", "-s", multiple=True,
-              help="Species to draw, one row each (default: every species with mass).")
+@click.option(
+    "--out",
+    "-o",
+    type=click.Path(dir_okay=False),
+    required=True,
+    help="Animation file: .gif (always available) or .mp4 (needs ffmpeg).",
+)
+@click.option(
+    "--species", "-s", multiple=True, help="Species to draw, one row each (default: every species with mass)."
+)
 @click.option("--fps", type=FiniteFloat(0.0, strict=True), default=8.0, show_default=True, help="Frames per second.")
 @click.option("--dpi", type=click.IntRange(20, 600), default=80, show_default=True, help="Resolution of the frames.")
 @z_option
-@click.option("--difference/--no-difference", default=True, show_default=True,
-              help="With OTHER, add the column RESULT - OTHER (diverging, symmetric scale).")
+@click.option(
+    "--difference/--no-difference",
+    default=True,
+    show_default=True,
+    help="With OTHER, add the column RESULT - OTHER (diverging, symmetric scale).",
+)
 @click.option("--progress/--no-progress", default=None, help="Progress bar (default: on in a terminal).")
 @common_options
 def animate_cmd(result, other, out, species, fps, dpi, z, difference, progress):
@@ -43,7 +53,15 @@ def animate_cmd(result, other, out, species, fps, dpi, z, difference, progress):
     paths = [result] + ([other] if other else [])
     data = [load_result(p) for p in paths]
     names = list(species) or default_species(data[0])
-    written = animate(data, out, species=names, labels=result_labels(paths, data),
-                      difference=difference and len(data) == 2, z=z, fps=fps, dpi=dpi,
-                      progress=progress_enabled(progress))
+    written = animate(
+        data,
+        out,
+        species=names,
+        labels=result_labels(paths, data),
+        difference=difference and len(data) == 2,
+        z=z,
+        fps=fps,
+        dpi=dpi,
+        progress=progress_enabled(progress),
+    )
     say(f"wrote {written} ({data[0].sizes['time']} frames)")

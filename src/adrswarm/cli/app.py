@@ -17,8 +17,13 @@ INSTALL_HINT = "the design page needs Panel; install it with: pip install 'adrsw
 @click.option("--address", default="127.0.0.1", show_default=True, help="Interface to listen on.")
 @click.option("--port", type=click.IntRange(0, 65535), default=5006, show_default=True, help="Port (0: a free one).")
 @click.option("--show/--no-show", default=False, help="Open the page in a web browser.")
-@click.option("--seed", type=click.IntRange(0, 2**32 - 1), default=0, show_default=True,
-              help="Seed of the micro verification runs.")
+@click.option(
+    "--seed",
+    type=click.IntRange(0, 2**32 - 1),
+    default=0,
+    show_default=True,
+    help="Seed of the micro verification runs.",
+)
 @common_options
 def app_cmd(scenario, param, address, port, show, seed):
     """Serve the design page for SCENARIO (TOML file or built-in, default pollination): sliders

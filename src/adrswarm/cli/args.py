@@ -38,8 +38,13 @@ class FiniteFloat(click.ParamType):
 
 def r_e_option(what: str = "Sensing radius"):
     """``--r-e``, the sensing radius of a policy [length], declared once for every command."""
-    return click.option("--r-e", "r_e", type=FiniteFloat(0, strict=True), default=None,
-                        help=f"{what} [length] (default: options.micro.r_e, else sigma).")
+    return click.option(
+        "--r-e",
+        "r_e",
+        type=FiniteFloat(0, strict=True),
+        default=None,
+        help=f"{what} [length] (default: options.micro.r_e, else sigma).",
+    )
 
 
 def check_outputs(*paths, overwrite: bool) -> None:
@@ -75,4 +80,3 @@ def require_numbers(ds, path) -> None:
                 f"{path}: every value of {name} is NaN or infinite, so there is nothing to compare or draw "
                 "(was the run that wrote it stopped or broken?)"
             )
-

@@ -27,44 +27,119 @@ __all__ = ["campaign_cmd"]
 @click.option("--flights", type=click.IntRange(1, 1000), required=True, help="Most flights.")
 @click.option("--param", "-p", multiple=True, help="Built-in scenario argument, KEY=VALUE.")
 @click.option("--var", "variables", multiple=True, help="NAME=LOW:HIGH[:log], decided before every flight.")
-@click.option("--target-path", "targets", multiple=True,
-              help="NAME=PATH: the scenario value a --var sets (default: its own name).")
+@click.option(
+    "--target-path",
+    "targets",
+    multiple=True,
+    help="NAME=PATH: the scenario value a --var sets (default: its own name).",
+)
 @click.option("--fixed", multiple=True, help="NAME=VALUE flown every flight (the fixed policy without --var).")
-@click.option("--move-region", "moves", type=(click.IntRange(min=0), click.IntRange(0, 2), float, float),
-              multiple=True, metavar="INDEX AXIS LOW HIGH",
-              help="Decide where the box of initial[INDEX] lies along AXIS (0 = x): its lower corner in [LOW, HIGH], "
-                   "its size kept (variable initialINDEX_AXISNAME, e.g. initial0_y; --fixed fixes it).")
-@click.option("--tie-flight-speed", type=FiniteFloat(0, strict=True), default=None,
-              help="Set D from v so that max|v| + 2 sigma/dt equals this top speed [length/time].")
-@click.option("--objective", default="eta_poll", show_default=True,
-              help="Progress read after each flight (and planned for), NAME[@T].")
+@click.option(
+    "--move-region",
+    "moves",
+    type=(click.IntRange(min=0), click.IntRange(0, 2), float, float),
+    multiple=True,
+    metavar="INDEX AXIS LOW HIGH",
+    help="Decide where the box of initial[INDEX] lies along AXIS (0 = x): its lower corner in [LOW, HIGH], "
+    "its size kept (variable initialINDEX_AXISNAME, e.g. initial0_y; --fixed fixes it).",
+)
+@click.option(
+    "--tie-flight-speed",
+    type=FiniteFloat(0, strict=True),
+    default=None,
+    help="Set D from v so that max|v| + 2 sigma/dt equals this top speed [length/time].",
+)
+@click.option(
+    "--objective",
+    default="eta_poll",
+    show_default=True,
+    help="Progress read after each flight (and planned for), NAME[@T].",
+)
 @click.option("--waste", default="eta_waste", show_default=True, help="Per-flight cost NAME[@T], or 'none'.")
 @click.option("--target", type=FiniteFloat(), default=None, help="Stop once the progress reaches this value.")
-@click.option("--model", "-m", type=click.Choice(["micro", "macro", "wellmixed"]), default="micro",
-              show_default=True, help="The model flown.")
-@click.option("--plan-model", type=click.Choice(["macro", "micro", "wellmixed"]), default="macro",
-              show_default=True, help="The model the controller plans on.")
-@click.option("--method", type=click.Choice(["grid", "cma", "L-BFGS-B", "Nelder-Mead", "Powell", "bounded"]),
-              default="grid", show_default=True,
-              help="Planner: 'grid' sweeps --budget evenly spaced values per variable; the others optimize.")
-@click.option("--budget", type=click.IntRange(min=1), default=16, show_default=True,
-              help="Planning runs per flight (grid: values per variable).")
+@click.option(
+    "--model",
+    "-m",
+    type=click.Choice(["micro", "macro", "wellmixed"]),
+    default="micro",
+    show_default=True,
+    help="The model flown.",
+)
+@click.option(
+    "--plan-model",
+    type=click.Choice(["macro", "micro", "wellmixed"]),
+    default="macro",
+    show_default=True,
+    help="The model the controller plans on.",
+)
+@click.option(
+    "--method",
+    type=click.Choice(["grid", "cma", "L-BFGS-B", "Nelder-Mead", "Powell", "bounded"]),
+    default="grid",
+    show_default=True,
+    help="Planner: 'grid' sweeps --budget evenly spaced values per variable; the others optimize.",
+)
+@click.option(
+    "--budget",
+    type=click.IntRange(min=1),
+    default=16,
+    show_default=True,
+    help="Planning runs per flight (grid: values per variable).",
+)
 @click.option("--option", "-O", "options", multiple=True, help="Option of the flown model, KEY=VALUE.")
 @click.option("--plan-option", multiple=True, help="Option of the planning model, KEY=VALUE.")
-@click.option("--lost-fraction", type=FiniteFloat(0), default=0.0, show_default=True,
-              help="Fraction of the robots that come home lost before the next flight, in [0, 1).")
-@click.option("--seed", type=click.IntRange(0, 2**62), default=0, show_default=True,
-              help="Seed of flight 1 (flight i: seed + i - 1).")
-@click.option("--out", "-o", type=click.Path(file_okay=False), required=True,
-              help="Directory for flight-NN.nc and campaign.nc.")
-@click.option("--plot", "plot_out", type=click.Path(dir_okay=False), default=None,
-              help="Also plot the summary to this image file.")
+@click.option(
+    "--lost-fraction",
+    type=FiniteFloat(0),
+    default=0.0,
+    show_default=True,
+    help="Fraction of the robots that come home lost before the next flight, in [0, 1).",
+)
+@click.option(
+    "--seed",
+    type=click.IntRange(0, 2**62),
+    default=0,
+    show_default=True,
+    help="Seed of flight 1 (flight i: seed + i - 1).",
+)
+@click.option(
+    "--out", "-o", type=click.Path(file_okay=False), required=True, help="Directory for flight-NN.nc and campaign.nc."
+)
+@click.option(
+    "--plot",
+    "plot_out",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Also plot the summary to this image file.",
+)
 @click.option("--overwrite", is_flag=True, help="Replace existing output files.")
 @click.option("--progress/--no-progress", default=None, help="Progress bar (default: on in a terminal).")
 @common_options
-def campaign_cmd(scenario, flights, param, variables, targets, fixed, moves, tie_flight_speed, objective, waste,
-                 target, model, plan_model, method, budget, options, plan_option, lost_fraction, seed, out,
-                 plot_out, overwrite, progress):
+def campaign_cmd(
+    scenario,
+    flights,
+    param,
+    variables,
+    targets,
+    fixed,
+    moves,
+    tie_flight_speed,
+    objective,
+    waste,
+    target,
+    model,
+    plan_model,
+    method,
+    budget,
+    options,
+    plan_option,
+    lost_fraction,
+    seed,
+    out,
+    plot_out,
+    overwrite,
+    progress,
+):
     """Fly up to FLIGHTS flights of SCENARIO over one field, carrying the flowers' state over."""
     from adrswarm.cli.design import _parse_variable
     from adrswarm.design.campaign import FixedPolicy, RecedingHorizon, campaign, moving_region
@@ -105,29 +180,55 @@ def campaign_cmd(scenario, flights, param, variables, targets, fixed, moves, tie
     unknown = sorted(set(paths) - {v.name for v in parsed})
     if unknown:
         raise click.BadParameter(f"{', '.join(unknown)} is not a --var", param_hint="--target-path")
-    parsed = tuple(type(v)(v.name, v.lower, v.upper, targets=(paths[v.name],) if v.name in paths else (), log=v.log)
-                   for v in parsed) + tuple(moved)
+    parsed = tuple(
+        type(v)(v.name, v.lower, v.upper, targets=(paths[v.name],) if v.name in paths else (), log=v.log)
+        for v in parsed
+    ) + tuple(moved)
     if tie_flight_speed is not None:
         ties.append(FlightSpeedTie(tie_flight_speed))
     progress_obj = parse_objective(objective)
     waste_obj = None if waste == "none" else parse_objective(waste)
     if parsed:
-        controller = RecedingHorizon(parsed, progress_obj, model=plan_model, method=method, budget=budget,
-                                       options=parse_assignments(plan_option, "--plan-option"), fixed=fixed_values)
+        controller = RecedingHorizon(
+            parsed,
+            progress_obj,
+            model=plan_model,
+            method=method,
+            budget=budget,
+            options=parse_assignments(plan_option, "--plan-option"),
+            fixed=fixed_values,
+        )
     else:
         controller = FixedPolicy(fixed_values)
-    ds = campaign(template, controller, flights=flights, progress_objective=progress_obj, waste_objective=waste_obj,
-                    target=target, model=model, options=parse_assignments(options, "--option"), ties=ties,
-                    lost_fraction=lost_fraction, seed=seed, out=out, overwrite=overwrite,
-                    show_progress=progress_enabled(progress))
+    ds = campaign(
+        template,
+        controller,
+        flights=flights,
+        progress_objective=progress_obj,
+        waste_objective=waste_obj,
+        target=target,
+        model=model,
+        options=parse_assignments(options, "--option"),
+        ties=ties,
+        lost_fraction=lost_fraction,
+        seed=seed,
+        out=out,
+        overwrite=overwrite,
+        show_progress=progress_enabled(progress),
+    )
     for i in range(ds.sizes["flight"]):
-        decided = {k.split(":", 1)[1]: round(float(ds[k].values[i]), 6)
-                   for k in ds.data_vars if k.startswith("decision:")}
-        click.echo(f"flight {i + 1}: {json.dumps(decided)} robots {ds['robots_flown'].values[i]:.0f} -> "
-                   f"{progress_obj.name} {ds['progress'].values[i]:.4f} (predicted {ds['predicted'].values[i]:.4f}), "
-                   f"waste {ds['waste'].values[i]:.4f}")
-    say(f"{ds.sizes['flight']} flights, flights to target: {ds.attrs['flights_to_target']}, "
-        f"total waste {float(ds['total_waste'].values[-1]):.4f} -> {out}/campaign.nc")
+        decided = {
+            k.split(":", 1)[1]: round(float(ds[k].values[i]), 6) for k in ds.data_vars if k.startswith("decision:")
+        }
+        click.echo(
+            f"flight {i + 1}: {json.dumps(decided)} robots {ds['robots_flown'].values[i]:.0f} -> "
+            f"{progress_obj.name} {ds['progress'].values[i]:.4f} (predicted {ds['predicted'].values[i]:.4f}), "
+            f"waste {ds['waste'].values[i]:.4f}"
+        )
+    say(
+        f"{ds.sizes['flight']} flights, flights to target: {ds.attrs['flights_to_target']}, "
+        f"total waste {float(ds['total_waste'].values[-1]):.4f} -> {out}/campaign.nc"
+    )
     if plot_out:
         from adrswarm.design.campaign_plot import plot_campaign
 

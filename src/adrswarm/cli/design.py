@@ -182,8 +182,9 @@ def _parse_variable(text: str):
     return Variable(name.strip(), low, high, log=len(parts) == 3)
 
 
-def _gradient_design(s, fields, constants, limits, solver, smoothness, refine, checkpoint, resume, budget, tol,
-                     policy_out):
+def _gradient_design(
+    s, fields, constants, limits, solver, smoothness, refine, checkpoint, resume, budget, tol, policy_out
+):
     """``optimize --method gradient``: the controls from text, optimize_controls, the design saved."""
     from adrswarm.adjoint import Controls
     from adrswarm.adjoint.specs import parse_constant, parse_field, parse_limit
@@ -193,16 +194,30 @@ def _gradient_design(s, fields, constants, limits, solver, smoothness, refine, c
     scenario = s.template.build({})
     try:
         weights = tuple(float(w) for w in smoothness.split(","))
-        controls = Controls(tuple(parse_field(f, scenario) for f in fields)
-                            + tuple(parse_constant(c, scenario) for c in constants))
-        ds = optimize_controls(scenario, controls, s.objectives[0], limits=[parse_limit(x) for x in limits],
-                               solver=solver, budget=budget, tol=tol, smoothness=weights, fv={"refine": refine},
-                               checkpoint=checkpoint, resume=resume, progress=s.run["progress"])
+        controls = Controls(
+            tuple(parse_field(f, scenario) for f in fields) + tuple(parse_constant(c, scenario) for c in constants)
+        )
+        ds = optimize_controls(
+            scenario,
+            controls,
+            s.objectives[0],
+            limits=[parse_limit(x) for x in limits],
+            solver=solver,
+            budget=budget,
+            tol=tol,
+            smoothness=weights,
+            fv={"refine": refine},
+            checkpoint=checkpoint,
+            resume=resume,
+            progress=s.run["progress"],
+        )
     except ValueError as exc:
         raise click.UsageError(str(exc)) from None
     _save(ds, s.out, s.overwrite)
-    say(f"gradient ({solver}): {ds.attrs['n_evaluations']} evaluations of {ds.attrs['n_controls']} controls in "
-        f"{ds.attrs['wall_time_s']:.2f} s; {ds.attrs['message']}")
+    say(
+        f"gradient ({solver}): {ds.attrs['n_evaluations']} evaluations of {ds.attrs['n_controls']} controls in "
+        f"{ds.attrs['wall_time_s']:.2f} s; {ds.attrs['message']}"
+    )
     click.echo(f"best: {ds.attrs['best']}  -> {s.out}")
     if policy_out:
         if "policy" not in ds.attrs:
@@ -222,19 +237,45 @@ def _gradient_design(s, fields, constants, limits, solver, smoothness, refine, c
     default="cma",
     show_default=True,
 )
-@click.option("--field", "fields", multiple=True,
-              help="gradient: a designed field, TARGET=GRID:LOW:HIGH[:START], e.g. v.flight.x=x8,y3,t4:1:8.2.")
-@click.option("--constant", "constants", multiple=True,
-              help="gradient: a designed constant, k[.R,...]=LOW:HIGH[:START] or D_act.MOTION=LOW:HIGH[:START].")
+@click.option(
+    "--field",
+    "fields",
+    multiple=True,
+    help="gradient: a designed field, TARGET=GRID:LOW:HIGH[:START], e.g. v.flight.x=x8,y3,t4:1:8.2.",
+)
+@click.option(
+    "--constant",
+    "constants",
+    multiple=True,
+    help="gradient: a designed constant, k[.R,...]=LOW:HIGH[:START] or D_act.MOTION=LOW:HIGH[:START].",
+)
 @click.option("--limit", "limits", multiple=True, help="gradient: OBJECTIVE<=BOUND or >=BOUND (SLSQP, trust-constr).")
-@click.option("--solver", type=click.Choice(["L-BFGS-B", "SLSQP", "trust-constr"]), default="L-BFGS-B",
-              show_default=True, help="gradient: the scipy optimiser.")
-@click.option("--smoothness", default="0,0", show_default=True,
-              help="gradient: weights of the smoothness penalty in space and time, WX,WT.")
-@click.option("--refine", type=click.IntRange(min=1), default=2, show_default=True,
-              help="gradient: FV cells per output cell of the differentiated model.")
-@click.option("--checkpoint", type=click.Path(dir_okay=False), default=None,
-              help="gradient: keep every evaluation here (resumable).")
+@click.option(
+    "--solver",
+    type=click.Choice(["L-BFGS-B", "SLSQP", "trust-constr"]),
+    default="L-BFGS-B",
+    show_default=True,
+    help="gradient: the scipy optimiser.",
+)
+@click.option(
+    "--smoothness",
+    default="0,0",
+    show_default=True,
+    help="gradient: weights of the smoothness penalty in space and time, WX,WT.",
+)
+@click.option(
+    "--refine",
+    type=click.IntRange(min=1),
+    default=2,
+    show_default=True,
+    help="gradient: FV cells per output cell of the differentiated model.",
+)
+@click.option(
+    "--checkpoint",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="gradient: keep every evaluation here (resumable).",
+)
 @click.option("--resume", is_flag=True, help="gradient: replay the --checkpoint file and go on.")
 @click.option("--budget", type=click.IntRange(min=1), default=60, show_default=True, help="Most model evaluations.")
 @click.option("--popsize", type=click.IntRange(min=2), default=None, help="CMA-ES population (default: cma's).")
@@ -310,8 +351,9 @@ def optimize_cmd(
     verify_out = Path(shared["out"]).with_suffix(".verify.nc") if verify else None
     s = _setup(scenario, shared, also_written=(policy_out, verify_out))
     if method == "gradient":
-        _gradient_design(s, fields, constants, limits, solver, smoothness, refine, checkpoint, resume, budget, tol,
-                         policy_out)
+        _gradient_design(
+            s, fields, constants, limits, solver, smoothness, refine, checkpoint, resume, budget, tol, policy_out
+        )
         return
     if not variables:
         raise click.UsageError("give at least one --var (or --method gradient with --field/--constant)")

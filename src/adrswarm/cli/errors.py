@@ -29,8 +29,15 @@ from pathlib import Path
 import click
 
 __all__ = [
-    "Session", "common_options", "describe", "fail_cleanly", "note", "progress_enabled", "say",
-    "EXIT_BUG", "EXIT_USAGE",
+    "Session",
+    "common_options",
+    "describe",
+    "fail_cleanly",
+    "note",
+    "progress_enabled",
+    "say",
+    "EXIT_BUG",
+    "EXIT_USAGE",
 ]
 
 EXIT_ERROR = 1
@@ -106,12 +113,29 @@ def common_options(func):
     """``--debug``, ``-v/--verbose`` and ``-q/--quiet``, on the group and on every command."""
     for option in reversed(
         [
-            click.option("--debug", is_flag=True, expose_value=False, callback=_set("debug"),
-                         help="Show the traceback of an error."),
-            click.option("-v", "--verbose", count=True, expose_value=False, callback=_set("verbose"),
-                         help="More diagnostics on stderr (-v: INFO, -vv: DEBUG)."),
-            click.option("-q", "--quiet", is_flag=True, expose_value=False, callback=_set("quiet"),
-                         help="Errors only: no warnings, summaries or progress bars."),
+            click.option(
+                "--debug",
+                is_flag=True,
+                expose_value=False,
+                callback=_set("debug"),
+                help="Show the traceback of an error.",
+            ),
+            click.option(
+                "-v",
+                "--verbose",
+                count=True,
+                expose_value=False,
+                callback=_set("verbose"),
+                help="More diagnostics on stderr (-v: INFO, -vv: DEBUG).",
+            ),
+            click.option(
+                "-q",
+                "--quiet",
+                is_flag=True,
+                expose_value=False,
+                callback=_set("quiet"),
+                help="Errors only: no warnings, summaries or progress bars.",
+            ),
         ]
     ):
         func = option(func)
@@ -172,7 +196,7 @@ def _is_known(exc: BaseException) -> bool:
 def describe(exc: BaseException) -> str:
     """The message of an error on one line."""
     if isinstance(exc, UnicodeDecodeError):
-        return f"input is not UTF-8 text (byte {exc.object[exc.start:exc.start + 1]!r} at offset {exc.start})"
+        return f"input is not UTF-8 text (byte {exc.object[exc.start : exc.start + 1]!r} at offset {exc.start})"
     if isinstance(exc, OSError) and exc.strerror:
         where = f": {exc.filename}" if exc.filename else ""
         return f"{exc.strerror}{where}"

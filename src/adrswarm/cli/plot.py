@@ -13,8 +13,13 @@ from adrswarm.cli.errors import common_options, say
 __all__ = ["plot_cmd", "default_species", "result_labels", "z_option"]
 
 #: ``--z``, shared by ``plot`` and ``animate``.
-z_option = click.option("--z", "z", type=FiniteFloat(), default=None,
-                        help="3-D Results: the z of the slice drawn (default: the middle cell).")
+z_option = click.option(
+    "--z",
+    "z",
+    type=FiniteFloat(),
+    default=None,
+    help="3-D Results: the z of the slice drawn (default: the middle cell).",
+)
 
 
 def default_species(ds) -> list[str]:
@@ -57,8 +62,12 @@ def result_labels(paths, data) -> list[str]:
     show_default=True,
     help="Colour scale shared per row (same species and time) or over all panels.",
 )
-@click.option("--difference/--no-difference", default=True, show_default=True,
-              help="With two RESULTS on one grid, add the column A - B (diverging, symmetric scale).")
+@click.option(
+    "--difference/--no-difference",
+    default=True,
+    show_default=True,
+    help="With two RESULTS on one grid, add the column A - B (diverging, symmetric scale).",
+)
 @z_option
 @click.option("--objective", default=None, help="Sweep or optimization: the objective drawn (default: the first).")
 @click.option("--masses/--no-masses", default=True, help="Also draw masses over time.")
@@ -102,8 +111,9 @@ def plot_cmd(results, species, times, out, shared, difference, z, objective, mas
     names = list(species) or default_species(data[0])
     chosen = list(times) or [float(data[0]["time"].values[-1])]
     try:
-        fig = plot_fields(data, panel_list(names, chosen), labels=labels, shared=shared,
-                          difference=difference and len(data) == 2, z=z)
+        fig = plot_fields(
+            data, panel_list(names, chosen), labels=labels, shared=shared, difference=difference and len(data) == 2, z=z
+        )
     except ValueError as exc:
         raise click.BadParameter(str(exc)) from None
     written = [save_figure(fig, fields_png)]

@@ -77,8 +77,11 @@ def make_cmd(scenario, out, param, max_flight_speed, r_e, r_e_min, r_e_max, D_in
 @click.argument("policy_file", type=click.Path(dir_okay=False))
 @click.argument("directory", type=click.Path(file_okay=False))
 @click.option("--to", "target", type=click.Choice(["c"]), required=True, help="Language of the export.")
-@click.option("--scenario", default=None,
-              help="The scenario the policy was made from, for the tables its fields read (checked by hash).")
+@click.option(
+    "--scenario",
+    default=None,
+    help="The scenario the policy was made from, for the tables its fields read (checked by hash).",
+)
 @click.option("--param", "-p", multiple=True, help="Built-in scenario argument, KEY=VALUE (with --scenario).")
 @click.option("--overwrite", is_flag=True, help="Replace existing files in DIRECTORY.")
 @common_options
@@ -96,8 +99,12 @@ def export_cmd(policy_file, directory, target, scenario, param, overwrite):
 
         sc = scenario_from_arg(scenario, param)
         if sc.hash != policy.scenario_hash:
-            raise PolicyError([f"--scenario {scenario} is not the scenario {policy.scenario!r} the policy was made "
-                               f"from (hash {sc.hash[:12]} != {policy.scenario_hash[:12]})"])
+            raise PolicyError(
+                [
+                    f"--scenario {scenario} is not the scenario {policy.scenario!r} the policy was made "
+                    f"from (hash {sc.hash[:12]} != {policy.scenario_hash[:12]})"
+                ]
+            )
         tables = sc.table_data
     paths = export_c(program_of(policy, tables), directory, overwrite=overwrite)
     say("\n".join(f"-> {p}" for p in paths))

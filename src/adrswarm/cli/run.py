@@ -23,24 +23,55 @@ log = logging.getLogger(__name__)
 @click.option("--model", "-m", type=click.Choice(["micro", "macro", "wellmixed"]), default="macro", show_default=True)
 @click.option("--out", "-o", type=click.Path(dir_okay=False), required=True, help="Result file (NetCDF).")
 @click.option("--seed", type=SEED, default=None, help="Random seed (micro model), 0 <= SEED < 2**63.")
-@click.option("--param", "-p", multiple=True, help="Built-in scenario argument, KEY=VALUE (e.g. params=\"par2\", k=3).")
-@click.option("--option", "-O", "options", multiple=True, help="Model option, KEY=VALUE (e.g. encounter=\"policy\").")
+@click.option("--param", "-p", multiple=True, help='Built-in scenario argument, KEY=VALUE (e.g. params="par2", k=3).')
+@click.option("--option", "-O", "options", multiple=True, help='Model option, KEY=VALUE (e.g. encounter="policy").')
 @click.option("--overwrite", is_flag=True, help="Replace an existing output file.")
 @click.option("--progress/--no-progress", default=None, help="Progress bar (default: on in a terminal).")
-@click.option("--checkpoint-every", type=click.IntRange(min=1), default=None,
-              help="Micro model: write OUT.ckpt.npz every N steps (and on Ctrl-C).")
+@click.option(
+    "--checkpoint-every",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Micro model: write OUT.ckpt.npz every N steps (and on Ctrl-C).",
+)
 @click.option("--resume", is_flag=True, help="Micro model: continue from OUT.ckpt.npz if it exists.")
-@click.option("--policy", "policy_file", type=click.Path(exists=True, dir_okay=False), default=None,
-              help="Run the robots under this control policy (JSON from 'adrswarm policy').")
-@click.option("--track", type=click.IntRange(min=0), default=None,
-              help="Micro model: record the positions and species of N robots (chosen by the seed) at every output.")
-@click.option("--allow-large", is_flag=True,
-              help="Run even when the memory or step estimate exceeds this machine (refused by default).")
-@click.option("--force", is_flag=True,
-              help="Run a --policy exported for another scenario (refused by default), with a warning.")
+@click.option(
+    "--policy",
+    "policy_file",
+    type=click.Path(exists=True, dir_okay=False),
+    default=None,
+    help="Run the robots under this control policy (JSON from 'adrswarm policy').",
+)
+@click.option(
+    "--track",
+    type=click.IntRange(min=0),
+    default=None,
+    help="Micro model: record the positions and species of N robots (chosen by the seed) at every output.",
+)
+@click.option(
+    "--allow-large",
+    is_flag=True,
+    help="Run even when the memory or step estimate exceeds this machine (refused by default).",
+)
+@click.option(
+    "--force", is_flag=True, help="Run a --policy exported for another scenario (refused by default), with a warning."
+)
 @common_options
-def run_cmd(scenario, model, out, seed, param, options, overwrite, progress, checkpoint_every, resume, policy_file,
-            track, allow_large, force):
+def run_cmd(
+    scenario,
+    model,
+    out,
+    seed,
+    param,
+    options,
+    overwrite,
+    progress,
+    checkpoint_every,
+    resume,
+    policy_file,
+    track,
+    allow_large,
+    force,
+):
     """Run MODEL on SCENARIO (a TOML file or a built-in name such as 'pollination').
 
     Ctrl-C during a micro run saves the outputs so far to OUT (marked complete = 0) and the
@@ -97,8 +128,11 @@ def run_cmd(scenario, model, out, seed, param, options, overwrite, progress, che
             raise
         save_result(partial, out, overwrite=True)
         last = float(partial["time"][-1]) if partial.sizes["time"] else float("nan")
-        click.echo(f"interrupted: outputs up to t = {last:g} saved to {out} (complete = 0); "
-                   f"finish with --resume (checkpoint {checkpoint})", err=True)
+        click.echo(
+            f"interrupted: outputs up to t = {last:g} saved to {out} (complete = 0); "
+            f"finish with --resume (checkpoint {checkpoint})",
+            err=True,
+        )
         sys.exit(130)
     wall = time.perf_counter() - start
     if control and checkpoint.exists():
@@ -137,8 +171,10 @@ def _check_policy_scenario(policy, sc, path, force: bool) -> None:
 
     if policy.scenario_hash == sc.hash:
         return
-    what = (f"{path} was exported for scenario {policy.scenario!r} (hash {policy.scenario_hash[:12]}), not for "
-            f"this one ({sc.name!r}, hash {sc.hash[:12]})")
+    what = (
+        f"{path} was exported for scenario {policy.scenario!r} (hash {policy.scenario_hash[:12]}), not for "
+        f"this one ({sc.name!r}, hash {sc.hash[:12]})"
+    )
     if not force:
         raise PolicyError([f"{what}; export it again with 'adrswarm policy' or pass --force to run it anyway"])
     log.warning("%s; running it anyway (--force)", what)

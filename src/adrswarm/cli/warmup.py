@@ -11,8 +11,13 @@ __all__ = ["warmup_cmd"]
 
 @click.command("warmup")
 @click.argument("scenarios", nargs=-1)
-@click.option("--workers", "-w", type=click.IntRange(min=1), default=None,
-              help="Processes compiling at once (default: one per core).")
+@click.option(
+    "--workers",
+    "-w",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Processes compiling at once (default: one per core).",
+)
 @click.option("--progress/--no-progress", default=None, help="Progress bar (default: on in a terminal).")
 @common_options
 def warmup_cmd(scenarios, workers, progress):
@@ -27,5 +32,6 @@ def warmup_cmd(scenarios, workers, progress):
     show = sys.stderr.isatty() if progress is None else progress
     cases = warm_up(list(scenarios) or ["pollination"], workers=workers, progress=show)
     ran = sum(1 for _, _, skipped in cases if skipped is None)
-    click.echo(f"warm-up: {ran} of {len(cases)} runs compiled or loaded their kernels in "
-               f"{time.perf_counter() - start:.0f} s")
+    click.echo(
+        f"warm-up: {ran} of {len(cases)} runs compiled or loaded their kernels in {time.perf_counter() - start:.0f} s"
+    )

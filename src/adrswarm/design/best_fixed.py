@@ -36,9 +36,18 @@ def best_fixed_policy(
     summaries, keys = [], []
     sign = 1.0 if progress_objective.sense == "max" else -1.0
     for candidate in candidates:
-        ds = campaign(plan, FixedPolicy(dict(candidate)), flights=flights, progress_objective=progress_objective,
-                      waste_objective=waste_objective, target=None, model=model, options=options, ties=ties,
-                      lost_fraction=lost_fraction)
+        ds = campaign(
+            plan,
+            FixedPolicy(dict(candidate)),
+            flights=flights,
+            progress_objective=progress_objective,
+            waste_objective=waste_objective,
+            target=None,
+            model=model,
+            options=options,
+            ties=ties,
+            lost_fraction=lost_fraction,
+        )
         values = ds["progress"].values
         reached = flights_to_target(values, target, progress_objective.sense) if target is not None else None
         waste = float(ds["total_waste"].values[(reached or len(values)) - 1]) if waste_objective else 0.0

@@ -129,8 +129,9 @@ def campaign(
                 raise ScenarioError(problems)
     if out is not None:
         out = Path(out)
-        existing = [p for p in [out / "campaign.nc"] + [out / f"flight-{i + 1:02d}.nc" for i in range(flights)]
-                    if p.exists()]
+        existing = [
+            p for p in [out / "campaign.nc"] + [out / f"flight-{i + 1:02d}.nc" for i in range(flights)] if p.exists()
+        ]
         if existing and not overwrite:
             raise FileExistsError(f"{existing[0]} exists; pass overwrite=True (CLI: --overwrite) to replace it")
     state: FlightState | None = None
@@ -146,8 +147,14 @@ def campaign(
             for tie in ties:
                 scenario = tie.apply(scenario)
             t1 = _time.perf_counter()
-            result = simulate(scenario, model=model, seed=seed + i, keep_stationary=model == "micro", initial=state,
-                              **dict(options or {}))
+            result = simulate(
+                scenario,
+                model=model,
+                seed=seed + i,
+                keep_stationary=model == "micro",
+                initial=state,
+                **dict(options or {}),
+            )
             flown = _time.perf_counter() - t1
             state = FlightState.from_result(result)
             came_home = state.robots
@@ -166,15 +173,33 @@ def campaign(
             }
             rows.append(row)
             results.append(result)
-            log.info("flight %d: %s -> %s = %.6g (predicted %.6g), %d robots flown, %.6g home", i + 1, assignment,
-                     progress_objective.name, row["progress"], row["predicted"], row["robots_flown"], came_home)
+            log.info(
+                "flight %d: %s -> %s = %.6g (predicted %.6g), %d robots flown, %.6g home",
+                i + 1,
+                assignment,
+                progress_objective.name,
+                row["progress"],
+                row["predicted"],
+                row["robots_flown"],
+                came_home,
+            )
             if out is not None:
                 save_result(result, out / f"flight-{i + 1:02d}.nc", overwrite=overwrite)
             bar.update(1)
             if _reached(row["progress"], target, progress_objective.sense) or next_robots == 0:
                 break
-    summary = _summary(rows, controller, progress_objective, waste_objective, target, model, lost_fraction, seed,
-                       flights, _time.perf_counter() - start)
+    summary = _summary(
+        rows,
+        controller,
+        progress_objective,
+        waste_objective,
+        target,
+        model,
+        lost_fraction,
+        seed,
+        flights,
+        _time.perf_counter() - start,
+    )
     if out is not None:
         save_campaign(summary, out / "campaign.nc", overwrite=overwrite)
     return summary
@@ -199,14 +224,18 @@ def flights_to_target(values: Sequence[float], target: float, sense: str = "max"
     return None
 
 
-def _summary(rows, controller, progress_objective, waste_objective, target, model, lost_fraction, seed, flights,
-             wall) -> xr.Dataset:
+def _summary(
+    rows, controller, progress_objective, waste_objective, target, model, lost_fraction, seed, flights, wall
+) -> xr.Dataset:
     names = sorted({k for r in rows for k in r["assignment"]})
     n = len(rows)
     data = {}
     for name in names:
-        data[f"decision:{name}"] = ("flight", np.array([float(r["assignment"].get(name, math.nan)) for r in rows]),
-                                    {"long_name": f"decision {name}"})
+        data[f"decision:{name}"] = (
+            "flight",
+            np.array([float(r["assignment"].get(name, math.nan)) for r in rows]),
+            {"long_name": f"decision {name}"},
+        )
     for key, long_name, units in (
         ("robots_flown", "robots that flew", "1"),
         ("robots_home", "robots that came home (not failed in flight)", "1"),
@@ -217,25 +246,33 @@ def _summary(rows, controller, progress_objective, waste_objective, target, mode
         ("plan_time_s", "wall time of the planning", "s"),
         ("flight_time_s", "wall time of the flight", "s"),
     ):
-        data[key] = ("flight", np.array([r[key] for r in rows], dtype=np.float64), {"long_name": long_name,
-                                                                                     "units": units})
-    data["total_waste"] = ("flight", np.cumsum(data["waste"][1]), {"long_name": "waste of the campaign so far",
-                                                                   "units": "1"})
+        data[key] = (
+            "flight",
+            np.array([r[key] for r in rows], dtype=np.float64),
+            {"long_name": long_name, "units": units},
+        )
+    data["total_waste"] = (
+        "flight",
+        np.cumsum(data["waste"][1]),
+        {"long_name": "waste of the campaign so far", "units": "1"},
+    )
     ds = xr.Dataset(data, coords={"flight": ("flight", np.arange(1, n + 1), {"long_name": "flight number"})})
     reached = flights_to_target(ds["progress"].values, target, progress_objective.sense) if target is not None else None
-    ds.attrs.update({
-        "kind": "campaign",
-        "controller": controller.describe(),
-        "model": model,
-        "progress_objective": progress_objective.name,
-        "progress_sense": progress_objective.sense,
-        "waste_objective": waste_objective.name if waste_objective else "none",
-        "target": "none" if target is None else float(target),
-        "flights_to_target": "not reached" if reached is None else int(reached),
-        "flights_planned": int(flights),
-        "lost_fraction": float(lost_fraction),
-        "seed": int(seed),
-        "wall_time_s": float(wall),
-        "decisions": json.dumps(names),
-    })
+    ds.attrs.update(
+        {
+            "kind": "campaign",
+            "controller": controller.describe(),
+            "model": model,
+            "progress_objective": progress_objective.name,
+            "progress_sense": progress_objective.sense,
+            "waste_objective": waste_objective.name if waste_objective else "none",
+            "target": "none" if target is None else float(target),
+            "flights_to_target": "not reached" if reached is None else int(reached),
+            "flights_planned": int(flights),
+            "lost_fraction": float(lost_fraction),
+            "seed": int(seed),
+            "wall_time_s": float(wall),
+            "decisions": json.dumps(names),
+        }
+    )
     return ds

@@ -21,8 +21,11 @@ def campaign_figure(summaries: Sequence[xr.Dataset], labels: Sequence[str] | Non
     """Panels over the flight number: the measured progress (and the controller's prediction,
     dashed; the target, dotted), the cumulative waste and, only when some campaign loses robots
     (its count of robots flown changes), the robots flown; a constant count gets no panel."""
-    labels = list(labels) if labels is not None else [ds.attrs.get("controller", f"campaign {i + 1}")
-                                                      for i, ds in enumerate(summaries)]
+    labels = (
+        list(labels)
+        if labels is not None
+        else [ds.attrs.get("controller", f"campaign {i + 1}") for i, ds in enumerate(summaries)]
+    )
     if len(labels) != len(summaries):
         raise ValueError(f"give one label per summary: {len(summaries)} summaries, {len(labels)} labels")
     lost = any(len(set(ds["robots_flown"].values.tolist())) > 1 for ds in summaries)
@@ -32,7 +35,7 @@ def campaign_figure(summaries: Sequence[xr.Dataset], labels: Sequence[str] | Non
     ax_r = axes[2] if lost else None
     for ds, label in zip(summaries, labels):
         flight = ds["flight"].values
-        line, = ax_p.plot(flight, ds["progress"].values, "o-", label=label)
+        (line,) = ax_p.plot(flight, ds["progress"].values, "o-", label=label)
         if ds["predicted"].notnull().any():
             ax_p.plot(flight, ds["predicted"].values, "x--", color=line.get_color(), alpha=0.7)
         ax_w.plot(flight, ds["total_waste"].values, "o-", color=line.get_color())
@@ -52,8 +55,13 @@ def campaign_figure(summaries: Sequence[xr.Dataset], labels: Sequence[str] | Non
     return fig
 
 
-def plot_campaign(summaries: Sequence[xr.Dataset], path: str | Path, labels: Sequence[str] | None = None,
-                  overwrite: bool = False, dpi: int = 110) -> Path:
+def plot_campaign(
+    summaries: Sequence[xr.Dataset],
+    path: str | Path,
+    labels: Sequence[str] | None = None,
+    overwrite: bool = False,
+    dpi: int = 110,
+) -> Path:
     """Write :func:`campaign_figure` to ``path`` (format from its suffix) atomically."""
     path = Path(path)
     if path.exists() and not overwrite:

@@ -54,8 +54,9 @@ class KeepRegionSize:
             raise InfeasibleDesign([f"initial[{self.index}] does not exist"]) from None
         if isinstance(region, list) or region.get("shape") != "rectangle":
             raise InfeasibleDesign([f"initial[{self.index}].region must be a single rectangle to keep its size"])
-        region["upper"] = [lo + s if s is not None else up
-                           for lo, up, s in zip(region["lower"], region["upper"], self.size)]
+        region["upper"] = [
+            lo + s if s is not None else up for lo, up, s in zip(region["lower"], region["upper"], self.size)
+        ]
         try:
             return Scenario.from_dict(data)
         except ScenarioError as exc:

@@ -82,8 +82,16 @@ class RecedingHorizon:
             values = {v.name: found[v.targets[0]] for v in self.variables}
             runs = int(np.prod([len(a) for a in axes.values()]))
         else:
-            study = optimize(start, self.variables, self.objective, method=self.method, budget=self.budget,
-                             x0=self.x0, seed=self.seed, **common)
+            study = optimize(
+                start,
+                self.variables,
+                self.objective,
+                method=self.method,
+                budget=self.budget,
+                x0=self.x0,
+                seed=self.seed,
+                **common,
+            )
             found = best_point(study)
             values = {v.name: found[v.name] for v in self.variables}
             runs = int(study.sizes["evaluation"])
@@ -95,5 +103,6 @@ class RecedingHorizon:
 
     def describe(self) -> str:
         names = ", ".join(f"{v.name} in [{v.lower:g}, {v.upper:g}]" for v in self.variables)
-        return (f"receding horizon: {self.method} ({self.budget} {self.model} runs) over {names} "
-                f"for {self.objective.name}")
+        return (
+            f"receding horizon: {self.method} ({self.budget} {self.model} runs) over {names} for {self.objective.name}"
+        )

@@ -135,8 +135,13 @@ def _problem_key(scenario, controls, names, limits, solver, smoothness, fv, tol)
                 h.update(np.ascontiguousarray(co).tobytes())
         lo, hi = c.bounds()
         h.update(np.ascontiguousarray(c.values).tobytes() + lo.tobytes() + hi.tobytes())
-    h.update(json.dumps([names, [(l.upper, l.lower) for l in limits], solver, list(smoothness), fv, tol],
-                        sort_keys=True, default=str).encode())
+    h.update(
+        json.dumps(
+            [names, [(l.upper, l.lower) for l in limits], solver, list(smoothness), fv, tol],
+            sort_keys=True,
+            default=str,
+        ).encode()
+    )
     return h.hexdigest()
 
 
@@ -278,9 +283,18 @@ def optimize_controls(
             and (lim.lower is None or values[i + 1] >= lim.lower * (1 - 1e-9))
             for i, lim in enumerate(limits)
         )
-        history.append({"u": u.copy(), "values": values.copy(), "penalty": pen, "loss": float(loss),
-                        "grad_norm": float(np.linalg.norm(g)), "wall": _time.perf_counter() - start,
-                        "cached": cached, "feasible": feasible})
+        history.append(
+            {
+                "u": u.copy(),
+                "values": values.copy(),
+                "penalty": pen,
+                "loss": float(loss),
+                "grad_norm": float(np.linalg.norm(g)),
+                "wall": _time.perf_counter() - start,
+                "cached": cached,
+                "feasible": feasible,
+            }
+        )
         if state["bar"] is not None:
             state["bar"].update(1)
             state["bar"].set_postfix_str(f"{main.name} = {values[0]:.6g}")
@@ -295,29 +309,52 @@ def optimize_controls(
         lower = -math.inf if lim.lower is None else lim.lower
         if solver == "SLSQP":
             if lim.upper is not None:
-                cons.append({"type": "ineq", "fun": lambda u, r=row, b=upper: b - evaluate(u)[2][r],
-                             "jac": lambda u, r=row: -evaluate(u)[3][r]})
+                cons.append(
+                    {
+                        "type": "ineq",
+                        "fun": lambda u, r=row, b=upper: b - evaluate(u)[2][r],
+                        "jac": lambda u, r=row: -evaluate(u)[3][r],
+                    }
+                )
             if lim.lower is not None:
-                cons.append({"type": "ineq", "fun": lambda u, r=row, b=lower: evaluate(u)[2][r] - b,
-                             "jac": lambda u, r=row: evaluate(u)[3][r]})
+                cons.append(
+                    {
+                        "type": "ineq",
+                        "fun": lambda u, r=row, b=lower: evaluate(u)[2][r] - b,
+                        "jac": lambda u, r=row: evaluate(u)[3][r],
+                    }
+                )
         else:
-            cons.append(NonlinearConstraint(lambda u, r=row: evaluate(u)[2][r], lower, upper,
-                                            jac=lambda u, r=row: evaluate(u)[3][r][None, :]))
-    options = {"L-BFGS-B": {"maxfun": budget, "maxiter": budget, "ftol": tol, "gtol": tol},
-               "SLSQP": {"maxiter": budget, "ftol": tol},
-               "trust-constr": {"maxiter": budget, "gtol": tol, "xtol": tol}}[solver]
+            cons.append(
+                NonlinearConstraint(
+                    lambda u, r=row: evaluate(u)[2][r], lower, upper, jac=lambda u, r=row: evaluate(u)[3][r][None, :]
+                )
+            )
+    options = {
+        "L-BFGS-B": {"maxfun": budget, "maxiter": budget, "ftol": tol, "gtol": tol},
+        "SLSQP": {"maxiter": budget, "ftol": tol},
+        "trust-constr": {"maxiter": budget, "gtol": tol, "xtol": tol},
+    }[solver]
     start = _time.perf_counter()
     with progress_bar(progress, budget, f"optimize (gradient, {solver})", unit="eval") as bar:
         state["bar"] = bar
         try:
-            res = minimize(lambda u: evaluate(u)[0], u0, jac=lambda u: evaluate(u)[1], method=solver,
-                           bounds=[(0.0, 1.0)] * controls.size, constraints=cons, options=options)
+            res = minimize(
+                lambda u: evaluate(u)[0],
+                u0,
+                jac=lambda u: evaluate(u)[1],
+                method=solver,
+                bounds=[(0.0, 1.0)] * controls.size,
+                constraints=cons,
+                options=options,
+            )
             message = str(res.message)
         except _Budget:
             message = f"stopped: budget of {budget} evaluations reached"
     wall = _time.perf_counter() - start
-    return _dataset(scenario, controls, grad, history, names, limits, lo, span, solver, message, wall, fv,
-                    smoothness, check_policy)
+    return _dataset(
+        scenario, controls, grad, history, names, limits, lo, span, solver, message, wall, fv, smoothness, check_policy
+    )
 
 
 def design_scenario(ds: xr.Dataset):
@@ -329,8 +366,9 @@ def design_scenario(ds: xr.Dataset):
     return Scenario.from_dict(tomllib.loads(ds.attrs["design"]))
 
 
-def _dataset(scenario, controls, grad, history, names, limits, lo, span, solver, message, wall, fv, smoothness,
-             check_policy):
+def _dataset(
+    scenario, controls, grad, history, names, limits, lo, span, solver, message, wall, fv, smoothness, check_policy
+):
     feasible = np.array([h["feasible"] for h in history], dtype=bool)
     loss = np.array([h["loss"] for h in history])
     best = int(np.argmin(np.where(feasible, loss, np.inf))) if feasible.any() else int(np.argmin(loss))
@@ -359,25 +397,33 @@ def _dataset(scenario, controls, grad, history, names, limits, lo, span, solver,
         data[f"initial_{label}"] = (dims, next(o for o in controls.items if o.label == label).values)
     ds = xr.Dataset(data, coords=coords)
     designed = apply_controls(scenario, best_controls)
-    ds.attrs.update({
-        "kind": "optimal_control",
-        "method": "gradient",
-        "solver": solver,
-        "message": message,
-        "objective": names[0],
-        "sense": grad.objectives[0].sense,
-        "limits": json.dumps([{"objective": n, "upper": lim.upper, "lower": lim.lower}
-                              for n, lim in zip(names[1:], limits)]),
-        "model": "macro, flux scheme in JAX (adrswarm.adjoint.flux)",
-        "fv": json.dumps(fv, sort_keys=True),
-        "smoothness": list(smoothness),
-        "n_controls": controls.size,
-        "n_evaluations": len(history),
-        "wall_time_s": wall,
-        "best": json.dumps({"evaluation": best, names[0]: float(history[best]["values"][0]),
-                            **{n: float(history[best]["values"][i + 1]) for i, n in enumerate(names[1:])}}),
-        "design": designed.to_toml(),
-    })
+    ds.attrs.update(
+        {
+            "kind": "optimal_control",
+            "method": "gradient",
+            "solver": solver,
+            "message": message,
+            "objective": names[0],
+            "sense": grad.objectives[0].sense,
+            "limits": json.dumps(
+                [{"objective": n, "upper": lim.upper, "lower": lim.lower} for n, lim in zip(names[1:], limits)]
+            ),
+            "model": "macro, flux scheme in JAX (adrswarm.adjoint.flux)",
+            "fv": json.dumps(fv, sort_keys=True),
+            "smoothness": list(smoothness),
+            "n_controls": controls.size,
+            "n_evaluations": len(history),
+            "wall_time_s": wall,
+            "best": json.dumps(
+                {
+                    "evaluation": best,
+                    names[0]: float(history[best]["values"][0]),
+                    **{n: float(history[best]["values"][i + 1]) for i, n in enumerate(names[1:])},
+                }
+            ),
+            "design": designed.to_toml(),
+        }
+    )
     if check_policy:
         from adrswarm.policy import PolicyError, from_scenario
 

@@ -274,8 +274,9 @@ def optimize(
     if method == "gradient":
         from adrswarm.design.optimal_control import optimize_controls
 
-        return optimize_controls(scenario, variables, objective, budget=budget, tol=tol, progress=progress,
-                                 **dict(gradient or {}))
+        return optimize_controls(
+            scenario, variables, objective, budget=budget, tol=tol, progress=progress, **dict(gradient or {})
+        )
     if gradient:
         raise ValueError(f"gradient options apply to method='gradient' only, not {method!r}")
     variables = list(variables)

@@ -34,7 +34,16 @@ class Walls(NamedTuple):
 def no_walls() -> Walls:
     """The empty wall set (``active`` False): the step loop then skips the wall code."""
     return Walls(
-        np.zeros((0, 4)), np.zeros(0), np.zeros((0, 3)), np.zeros(0, dtype=np.int8), np.zeros(2), 1.0,
-        np.ones(2, dtype=np.int64), np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int32), np.zeros(1, np.uint8),
-        0.0, False,
+        np.zeros((0, 4)),
+        np.zeros(0),
+        np.zeros((0, 3)),
+        np.zeros(0, dtype=np.int8),
+        np.zeros(2),
+        1.0,
+        np.ones(2, dtype=np.int64),
+        np.zeros(2, dtype=np.int64),
+        np.zeros(0, dtype=np.int32),
+        np.zeros(1, np.uint8),
+        0.0,
+        False,
     )

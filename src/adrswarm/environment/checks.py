@@ -61,7 +61,7 @@ def _shape_problems(where: str, ob, d: int) -> list[str]:
     if isinstance(ob, DiscObstacle) and d != 2:
         return [f"{where}: a disc obstacle is 2-D; in 3-D use {_SHAPES_BY_DIM[3]}"]
     if isinstance(ob, PolygonObstacle) and d != 2:
-        return [f"{where}: a polygon obstacle is 2-D; in 3-D extrude it as shape = \"prism\" with z = [z0, z1]"]
+        return [f'{where}: a polygon obstacle is 2-D; in 3-D extrude it as shape = "prism" with z = [z0, z1]']
     if isinstance(ob, PrismObstacle):
         if d != 3:
             return [f"{where}: a prism is 3-D; in 2-D use {_SHAPES_BY_DIM[2]}"]
@@ -106,8 +106,10 @@ def environment_problems(s) -> list[str]:
     centres = s.grid.centers()
     free = ~env.blocked(centres)
     if not free.any():
-        return ["the field has no free output cell: every cell centre lies in an obstacle, outside the outline "
-                "or in a wall of the map"]
+        return [
+            "the field has no free output cell: every cell centre lies in an obstacle, outside the outline "
+            "or in a wall of the map"
+        ]
     for i, ic in enumerate(s.initial):
         if any(len(r.lower if hasattr(r, "lower") else r.center) != d for r in ic.regions):
             continue  # reported with the initial conditions

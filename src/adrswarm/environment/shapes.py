@@ -114,9 +114,7 @@ class PrismObstacle(_Spec):
         return np.append(v.min(axis=0), self.z[0]), np.append(v.max(axis=0), self.z[1])
 
 
-Obstacle = Annotated[
-    RectangleObstacle | DiscObstacle | PolygonObstacle | PrismObstacle, Field(discriminator="shape")
-]
+Obstacle = Annotated[RectangleObstacle | DiscObstacle | PolygonObstacle | PrismObstacle, Field(discriminator="shape")]
 
 
 class Outline(_Polygonal):

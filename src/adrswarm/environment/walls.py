@@ -133,8 +133,9 @@ class Environment:
         span = hi - lo
         n_items = len(seg) + len(disc)
         lengths = np.concatenate([np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]), disc[:, 2]])
-        size = max(0.25 * float(np.median(lengths)), 2.0 * float(step_length),
-                   math.sqrt(span[0] * span[1] / MAX_WALL_CELLS))
+        size = max(
+            0.25 * float(np.median(lengths)), 2.0 * float(step_length), math.sqrt(span[0] * span[1] / MAX_WALL_CELLS)
+        )
         shape = np.maximum(np.ceil(span / size).astype(np.int64), 1)
         inv = 1.0 / size
         eps = 1e-9 * float(span.max())
@@ -157,8 +158,14 @@ class Environment:
         e = seg[:, 2:] - seg[:, :2]
         has = (np.diff(np.cumsum(starts)) > 0).reshape(shape[1], shape[0])
         near = np.pad(has, 1)
-        near = np.max([near[1 + dy : near.shape[0] - 1 + dy, 1 + dx : near.shape[1] - 1 + dx]
-                       for dy in (-1, 0, 1) for dx in (-1, 0, 1)], axis=0)
+        near = np.max(
+            [
+                near[1 + dy : near.shape[0] - 1 + dy, 1 + dx : near.shape[1] - 1 + dx]
+                for dy in (-1, 0, 1)
+                for dx in (-1, 0, 1)
+            ],
+            axis=0,
+        )
         return Walls(
             wall_seg=np.ascontiguousarray(np.hstack([seg[:, :2], e])),
             wall_inv2=1.0 / np.sum(e * e, axis=1),

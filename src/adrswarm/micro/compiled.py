@@ -336,8 +336,7 @@ def add_noise(d, x0, x1, x2, sig, st):
 
 
 @jit
-def field_block(b0, n, pos, spc, motion_id, mot_uniform, n_fields, code, code_start, consts, reads, t, regs,
-                present):
+def field_block(b0, n, pos, spc, motion_id, mot_uniform, n_fields, code, code_start, consts, reads, t, regs, present):
     """Velocities of robots ``b0 .. b0 + n - 1`` under the non-uniform motions: motion m's
     component a for robot b0 + j goes to ``regs[N_AXES (1 + m) + a, j]``.
 
@@ -364,8 +363,6 @@ def field_block(b0, n, pos, spc, motion_id, mot_uniform, n_fields, code, code_st
     for m in range(present.shape[0]):
         if present[m] and not mot_uniform[m]:
             eval_block(code, code_start[N_AXES * m], code_start[N_AXES * m + N_AXES], consts, t, regs, n)
-
-
 
 
 @jit(inline=True)
@@ -434,8 +431,9 @@ def point_cell(d, y0, y1, y2, lower, inv_size, shape):
 
 
 @jit(inline=True)
-def visit_candidates(p0, p1, members, skip, s, n_s, d, y0, y1, y2, cand_pos, cand_spc, start, reac, coef, r2, g, v,
-                     cum, r_sel, j_sel):
+def visit_candidates(
+    p0, p1, members, skip, s, n_s, d, y0, y1, y2, cand_pos, cand_spc, start, reac, coef, r2, g, v, cum, r_sel, j_sel
+):
     """Add to ``cum`` the probability of every (partner, reaction) among ``members[p0:p1]``
     within its radius of y, in list then reaction order; the first whose cumulative sum exceeds
     v is chosen. Returns ``(cum, r_sel, j_sel)``.
@@ -476,8 +474,35 @@ def visit_candidates(p0, p1, members, skip, s, n_s, d, y0, y1, y2, cand_pos, can
 
 
 @jit(inline=True)
-def encounters(s, d, x0, x1, x2, u, cum, r_sel, j_sel, sspc, spos, clo, inv_size, cshape, nb_start, nb_list, start,
-               reac, coef, r2, g, radius, coef_max, lower, upper, kind_lo, any_periodic):
+def encounters(
+    s,
+    d,
+    x0,
+    x1,
+    x2,
+    u,
+    cum,
+    r_sel,
+    j_sel,
+    sspc,
+    spos,
+    clo,
+    inv_size,
+    cshape,
+    nb_start,
+    nb_list,
+    start,
+    reac,
+    coef,
+    r2,
+    g,
+    radius,
+    coef_max,
+    lower,
+    upper,
+    kind_lo,
+    any_periodic,
+):
     """Add to ``cum`` the probability of every (stationary element, reaction) near x; returns
     ``(r_sel, j_sel, cum)``, the first whose cumulative interval contains ``u`` selected.
 
@@ -505,8 +530,29 @@ def encounters(s, d, x0, x1, x2, u, cum, r_sel, j_sel, sspc, spos, clo, inv_size
         if not ok:
             continue
         flat = point_cell(d, y0, y1, y2, clo, inv_size, cshape)
-        cum, r_sel, j_sel = visit_candidates(nb_start[flat], nb_start[flat + 1], nb_list, -1, s, n_s, d, y0, y1, y2,
-                                             spos, sspc, start, reac, coef, r2, g, u, cum, r_sel, j_sel)
+        cum, r_sel, j_sel = visit_candidates(
+            nb_start[flat],
+            nb_start[flat + 1],
+            nb_list,
+            -1,
+            s,
+            n_s,
+            d,
+            y0,
+            y1,
+            y2,
+            spos,
+            sspc,
+            start,
+            reac,
+            coef,
+            r2,
+            g,
+            u,
+            cum,
+            r_sel,
+            j_sel,
+        )
     return r_sel, j_sel, cum
 
 
@@ -531,8 +577,34 @@ def neighbour_cell(m, d, c0, c1, c2, shape):
 
 
 @jit(inline=True)
-def pair_search(i, s, d, x0, x1, x2, v, count_only, pos, spc, start, reac, coef, r2, g, r, n_s, lower_c, inv_size,
-                shape, starts, order, lower, upper, kind_lo, any_periodic):
+def pair_search(
+    i,
+    s,
+    d,
+    x0,
+    x1,
+    x2,
+    v,
+    count_only,
+    pos,
+    spc,
+    start,
+    reac,
+    coef,
+    r2,
+    g,
+    r,
+    n_s,
+    lower_c,
+    inv_size,
+    shape,
+    starts,
+    order,
+    lower,
+    upper,
+    kind_lo,
+    any_periodic,
+):
     """Visit the robot partners of actor i (species s) at x: ``(candidates, cum, reaction, partner)``.
 
     Candidates (robots in the cells searched) are counted when ``count_only``; otherwise
@@ -559,8 +631,29 @@ def pair_search(i, s, d, x0, x1, x2, v, count_only, pos, spc, start, reac, coef,
             if count_only:
                 n_cand += starts[c + 1] - starts[c]
                 continue
-            cum, r_sel, j_sel = visit_candidates(starts[c], starts[c + 1], order, i, s, n_s, d, y0, y1, y2, pos, spc,
-                                                 start, reac, coef, r2, g, v, cum, r_sel, j_sel)
+            cum, r_sel, j_sel = visit_candidates(
+                starts[c],
+                starts[c + 1],
+                order,
+                i,
+                s,
+                n_s,
+                d,
+                y0,
+                y1,
+                y2,
+                pos,
+                spc,
+                start,
+                reac,
+                coef,
+                r2,
+                g,
+                v,
+                cum,
+                r_sel,
+                j_sel,
+            )
     return n_cand, cum, r_sel, j_sel
 
 
@@ -571,8 +664,9 @@ def switch_probabilities(s, uni_start, uni_reac, rates, q, t, dt, stack, p_out):
     p_out [uni entries]."""
     total = 0.0
     for e in range(uni_start[s], uni_start[s + 1]):
-        p_out[e] = rate_of(uni_reac[e], rates.k, rates.var, rates.ops, rates.args, rates.consts, rates.lengths, q, t,
-                           stack)
+        p_out[e] = rate_of(
+            uni_reac[e], rates.k, rates.var, rates.ops, rates.args, rates.consts, rates.lengths, q, t, stack
+        )
         total += p_out[e]
     scale = -math.expm1(-total * dt) / total if total > 0.0 else 0.0
     for e in range(uni_start[s], uni_start[s + 1]):
@@ -588,16 +682,38 @@ def encounter_coefficients(s, n_s, start, reac, coef, rates, q, t, stack, coef_o
     for ab in range(s * n_s, (s + 1) * n_s):
         total = 0.0
         for e in range(start[ab], start[ab + 1]):
-            coef_out[e] = coef[e] * rate_of(reac[e], rates.k, rates.var, rates.ops, rates.args, rates.consts,
-                                            rates.lengths, q, t, stack)
+            coef_out[e] = coef[e] * rate_of(
+                reac[e], rates.k, rates.var, rates.ops, rates.args, rates.consts, rates.lengths, q, t, stack
+            )
             total += coef_out[e]
         top = max(top, total)
     max_out[s] = top
 
 
 @jit(parallel=True)
-def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motion, fields, reactions, uni, rates,
-                cells, box, any_periodic, deferred, err, err_value):
+def robot_range(
+    lo,
+    hi,
+    step,
+    key,
+    pos,
+    spc,
+    status,
+    choice,
+    target,
+    sspc,
+    motion,
+    fields,
+    reactions,
+    uni,
+    rates,
+    cells,
+    box,
+    any_periodic,
+    deferred,
+    err,
+    err_value,
+):
     """Phase 2 of a step for robots ``lo .. hi - 1``, in the calling thread (see the module docstring).
 
     ``fields`` (:class:`Fields`) and ``rates`` (:class:`Rates`) may be None: their code is then
@@ -646,8 +762,22 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
     for b0 in range(lo, hi, BLOCK):
         b1 = min(b0 + BLOCK, hi)
         if fields is not None:
-            field_block(b0, b1 - b0, pos, spc, motion_id, mot_uniform, fields.n_fields, fields.code, fields.start,
-                        fields.consts, fields.reads, t, regs, present)
+            field_block(
+                b0,
+                b1 - b0,
+                pos,
+                spc,
+                motion_id,
+                mot_uniform,
+                fields.n_fields,
+                fields.code,
+                fields.start,
+                fields.consts,
+                fields.reads,
+                t,
+                regs,
+                present,
+            )
         for i in range(b0, b1):
             choice[i] = -1
             if status[i] != ACTIVE:
@@ -697,17 +827,67 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
                     constant = not rates.enc_var[s]
                     if not constant:
                         q[0], q[1], q[2] = x0, x1, x2
-                        encounter_coefficients(s, radius.shape[0], start, reac, coef, rates, q, t_mid, stack,
-                                               coef_here, max_here)
+                        encounter_coefficients(
+                            s, radius.shape[0], start, reac, coef, rates, q, t_mid, stack, coef_here, max_here
+                        )
                         r_sel, j_sel, cum = encounters(
-                            s, d, x0, x1, x2, u, cum, r_sel, j_sel, sspc, spos, clo, inv_size, cshape, nb_start,
-                            nb_list, start, reac, coef_here, r2, g, radius, max_here, lower, upper, kind_lo,
+                            s,
+                            d,
+                            x0,
+                            x1,
+                            x2,
+                            u,
+                            cum,
+                            r_sel,
+                            j_sel,
+                            sspc,
+                            spos,
+                            clo,
+                            inv_size,
+                            cshape,
+                            nb_start,
+                            nb_list,
+                            start,
+                            reac,
+                            coef_here,
+                            r2,
+                            g,
+                            radius,
+                            max_here,
+                            lower,
+                            upper,
+                            kind_lo,
                             any_periodic,
                         )
                 if constant:
                     r_sel, j_sel, cum = encounters(
-                        s, d, x0, x1, x2, u, cum, r_sel, j_sel, sspc, spos, clo, inv_size, cshape, nb_start, nb_list,
-                        start, reac, coef, r2, g, radius, coef_max, lower, upper, kind_lo, any_periodic,
+                        s,
+                        d,
+                        x0,
+                        x1,
+                        x2,
+                        u,
+                        cum,
+                        r_sel,
+                        j_sel,
+                        sspc,
+                        spos,
+                        clo,
+                        inv_size,
+                        cshape,
+                        nb_start,
+                        nb_list,
+                        start,
+                        reac,
+                        coef,
+                        r2,
+                        g,
+                        radius,
+                        coef_max,
+                        lower,
+                        upper,
+                        kind_lo,
+                        any_periodic,
                     )
             if not inside:
                 status[i] = LEFT
@@ -730,14 +910,55 @@ def robot_range(lo, hi, step, key, pos, spc, status, choice, target, sspc, motio
 
 
 @jit(parallel=True)
-def robot_phase_parallel(step, key, pos, spc, status, choice, target, sspc, motion, fields, reactions, uni, rates,
-                         cells, box, any_periodic, deferred, chunk, err, err_value):
+def robot_phase_parallel(
+    step,
+    key,
+    pos,
+    spc,
+    status,
+    choice,
+    target,
+    sspc,
+    motion,
+    fields,
+    reactions,
+    uni,
+    rates,
+    cells,
+    box,
+    any_periodic,
+    deferred,
+    chunk,
+    err,
+    err_value,
+):
     """Phase 2 over chunks of ``chunk`` robots in parallel (the partition does not change results)."""
     n = pos.shape[0]
     n_chunks = (n + chunk - 1) // chunk
     for c in prange(n_chunks):
-        robot_range(c * chunk, min(n, (c + 1) * chunk), step, key, pos, spc, status, choice, target, sspc, motion,
-                    fields, reactions, uni, rates, cells, box, any_periodic, deferred, err, err_value)
+        robot_range(
+            c * chunk,
+            min(n, (c + 1) * chunk),
+            step,
+            key,
+            pos,
+            spc,
+            status,
+            choice,
+            target,
+            sspc,
+            motion,
+            fields,
+            reactions,
+            uni,
+            rates,
+            cells,
+            box,
+            any_periodic,
+            deferred,
+            err,
+            err_value,
+        )
 
 
 @jit
@@ -745,8 +966,14 @@ def build_robot_cells(pos, spc, status, cells):
     """Counting sort of the active robots of listed species (``cells``: :class:`PairCells`) into
     ``cells.starts``/``cells.order`` (robots of a cell in increasing index); two passes over the
     robots and one over the cells."""
-    lower, inv_size, shape, starts, order, listed = (cells.lower, cells.inv_size, cells.shape, cells.starts,
-                                                     cells.order, cells.listed)
+    lower, inv_size, shape, starts, order, listed = (
+        cells.lower,
+        cells.inv_size,
+        cells.shape,
+        cells.starts,
+        cells.order,
+        cells.listed,
+    )
     d = pos.shape[1]
     n_cells = starts.shape[0] - 1
     for c in range(n_cells + 1):
@@ -769,8 +996,7 @@ def build_robot_cells(pos, spc, status, cells):
 
 
 @jit(parallel=True)
-def choose_pairs_range(lo, hi, step, key, pos, spc, status, choice, pairs, cells, box, any_periodic, err,
-                       err_value):
+def choose_pairs_range(lo, hi, step, key, pos, spc, status, choice, pairs, cells, box, any_periodic, err, err_value):
     """Phase 2b for actors ``lo .. hi - 1`` in the calling thread (``parallel=True`` for the
     same reason as :func:`robot_range`); ``pairs``: :class:`Candidates`, ``cells``: :class:`PairCells`."""
     # Tuples are unpacked once here, not per robot (see robot_range).
@@ -792,15 +1018,66 @@ def choose_pairs_range(lo, hi, step, key, pos, spc, status, choice, pairs, cells
         v = 1.0 - u
         x0, x1, x2 = load_point(pos, i, d)
         r = actor_radius[s]
-        n_cand, _, _, _ = pair_search(i, s, d, x0, x1, x2, v, True, pos, spc, start, reac, coef, r2, g, r, n_s,
-                                      lower_c, inv_size, shape, starts, order, lower, upper, kind_lo, any_periodic)
+        n_cand, _, _, _ = pair_search(
+            i,
+            s,
+            d,
+            x0,
+            x1,
+            x2,
+            v,
+            True,
+            pos,
+            spc,
+            start,
+            reac,
+            coef,
+            r2,
+            g,
+            r,
+            n_s,
+            lower_c,
+            inv_size,
+            shape,
+            starts,
+            order,
+            lower,
+            upper,
+            kind_lo,
+            any_periodic,
+        )
         # Most actors draw v above this bound on their pair probabilities: nothing can be chosen
         # and the pairs alone stay <= 1, so they are not visited (same outcome as visiting them).
         if v >= n_cand * coef_max[s]:
             continue
-        _, cum, r_sel, j_sel = pair_search(i, s, d, x0, x1, x2, v, False, pos, spc, start, reac, coef, r2, g, r, n_s,
-                                           lower_c, inv_size, shape, starts, order, lower, upper, kind_lo,
-                                           any_periodic)
+        _, cum, r_sel, j_sel = pair_search(
+            i,
+            s,
+            d,
+            x0,
+            x1,
+            x2,
+            v,
+            False,
+            pos,
+            spc,
+            start,
+            reac,
+            coef,
+            r2,
+            g,
+            r,
+            n_s,
+            lower_c,
+            inv_size,
+            shape,
+            starts,
+            order,
+            lower,
+            upper,
+            kind_lo,
+            any_periodic,
+        )
         if cum > 1.0 or (r_sel >= 0 and choice[i] >= 0):
             # Pairs above 1, or u in both the bottom and the top interval: the total exceeds 1
             # (reported: cum, or u + cum, a lower bound on the total).
@@ -813,14 +1090,27 @@ def choose_pairs_range(lo, hi, step, key, pos, spc, status, choice, pairs, cells
 
 
 @jit(parallel=True)
-def choose_pairs_parallel(step, key, pos, spc, status, choice, pairs, cells, box, any_periodic, chunk, err,
-                          err_value):
+def choose_pairs_parallel(step, key, pos, spc, status, choice, pairs, cells, box, any_periodic, chunk, err, err_value):
     """Phase 2b over chunks of ``chunk`` actors in parallel (the partition does not change results)."""
     n = pos.shape[0]
     n_chunks = (n + chunk - 1) // chunk
     for c in prange(n_chunks):
-        choose_pairs_range(c * chunk, min(n, (c + 1) * chunk), step, key, pos, spc, status, choice, pairs, cells,
-                           box, any_periodic, err, err_value)
+        choose_pairs_range(
+            c * chunk,
+            min(n, (c + 1) * chunk),
+            step,
+            key,
+            pos,
+            spc,
+            status,
+            choice,
+            pairs,
+            cells,
+            box,
+            any_periodic,
+            err,
+            err_value,
+        )
 
 
 @jit
@@ -874,6 +1164,8 @@ def resolve_pairs(step, key, robots, cells, outcome, grid, created_counts, box, 
         else:
             spc[j] = new_partner[r]
     return conflicts
+
+
 @jit(inline=True)
 def grid_cell(q, grid):
     """Flat output-grid cell of q [d] (x fastest, C order of ``[nz, ny, nx]``), clipped to the grid."""
@@ -897,8 +1189,6 @@ def create_products(r, q, outcome, grid, created_counts):
     cell = grid_cell(q, grid)
     for e in range(created_start[r], created_start[r + 1]):
         created_counts[created[e], cell] += 1
-
-
 
 
 @jit(inline=True)
@@ -1024,44 +1314,135 @@ def static_phase(step, key, stationary, uni, rates, outcome, grid, created_count
 
 
 @jit
-def robot_phase(step, key, robots, stationary, motion, fields, reactions, uni, rates, cells, box, settings, errors,
-                deferred):
+def robot_phase(
+    step, key, robots, stationary, motion, fields, reactions, uni, rates, cells, box, settings, errors, deferred
+):
     """Phase 2 of one step: robots move and choose, in parallel chunks or serially."""
     pos, spc, status, choice, target = robots.pos, robots.spc, robots.status, robots.choice, robots.target
     err, err_value = errors.code, errors.value
     any_periodic = settings.any_periodic
     # Small runs stay serial: waking every thread each step costs more than their work.
     if settings.parallel:
-        robot_phase_parallel(step, key, pos, spc, status, choice, target, stationary.sspc, motion, fields, reactions,
-                             uni, rates, cells, box, any_periodic, deferred, settings.chunk, err, err_value)
+        robot_phase_parallel(
+            step,
+            key,
+            pos,
+            spc,
+            status,
+            choice,
+            target,
+            stationary.sspc,
+            motion,
+            fields,
+            reactions,
+            uni,
+            rates,
+            cells,
+            box,
+            any_periodic,
+            deferred,
+            settings.chunk,
+            err,
+            err_value,
+        )
     else:
         # np.int64(0), not 0: a literal 0 would make numba compile robot_range a second time
-        robot_range(np.int64(0), pos.shape[0], step, key, pos, spc, status, choice, target, stationary.sspc, motion,
-                    fields, reactions, uni, rates, cells, box, any_periodic, deferred, err, err_value)
+        robot_range(
+            np.int64(0),
+            pos.shape[0],
+            step,
+            key,
+            pos,
+            spc,
+            status,
+            choice,
+            target,
+            stationary.sspc,
+            motion,
+            fields,
+            reactions,
+            uni,
+            rates,
+            cells,
+            box,
+            any_periodic,
+            deferred,
+            err,
+            err_value,
+        )
 
 
 @jit
-def pair_phase(step, key, robots, pairs, pair_cells, outcome, grid, created_counts, box, sigma, settings, errors,
-               deferred):
+def pair_phase(
+    step, key, robots, pairs, pair_cells, outcome, grid, created_counts, box, sigma, settings, errors, deferred
+):
     """Phases 2b and 3a of one step (robot pairs: rebuild their cell list, choose, resolve);
     returns the conflicts met, or -1 when ``errors`` was set (nothing resolved then)."""
     pos, spc, status, choice = robots.pos, robots.spc, robots.status, robots.choice
     err, err_value = errors.code, errors.value
     build_robot_cells(pos, spc, status, pair_cells)
     if settings.parallel:
-        choose_pairs_parallel(step, key, pos, spc, status, choice, pairs, pair_cells, box, settings.any_periodic,
-                              settings.chunk, err, err_value)
+        choose_pairs_parallel(
+            step,
+            key,
+            pos,
+            spc,
+            status,
+            choice,
+            pairs,
+            pair_cells,
+            box,
+            settings.any_periodic,
+            settings.chunk,
+            err,
+            err_value,
+        )
     else:
-        choose_pairs_range(np.int64(0), pos.shape[0], step, key, pos, spc, status, choice, pairs, pair_cells, box,
-                           settings.any_periodic, err, err_value)
+        choose_pairs_range(
+            np.int64(0),
+            pos.shape[0],
+            step,
+            key,
+            pos,
+            spc,
+            status,
+            choice,
+            pairs,
+            pair_cells,
+            box,
+            settings.any_periodic,
+            err,
+            err_value,
+        )
     if err[0] != 0:
         return -1
     return resolve_pairs(step, key, robots, pair_cells, outcome, grid, created_counts, box, sigma, deferred)
 
 
 @jit
-def advance(first_step, n_steps, key, robots, stationary, motion, fields, reactions, uni, rates, outcome, cells, box,
-            grid, created_counts, settings, errors, static_uni, deferred, pairs, pair_cells):
+def advance(
+    first_step,
+    n_steps,
+    key,
+    robots,
+    stationary,
+    motion,
+    fields,
+    reactions,
+    uni,
+    rates,
+    outcome,
+    cells,
+    box,
+    grid,
+    created_counts,
+    settings,
+    errors,
+    static_uni,
+    deferred,
+    pairs,
+    pair_cells,
+):
     """Run steps ``first_step .. first_step + n_steps - 1``; returns the conflicts met (see
     :func:`resolve` and :func:`resolve_pairs`).
 
@@ -1075,20 +1456,34 @@ def advance(first_step, n_steps, key, robots, stationary, motion, fields, reacti
     for step in range(first_step, first_step + n_steps):
         if static_uni is not None:
             static_phase(step, key, stationary, static_uni, rates, outcome, grid, created_counts)
-        robot_phase(step, key, robots, stationary, motion, fields, reactions, uni, rates, cells, box, settings,
-                    errors, deferred)
+        robot_phase(
+            step, key, robots, stationary, motion, fields, reactions, uni, rates, cells, box, settings, errors, deferred
+        )
         if err[0] != 0:
             return conflicts
         if pairs is not None:
-            met = pair_phase(step, key, robots, pairs, pair_cells, outcome, grid, created_counts, box, motion.sigma,
-                             settings, errors, deferred)
+            met = pair_phase(
+                step,
+                key,
+                robots,
+                pairs,
+                pair_cells,
+                outcome,
+                grid,
+                created_counts,
+                box,
+                motion.sigma,
+                settings,
+                errors,
+                deferred,
+            )
             if met < 0:
                 return conflicts
             conflicts += met
-        conflicts += resolve(step, key, robots, stationary, outcome, reactions, rates, grid, created_counts, box,
-                             motion.sigma, deferred)
+        conflicts += resolve(
+            step, key, robots, stationary, outcome, reactions, rates, grid, created_counts, box, motion.sigma, deferred
+        )
     return conflicts
-
 
 
 @jit

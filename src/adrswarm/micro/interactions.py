@@ -86,15 +86,17 @@ def plan_pairs(scenario, options, pairs: dict, sigma: np.ndarray):
         for r in rs:
             coef[r] = rule.probability(net.k[r], m, dt)
             if coef[r] > 1.0:
-                problems.append(coarse_step_problem(scenario, r, coef[r], shortcut, "two robots at distance 0 give",
-                                                    "s"))
+                problems.append(
+                    coarse_step_problem(scenario, r, coef[r], shortcut, "two robots at distance 0 give", "s")
+                )
     if problems:
         return None, problems
     start, reac = species_csr(pairs, n_s)
     coef_max = largest_per_partner(pairs, coef, n_s)
     arrays = Candidates(start=start, reac=reac, coef=coef[reac], r2=r2, g=g, radius=actor_radius, coef_max=coef_max)
-    plan = PairPlan(arrays=arrays, listed=listed, max_radius=float(actor_radius.max()),
-                    r_e=tuple(sorted(set(r_e_used))))
+    plan = PairPlan(
+        arrays=arrays, listed=listed, max_radius=float(actor_radius.max()), r_e=tuple(sorted(set(r_e_used)))
+    )
     return plan, []
 
 

@@ -34,18 +34,29 @@ def largest_per_partner(by_species: dict, coef: np.ndarray, n_s: int) -> np.ndar
     return top
 
 
-def coarse_step_problem(scenario, r: int, coef: float, shortcut: bool, lead: str = "one reactant at distance 0 "
-                        "gives", width: str = "sigma", variable: bool = False) -> str:
+def coarse_step_problem(
+    scenario,
+    r: int,
+    coef: float,
+    shortcut: bool,
+    lead: str = "one reactant at distance 0 gives",
+    width: str = "sigma",
+    variable: bool = False,
+) -> str:
     """The message refusing reaction r, whose probability factor for one candidate is coef > 1
     (``variable``: k is an expression, and coef is at its largest k)."""
     eq = scenario.reactions[r].reaction.equation
     eq += f", at its largest k = {scenario.network.k[r]:.6g}" if variable else ""
     if shortcut:
-        return (f"reactions[{r}] ({eq!r}): {lead} P = k m dt / (2 pi {width}^2)^(d/2) = {coef:.3g} > 1; the "
-                "step is too coarse: reduce time.dt")
+        return (
+            f"reactions[{r}] ({eq!r}): {lead} P = k m dt / (2 pi {width}^2)^(d/2) = {coef:.3g} > 1; the "
+            "step is too coarse: reduce time.dt"
+        )
     need = min_sensing_radius(scenario.network.k[r], scenario.mass, scenario.time.dt, scenario.dim)
-    return (f"reactions[{r}] ({eq!r}): c_d dt = k m dt / V_e = {coef:.3g} > 1, so the policy is not realizable; "
-            f"use r_e >= {need:.3g} or reduce time.dt")
+    return (
+        f"reactions[{r}] ({eq!r}): c_d dt = k m dt / V_e = {coef:.3g} > 1, so the policy is not realizable; "
+        f"use r_e >= {need:.3g} or reduce time.dt"
+    )
 
 
 def zero_radius_problem(scenario, r: int, actor: str, shortcut: bool) -> str:
@@ -53,7 +64,11 @@ def zero_radius_problem(scenario, r: int, actor: str, shortcut: bool) -> str:
     (:func:`adrswarm.encounter.encounter_rule`)."""
     eq = scenario.reactions[r].reaction.equation
     if shortcut:
-        return (f"reactions[{r}] ({eq!r}): species {actor!r} (and its partner) have D = 0, so the shortcut's "
-                "radius r_sim * sigma is 0: give a motion D > 0, or use encounter='policy' with r_e > 0")
-    return (f"reactions[{r}] ({eq!r}): species {actor!r} has D = 0, so the default sensing radius r_e = sigma "
-            "is 0: set the option r_e > 0 [length]")
+        return (
+            f"reactions[{r}] ({eq!r}): species {actor!r} (and its partner) have D = 0, so the shortcut's "
+            "radius r_sim * sigma is 0: give a motion D > 0, or use encounter='policy' with r_e > 0"
+        )
+    return (
+        f"reactions[{r}] ({eq!r}): species {actor!r} has D = 0, so the default sensing radius r_e = sigma "
+        "is 0: set the option r_e > 0 [length]"
+    )

@@ -39,7 +39,6 @@ __all__ = ["Plan", "make_plan", "captured_fraction", "output_step_problems"]
 MAX_SPECIES = 127  # species are stored as int8
 
 
-
 def captured_fraction(r_sim: float, d: int) -> float:
     """Mass of the standard d-dimensional Gaussian within ``r_sim`` standard deviations (chi_d CDF)."""
     return float(gammainc(d / 2, r_sim**2 / 2))
@@ -91,9 +90,11 @@ def output_step_problems(times: np.ndarray, dt: float) -> list[str]:
         return []
     t = float(np.asarray(times)[np.argmax(off)])
     below, above = math.floor(t / dt) * dt, math.ceil(t / dt) * dt
-    return [f"time: output time {t:.10g} is not a multiple of time.dt = {dt:g} ({int(off.sum())} such output "
-            f"time(s)); the micro model records at step boundaries: use {below:.10g} or {above:.10g}, or output "
-            "times (output_every, t_end) that are whole numbers of steps"]
+    return [
+        f"time: output time {t:.10g} is not a multiple of time.dt = {dt:g} ({int(off.sum())} such output "
+        f"time(s)); the micro model records at step boundaries: use {below:.10g} or {above:.10g}, or output "
+        "times (output_every, t_end) that are whole numbers of steps"
+    ]
 
 
 def _outcome(reactant: int, products: list[int], mobile: np.ndarray) -> tuple[int, list[int]]:
@@ -141,8 +142,14 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
     if n_fields:
         # Motion m of the plan is the scenario's m-th motion (motion_id indexes them so).
         program = block_program([motion.field for motion in scenario.motions.values()])
-        fields = Fields(code=program.code, start=program.start, consts=program.consts, reads=program.reads,
-                        rows=int(program.n_rows), n_fields=n_fields)
+        fields = Fields(
+            code=program.code,
+            start=program.start,
+            consts=program.consts,
+            reads=program.reads,
+            rows=int(program.n_rows),
+            n_fields=n_fields,
+        )
 
     uni: list[list[int]] = [[] for _ in range(n_s)]
     encounters: dict[tuple[int, int], list[int]] = {}  # with a stationary partner
@@ -253,8 +260,17 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
     programs = rate_programs(net)
     rates = None
     if programs.any_var:
-        rates = Rates(uni_var=uni_var, enc_var=enc_var, k=programs.k, var=programs.var, ops=programs.ops,
-                      args=programs.args, consts=programs.consts, lengths=programs.lengths, stack=programs.stack)
+        rates = Rates(
+            uni_var=uni_var,
+            enc_var=enc_var,
+            k=programs.k,
+            var=programs.var,
+            ops=programs.ops,
+            args=programs.args,
+            consts=programs.consts,
+            lengths=programs.lengths,
+            stack=programs.stack,
+        )
     return Plan(
         dim=d,
         dt=dt,
@@ -263,22 +279,39 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
         mobile=mobile,
         motion=Motion(motion_id=motion_id, sigma=sigma, vdt=vdt, mot_uniform=mot_uniform, dt=float(dt)),
         fields=fields,
-        reactions=Candidates(start=enc_start, reac=enc_reac, coef=unit[enc_reac] if len(enc_reac) else np.zeros(0),
-                             r2=radius[ab_actor] * radius[ab_actor], g=g[ab_actor], radius=radius, coef_max=coef_max),
-        uni=Switches(uni_start=uni_start, uni_reac=np.array(uni_reac, dtype=np.int64),
-                     uni_p=np.array(uni_p, dtype=np.float64)),
+        reactions=Candidates(
+            start=enc_start,
+            reac=enc_reac,
+            coef=unit[enc_reac] if len(enc_reac) else np.zeros(0),
+            r2=radius[ab_actor] * radius[ab_actor],
+            g=g[ab_actor],
+            radius=radius,
+            coef_max=coef_max,
+        ),
+        uni=Switches(
+            uni_start=uni_start, uni_reac=np.array(uni_reac, dtype=np.int64), uni_p=np.array(uni_p, dtype=np.float64)
+        ),
         rates=rates,
         outcome=Outcomes(
-            new_mobile=new_mobile, new_static=new_static, new_partner=new_partner, created_start=created_start,
+            new_mobile=new_mobile,
+            new_static=new_static,
+            new_partner=new_partner,
+            created_start=created_start,
             created=np.array(flat_created, dtype=np.int64),
             static_of=np.where(net.order == 2, net.reactants[:, 1], -1).astype(np.int64),
-            k=net.k.astype(np.float64), dt=float(dt),
+            k=net.k.astype(np.float64),
+            dt=float(dt),
         ),
-        box=Box(lower=np.asarray(scenario.domain.lower, dtype=np.float64),
-                upper=np.asarray(scenario.domain.upper, dtype=np.float64), kind_lo=kind_lo, kind_hi=kind_hi,
-                # obstacles: binned in cells of at least two long steps (drift plus 4 sigma)
-                **scenario.environment.walls(float(np.max(np.abs(vdt), initial=0.0) + 4 * sigma.max(initial=0.0)))
-                ._asdict()),
+        box=Box(
+            lower=np.asarray(scenario.domain.lower, dtype=np.float64),
+            upper=np.asarray(scenario.domain.upper, dtype=np.float64),
+            kind_lo=kind_lo,
+            kind_hi=kind_hi,
+            # obstacles: binned in cells of at least two long steps (drift plus 4 sigma)
+            **scenario.environment.walls(
+                float(np.max(np.abs(vdt), initial=0.0) + 4 * sigma.max(initial=0.0))
+            )._asdict(),
+        ),
         any_periodic=bool(np.any(kind_lo == PERIODIC)),
         static_unimolecular=any(uni[s] for s in range(n_s) if not mobile[s]),
         max_radius=float(radius.max()) if n_s else 0.0,

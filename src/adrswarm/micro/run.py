@@ -100,11 +100,13 @@ def _probability_error(scenario, plan: Plan, state: MicroState, err, err_value) 
     i, step = int(err[1]), int(err[2])
     species = scenario.species_names[int(state.spc[i])]
     fix = "reduce time.dt" + (" or increase the option r_e" if not plan.shortcut else "")
-    return ScenarioError([
-        f"at t = {step * plan.dt:g}, robot {i} ({species}) has a total reaction probability of "
-        f"{float(err_value[0]):.3g} > 1 in one step (its candidate reactants are too many or too "
-        f"close); the step is too coarse: {fix}"
-    ])
+    return ScenarioError(
+        [
+            f"at t = {step * plan.dt:g}, robot {i} ({species}) has a total reaction probability of "
+            f"{float(err_value[0]):.3g} > 1 in one step (its candidate reactants are too many or too "
+            f"close); the step is too coarse: {fix}"
+        ]
+    )
 
 
 class Simulation:
@@ -113,8 +115,15 @@ class Simulation:
     ``run`` drives it; tests and diagnostics use it to read positions (``state.pos``) directly.
     """
 
-    def __init__(self, scenario, options: MicroOptions, seed: int, state: MicroState | None = None,
-                 plan: Plan | None = None, stationary: StationaryElements | None = None):
+    def __init__(
+        self,
+        scenario,
+        options: MicroOptions,
+        seed: int,
+        state: MicroState | None = None,
+        plan: Plan | None = None,
+        stationary: StationaryElements | None = None,
+    ):
         self.scenario = scenario
         self.options = options
         self.seed = int(seed)
@@ -137,12 +146,26 @@ class Simulation:
             # and numba warns, at compile time only, that it found nothing to parallelize.
             warnings.simplefilter("ignore", NumbaPerformanceWarning)
             arguments = (
-                st.step, int(n_steps), self.key,
+                st.step,
+                int(n_steps),
+                self.key,
                 K.Robots(pos=st.pos, spc=st.spc, status=st.status, choice=st.choice, target=st.target),
                 K.Stationary(sspc=st.sspc, spos=st.spos),
-                plan.motion, plan.fields, plan.reactions, plan.uni, plan.rates, plan.outcome, self.cells, plan.box,
-                self.grid, st.created, settings, self.errors, plan.uni if plan.static_unimolecular else None,
-                plan.motion.sigma if plan.shortcut else None, *(self.pairs or (None, None)),
+                plan.motion,
+                plan.fields,
+                plan.reactions,
+                plan.uni,
+                plan.rates,
+                plan.outcome,
+                self.cells,
+                plan.box,
+                self.grid,
+                st.created,
+                settings,
+                self.errors,
+                plan.uni if plan.static_unimolecular else None,
+                plan.motion.sigma if plan.shortcut else None,
+                *(self.pairs or (None, None)),
             )
             st.conflicts += K.advance(*arguments)
         if self.errors.code[0] != 0:
@@ -220,8 +243,10 @@ def run(
     the tracks of :mod:`adrswarm.micro.tracks` (``positions``, ``robot_species``).
     """
     if checkpoint_every is not None and (checkpoint is None or int(checkpoint_every) < 1):
-        raise ValueError(f"checkpoint_every must be a positive number of steps with a checkpoint path, got "
-                         f"{checkpoint_every!r} (checkpoint={checkpoint!r})")
+        raise ValueError(
+            f"checkpoint_every must be a positive number of steps with a checkpoint path, got "
+            f"{checkpoint_every!r} (checkpoint={checkpoint!r})"
+        )
     if resume and checkpoint is None:
         raise ValueError("resume=True needs a checkpoint path")
     problems = _option_problems(scenario, options)
@@ -237,8 +262,9 @@ def run(
         state, saved, meta = load_checkpoint(checkpoint)
         seed = meta.get("seed") if seed is None else seed
         expect = {"scenario_hash": scenario.hash, "options": options.model_dump(), "seed": seed}
-        verify_checkpoint(checkpoint, state, saved, meta, expect=expect, plan=plan, scenario=scenario,
-                          out_steps=out_steps)
+        verify_checkpoint(
+            checkpoint, state, saved, meta, expect=expect, plan=plan, scenario=scenario, out_steps=out_steps
+        )
         log.info("resuming from checkpoint %s at step %d of %d", checkpoint, state.step, int(out_steps[-1]))
         out_counts, out_left = list(saved["counts"]), list(saved["left"])
         out_pos, out_spc = list(saved.get("track_pos", [])), list(saved.get("track_spc", []))
@@ -307,18 +333,25 @@ def run(
     return result(_time.perf_counter() - start)
 
 
-
 def _with_stationary(ds: xr.Dataset, state: MicroState, d: int) -> xr.Dataset:
     """``ds`` with the stationary elements that still exist (consumed ones dropped) at its last time."""
     keep = state.sspc >= 0
     ds["stationary_position"] = xr.DataArray(
-        state.spos[keep], dims=("element", "axis"),
-        attrs={"long_name": "position of each stationary element at the last output time",
-               "units": ds["x"].attrs["units"]})
+        state.spos[keep],
+        dims=("element", "axis"),
+        attrs={
+            "long_name": "position of each stationary element at the last output time",
+            "units": ds["x"].attrs["units"],
+        },
+    )
     ds["stationary_species"] = xr.DataArray(
-        state.sspc[keep], dims=("element",),
-        attrs={"long_name": "species of each stationary element at the last output time (index into species)",
-               "units": "1"})
+        state.sspc[keep],
+        dims=("element",),
+        attrs={
+            "long_name": "species of each stationary element at the last output time (index into species)",
+            "units": "1",
+        },
+    )
     return ds
 
 
@@ -343,9 +376,15 @@ def _make(scenario, plan: Plan, options, seed, times, outputs, state, wall, trac
         options=options.model_dump(),
         seed=seed,
         wall_time=wall,
-        extra_vars={"left": left_variable(outputs["left"] * m), "count_left": count_left,
-                    **(tracks.track_variables(scenario, tracked, outputs["track_pos"], outputs["track_spc"])
-                       if len(tracked) else {})},
+        extra_vars={
+            "left": left_variable(outputs["left"] * m),
+            "count_left": count_left,
+            **(
+                tracks.track_variables(scenario, tracked, outputs["track_pos"], outputs["track_spc"])
+                if len(tracked)
+                else {}
+            ),
+        },
         attrs={
             "captured_gaussian_fraction": float(plan.captured),
             "encounter": options.encounter,

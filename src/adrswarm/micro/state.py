@@ -102,24 +102,48 @@ def _given_stationary(scenario, plan, counts: np.ndarray, given: StationaryEleme
     spos = np.ascontiguousarray(given.position, dtype=np.float64)
     sspc = np.ascontiguousarray(given.species, dtype=np.int8)
     if spos.ndim != 2 or spos.shape[1] != d or sspc.shape != (len(spos),):
-        raise ScenarioError([f"stationary elements: position must have shape [n, {d}] and species [n], got "
-                             f"{spos.shape} and {sspc.shape}"])
+        raise ScenarioError(
+            [
+                f"stationary elements: position must have shape [n, {d}] and species [n], got "
+                f"{spos.shape} and {sspc.shape}"
+            ]
+        )
     lower, upper = np.asarray(scenario.domain.lower), np.asarray(scenario.domain.upper)
     if not np.isfinite(spos).all() or np.any(spos < lower) or np.any(spos > upper):
-        raise ScenarioError([f"stationary elements: every position must lie in the domain [{list(lower)}, "
-                             f"{list(upper)}] and be finite"])
+        raise ScenarioError(
+            [f"stationary elements: every position must lie in the domain [{list(lower)}, {list(upper)}] and be finite"]
+        )
     mobile = np.asarray(plan.mobile, dtype=bool)
     if len(sspc) and (sspc.min() < 0 or sspc.max() >= plan.n_species or mobile[sspc].any()):
-        raise ScenarioError(["stationary elements: every species code must be a stationary species of the scenario "
-                             f"({', '.join(n for n, m in zip(scenario.species_names, mobile) if not m)})"])
+        raise ScenarioError(
+            [
+                "stationary elements: every species code must be a stationary species of the scenario "
+                f"({', '.join(n for n, m in zip(scenario.species_names, mobile) if not m)})"
+            ]
+        )
     binned = np.zeros_like(counts)
-    bin_elements(np.zeros((0, d)), np.zeros(0, np.int8), np.zeros(0, np.uint8), sspc, spos,
-                 grid_arrays(scenario.grid), binned, np.zeros(plan.n_species, np.int64))
-    wrong = [name for s, name in enumerate(scenario.species_names)
-             if not mobile[s] and not np.array_equal(binned[s], counts[s])]
+    bin_elements(
+        np.zeros((0, d)),
+        np.zeros(0, np.int8),
+        np.zeros(0, np.uint8),
+        sspc,
+        spos,
+        grid_arrays(scenario.grid),
+        binned,
+        np.zeros(plan.n_species, np.int64),
+    )
+    wrong = [
+        name
+        for s, name in enumerate(scenario.species_names)
+        if not mobile[s] and not np.array_equal(binned[s], counts[s])
+    ]
     if wrong:
-        raise ScenarioError([f"stationary elements: the counts per output cell of {', '.join(wrong)} differ from the "
-                             "scenario's initial conditions (start the run from the scenario made for these elements)"])
+        raise ScenarioError(
+            [
+                f"stationary elements: the counts per output cell of {', '.join(wrong)} differ from the "
+                "scenario's initial conditions (start the run from the scenario made for these elements)"
+            ]
+        )
     return spos, sspc
 
 
@@ -197,8 +221,14 @@ def build_cells(state: MicroState, plan) -> StationaryCells:
 
 
 _STATE_FIELDS = ("pos", "spc", "status", "spos", "sspc", "created")
-_DTYPES = {"pos": np.float64, "spc": np.int8, "status": np.uint8, "spos": np.float64, "sspc": np.int8,
-           "created": np.int64}
+_DTYPES = {
+    "pos": np.float64,
+    "spc": np.int8,
+    "status": np.uint8,
+    "spos": np.float64,
+    "sspc": np.int8,
+    "created": np.int64,
+}
 
 
 class CheckpointError(ValueError):
@@ -231,20 +261,25 @@ def load_checkpoint(path: str | os.PathLike) -> tuple[MicroState, dict, dict]:
         raise
     except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as exc:
         reason = " ".join(str(exc).split()) or type(exc).__name__
-        raise CheckpointError(f"checkpoint {path} is not a readable micro checkpoint ({reason}); "
-                              "delete it to start afresh") from None
+        raise CheckpointError(
+            f"checkpoint {path} is not a readable micro checkpoint ({reason}); delete it to start afresh"
+        ) from None
     if not isinstance(meta, dict):
         raise CheckpointError(f"checkpoint {path}: its metadata is not a table; delete it to start afresh")
     n = len(fields["pos"])
     state = MicroState(
-        choice=np.full(n, -1, dtype=np.int32), target=np.full(n, -1, dtype=np.int32), step=step, conflicts=conflicts,
-        **fields
+        choice=np.full(n, -1, dtype=np.int32),
+        target=np.full(n, -1, dtype=np.int32),
+        step=step,
+        conflicts=conflicts,
+        **fields,
     )
     return state, outputs, meta
 
 
-def verify_checkpoint(path, state: MicroState, outputs: dict, meta: dict, *, expect: dict, plan, scenario,
-                      out_steps: np.ndarray) -> None:
+def verify_checkpoint(
+    path, state: MicroState, outputs: dict, meta: dict, *, expect: dict, plan, scenario, out_steps: np.ndarray
+) -> None:
     """Refuse a checkpoint that does not belong to this run, with one line naming what differs.
 
     expect : ``{"scenario_hash", "options", "seed"}`` of the requested run; plan : its
@@ -253,6 +288,7 @@ def verify_checkpoint(path, state: MicroState, outputs: dict, meta: dict, *, exp
     stationary counts, every array's shape and dtype, species codes, status codes and finite
     positions, so a resumed run either continues this very run or stops before any work.
     """
+
     def refuse(what: str):
         raise CheckpointError(f"checkpoint {path} cannot be resumed: {what}; delete it to start afresh")
 
@@ -284,8 +320,11 @@ def verify_checkpoint(path, state: MicroState, outputs: dict, meta: dict, *, exp
     for name, shape in expected.items():
         got = outputs.get(name)
         if got is None or got.shape != shape or got.dtype.kind not in ("f" if name == "track_pos" else "iu"):
-            refuse(f"outputs {name} {'missing' if got is None else f'of shape {got.shape}'}: at step "
-                   f"{state.step} this run has taken {taken} outputs, shape {shape}")
+            refuse(
+                f"outputs {name} {'missing' if got is None else f'of shape {got.shape}'}: at step "
+                f"{state.step} this run has taken {taken} outputs, shape {shape}"
+            )
+
     def codes_ok(codes, want_mobile: bool) -> bool:
         if codes.size == 0:
             return True

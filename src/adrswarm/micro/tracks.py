@@ -55,8 +55,11 @@ def track_variables(scenario, ids: np.ndarray, positions: np.ndarray, species: n
     d = scenario.dim
     mobile = [i for i, s in enumerate(scenario.species) if s.mobile]
     coords = {
-        "robot": ("robot", np.asarray(ids, dtype=np.int64),
-                  {"long_name": "index of the tracked robot in the run", "units": "1"}),
+        "robot": (
+            "robot",
+            np.asarray(ids, dtype=np.int64),
+            {"long_name": "index of the tracked robot in the run", "units": "1"},
+        ),
     }
     flags = np.array([NONE_CODE] + mobile, dtype=np.int8)
     meanings = " ".join(["none"] + [scenario.species_names[i] for i in mobile])
@@ -64,14 +67,20 @@ def track_variables(scenario, ids: np.ndarray, positions: np.ndarray, species: n
         np.asarray(positions, dtype=np.float64).reshape(-1, len(ids), d),
         dims=("time", "robot", "axis"),
         coords={**coords, "axis": ("axis", np.array(AXES[:d]), {"long_name": "spatial axis of the position"})},
-        attrs={"long_name": "position of the tracked robot (NaN once consumed or gone through an open side)",
-               "units": scenario.units.length},
+        attrs={
+            "long_name": "position of the tracked robot (NaN once consumed or gone through an open side)",
+            "units": scenario.units.length,
+        },
     )
     code = xr.DataArray(
         np.asarray(species, dtype=np.int8).reshape(-1, len(ids)),
         dims=("time", "robot"),
         coords=coords,
-        attrs={"long_name": "species of the tracked robot (index into the species coordinate)",
-               "units": "1", "flag_values": flags, "flag_meanings": meanings},
+        attrs={
+            "long_name": "species of the tracked robot (index into the species coordinate)",
+            "units": "1",
+            "flag_values": flags,
+            "flag_meanings": meanings,
+        },
     )
     return {"positions": position, "robot_species": code}

@@ -84,8 +84,10 @@ def _writer(path: Path, fps: float):
         raise AnimationError(f"animation file {path} must end in {' or '.join(FORMATS)}, not {suffix or 'nothing'!r}")
     name = FORMATS[suffix]
     if not animation.writers.is_available(name):
-        raise AnimationError(f"writing {suffix} needs ffmpeg on the PATH (not found here); install ffmpeg "
-                             "(e.g. apt-get install ffmpeg) or write a .gif")
+        raise AnimationError(
+            f"writing {suffix} needs ffmpeg on the PATH (not found here); install ffmpeg "
+            "(e.g. apt-get install ffmpeg) or write a .gif"
+        )
     return animation.writers[name](fps=fps)
 
 
@@ -108,8 +110,11 @@ class _Robots:
 
     def update(self, t: int) -> None:
         flying = self.code[t] >= 0
-        xy = self.pos[t][flying][:, :2] if self.dim > 1 else np.column_stack([self.pos[t][flying, 0],
-                                                                              np.full(flying.sum(), 0.03)])
+        xy = (
+            self.pos[t][flying][:, :2]
+            if self.dim > 1
+            else np.column_stack([self.pos[t][flying, 0], np.full(flying.sum(), 0.03)])
+        )
         colours = [self.colours.get(int(c), "w") for c in self.code[t][flying]]
         for art in self.artists:
             art.set_offsets(xy.reshape(-1, 2))
@@ -151,8 +156,9 @@ def animate(
     times = results[0]["time"].values
     for r in results[1:]:
         if r["time"].shape != times.shape or not np.allclose(r["time"].values, times):
-            raise ValueError("animate needs both Results at the same output times "
-                             f"({len(times)} and {r.sizes['time']} outputs)")
+            raise ValueError(
+                f"animate needs both Results at the same output times ({len(times)} and {r.sizes['time']} outputs)"
+            )
     if len(times) == 0:
         raise ValueError("the Result has no output times")
     writer = _writer(Path(path), fps) if path is not None else None  # a bad format stops before any drawing
@@ -170,8 +176,9 @@ def animate(
         else:
             side = tmp.with_name(tmp.name + path.suffix)  # ffmpeg picks the container by the suffix
             try:
-                _animation(fig, draw, len(times), fps).save(side, writer=writer, dpi=dpi,
-                                                              progress_callback=lambda i, n: bar.update(1))
+                _animation(fig, draw, len(times), fps).save(
+                    side, writer=writer, dpi=dpi, progress_callback=lambda i, n: bar.update(1)
+                )
                 os.replace(side, tmp)
             finally:
                 side.unlink(missing_ok=True)
@@ -215,8 +222,15 @@ def _build(results, labels, names, frames, difference, z, dim, cmap) -> tuple[Fi
                 ax.set_ylabel(f"{s} [{unit_c}]")
                 updaters.append((line, lambda t, line=line, data=data: line.set_ydata(data[t])))
             else:
-                im = ax.imshow(data[0], origin="lower", extent=extent_of(ref), vmin=lo, vmax=limit,
-                               cmap=DIVERGING if is_diff else cmap, interpolation="nearest")
+                im = ax.imshow(
+                    data[0],
+                    origin="lower",
+                    extent=extent_of(ref),
+                    vmin=lo,
+                    vmax=limit,
+                    cmap=DIVERGING if is_diff else cmap,
+                    interpolation="nearest",
+                )
                 ax.set_xlabel(f"x [{unit_x}]")
                 ax.set_ylabel(f"y [{unit_x}]")
                 if is_diff or j == len(results) - 1:
@@ -230,10 +244,18 @@ def _build(results, labels, names, frames, difference, z, dim, cmap) -> tuple[Fi
     robots = [t for t in tracked if t is not None]
     if robots:
         seen = sorted({int(c) for t in robots for c in np.unique(t.code) if c >= 0})
-        handles = [Line2D([], [], marker="o", linestyle="none", color=colours[c], markeredgecolor="k",
-                          label=species_names[c]) for c in seen]
-        fig.legend(handles=handles, loc="outside lower center", ncol=max(1, len(handles)), fontsize=8,
-                   title="tracked robots by species", title_fontsize=8)
+        handles = [
+            Line2D([], [], marker="o", linestyle="none", color=colours[c], markeredgecolor="k", label=species_names[c])
+            for c in seen
+        ]
+        fig.legend(
+            handles=handles,
+            loc="outside lower center",
+            ncol=max(1, len(handles)),
+            fontsize=8,
+            title="tracked robots by species",
+            title_fontsize=8,
+        )
     where = ""
     if dim == 3:
         where = f", slice z = {float(ref['z'].values[z_index(ref, z)]):g} {units(ref, 'z')}"

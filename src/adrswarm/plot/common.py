@@ -95,8 +95,10 @@ def same_grid(a: xr.Dataset, b: xr.Dataset) -> None:
     if a["concentration"].shape[2:] != b["concentration"].shape[2:] or any(
         not np.allclose(a[name].values, b[name].values) for name in ("x", "y", "z") if name in a.coords
     ):
-        raise ValueError("the difference A - B needs both Results on the same output grid "
-                         f"(shapes {a['concentration'].shape[2:]} and {b['concentration'].shape[2:]})")
+        raise ValueError(
+            "the difference A - B needs both Results on the same output grid "
+            f"(shapes {a['concentration'].shape[2:]} and {b['concentration'].shape[2:]})"
+        )
 
 
 def symmetric_limit(arrays) -> float:

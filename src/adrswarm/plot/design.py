@@ -22,7 +22,7 @@ _INFEASIBLE = {"marker": "x", "color": "tab:red", "linestyle": "none"}
 
 
 def study_kind(ds: xr.Dataset) -> str | None:
-    """"sweep", "optimization", or None for a Dataset that is not a design study."""
+    """ "sweep", "optimization", or None for a Dataset that is not a design study."""
     kind = ds.attrs.get("kind")
     return kind if kind in ("sweep", "optimization") else None
 
@@ -63,11 +63,24 @@ def plot_sweep(ds: xr.Dataset, objective: str | None = None, *, title: str | Non
         x = ds[dims[0]].values
         ax.plot(x[feasible], values[feasible], "o-", color="C0", label=f"{name} (feasible)")
         if (~feasible).any():
-            ax.plot(x[~feasible], np.zeros((~feasible).sum()), transform=ax.get_xaxis_transform(), clip_on=False,
-                    label="infeasible", **_INFEASIBLE)
+            ax.plot(
+                x[~feasible],
+                np.zeros((~feasible).sum()),
+                transform=ax.get_xaxis_transform(),
+                clip_on=False,
+                label="infeasible",
+                **_INFEASIBLE,
+            )
         if best is not None:
-            ax.plot(x[best], values[best], "*", color="gold", markeredgecolor="k", markersize=14,
-                    label=f"best ({sense}): {values[best]:.4g} at {x[best]:.4g}")
+            ax.plot(
+                x[best],
+                values[best],
+                "*",
+                color="gold",
+                markeredgecolor="k",
+                markersize=14,
+                label=f"best ({sense}): {values[best]:.4g} at {x[best]:.4g}",
+            )
         ax.set_xlabel(labels[0])
         ax.set_ylabel(name)
     elif len(dims) == 2:
@@ -80,17 +93,28 @@ def plot_sweep(ds: xr.Dataset, objective: str | None = None, *, title: str | Non
             ax.plot(x[bad[:, 1]], y[bad[:, 0]], label="infeasible", **_INFEASIBLE)
         if best is not None:
             i, j = np.unravel_index(best, values.shape)
-            ax.plot(x[j], y[i], "*", color="gold", markeredgecolor="k", markersize=16,
-                    label=f"best ({sense}): {values[i, j]:.4g}")
+            ax.plot(
+                x[j],
+                y[i],
+                "*",
+                color="gold",
+                markeredgecolor="k",
+                markersize=16,
+                label=f"best ({sense}): {values[i, j]:.4g}",
+            )
         ax.set_xlabel(labels[1])
         ax.set_ylabel(labels[0])
     else:
-        raise ValueError(f"a sweep figure shows one or two variables; this sweep has {len(dims)} "
-                         f"({', '.join(labels)}): select values of the others first (ds.sel(...))")
+        raise ValueError(
+            f"a sweep figure shows one or two variables; this sweep has {len(dims)} "
+            f"({', '.join(labels)}): select values of the others first (ds.sel(...))"
+        )
     ax.legend(fontsize=8)
     n_bad = int((~feasible).sum())
-    ax.set_title(title or f"sweep of {name} ({ds.attrs.get('model', '?')} model, {feasible.size} points, "
-                 f"{n_bad} infeasible)", fontsize=10)
+    ax.set_title(
+        title or f"sweep of {name} ({ds.attrs.get('model', '?')} model, {feasible.size} points, {n_bad} infeasible)",
+        fontsize=10,
+    )
     return fig
 
 
@@ -98,8 +122,9 @@ def plot_convergence(ds: xr.Dataset, *, title: str | None = None) -> Figure:
     """An optimization's objective per evaluation with the best-so-far line, and each variable's
     value per evaluation (one panel each); infeasible evaluations are red crosses."""
     if study_kind(ds) != "optimization":
-        raise ValueError("plot_convergence needs an optimization Dataset (kind = 'optimization'), "
-                         f"got kind {ds.attrs.get('kind')!r}")
+        raise ValueError(
+            f"plot_convergence needs an optimization Dataset (kind = 'optimization'), got kind {ds.attrs.get('kind')!r}"
+        )
     from adrswarm.design.sweep import var_name
 
     name, sense, da = _objective(ds, ds.attrs.get("objective"))
@@ -115,12 +140,20 @@ def plot_convergence(ds: xr.Dataset, *, title: str | None = None) -> Figure:
     running = np.fmax.accumulate if sense == "max" else np.fmin.accumulate
     ax.plot(e, running(values), "-", color="k", label=f"best so far ({sense})")
     if (~feasible).any():
-        ax.plot(e[~feasible], np.zeros((~feasible).sum()), transform=ax.get_xaxis_transform(), clip_on=False,
-                label="infeasible", **_INFEASIBLE)
+        ax.plot(
+            e[~feasible],
+            np.zeros((~feasible).sum()),
+            transform=ax.get_xaxis_transform(),
+            clip_on=False,
+            label="infeasible",
+            **_INFEASIBLE,
+        )
     ax.set_ylabel(name)
     ax.legend(fontsize=8)
-    ax.set_title(title or f"{ds.attrs.get('method', '?')} on {name}: {n} evaluations; "
-                 f"{ds.attrs.get('message', '')}"[:110], fontsize=10)
+    ax.set_title(
+        title or f"{ds.attrs.get('method', '?')} on {name}: {n} evaluations; {ds.attrs.get('message', '')}"[:110],
+        fontsize=10,
+    )
     for ax, v in zip(axes[1:], variables):
         x = ds[var_name(v)].values
         ax.plot(e[feasible], x[feasible], "o", color="C1", markersize=3)

@@ -94,8 +94,9 @@ def plot_fields(
         where = f", z = {float(ref['z'].values[z_index(ref, z)]):g} {units(ref, 'z')}"
     n_rows, n_cols = len(panels), len(results) + bool(difference)
     aspect = (extent[3] - extent[2]) / max(extent[1] - extent[0], 1e-12)
-    fig = Figure(figsize=(4.2 * n_cols + 1.0 + 0.8 * bool(difference), (4.2 * aspect + 0.9) * n_rows + 0.4),
-                 layout="constrained")
+    fig = Figure(
+        figsize=(4.2 * n_cols + 1.0 + 0.8 * bool(difference), (4.2 * aspect + 0.9) * n_rows + 0.4), layout="constrained"
+    )
     axes = fig.subplots(n_rows, n_cols, squeeze=False)
     vmax_all = upper_limit(f for row in fields for f in row)
     dmax_all = symmetric_limit(diffs)

@@ -15,8 +15,10 @@ from adrswarm.plot.common import z_index
 __all__ = ["draw_environment"]
 
 _OBSTACLES = TypeAdapter(list[Obstacle])
-_FILL = {"reflecting": dict(facecolor="0.55", edgecolor="k"), "absorbing": dict(facecolor="0.2", edgecolor="r",
-                                                                                  hatch="xx")}
+_FILL = {
+    "reflecting": dict(facecolor="0.55", edgecolor="k"),
+    "absorbing": dict(facecolor="0.2", edgecolor="r", hatch="xx"),
+}
 
 
 def _specs(ds: xr.Dataset):
@@ -56,8 +58,9 @@ def draw_environment(ax, ds: xr.Dataset, z: float | None = None) -> int:
         drawn += 1
     if outline is not None:
         colour = "r" if outline.kind == "absorbing" else "k"
-        ax.add_patch(Polygon(np.asarray(outline.vertices), closed=True, fill=False, edgecolor=colour, linewidth=1.2,
-                             zorder=3))
+        ax.add_patch(
+            Polygon(np.asarray(outline.vertices), closed=True, fill=False, edgecolor=colour, linewidth=1.2, zorder=3)
+        )
         drawn += 1
     if map_table is not None:
         try:
@@ -66,7 +69,16 @@ def draw_environment(ax, ds: xr.Dataset, z: float | None = None) -> int:
             return drawn  # a Result whose map file moved is still drawn, without its walls
         lo, hi = occupancy.lower, occupancy.upper
         shade = np.where(occupancy.blocked, 0.45, np.nan)
-        ax.imshow(shade, origin="lower", extent=(lo[0], hi[0], lo[1], hi[1]), cmap="gray", vmin=0, vmax=1,
-                  alpha=0.8, interpolation="nearest", zorder=3)
+        ax.imshow(
+            shade,
+            origin="lower",
+            extent=(lo[0], hi[0], lo[1], hi[1]),
+            cmap="gray",
+            vmin=0,
+            vmax=1,
+            alpha=0.8,
+            interpolation="nearest",
+            zorder=3,
+        )
         drawn += 1
     return drawn

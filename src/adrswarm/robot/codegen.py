@@ -24,8 +24,18 @@ __all__ = ["HEADER", "SOURCE", "c_expression", "generate_c", "export_c"]
 
 HEADER, SOURCE = "adrs_policy.h", "adrs_policy.c"
 _AXIS = {"x": "x[0]", "y": "x[1]", "z": "x[2]", "t": "t"}
-_FUNC = {"sin": "sin", "cos": "cos", "tan": "tan", "exp": "exp", "log": "log", "sqrt": "sqrt", "tanh": "tanh",
-         "abs": "fabs", "sign": "adrs_sign", "atan2": "atan2"}
+_FUNC = {
+    "sin": "sin",
+    "cos": "cos",
+    "tan": "tan",
+    "exp": "exp",
+    "log": "log",
+    "sqrt": "sqrt",
+    "tanh": "tanh",
+    "abs": "fabs",
+    "sign": "adrs_sign",
+    "atan2": "atan2",
+}
 _COMPARE = ("<", "<=", ">", ">=")
 
 
@@ -491,8 +501,10 @@ def generate_c(policy, tables: dict | None = None) -> dict[str, str]:
             starts.append(len(choices))
             for c in group:
                 e = -1 if c.k_tree is None else expr_id(c.k_tree)
-                choices.append(f"{{{c.reaction}, {c.partner}, {c.new_task}, {c.new_partner}, {e}, "
-                               f"{_num(c.probability)}, {_num(c.k)}, {_num(c.factor)}}} /* {c.equation} */")
+                choices.append(
+                    f"{{{c.reaction}, {c.partner}, {c.new_task}, {c.new_partner}, {e}, "
+                    f"{_num(c.probability)}, {_num(c.k)}, {_num(c.factor)}}} /* {c.equation} */"
+                )
     pos = len(choices)
     velocity_expr, velocity_const = [], []
     for task in program.tasks:
@@ -502,27 +514,45 @@ def generate_c(policy, tables: dict | None = None) -> dict[str, str]:
             velocity_const.append(_num(tree[1] if tree[0] == "c" else 0.0))
     uses = program.uses()
     n_r = len(program.reactions)
-    kinds = "\n".join(f"#define ADRS_{'TASK' if i < program.n_tasks else 'KIND'}_{_ident(k)} {i}"
-                      for i, k in enumerate(program.kinds))
+    kinds = "\n".join(
+        f"#define ADRS_{'TASK' if i < program.n_tasks else 'KIND'}_{_ident(k)} {i}" for i, k in enumerate(program.kinds)
+    )
     units_note = f"length [{program.units[0] or '?'}], time [{program.units[1] or '?'}]"
     header = _HEADER_TEMPLATE.format(
-        name=HEADER, scenario=program.name, hash=program.scenario_hash[:16], version=__version__, units=units_note,
-        dim=program.dim, dt=_num(program.dt), dt_text=repr(program.dt), n_tasks=program.n_tasks,
-        n_kinds=len(program.kinds), n_reactions=n_r,
-        uses_position=int(bool(uses & {"x", "y", "z"})), uses_time=int("t" in uses), kinds=kinds,
+        name=HEADER,
+        scenario=program.name,
+        hash=program.scenario_hash[:16],
+        version=__version__,
+        units=units_note,
+        dim=program.dim,
+        dt=_num(program.dt),
+        dt_text=repr(program.dt),
+        n_tasks=program.n_tasks,
+        n_kinds=len(program.kinds),
+        n_reactions=n_r,
+        uses_position=int(bool(uses & {"x", "y", "z"})),
+        uses_time=int("t" in uses),
+        kinds=kinds,
     )
     zx, zr = ziggurat_tables()
     tasks = program.tasks
     source = _SOURCE_TEMPLATE.format(
-        name=SOURCE, version=__version__, scenario=program.name,
+        name=SOURCE,
+        version=__version__,
+        scenario=program.name,
         kind_names=", ".join(_c_string(k) for k in program.kinds),
         equations=", ".join(_c_string(e) for e in program.reactions) or '""',
-        choices=("#define ADRS_VARIABLE_RATES " + str(int(program.variable_rates)) + "\n"
-                 + _table("adrs_choice", "adrs_choices", choices or ["{-1, -1, -1, -1, -1, 0, 0, 0}"], 1)),
+        choices=(
+            "#define ADRS_VARIABLE_RATES "
+            + str(int(program.variable_rates))
+            + "\n"
+            + _table("adrs_choice", "adrs_choices", choices or ["{-1, -1, -1, -1, -1, 0, 0, 0}"], 1)
+        ),
         switch_start=_table("int32_t", "adrs_switch_start", [str(v) for v in switch_start + [pos]], 8),
         encounter_start=_table("int32_t", "adrs_encounter_start", [str(v) for v in encounter_start + [pos]], 8),
-        variable_switches=_table("uint8_t", "adrs_variable_switches",
-                                 [str(int(t.variable_switches)) for t in tasks], 8),
+        variable_switches=_table(
+            "uint8_t", "adrs_variable_switches", [str(int(t.variable_switches)) for t in tasks], 8
+        ),
         velocity_expr=_table("int32_t", "adrs_velocity_expr", velocity_expr, 3),
         velocity_const=_table("double", "adrs_velocity_const", velocity_const, 3),
         task_D=_table("double", "adrs_task_D", [_num(t.D) for t in tasks]),
@@ -532,10 +562,13 @@ def generate_c(policy, tables: dict | None = None) -> dict[str, str]:
         zig_x=_table("double", "adrs_zig_x", [_num(v) for v in zx], 3),
         zig_r=_table("double", "adrs_zig_r", [_num(v) for v in zr], 3),
         zig_R=_num(ZIGGURAT_R),
-        tables="".join(_table("double", f"adrs_table_{i}", [_num(v) for v in data], 4)
-                       for i, data in enumerate(packed)) + (_TABLE_LOOKUP if packed else ""),
-        sign=("static double adrs_sign(double a) { return a > 0.0 ? 1.0 : (a < 0.0 ? -1.0 : a); }\n"
-              if any("adrs_sign(" in e for e in exprs) else ""),
+        tables="".join(_table("double", f"adrs_table_{i}", [_num(v) for v in data], 4) for i, data in enumerate(packed))
+        + (_TABLE_LOOKUP if packed else ""),
+        sign=(
+            "static double adrs_sign(double a) { return a > 0.0 ? 1.0 : (a < 0.0 ? -1.0 : a); }\n"
+            if any("adrs_sign(" in e for e in exprs)
+            else ""
+        ),
         cases="".join(f"    case {i}: return {text};\n" for i, text in enumerate(exprs)),
     )
     return {HEADER: header, SOURCE: source}

@@ -35,9 +35,20 @@ def compile_harness(policy, directory: str | os.PathLike) -> NativeRuntime:
     """The compiled export of ``policy`` with the harness (and its batch drivers) linked in."""
     native = compile_policy(policy, directory, extra_sources=(HARNESS_SOURCE,))
     lib, p = native.lib, ctypes.c_void_p
-    lib.adrs_swarm_run.argtypes = [ctypes.c_int, ctypes.c_int64, ctypes.c_uint64, ctypes.c_int64, ctypes.c_int64,
-                                   *[p] * 6, ctypes.c_double, *[p] * 8, ctypes.c_int64, *[p] * 5,
-                                   ctypes.c_int64, p]
+    lib.adrs_swarm_run.argtypes = [
+        ctypes.c_int,
+        ctypes.c_int64,
+        ctypes.c_uint64,
+        ctypes.c_int64,
+        ctypes.c_int64,
+        *[p] * 6,
+        ctypes.c_double,
+        *[p] * 8,
+        ctypes.c_int64,
+        *[p] * 5,
+        ctypes.c_int64,
+        p,
+    ]
     lib.adrs_swarm_run.restype = ctypes.c_int
     lib.adrs_batch_step.argtypes = [ctypes.c_int64, *[p] * 8]
     lib.adrs_batch_move.argtypes = [ctypes.c_int64, ctypes.c_uint64, ctypes.c_int, *[p] * 7]
@@ -69,8 +80,7 @@ class Flight:
         r"""Standard errors of ``counts`` and ``left`` from the sample of robots: ``sqrt(n) s``,
         s the sample standard deviation of the robots' contributions (robots are independent)."""
         n = self.contributions.shape[0]
-        return (math.sqrt(n) * self.contributions.std(axis=0, ddof=1),
-                math.sqrt(n) * self.gone.std(axis=0, ddof=1))
+        return (math.sqrt(n) * self.contributions.std(axis=0, ddof=1), math.sqrt(n) * self.gone.std(axis=0, ddof=1))
 
 
 def fly(native: NativeRuntime, scenario, seed: int, n_steps: int | None = None) -> Flight:
@@ -134,10 +144,35 @@ def fly(native: NativeRuntime, scenario, seed: int, n_steps: int | None = None) 
     steps = scenario.time.n_steps if n_steps is None else int(n_steps)
     kinds_before = kind.copy()
     result = native.lib.adrs_swarm_run(
-        d, n, seed, 0, steps, _ptr(pos), _ptr(task), _ptr(status), _ptr(obj), _ptr(kind), _ptr(lower), edge,
-        _ptr(shape), _ptr(start), _ptr(order), _ptr(lower), _ptr(upper), _ptr(kind_lo), _ptr(kind_hi),
-        _ptr(events), max(n_r, 1), _ptr(created_start), _ptr(created_kind), _ptr(created), _ptr(sensed_id),
-        _ptr(sensed_kind), room, _ptr(problem))
+        d,
+        n,
+        seed,
+        0,
+        steps,
+        _ptr(pos),
+        _ptr(task),
+        _ptr(status),
+        _ptr(obj),
+        _ptr(kind),
+        _ptr(lower),
+        edge,
+        _ptr(shape),
+        _ptr(start),
+        _ptr(order),
+        _ptr(lower),
+        _ptr(upper),
+        _ptr(kind_lo),
+        _ptr(kind_hi),
+        _ptr(events),
+        max(n_r, 1),
+        _ptr(created_start),
+        _ptr(created_kind),
+        _ptr(created),
+        _ptr(sensed_id),
+        _ptr(sensed_kind),
+        room,
+        _ptr(problem),
+    )
     if result != 0:
         what = "its probabilities added up to more than 1" if result == 1 else "it sensed too many objects"
         raise ExportError(f"robot {problem[0]} at step {problem[1]}: {what}")

@@ -24,13 +24,23 @@ CFLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-Wall", "-Wextra", "
 
 
 class CCommand(ctypes.Structure):
-    _fields_ = [("velocity", ctypes.c_double * 3), ("D", ctypes.c_double), ("D_act", ctypes.c_double),
-                ("sigma", ctypes.c_double), ("r_e", ctypes.c_double)]
+    _fields_ = [
+        ("velocity", ctypes.c_double * 3),
+        ("D", ctypes.c_double),
+        ("D_act", ctypes.c_double),
+        ("sigma", ctypes.c_double),
+        ("r_e", ctypes.c_double),
+    ]
 
 
 class CDecision(ctypes.Structure):
-    _fields_ = [("task", ctypes.c_int32), ("reaction", ctypes.c_int32), ("object", ctypes.c_int32),
-                ("object_kind", ctypes.c_int32), ("command", CCommand)]
+    _fields_ = [
+        ("task", ctypes.c_int32),
+        ("reaction", ctypes.c_int32),
+        ("object", ctypes.c_int32),
+        ("object_kind", ctypes.c_int32),
+        ("command", CCommand),
+    ]
 
 
 def compiler() -> str:
@@ -53,10 +63,25 @@ def compile_shared(sources: list[Path], out: Path, extra: tuple[str, ...] = ()) 
 def _bind(lib: ctypes.CDLL) -> ctypes.CDLL:
     dbl3 = ctypes.POINTER(ctypes.c_double)
     lib.adrs_command_of.argtypes = [ctypes.c_int32, dbl3, ctypes.c_int64, ctypes.POINTER(CCommand)]
-    lib.adrs_step.argtypes = [ctypes.c_int32, dbl3, dbl3, ctypes.c_int64, ctypes.POINTER(ctypes.c_int32),
-                              ctypes.c_int32, ctypes.c_double, ctypes.POINTER(CDecision)]
-    lib.adrs_retarget.argtypes = [ctypes.c_int32, ctypes.c_int32, ctypes.c_int32, dbl3, ctypes.c_int64,
-                                  ctypes.c_double, ctypes.POINTER(CDecision)]
+    lib.adrs_step.argtypes = [
+        ctypes.c_int32,
+        dbl3,
+        dbl3,
+        ctypes.c_int64,
+        ctypes.POINTER(ctypes.c_int32),
+        ctypes.c_int32,
+        ctypes.c_double,
+        ctypes.POINTER(CDecision),
+    ]
+    lib.adrs_retarget.argtypes = [
+        ctypes.c_int32,
+        ctypes.c_int32,
+        ctypes.c_int32,
+        dbl3,
+        ctypes.c_int64,
+        ctypes.c_double,
+        ctypes.POINTER(CDecision),
+    ]
     for name in ("adrs_command_of", "adrs_step", "adrs_retarget"):
         getattr(lib, name).restype = ctypes.c_int
     lib.adrs_stream.argtypes = [ctypes.c_uint64, ctypes.c_int64, ctypes.c_int64]
@@ -105,13 +130,22 @@ class NativeRuntime:
             self._sensed = (ctypes.c_int32 * (2 * len(sensed)))()
         for j, kind in enumerate(sensed):
             self._sensed[j] = int(kind)
-        status = self.lib.adrs_step(task, self._fill(self._x0, x_start), self._fill(self._x1, x), step,
-                                    self._sensed, len(sensed), float(u), ctypes.byref(self._dec))
+        status = self.lib.adrs_step(
+            task,
+            self._fill(self._x0, x_start),
+            self._fill(self._x1, x),
+            step,
+            self._sensed,
+            len(sensed),
+            float(u),
+            ctypes.byref(self._dec),
+        )
         return self._decision(status)
 
     def retarget(self, task: int, reaction: int, kind_now: int, x, step: int, u2: float) -> Decision:
-        status = self.lib.adrs_retarget(task, reaction, kind_now, self._fill(self._x0, x), step, float(u2),
-                                        ctypes.byref(self._dec))
+        status = self.lib.adrs_retarget(
+            task, reaction, kind_now, self._fill(self._x0, x), step, float(u2), ctypes.byref(self._dec)
+        )
         return self._decision(status)
 
     def stream(self, seed: int, step: int, robot: int) -> int:
@@ -132,6 +166,7 @@ def compile_policy(policy, directory: str | os.PathLike, extra_sources: tuple[Pa
     program = policy if isinstance(policy, RobotProgram) else program_of(policy)
     directory = Path(directory)
     export_c(program, directory, overwrite=True)
-    lib = compile_shared([directory / SOURCE, *extra_sources], directory / "libadrs_policy.so",
-                         extra=("-I", str(directory)))
+    lib = compile_shared(
+        [directory / SOURCE, *extra_sources], directory / "libadrs_policy.so", extra=("-I", str(directory))
+    )
     return NativeRuntime(lib, program)

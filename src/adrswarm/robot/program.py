@@ -206,12 +206,24 @@ def program_of(policy, tables: dict | None = None) -> RobotProgram:
             partner = e.partner
             new_partner, rest = _outcome(partner, rest, lambda p: p not in mobile)
             factor = m * dt * (1.0 / ball_volume(e.r_e, d))
-            choice = Choice(e.reaction, e.equation, code(partner), code(new_task), code(new_partner), (),
-                            e.decision_probability, e.k, k_tree, factor)
+            choice = Choice(
+                e.reaction,
+                e.equation,
+                code(partner),
+                code(new_task),
+                code(new_partner),
+                (),
+                e.decision_probability,
+                e.k,
+                k_tree,
+                factor,
+            )
         for p in rest:
             if p in mobile:
-                raise ExportError(f"reactions[{e.reaction}] ({e.equation}) creates a new robot {p!r}; "
-                                  "a robot can only change its own task")
+                raise ExportError(
+                    f"reactions[{e.reaction}] ({e.equation}) creates a new robot {p!r}; "
+                    "a robot can only change its own task"
+                )
         choice = Choice(**{**choice.__dict__, "created": tuple(code(p) for p in rest)})
         (switches if len(reactants) == 1 else encounters)[robot].append(choice)
 
@@ -223,8 +235,18 @@ def program_of(policy, tables: dict | None = None) -> RobotProgram:
         r_e = radii[0] if encounters[t.species] else 0.0
         # what apply_policy flies: D = D_inh + D_act (the policy's D but for rounding)
         D = t.D_inh + t.D_act
-        tasks.append(Task(t.species, velocity, D, t.D_act, math.sqrt(2.0 * D * dt), r_e,
-                          tuple(switches[t.species]), tuple(encounters[t.species])))
+        tasks.append(
+            Task(
+                t.species,
+                velocity,
+                D,
+                t.D_act,
+                math.sqrt(2.0 * D * dt),
+                r_e,
+                tuple(switches[t.species]),
+                tuple(encounters[t.species]),
+            )
+        )
     names = {e.reaction: e.equation for e in entries}
     n_r = max(names) + 1 if names else 0
     return RobotProgram(

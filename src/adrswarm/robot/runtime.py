@@ -103,14 +103,27 @@ def _sign(a: float) -> float:
 
 
 _FUNCS = {
-    "sin": math.sin, "cos": math.cos, "tan": math.tan, "exp": _exp, "log": _log,
-    "sqrt": lambda a: math.sqrt(a) if a >= 0 else math.nan, "tanh": math.tanh, "abs": math.fabs, "sign": _sign,
+    "sin": math.sin,
+    "cos": math.cos,
+    "tan": math.tan,
+    "exp": _exp,
+    "log": _log,
+    "sqrt": lambda a: math.sqrt(a) if a >= 0 else math.nan,
+    "tanh": math.tanh,
+    "abs": math.fabs,
+    "sign": _sign,
     "atan2": math.atan2,
 }
 _BIN = {
-    "+": lambda a, b: a + b, "-": lambda a, b: a - b, "*": lambda a, b: a * b, "/": _div, "**": _pow,
-    "<": lambda a, b: 1.0 if a < b else 0.0, "<=": lambda a, b: 1.0 if a <= b else 0.0,
-    ">": lambda a, b: 1.0 if a > b else 0.0, ">=": lambda a, b: 1.0 if a >= b else 0.0,
+    "+": lambda a, b: a + b,
+    "-": lambda a, b: a - b,
+    "*": lambda a, b: a * b,
+    "/": _div,
+    "**": _pow,
+    "<": lambda a, b: 1.0 if a < b else 0.0,
+    "<=": lambda a, b: 1.0 if a <= b else 0.0,
+    ">": lambda a, b: 1.0 if a > b else 0.0,
+    ">=": lambda a, b: 1.0 if a >= b else 0.0,
 }
 _AXIS = {"x": 0, "y": 1, "z": 2}
 
@@ -216,8 +229,14 @@ class Runtime:
     def _decided(self, task, chosen, obj, x, step, status) -> Decision:
         if chosen is None:
             return Decision(task, -1, -1, -1, self.command(task, x, step + 1), status)
-        return Decision(chosen.new_task, chosen.reaction, obj, chosen.new_partner if obj >= 0 else -1,
-                        self.command(chosen.new_task, x, step + 1), status)
+        return Decision(
+            chosen.new_task,
+            chosen.reaction,
+            obj,
+            chosen.new_partner if obj >= 0 else -1,
+            self.command(chosen.new_task, x, step + 1),
+            status,
+        )
 
     def retarget(self, task: int, reaction: int, kind_now: int, x, step: int, u2: float) -> Decision:
         """The robot chose ``reaction`` on an object that is now of kind ``kind_now`` (-1: gone):

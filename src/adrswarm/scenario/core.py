@@ -84,8 +84,7 @@ class Scenario(Summarised, _Model):
         lower, upper = self.domain.lower, self.domain.upper
         if len(upper) != len(lower):
             return []  # the domain's own problem is reported; tables are checked once it is right
-        tables, problems = build_tables(self.tables, self.units.length, self.units.time, lower, upper,
-                                        self.time.t_end)
+        tables, problems = build_tables(self.tables, self.units.length, self.units.time, lower, upper, self.time.t_end)
         self.__dict__["table_data"] = tables
         for name, motion in self.motions.items():
             self.motions[name] = with_tables(motion, tables)

@@ -388,8 +388,9 @@ class ComovingSolver:
                         wrapped = self.mode != OPEN
                         self._rebox(g, np.where(wrapped, 0, lo), np.where(wrapped, self.nrob, hi))
         if self.net.fixed.rx.size:
-            _k.react_fixed_rk(self.fix, 0.5 * tau, self.rk_c, self.rk_b, self.net.fixed,
-                              where(lower, h, d, start + 0.5 * tau))
+            _k.react_fixed_rk(
+                self.fix, 0.5 * tau, self.rk_c, self.rk_b, self.net.fixed, where(lower, h, d, start + 0.5 * tau)
+            )
 
     def _touch(self, lo, hi) -> None:
         """Record that reactions changed the fixed cells of box ``lo..hi``."""

@@ -292,8 +292,34 @@ def _locate(q, origin, h, i, j, k):
 
 
 @jit
-def _rk_local(y, ys, kk, acc, tau, weight, stage_c, stage_b, reactants, rx, ptr, ent_s, ent_v, k, var, ops, args,
-              consts, lengths, any_var, kq, q, t0, stack, buf_w, buf_s):
+def _rk_local(
+    y,
+    ys,
+    kk,
+    acc,
+    tau,
+    weight,
+    stage_c,
+    stage_b,
+    reactants,
+    rx,
+    ptr,
+    ent_s,
+    ent_v,
+    k,
+    var,
+    ops,
+    args,
+    consts,
+    lengths,
+    any_var,
+    kq,
+    q,
+    t0,
+    stack,
+    buf_w,
+    buf_s,
+):
     """In place: y [n_species] advanced by one RK step of ``dy/dt = weight R(y)``; the rate
     constants kq [n_r] of variable reactions (``k .. any_var``: the fields of
     :class:`~adrswarm.rates.RatePrograms`) are evaluated at q [3] and each stage's time (the
@@ -343,8 +369,34 @@ def react_fixed_rk(fix, tau, stage_c, stage_b, net, where):
                 for s in range(n_species):
                     y[s] = 0.0 if is_mob[s] else fix[local[s], kz, jy, ix]
                 _locate(q, origin, h, ix, jy, kz)
-                _rk_local(y, ys, kk, acc, tau, 1.0, stage_c, stage_b, reactants, rx, ptr, ent_s, ent_v, rk, rvar,
-                          rops, rargs, rconsts, rlengths, rany, kq, q, t0, stack, buf_w, buf_s)
+                _rk_local(
+                    y,
+                    ys,
+                    kk,
+                    acc,
+                    tau,
+                    1.0,
+                    stage_c,
+                    stage_b,
+                    reactants,
+                    rx,
+                    ptr,
+                    ent_s,
+                    ent_v,
+                    rk,
+                    rvar,
+                    rops,
+                    rargs,
+                    rconsts,
+                    rlengths,
+                    rany,
+                    kq,
+                    q,
+                    t0,
+                    stack,
+                    buf_w,
+                    buf_s,
+                )
                 for s in range(n_species):
                     if not is_mob[s]:
                         fix[local[s], kz, jy, ix] = y[s]
@@ -578,8 +630,34 @@ def react_pieces_rk(
             if not any_stat and not any_mobile_only:
                 continue
             _locate(pt, origin, h, fx, fy, fz)
-            _rk_local(y, ys, kk, acc, tau, weight, stage_c, stage_b, reactants, rx, ptr, ent_s, ent_v, rk, rvar, rops,
-                      rargs, rconsts, rlengths, rany, kq, pt, t0, stack, buf_w, buf_s)
+            _rk_local(
+                y,
+                ys,
+                kk,
+                acc,
+                tau,
+                weight,
+                stage_c,
+                stage_b,
+                reactants,
+                rx,
+                ptr,
+                ent_s,
+                ent_v,
+                rk,
+                rvar,
+                rops,
+                rargs,
+                rconsts,
+                rlengths,
+                rany,
+                kq,
+                pt,
+                t0,
+                stack,
+                buf_w,
+                buf_s,
+            )
             for s in range(n_species):
                 ls = local[s]
                 if is_mob[s]:

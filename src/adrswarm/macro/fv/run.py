@@ -32,7 +32,12 @@ def run(scenario, *, seed=None, progress=False, options) -> xr.Dataset:
     n_steps = whole_steps(scenario.time.t_end, p.dt_max)
     log.info(
         "macro fv: %s scheme (%s), cells of %s, step %.4g (%d steps), refine %d",
-        p.scheme, p.reason, ", ".join(f"{h:.4g}" for h in p.cell_size), p.dt_max, n_steps, options.fv.refine,
+        p.scheme,
+        p.reason,
+        ", ".join(f"{h:.4g}" for h in p.cell_size),
+        p.dt_max,
+        n_steps,
+        options.fv.refine,
     )
     start = _time.perf_counter()
     solver = (ComovingSolver if p.scheme == "comoving" else FluxSolver)(scenario, options.fv, p)

@@ -137,7 +137,6 @@ class SPHSystem:
         self._X = [np.zeros((s.n, self.n_species)) for s in self.sets]
         self._diffusive = [bool(np.any(s.D > 0)) for s in self.sets]
 
-
     # ---------------------------------------------------------------- state
     def initial_state(self) -> list[SetState]:
         """One :class:`SetState` per set, at t = 0."""
