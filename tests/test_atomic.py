@@ -55,6 +55,8 @@ def test_unwritable_paths_are_refused_before_work(tmp_path, make, message):
 
 def test_an_existing_file_needs_overwrite(tmp_path):
     (tmp_path / "x.nc").write_text("")
-    with pytest.raises(OutputPathError, match="--overwrite"):
+    with pytest.raises(OutputPathError, match="overwrite=True"):  # the Python caller's way
         check_writable(tmp_path / "x.nc", overwrite=False)
+    with pytest.raises(OutputPathError, match="--overwrite"):  # the command line's
+        check_writable(tmp_path / "x.nc", overwrite=False, hint="--overwrite")
     assert check_writable(tmp_path / "x.nc", overwrite=True) == tmp_path / "x.nc"

@@ -16,7 +16,7 @@ from adrswarm import simulate  # noqa: E402
 from adrswarm.adjoint import Constant, ControlField, Controls  # noqa: E402
 from adrswarm.adjoint.controls import apply_controls  # noqa: E402
 from adrswarm.adjoint.flux import FluxModel  # noqa: E402
-from adrswarm.scenario import load_scenario  # noqa: E402
+from adrswarm.scenario import ScenarioError, load_scenario  # noqa: E402
 from adrswarm.scenarios import pollination  # noqa: E402
 
 EXAMPLES = sorted(Path(__file__).resolve().parents[2].joinpath("examples").glob("*.toml"))
@@ -54,6 +54,10 @@ def _agree(model, scenario, p=None):
 @pytest.mark.parametrize("path", EXAMPLES, ids=[p.stem for p in EXAMPLES])
 def test_every_example(path):
     scenario = _short(load_scenario(path))
+    if scenario.free_cells is not None:  # obstacles: refused, not mirrored
+        with pytest.raises(ScenarioError, match="gradients do not support obstacles"):
+            FluxModel(scenario, fv={"refine": 1})
+        return
     _agree(FluxModel(scenario, fv={"refine": 1}), scenario)
 
 

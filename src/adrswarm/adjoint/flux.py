@@ -246,6 +246,8 @@ class FluxModel:
     # ---- set-up
     def _control_problems(self, sc) -> list[str]:
         problems = []
+        if sc.free_cells is not None:  # the JAX scheme has no closed cells: it would be silently wrong
+            problems.append("gradients do not support obstacles, an outline or a map yet; remove them to design")
         motions = sc.motions
         for c in self.controls.items:
             kind = c.target[0]
