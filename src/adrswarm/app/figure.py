@@ -75,7 +75,10 @@ def field_png(result: xr.Dataset, scenario: Scenario, choice: str, t: float, dpi
         draw_environment(ax, result)  # obstacles, outline and map walls over the field
         ax.set_xlabel(f"x [{L}]")
         ax.set_ylabel(f"y [{L}]")
-    ax.set_title(f"{choice} at t = {t:g} {scenario.units.time} (macro preview)")
+    # the colour scale runs to the field's peak, so the title states it: a design that only scales
+    # the field (slower robots pollinate more of each flower) is then seen to change it
+    peak = "" if field.ndim == 1 else f", peak {top:.4g}"
+    ax.set_title(f"{choice} at t = {t:g} {scenario.units.time} (macro preview{peak})")
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=dpi)
     return buffer.getvalue()
