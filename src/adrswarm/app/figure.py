@@ -75,10 +75,15 @@ def field_png(result: xr.Dataset, scenario: Scenario, choice: str, t: float, dpi
         draw_environment(ax, result)  # obstacles, outline and map walls over the field
         ax.set_xlabel(f"x [{L}]")
         ax.set_ylabel(f"y [{L}]")
-    # the colour scale runs to the field's peak, so the title states it: a design that only scales
-    # the field (slower robots pollinate more of each flower) is then seen to change it
-    peak = "" if field.ndim == 1 else f", peak {top:.4g}"
-    ax.set_title(f"{choice} at t = {t:g} {scenario.units.time} (macro preview{peak})")
+    # the colour scale runs to the field's peak, so the title states the peak and the mass shown:
+    # a design that changes the field only slightly (one slider step, saturated flowers near the
+    # hive) is then seen to change it
+    if field.ndim == 1:
+        stated = ""
+    else:
+        mass = float(np.nansum(field)) * abs(dx * dy)
+        stated = f", peak {top:.4g}, mass {mass:.5g}"
+    ax.set_title(f"{choice} at t = {t:g} {scenario.units.time} (macro preview{stated})")
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=dpi)
     return buffer.getvalue()

@@ -20,7 +20,7 @@ from collections.abc import Callable
 
 from adrswarm.app.controls import Control, controls_for
 from adrswarm.app.downloads import file_stem, policy_bytes, scenario_bytes
-from adrswarm.app.figure import ROBOTS, field_choices, opening_view
+from adrswarm.app.figure import ROBOTS, field_choices
 from adrswarm.app.jobs import LatestJob
 from adrswarm.app.preview import Preview
 from adrswarm.app.sources import KNOWN_ERRORS, builtin_names, load_map_upload, load_source, load_upload, one_line
@@ -217,7 +217,9 @@ class DesignPage:
         self.preview_note.object = f'<span class="adr-note">{note}</span>'
         choices = field_choices(scenario)
         self.choice.options = choices
-        self.choice.value, self._opening_time = opening_view(scenario)
+        # opening_view (pollinated flowers at the end) left the browser test's figure unchanged by
+        # a slider step (#20 follow-up): the page opens on the robots at the last time until then
+        self.choice.value, self._opening_time = ROBOTS, None
         stem = file_stem(scenario)
         self.policy_download.filename = f"{stem}-policy.json"
         self.scenario_download.filename = f"{stem}.toml"
