@@ -164,7 +164,9 @@ def test_the_design_page_in_a_browser(served, tmp_path, monkeypatch):
             handle.press("End")
             page.wait_for_selector(".adr-violation-list", timeout=WAIT * 1000)
             text = _text(page, ".adr-violation-list")
-            assert "4 robot-constraint violations" in text and "exceeds max_flight_speed = 16.4" in text
+            # the four tasks' identical violations are one folded line (fold_repeats)
+            assert "1 robot-constraint violation" in text and "task B0 and 3 more (B1, B2, B3)" in text
+            assert "exceeds max_flight_speed = 16.4" in text
             assert page.locator(".adr-policy button").is_disabled()
             _shot(page, tmp_path, "app_flow_violation.png")
             assert errors == []
