@@ -129,8 +129,15 @@ def test_the_export_refuses_what_a_robot_cannot_run(tmp_path):
     policy = tmp_path / "r.json"
     assert runner.invoke(main, ["policy", str(EXAMPLES / "recruitment.toml"), "--out", str(policy)]).exit_code == 0
     res = runner.invoke(main, ["policy", "export", str(policy), "--to", "c", str(tmp_path / "c")])
-    assert res.exit_code == 1 and "between two robots" in res.output and len(res.output.strip().splitlines()) == 1
+    # a robot senses with one r_e (the micro model's policy mode too): the default radii differ per task
+    assert res.exit_code == 1 and "sensing radii" in res.output and len(res.output.strip().splitlines()) == 1
     assert not (tmp_path / "c").exists()
+    # with one r_e, its robot-robot reaction C + S -> C + R is exported as the message round
+    args = ["policy", str(EXAMPLES / "recruitment.toml"), "--r-e", "0.05", "--out", str(policy), "--overwrite"]
+    assert runner.invoke(main, args).exit_code == 0
+    res = runner.invoke(main, ["policy", "export", str(policy), "--to", "c", str(tmp_path / "c")])
+    assert res.exit_code == 0, res.output
+    assert "#define ADRS_PAIRS 1" in (tmp_path / "c" / HEADER).read_text()
     # the shortcut encounter mode: the harness refuses to fly it
     sc = load_scenario(builtin_path("pollination"))
     policy, flown = policy_scenario(sc, n_robots=100)

@@ -253,8 +253,9 @@ def _check(native, python, sim, seed, d, rec, ids, kinds, start, conflicts, ever
     bad = np.flatnonzero((inside == left) | (inside & np.any(x != x_micro, axis=1)))
     tally.mismatches += [("move", int(step[i]), int(robot[i])) for i in bad[:5]]
     # 2. the decisions, from the micro model's position (robots that left decide nothing)
-    out = np.zeros((n, 5), dtype=np.int32)
+    out = np.zeros((n, 7), dtype=np.int32)
     kinds_c, start_c = _c(kinds, np.int32), _c(start, np.int64)
+    heard_start, heard = _c(np.zeros(n + 1), np.int64), np.zeros(1, dtype=np.int32)
     native.lib.adrs_batch_step(
         n,
         task.ctypes.data,
@@ -263,6 +264,8 @@ def _check(native, python, sim, seed, d, rec, ids, kinds, start, conflicts, ever
         step.ctypes.data,
         start_c.ctypes.data,
         kinds_c.ctypes.data,
+        heard_start.ctypes.data,
+        heard.ctypes.data,
         u.ctypes.data,
         out.ctypes.data,
     )
@@ -306,7 +309,7 @@ def _check(native, python, sim, seed, d, rec, ids, kinds, start, conflicts, ever
             dec.object,
             dec.object_kind,
             dec.status,
-        ) == tuple(int(c) for c in out[i])
+        ) == tuple(int(c) for c in out[i, :5])
         same = same and dec.command == native.command(dec.task, x_micro[i], s + 1)
         if not same:
             tally.mismatches.append(("python runtime", s, int(robot[i])))

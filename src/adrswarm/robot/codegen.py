@@ -107,10 +107,13 @@ _HEADER_TEMPLATE = """\
 
 /* Kind codes: tasks (0 .. ADRS_N_TASKS - 1) first, then the objects robots sense or leave. */
 {kinds}
-/* Return codes of adrs_step and adrs_retarget */
+#define ADRS_PAIRS {pairs} /* 1: some task claims robots it hears as partners (the message round) */
+
+/* Return codes of adrs_step, adrs_retarget and adrs_resolve */
 #define ADRS_OK 0
 #define ADRS_OVERFULL 1 /* the step's probabilities added up to more than 1: dt is too coarse */
 #define ADRS_BAD_TASK 2 /* not a task code */
+#define ADRS_BAD_CLAIMS 3 /* adrs_resolve: the robot's own claim is not among the claims */
 
 typedef struct {{
     double velocity[3]; /* drift [length/time]; axes beyond ADRS_DIM are 0 */
@@ -125,8 +128,17 @@ typedef struct {{
     int32_t reaction;    /* the reaction fired (index into adrs_reaction_equation), -1: none */
     int32_t object;      /* index into sensed[] of the object acted on, -1: none */
     int32_t object_kind; /* that object's kind after the reaction, -1: removed */
+    int32_t partner;     /* index into heard[] of the robot claimed as partner, -1: none */
+    int32_t partner_task; /* the task the claimed partner takes if the claim fires, -1: it stops */
     adrs_command command; /* the motion of the next step */
 }} adrs_decision;
+
+/* What a robot that claims a partner broadcasts in the message round's second phase. */
+typedef struct {{
+    int64_t actor;    /* the claiming robot's id */
+    int64_t partner;  /* the id of the robot it claims */
+    int32_t reaction; /* the claimed reaction (the actor's adrs_decision.reaction) */
+}} adrs_claim;
 
 extern const char *const adrs_kind_name[ADRS_N_KINDS];
 extern const char *const adrs_reaction_equation[ADRS_N_REACTIONS > 0 ? ADRS_N_REACTIONS : 1];
@@ -135,10 +147,22 @@ extern const char *const adrs_reaction_equation[ADRS_N_REACTIONS > 0 ? ADRS_N_RE
 int adrs_command_of(int32_t task, const double x[3], int64_t n, adrs_command *out);
 
 /* Decide step n. The robot began it at x_start, moved by its command, and sensed n_sensed
- * objects (their kind codes, in a fixed order) within r_e of x, where it is now; u is the first
- * uniform of its step (drawn before it moved). Writes the decision, with the command of step n + 1. */
+ * objects (their kind codes, in a fixed order) within r_e of x, where it is now, and heard
+ * n_heard robots within r_e (the tasks they broadcast, in a fixed order; NULL, 0 when
+ * ADRS_PAIRS is 0); u is the first uniform of its step (drawn before it moved). Writes the
+ * decision, with the command of step n + 1; out->partner >= 0 is a claim that adrs_resolve settles. */
 int adrs_step(int32_t task, const double x_start[3], const double x[3], int64_t n,
-              const int32_t *sensed, int32_t n_sensed, double u, adrs_decision *out);
+              const int32_t *sensed, int32_t n_sensed, const int32_t *heard, int32_t n_heard, double u,
+              adrs_decision *out);
+
+/* The message round's second phase: the claims of step n (in any order, each actor once, the
+ * robot's own among them) settled in increasing actor id, the micro model's pair rule: a claim
+ * fires only if neither robot took part in a claim that fired before it. `me` (of `task`, at
+ * x) updates its decision d: taken as a partner, it drops its own choice and takes the claim's
+ * partner task; its own claim failed, it keeps its task. Exact when claims holds every claim
+ * connected to `me` through shared robots. state: the caller's scratch of n_claims bytes. */
+int adrs_resolve(int64_t me, int32_t task, const double x[3], int64_t n, const adrs_claim *claims,
+                 int32_t n_claims, uint8_t *state, adrs_decision *d);
 
 /* The object of the decided `reaction` was of another kind, `kind_now` (-1: gone), when the robot
  * acted: fire the matching reaction with probability k_new / k_chosen (u2: the robot's next
@@ -167,9 +191,9 @@ const char *const adrs_kind_name[ADRS_N_KINDS] = {{{kind_names}}};
 const char *const adrs_reaction_equation[ADRS_N_REACTIONS > 0 ? ADRS_N_REACTIONS : 1] = {{{equations}}};
 
 /* One reaction as the robot runs it (docs/robots.md): grouped by task, its spontaneous switches
- * first, then its encounters, each in reaction order. Task i's switches are choices
- * [adrs_switch_start[i], adrs_encounter_start[i]), its encounters [adrs_encounter_start[i],
- * adrs_switch_start[i + 1]). */
+ * first, then its encounters with objects, then with robots (pairs), each in reaction order.
+ * Task i's switches are choices [adrs_switch_start[i], adrs_encounter_start[i]), its encounters
+ * [adrs_encounter_start[i], adrs_pair_start[i]), its pairs [adrs_pair_start[i], adrs_switch_start[i + 1]). */
 typedef struct {{
     int32_t reaction, partner, new_task, new_partner, expr; /* expr: its rate's expression, -1: a constant */
     double probability; /* per step (per object for an encounter) of a constant rate */
@@ -180,6 +204,7 @@ typedef struct {{
 {choices}
 {switch_start}
 {encounter_start}
+{pair_start}
 {variable_switches}
 {velocity_expr}
 {velocity_const}
@@ -217,8 +242,9 @@ int adrs_command_of(int32_t task, const double x[3], int64_t n, adrs_command *ou
     return ADRS_OK;
 }}
 
-static int adrs_decided(int32_t task, int32_t c, int32_t object, const double x[3], int64_t n, int status,
-                        adrs_decision *out) {{
+static int adrs_decided(int32_t task, int32_t c, int32_t object, int32_t partner, const double x[3], int64_t n,
+                        int status, adrs_decision *out) {{
+    out->partner = out->partner_task = -1;
     if (c < 0) {{
         out->task = task;
         out->reaction = out->object = out->object_kind = -1;
@@ -227,19 +253,25 @@ static int adrs_decided(int32_t task, int32_t c, int32_t object, const double x[
         out->reaction = adrs_choices[c].reaction;
         out->object = object;
         out->object_kind = object >= 0 ? adrs_choices[c].new_partner : -1;
+        if (partner >= 0) {{
+            out->partner = partner;
+            out->partner_task = adrs_choices[c].new_partner;
+        }}
     }}
     adrs_command_of(out->task, x, n + 1, &out->command);
     return status;
 }}
 
 int adrs_step(int32_t task, const double x_start[3], const double x[3], int64_t n,
-              const int32_t *sensed, int32_t n_sensed, double u, adrs_decision *out) {{
+              const int32_t *sensed, int32_t n_sensed, const int32_t *heard, int32_t n_heard, double u,
+              adrs_decision *out) {{
     const double t_mid = (double)n * ADRS_DT + 0.5 * ADRS_DT; /* rates are read at the middle of the step */
     double cum = 0.0;
-    int32_t chosen = -1, object = -1, c, j;
+    int32_t chosen = -1, object = -1, partner = -1, c, j;
+    int status;
     if (task < 0 || task >= ADRS_N_TASKS) {{
         out->task = task;
-        out->reaction = out->object = out->object_kind = -1;
+        out->reaction = out->object = out->object_kind = out->partner = out->partner_task = -1;
         adrs_command_of(-1, x, n, &out->command);
         return ADRS_BAD_TASK;
     }}
@@ -264,7 +296,7 @@ int adrs_step(int32_t task, const double x_start[3], const double x[3], int64_t 
     }}
     if (adrs_task_r_e[task] > 0.0) {{
         for (j = 0; j < n_sensed; j++) {{
-            for (c = adrs_encounter_start[task]; c < adrs_switch_start[task + 1]; c++) {{
+            for (c = adrs_encounter_start[task]; c < adrs_pair_start[task]; c++) {{
                 int32_t e = adrs_choices[c].expr;
                 if (adrs_choices[c].partner != sensed[j]) continue;
                 cum += e < 0 ? adrs_choices[c].probability : adrs_choices[c].factor * adrs_eval(e, x, t_mid);
@@ -275,7 +307,30 @@ int adrs_step(int32_t task, const double x_start[3], const double x[3], int64_t 
             }}
         }}
     }}
-    return adrs_decided(task, chosen, object, x, n, cum > 1.0 ? ADRS_OVERFULL : ADRS_OK, out);
+    status = cum > 1.0 ? ADRS_OVERFULL : ADRS_OK;
+    if (adrs_task_r_e[task] > 0.0 && adrs_pair_start[task] < adrs_switch_start[task + 1]) {{
+        /* the robots heard: the pair probabilities from the top of the unit interval, 1 - u
+         * against their running sum (the micro model's pair phase, same draw) */
+        const double v = 1.0 - u;
+        double top = 0.0;
+        int32_t pair = -1;
+        for (j = 0; j < n_heard; j++) {{
+            for (c = adrs_pair_start[task]; c < adrs_switch_start[task + 1]; c++) {{
+                if (adrs_choices[c].partner != heard[j]) continue;
+                top += adrs_choices[c].probability;
+                if (pair < 0 && v < top) {{
+                    pair = c;
+                    partner = j;
+                }}
+            }}
+        }}
+        if (top > 1.0 || (pair >= 0 && chosen >= 0)) status = ADRS_OVERFULL; /* the total exceeds 1 */
+        if (pair >= 0) {{
+            chosen = pair;
+            object = -1;
+        }}
+    }}
+    return adrs_decided(task, chosen, object, partner, x, n, status, out);
 }}
 
 /* The conflict rule's k_new / k_chosen; a chosen rate that is 0 where the object is counts as its
@@ -291,13 +346,13 @@ int adrs_retarget(int32_t task, int32_t reaction, int32_t kind_now, const double
     int32_t c, picked = -1, chosen = -1;
     double k_chosen, cum = 0.0;
     if (task < 0 || task >= ADRS_N_TASKS) return ADRS_BAD_TASK;
-    for (c = adrs_encounter_start[task]; c < adrs_switch_start[task + 1]; c++)
+    for (c = adrs_encounter_start[task]; c < adrs_pair_start[task]; c++)
         if (adrs_choices[c].reaction == reaction) picked = c;
     if (picked < 0) return ADRS_BAD_TASK;
     if (kind_now >= 0) {{
         int32_t e = adrs_choices[picked].expr;
         k_chosen = (ADRS_VARIABLE_RATES && e >= 0) ? adrs_eval(e, x, t_mid) : adrs_choices[picked].k;
-        for (c = adrs_encounter_start[task]; c < adrs_switch_start[task + 1]; c++) {{
+        for (c = adrs_encounter_start[task]; c < adrs_pair_start[task]; c++) {{
             if (adrs_choices[c].partner != kind_now) continue;
             e = adrs_choices[c].expr;
             cum += adrs_share((ADRS_VARIABLE_RATES && e >= 0) ? adrs_eval(e, x, t_mid) : adrs_choices[c].k, k_chosen);
@@ -307,7 +362,45 @@ int adrs_retarget(int32_t task, int32_t reaction, int32_t kind_now, const double
             }}
         }}
     }}
-    return adrs_decided(task, chosen, 0, x, n, ADRS_OK, out);
+    return adrs_decided(task, chosen, 0, -1, x, n, ADRS_OK, out);
+}}
+
+/* Is robot `id` in a claim settled as fired (state 1) so far? */
+static int adrs_busy(int64_t id, const adrs_claim *claims, int32_t n_claims, const uint8_t *state) {{
+    int32_t k;
+    for (k = 0; k < n_claims; k++)
+        if (state[k] == 1 && (claims[k].actor == id || claims[k].partner == id)) return 1;
+    return 0;
+}}
+
+int adrs_resolve(int64_t me, int32_t task, const double x[3], int64_t n, const adrs_claim *claims,
+                 int32_t n_claims, uint8_t *state, adrs_decision *d) {{
+    int32_t k, next, c, mine = -1, taken = -1;
+    if (task < 0 || task >= ADRS_N_TASKS) return ADRS_BAD_TASK;
+    for (k = 0; k < n_claims; k++) state[k] = 0; /* 0 pending, 1 fired, 2 failed */
+    for (;;) {{ /* the pending claim of the lowest actor id next */
+        next = -1;
+        for (k = 0; k < n_claims; k++)
+            if (state[k] == 0 && (next < 0 || claims[k].actor < claims[next].actor)) next = k;
+        if (next < 0) break;
+        state[next] = (adrs_busy(claims[next].actor, claims, n_claims, state) ||
+                       adrs_busy(claims[next].partner, claims, n_claims, state)) ? 2 : 1;
+        if (claims[next].actor == me) mine = next;
+        if (state[next] == 1 && claims[next].partner == me) taken = next;
+    }}
+    if (d->partner >= 0 && mine < 0) return ADRS_BAD_CLAIMS;
+    if (taken >= 0) {{ /* taken as a partner: the claim's outcome replaces the robot's own choice */
+        for (c = 0; c < adrs_switch_start[ADRS_N_TASKS]; c++)
+            if (adrs_choices[c].reaction == claims[taken].reaction && adrs_choices[c].partner == task) break;
+        if (c == adrs_switch_start[ADRS_N_TASKS]) return ADRS_BAD_CLAIMS;
+        d->task = adrs_choices[c].new_partner;
+        d->reaction = claims[taken].reaction;
+        d->object = d->object_kind = d->partner = d->partner_task = -1;
+        adrs_command_of(d->task, x, n + 1, &d->command);
+    }} else if (d->partner >= 0 && state[mine] != 1) {{ /* its claim failed: no reaction */
+        adrs_decided(task, -1, -1, -1, x, n, ADRS_OK, d);
+    }}
+    return ADRS_OK;
 }}
 
 /* splitmix64 streams and a 256-layer ziggurat: adrswarm.micro.random, operation for operation. */
@@ -495,9 +588,13 @@ def generate_c(policy, tables: dict | None = None) -> dict[str, str]:
         return exprs.index(text)
 
     # choices grouped by task: its switches, then its encounters (each range in reaction order)
-    choices, switch_start, encounter_start = [], [], []
+    choices, switch_start, encounter_start, pair_start = [], [], [], []
     for task in program.tasks:
-        for group, starts in ((task.switches, switch_start), (task.encounters, encounter_start)):
+        for group, starts in (
+            (task.switches, switch_start),
+            (task.encounters, encounter_start),
+            (task.pairs, pair_start),
+        ):
             starts.append(len(choices))
             for c in group:
                 e = -1 if c.k_tree is None else expr_id(c.k_tree)
@@ -530,6 +627,7 @@ def generate_c(policy, tables: dict | None = None) -> dict[str, str]:
         n_tasks=program.n_tasks,
         n_kinds=len(program.kinds),
         n_reactions=n_r,
+        pairs=int(program.has_pairs),
         uses_position=int(bool(uses & {"x", "y", "z"})),
         uses_time=int("t" in uses),
         kinds=kinds,
@@ -550,6 +648,7 @@ def generate_c(policy, tables: dict | None = None) -> dict[str, str]:
         ),
         switch_start=_table("int32_t", "adrs_switch_start", [str(v) for v in switch_start + [pos]], 8),
         encounter_start=_table("int32_t", "adrs_encounter_start", [str(v) for v in encounter_start + [pos]], 8),
+        pair_start=_table("int32_t", "adrs_pair_start", [str(v) for v in pair_start + [pos]], 8),
         variable_switches=_table(
             "uint8_t", "adrs_variable_switches", [str(int(t.variable_switches)) for t in tasks], 8
         ),

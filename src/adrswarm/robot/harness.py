@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from adrswarm.robot.native import NativeRuntime, compile_policy
+from adrswarm.robot.native import CClaim, CDecision, NativeRuntime, compile_policy
 from adrswarm.robot.program import ExportError, RobotProgram
 
 __all__ = ["HARNESS_SOURCE", "Flight", "compile_harness", "fly"]
@@ -45,12 +45,12 @@ def compile_harness(policy, directory: str | os.PathLike) -> NativeRuntime:
         ctypes.c_double,
         *[p] * 8,
         ctypes.c_int64,
-        *[p] * 5,
+        *[p] * 6,
         ctypes.c_int64,
-        p,
+        *[p] * 11,
     ]
     lib.adrs_swarm_run.restype = ctypes.c_int
-    lib.adrs_batch_step.argtypes = [ctypes.c_int64, *[p] * 8]
+    lib.adrs_batch_step.argtypes = [ctypes.c_int64, *[p] * 10]
     lib.adrs_batch_move.argtypes = [ctypes.c_int64, ctypes.c_uint64, ctypes.c_int, *[p] * 7]
     return native
 
@@ -138,8 +138,19 @@ def fly(native: NativeRuntime, scenario, seed: int, n_steps: int | None = None) 
     created_kind = np.array(created_kind or [0], dtype=np.int32)
     events = np.zeros((n, max(n_r, 1)), dtype=np.int64)
     created = np.zeros(len(program.kinds), dtype=np.int64)
+    is_pair = np.zeros(max(n_r, 1), dtype=np.uint8)
+    for t in program.tasks:
+        for c in t.pairs:
+            is_pair[c.reaction] = 1
     room = 1 << 16
     sensed_id, sensed_kind = np.zeros(room, dtype=np.int64), np.zeros(room, dtype=np.int32)
+    # per-robot scratch of the phased step (harness.c): new positions, draws, decisions, claims
+    x_new, u_of, stream = np.zeros((n, 3)), np.zeros(n), np.zeros(n, dtype=np.uint64)
+    decision = np.zeros(max(n, 1) * ctypes.sizeof(CDecision), dtype=np.uint8)
+    object_of, seen = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int32)
+    claims = np.zeros(max(n, 1) * ctypes.sizeof(CClaim), dtype=np.uint8)
+    claim_state = np.zeros(max(n, 1), dtype=np.uint8)
+    robot_start, robot_list = np.zeros(int(np.prod(shape)) + 1, dtype=np.int64), np.zeros(max(n, 1), dtype=np.int64)
     problem = np.zeros(2, dtype=np.int64)
     steps = scenario.time.n_steps if n_steps is None else int(n_steps)
     kinds_before = kind.copy()
@@ -168,19 +179,32 @@ def fly(native: NativeRuntime, scenario, seed: int, n_steps: int | None = None) 
         _ptr(created_start),
         _ptr(created_kind),
         _ptr(created),
+        _ptr(is_pair),
         _ptr(sensed_id),
         _ptr(sensed_kind),
         room,
+        _ptr(x_new),
+        _ptr(u_of),
+        _ptr(stream),
+        _ptr(decision),
+        _ptr(object_of),
+        _ptr(seen),
+        _ptr(claims),
+        _ptr(claim_state),
+        _ptr(robot_start),
+        _ptr(robot_list),
         _ptr(problem),
     )
     if result != 0:
-        what = "its probabilities added up to more than 1" if result == 1 else "it sensed too many objects"
+        what = {1: "its probabilities added up to more than 1", 3: "its claims did not settle"}.get(
+            result, "it sensed too many objects and robots"
+        )
         raise ExportError(f"robot {problem[0]} at step {problem[1]}: {what}")
     n_s = len(names)
     # each reaction's change of the counts: the robot's task, the object's kind, the products
     delta = np.zeros((max(n_r, 1), n_s), dtype=np.int64)
     for c in program.choices():
-        if c.partner >= 0:
+        if c.partner >= program.n_tasks:  # an object; a partner robot's change is its final task
             delta[c.reaction, species_of[c.partner]] -= 1
             if c.new_partner >= 0:
                 delta[c.reaction, species_of[c.new_partner]] += 1

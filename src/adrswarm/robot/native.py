@@ -17,7 +17,7 @@ from adrswarm.robot.codegen import SOURCE, export_c
 from adrswarm.robot.program import ExportError, RobotProgram, program_of
 from adrswarm.robot.runtime import Command, Decision
 
-__all__ = ["CFLAGS", "compiler", "compile_shared", "compile_policy", "NativeRuntime", "CCommand", "CDecision"]
+__all__ = ["CFLAGS", "compiler", "compile_shared", "compile_policy", "NativeRuntime", "CCommand", "CDecision", "CClaim"]
 
 #: C99, warnings as errors, optimised but without value-changing optimisations.
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-Wall", "-Wextra", "-pedantic", "-Werror")
@@ -39,8 +39,14 @@ class CDecision(ctypes.Structure):
         ("reaction", ctypes.c_int32),
         ("object", ctypes.c_int32),
         ("object_kind", ctypes.c_int32),
+        ("partner", ctypes.c_int32),
+        ("partner_task", ctypes.c_int32),
         ("command", CCommand),
     ]
+
+
+class CClaim(ctypes.Structure):
+    _fields_ = [("actor", ctypes.c_int64), ("partner", ctypes.c_int64), ("reaction", ctypes.c_int32)]
 
 
 def compiler() -> str:
@@ -70,7 +76,19 @@ def _bind(lib: ctypes.CDLL) -> ctypes.CDLL:
         ctypes.c_int64,
         ctypes.POINTER(ctypes.c_int32),
         ctypes.c_int32,
+        ctypes.POINTER(ctypes.c_int32),
+        ctypes.c_int32,
         ctypes.c_double,
+        ctypes.POINTER(CDecision),
+    ]
+    lib.adrs_resolve.argtypes = [
+        ctypes.c_int64,
+        ctypes.c_int32,
+        dbl3,
+        ctypes.c_int64,
+        ctypes.POINTER(CClaim),
+        ctypes.c_int32,
+        ctypes.POINTER(ctypes.c_uint8),
         ctypes.POINTER(CDecision),
     ]
     lib.adrs_retarget.argtypes = [
@@ -82,7 +100,7 @@ def _bind(lib: ctypes.CDLL) -> ctypes.CDLL:
         ctypes.c_double,
         ctypes.POINTER(CDecision),
     ]
-    for name in ("adrs_command_of", "adrs_step", "adrs_retarget"):
+    for name in ("adrs_command_of", "adrs_step", "adrs_retarget", "adrs_resolve"):
         getattr(lib, name).restype = ctypes.c_int
     lib.adrs_stream.argtypes = [ctypes.c_uint64, ctypes.c_int64, ctypes.c_int64]
     lib.adrs_stream.restype = ctypes.c_uint64
@@ -108,6 +126,7 @@ class NativeRuntime:
         self._x0, self._x1 = (ctypes.c_double * 3)(), (ctypes.c_double * 3)()
         self._cmd, self._dec = CCommand(), CDecision()
         self._sensed = (ctypes.c_int32 * 64)()
+        self._heard = (ctypes.c_int32 * 64)()
 
     @staticmethod
     def _fill(buf, x):
@@ -118,18 +137,25 @@ class NativeRuntime:
 
     def _decision(self, status: int) -> Decision:
         d = self._dec
-        return Decision(d.task, d.reaction, d.object, d.object_kind, _command(d.command), status)
+        return Decision(
+            d.task, d.reaction, d.object, d.object_kind, _command(d.command), status, d.partner, d.partner_task
+        )
 
     def command(self, task: int, x, step: int) -> Command:
         self.lib.adrs_command_of(task, self._fill(self._x0, x), step, ctypes.byref(self._cmd))
         return _command(self._cmd)
 
-    def step(self, task: int, x_start, x, step: int, sensed, u: float) -> Decision:
-        sensed = list(sensed)
-        if len(sensed) > len(self._sensed):
-            self._sensed = (ctypes.c_int32 * (2 * len(sensed)))()
-        for j, kind in enumerate(sensed):
-            self._sensed[j] = int(kind)
+    @staticmethod
+    def _codes(buf, codes):
+        if len(codes) > len(buf):
+            buf = (ctypes.c_int32 * (2 * len(codes)))()
+        for j, kind in enumerate(codes):
+            buf[j] = int(kind)
+        return buf
+
+    def step(self, task: int, x_start, x, step: int, sensed, u: float, heard=()) -> Decision:
+        sensed, heard = list(sensed), list(heard)
+        self._sensed, self._heard = self._codes(self._sensed, sensed), self._codes(self._heard, heard)
         status = self.lib.adrs_step(
             task,
             self._fill(self._x0, x_start),
@@ -137,8 +163,25 @@ class NativeRuntime:
             step,
             self._sensed,
             len(sensed),
+            self._heard,
+            len(heard),
             float(u),
             ctypes.byref(self._dec),
+        )
+        return self._decision(status)
+
+    def resolve(self, me: int, task: int, x, step: int, decision: Decision, claims) -> Decision:
+        """The message round's second phase (Runtime.resolve); claims: (actor, partner, reaction)."""
+        claims = list(claims)
+        buf = (CClaim * max(1, len(claims)))(*[CClaim(int(a), int(p), int(r)) for a, p, r in claims])
+        state = (ctypes.c_uint8 * max(1, len(claims)))()
+        d = self._dec
+        d.task, d.reaction, d.object, d.object_kind = decision.task, decision.reaction, decision.object, decision.object_kind
+        d.partner, d.partner_task = decision.partner, decision.partner_task
+        c = decision.command
+        d.command = CCommand((ctypes.c_double * 3)(*c.velocity), c.D, c.D_act, c.sigma, c.r_e)
+        status = self.lib.adrs_resolve(
+            me, task, self._fill(self._x0, x), step, buf, len(claims), state, ctypes.byref(self._dec)
         )
         return self._decision(status)
 

@@ -19,8 +19,11 @@ operation, so that a robot and its simulated twin agree bit for bit:
   switches first (reaction order), then each sensed object in the order given, each with its
   reactions in reaction order.
 
-What a robot cannot run is refused with one line (:class:`ExportError`): a reaction between two
-robots (the partner's task would change, which needs messaging the step contract has not).
+A reaction between two robots (``C + S -> C + R``) runs as the micro model's pair phase does
+(docs/model.md 2.6): the actor hears the tasks of the robots within its ``r_e`` (their broadcast),
+claims one partner with the top of its unit interval, and the step's claims are resolved in
+increasing actor id (:mod:`adrswarm.micro.interactions`). What a robot cannot run is refused with
+one line (:class:`ExportError`).
 """
 
 from __future__ import annotations
@@ -45,9 +48,10 @@ class ExportError(ValueError):
 class Choice:
     """One reaction as the robot runs it.
 
-    partner : kind code of the sensed object (-1: a spontaneous switch); new_task : the robot's
-    task after it (-1: the robot stops, it is consumed); new_partner : the object's kind after it
-    (-1: removed); created : kind codes of the inert products left where it happens.
+    partner : kind code of the sensed object (-1: a spontaneous switch; a task code: the partner
+    is a robot of that task); new_task : the robot's task after it (-1: the robot stops, it is
+    consumed); new_partner : the object's kind (a partner robot's task) after it (-1: removed,
+    or the partner robot stops); created : kind codes of the inert products left where it happens.
     probability : the per-step probability of a constant rate (per object for an encounter);
     k : the rate constant (for a variable rate its largest value) [1/time or volume/(mass time)];
     k_tree : the rate's expression tree when it depends on x, y, z, t, else None;
@@ -71,8 +75,8 @@ class Choice:
 class Task:
     """One task: velocity trees per axis (d of them) [length/time], diffusion D and the part the
     controller adds D_act [length^2/time], sigma = sqrt(2 D dt) [length], sensing radius r_e
-    [length] (0: it senses nothing), its switches and its encounters (by partner kind, each in
-    reaction order)."""
+    [length] (0: it senses nothing), its switches, its encounters with objects (by partner kind,
+    each in reaction order) and its pairs, the encounters with robots it claims (same order)."""
 
     name: str
     velocity: tuple[tuple, ...]
@@ -82,6 +86,7 @@ class Task:
     r_e: float
     switches: tuple[Choice, ...]
     encounters: tuple[Choice, ...]
+    pairs: tuple[Choice, ...] = ()
 
     @property
     def variable_switches(self) -> bool:
@@ -118,9 +123,16 @@ class RobotProgram:
     def kind(self, name: str) -> int:
         return self.kinds.index(name)
 
+    @property
+    def has_pairs(self) -> bool:
+        """Some task claims robots as partners (the message round of docs/robots.md)."""
+        return any(t.pairs for t in self.tasks)
+
     def choices(self):
         """Every reaction the robots run, in reaction order."""
-        return sorted((c for t in self.tasks for c in (*t.switches, *t.encounters)), key=lambda c: c.reaction)
+        return sorted(
+            (c for t in self.tasks for c in (*t.switches, *t.encounters, *t.pairs)), key=lambda c: c.reaction
+        )
 
     def uses(self) -> set[str]:
         """The variables (x, y, z, t) some velocity or rate reads."""
@@ -128,7 +140,7 @@ class RobotProgram:
         for t in self.tasks:
             for tree in t.velocity:
                 used |= Expression("", tree).variables()
-            for c in (*t.switches, *t.encounters):
+            for c in (*t.switches, *t.encounters, *t.pairs):
                 if c.k_tree is not None:
                     used |= Expression("", c.k_tree).variables()
         return used
@@ -167,11 +179,10 @@ def program_of(policy, tables: dict | None = None) -> RobotProgram:
     its rates and velocities read by name (the export carries them as constant tables)."""
     task_names = [t.species for t in policy.tasks]
     for e in policy.encounters:
-        if e.partner_mobile or e.partner in task_names:
+        if (e.partner_mobile or e.partner in task_names) and e.k_expression is not None:
             raise ExportError(
-                f"reactions[{e.reaction}] ({e.equation}) is between two robots ({e.robot} meets {e.partner}): "
-                "the partner robot's task would change, which a robot cannot do to another without messaging; "
-                "the exported step function runs reactions with objects and spontaneous switches only"
+                f"reactions[{e.reaction}] ({e.equation}) between two robots has a rate that depends on position "
+                f"or time ({e.k_expression}); the micro model runs only constant k for robot-robot reactions"
             )
     radii = sorted({e.r_e for e in policy.encounters})
     if len(radii) > 1:
@@ -191,6 +202,7 @@ def program_of(policy, tables: dict | None = None) -> RobotProgram:
 
     switches: dict[str, list[Choice]] = {n: [] for n in task_names}
     encounters: dict[str, list[Choice]] = {n: [] for n in task_names}
+    pairs: dict[str, list[Choice]] = {n: [] for n in task_names}
     # the micro model's switch probabilities: the task's total rate K first
     totals = {n: float(np.array([s.k for s in policy.switches if s.robot == n] or [0.0]).sum()) for n in task_names}
     for e in entries:
@@ -204,7 +216,9 @@ def program_of(policy, tables: dict | None = None) -> RobotProgram:
             choice = Choice(e.reaction, e.equation, -1, code(new_task), -1, (), p, e.k, k_tree, 0.0)
         else:
             partner = e.partner
-            new_partner, rest = _outcome(partner, rest, lambda p: p not in mobile)
+            # the partner turns into a product of its own kind (a robot into a task), as in micro.plan
+            robot_partner = partner in mobile
+            new_partner, rest = _outcome(partner, rest, lambda p: (p in mobile) == robot_partner)
             factor = m * dt * (1.0 / ball_volume(e.r_e, d))
             choice = Choice(
                 e.reaction,
@@ -225,14 +239,17 @@ def program_of(policy, tables: dict | None = None) -> RobotProgram:
                     "a robot can only change its own task"
                 )
         choice = Choice(**{**choice.__dict__, "created": tuple(code(p) for p in rest)})
-        (switches if len(reactants) == 1 else encounters)[robot].append(choice)
+        if len(reactants) == 1:
+            switches[robot].append(choice)
+        else:
+            (pairs if e.partner in mobile else encounters)[robot].append(choice)
 
     tasks = []
     for t in policy.tasks:
         velocity = tuple(_parse(v, f"task {t.species}: velocity", tables).tree for v in t.velocity)
         if len(velocity) != d:
             raise ExportError(f"task {t.species}: velocity has {len(velocity)} components, the policy is {d}-D")
-        r_e = radii[0] if encounters[t.species] else 0.0
+        r_e = radii[0] if encounters[t.species] or pairs[t.species] else 0.0
         # what apply_policy flies: D = D_inh + D_act (the policy's D but for rounding)
         D = t.D_inh + t.D_act
         tasks.append(
@@ -245,6 +262,7 @@ def program_of(policy, tables: dict | None = None) -> RobotProgram:
                 r_e,
                 tuple(switches[t.species]),
                 tuple(encounters[t.species]),
+                tuple(pairs[t.species]),
             )
         )
     names = {e.reaction: e.equation for e in entries}

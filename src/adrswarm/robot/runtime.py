@@ -11,10 +11,14 @@ Step contract (one call per robot and step n, time ``t = n dt``):
    robot)``), drawn before it moves; its twin's motion noise are the normals after it;
 2. the robot moves by the command of its task (:meth:`Runtime.command` at the position where
    the step began and time n dt);
-3. it senses the objects within ``r_e`` of where it arrived, by kind, in any fixed order;
+3. it senses the objects within ``r_e`` of where it arrived, by kind, in any fixed order, and
+   (policies with robot-robot reactions) hears the tasks the robots within ``r_e`` broadcast;
 4. :meth:`Runtime.step` decides: the new task, the reaction (-1: none), which sensed object it
-   acts on (index, -1: none) and that object's new kind, and the command for step n + 1;
-5. if that object's kind changed before the robot acted (another robot was first),
+   acts on (index, -1: none) and that object's new kind, or which heard robot it claims as
+   partner (index, -1: none) and that robot's new task, and the command for step n + 1;
+5. claims of the step are settled by :meth:`Runtime.resolve` in increasing actor id (the micro
+   model's pair rule); a robot taken as a partner drops its own choice;
+6. if the object's kind changed before the robot acted (another robot was first),
    :meth:`Runtime.retarget` with the kind it has now and the robot's next uniform.
 """
 
@@ -25,9 +29,9 @@ from dataclasses import dataclass
 
 from adrswarm.robot.program import ExportError, RobotProgram, program_of
 
-__all__ = ["Command", "Decision", "Runtime", "OK", "OVERFULL", "BAD_TASK", "evaluate"]
+__all__ = ["Command", "Decision", "Runtime", "OK", "OVERFULL", "BAD_TASK", "BAD_CLAIMS", "evaluate", "fired_claims"]
 
-OK, OVERFULL, BAD_TASK = 0, 1, 2  # step status, as the C's return codes
+OK, OVERFULL, BAD_TASK, BAD_CLAIMS = 0, 1, 2, 3  # step status, as the C's return codes
 
 
 @dataclass(frozen=True)
@@ -51,7 +55,9 @@ class Decision:
     """What one step decided: ``task`` (-1: the robot stops), ``reaction`` (-1: none), ``object``
     (index into the sensed list, -1: none), ``object_kind`` (its kind after the reaction, -1:
     removed), ``command`` for the next step, ``status`` (OK; OVERFULL: the step's probabilities
-    added up to more than 1, the step is too coarse; BAD_TASK: an unknown task code)."""
+    added up to more than 1, the step is too coarse; BAD_TASK: an unknown task code), ``partner``
+    (index into the heard robots of the one claimed, -1: none) and ``partner_task`` (its task if
+    the claim fires, -1: it stops)."""
 
     task: int
     reaction: int
@@ -59,6 +65,22 @@ class Decision:
     object_kind: int
     command: Command
     status: int = OK
+    partner: int = -1
+    partner_task: int = -1
+
+
+def fired_claims(claims) -> list[bool]:
+    """Which claims ``(actor id, partner id, reaction)`` fire, settled in increasing actor id (the
+    micro model's pair rule, :data:`adrswarm.micro.interactions.PAIR_RULE`): a claim fires only
+    if neither robot took part in a claim that fired before it."""
+    fired = [False] * len(claims)
+    busy: set[int] = set()
+    for k in sorted(range(len(claims)), key=lambda k: claims[k][0]):
+        actor, partner = int(claims[k][0]), int(claims[k][1])
+        if actor not in busy and partner not in busy:
+            fired[k] = True
+            busy.update((actor, partner))
+    return fired
 
 
 def _div(a: float, b: float) -> float:
@@ -189,9 +211,10 @@ class Runtime:
         v = [evaluate(tree, q, t) for tree in spec.velocity] + [0.0] * (3 - len(spec.velocity))
         return Command((v[0], v[1], v[2]), spec.D, spec.D_act, spec.sigma, spec.r_e)
 
-    def step(self, task: int, x_start, x, step: int, sensed, u: float) -> Decision:
+    def step(self, task: int, x_start, x, step: int, sensed, u: float, heard=()) -> Decision:
         """Decide step ``step``: the robot began it at x_start and sensed ``sensed`` (kind codes of
-        the objects within r_e, in a fixed order) at x, where it is now; u is its first uniform."""
+        the objects within r_e, in a fixed order) at x, where it is now, and heard ``heard`` (the
+        tasks of the robots within r_e, in a fixed order); u is its first uniform."""
         if not 0 <= task < self.program.n_tasks:
             return Decision(task, -1, -1, -1, STOPPED, BAD_TASK)
         spec = self.program.tasks[task]
@@ -224,9 +247,24 @@ class Runtime:
                     if chosen is None and u < cum:
                         chosen, obj = c, j
         status = OVERFULL if cum > 1.0 else OK
-        return self._decided(task, chosen, obj, x, step, status)
+        mate = -1
+        if spec.r_e > 0.0 and spec.pairs:
+            # the robots heard: pair probabilities from the top of the unit interval (1 - u)
+            v, top, pair = 1.0 - u, 0.0, None
+            for j, kind in enumerate(heard):
+                for c in spec.pairs:
+                    if c.partner != int(kind):
+                        continue
+                    top += c.probability
+                    if pair is None and v < top:
+                        pair, mate = c, j
+            if top > 1.0 or (pair is not None and chosen is not None):
+                status = OVERFULL
+            if pair is not None:
+                chosen, obj = pair, -1
+        return self._decided(task, chosen, obj, x, step, status, mate)
 
-    def _decided(self, task, chosen, obj, x, step, status) -> Decision:
+    def _decided(self, task, chosen, obj, x, step, status, mate=-1) -> Decision:
         if chosen is None:
             return Decision(task, -1, -1, -1, self.command(task, x, step + 1), status)
         return Decision(
@@ -236,7 +274,33 @@ class Runtime:
             chosen.new_partner if obj >= 0 else -1,
             self.command(chosen.new_task, x, step + 1),
             status,
+            mate,
+            chosen.new_partner if mate >= 0 else -1,
         )
+
+    def resolve(self, me: int, task: int, x, step: int, decision: Decision, claims) -> Decision:
+        """The message round's second phase: robot ``me`` (of ``task``, at x, in step ``step``)
+        with its ``decision`` and the step's ``claims`` ((actor id, partner id, reaction), its
+        own among them) settled by :func:`fired_claims`. Taken as a partner, the robot takes the
+        claim's partner task and drops its own choice; its own claim failed, it keeps its task.
+        Exact when ``claims`` holds every claim connected to ``me`` through shared robots."""
+        self._task(task)
+        claims = list(claims)
+        fired = fired_claims(claims)
+        mine = [k for k, c in enumerate(claims) if int(c[0]) == me]
+        if decision.partner >= 0 and not mine:
+            return Decision(**{**decision.__dict__, "status": BAD_CLAIMS})
+        taken = [k for k, c in enumerate(claims) if fired[k] and int(c[1]) == me]
+        if taken:
+            r = int(claims[taken[0]][2])
+            match = [c for t in self.program.tasks for c in t.pairs if c.reaction == r and c.partner == task]
+            if not match:
+                return Decision(**{**decision.__dict__, "status": BAD_CLAIMS})
+            new = match[0].new_partner
+            return Decision(new, r, -1, -1, self.command(new, x, step + 1), OK)
+        if decision.partner >= 0 and not fired[mine[0]]:
+            return self._decided(task, None, -1, x, step, OK)
+        return Decision(**{**decision.__dict__, "status": OK})
 
     def retarget(self, task: int, reaction: int, kind_now: int, x, step: int, u2: float) -> Decision:
         """The robot chose ``reaction`` on an object that is now of kind ``kind_now`` (-1: gone):
