@@ -27,7 +27,11 @@ CASES = {
     "pollination-rows": (EXAMPLES / "pollination-rows.toml", 400, 40, None),
     "pollination-gust": (EXAMPLES / "pollination-gust.toml", 400, 40, None),
     "foraging": (EXAMPLES / "foraging.toml", 400, 55, None),
+    "recruitment": (EXAMPLES / "recruitment.toml", 400, 55, None),
 }
+# A robot senses with one r_e (as the micro model's policy mode): recruitment's default radii,
+# each task's own sigma, differ, so its policy is made with one.
+R_E = {"recruitment": 0.05}
 
 
 def noisy_pollination(tmp_path) -> Path:
@@ -56,27 +60,51 @@ def tabulated_pollination(tmp_path) -> Path:
     return path
 
 
-VARIANTS = {"pollination-noisy": noisy_pollination, "pollination-tables": tabulated_pollination}
+def strong_recruitment(tmp_path) -> Path:
+    """Recruitment with carriers from the start among the searchers and a recruitment rate 100 x
+    the example's (k = 300): every step has claims, robots claimed by two carriers, carriers
+    claimed themselves, so the pair rule's order and the partner's task change are exercised."""
+    data = load_scenario(EXAMPLES / "recruitment.toml").to_dict()
+    data["initial"].append({**data["initial"][0], "species": "C"})
+    for r in data["reactions"]:
+        if r["equation"] == "C + S -> C + R":
+            r["k"] = 300.0
+    path = tmp_path / "strong.toml"
+    path.write_text(Scenario.from_dict(data).to_toml())
+    return path
+
+
+VARIANTS = {
+    "pollination-noisy": noisy_pollination,
+    "pollination-tables": tabulated_pollination,
+    "recruitment-strong": strong_recruitment,
+}
 
 
 @pytest.mark.parametrize("name", [*CASES, *VARIANTS])
 def test_every_decision_equals_the_micro_model(name, tmp_path):
     if name in VARIANTS:
-        path, n_robots, n_track, t_end = VARIANTS[name](tmp_path), 400, 40, None
+        path, n_robots, n_track, t_end = VARIANTS[name](tmp_path), 400, 55 if "recruitment" in name else 40, None
     else:
         path, n_robots, n_track, t_end = CASES[name]
     scenario = load_scenario(path)
-    policy, flown = policy_scenario(scenario, n_robots=n_robots, t_end=t_end)
+    r_e = R_E.get(name.split("-")[0])
+    policy, flown = policy_scenario(scenario, n_robots=n_robots, t_end=t_end, r_e=r_e)
     program = program_of(policy, tables=scenario.table_data)
     native = compile_harness(program, tmp_path)
     tally = replay(flown, native, Runtime(program), seed=11, n_track=n_track)
+    print(name, tally)
     assert tally.mismatches[:5] == []
     assert tally.decisions >= MIN_DECISIONS
     assert tally.encounters > 0 and tally.sensed > tally.encounters
+    if program.has_pairs:  # robots heard, claimed, and claims settled against the micro model's
+        assert tally.heard > tally.claims > 0 and tally.swarm_claims >= tally.claims
 
 
-def test_recruitment_is_refused_in_one_line():
-    policy = from_scenario(load_scenario(EXAMPLES / "recruitment.toml"))
+def test_a_robot_robot_rate_that_depends_on_position_is_refused_in_one_line():
+    # the micro model runs only constant k between two robots, so no policy mode to be equal to
+    policy = from_scenario(load_scenario(EXAMPLES / "recruitment.toml"), r_e=0.05)
+    pairs = [e.model_copy(update={"k_expression": "3 * (x < 5)"}) if e.partner_mobile else e for e in policy.encounters]
     with pytest.raises(ExportError) as err:
-        program_of(policy)
+        program_of(policy.model_copy(update={"encounters": pairs}))
     assert "\n" not in str(err.value) and "C + S -> C + R" in str(err.value) and "between two robots" in str(err.value)

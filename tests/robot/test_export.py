@@ -210,38 +210,58 @@ def test_policy_export_reads_tables_from_its_scenario(tmp_path):
     assert res.exit_code == 1 and "is not the scenario" in res.output
 
 
-def test_the_firmware_loop_of_the_docs_compiles_against_the_export(tmp_path):
+@pytest.mark.parametrize("example", ["pollination", "recruitment"])
+def test_the_firmware_loop_of_the_docs_compiles_against_the_export(example, tmp_path):
     """docs/robots.md's firmware loop, with the robot's own functions stubbed, builds against a
-    real export (so the documented calls and types are the generated ones)."""
+    real export (so the documented calls and types are the generated ones), with and without
+    the message round, and runs; the stubbed radio hears one robot and echoes the own claim."""
     from adrswarm.robot.native import CFLAGS, compiler
 
     doc = (Path(__file__).resolve().parents[2] / "docs" / "robots.md").read_text()
     loop = re.search(r"```c\n(.*?)```", doc, re.S).group(1)
     stubs = """
+#include <stdio.h>
 uint64_t run_seed = 1;
 int32_t my_index = 0;
 void drive(const double velocity[3], double D_act, double dt) { (void)velocity; (void)D_act; (void)dt; }
 void localise(double x[3]) { (void)x; }
 int32_t sense(const double x[3], double r_e, int32_t *kinds, int32_t room) {
-    (void)x; (void)r_e; (void)room; kinds[0] = ADRS_KIND_U1; return 1;
+    (void)x; (void)r_e; (void)room; kinds[0] = ADRS_N_TASKS; return 1;
 }
 void act_on(int32_t object, int32_t reaction, int32_t new_kind) { (void)object; (void)reaction; (void)new_kind; }
 void report_coarse_step(void) {}
 void wait_for_next_step(void) {}
-int main(void) { double x[3] = {5.0, 8.0, 0.0}; fly(x, ADRS_TASK_B0, 100); return 0; }
+static adrs_claim sent;
+static int32_t n_sent = 0, n_claims = 0;
+void send_pose(int32_t id, int32_t task, const double x[3]) { (void)id; (void)task; (void)x; n_sent = 0; }
+int32_t hear_poses(const double x[3], double r_e, int32_t *ids, int32_t *tasks, int32_t room) {
+    (void)x; (void)r_e; (void)room; ids[0] = 1; tasks[0] = 0; return 1;
+}
+void send_claim(const adrs_claim *claim) { sent = *claim; n_sent = 1; n_claims++; }
+int32_t hear_claims(adrs_claim *claims, int32_t room) { (void)room; claims[0] = sent; return n_sent; }
+int main(void) {
+    double x[3] = {5.0, 8.0, 0.0};
+    fly(x, ADRS_N_TASKS - 1, 20000);
+    printf("%d\\n", (int)n_claims);
+    return 0;
+}
 """
     export = tmp_path / "export"
-    compile_policy(from_scenario(builtin("pollination")), export)
+    path = builtin_path("pollination") if example == "pollination" else EXAMPLES / f"{example}.toml"
+    compile_policy(from_scenario(load_scenario(path), r_e=0.05 if example == "recruitment" else None), export)
     source = tmp_path / "firmware.c"
     source.write_text(loop + stubs)
-    flags = [f for f in CFLAGS if f != "-fPIC"]
+    flags = [f for f in CFLAGS if f not in ("-fPIC", "-O2")] + ["-O0"]  # every call is linked, none dropped
     done = subprocess.run(
         [compiler(), *flags, "-I", str(export), "-o", str(tmp_path / "fw"), str(source), str(export / SOURCE), "-lm"],
         capture_output=True,
         text=True,
     )
     assert done.returncode == 0, done.stderr
-    assert subprocess.run([str(tmp_path / "fw")]).returncode == 0
+    done = subprocess.run([str(tmp_path / "fw")], capture_output=True, text=True)
+    assert done.returncode == 0
+    # recruitment's carrier (its last task) hears a searcher every step: it claims it now and then
+    assert (int(done.stdout) > 0) == (example == "recruitment")
 
 
 def test_the_ros_node_of_the_docs_uses_the_runtime_as_it_is():
@@ -252,14 +272,14 @@ def test_the_ros_node_of_the_docs_uses_the_runtime_as_it_is():
     doc = (Path(__file__).resolve().parents[2] / "docs" / "robots.md").read_text()
     node = ast.parse(re.search(r"```python\n(.*?)```", doc, re.S).group(1))
     calls = {
-        (c.func.attr, len(c.args))
+        (c.func.attr, len(c.args), tuple(k.arg for k in c.keywords))
         for c in ast.walk(node)
         if isinstance(c, ast.Call)
         and isinstance(c.func, ast.Attribute)
         and isinstance(c.func.value, ast.Attribute)
         and getattr(c.func.value, "attr", "") == "rt"
     }
-    assert calls == {("command", 3), ("step", 6)}
-    for name, n in calls:
-        assert len(inspect.signature(getattr(Runtime, name)).parameters) - 1 == n
+    assert calls == {("command", 3, ()), ("step", 6, ("heard",)), ("resolve", 6, ())}
+    for name, n, keywords in calls:  # the call binds to the method's signature
+        inspect.signature(getattr(Runtime, name)).bind(None, *range(n), **dict.fromkeys(keywords))
     assert callable(generator.stream) and callable(generator.next_uniform)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_equality import R_E, strong_recruitment
 from twin import policy_scenario
 
 import adrswarm
@@ -21,13 +22,16 @@ CASES = {
     "pollination": (builtin_path("pollination"), 1000),
     "pollination-failures": (EXAMPLES / "pollination-failures.toml", 1000),
     "foraging": (EXAMPLES / "foraging.toml", 1000),
+    "recruitment": (EXAMPLES / "recruitment.toml", 1000),
+    "recruitment-strong": (strong_recruitment, 1000),  # claims every step: the message round at work
 }
 
 
 @pytest.mark.parametrize("name", list(CASES))
 def test_the_harness_swarm_has_the_micro_masses(name, tmp_path):
     path, n_robots = CASES[name]
-    policy, flown = policy_scenario(load_scenario(path), n_robots=n_robots)
+    path = path(tmp_path) if callable(path) else path
+    policy, flown = policy_scenario(load_scenario(path), n_robots=n_robots, r_e=R_E.get(name.split("-")[0]))
     flight = fly(compile_harness(policy, tmp_path), flown, seed=21)
     micro = adrswarm.simulate(flown, model="micro", seed=22)
     m = flown.mass

@@ -5,9 +5,12 @@ each step the state is copied, so every input a tracked robot's policy used can 
 exactly: its task and position at the start of the step, its first uniform (the counter-based
 stream), its move (the runtime's motion command and the stream's normals, folded by the micro
 model's boundary rule), and the stationary elements within r_e of where it arrived, in the
-micro model's own candidate order (its cell list). The runtime decides from these alone; the
-replay checks the decision against what the micro model did (``choice``, ``target``, the new
-species), robot-step by robot-step, and resolves conflicts by the runtime's ``retarget``.
+micro model's own candidate order (its cell list). With robot-robot reactions also the robots
+it heard: the robots of partner tasks within r_e, in the order of the micro model's pair phase
+(its robot cell list), with their tasks at the start of the step. The runtime decides from these
+alone; the replay checks the decision against what the micro model did (``choice``, ``target``,
+its claim ``pair_choice``/``partner``, the new species), robot-step by robot-step, settles the
+step's claims by the runtime's ``resolve`` and conflicts by its ``retarget``.
 """
 
 from __future__ import annotations
@@ -22,14 +25,18 @@ from adrswarm.micro import compiled as K
 from adrswarm.micro.run import Simulation
 from adrswarm.micro.tracks import chosen_robots
 from adrswarm.policy import apply_policy, from_scenario
+from adrswarm.robot.runtime import fired_claims
 from adrswarm.scenario import Scenario
 
 
-def policy_scenario(scenario: Scenario, n_robots: int | None = None, t_end: float | None = None):
-    """The example's policy and the scenario that flies it in policy mode; fewer robots and a
-    shorter flight keep a replay quick (the per-robot probabilities are the policy's whatever the
-    population: apply_policy rescales k by the element mass)."""
-    policy = from_scenario(scenario)
+def policy_scenario(
+    scenario: Scenario, n_robots: int | None = None, t_end: float | None = None, r_e: float | None = None
+):
+    """The example's policy (sensing radius ``r_e``, None: the scenario's) and the scenario that
+    flies it in policy mode; fewer robots and a shorter flight keep a replay quick (the per-robot
+    probabilities are the policy's whatever the population: apply_policy rescales k by the
+    element mass)."""
+    policy = from_scenario(scenario, r_e=r_e)
     data = scenario.to_dict()
     if n_robots is not None:
         data["population"] = {"n_robots": n_robots}
@@ -46,6 +53,11 @@ class Tally:
     encounters: int = 0  # of which with a sensed object
     sensed: int = 0  # robot-steps that sensed at least one object
     python: int = 0  # robot-steps also decided by the Python runtime
+    heard: int = 0  # robot-steps that heard at least one robot of a partner task
+    claims: int = 0  # of which the robot claimed a partner
+    failed: int = 0  # claims of tracked robots that did not fire (a robot had reacted before)
+    taken: int = 0  # tracked robots taken as a partner (their task changed by another robot)
+    swarm_claims: int = 0  # claims of every robot, each step's checked against the micro model's rule
     conflicts: int = 0  # retargets (another robot changed the object first)
     flowers: int = 0  # objects chosen by tracked robots, their species after the step rebuilt
     left: int = 0  # robots that left through an open side
@@ -55,6 +67,25 @@ class Tally:
 def _codes(scenario: Scenario, kinds) -> np.ndarray:
     """Kind code of each scenario species (-2: a species the policy never names)."""
     return np.array([kinds.index(n) if n in kinds else -2 for n in scenario.species_names], dtype=np.int64)
+
+
+@jit(inline=True)
+def _within(pos, j, x, i, r_e):
+    """Is element j (of pos [n, d]) within r_e of x[i]? The micro model's squared distance."""
+    diff = pos[j, 0] - x[i, 0]
+    dist2 = diff * diff
+    for a in range(1, pos.shape[1]):
+        diff = pos[j, a] - x[i, a]
+        dist2 += diff * diff
+    return dist2 < r_e * r_e
+
+
+@jit(inline=True)
+def _array(out):
+    ids = np.empty(len(out), dtype=np.int64)
+    for i in range(len(out)):
+        ids[i] = out[i]
+    return ids
 
 
 @jit
@@ -74,20 +105,34 @@ def _sense(x, r_e, sspc, spos, lower, cell_size, shape, nb_start, nb_list):
                 stride *= shape[a]
             for p in range(nb_start[flat], nb_start[flat + 1]):
                 j = nb_list[p]
-                if sspc[j] < 0:
-                    continue
-                diff = spos[j, 0] - x[i, 0]
-                dist2 = diff * diff
-                for a in range(1, d):
-                    diff = spos[j, a] - x[i, a]
-                    dist2 += diff * diff
-                if dist2 < r_e[i] * r_e[i]:
+                if sspc[j] >= 0 and _within(spos, j, x, i, r_e[i]):
                     out.append(np.int64(j))
         start[i + 1] = len(out)
-    ids = np.empty(len(out), dtype=np.int64)
-    for i in range(len(out)):
-        ids[i] = out[i]
-    return start, ids
+    return start, _array(out)
+
+
+@jit
+def _hear(x, r_e, me, pos, starts, order, lower, inv_size, shape):
+    """Robots within r_e of each x [k, 3] (robot me[k] itself excluded) in the micro model's pair
+    phase order (pair_search: its robot cell list, non-periodic): ``(start int64 [k + 1], ids)``."""
+    k, d = x.shape[0], pos.shape[1]
+    start = np.zeros(k + 1, dtype=np.int64)
+    out = []
+    for i in range(k):
+        if r_e[i] > 0.0:
+            c0 = K.axis_cell(x[i, 0], lower[0], inv_size, shape[0])
+            c1 = K.axis_cell(x[i, 1], lower[1], inv_size, shape[1]) if d > 1 else 0
+            c2 = K.axis_cell(x[i, 2], lower[2], inv_size, shape[2]) if d > 2 else 0
+            for m in range(3**d):
+                c = K.neighbour_cell(m, d, c0, c1, c2, shape)
+                if c < 0:
+                    continue
+                for p in range(starts[c], starts[c + 1]):
+                    j = order[p]
+                    if j != me[i] and _within(pos, j, x, i, r_e[i]):
+                        out.append(np.int64(j))
+        start[i + 1] = len(out)
+    return start, _array(out)
 
 
 @jit
@@ -136,17 +181,31 @@ def replay(scenario: Scenario, native, python, seed: int, n_track: int, every: i
     ``python`` against it on every robot-step that sensed something or reacted and on every
     ``every``-th of the others."""
     sim = Simulation(scenario, scenario.options.micro, seed)
-    assert not sim.plan.any_periodic and sim.plan.pairs is None
+    assert not sim.plan.any_periodic
     st, d, cells = sim.state, scenario.dim, sim.cells
     code = _codes(scenario, list(native.kinds))
     r_e = np.array([t.r_e for t in native.program.tasks])
+    r_pair = np.array([t.r_e if t.pairs else 0.0 for t in native.program.tasks])
+    pc = sim.pairs[1] if sim.pairs is not None else None  # the pair phase's scratch, kept after a step
     robots = chosen_robots(len(st.pos), n_track, seed)
-    rec = {k: [] for k in ("task", "robot", "step", "x_start", "x", "status", "choice", "target", "after")}
+    keys = ("task", "robot", "step", "x_start", "x", "status", "choice", "target", "after", "pair", "partner")
+    rec = {k: [] for k in keys}
     sensed_kinds, sensed_ids, sensed_counts, conflicts, base = [], [], [], [], 0
-    flowers, flower_bad = 0, []
+    heard_kinds, heard_ids, heard_counts, claims, rule_bad = [], [], [], {}, []
+    flowers, flower_bad, swarm_claims = 0, [], 0
     for step in range(scenario.time.n_steps):
         pos0, spc0, status0, sspc0 = st.pos.copy(), st.spc.copy(), st.status.copy(), st.sspc.copy()
         sim.advance(1)
+        if pc is not None:
+            # every claim of the step; the robots of the claims that fire by the pair rule in
+            # increasing actor id are exactly those the micro model marked busy
+            actors = np.flatnonzero((pc.pair_choice >= 0) & (status0 == K.ACTIVE))
+            claims[step] = [(int(i), int(pc.partner[i]), int(pc.pair_choice[i])) for i in actors]
+            fired = fired_claims(claims[step])
+            busy = sorted({r for c, f in zip(claims[step], fired) if f for r in c[:2]})
+            swarm_claims += len(actors)
+            if busy != np.flatnonzero(pc.busy).tolist():
+                rule_bad.append(("pair rule", step))
         live = robots[status0[robots] == K.ACTIVE]
         if not len(live):
             continue
@@ -165,7 +224,21 @@ def replay(scenario: Scenario, native, python, seed: int, n_track: int, every: i
             cells.nb_start,
             cells.nb_list,
         )
-        for j in np.flatnonzero(st.target[live] >= 0):  # another robot may have changed it first
+        hs, hids = np.zeros(len(live) + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        if pc is not None:
+            hs, hids = _hear(
+                x,
+                np.where(left, 0.0, r_pair[task]),
+                live,
+                st.pos,
+                pc.starts,
+                pc.order,
+                pc.lower,
+                pc.inv_size,
+                pc.shape,
+            )
+        # another robot may have changed it first (a robot taken as a partner dropped its choice)
+        for j in np.flatnonzero((st.target[live] >= 0) & (st.choice[live] >= 0)):
             i = int(live[j])
             now, where = _kind_when_acting(sim, native, code, spc0, sspc0, seed, step, i, int(st.target[i]), d)
             if now != sspc0[st.target[i]]:
@@ -196,13 +269,27 @@ def replay(scenario: Scenario, native, python, seed: int, n_track: int, every: i
             ("choice", st.choice[live]),
             ("target", st.target[live]),
             ("after", np.where(st.status[live] == K.ACTIVE, code[st.spc[live]], -1)),
+            ("pair", pc.pair_choice[live] if pc is not None else np.full(len(live), -1)),
+            (
+                "partner",
+                np.where(pc.pair_choice[live] >= 0, pc.partner[live], -1) if pc is not None else np.full(len(live), -1),
+            ),
         ):
             rec[key].append(value)
         sensed_ids.append(ids)
         sensed_kinds.append(code[sspc0[ids]])
         sensed_counts.append(np.diff(start))
+        heard_ids.append(hids)
+        heard_kinds.append(code[spc0[hids]])
+        heard_counts.append(np.diff(hs))
         base += len(live)
     start = np.concatenate([[0], np.cumsum(np.concatenate(sensed_counts))]).astype(np.int64)
+    heard = (
+        np.concatenate([[0], np.cumsum(np.concatenate(heard_counts))]).astype(np.int64),
+        np.concatenate(heard_ids),
+        np.concatenate(heard_kinds),
+        claims,
+    )
     tally = _check(
         native,
         python,
@@ -215,9 +302,11 @@ def replay(scenario: Scenario, native, python, seed: int, n_track: int, every: i
         start,
         conflicts,
         every,
+        heard,
     )
     tally.flowers = flowers
-    tally.mismatches += flower_bad[:5]
+    tally.swarm_claims = swarm_claims
+    tally.mismatches += flower_bad[:5] + rule_bad[:5]
     return tally
 
 
@@ -225,8 +314,9 @@ def _c(a, dtype):
     return np.ascontiguousarray(a, dtype=dtype)
 
 
-def _check(native, python, sim, seed, d, rec, ids, kinds, start, conflicts, every) -> Tally:
-    """Compare the recorded micro run with the export's decisions on the same inputs."""
+def _check(native, python, sim, seed, d, rec, ids, kinds, start, conflicts, every, heard) -> Tally:
+    """Compare the recorded micro run with the export's decisions on the same inputs; ``heard``:
+    (start, robot ids, their tasks) of the robots each robot-step heard, and the claims by step."""
     n = len(rec["task"])
     tally = Tally(decisions=n)
     task = _c(rec["task"], np.int32)
@@ -255,7 +345,8 @@ def _check(native, python, sim, seed, d, rec, ids, kinds, start, conflicts, ever
     # 2. the decisions, from the micro model's position (robots that left decide nothing)
     out = np.zeros((n, 7), dtype=np.int32)
     kinds_c, start_c = _c(kinds, np.int32), _c(start, np.int64)
-    heard_start, heard = _c(np.zeros(n + 1), np.int64), np.zeros(1, dtype=np.int32)
+    heard_start, heard_ids, heard_kinds, claims = heard
+    heard_start, heard_c = _c(heard_start, np.int64), _c(np.append(heard_kinds, 0), np.int32)
     native.lib.adrs_batch_step(
         n,
         task.ctypes.data,
@@ -265,14 +356,51 @@ def _check(native, python, sim, seed, d, rec, ids, kinds, start, conflicts, ever
         start_c.ctypes.data,
         kinds_c.ctypes.data,
         heard_start.ctypes.data,
-        heard.ctypes.data,
+        heard_c.ctypes.data,
         u.ctypes.data,
         out.ctypes.data,
     )
     acted = out[:, 2] >= 0
     target = np.full(n, -1, dtype=np.int64)
     target[acted] = ids[start[:-1][acted] + out[acted, 2]]
-    chosen = np.where(left, -1, out[:, 1])
+    claimed = out[:, 5] >= 0
+    mate = np.full(n, -1, dtype=np.int64)
+    mate[claimed] = heard_ids[heard_start[:-1][claimed] + out[claimed, 5]]
+    # the claim: its reaction and partner robot, as the micro model's pair phase chose them
+    pair = np.where(claimed, out[:, 1], -1)
+    bad = np.flatnonzero(~left & ((pair != rec["pair"]) | (mate != rec["partner"])))
+    tally.mismatches += [
+        (
+            "claim",
+            int(step[i]),
+            int(robot[i]),
+            (int(pair[i]), int(mate[i])),
+            (int(rec["pair"][i]), int(rec["partner"][i])),
+        )
+        for i in bad[:5]
+    ]
+    # the step's claims settled by resolve: a robot taken as a partner drops its own choice
+    new_task = np.where(left, rec["after"], out[:, 0])
+    settled = {}
+    pair_reactions = {c.reaction for t in native.program.tasks for c in t.pairs}
+    for i in np.flatnonzero(~left):
+        s = int(step[i])
+        named = [c for c in claims.get(s, ()) if int(robot[i]) in c[:2]]
+        if not named:
+            continue
+        args = (int(task[i]), x_start[i], x_micro[i], s, kinds[start[i] : start[i + 1]].tolist(), float(u[i]))
+        listened = heard_kinds[heard_start[i] : heard_start[i + 1]].tolist()
+        dec = python.step(*args, heard=listened)
+        got = native.resolve(int(robot[i]), int(task[i]), x_micro[i], s, native.step(*args, heard=listened), claims[s])
+        if got != python.resolve(int(robot[i]), int(task[i]), x_micro[i], s, dec, claims[s]):
+            tally.mismatches.append(("resolve differs", s, int(robot[i])))
+        settled[int(i)] = got
+        if got.reaction in pair_reactions and got.partner < 0:
+            tally.taken += 1
+        tally.failed += int(dec.partner >= 0 and got.partner < 0)
+    taken = np.array([i for i, g in settled.items() if g.reaction in pair_reactions and g.partner < 0], dtype=np.int64)
+    chosen = np.where(left | claimed, -1, out[:, 1])
+    chosen[taken] = -1
     target = np.where(left, -1, target)
     bad = np.flatnonzero((chosen != rec["choice"]) | (target != rec["target"]))
     tally.mismatches += [
@@ -285,31 +413,41 @@ def _check(native, python, sim, seed, d, rec, ids, kinds, start, conflicts, ever
         )
         for i in bad[:5]
     ]
-    new_task = np.where(left, rec["after"], out[:, 0])
     for i, kind_now, where, u2 in conflicts:  # the conflict rule, by the export's retarget
         dec = native.retarget(int(task[i]), int(out[i, 1]), kind_now, where, int(step[i]), u2)
         if dec != python.retarget(int(task[i]), int(out[i, 1]), kind_now, where, int(step[i]), u2):
             tally.mismatches.append(("retarget differs", int(step[i]), int(robot[i])))
         new_task[i] = dec.task
     tally.conflicts = len(conflicts)
+    for i, got in settled.items():
+        if got.reaction in pair_reactions or claimed[i]:  # taken, or its own claim: the settled task
+            new_task[i] = got.task
     bad = np.flatnonzero(new_task != rec["after"])
     tally.mismatches += [("task", int(step[i]), int(robot[i]), int(new_task[i]), int(rec["after"][i])) for i in bad[:5]]
     tally.reactions = int((chosen >= 0).sum())
     tally.encounters = int((target >= 0).sum())
     tally.sensed = int((np.diff(start) > 0).sum())
+    tally.heard = int((np.diff(heard_start) > 0).sum())
+    tally.claims = int(claimed.sum())
     # 3. the Python runtime, call for call
-    pick = np.flatnonzero((np.diff(start) > 0) | (out[:, 1] >= 0) | (np.arange(n) % every == 0))
+    pick = np.flatnonzero(
+        (np.diff(start) > 0) | (np.diff(heard_start) > 0) | (out[:, 1] >= 0) | (np.arange(n) % every == 0)
+    )
     for i in pick:
         s = int(step[i])
         cmd = python.command(int(task[i]), x_start[i], s)
-        dec = python.step(int(task[i]), x_start[i], x_micro[i], s, kinds[start[i] : start[i + 1]].tolist(), float(u[i]))
+        listened = heard_kinds[heard_start[i] : heard_start[i + 1]].tolist()
+        sensed = kinds[start[i] : start[i + 1]].tolist()
+        dec = python.step(int(task[i]), x_start[i], x_micro[i], s, sensed, float(u[i]), heard=listened)
         same = cmd.velocity == tuple(v[i]) and (
             dec.task,
             dec.reaction,
             dec.object,
             dec.object_kind,
             dec.status,
-        ) == tuple(int(c) for c in out[i, :5])
+            dec.partner,
+            dec.partner_task,
+        ) == tuple(int(c) for c in out[i])
         same = same and dec.command == native.command(dec.task, x_micro[i], s + 1)
         if not same:
             tally.mismatches.append(("python runtime", s, int(robot[i])))

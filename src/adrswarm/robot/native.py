@@ -176,7 +176,12 @@ class NativeRuntime:
         buf = (CClaim * max(1, len(claims)))(*[CClaim(int(a), int(p), int(r)) for a, p, r in claims])
         state = (ctypes.c_uint8 * max(1, len(claims)))()
         d = self._dec
-        d.task, d.reaction, d.object, d.object_kind = decision.task, decision.reaction, decision.object, decision.object_kind
+        d.task, d.reaction, d.object, d.object_kind = (
+            decision.task,
+            decision.reaction,
+            decision.object,
+            decision.object_kind,
+        )
         d.partner, d.partner_task = decision.partner, decision.partner_task
         c = decision.command
         d.command = CCommand((ctypes.c_double * 3)(*c.velocity), c.D, c.D_act, c.sigma, c.r_e)

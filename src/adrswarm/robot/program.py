@@ -130,9 +130,7 @@ class RobotProgram:
 
     def choices(self):
         """Every reaction the robots run, in reaction order."""
-        return sorted(
-            (c for t in self.tasks for c in (*t.switches, *t.encounters, *t.pairs)), key=lambda c: c.reaction
-        )
+        return sorted((c for t in self.tasks for c in (*t.switches, *t.encounters, *t.pairs)), key=lambda c: c.reaction)
 
     def uses(self) -> set[str]:
         """The variables (x, y, z, t) some velocity or rate reads."""
@@ -217,8 +215,8 @@ def program_of(policy, tables: dict | None = None) -> RobotProgram:
         else:
             partner = e.partner
             # the partner turns into a product of its own kind (a robot into a task), as in micro.plan
-            robot_partner = partner in mobile
-            new_partner, rest = _outcome(partner, rest, lambda p: (p in mobile) == robot_partner)
+            same_kind = (lambda p: p in mobile) if partner in mobile else (lambda p: p not in mobile)
+            new_partner, rest = _outcome(partner, rest, same_kind)
             factor = m * dt * (1.0 / ball_volume(e.r_e, d))
             choice = Choice(
                 e.reaction,
