@@ -58,10 +58,28 @@ class Tally:
     failed: int = 0  # claims of tracked robots that did not fire (a robot had reacted before)
     taken: int = 0  # tracked robots taken as a partner (their task changed by another robot)
     swarm_claims: int = 0  # claims of every robot, each step's checked against the micro model's rule
+    cluster: int = 0  # the most claims connected through shared robots in one step
     conflicts: int = 0  # retargets (another robot changed the object first)
     flowers: int = 0  # objects chosen by tracked robots, their species after the step rebuilt
     left: int = 0  # robots that left through an open side
     mismatches: list = field(default_factory=list)
+
+
+def largest_cluster(claims) -> int:
+    """The most claims ``(actor, partner, reaction)`` connected through shared robots."""
+    root: dict[int, int] = {}
+
+    def find(a):
+        while root.setdefault(a, a) != a:
+            a = root[a]
+        return a
+
+    for a, b, _ in claims:
+        root[find(a)] = find(b)
+    sizes: dict[int, int] = {}
+    for a, _, _ in claims:
+        sizes[find(a)] = sizes.get(find(a), 0) + 1
+    return max(sizes.values(), default=0)
 
 
 def _codes(scenario: Scenario, kinds) -> np.ndarray:
@@ -192,7 +210,7 @@ def replay(scenario: Scenario, native, python, seed: int, n_track: int, every: i
     rec = {k: [] for k in keys}
     sensed_kinds, sensed_ids, sensed_counts, conflicts, base = [], [], [], [], 0
     heard_kinds, heard_ids, heard_counts, claims, rule_bad = [], [], [], {}, []
-    flowers, flower_bad, swarm_claims = 0, [], 0
+    flowers, flower_bad, swarm_claims, cluster = 0, [], 0, 0
     for step in range(scenario.time.n_steps):
         pos0, spc0, status0, sspc0 = st.pos.copy(), st.spc.copy(), st.status.copy(), st.sspc.copy()
         sim.advance(1)
@@ -204,6 +222,7 @@ def replay(scenario: Scenario, native, python, seed: int, n_track: int, every: i
             fired = fired_claims(claims[step])
             busy = sorted({r for c, f in zip(claims[step], fired) if f for r in c[:2]})
             swarm_claims += len(actors)
+            cluster = max(cluster, largest_cluster(claims[step]))
             if busy != np.flatnonzero(pc.busy).tolist():
                 rule_bad.append(("pair rule", step))
         live = robots[status0[robots] == K.ACTIVE]
@@ -306,6 +325,7 @@ def replay(scenario: Scenario, native, python, seed: int, n_track: int, every: i
     )
     tally.flowers = flowers
     tally.swarm_claims = swarm_claims
+    tally.cluster = cluster
     tally.mismatches += flower_bad[:5] + rule_bad[:5]
     return tally
 
