@@ -1,10 +1,12 @@
 r"""A swarm of robots that each run only the exported C, in a simulated world (docs/robots.md).
 
 :func:`fly` places the robots and objects of a scenario (the micro model's initial placement for
-a seed), then steps every robot with the compiled policy (``harness.c``): the world integrates
-the motion command (``x + v dt + sigma N(0, 1)``, the walls of the domain), lists the objects
-within ``r_e`` by plain distance checks and applies each decision at once. No part of the micro
-model's step runs: it reproduces the swarm only if the exported policy does.
+a seed), then steps every robot with the compiled policy (``harness.c``) through the step
+contract: the world integrates the motion command (``x + v dt + sigma N(0, 1)``, the walls of
+the domain), lists the objects within ``r_e`` by plain distance checks and the robots each one
+hears, every robot decides, the robots the step's claims name settle them (``adrs_resolve``),
+and the robots act in index order (``adrs_retarget`` when an object changed first). No part of
+the micro model's step runs: it reproduces the swarm only if the exported policy does.
 
 The result carries, per robot, what it contributed to every species' count (its final task, the
 objects it changed, the products it left), so that the standard error of each count follows
