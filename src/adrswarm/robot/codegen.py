@@ -308,7 +308,7 @@ int adrs_step(int32_t task, const double x_start[3], const double x[3], int64_t 
         }}
     }}
     status = cum > 1.0 ? ADRS_OVERFULL : ADRS_OK;
-    if (adrs_task_r_e[task] > 0.0 && adrs_pair_start[task] < adrs_switch_start[task + 1]) {{
+    if (ADRS_PAIRS && adrs_task_r_e[task] > 0.0 && adrs_pair_start[task] < adrs_switch_start[task + 1]) {{
         /* the robots heard: the pair probabilities from the top of the unit interval, 1 - u
          * against their running sum (the micro model's pair phase, same draw) */
         const double v = 1.0 - u;
