@@ -176,6 +176,32 @@ def test_toml_round_trip_is_lossless(tmp_path):
     assert again.options.micro.r_e == 0.05
 
 
+def test_particle_sets_in_a_file_that_states_method_fv_warn_in_one_line(tmp_path):
+    import warnings
+
+    from adrswarm.scenarios import pollination
+
+    # the built-in carries the paper's particle_sets for SPH runs and leaves the method at its
+    # default: written and read back, it is equal and says nothing
+    sc = pollination()
+    path = tmp_path / "p.toml"
+    text = sc.to_toml(path)
+    assert "particle_sets" in text and "method" not in text.split("[options.macro]")[1].split("\n[")[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert load_scenario(path) == sc
+    # a file that chose method = "fv" beside particle_sets is told they are not read
+    path.write_text(text.replace("[options.macro]\n", '[options.macro]\nmethod = "fv"\n', 1))
+    with pytest.warns(UserWarning, match=r'particle_sets is not read with method = "fv"') as caught:
+        assert load_scenario(path) == sc
+    assert len(caught) == 1 and "\n" not in str(caught[0].message)
+    # a chosen SPH method reads them: no warning
+    path.write_text(text.replace("[options.macro]\n", '[options.macro]\nmethod = "sph"\n', 1))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert load_scenario(path).options.macro.method == "sph"
+
+
 def test_with_options_changes_only_the_nested_keys_it_names():
     sc = Scenario.from_dict(BASE).with_options("macro", fv={"refine": 4, "limiter": "minmod"})
     again = sc.with_options("macro", fv={"refine": 2}, h=0.5)

@@ -116,8 +116,10 @@ class Scenario(Summarised, _Model):
         return toml.drop_none(self.model_dump(mode="json"))
 
     def to_toml(self, path: str | os.PathLike | None = None) -> str:
-        """Write the scenario as TOML (atomically) and return the text."""
-        text = toml.dumps(self.to_dict())
+        """Write the scenario as TOML (atomically) and return the text. The default macro
+        method ("fv") is left unstated, so a file that states it chose it (see
+        :func:`load_scenario` on particle_sets); reading the file back gives an equal scenario."""
+        text = toml.dumps(toml.without_default_method(self.to_dict()))
         if path is not None:
             write_text(path, text)
         return text
@@ -296,6 +298,7 @@ def load_scenario(path: str | os.PathLike) -> Scenario:
     """Read and validate a scenario TOML file; raises :class:`ScenarioError` listing all problems.
     A table's relative ``file`` is read from the TOML file's folder (and kept absolute)."""
     data = toml.read(path)
+    toml.warn_ignored_particle_sets(data, path)
     tables = data.get("tables")
     if isinstance(tables, dict):
         folder = Path(path).resolve().parent

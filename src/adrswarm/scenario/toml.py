@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import re
 import tomllib
+import warnings
 from pathlib import Path
 
 import tomli_w
@@ -50,3 +51,30 @@ def read(path: str | os.PathLike) -> dict:
         # a map file is named relative to the scenario file
         data["map"]["file"] = str(path.parent / data["map"]["file"])
     return data
+
+
+def _macro_options(data: dict) -> dict:
+    options = data.get("options")
+    macro = options.get("macro") if isinstance(options, dict) else None
+    return macro if isinstance(macro, dict) else {}
+
+
+def without_default_method(data: dict) -> dict:
+    """``data`` (a scenario dictionary) without ``options.macro.method`` when it is the default
+    "fv": a written file then states a method only when one was chosen."""
+    if _macro_options(data).get("method") == "fv":
+        data["options"]["macro"] = {k: v for k, v in data["options"]["macro"].items() if k != "method"}
+    return data
+
+
+def warn_ignored_particle_sets(data: dict, path) -> None:
+    """Warn in one line when a file states ``method = "fv"`` and ``particle_sets``, which only
+    the SPH methods read (a file that leaves the method unstated keeps them for SPH runs)."""
+    macro = _macro_options(data)
+    if macro.get("method") == "fv" and macro.get("particle_sets"):
+        warnings.warn(
+            f'{path}: options.macro.particle_sets is not read with method = "fv" (only by "sph" and '
+            '"paper"): drop method = "fv" to keep the sets for SPH runs, or drop particle_sets',
+            UserWarning,
+            stacklevel=2,  # load_scenario, in the package: an error under the tests
+        )
