@@ -23,7 +23,7 @@ from adrswarm.options import MicroOptions
 
 @numba.njit
 def _total_probability(s, q, sspc, cells, reactions, box, any_periodic):
-    """Total pair probability of species s at q [d] (u = 0 makes the search visit every pair)."""
+    """Total pair probability of species s at q [d] (``exact``: the search visits every pair)."""
     spos, clo, csize, cshape, nb_start, nb_list = cells
     start, reac, coef, r2, g, radius, coef_max = reactions
     lower, upper, kind_lo = box.lower, box.upper, box.kind_lo
@@ -58,6 +58,7 @@ def _total_probability(s, q, sspc, cells, reactions, box, any_periodic):
         upper,
         kind_lo,
         any_periodic,
+        True,
     )
     return cum
 

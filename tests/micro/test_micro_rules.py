@@ -104,11 +104,13 @@ def test_the_shortcut_searches_at_the_drifted_position_even_beyond_an_open_side(
     assert abs(created - p.sum()) < 5 * math.sqrt((p * (1 - p)).sum()), (created, p.sum())
 
 
-def test_a_draw_in_both_the_stationary_and_the_pair_interval_stops_the_run():
+@pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
+def test_a_stationary_and_pair_total_above_1_stops_the_run_on_its_first_step(seed):
     # One robot A with a flower U and a robot B within r_e = 0.1, each adding 0.6 (policy, a step
-    # function): bottom [0, 0.6), top [0.4, 1); a u in [0.4, 0.6) shows the total 1.2 > 1 and
-    # stops the run, which happens in a step with probability 0.2 (100 steps: 1 - 0.8^100). A u
-    # outside the overlap cannot show it (the stationary total is not kept: docs/model.md 2.6).
+    # function): bottom [0, 0.6), top [0.4, 1), total 1.2 > 1 from the first step on. The run
+    # stops at t = 0 whatever u draws (a draw lands in the overlap [0.4, 0.6) with probability
+    # only 0.2; five seeds all stopping at once would have probability 0.2^5 if the check
+    # needed it), and reports the whole total 1.2.
     m, dt, r_e = 1e-3, 0.01, 0.1
     k = 0.6 * math.pi * r_e**2 / (m * dt)
     cell = {"shape": "rectangle", "lower": [0.5, 0.5], "upper": [0.55, 0.55]}
@@ -125,5 +127,6 @@ def test_a_draw_in_both_the_stationary_and_the_pair_interval_stops_the_run():
             "options": {"micro": {"encounter": "policy", "r_e": r_e}},
         }
     )
-    with pytest.raises(adrswarm.ScenarioError, match=r"robot 0 \(A\) has a total reaction probability of 1\.\d+ > 1"):
-        adrswarm.simulate(sc, model="micro", seed=1)
+    whole = r"at t = 0, robot 0 \(A\) has a total reaction probability of 1\.2 > 1"
+    with pytest.raises(adrswarm.ScenarioError, match=whole):
+        adrswarm.simulate(sc, model="micro", seed=seed)

@@ -210,7 +210,9 @@ class PairCells(NamedTuple):
     [d]; ``starts`` int64 [n_cells + 1] and ``order`` int32 [n] as in :mod:`adrswarm.neighbors`
     (robots of a cell in increasing index); ``listed`` bool [n_s] the partner species;
     ``pair_choice`` int32 [n] (reaction, -1 none), ``partner`` int32 [n], ``busy`` uint8 [n]
-    (took part in a pair this step)."""
+    (took part in a pair this step); ``actor`` bool [n_s] the actor species and ``bottom``
+    float64 [n] each robot's unimolecular and stationary probability total in this step
+    (phase 2 writes it, exact for actors, so phase 2b checks the whole total against 1)."""
 
     lower: np.ndarray
     inv_size: float
@@ -221,6 +223,8 @@ class PairCells(NamedTuple):
     pair_choice: np.ndarray
     partner: np.ndarray
     busy: np.ndarray
+    actor: np.ndarray
+    bottom: np.ndarray
 
 
 class Settings(NamedTuple):
@@ -502,6 +506,7 @@ def encounters(
     upper,
     kind_lo,
     any_periodic,
+    exact,
 ):
     """Add to ``cum`` the probability of every (stationary element, reaction) near x; returns
     ``(r_sel, j_sel, cum)``, the first whose cumulative interval contains ``u`` selected.
@@ -510,8 +515,8 @@ def encounters(
     reaction order; :func:`visit_candidates`). Most robots draw a ``u`` above ``cum +
     (candidates) * coef_max[s]``, a bound on the total: then nothing can be selected nor exceed
     1, so the partners are skipped (same choice as visiting them; the returned ``cum`` is then
-    only known to be <= 1). Arrays as in :class:`StationaryCells`, :class:`Candidates` and
-    :class:`Box`.
+    only known to be <= 1), unless ``exact`` (the robot's total is needed: an actor of robot
+    pairs). Arrays as in :class:`StationaryCells`, :class:`Candidates` and :class:`Box`.
     """
     n_s = radius.shape[0]
     r = radius[s]
@@ -523,7 +528,7 @@ def encounters(
             flat = point_cell(d, y0, y1, y2, clo, inv_size, cshape)
             n_cand += nb_start[flat + 1] - nb_start[flat]
     bound = cum + n_cand * coef_max[s]
-    if bound <= 1.0 and (r_sel >= 0 or u >= bound):
+    if bound <= 1.0 and (r_sel >= 0 or u >= bound) and not exact:
         return r_sel, j_sel, cum
     for img in range(n_img):
         ok, y0, y1, y2 = image_point(img, d, x0, x1, x2, r, lower, upper, kind_lo)
@@ -711,13 +716,15 @@ def robot_range(
     box,
     any_periodic,
     deferred,
+    pair_cells,
     err,
     err_value,
 ):
     """Phase 2 of a step for robots ``lo .. hi - 1``, in the calling thread (see the module docstring).
 
     ``fields`` (:class:`Fields`) and ``rates`` (:class:`Rates`) may be None: their code is then
-    not compiled. ``deferred`` is ``motion.sigma`` under the shortcut, whose random part waits
+    not compiled; ``pair_cells`` (:class:`PairCells`, None without robot pairs) gets each
+    robot's ``bottom`` total. ``deferred`` is ``motion.sigma`` under the shortcut, whose random part waits
     until no reaction fired, and None under the policy, whose robots take their whole step
     before they search (each run compiles only its own order). Compiled with ``parallel=True``
     although it has no parallel loop: numba's parallel pipeline makes this loop many times
@@ -813,6 +820,9 @@ def robot_range(
                     cum += uni_p[e]
                     if r_sel < 0 and u < cum:
                         r_sel = uni_reac[e]
+            exact = False
+            if pair_cells is not None:
+                exact = pair_cells.actor[s]
             inside = True
             if deferred is None:
                 x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
@@ -858,6 +868,7 @@ def robot_range(
                             upper,
                             kind_lo,
                             any_periodic,
+                            exact,
                         )
                 if constant:
                     r_sel, j_sel, cum = encounters(
@@ -888,6 +899,7 @@ def robot_range(
                         upper,
                         kind_lo,
                         any_periodic,
+                        exact,
                     )
             if not inside:
                 status[i] = LEFT
@@ -899,6 +911,8 @@ def robot_range(
                     err_value[0] = cum
                 choice[i] = r_sel
                 target[i] = j_sel
+                if pair_cells is not None:
+                    pair_cells.bottom[i] = cum
                 if deferred is not None:
                     if j_sel < 0:
                         x0, x1, x2, st = add_noise(d, x0, x1, x2, deferred[s], st)
@@ -928,6 +942,7 @@ def robot_phase_parallel(
     box,
     any_periodic,
     deferred,
+    pair_cells,
     chunk,
     err,
     err_value,
@@ -956,6 +971,7 @@ def robot_phase_parallel(
             box,
             any_periodic,
             deferred,
+            pair_cells,
             err,
             err_value,
         )
@@ -1005,7 +1021,7 @@ def choose_pairs_range(lo, hi, step, key, pos, spc, status, choice, pairs, cells
     start, reac, coef, r2, g, actor_radius, coef_max = pairs
     n_s = actor_radius.shape[0]
     lower_c, inv_size, shape, starts, order = cells.lower, cells.inv_size, cells.shape, cells.starts, cells.order
-    pair_choice, partner = cells.pair_choice, cells.partner
+    pair_choice, partner, bottom = cells.pair_choice, cells.partner, cells.bottom
     lower, upper, kind_lo = box.lower, box.upper, box.kind_lo
     for i in range(lo, hi):
         pair_choice[i] = -1
@@ -1046,9 +1062,11 @@ def choose_pairs_range(lo, hi, step, key, pos, spc, status, choice, pairs, cells
             kind_lo,
             any_periodic,
         )
-        # Most actors draw v above this bound on their pair probabilities: nothing can be chosen
-        # and the pairs alone stay <= 1, so they are not visited (same outcome as visiting them).
-        if v >= n_cand * coef_max[s]:
+        # Most actors draw v above this bound on their pair probabilities and their whole total
+        # stays <= 1 with it: nothing can be chosen nor exceed 1, so the pairs are not visited
+        # (same outcome as visiting them).
+        top = n_cand * coef_max[s]
+        if v >= top and bottom[i] + top <= 1.0:
             continue
         _, cum, r_sel, j_sel = pair_search(
             i,
@@ -1078,13 +1096,12 @@ def choose_pairs_range(lo, hi, step, key, pos, spc, status, choice, pairs, cells
             kind_lo,
             any_periodic,
         )
-        if cum > 1.0 or (r_sel >= 0 and choice[i] >= 0):
-            # Pairs above 1, or u in both the bottom and the top interval: the total exceeds 1
-            # (reported: cum, or u + cum, a lower bound on the total).
+        if bottom[i] + cum > 1.0:
+            # The whole total (phase 2's exact bottom, and the pairs) exceeds 1, wherever u is.
             err[0] = ERR_PROBABILITY
             err[1] = i
             err[2] = step
-            err_value[0] = cum if cum > 1.0 else u + cum
+            err_value[0] = bottom[i] + cum
         pair_choice[i] = r_sel
         partner[i] = j_sel
 
@@ -1315,7 +1332,21 @@ def static_phase(step, key, stationary, uni, rates, outcome, grid, created_count
 
 @jit
 def robot_phase(
-    step, key, robots, stationary, motion, fields, reactions, uni, rates, cells, box, settings, errors, deferred
+    step,
+    key,
+    robots,
+    stationary,
+    motion,
+    fields,
+    reactions,
+    uni,
+    rates,
+    cells,
+    box,
+    settings,
+    errors,
+    deferred,
+    pair_cells,
 ):
     """Phase 2 of one step: robots move and choose, in parallel chunks or serially."""
     pos, spc, status, choice, target = robots.pos, robots.spc, robots.status, robots.choice, robots.target
@@ -1341,6 +1372,7 @@ def robot_phase(
             box,
             any_periodic,
             deferred,
+            pair_cells,
             settings.chunk,
             err,
             err_value,
@@ -1367,6 +1399,7 @@ def robot_phase(
             box,
             any_periodic,
             deferred,
+            pair_cells,
             err,
             err_value,
         )
@@ -1457,7 +1490,21 @@ def advance(
         if static_uni is not None:
             static_phase(step, key, stationary, static_uni, rates, outcome, grid, created_counts)
         robot_phase(
-            step, key, robots, stationary, motion, fields, reactions, uni, rates, cells, box, settings, errors, deferred
+            step,
+            key,
+            robots,
+            stationary,
+            motion,
+            fields,
+            reactions,
+            uni,
+            rates,
+            cells,
+            box,
+            settings,
+            errors,
+            deferred,
+            pair_cells,
         )
         if err[0] != 0:
             return conflicts

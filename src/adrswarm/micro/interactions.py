@@ -11,8 +11,9 @@ The kernels are phases 2b and 3a of the one micro step (:mod:`adrswarm.micro.com
 module docstring): after every robot moved, the cell list of the robots of partner species is
 rebuilt from their new positions, each actor adds its pair probabilities from the top of the
 unit interval with its one uniform ``u`` (bottom: unimolecular and stationary reactions; the
-two are disjoint while the total is <= 1, so one draw chooses at most one reaction; a draw in
-both, or pairs above 1, raises the probability error), and pairs are resolved in increasing
+two are disjoint while the total is <= 1, so one draw chooses at most one reaction; an actor's
+bottom total is kept from phase 2, so a total above 1 raises the probability error on the step
+it happens, wherever the draw lands), and pairs are resolved in increasing
 actor index (:data:`PAIR_RULE`) before the stationary choices left.
 
 Every phase reads only the state the previous one left, so results do not depend on threads.
@@ -119,5 +120,7 @@ def pair_arguments(pairs: PairPlan, plan, n_robots: int) -> tuple[Candidates, Pa
         pair_choice=np.full(n_robots, -1, dtype=np.int32),
         partner=np.full(n_robots, -1, dtype=np.int32),
         busy=np.zeros(n_robots, dtype=np.uint8),
+        actor=pairs.arrays.radius > 0.0,
+        bottom=np.zeros(n_robots),
     )
     return pairs.arrays, cells
