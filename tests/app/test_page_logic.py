@@ -10,6 +10,7 @@ import threading
 
 import numpy as np
 import pytest
+import xarray as xr
 from click.testing import CliRunner
 
 import adrswarm
@@ -70,19 +71,46 @@ def test_sliders_of_a_file_follow_its_reactions_and_motions(make_box):
     ]
 
 
+def _result(scenario, last: dict) -> xr.Dataset:
+    """A Result of ``scenario`` on a 2 x 3 grid at t = 0, 1, 2, zero but for the species of
+    ``last`` {name: value in one cell} at the last time."""
+    names = list(scenario.species_names)
+    conc = np.zeros((3, len(names), 2, 3))
+    for name, value in last.items():
+        conc[-1, names.index(name), 1, 2] = value
+    return xr.Dataset(
+        {"concentration": (("time", "species", "y", "x"), conc)},
+        coords={"time": [0.0, 1.0, 2.0], "species": names, "y": [0.5, 1.5], "x": [0.5, 1.5, 2.5]},
+    )
+
+
 def test_the_page_opens_on_the_field_and_time_that_show_the_design(make_box):
     from adrswarm.app.figure import ROBOTS, opening_view
 
-    # pollination: the pollinated flowers of cultivar 1 (made by encounters, placed by no initial
-    # condition) at the last time, not the robots, who have left the field by then
-    assert opening_view(adrswarm.scenarios.pollination(t_end=1.0)) == ("P1", None)
-    # robots only switching task: no product to show, so the robots mid-flight
+    sc = adrswarm.scenarios.pollination(t_end=1.0)
+    # pollinated flowers (a flower a reaction turns into) at the last time, the cultivar with more:
+    # a short flight pollinates cultivar 2 first, and an empty P1 would show nothing
+    assert opening_view(sc, _result(sc, {"P2": 0.05, "W": 0.07, "B0": 1.0})) == ("P2", None)
+    assert opening_view(sc, _result(sc, {"P1": 0.2, "P2": 0.05, "W": 0.07})) == ("P1", None)
+    # no flower pollinated yet: the unproductive visits (created beside the flower)
+    assert opening_view(sc, _result(sc, {"W": 0.07, "B0": 1.0})) == ("W", None)
+    # nothing made yet, or nothing a reaction makes: the robots mid-flight
+    assert opening_view(sc, _result(sc, {"B0": 1.0})) == (ROBOTS, 0.5)
     tasks = make_box(
         species=[{"name": "A", "motion": "m"}, {"name": "B", "motion": "m"}],
         reactions=[("A -> B", 2.0)],
         motions={"m": {"velocity": [0.1, 0.0]}},
     )
-    assert opening_view(tasks) == (ROBOTS, tasks.time.t_end / 2)
+    assert opening_view(tasks, _result(tasks, {"A": 1.0, "B": 1.0})) == (ROBOTS, tasks.time.t_end / 2)
+
+
+def test_the_opening_update_picks_the_view_from_the_preview(short):
+    # choice None: the page's first request; by 1 s the robots have visited the first row only
+    # (waste, no pollination yet), so the unproductive visits at the end, not the empty P1
+    update = compute_update(short, controls_for(short), {}, Preview(), time=None, choice=None)
+    assert update.ok and (update.choice, update.time) == ("W", 1.0)
+    moved = compute_update(short, controls_for(short), {V: 7.0}, Preview(), time=update.time, choice=update.choice)
+    assert moved.choice == "W" and moved.png != update.png  # a slider move changes the picture
 
 
 def test_building_applies_the_values_and_leaves_the_rest(short):

@@ -24,17 +24,42 @@ __all__ = ["ROBOTS", "field_choices", "field_png", "opening_view"]
 ROBOTS = "robots (all tasks)"
 
 
-def opening_view(scenario: Scenario) -> tuple[str, float | None]:
-    """The field and time [time] the page opens on, the ones that show a design's effect: the
-    first stationary species that reactions create and no initial condition places (the
-    pollinated flowers of cultivar 1) at the last output time (None); with none, the robots in
-    mid-flight, at ``t_end / 2``."""
-    stoich = scenario.network.stoich  # [n_r, n_s]
+def _made(scenario: Scenario) -> tuple[list[str], list[str]]:
+    """The stationary species no initial condition places that reactions make: ``(transformed,
+    created)``, those a stationary reactant turns into (``B2 + U1 -> B3 + P1``: P1, a pollinated
+    flower) and those created beside it or from nothing (``B1 + U1 -> B1 + U1 + W``: W)."""
     placed = {ic.species for ic in scenario.initial}
-    for s, name in enumerate(scenario.species_names):
-        created = bool((stoich[:, s] > 0).any()) if stoich.size else False
-        if name not in scenario.mobile_species and name not in placed and created:
-            return name, None
+    mobile = set(scenario.mobile_species)
+    transformed: list[str] = []
+    created: list[str] = []
+    for spec in scenario.reactions:
+        reaction = spec.reaction
+        consumed = [r for r in reaction.reactants if r not in mobile and r not in reaction.products]
+        for name in reaction.products:
+            if name in mobile or name in placed or name in reaction.reactants:
+                continue
+            target = transformed if consumed else created
+            if name not in target:
+                target.append(name)
+    return transformed, [name for name in created if name not in transformed]
+
+
+def opening_view(scenario: Scenario, result: xr.Dataset) -> tuple[str, float | None]:
+    """The field and time [time] the page opens on, the ones that show the design's effect.
+
+    The stationary species that reactions make and no initial condition places, at the last
+    output time of ``result`` (the preview; time None): of those a reactant turns into (the
+    pollinated flowers) the one with the most mass there, else of those created (markers of a
+    visit, dropped items); when none has any mass yet, the robots in mid-flight at ``t_end / 2``.
+    An empty field shows no design's effect (a 2 s flight pollinates no cultivar-1 flower: its
+    picture stays blank, and unchanged, when a slider moves).
+    """
+    last = float(result["time"].values[-1])
+    for names in _made(scenario):
+        mass = {name: float(np.nansum(_field(result, scenario, name, last))) for name in names}
+        best = max(names, key=lambda name: mass[name], default=None)
+        if best is not None and mass[best] > 0.0:
+            return best, None
     return ROBOTS, scenario.time.t_end / 2
 
 

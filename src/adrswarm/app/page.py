@@ -85,8 +85,9 @@ class DesignPage:
         self.last: Update | None = None
         self.last_verification: Verification | None = None
         self._moved_at = _time.perf_counter()
-        self._time_shown = False  # until the first preview, show the opening view's time
-        self._opening_time: float | None = None
+        # until the first preview is shown, the preview chooses the field and time (opening_view)
+        self._time_shown = False
+        self._syncing = False  # the page itself sets the field choice: no new request
         self._closed = False
 
         names = builtin_names()
@@ -217,16 +218,22 @@ class DesignPage:
         self.preview_note.object = f'<span class="adr-note">{note}</span>'
         choices = field_choices(scenario)
         self.choice.options = choices
-        # opening_view (pollinated flowers at the end) left the browser test's figure unchanged by
-        # a slider step (#20 follow-up): the page opens on the robots at the last time until then
-        self.choice.value, self._opening_time = ROBOTS, None
+        self._time_shown = False
+        self._set_choice(ROBOTS)
         stem = file_stem(scenario)
         self.policy_download.filename = f"{stem}-policy.json"
         self.scenario_download.filename = f"{stem}.toml"
         self.verification.object = ""
         self.progress.visible = False
-        self._time_shown = False
         self.request_update()
+
+    def _set_choice(self, choice: str) -> None:
+        """Show ``choice`` in the field menu without requesting a preview for it."""
+        self._syncing = True
+        try:
+            self.choice.value = choice
+        finally:
+            self._syncing = False
 
     def _slider(self, control: Control):
         from bokeh.models import CustomJSTickFormatter
@@ -307,13 +314,15 @@ class DesignPage:
         self.request_update()
 
     def _on_time(self, event) -> None:
-        self.request_update()
+        if not self._syncing:
+            self.request_update()
 
     def request_update(self) -> None:
         """Queue the preview of the sliders' design (the latest request wins)."""
         self._moved_at = _time.perf_counter()
         scenario, controls, values = self.scenario, list(self.controls), self.values()
-        time, choice = (self.time.value if self._time_shown else self._opening_time), self.choice.value
+        # None, None before the first preview is shown: the preview picks the opening view
+        time, choice = (self.time.value, self.choice.value) if self._time_shown else (None, None)
         self.status.object = '<span class="adr-busy">computing the preview…</span>'
         self.preview_job.submit(
             lambda: compute_update(scenario, controls, values, self.preview, time, choice, self.describe),
@@ -337,6 +346,8 @@ class DesignPage:
         if list(self.time.options) != list(options):
             self.time.options = options
         self.time.param.update(value=update.time)
+        if self.choice.value != update.choice:
+            self._set_choice(update.choice)
         self._time_shown = True
         self.figure.object = update.png
         self.objectives.object = self._objective_table(update)

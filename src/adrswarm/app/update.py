@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from adrswarm.app.controls import Control, build
-from adrswarm.app.figure import ROBOTS, field_choices, field_png
+from adrswarm.app.figure import ROBOTS, field_choices, field_png, opening_view
 from adrswarm.app.objectives import values_at
 from adrswarm.app.preview import Preview
 from adrswarm.app.sources import KNOWN_ERRORS, one_line
@@ -34,7 +34,7 @@ class Update:
     design : the Scenario of the slider values (None when they are refused; ``problems`` says why).
     violations : robot limits the design breaks. times : the preview's output times [time].
     time : the output time shown; at_time / at_end : objective values there and at the end.
-    png : the field figure. preview_seconds / total_seconds : wall time of the preview run (0
+    choice : the field shown. png : the field figure. preview_seconds / total_seconds : wall time of the preview run (0
     from the cache) and of the whole update [s]; cached : the preview came from the cache.
     """
 
@@ -49,6 +49,7 @@ class Update:
     preview_seconds: float = 0.0
     total_seconds: float = 0.0
     cached: bool = False
+    choice: str = ROBOTS
 
     @property
     def ok(self) -> bool:
@@ -68,13 +69,14 @@ def compute_update(
     values: Mapping[str, float],
     preview: Preview,
     time: float | None = None,
-    choice: str = "",
+    choice: str | None = "",
     describe: Callable[[BaseException], str] = one_line,
 ) -> Update:
     """The page's state for slider ``values`` on ``scenario``: see :class:`Update`.
 
     time : the output time to show (the nearest preview output; None: the last); choice : the
-    field shown (:func:`adrswarm.app.figure.field_choices`). Bad values and a model that refuses
+    field shown (:func:`adrswarm.app.figure.field_choices`); None: the page's opening view, field
+    and time chosen from the preview (:func:`adrswarm.app.figure.opening_view`). Bad values and a model that refuses
     the design give an Update with ``problems`` (worded by ``describe``), never an exception.
     """
     start = _time.perf_counter()
@@ -91,8 +93,11 @@ def compute_update(
         return Update(design, (describe(exc),), found, total_seconds=_time.perf_counter() - start)
     preview_seconds = 0.0 if cached else _time.perf_counter() - run_start
     times = np.asarray(result["time"].values, dtype=float)
+    if choice is None:
+        choice, time = opening_view(design, result)
+    choice = choice if choice in field_choices(design) else ROBOTS
     shown = nearest_time(times, time)
-    png = field_png(result, design, choice if choice in field_choices(design) else ROBOTS, shown)
+    png = field_png(result, design, choice, shown)
     return Update(
         design,
         (),
@@ -105,4 +110,5 @@ def compute_update(
         preview_seconds,
         _time.perf_counter() - start,
         cached,
+        choice,
     )
