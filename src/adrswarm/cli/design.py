@@ -77,20 +77,21 @@ def _study_options(func):
 
 @dataclass
 class _Study:
-    """A study command's checked arguments; ``run`` holds the keyword arguments that every
-    design function (sweep, optimize, ensemble) takes the same way."""
+    """A study command's checked arguments; ``run`` the settings that every design function
+    (sweep, optimize, ensemble) takes the same way (:class:`adrswarm.design.settings.RunSettings`)."""
 
     out: Path
     overwrite: bool
     template: object
     objectives: list
-    run: dict
+    run: object
 
 
 def _setup(scenario, shared: dict, also_written=()) -> _Study:
     """Everything a study needs from the options of :func:`_study_options`, every argument
     checked (the outputs too) before any work."""
     from adrswarm.design.objectives import parse_objective
+    from adrswarm.design.settings import RunSettings
     from adrswarm.design.variables import FlightSpeedTie, ScenarioTemplate
     from adrswarm.policy import RobotConstraints
     from adrswarm.scenarios import parse_assignments
@@ -100,16 +101,16 @@ def _setup(scenario, shared: dict, also_written=()) -> _Study:
     template = ScenarioTemplate.from_arg(scenario, shared["param"])
     objectives = [parse_objective(o) for o in shared["objectives"]]
     tie, vmax = shared["tie_flight_speed"], shared["max_flight_speed"]
-    run = {
-        "model": shared["model"],
-        "options": parse_assignments(shared["options"], "--option"),
-        "ties": [FlightSpeedTie(tie)] if tie is not None else [],
-        "constraints": RobotConstraints(max_flight_speed=vmax) if vmax is not None else None,
-        "cache": False if shared["no_cache"] else shared["cache_dir"],
-        "scheduler": shared["scheduler"],
-        "workers": shared["workers"],
-        "progress": progress_enabled(shared["progress"]),
-    }
+    run = RunSettings(
+        model=shared["model"],
+        options=parse_assignments(shared["options"], "--option"),
+        ties=(FlightSpeedTie(tie),) if tie is not None else (),
+        constraints=RobotConstraints(max_flight_speed=vmax) if vmax is not None else None,
+        cache=False if shared["no_cache"] else shared["cache_dir"],
+        scheduler=shared["scheduler"],
+        workers=shared["workers"],
+        progress=progress_enabled(shared["progress"]),
+    )
     return _Study(out, overwrite, template, objectives, run)
 
 
@@ -152,7 +153,7 @@ def sweep_cmd(scenario, vary, seed, **shared):
                 f"{name.strip()!r} is varied twice; give all its values in one --vary", param_hint="--vary"
             )
         grid[name.strip()] = parse_values(values)
-    ds = sweep(s.template, grid, s.objectives, seed=seed, **s.run)
+    ds = sweep(s.template, grid, s.objectives, seed=seed, settings=s.run)
     _save(ds, s.out, s.overwrite)
     say(
         f"{ds.attrs['n_points']} points ({ds.attrs['n_computed']} computed, {ds.attrs['n_cached']} from the cache, "
@@ -209,7 +210,7 @@ def _gradient_design(
             fv={"refine": refine},
             checkpoint=checkpoint,
             resume=resume,
-            progress=s.run["progress"],
+            progress=s.run.progress,
         )
     except ValueError as exc:
         raise click.UsageError(str(exc)) from None
@@ -373,7 +374,7 @@ def optimize_cmd(
         seed=seed,
         also=s.objectives[1:],
         run_seed=run_seed,
-        **s.run,
+        settings=s.run,
     )
     _save(ds, s.out, s.overwrite)
     say(
@@ -386,27 +387,26 @@ def optimize_cmd(
         raise click.ClickException(str(exc)) from None
     click.echo(f"optimum: {json.dumps(optimum)}  -> {s.out}")
     assignment = {t: optimum[v.name] for v in variables for t in v.targets}
-    model, options, ties = s.run["model"], s.run["options"], tuple(s.run["ties"])
-    evaluator = Evaluator(s.template, tuple(s.objectives), model, options, None, ties)
+    evaluator = Evaluator(s.template, tuple(s.objectives), s.run.model, dict(s.run.options), None, tuple(s.run.ties))
     if not (policy_out or verify):
         return
     # The optimum's policy; an unflyable one stops here with every reason (the Dataset is saved).
-    policy = from_scenario(evaluator.scenario(assignment), constraints=s.run["constraints"], r_e=r_e)
+    policy = from_scenario(evaluator.scenario(assignment), constraints=s.run.constraints, r_e=r_e)
     if policy_out:
         say(f"policy of the optimum -> {save_policy(policy, policy_out, overwrite=s.overwrite)}")
     if verify:
         # Verification runs what the robots would run: the exported policy, in the micro model.
         flown = apply_policy(evaluator.scenario(assignment), policy)
-        with open_client(None, s.run["scheduler"], s.run["workers"]) as client:
+        with open_client(None, s.run.scheduler, s.run.workers) as client:
             ens = ensemble(
                 flown,
                 s.objectives,
                 n=verify,
                 seed=verify_seed,
                 model="micro",
-                cache=s.run["cache"],
+                cache=s.run.cache,
                 client=client,
-                progress=s.run["progress"],
+                progress=s.run.progress,
             )
         _save(ens, verify_out, s.overwrite)
         for o in s.objectives:

@@ -14,6 +14,7 @@ from adrswarm.design.campaign import campaign
 from adrswarm.design.ensemble import confidence_interval, ensemble
 from adrswarm.design.objectives import Objective, parse_objective
 from adrswarm.design.optimize import best_point, optimize
+from adrswarm.design.settings import RunSettings
 from adrswarm.design.sweep import best, sweep
 from adrswarm.design.variables import FlightSpeedTie, InfeasibleDesign, ScenarioTemplate, Variable
 
@@ -21,6 +22,7 @@ __all__ = [
     "objectives",
     "Objective",
     "parse_objective",
+    "RunSettings",
     "Variable",
     "ScenarioTemplate",
     "FlightSpeedTie",

@@ -11,6 +11,7 @@ import xarray as xr
 from adrswarm.design.campaign import campaign, flights_to_target
 from adrswarm.design.controllers import FixedPolicy
 from adrswarm.design.objectives import Objective
+from adrswarm.design.settings import RunSettings
 
 __all__ = ["best_fixed_policy"]
 
@@ -23,14 +24,15 @@ def best_fixed_policy(
     progress_objective: Objective,
     waste_objective: Objective | None = None,
     target: float | None = None,
-    model: str = "macro",
-    options: Mapping | None = None,
-    ties: Sequence = (),
     lost_fraction: float = 0.0,
+    settings: RunSettings | None = None,
+    **run,
 ) -> tuple[dict, list[xr.Dataset]]:
-    """The best of ``candidates`` (fixed assignments) flown as whole campaigns on ``model``:
-    fewest flights to ``target``, then the best final progress, then the least total waste.
-    Returns ``(assignment, summaries)``, one summary per candidate."""
+    """The best of ``candidates`` (fixed assignments) flown as whole campaigns on the model of
+    ``settings`` (:class:`~adrswarm.design.settings.RunSettings` or its fields as keywords;
+    default "macro"): fewest flights to ``target``, then the best final progress, then the least
+    total waste. Returns ``(assignment, summaries)``, one summary per candidate."""
+    run = RunSettings.resolve(settings, run, "best_fixed_policy", "macro").in_process("best_fixed_policy")
     if not candidates:
         raise ValueError("give at least one candidate fixed policy")
     summaries, keys = [], []
@@ -43,10 +45,8 @@ def best_fixed_policy(
             progress_objective=progress_objective,
             waste_objective=waste_objective,
             target=None,
-            model=model,
-            options=options,
-            ties=ties,
             lost_fraction=lost_fraction,
+            settings=run,
         )
         values = ds["progress"].values
         reached = flights_to_target(values, target, progress_objective.sense) if target is not None else None

@@ -28,7 +28,7 @@ import json
 import logging
 import math
 import time as _time
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +38,7 @@ from adrswarm.design.campaign_io import load_campaign, save_campaign
 from adrswarm.design.campaign_ties import CarryOver, KeepRegionSize, moving_region
 from adrswarm.design.controllers import FixedPolicy, RecedingHorizon
 from adrswarm.design.objectives import Objective
+from adrswarm.design.settings import RunSettings
 from adrswarm.design.variables import as_template
 from adrswarm.flight_state import FlightState
 from adrswarm.progress import progress_bar
@@ -88,14 +89,13 @@ def campaign(
     progress_objective: Objective,
     waste_objective: Objective | None = None,
     target: float | None = None,
-    model: str = "micro",
-    options: Mapping | None = None,
-    ties: Sequence = (),
     lost_fraction: float = 0.0,
     seed: int = 0,
     out: str | Path | None = None,
     overwrite: bool = False,
     show_progress: bool = False,
+    settings: RunSettings | None = None,
+    **run,
 ) -> xr.Dataset:
     r"""Fly a campaign and return its summary Dataset (dimension ``flight``).
 
@@ -109,15 +109,20 @@ def campaign(
         (>= for a maximised, <= for a minimised objective).
     waste_objective : a per-flight cost read from each Result (e.g. ``eta_waste()``; markers
         restart at zero every flight, so it is that flight's own); summed in ``total_waste``.
-    model, options : the flown model ("micro": the orchard) and its options; seed : flight ``i``
-        runs with seed ``seed + i``.
-    ties : applied to every flight after the controller's values (e.g. FlightSpeedTie,
-        KeepRegionSize). lost_fraction : of the robots that come home, the fraction lost before
-        the next flight (rounded to whole robots).
+    settings : :class:`~adrswarm.design.settings.RunSettings` (or its fields as keywords): the
+        flown ``model`` ("micro" by default: the orchard) and its ``options``; ``ties`` applied
+        to every flight after the controller's values (e.g. FlightSpeedTie, KeepRegionSize);
+        ``progress`` as ``show_progress``. seed : flight ``i`` runs with seed ``seed + i``.
+        lost_fraction : of the robots that come home, the fraction lost before the next flight
+        (rounded to whole robots).
     out : a directory for ``flight-NN.nc`` (every flight's Result) and ``campaign.nc``.
     """
     from adrswarm.result import save_result
     from adrswarm.simulate import simulate
+
+    run = RunSettings.resolve(settings, run, "campaign", "micro").in_process("campaign")
+    model, options, ties = run.model, run.options, run.ties
+    show_progress = show_progress or run.progress
 
     _check(flights, target, lost_fraction, model)
     template = as_template(plan)

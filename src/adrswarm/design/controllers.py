@@ -12,6 +12,7 @@ import numpy as np
 
 from adrswarm.design.campaign_ties import CarryOver
 from adrswarm.design.objectives import Objective
+from adrswarm.design.settings import RunSettings
 from adrswarm.design.variables import ScenarioTemplate, Variable
 from adrswarm.flight_state import FlightState
 
@@ -74,7 +75,9 @@ class RecedingHorizon:
         else:
             start = ScenarioTemplate(base=template.build(dict(self.fixed)))
         all_ties = tuple(ties) + ((CarryOver(state),) if state is not None else ())
-        common = {"model": self.model, "options": self.options, "ties": all_ties, "cache": False, "workers": 1}
+        common = {
+            "settings": RunSettings(model=self.model, options=self.options, ties=all_ties, cache=False, workers=1)
+        }
         if self.method == "grid":
             axes = {v.targets[0]: list(np.linspace(v.lower, v.upper, self.budget)) for v in self.variables}
             study = sweep(start, axes, [self.objective], **common)

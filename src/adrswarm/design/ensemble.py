@@ -19,10 +19,9 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import xarray as xr
 
-from adrswarm.design.evaluate import Evaluator
-from adrswarm.design.executor import open_client
 from adrswarm.design.objectives import Objective
-from adrswarm.design.sweep import make_cache, var_name
+from adrswarm.design.settings import RunSettings
+from adrswarm.design.sweep import var_name
 from adrswarm.design.variables import as_template
 
 __all__ = ["ensemble", "confidence_interval", "member_seeds"]
@@ -58,42 +57,34 @@ def ensemble(
     seed: int = 0,
     level: float = 0.95,
     assignment: Mapping[str, float] | None = None,
-    model: str = "micro",
-    options: Mapping | None = None,
-    ties: Sequence = (),
-    constraints=None,
-    cache=None,
-    client=None,
-    scheduler: str | None = None,
-    workers: int | None = None,
-    processes: bool = False,
-    progress: bool = False,
+    settings: RunSettings | None = None,
+    **run,
 ) -> xr.Dataset:
     r"""Run ``n`` seeded copies of one design and summarise its objectives.
 
     scenario : a Scenario, template or built-in name; assignment : values for its open parameters.
     Returns a Dataset over ``member`` (``seed`` coordinate) with each objective, and for each
     objective ``<name>_mean``, ``<name>_low``, ``<name>_high`` (the ``level`` interval) and
-    ``<name>_std``; attributes as for a sweep. client / scheduler / workers / processes: as in
-    :func:`adrswarm.design.sweep`.
+    ``<name>_std``; attributes as for a sweep. settings : :class:`RunSettings` (model, default
+    "micro", options, ties, constraints, cache, client, ...), or its fields as keywords.
     """
+    run = RunSettings.resolve(settings, run, "ensemble", "micro")
+    model = run.model
     if n < 2:
         raise ValueError(f"an ensemble needs n >= 2 members for an interval, got {n}")
     if not 0 < level < 1:
         raise ValueError(f"level must lie in (0, 1), got {level}")
     template = as_template(scenario)
-    evaluator = Evaluator(
-        template, tuple(objectives), model, dict(options or {}), None, tuple(ties), constraints, make_cache(cache)
-    )
+    evaluator = run.evaluator(template, objectives, None)
     seeds = member_seeds(seed, n)
     points = [dict(assignment or {})] * n
     prepared = evaluator.prepare(points, seeds)
     if not prepared[0][0].feasible:
         raise ValueError(f"the design is infeasible: {prepared[0][0].reason}")
     start = _time.perf_counter()
-    with open_client(client, scheduler, workers, processes) as c:
+    with run.open_client() as c:
         outcomes = evaluator.evaluate(
-            points, c, seeds=seeds, progress=progress, desc=f"ensemble ({model})", prepared=prepared
+            points, c, seeds=seeds, progress=run.progress, desc=f"ensemble ({model})", prepared=prepared
         )
         address = c.scheduler.address if c.scheduler is not None else "?"
     wall = _time.perf_counter() - start
@@ -116,8 +107,7 @@ def ensemble(
     ds.attrs.update(
         {
             "kind": "ensemble",
-            "model": model,
-            "options": json.dumps(dict(options or {}), sort_keys=True),
+            **run.attrs(),
             "base_seed": int(seed),
             "level": level,
             "template": template.describe(),

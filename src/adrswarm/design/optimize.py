@@ -30,9 +30,9 @@ import numpy as np
 import xarray as xr
 
 from adrswarm.design.evaluate import Evaluator
-from adrswarm.design.executor import open_client
 from adrswarm.design.objectives import Objective
-from adrswarm.design.sweep import make_cache, var_name
+from adrswarm.design.settings import RunSettings
+from adrswarm.design.sweep import var_name
 from adrswarm.design.variables import Variable, as_template
 from adrswarm.progress import progress_bar
 
@@ -240,18 +240,10 @@ def optimize(
     tol: float = 1e-6,
     seed: int = 0,
     also: Sequence[Objective] = (),
-    model: str = "macro",
-    options: Mapping | None = None,
     run_seed: int | None = None,
-    ties: Sequence = (),
-    constraints=None,
-    cache=None,
-    client=None,
-    scheduler: str | None = None,
-    workers: int | None = None,
-    processes: bool = False,
-    progress: bool = False,
     gradient: Mapping | None = None,
+    settings: RunSettings | None = None,
+    **run,
 ) -> xr.Dataset:
     r"""Find the variables that optimise ``objective`` (its sense: max or min).
 
@@ -259,10 +251,9 @@ def optimize(
     budget : most model evaluations (approximately, for CMA-ES a whole generation more).
     popsize, sigma0 : CMA-ES population and initial step in the unit cube; seed : its RNG seed.
     tol : stopping tolerance on the objective and the unit-cube position.
-    also : further objectives recorded at every evaluation.
-    model, options, run_seed : the model evaluated, its options, the seed of each run.
-    ties, constraints, cache, client, scheduler, workers, processes : as in
-    :func:`adrswarm.design.sweep`.
+    also : further objectives recorded at every evaluation; run_seed : the seed of each run.
+    settings : :class:`RunSettings` (model, default "macro", options, ties, constraints, cache,
+    client, scheduler, workers, processes, progress), or its fields as keywords.
 
     gradient : options of ``method="gradient"`` (``solver``, ``limits``, ``smoothness``, ``fv``,
     ``checkpoint``, ``resume``), which takes :class:`adrswarm.adjoint.Controls` as ``variables``
@@ -271,6 +262,8 @@ def optimize(
     Every argument is checked (:func:`check_arguments`) and the first point built before a
     cluster is started.
     """
+    run = RunSettings.resolve(settings, run, "optimize", "macro")
+    model, progress = run.model, run.progress
     if method == "gradient":
         from adrswarm.design.optimal_control import optimize_controls
 
@@ -290,7 +283,7 @@ def optimize(
         tol=tol,
         seed=seed,
         run_seed=run_seed,
-        workers=workers,
+        workers=run.workers,
     )
     template = as_template(scenario)
     problems = template.check_names([t for v in variables for t in v.targets])
@@ -299,13 +292,11 @@ def optimize(
     x0 = dict(x0 or {})
     u0 = [0.5 if x0.get(v.name) is None else v.to_unit(x0[v.name]) for v in variables]
     objectives = (objective,) + tuple(o for o in also if o.name != objective.name)
-    evaluator = Evaluator(
-        template, objectives, model, dict(options or {}), run_seed, tuple(ties), constraints, make_cache(cache)
-    )
+    evaluator = run.evaluator(template, objectives, run_seed)
     start = _time.perf_counter()
     evaluator.prepare([_Study(evaluator, variables, objective, None).assignment(u0)])  # errors before any work
     with (
-        open_client(client, scheduler, workers, processes) as c,
+        run.open_client() as c,
         progress_bar(progress, budget, f"optimize ({method}, {model})", unit="run") as bar,
     ):
         study = _Study(evaluator, variables, objective, c, bar)
@@ -319,10 +310,10 @@ def optimize(
             message = _run_scipy_local(study, method, u0, budget, tol)
         address = c.scheduler.address if c.scheduler is not None else "?"
     wall = _time.perf_counter() - start
-    return _history_dataset(study, variables, objectives, method, message, model, options, wall, address, template)
+    return _history_dataset(study, variables, objectives, method, message, run, wall, address, template)
 
 
-def _history_dataset(study, variables, objectives, method, message, model, options, wall, address, template):
+def _history_dataset(study, variables, objectives, method, message, run, wall, address, template):
     outs = [o for _, o in study.history]
     data = {
         var_name(v.name): ("evaluation", np.array([o.assignment[v.name] for o in outs]), {"long_name": v.name})
@@ -346,8 +337,7 @@ def _history_dataset(study, variables, objectives, method, message, model, optio
             "kind": "optimization",
             "method": method,
             "message": message,
-            "model": model,
-            "options": json.dumps(dict(options or {}), sort_keys=True),
+            **run.attrs(),
             "template": template.describe(),
             "objective": objectives[0].name,
             "sense": objectives[0].sense,

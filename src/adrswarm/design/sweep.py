@@ -27,10 +27,9 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import xarray as xr
 
-from adrswarm.design.cache import ResultCache, default_cache_dir
-from adrswarm.design.evaluate import Evaluator, Outcome
-from adrswarm.design.executor import open_client
+from adrswarm.design.evaluate import Outcome
 from adrswarm.design.objectives import Objective
+from adrswarm.design.settings import RunSettings, make_cache
 from adrswarm.design.variables import as_template
 
 __all__ = [
@@ -43,15 +42,6 @@ __all__ = [
     "MAX_AXIS_POINTS",
     "MAX_SWEEP_POINTS",
 ]
-
-
-def make_cache(cache) -> ResultCache | None:
-    """``None``: the default directory; ``False``: no cache; a path or a ResultCache."""
-    if cache is False:
-        return None
-    if cache is None or cache is True:
-        return ResultCache(default_cache_dir())
-    return cache if isinstance(cache, ResultCache) else ResultCache(cache)
 
 
 #: Most values one sweep axis may have, and most points (the product of the axes) of one sweep.
@@ -138,29 +128,20 @@ def sweep(
     vary: Mapping[str, Sequence[float]],
     objectives: Sequence[Objective],
     *,
-    model: str = "macro",
-    options: Mapping | None = None,
     seed: int | None = None,
-    ties: Sequence = (),
-    constraints=None,
-    cache=None,
-    client=None,
-    scheduler: str | None = None,
-    workers: int | None = None,
-    processes: bool = False,
-    progress: bool = False,
+    settings: RunSettings | None = None,
+    **run,
 ) -> xr.Dataset:
-    r"""Run ``model`` at every combination of the ``vary`` values and tabulate the objectives.
+    r"""Run the model at every combination of the ``vary`` values and tabulate the objectives.
 
     scenario : a Scenario, a :class:`ScenarioTemplate` or a built-in name.
     vary : ``{name or path: values}``; see :mod:`adrswarm.design.variables` for names.
-    ties : e.g. ``[FlightSpeedTie(16.4)]``; constraints : :class:`adrswarm.policy.RobotConstraints`.
-    cache : None (default directory), False (off), a directory or a ResultCache; points found in
-        it are loaded, not run, so a killed sweep rerun computes only what is missing.
-    client / scheduler / workers / processes : an existing Client, a scheduler address, or the
-        size of the LocalCluster started for this sweep (default 2 threads of this process;
-        ``processes=True``: worker processes over TLS, see :mod:`adrswarm.design.executor`).
+    seed : the seed of every run. settings : :class:`RunSettings` (model, default "macro",
+        options, ties, constraints, cache, client, scheduler, workers, processes, progress), or
+        its fields as keywords.
     """
+    run = RunSettings.resolve(settings, run, "sweep", "macro")
+    model = run.model
     if not vary:
         raise ValueError("vary must name at least one parameter")
     template = as_template(scenario)
@@ -179,17 +160,15 @@ def sweep(
     problems = template.check_names(names)
     if problems:
         raise ValueError("; ".join(problems))
-    evaluator = Evaluator(
-        template, tuple(objectives), model, dict(options or {}), seed, tuple(ties), constraints, make_cache(cache)
-    )
+    evaluator = run.evaluator(template, objectives, seed)
     points = [dict(zip(names, combo)) for combo in itertools.product(*[ax.tolist() for ax in axes])]
     shape = tuple(len(ax) for ax in axes)
     start = _time.perf_counter()
     prepared = evaluator.prepare(points)  # every input error before a cluster is started
-    with open_client(client, scheduler, workers, processes) as c:
+    with run.open_client() as c:
         address = c.scheduler.address if c.scheduler is not None else "?"
         n_workers = len(c.scheduler_info().get("workers", {}))
-        outcomes = evaluator.evaluate(points, c, progress=progress, desc=f"sweep ({model})", prepared=prepared)
+        outcomes = evaluator.evaluate(points, c, progress=run.progress, desc=f"sweep ({model})", prepared=prepared)
     wall = _time.perf_counter() - start
     arrays = outcomes_to_arrays(outcomes, evaluator.objectives, shape)
     coords = {var_name(n): (var_name(n), ax, {"long_name": n}) for n, ax in zip(names, axes)}
@@ -201,14 +180,13 @@ def sweep(
     ds.attrs.update(
         {
             "kind": "sweep",
-            "model": model,
-            "options": json.dumps(dict(options or {}), sort_keys=True),
+            **run.attrs(),
             "seed": "none" if seed is None else int(seed),
             "template": template.describe(),
             "variables": json.dumps(names),
             "objectives": json.dumps({o.name: o.sense for o in evaluator.objectives}),
-            "ties": json.dumps([repr(t) for t in ties]),
-            "constraints": "none" if constraints is None else constraints.model_dump_json(),
+            "ties": json.dumps([repr(t) for t in run.ties]),
+            "constraints": "none" if run.constraints is None else run.constraints.model_dump_json(),
             "scheduler": address,
             "n_workers": n_workers,
             "n_points": len(points),
