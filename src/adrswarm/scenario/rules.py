@@ -1,5 +1,10 @@
 """The cross-field rules of a scenario: each takes the parsed scenario and returns one line per
-broken rule (:func:`_semantic_problems` runs them all; the Scenario calls it on construction)."""
+broken rule (:func:`_semantic_problems` runs them all; the Scenario calls it on construction).
+
+The rules between a scenario and a model's options are here too, run by that model's check
+before any work (a scenario is valid for every model, each refuses what it cannot run):
+:func:`fv_option_problems` (the finite-volume method) and :func:`particle_set_problems` (SPH).
+"""
 
 from __future__ import annotations
 
@@ -9,7 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from adrswarm import probe
-from adrswarm.environment.checks import environment_problems
+from adrswarm.environment.checks import environment_problems, has_environment
 from adrswarm.expression import Expression, ExpressionError
 from adrswarm.geometry import AXES
 from adrswarm.motion import VelocityField
@@ -343,5 +348,85 @@ def _magnitude_problems(s: Scenario) -> list[str]:
                     f"reactions[{i}].k{largest or ' = ' + _fmt(k)} is too large: at the largest initial concentration "
                     f"({_fmt(top)}) it gives {rate * s.time.t_end:.3g} reactions per unit concentration over the run; "
                     f"at most {_MAX_REACTION_EVENTS:.0e}"
+                )
+    return p
+
+
+def fv_option_problems(s: Scenario, fv) -> list[str]:
+    """The finite-volume options ``fv`` (:class:`~adrswarm.options.fv.FiniteVolumeOptions`)
+    against the scenario's boundaries and walls; the first rule broken stops the check (the
+    next ones assume it holds)."""
+    if any(lo != hi for lo, hi in s.domain.boundaries()):
+        return ["domain.boundary: the finite-volume method needs the same boundary kind on both sides of each axis"]
+    walls = has_environment(s)
+    p = []
+    if walls and fv.advection == "comoving":
+        p.append(
+            "options.macro.fv.advection = 'comoving' cannot model obstacles, an outline or a map (a moving grid "
+            "has no fixed walls); use 'flux' or 'auto'"
+        )
+    if walls and fv.diffusion == "split":
+        p.append(
+            "options.macro.fv.diffusion = 'split' cannot model obstacles (the lattice heat kernel crosses walls); "
+            "use 'coupled' or 'auto'"
+        )
+    if p:
+        return p
+    flux = fv.advection == "flux" or (fv.advection == "auto" and walls)
+    if flux and fv.courant is not None and fv.courant > 1.0:
+        return [f"options.macro.fv.courant must be <= 1 for the flux scheme, got {fv.courant:g}"]
+    return []
+
+
+def particle_set_problems(s: Scenario, options, groups) -> list[str]:
+    """The SPH particle sets ``options.particle_sets`` (:class:`~adrswarm.options.macro.MacroOptions`)
+    against the scenario: keys that name a motion or "stationary", boxes of the domain's
+    dimension, one region per set (``groups``: ``[(set name, motion names)]``, the motions that
+    share a velocity field share a set), and on a periodic axis a lattice that tiles the period
+    (``[lower, upper - dr]`` with ``dr = h / h0``)."""
+    from adrswarm.options.macro import STATIONARY
+
+    d = s.dim
+    sets = options.particle_sets
+    known = {STATIONARY} | set(s.motions)
+    p = [
+        f"options.macro.particle_sets.{key}: not a motion name or 'stationary' (known: {', '.join(sorted(known))})"
+        for key in sets
+        if key not in known
+    ]
+    for key, reg in sets.items():
+        if len(reg.lower) != d or len(reg.upper) != d:
+            p.append(f"options.macro.particle_sets.{key} must have {d} components in lower and upper")
+        elif np.any(np.asarray(reg.lower) > np.asarray(reg.upper)):
+            p.append(f"options.macro.particle_sets.{key}.lower must be <= upper on every axis")
+    for label, motions in groups:
+        given = [sets[k] for k in sorted(({label} | set(motions)) & set(sets))]
+        if len({(g.lower, g.upper) for g in given}) > 1:
+            p.append(
+                f"options.macro.particle_sets: motions {', '.join(sorted(motions))} share one velocity field "
+                "(one particle set) but are given different regions"
+            )
+    earlier = bool(p)  # a set's box is then not read on the periodic axes
+    lower, upper = np.asarray(s.domain.lower), np.asarray(s.domain.upper)
+    dr = options.h / options.h0
+    for a, (lo, _) in enumerate(s.domain.boundaries()):
+        if lo != "periodic":
+            continue
+        length = upper[a] - lower[a]
+        if abs(length / dr - round(length / dr)) > 1e-9 * length / dr:
+            p.append(
+                f"domain: the periodic axis {a} (length {length:g}) must hold a whole number of lattice "
+                f"spacings h / h0 = {dr:g}"
+            )
+            continue
+        for label, _motions in groups if not earlier else ():
+            user = sets.get(label)
+            if user is not None and not (
+                np.isclose(user.lower[a], lower[a]) and np.isclose(user.upper[a], upper[a] - dr)
+            ):
+                p.append(
+                    f"options.macro.particle_sets.{label}: on the periodic axis {a} a set must span "
+                    f"[{lower[a]:g}, {upper[a] - dr:g}] (the period less one spacing), got "
+                    f"[{user.lower[a]:g}, {user.upper[a]:g}]"
                 )
     return p

@@ -10,6 +10,7 @@ from adrswarm import probe
 from adrswarm.environment.checks import has_environment
 from adrswarm.numerics import TABLEAUX, loss_rates
 from adrswarm.scenario import ScenarioError
+from adrswarm.scenario.rules import fv_option_problems
 
 __all__ = ["Plan", "plan", "check", "uniform_velocity"]
 
@@ -56,30 +57,14 @@ def check(scenario, options) -> list[str]:
 
 
 def _plan(scenario, options) -> tuple[Plan | None, list[str]]:
-    problems: list[str] = []
     fv = options.fv
-    h = tuple(float(s) / fv.refine for s in scenario.grid.spacing)
-    v = uniform_velocity(scenario)
-    bounds = scenario.domain.boundaries()
-    if any(lo != hi for lo, hi in bounds):
-        problems.append(
-            "domain.boundary: the finite-volume method needs the same boundary kind on both sides of each axis"
-        )
-        return None, problems
-    scheme = fv.advection
-    walls = has_environment(scenario)
-    if walls and scheme == "comoving":
-        problems.append(
-            "options.macro.fv.advection = 'comoving' cannot model obstacles, an outline or a map (a moving grid "
-            "has no fixed walls); use 'flux' or 'auto'"
-        )
-    if walls and fv.diffusion == "split":
-        problems.append(
-            "options.macro.fv.diffusion = 'split' cannot model obstacles (the lattice heat kernel crosses walls); "
-            "use 'coupled' or 'auto'"
-        )
+    problems = fv_option_problems(scenario, fv)  # the options against the boundaries and walls
     if problems:
         return None, problems
+    h = tuple(float(s) / fv.refine for s in scenario.grid.spacing)
+    v = uniform_velocity(scenario)
+    scheme = fv.advection
+    walls = has_environment(scenario)
     if walls and scheme == "auto":
         scheme, reason = "flux", "obstacles: fluxes on a fixed grid whose cells inside obstacles are closed"
     elif scheme == "auto":
@@ -103,9 +88,6 @@ def _plan(scenario, options) -> tuple[Plan | None, list[str]]:
         limits += [courant * h[a] / frame_speed[a] for a in range(scenario.dim) if frame_speed[a] > 0]
         limits += [RESIDUAL_COURANT * h[a] / residual[a] for a in range(scenario.dim) if residual[a] > 0]
     else:
-        if courant > 1.0:
-            problems.append(f"options.macro.fv.courant must be <= 1 for the flux scheme, got {courant:g}")
-            return None, problems
         speeds = probe.max_speed_per_axis(scenario, fields)
         limits += [courant * h[a] / speeds[a] for a in range(scenario.dim) if speeds[a] > 0]
         D = float(np.max(scenario.diffusion(), initial=0.0))

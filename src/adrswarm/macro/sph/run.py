@@ -37,6 +37,7 @@ from adrswarm.options.macro import STATIONARY, MacroOptions
 from adrswarm.progress import progress_bar
 from adrswarm.result import left_variable, make_result
 from adrswarm.scenario import ScenarioError
+from adrswarm.scenario.rules import particle_set_problems
 
 __all__ = ["check", "run", "build_system", "particle_regions"]
 
@@ -75,28 +76,13 @@ def particle_regions(scenario, options: MacroOptions) -> dict[str, tuple[np.ndar
     lower_dom, upper_dom = np.asarray(scenario.domain.lower), np.asarray(scenario.domain.upper)
     dr = options.h / options.h0
     groups = _groups(scenario)
-    known = {STATIONARY} | set(scenario.motions)
-    problems = [
-        f"options.macro.particle_sets.{key}: not a motion name or 'stationary' (known: {', '.join(sorted(known))})"
-        for key in options.particle_sets
-        if key not in known
-    ]
-    for key, reg in options.particle_sets.items():
-        if len(reg.lower) != d or len(reg.upper) != d:
-            problems.append(f"options.macro.particle_sets.{key} must have {d} components in lower and upper")
-        elif np.any(np.asarray(reg.lower) > np.asarray(reg.upper)):
-            problems.append(f"options.macro.particle_sets.{key}.lower must be <= upper on every axis")
+    problems = particle_set_problems(scenario, options, [(label, motions) for label, _, _, motions in groups])
+    if problems:
+        raise ScenarioError(problems)
     net = scenario.network
     out = {}
     for label, species, field, motions in groups:
         given = [options.particle_sets[k] for k in sorted(({label} | motions) & set(options.particle_sets))]
-        if len({(g.lower, g.upper) for g in given}) > 1:
-            problems.append(
-                f"options.macro.particle_sets: motions {', '.join(sorted(motions))} share one velocity field "
-                "(one particle set) but are given different regions"
-            )
-        if problems:
-            continue
         if given:
             out[label] = (np.array(given[0].lower, dtype=float), np.array(given[0].upper, dtype=float))
             continue
@@ -123,29 +109,11 @@ def particle_regions(scenario, options: MacroOptions) -> dict[str, tuple[np.ndar
         lo = lower_dom + dr * np.floor((lo - margin - lower_dom) / dr + 1e-9)
         hi = lower_dom + dr * np.ceil((hi + margin - lower_dom) / dr - 1e-9)
         out[label] = (lo, hi)
-    # Periodic axes: every set tiles the period, [lower, upper - dr] (upper is lower's image).
-    periodic = _periodic_axes(scenario)
-    for a in np.flatnonzero(periodic):
-        length = upper_dom[a] - lower_dom[a]
-        if abs(length / dr - round(length / dr)) > 1e-9 * length / dr:
-            problems.append(
-                f"domain: the periodic axis {a} (length {length:g}) must hold a whole number of lattice "
-                f"spacings h / h0 = {dr:g}"
-            )
-            continue
+    # Periodic axes: every set tiles the period, [lower, upper - dr] (upper is lower's image;
+    # particle_set_problems checked the period and the sets given).
+    for a in np.flatnonzero(_periodic_axes(scenario)):
         for label in out:
-            user = options.particle_sets.get(label)
-            if user is not None and not (
-                np.isclose(user.lower[a], lower_dom[a]) and np.isclose(user.upper[a], upper_dom[a] - dr)
-            ):
-                problems.append(
-                    f"options.macro.particle_sets.{label}: on the periodic axis {a} a set must span "
-                    f"[{lower_dom[a]:g}, {upper_dom[a] - dr:g}] (the period less one spacing), got "
-                    f"[{user.lower[a]:g}, {user.upper[a]:g}]"
-                )
             out[label][0][a], out[label][1][a] = lower_dom[a], upper_dom[a] - dr
-    if problems:
-        raise ScenarioError(problems)
     return out
 
 
