@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from cf_units import Unit
 
-from adrswarm.interpreter import eval_block, eval_program, packed_at
+from adrswarm.interpreter import eval_block, eval_program, packed_at, packed_block
 from adrswarm.tables import (
     Table,
     TableError,
@@ -299,3 +299,39 @@ def test_a_field_of_tables_on_arrays_equals_its_numpy_reference():
     for t in (0.0, 6.0, 11.0):
         want = np.stack([c(pts, t) for c in field.components], axis=1)
         np.testing.assert_allclose(field(pts, t), want, rtol=1e-14, atol=1e-13)
+
+
+@pytest.mark.parametrize("derivative", [(), ("x",), ("t",)])
+def test_block_lookup_is_bit_identical_to_the_point_lookup(derivative):
+    """eval_block reads a table with a lookup specialised by axis count and spacing (the time
+    axis once per block, evenly spaced linear axes by arithmetic alone); it must give the very
+    bits of the general per-point lookup, on every kind of table, inside, outside, on nodes
+    and at NaN."""
+    even = np.linspace(0.0, 4.0, 9)
+    uneven = np.array([-2.0, 0.5, 2.0])
+    ts = np.linspace(0.0, 10.0, 5)
+    cases = [
+        Table(("x", "y", "t"), (even, np.linspace(-2.0, 2.0, 5), ts), RNG.normal(size=(9, 5, 5))),
+        Table(("x", "y", "t"), (even, uneven, ts), RNG.normal(size=(9, 3, 5))),
+        Table(("x", "y"), (even, uneven), RNG.normal(size=(9, 3)), interpolation="constant"),
+        Table(("x", "t"), (even, ts), RNG.normal(size=(9, 5)), interpolation="constant"),
+        Table(("y",), (np.linspace(-2.0, 2.0, 4),), RNG.normal(size=4), interpolation="constant"),
+        Table(("t",), (ts,), RNG.normal(size=5)),
+        Table(("x", "y", "z", "t"), (even, uneven, np.array([0.0]), ts), RNG.normal(size=(9, 3, 1, 5))),
+        Table(("x", "z"), (np.array([1.0]), np.linspace(0.0, 1.0, 3)), RNG.normal(size=(1, 3))),
+    ]
+    pts = np.vstack(
+        [RNG.uniform([-1.0, -3.0, -0.5], [5.0, 3.0, 1.5], size=(300, 3)), [[0.5, 0.5, 0.0], [4.0, 2.0, 1.0]]]
+    )
+    pts = np.vstack([pts, [[np.nan, 0.0, 0.0]]])
+    for table in cases:
+        data = table.packed(tuple(a for a in derivative if a in table.axes))
+        for t in (-1.0, 0.0, 2.5, 3.7, 10.0, 12.0):
+            regs = np.zeros((3, len(pts)))
+            regs[:] = pts.T
+            out = np.empty(len(pts))
+            packed_block(data, 0, regs, t, len(pts), out)
+            want = np.array([packed_at(data, 0, q, t) for q in pts])
+            np.testing.assert_array_equal(np.isnan(out), np.isnan(want))  # NaN where x is NaN and read
+            finite = ~np.isnan(want)
+            np.testing.assert_array_equal(out[finite].view(np.int64), want[finite].view(np.int64), err_msg=repr(table))
