@@ -21,9 +21,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from adrswarm.adjoint.controls import Controls
+from adrswarm.adjoint.discrete import DiscreteAdjoint
 from adrswarm.adjoint.flux import FluxModel, jax_module
 
-__all__ = ["Trajectory", "GradientObjective", "as_gradient_objective", "Gradient"]
+__all__ = ["Trajectory", "GradientObjective", "as_gradient_objective", "Gradient", "ENGINES"]
+
+#: How the gradient is computed: "numba", the hand-written discrete adjoint
+#: (:mod:`adrswarm.adjoint.discrete`); "jax", reverse-mode automatic differentiation of the JAX
+#: model (its check). Both differentiate the same discrete model.
+ENGINES = ("numba", "jax")
 
 _MASS = re.compile(r"^mass\[([^\]]*)\]$")
 
@@ -142,7 +148,11 @@ class Gradient:
         fv: dict | None = None,
         chunk=None,
         checkpoint: bool | None = None,
+        engine: str = "numba",
     ):
+        if engine not in ENGINES:
+            raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+        self.engine = engine
         many = isinstance(objectives, Sequence) and not isinstance(objectives, str)
         items = list(objectives) if many else [objectives]
         self.objectives = [as_gradient_objective(o, scenario) for o in items]
@@ -155,6 +165,40 @@ class Gradient:
             if not o.fields:
                 o.func(probe)
         self._fns: dict = {}
+        self._fields_at = tuple(range(len(self.model.times))) if any(o.fields for o in self.objectives) else ()
+        self.adjoint = DiscreteAdjoint(self.model) if engine == "numba" else None
+
+    def _output_values(self):
+        """(masses, fields) -> every objective, in JAX."""
+        _, jnp = jax_module()
+        times, species, volume = self.model.times, self.model.species, self.model.volume
+
+        def values(masses, fields):
+            tr = Trajectory(masses, times, species, fields, volume)
+            return jnp.stack([jnp.asarray(o.func(tr), dtype=jnp.float64) for o in self.objectives])
+
+        return values
+
+    def _numba(self, p, rows):
+        """The numba engine: every objective and the gradients of those in ``rows``."""
+        jax, jnp = jax_module()
+        if "outputs" not in self._fns:
+            values = self._output_values()
+            self._fns["outputs"] = (
+                jax.jit(values),
+                jax.jit(lambda m, f: (values(m, f), jax.jacrev(values, argnums=(0, 1))(m, f))),
+            )
+        value_of, with_jac = self._fns["outputs"]
+        masses, fields, tape = self.adjoint.run(p, self._fields_at, tape=bool(rows))
+        f = None if fields is None else jnp.asarray(fields)
+        if not rows:
+            return np.asarray(value_of(jnp.asarray(masses), f)), None
+        v, (dm, df) = with_jac(jnp.asarray(masses), f)
+        grads = [
+            self.adjoint.gradient(tape, np.asarray(dm[i]), None if df is None else np.asarray(df[i]), self._fields_at)
+            for i in rows
+        ]
+        return np.asarray(v), np.stack(grads)
 
     def _values(self):
         jax, jnp = jax_module()
@@ -196,15 +240,23 @@ class Gradient:
 
     def value(self, p=None) -> float | np.ndarray:
         """The objective (a float), or every objective (an array) when several were given."""
-        v = np.asarray(self._get("value")(self._p(p)))
+        if self.engine == "numba":
+            v, _ = self._numba(np.asarray(self._p(p)), ())
+        else:
+            v = np.asarray(self._get("value")(self._p(p)))
         return float(v[0]) if len(self.objectives) == 1 else v
 
     def value_and_grad(self, p=None) -> tuple[float, np.ndarray]:
         """The first objective and its gradient [controls.size]."""
+        if self.engine == "numba":
+            v, g = self._numba(np.asarray(self._p(p)), (0,))
+            return float(v[0]), g[0]
         v, g = self._get("grad")(self._p(p))
         return float(v), np.asarray(g)
 
     def values_and_jacobian(self, p=None) -> tuple[np.ndarray, np.ndarray]:
         """Every objective [n] and the Jacobian [n, controls.size]."""
+        if self.engine == "numba":
+            return self._numba(np.asarray(self._p(p)), tuple(range(len(self.objectives))))
         v, J = self._get("jac")(self._p(p))
         return np.asarray(v), np.asarray(J)
