@@ -166,6 +166,9 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--figure", default=None, help="write the designed fields (PNG) here")
     ap.add_argument("--json", default=None, help="write the table's numbers (JSON) here")
+    ap.add_argument(
+        "--jax", action="store_true", help="also time the JAX engine (reverse-mode AD; compiles for minutes)"
+    )
     ap.add_argument("--save", default=None, help="write every design's scenario (TOML) into this directory")
     a = ap.parse_args(argv)
     fv = {"refine": a.refine}
@@ -173,29 +176,45 @@ def main(argv=None):
     species = list(s.species_names)
     controls = field_controls(s, 8.2, 10.0)
 
-    # 1. cost of value and gradient against one forward run, in the same run
+    # 1. cost of value and gradient against one forward run, in the same run. "Forward run": the
+    # value alone from the same engine (the numba flux scheme of the adjoint, no tape).
     g = Gradient(s, controls, "ratio@6.2", fv=fv)
+    g2 = Gradient(s, controls, ["eta_poll@6.2", "eta_waste@6.2"], fv=fv)
     p = controls.vector()
-    g.value(p), g.value_and_grad(p)  # compile
+    g.value(p), g.value_and_grad(p), g2.values_and_jacobian(p)  # compile (numba: cached on disk)
     t_fwd = best_of(lambda: g.value(p))
     t_vg = best_of(lambda: g.value_and_grad(p))
+    t_jac = best_of(lambda: g2.values_and_jacobian(p))
     t_numba = best_of(
         lambda: simulate(s, "macro", fv={**fv, "advection": "flux", "diffusion": "coupled", "dt": g.model.dt_max}), 2
     )
     t_default = best_of(lambda: simulate(s, "macro"), 2)
-    ratio_vg = t_vg / t_fwd
+    ratio_vg, ratio_jac = t_vg / t_fwd, t_jac / t_fwd
     print(
-        f"cost: forward (JAX flux, refine {a.refine}, {g.model.n_steps} steps) {t_fwd:.3f} s, value+gradient "
-        f"({controls.size} controls) {t_vg:.3f} s: ratio {ratio_vg:.2f}; numba flux forward {t_numba:.3f} s "
-        f"(ratio {t_vg / t_numba:.2f}); default macro run {t_default:.3f} s (ratio {t_vg / t_default:.2f}); "
-        f"memory estimate {g.model.memory_bytes() / 2**20:.0f} MiB (checkpoint {g.model.checkpoint})"
+        f"cost: forward run (numba flux scheme of the adjoint, refine {a.refine}, {g.model.n_steps} steps) "
+        f"{t_fwd:.3f} s; value + whole gradient ({controls.size} controls) {t_vg:.3f} s: ratio {ratio_vg:.2f}; "
+        f"2 values + Jacobian {t_jac:.3f} s: ratio {ratio_jac:.2f}; FluxSolver forward (simulate, same steps) "
+        f"{t_numba:.3f} s (value+gradient / it {t_vg / t_numba:.2f}); default macro run {t_default:.3f} s "
+        f"(value+gradient / it {t_vg / t_default:.2f}); tape {g.adjoint.keep_stages and 'stages' or 'step starts'}",
+        flush=True,
     )
+    if a.jax:
+        gj = Gradient(s, controls, "ratio@6.2", fv=fv, engine="jax")
+        t0 = time.perf_counter()
+        gj.value(p), gj.value_and_grad(p)
+        t_compile = time.perf_counter() - t0
+        t_jf, t_jvg = best_of(lambda: gj.value(p)), best_of(lambda: gj.value_and_grad(p))
+        print(
+            f"JAX engine: forward {t_jf:.3f} s, value+gradient {t_jvg:.3f} s (ratio {t_jvg / t_jf:.2f}), first "
+            f"calls (XLA compile) {t_compile:.1f} s; numba value+gradient / JAX forward {t_vg / t_jf:.2f}",
+            flush=True,
+        )
 
     base_poll, base_waste = metrics_of(g.model.masses(p), species)
     rows = {}
     t0 = time.perf_counter()
     A = optimize_controls(s, controls, "ratio@6.2", budget=a.budget, smoothness=(1e-3, 1e-3), fv=fv)
-    cost_A = a.budget * ratio_vg
+    cost_A = A.sizes["evaluation"] * ratio_vg
     rows["gradient: ratio (100 controls)"] = (A, cost_A, time.perf_counter() - t0)
     t0 = time.perf_counter()
     B = optimize_controls(
@@ -210,7 +229,7 @@ def main(argv=None):
     )
     rows[f"gradient: eta_poll, eta_waste <= {base_waste:.4f}"] = (
         B,
-        a.budget * ratio_vg * 1.5,
+        B.sizes["evaluation"] * ratio_jac,
         time.perf_counter() - t0,
     )
     best_A = json.loads(A.attrs["best"])["ratio@6.2"]
@@ -264,8 +283,8 @@ def main(argv=None):
     rows["CMA-ES: same 100 controls"] = (controls.with_vector(x), n_full, time.perf_counter() - t0)
 
     print(
-        f"\nbudget: {a.budget} gradient evaluations = {cost_A:.0f} forward-run equivalents; CMA-ES over the 100 "
-        f"controls reached the gradient design's ratio {best_A:.4g}: "
+        f"\nbudget: {A.sizes['evaluation']} gradient evaluations = {cost_A:.0f} forward-run equivalents; "
+        f"CMA-ES over the 100 controls reached the gradient design's ratio {best_A:.4g}: "
         f"{'after ' + str(reached) + ' forward runs' if reached else 'no, not within ' + str(n_full)}"
     )
     table = []
@@ -299,6 +318,7 @@ def main(argv=None):
                     "cost": {
                         "forward": t_fwd,
                         "value_and_grad": t_vg,
+                        "values_and_jacobian_2": t_jac,
                         "numba_flux": t_numba,
                         "default_macro": t_default,
                     },

@@ -116,3 +116,39 @@ def test_optimize_routes_method_gradient():
         optimize(scenario, controls, objective, method="gradient", gradient={"solver": "newton"})
     with pytest.raises(ValueError, match="apply to method='gradient' only"):
         optimize(scenario, [], objective, method="cma", gradient={"solver": "SLSQP"})
+
+
+def _centre(t):
+    def centre(tr):
+        c = tr.concentration("A", t)[0, 0]
+        x = 0.25 + 0.5 * np.arange(c.shape[-1])
+        return (c * x).sum() / c.sum()
+
+    return GradientObjective(f"centre@{t:g}", centre, "max", fields=True)
+
+
+@pytest.mark.parametrize("start", [0.5, 1.0], ids=["inside", "on the constraint"])
+def test_constrained_design_reaches_the_known_optimum(start):
+    """Maximise the centre at T with the centre at t = 1 held <= 6: by the moment law above the
+        centres are 5 + (v1 + v2) / 2 and 5 + (v1 + v2 + v3 + v4) / 2, so the optimum has v1 + v2 = 2
+        (the limit active) and v3 = v4 = 6 (the bound): centre 12 (less the little mass whose front
+    reaches the open end at x = 20). From inside, and from a start on
+        the constraint itself (v = 1), where SLSQP used to return the start."""
+    from adrswarm.design.optimal_control import Limit
+
+    scenario, controls, _ = _problem()
+    controls = Controls((controls.items[0].with_values(np.full(4, start)),))
+    ds = optimize_controls(
+        scenario,
+        controls,
+        _centre(T),
+        limits=[Limit(_centre(1.0), upper=6.0)],
+        solver="SLSQP",
+        budget=40,
+        fv={"refine": 1, "limiter": "upwind"},
+    )
+    v = ds["design_v"].values
+    best = json.loads(ds.attrs["best"])
+    assert best["centre@2"] == pytest.approx(12.0, abs=2e-3), (v, best)  # 1.2e-3 of the front leaves at x = 20
+    assert best["centre@1"] <= 6.0 * (1 + 1e-9)
+    assert v[2:] == pytest.approx(6.0, abs=1e-3) and v[:2].sum() == pytest.approx(2.0, abs=2e-3)

@@ -302,32 +302,33 @@ def optimize_controls(
 
     from scipy.optimize import NonlinearConstraint, minimize
 
+    # Constraints in units of their bound (|b|, or 1 when b = 0), as the objective is in units of
+    # its start: an eta_waste of 0.3 and a gradient of order 1 weigh alike in the solver's QP.
     cons = []
     for i, lim in enumerate(limits):
         row = i + 1
         upper = math.inf if lim.upper is None else lim.upper
         lower = -math.inf if lim.lower is None else lim.lower
         if solver == "SLSQP":
-            if lim.upper is not None:
+            for b, sign in ((lim.upper, -1.0), (lim.lower, 1.0)):
+                if b is None:
+                    continue
+                unit = abs(b) or 1.0
                 cons.append(
                     {
                         "type": "ineq",
-                        "fun": lambda u, r=row, b=upper: b - evaluate(u)[2][r],
-                        "jac": lambda u, r=row: -evaluate(u)[3][r],
-                    }
-                )
-            if lim.lower is not None:
-                cons.append(
-                    {
-                        "type": "ineq",
-                        "fun": lambda u, r=row, b=lower: evaluate(u)[2][r] - b,
-                        "jac": lambda u, r=row: evaluate(u)[3][r],
+                        "fun": lambda u, r=row, b=b, s=sign, w=unit: s * (evaluate(u)[2][r] - b) / w,
+                        "jac": lambda u, r=row, s=sign, w=unit: s * evaluate(u)[3][r] / w,
                     }
                 )
         else:
+            unit = max(abs(b) for b in (lim.upper, lim.lower) if b is not None) or 1.0
             cons.append(
                 NonlinearConstraint(
-                    lambda u, r=row: evaluate(u)[2][r], lower, upper, jac=lambda u, r=row: evaluate(u)[3][r][None, :]
+                    lambda u, r=row, w=unit: evaluate(u)[2][r] / w,
+                    lower / unit,
+                    upper / unit,
+                    jac=lambda u, r=row, w=unit: evaluate(u)[3][r][None, :] / w,
                 )
             )
     options = {
