@@ -63,6 +63,30 @@ def field_controls(scenario, v0, k0):
     return Controls((vx, k))
 
 
+def first_order(g, controls, ds, name):
+    """Print the first-order optimality of a design: the gradient of the objective in the unit
+    cube at the best iterate, its part that is not blocked by an active bound (the projected
+    gradient: zero at a bound-constrained stationary point), and the active bounds."""
+    best = json.loads(ds.attrs["best"])["evaluation"]
+    lo, hi = controls.bounds()
+    span = hi - lo
+    u = np.clip((_design_vector(controls, ds) - lo) / span, 0.0, 1.0)
+    _, grad = g.value_and_grad(lo + span * u)
+    gu = grad * span  # d ratio / d u (maximised)
+    blocked = ((u >= 1 - 1e-9) & (gu > 0)) | ((u <= 1e-9) & (gu < 0))
+    proj = np.where(blocked, 0.0, gu)
+    print(
+        f"first order, {name} (evaluation {best}): |grad| {np.linalg.norm(gu):.3g}, "
+        f"projected {np.linalg.norm(proj):.3g}; "
+        f"{int((u >= 1 - 1e-9).sum())} controls at the upper bound, {int((u <= 1e-9).sum())} at the lower, of {u.size}",
+        flush=True,
+    )
+
+
+def _design_vector(controls, ds):
+    return np.concatenate([np.ravel(ds[f"design_{c.label}"].values) for c in controls.items])
+
+
 def best_of(f, n=3):
     out = math.inf
     for _ in range(n):
@@ -241,6 +265,29 @@ def main(argv=None):
     if a.figure:
         figure(A, a.figure)
     budget_fwd = int(round(cost_A))
+    first_order(g, controls, A, "ratio design")
+
+    # the constant family by the same gradient method: one v (<= v_max, Par 1's D) and one k
+    vmax = flight_speed_limit(s, "flight")
+    constant = Controls(
+        (
+            ControlField(
+                ("velocity", "flight", 0),
+                ("t",),
+                (np.array([0.0, 6.2]),),
+                np.array([8.2]),
+                lower=V_MIN,
+                upper=vmax,
+                name="v",
+            ),
+            Constant(("k", tuple(range(16))), 10.0, K_MIN, K_MAX, name="k"),
+        )
+    )
+    t0 = time.perf_counter()
+    K = optimize_controls(s, constant, "ratio@6.2", budget=a.budget, fv=fv)
+    rows["gradient: constant (k, v), v <= v_max"] = (K, K.sizes["evaluation"] * ratio_vg, time.perf_counter() - t0)
+    print(f"gradient constant design: {K.attrs['best']} ({K.attrs['message']})", flush=True)
+    first_order(Gradient(s, constant, "ratio@6.2", fv=fv), constant, K, "constant design")
 
     # CMA-ES over the paper's constants: v and k, D tied to the top speed (Table I's rule)
     dt = s.time.dt
