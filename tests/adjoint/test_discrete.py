@@ -141,9 +141,13 @@ def test_gradient_equals_automatic_differentiation(limiter):
     assert np.all(np.abs(J1 - J2) <= 1e-10 * scale)
     v, grad = ours.value_and_grad(p)
     assert v == v1[0] and np.array_equal(grad, J1[0])
-    # the tape without stages (recomputed in the backward pass) gives the same gradient
+    # the tapes without stages (recomputed in the backward pass), and with one state per chunk of
+    # 3 steps (the chunk's starts recomputed), give the same gradient: the same operations
     ours.adjoint.keep_stages = False
     assert np.array_equal(ours.value_and_grad(p)[1], grad)
+    ours.adjoint.chunk = 3
+    assert np.array_equal(ours.value_and_grad(p)[1], grad)
+    assert ours.adjoint.memory_bytes() < ours.model.x0.nbytes * (ours.model.n_steps // 3 + 8)
 
 
 def test_unknown_engine_is_refused():

@@ -15,8 +15,10 @@ reactions at the cell centres. Its transposes are written out line by line
 (:func:`axis_rate_adjoint`, :func:`reactions_adjoint`).
 
 The tape is every step's stage states when they fit in :data:`~adrswarm.adjoint.flux.TAPE_BUDGET`
-(then value and gradient cost one forward run plus the adjoint pass), else every step's start
-state, the stages recomputed during the backward pass (one more forward run).
+(then value and gradient cost one forward run plus the adjoint pass); else every step's start
+state, the stages recomputed during the backward pass (one more forward run); else, when even
+that exceeds the budget, one state per chunk of ``sqrt(n_steps)`` steps, each chunk's starts
+recomputed too (two more forward runs). :meth:`DiscreteAdjoint.memory_bytes` is its size.
 The JAX model is its check: ``tests/adjoint/test_discrete.py`` holds the two to 1e-10.
 """
 
@@ -214,6 +216,10 @@ class DiscreteAdjoint:
         n_cells = int(np.prod(m.shape))
         state = 8 * self.ns * n_cells
         self.keep_stages = state * self.n_steps * self.S <= TAPE_BUDGET if stages is None else bool(stages)
+        # without stages: every step's start, or (above the budget too) one state per chunk of
+        # sqrt(n_steps) steps, the chunk's starts recomputed in the backward pass
+        whole = state * self.n_steps <= TAPE_BUDGET
+        self.chunk = 1 if whole else max(1, int(round(np.sqrt(self.n_steps))))
         self.mass_rows = m._mass_rows()
         self.walls = {}  # per axis [n + 1]: 0 on a reflecting end face's diffusive flux, else 1
         for a in range(m.dim):
@@ -243,6 +249,14 @@ class DiscreteAdjoint:
         for r, ci in m.k_controls.items():
             self.k_groups.setdefault(ci, []).append(r)
         self.W_k = {i: w.reshape(n_cells, -1) for i, w in m.k_weights.items()}
+
+    def memory_bytes(self) -> int:
+        """The tape of one value-and-gradient evaluation [bytes] (see the module docstring)."""
+        state = 8 * self.ns * int(np.prod(self.model.shape))
+        if self.keep_stages:
+            return state * self.n_steps * self.S
+        n_kept = -(-self.n_steps // self.chunk)
+        return state * (n_kept + self.chunk + self.S)
 
     # ---- the parameters of one control vector
     def _params(self, p):
@@ -362,9 +376,9 @@ class DiscreteAdjoint:
             if self.keep_stages:
                 stage_tape = np.empty((self.n_steps, self.S) + x.shape)
             else:
-                starts = np.empty((self.n_steps,) + x.shape)
+                starts = {}
         for n in range(self.n_steps):
-            if starts is not None:
+            if starts is not None and n % self.chunk == 0:
                 starts[n] = x
             x = self._step(x, n, params, None if stage_tape is None else stage_tape[n])
             record(n + 1, x)
@@ -397,11 +411,17 @@ class DiscreteAdjoint:
         kbar_acc = np.zeros_like(k)
         stages = np.empty((self.S,) + shape)
         ybar = np.empty(shape)
+        chunk_starts = {}
         for n in range(self.n_steps - 1, -1, -1):
             if stage_tape is not None:
                 ys = stage_tape[n]
             else:
-                self._step(starts[n], n, params, stages)
+                if n not in chunk_starts:  # recompute the starts of the chunk holding step n
+                    first = n - n % self.chunk
+                    chunk_starts = {first: starts[first]}
+                    for i in range(first, n):
+                        chunk_starts[i + 1] = self._step(chunk_starts[i], i, params)
+                self._step(chunk_starts[n], n, params, stages)
                 ys = stages
             dt = float(m.steps.dt[n])
             xbar = lam.copy()
