@@ -234,6 +234,8 @@ def main(argv=None):
             flush=True,
         )
 
+    if a.cost_only:
+        return
     base_poll, base_waste = metrics_of(g.model.masses(p), species)
     rows = {}
     t0 = time.perf_counter()
