@@ -239,7 +239,13 @@ def main(argv=None):
     base_poll, base_waste = metrics_of(g.model.masses(p), species)
     rows = {}
     t0 = time.perf_counter()
-    A = optimize_controls(s, controls, "ratio@6.2", budget=a.budget, smoothness=(1e-3, 1e-3), fv=fv)
+
+    def store(name):  # with --save, every evaluation is kept: a second run replays it
+        return dict(checkpoint=os.path.join(a.save, f"{name}.json"), resume=True) if a.save else {}
+
+    if a.save:
+        os.makedirs(a.save, exist_ok=True)
+    A = optimize_controls(s, controls, "ratio@6.2", budget=a.budget, smoothness=(1e-3, 1e-3), fv=fv, **store("A"))
     cost_A = A.sizes["evaluation"] * ratio_vg
     rows["gradient: ratio (100 controls)"] = (A, cost_A, time.perf_counter() - t0)
     t0 = time.perf_counter()
@@ -252,6 +258,7 @@ def main(argv=None):
         budget=a.budget,
         smoothness=(1e-3, 1e-3),
         fv=fv,
+        **store("B"),
     )
     rows[f"gradient: eta_poll, eta_waste <= {base_waste:.4f}"] = (
         B,
@@ -277,7 +284,7 @@ def main(argv=None):
                 ("velocity", "flight", 0),
                 ("t",),
                 (np.array([0.0, 6.2]),),
-                np.array([8.2]),
+                np.array([min(8.2, vmax)]),
                 lower=V_MIN,
                 upper=vmax,
                 name="v",
@@ -286,7 +293,7 @@ def main(argv=None):
         )
     )
     t0 = time.perf_counter()
-    K = optimize_controls(s, constant, "ratio@6.2", budget=a.budget, fv=fv)
+    K = optimize_controls(s, constant, "ratio@6.2", budget=a.budget, fv=fv, **store("K"))
     rows["gradient: constant (k, v), v <= v_max"] = (K, K.sizes["evaluation"] * ratio_vg, time.perf_counter() - t0)
     print(f"gradient constant design: {K.attrs['best']} ({K.attrs['message']})", flush=True)
     first_order(Gradient(s, constant, "ratio@6.2", fv=fv), constant, K, "constant design")
