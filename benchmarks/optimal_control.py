@@ -188,6 +188,7 @@ def main(argv=None):
     ap.add_argument("--budget", type=int, default=25, help="value-and-gradient evaluations per gradient design")
     ap.add_argument("--members", type=int, default=4, help="micro runs per verified design")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--cost-only", action="store_true", help="print the cost line and stop")
     ap.add_argument("--figure", default=None, help="write the designed fields (PNG) here")
     ap.add_argument("--json", default=None, help="write the table's numbers (JSON) here")
     ap.add_argument(

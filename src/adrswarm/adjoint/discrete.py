@@ -92,6 +92,7 @@ def axis_rate_adjoint(x, members, u, D, h, idx, mask, limiter, wall, rbar, xbar,
     dsb = np.empty(n + 2)
     cbar = np.empty(n + 4)
     sbar = np.empty(n + 2)
+    inv_h = 1.0 / h
     for mi in range(members.size):
         s = members[mi]
         d = D[s]
@@ -124,7 +125,7 @@ def axis_rate_adjoint(x, members, u, D, h, idx, mask, limiter, wall, rbar, xbar,
                         Fbar += rbar[s, ia, ib, f]
                     if f > 0:
                         Fbar -= rbar[s, ia, ib, f - 1]
-                    Fbar /= h
+                    Fbar *= inv_h
                     if Fbar == 0.0:
                         continue
                     vel = u[ia, ib, f]
@@ -138,10 +139,10 @@ def axis_rate_adjoint(x, members, u, D, h, idx, mask, limiter, wall, rbar, xbar,
                         rb_ = vel * Fbar
                         cbar[f + 2] += rb_
                         sbar[f + 1] -= 0.5 * rb_
-                    coef = d * wall[f] / h * Fbar
+                    coef = d * wall[f] * inv_h * Fbar
                     cbar[f + 2] -= coef
                     cbar[f + 1] += coef
-                    dbar -= wall[f] * (cell[f + 2] - cell[f + 1]) / h * Fbar
+                    dbar -= wall[f] * (cell[f + 2] - cell[f + 1]) * inv_h * Fbar
                 for i in range(n + 2):
                     if sbar[i] != 0.0:
                         ab = dsa[i] * sbar[i]
@@ -179,20 +180,25 @@ def reactions_adjoint(x, k, reactants, ptr, ent_s, ent_v, obar, xbar, kbar):
     """The transpose of :func:`reactions` at ``x``: given ``obar`` [ns, n_cells], add to ``xbar``
     [ns, n_cells] and ``kbar`` [n_r, n_cells]."""
     nr, nc = k.shape
+    rbar = np.empty(nc)
     for r in range(nr):
         a = reactants[r, 0]
         b = reactants[r, 1]
-        for c in range(nc):
-            rbar = 0.0
-            for e in range(ptr[r], ptr[r + 1]):
-                rbar += ent_v[e] * obar[ent_s[e], c]
-            if b >= 0:
-                kbar[r, c] += rbar * x[a, c] * x[b, c]
-                xbar[a, c] += rbar * k[r, c] * x[b, c]
-                xbar[b, c] += rbar * k[r, c] * x[a, c]
-            else:
-                kbar[r, c] += rbar * x[a, c]
-                xbar[a, c] += rbar * k[r, c]
+        rbar[:] = 0.0
+        for e in range(ptr[r], ptr[r + 1]):
+            s = ent_s[e]
+            v = ent_v[e]
+            for c in range(nc):
+                rbar[c] += v * obar[s, c]
+        if b >= 0:
+            for c in range(nc):
+                kbar[r, c] += rbar[c] * x[a, c] * x[b, c]
+                xbar[a, c] += rbar[c] * k[r, c] * x[b, c]
+                xbar[b, c] += rbar[c] * k[r, c] * x[a, c]
+        else:
+            for c in range(nc):
+                kbar[r, c] += rbar[c] * x[a, c]
+                xbar[a, c] += rbar[c] * k[r, c]
 
 
 class DiscreteAdjoint:
@@ -412,6 +418,7 @@ class DiscreteAdjoint:
         stages = np.empty((self.S,) + shape)
         ybar = np.empty(shape)
         chunk_starts = {}
+        scratch = {}  # the unused velocity adjoints of fixed face velocities
         for n in range(self.n_steps - 1, -1, -1):
             if stage_tape is not None:
                 ys = stage_tape[n]
@@ -438,7 +445,7 @@ class DiscreteAdjoint:
                         idx, mask = self.ghosts[a]
                         spec = u[(mo, a)]
                         uq = self._u(spec, q)
-                        ub = ubar[(mo, a)][q] if spec[0] == "ctrl" else np.zeros(uq.shape)
+                        ub = ubar[(mo, a)][q] if spec[0] == "ctrl" else scratch.setdefault((mo, a), np.zeros(uq.shape))
                         axis_rate_adjoint(
                             y.transpose(_PERM4[a]),
                             members,

@@ -8,8 +8,11 @@ The objective is a built-in of :mod:`adrswarm.design.objectives` (``eta_poll``, 
 or as the :class:`~adrswarm.design.objectives.Objective`) or a :class:`GradientObjective`: a
 user function of the run's :class:`Trajectory` written with ``jax.numpy`` (masses and, when it
 asks for them, the concentrations at the output times). Each is evaluated on the differentiable
-flux scheme (:class:`~adrswarm.adjoint.flux.FluxModel`) and differentiated by reverse-mode
-automatic differentiation through every step (docs/optimal-control.md 2).
+flux scheme (:class:`~adrswarm.adjoint.flux.FluxModel`) and differentiated through every step
+(docs/optimal-control.md 2): by default by the discrete adjoint written by hand in numba
+(:mod:`adrswarm.adjoint.discrete`, ``engine="numba"``), or by reverse-mode automatic
+differentiation of the JAX model (``engine="jax"``, its check; 5 to 15 times slower on a CPU).
+The objective itself (a function of the outputs) is differentiated by JAX either way.
 """
 
 from __future__ import annotations
@@ -133,10 +136,11 @@ def as_gradient_objective(objective, scenario=None) -> GradientObjective:
 
 class Gradient:
     """Value and gradient of ``objectives`` (one, or several for constraints) of the macro model
-    with respect to the control vector of ``controls``; ``fv``, ``chunk``: as :class:`FluxModel`.
+    with respect to the control vector of ``controls``; ``fv``, ``chunk``: as :class:`FluxModel`;
+    ``engine``: one of :data:`ENGINES`.
 
-    Values are the objectives themselves (not signed). The first call compiles (seconds); later
-    calls reuse the compiled function.
+    Values are the objectives themselves (not signed). The first call compiles (numba: once per
+    installation, cached on disk; JAX: once per problem, tens of seconds); later calls reuse it.
     """
 
     def __init__(

@@ -409,7 +409,7 @@ def _dataset(
             "limits": json.dumps(
                 [{"objective": n, "upper": lim.upper, "lower": lim.lower} for n, lim in zip(names[1:], limits)]
             ),
-            "model": "macro, flux scheme in JAX (adrswarm.adjoint.flux)",
+            "model": f"macro, flux scheme (adrswarm.adjoint.flux), gradient by the {grad.engine} engine",
             "fv": json.dumps(fv, sort_keys=True),
             "smoothness": list(smoothness),
             "n_controls": controls.size,
