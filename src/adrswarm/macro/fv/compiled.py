@@ -577,7 +577,8 @@ def react_pieces_rk(
     cell j, ``where.origin + where.h * j``, from time ``where.t0``. Distinct fixed cells meet
     distinct robot cells, so rows run in parallel. ``rob`` [n_mob, nz, ny, nx] holds every
     grid's species (``grid_of`` [n_mob]); cells where every mobile reactant is <= ``threshold``
-    are skipped. Products on a grid with no cell there are added to ``lost`` [n_mob]
+    are skipped, and (unless a reaction has mobile reactants only) cells with no stationary
+    reactant. Products on a grid with no cell there are added to ``lost`` [n_mob]
     (concentration; the grids are sized so it stays 0).
     """
     reactants, rx, ptr, ent_s, ent_v = net.reactants, net.rx, net.ptr, net.ent_s, net.ent_v
@@ -594,80 +595,91 @@ def react_pieces_rk(
     ny = j_hi[1] - j_lo[1]
     rows = max(0, (j_hi[2] - j_lo[2]) * ny)
     row_lost = np.zeros((rows, n_mob))
-    for q in prange(rows):
-        fz = j_lo[2] + q // ny
-        fy = j_lo[1] + q % ny
+    # the stationary reactants (local indices): where all are zero no reaction runs, unless one
+    # has mobile reactants only (tested first: most cells under the robots hold no flowers)
+    stat_r = np.flatnonzero(is_reactant & ~is_mob)
+    for i in range(stat_r.shape[0]):
+        stat_r[i] = local[stat_r[i]]
+    # rows in blocks, each with its own scratch (rows are independent: any split, the same values)
+    n_blocks = min(rows, 64)
+    for blk in prange(n_blocks):
         y, ys, kk, acc, buf_w, buf_s = _rk_scratch(n_species, ent_s.shape[0])
         kq, pt, stack = _rate_scratch(rk, rstack)
         rz = np.empty(n_grids, dtype=np.int64)
         ry = np.empty(n_grids, dtype=np.int64)
         rxi = np.empty(n_grids, dtype=np.int64)
-        for g in range(n_grids):
-            rz[g] = _shifted(fz, offs[g, 2], nrob[2], periodic[2])
-            ry[g] = _shifted(fy, offs[g, 1], nrob[1], periodic[1])
-        for fx in range(j_lo[0], j_hi[0]):
-            big = 0.0
+        for q in range(blk * rows // n_blocks, (blk + 1) * rows // n_blocks):
+            fz = j_lo[2] + q // ny
+            fy = j_lo[1] + q % ny
             for g in range(n_grids):
-                rxi[g] = _shifted(fx, offs[g, 0], nrob[0], periodic[0])
-            for s in range(n_species):
-                if is_mob[s]:
+                rz[g] = _shifted(fz, offs[g, 2], nrob[2], periodic[2])
+                ry[g] = _shifted(fy, offs[g, 1], nrob[1], periodic[1])
+            for fx in range(j_lo[0], j_hi[0]):
+                if not any_mobile_only:
+                    any_stat = False
+                    for s in stat_r:
+                        if fix[s, fz, fy, fx] != 0.0:
+                            any_stat = True
+                            break
+                    if not any_stat:
+                        continue
+                big = 0.0
+                for g in range(n_grids):
+                    rxi[g] = _shifted(fx, offs[g, 0], nrob[0], periodic[0])
+                for s in range(n_species):
+                    if is_mob[s]:
+                        ls = local[s]
+                        g = grid_of[ls]
+                        if rz[g] >= 0 and ry[g] >= 0 and rxi[g] >= 0:
+                            y[s] = rob[ls, rz[g], ry[g], rxi[g]]
+                        else:
+                            y[s] = 0.0
+                        if is_reactant[s]:
+                            big = max(big, y[s])
+                if big <= threshold and not any_source:
+                    continue
+                for s in range(n_species):
+                    if not is_mob[s]:
+                        y[s] = fix[local[s], fz, fy, fx]
+                _locate(pt, origin, h, fx, fy, fz)
+                _rk_local(
+                    y,
+                    ys,
+                    kk,
+                    acc,
+                    tau,
+                    weight,
+                    stage_c,
+                    stage_b,
+                    reactants,
+                    rx,
+                    ptr,
+                    ent_s,
+                    ent_v,
+                    rk,
+                    rvar,
+                    rops,
+                    rargs,
+                    rconsts,
+                    rlengths,
+                    rany,
+                    kq,
+                    pt,
+                    t0,
+                    stack,
+                    buf_w,
+                    buf_s,
+                )
+                for s in range(n_species):
                     ls = local[s]
-                    g = grid_of[ls]
-                    if rz[g] >= 0 and ry[g] >= 0 and rxi[g] >= 0:
-                        y[s] = rob[ls, rz[g], ry[g], rxi[g]]
+                    if is_mob[s]:
+                        g = grid_of[ls]
+                        if rz[g] >= 0 and ry[g] >= 0 and rxi[g] >= 0:
+                            rob[ls, rz[g], ry[g], rxi[g]] = y[s]
+                        else:
+                            row_lost[q, ls] += y[s]
                     else:
-                        y[s] = 0.0
-                    if is_reactant[s]:
-                        big = max(big, y[s])
-            if big <= threshold and not any_source:
-                continue
-            any_stat = False
-            for s in range(n_species):
-                if not is_mob[s]:
-                    y[s] = fix[local[s], fz, fy, fx]
-                    if y[s] != 0.0:
-                        any_stat = True
-            if not any_stat and not any_mobile_only:
-                continue
-            _locate(pt, origin, h, fx, fy, fz)
-            _rk_local(
-                y,
-                ys,
-                kk,
-                acc,
-                tau,
-                weight,
-                stage_c,
-                stage_b,
-                reactants,
-                rx,
-                ptr,
-                ent_s,
-                ent_v,
-                rk,
-                rvar,
-                rops,
-                rargs,
-                rconsts,
-                rlengths,
-                rany,
-                kq,
-                pt,
-                t0,
-                stack,
-                buf_w,
-                buf_s,
-            )
-            for s in range(n_species):
-                ls = local[s]
-                if is_mob[s]:
-                    g = grid_of[ls]
-                    if rz[g] >= 0 and ry[g] >= 0 and rxi[g] >= 0:
-                        rob[ls, rz[g], ry[g], rxi[g]] = y[s]
-                    else:
-                        row_lost[q, ls] += y[s]
-                else:
-                    fix[ls, fz, fy, fx] = y[s]
+                        fix[ls, fz, fy, fx] = y[s]
     for q in range(rows):
         for s in range(n_mob):
             lost[s] += row_lost[q, s]
