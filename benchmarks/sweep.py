@@ -111,7 +111,7 @@ def main() -> None:
             "sum_of_runs_s": round(statistics.median(sums), 3),
             "cluster_start_and_close_s": round(start_close, 3),
             "walls_s": [round(w, 3) for w in walls],
-            "peak_k": float(ks[int(ds["ratio_at_6.2"].argmax())]),
+            "peak_k": float(ks[int(ds["ratio_at_6.2"].values.argmax())]),
         }
         print(json.dumps(row), flush=True)
         rows.append(row)

@@ -96,3 +96,28 @@ def test_the_default_cluster_is_threads_of_this_process_unreachable_from_outside
         # Each worker's tasks get cores // workers numba threads (numba keeps them per thread).
         expected = min(max(1, (os.cpu_count() or 1) // 2), numba.config.NUMBA_NUM_THREADS)
         assert {r[1] for r in run_all(_worker_report, list(range(4)), client)} == {expected}
+
+
+def test_only_the_heartbeat_error_of_a_closed_connection_is_dropped():
+    """The worker's heartbeat error at cluster close (a CommClosedError: the scheduler dropped
+    the connection) is filtered out; the same message with another cause, and other records,
+    are kept."""
+    import logging
+    import sys
+
+    from distributed.comm.core import CommClosedError
+
+    from adrswarm.design.workers import HEARTBEAT_MESSAGE, _ClosedHeartbeat
+
+    def record(message, error):
+        try:
+            raise error
+        except OSError:
+            info = sys.exc_info()
+        return logging.LogRecord("distributed.worker", logging.ERROR, __file__, 1, message, (), info)
+
+    keep = _ClosedHeartbeat().filter
+    assert not keep(record(HEARTBEAT_MESSAGE + ".", CommClosedError("in <TLS (closed)>: Stream is closed")))
+    assert keep(record(HEARTBEAT_MESSAGE + ".", TimeoutError("no answer")))
+    assert keep(record("Some other failure", CommClosedError("closed")))
+    assert keep(logging.LogRecord("distributed.worker", logging.ERROR, __file__, 1, HEARTBEAT_MESSAGE, (), None))

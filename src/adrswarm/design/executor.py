@@ -79,10 +79,11 @@ def open_client(
     threads = max(1, (os.cpu_count() or 1) // n)
     cluster = _local_cluster(n, threads, processes)
     try:
-        from adrswarm.design.workers import NumbaThreads
+        from adrswarm.design.workers import NumbaThreads, QuietClose
 
         with Client(cluster) as c:
             c.register_plugin(NumbaThreads(threads))
+            c.register_plugin(QuietClose())
             yield c
     finally:
         cluster.close()
