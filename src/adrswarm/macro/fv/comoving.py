@@ -40,6 +40,11 @@ __all__ = ["ComovingSolver"]
 _SNAP = 1e-9  # fractions of a cell closer than this to a face are put on it (a 1e-9 h shift)
 
 
+def _region(lo, hi) -> tuple[slice, ...]:
+    """The index of box ``lo..hi`` (int64 [3], (x, y, z)) in a field [ns, nz, ny, nx]."""
+    return (slice(None), slice(lo[2], hi[2]), slice(lo[1], hi[1]), slice(lo[0], hi[0]))
+
+
 class _Grid:
     """One motion's robot grid: its species (a contiguous block of the robot array), frame,
     initial offset ``off0`` [3] (robot cell i covers fixed cell off0 + i at t = 0), the largest
@@ -54,6 +59,7 @@ class _Grid:
         self.box_lo = np.zeros(3, dtype=np.int64)
         self.box_hi = np.zeros(3, dtype=np.int64)
         self.diffusion = None
+        self.placed: dict[float, tuple[np.ndarray, np.ndarray]] = {}  # position by time
 
 
 class ComovingSolver:
@@ -158,6 +164,7 @@ class ComovingSolver:
         self._all_lo = np.zeros(3, dtype=np.int64)
         self._coarse = None  # block means of the fixed grid, kept up to date by _fixed_output
         self._touched_lo, self._touched_hi = self.nfix.copy(), np.zeros(3, dtype=np.int64)
+        self._saved_fix: list | None = None  # during output's partial step: (lo, hi, cells) saved
 
     # ---- geometry
     def _centre_of_mass(self, mass) -> np.ndarray:
@@ -188,7 +195,14 @@ class ComovingSolver:
         dst[tuple(d_idx)] = src[tuple(s_idx)]
 
     def position(self, g: _Grid, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Robot cell i of ``g`` covers fixed cells n0 + i (fraction 1 - frac) and n0 + i + 1."""
+        """Robot cell i of ``g`` covers fixed cells n0 + i (fraction 1 - frac) and n0 + i + 1
+        (read-only arrays, kept per time: a step asks for the same few times several times)."""
+        placed = g.placed.get(t)
+        if placed is None:
+            placed = g.placed[t] = self._position(g, t)
+        return placed
+
+    def _position(self, g: _Grid, t: float) -> tuple[np.ndarray, np.ndarray]:
         off = g.off0 + g.frame.offset(t) / self.h
         n0 = np.floor(off).astype(np.int64)
         frac = off - n0
@@ -196,6 +210,10 @@ class ComovingSolver:
         n0[up] += 1
         frac[up | (frac < _SNAP)] = 0.0
         n0 = np.where(self.periodic == 1, n0 % self.nfix, n0)
+        n0.setflags(write=False)
+        frac.setflags(write=False)
+        if len(g.placed) > 8:  # only the times of the current step are asked for again
+            g.placed.clear()
         return n0, frac
 
     def pieces(self, t: float) -> list[tuple[np.ndarray, float, np.ndarray]]:
@@ -349,8 +367,8 @@ class ComovingSolver:
             return
         d, lower, h = self.dim, self.lower, self.h
         if self.net.fixed.rx.size:
-            _k.react_fixed_rk(self.fix, 0.5 * tau, self.rk_c, self.rk_b, self.net.fixed, where(lower, h, d, start))
             self._touch(np.zeros(3, dtype=np.int64), self.nfix)
+            _k.react_fixed_rk(self.fix, 0.5 * tau, self.rk_c, self.rk_b, self.net.fixed, where(lower, h, d, start))
         active = any(np.all(g.box_hi > g.box_lo) for g in self.grids) or self.net.mobile.any_source
         if self.net.mobile.rx.size and active:
             j_lo, j_hi = self._fixed_box(t)
@@ -393,7 +411,10 @@ class ComovingSolver:
             )
 
     def _touch(self, lo, hi) -> None:
-        """Record that reactions changed the fixed cells of box ``lo..hi``."""
+        """Record that reactions will change the fixed cells of box ``lo..hi`` (called before
+        they do: during :meth:`output`'s partial step the box is first saved for the restore)."""
+        if self._saved_fix is not None:
+            self._saved_fix.append((lo.copy(), hi.copy(), self.fix[_region(lo, hi)].copy()))
         self._touched_lo = np.minimum(self._touched_lo, lo)
         self._touched_hi = np.maximum(self._touched_hi, hi)
 
@@ -476,9 +497,9 @@ class ComovingSolver:
             self._touched_lo.copy(),
             self._touched_hi.copy(),
         )
+        self._saved_fix = []  # the fixed cells are saved box by box as reactions touch them
         return (
             self.rob.copy(),
-            self.fix.copy(),
             boxes,
             self.mass_lost,
             self.left.copy(),
@@ -487,7 +508,10 @@ class ComovingSolver:
         )
 
     def _restore(self, state) -> None:
-        self.rob, self.fix, boxes, self.mass_lost, self.left, self.lost_products, cache = state
+        self.rob, boxes, self.mass_lost, self.left, self.lost_products, cache = state
+        for lo, hi, block in reversed(self._saved_fix):
+            self.fix[_region(lo, hi)] = block
+        self._saved_fix = None
         self._coarse, self._touched_lo, self._touched_hi = cache
         for g, (lo, hi) in zip(self.grids, boxes):
             g.box_lo, g.box_hi = lo, hi

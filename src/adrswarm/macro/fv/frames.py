@@ -43,6 +43,7 @@ class Frame:
         self.kind = "fixed" if not self.moving.any() else ("uniform" if self.uniform_in_space else "path")
         self.dt, self.t_end = dt, t_end
         self._cache: dict[float, np.ndarray] = {}
+        self._direct: bool | None = None  # evaluate the components directly (no tables read)
         self._knots: list[np.ndarray] = []
         if self.kind == "uniform" and self.uniform:
             self._v = np.zeros(3)
@@ -60,9 +61,19 @@ class Frame:
         fixed = [a for a in range(self.dim) if not self.moving[a]]
         return all(self.field.components[a].is_constant and self.field.components[a].constant == 0.0 for a in fixed)
 
+    def _velocity(self, q: np.ndarray, t: float) -> np.ndarray:
+        """v(q, t) [d] at one point q [1, d]: the components evaluated directly (what
+        ``field(q, t)[0]`` gives, without its per-call search for tables), a field that reads
+        tables through the field."""
+        if self._direct is None:
+            self._direct = not self.field.tables()
+        if self._direct:
+            return np.array([float(c(q, t)[0]) for c in self.field.components])
+        return self.field(q, t)[0]
+
     def _uniform_v(self, t: float) -> np.ndarray:
         v = np.zeros(3)
-        v[: self.dim] = self.field(np.zeros((1, self.dim)), t)[0]
+        v[: self.dim] = self._velocity(np.zeros((1, self.dim)), t)
         return v
 
     def _build_path(self, start: np.ndarray) -> None:
@@ -74,7 +85,7 @@ class Frame:
         h = self.dt / sub
 
         def v(q, t):
-            return self.field(q[None, :], t)[0]
+            return self._velocity(q[None, :], t)
 
         t = 0.0
         for _ in range(n):
