@@ -250,30 +250,10 @@ def active_box(field, lo, hi, threshold, out_lo, out_hi):
 
 
 @jit
-def _rates_piece(xg, k, reactants, rx, ptr, ent_s, ent_v, out_w, out_s, n_out):
-    """Mass-action rates of reactions ``rx`` at species values ``xg``; appends (species, change)
-    pairs to out_s/out_w. Returns the new number of entries."""
-    for q in range(rx.shape[0]):
-        r = rx[q]
-        a = reactants[r, 0]
-        b = reactants[r, 1]
-        rate = k[r] * xg[a]
-        if b >= 0:
-            rate *= xg[b]
-        if rate == 0.0:
-            continue
-        for e in range(ptr[r], ptr[r + 1]):
-            out_s[n_out] = ent_s[e]
-            out_w[n_out] = ent_v[e] * rate
-            n_out += 1
-    return n_out
-
-
-@jit
-def _rk_scratch(n_species, n_entries):
-    """Scratch of :func:`_rk_local`: y, stage, rate, sum [n_species] and the entry buffers."""
+def _rk_scratch(n_species):
+    """Scratch of :func:`_rk_local`: y, stage, rate, sum [n_species]."""
     z = np.zeros(n_species)
-    return z, z.copy(), z.copy(), z.copy(), np.zeros(n_entries + 1), np.zeros(n_entries + 1, dtype=np.int64)
+    return z, z.copy(), z.copy(), z.copy()
 
 
 @jit
@@ -317,8 +297,6 @@ def _rk_local(
     q,
     t0,
     stack,
-    buf_w,
-    buf_s,
 ):
     """In place: y [n_species] advanced by one RK step of ``dy/dt = weight R(y)``; the rate
     constants kq [n_r] of variable reactions (``k .. any_var``: the fields of
@@ -337,9 +315,15 @@ def _rk_local(
             for e in range(rx.shape[0]):
                 if var[rx[e]]:
                     kq[rx[e]] = rate_of(rx[e], k, var, ops, args, consts, lengths, q, t0 + step, stack)
-        n_out = _rates_piece(ys, kq, reactants, rx, ptr, ent_s, ent_v, buf_w, buf_s, 0)
-        for e in range(n_out):
-            kk[buf_s[e]] += weight * buf_w[e]
+        for e in range(rx.shape[0]):  # mass action, each reaction's entries added in order
+            r = rx[e]
+            rate = kq[r] * ys[reactants[r, 0]]
+            if reactants[r, 1] >= 0:
+                rate *= ys[reactants[r, 1]]
+            if rate == 0.0:
+                continue
+            for i in range(ptr[r], ptr[r + 1]):
+                kk[ent_s[i]] += weight * (ent_v[i] * rate)
         for s in range(n):
             acc[s] += stage_b[stage] * kk[s]
     for s in range(n):
@@ -360,7 +344,7 @@ def react_fixed_rk(fix, tau, stage_c, stage_b, net, where):
     rk, rvar, rops, rargs, rconsts, rlengths, rany = rt.k, rt.var, rt.ops, rt.args, rt.consts, rt.lengths, rt.any_var
     origin, h, t0 = where.origin, where.h, where.t0
     n_species = is_mob.shape[0]
-    y, ys, kk, acc, buf_w, buf_s = _rk_scratch(n_species, ent_s.shape[0])
+    y, ys, kk, acc = _rk_scratch(n_species)
     kq, q, stack = _rate_scratch(rt.k, rt.stack)
     nss, nz, ny, nx = fix.shape
     for kz in range(nz):
@@ -394,8 +378,6 @@ def react_fixed_rk(fix, tau, stage_c, stage_b, net, where):
                     q,
                     t0,
                     stack,
-                    buf_w,
-                    buf_s,
                 )
                 for s in range(n_species):
                     if not is_mob[s]:
@@ -603,7 +585,7 @@ def react_pieces_rk(
     # rows in blocks, each with its own scratch (rows are independent: any split, the same values)
     n_blocks = min(rows, 64)
     for blk in prange(n_blocks):
-        y, ys, kk, acc, buf_w, buf_s = _rk_scratch(n_species, ent_s.shape[0])
+        y, ys, kk, acc = _rk_scratch(n_species)
         kq, pt, stack = _rate_scratch(rk, rstack)
         rz = np.empty(n_grids, dtype=np.int64)
         ry = np.empty(n_grids, dtype=np.int64)
@@ -667,8 +649,6 @@ def react_pieces_rk(
                     pt,
                     t0,
                     stack,
-                    buf_w,
-                    buf_s,
                 )
                 for s in range(n_species):
                     ls = local[s]
