@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from adrswarm.environment.arrays import ABSORB, REFLECT, Walls, no_walls
+from adrswarm.environment.arrays import ABSORB, REFLECT, Walls
 from adrswarm.environment.occupancy import OccupancyMap
 from adrswarm.environment.shapes import (
     DiscObstacle,
@@ -121,13 +121,13 @@ class Environment:
         kind = np.concatenate(kinds) if kinds else np.zeros(0, dtype=np.int8)
         return seg, kind, disc, np.asarray(dkinds, dtype=np.int8)
 
-    def walls(self, step_length: float = 0.0) -> Walls:
+    def walls(self, step_length: float = 0.0) -> Walls | None:
         """The micro kernel's :class:`Walls`, binned in cells of a quarter of the median wall length
         (a disc's radius counts as its length), but at least two typical steps ``step_length``
         [length] and at most ``MAX_WALL_CELLS`` cells: a robot away from every wall then finds
-        its cells empty and tests no wall at all."""
+        its cells empty and tests no wall at all. None without obstacles (no wall code is compiled)."""
         if self.empty or self.dim != 2:
-            return no_walls()
+            return None
         seg, kind, disc, dkind = self.segments()
         lo, hi = np.asarray(self.lower, dtype=np.float64), np.asarray(self.upper, dtype=np.float64)
         span = hi - lo
@@ -178,7 +178,6 @@ class Environment:
             wall_items=np.ascontiguousarray(items[order]),
             wall_near=np.ascontiguousarray(near.ravel().astype(np.uint8)),
             wall_eps=eps,
-            wall_active=True,
         )
 
 

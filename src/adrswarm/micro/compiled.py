@@ -38,7 +38,8 @@ partner`` species index, with a squared radius and a Gaussian weight per such in
 Features a scenario does not use cost neither compile time nor time per step: their argument
 is ``None`` (``fields``: every velocity uniform; ``rates``: every k constant; ``static_uni``: no
 stationary element switches spontaneously; ``deferred``: the policy's order of a step, not the
-shortcut's; ``pairs`` and ``pair_cells``: no robot-robot reaction), and numba removes the
+shortcut's; ``pairs`` and ``pair_cells``: no robot-robot reaction; ``walls``: no obstacle,
+outline or map), and numba removes the
 branches under ``x is not None`` when it compiles for a None argument, so each scenario
 compiles the one specialisation it uses.
 
@@ -55,7 +56,6 @@ from typing import NamedTuple
 import numpy as np
 
 from adrswarm._jit import jit, prange
-from adrswarm.environment.arrays import Walls
 from adrswarm.environment.compiled import near_walls, wall_step
 from adrswarm.expression import N_AXES
 from adrswarm.interpreter import eval_block
@@ -174,14 +174,14 @@ class Outcomes(NamedTuple):
     dt: float
 
 
-#: The domain: ``lower``, ``upper`` [d] and the boundary codes of each side; then the obstacles'
-#: walls, the fields of :class:`adrswarm.environment.arrays.Walls` (2-D; ``wall_active`` False
-#: without obstacles). One flat tuple: parallel loop bodies take no nested tuples.
-Box = NamedTuple(
-    "Box",
-    [("lower", np.ndarray), ("upper", np.ndarray), ("kind_lo", np.ndarray), ("kind_hi", np.ndarray)]
-    + list(Walls.__annotations__.items()),
-)
+class Box(NamedTuple):
+    """The domain: ``lower``, ``upper`` [d] and the boundary codes of each side (the obstacles'
+    walls are their own argument, :class:`adrswarm.environment.arrays.Walls` or None)."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    kind_lo: np.ndarray
+    kind_hi: np.ndarray
 
 
 class OutputGrid(NamedTuple):
@@ -310,13 +310,15 @@ def fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi):
 
 
 @jit(inline=True)
-def settle(d, p0, p1, x0, x1, x2, box):
-    """``(x0, x1, x2, inside)``: the flight from (p0, p1) to x off the obstacles' walls (if any;
-    :func:`adrswarm.environment.compiled.wall_step`), then folded into the box; inside is False
-    if it crossed an open side or stopped at an absorbing wall (both count as left)."""
+def settle(d, p0, p1, x0, x1, x2, box, walls):
+    """``(x0, x1, x2, inside)``: the flight from (p0, p1) to x off the obstacles' walls (if any:
+    ``walls`` None compiles no wall code; :func:`adrswarm.environment.compiled.wall_step`), then
+    folded into the box; inside is False if it crossed an open side or stopped at an absorbing
+    wall (both count as left)."""
     absorbed = False
-    if box.wall_active and near_walls(box, p0, p1, x0, x1):
-        x0, x1, absorbed = wall_step(box, p0, p1, x0, x1)
+    if walls is not None:
+        if near_walls(walls, p0, p1, x0, x1):
+            x0, x1, absorbed = wall_step(walls, p0, p1, x0, x1)
     x0, x1, x2, inside = fold_point(d, x0, x1, x2, box.lower, box.upper, box.kind_lo, box.kind_hi)
     return x0, x1, x2, inside and not absorbed
 
@@ -709,6 +711,7 @@ def robot_range(
     rates,
     cells,
     box,
+    walls,
     any_periodic,
     deferred,
     err,
@@ -816,11 +819,12 @@ def robot_range(
             inside = True
             if deferred is None:
                 x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
-                x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box)
-            elif box.wall_active and near_walls(box, p0, p1, x0, x1):  # the shortcut's drift: a flight
-                x0, x1, absorbed = wall_step(box, p0, p1, x0, x1)
-                inside = not absorbed
-                p0, p1 = x0, x1
+                x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box, walls)
+            elif walls is not None:  # the shortcut's drift: a flight
+                if near_walls(walls, p0, p1, x0, x1):
+                    x0, x1, absorbed = wall_step(walls, p0, p1, x0, x1)
+                    inside = not absorbed
+                    p0, p1 = x0, x1
             if inside and radius[s] > 0.0:
                 constant = True
                 if rates is not None:
@@ -902,7 +906,7 @@ def robot_range(
                 if deferred is not None:
                     if j_sel < 0:
                         x0, x1, x2, st = add_noise(d, x0, x1, x2, deferred[s], st)
-                        x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box)
+                        x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box, walls)
                         if not inside:
                             status[i] = LEFT
                             choice[i] = -1
@@ -926,6 +930,7 @@ def robot_phase_parallel(
     rates,
     cells,
     box,
+    walls,
     any_periodic,
     deferred,
     chunk,
@@ -954,6 +959,7 @@ def robot_phase_parallel(
             rates,
             cells,
             box,
+            walls,
             any_periodic,
             deferred,
             err,
@@ -1114,7 +1120,7 @@ def choose_pairs_parallel(step, key, pos, spc, status, choice, pairs, cells, box
 
 
 @jit
-def resolve_pairs(step, key, robots, cells, outcome, grid, created_counts, box, sigma, deferred):
+def resolve_pairs(step, key, robots, cells, outcome, grid, created_counts, box, walls, sigma, deferred):
     """Phase 3a: apply the chosen pairs in increasing actor index (``interactions.PAIR_RULE``);
     returns the conflicts met (pairs that did not fire because a robot had already reacted).
 
@@ -1149,7 +1155,7 @@ def resolve_pairs(step, key, robots, cells, outcome, grid, created_counts, box, 
                     p0, p1 = x0, x1
                     _, st = next_uniform(stream_start(kstep, j))
                     x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[spc[j]], st)
-                    x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box)
+                    x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box, walls)
                     if not inside:
                         status[j] = LEFT
                     store_point(pos, j, d, x0, x1, x2)
@@ -1201,7 +1207,9 @@ def conflict_share(k_new, k_chosen):
 
 
 @jit
-def resolve(step, key, robots, stationary, outcome, reactions, rates, grid, created_counts, box, sigma, deferred):
+def resolve(
+    step, key, robots, stationary, outcome, reactions, rates, grid, created_counts, box, walls, sigma, deferred
+):
     """Phase 3: apply the chosen reactions in robot-index order; returns the conflicts met.
 
     A conflict is a robot whose chosen stationary element was changed earlier in this step by a
@@ -1261,7 +1269,7 @@ def resolve(step, key, robots, stationary, outcome, reactions, rates, grid, crea
                             break
                 if r_new < 0:
                     if deferred is not None:
-                        x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box)
+                        x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box, walls)
                         if not inside:
                             status[i] = LEFT
                         store_point(pos, i, d, x0, x1, x2)
@@ -1315,7 +1323,7 @@ def static_phase(step, key, stationary, uni, rates, outcome, grid, created_count
 
 @jit
 def robot_phase(
-    step, key, robots, stationary, motion, fields, reactions, uni, rates, cells, box, settings, errors, deferred
+    step, key, robots, stationary, motion, fields, reactions, uni, rates, cells, box, walls, settings, errors, deferred
 ):
     """Phase 2 of one step: robots move and choose, in parallel chunks or serially."""
     pos, spc, status, choice, target = robots.pos, robots.spc, robots.status, robots.choice, robots.target
@@ -1339,6 +1347,7 @@ def robot_phase(
             rates,
             cells,
             box,
+            walls,
             any_periodic,
             deferred,
             settings.chunk,
@@ -1365,6 +1374,7 @@ def robot_phase(
             rates,
             cells,
             box,
+            walls,
             any_periodic,
             deferred,
             err,
@@ -1374,7 +1384,7 @@ def robot_phase(
 
 @jit
 def pair_phase(
-    step, key, robots, pairs, pair_cells, outcome, grid, created_counts, box, sigma, settings, errors, deferred
+    step, key, robots, pairs, pair_cells, outcome, grid, created_counts, box, walls, sigma, settings, errors, deferred
 ):
     """Phases 2b and 3a of one step (robot pairs: rebuild their cell list, choose, resolve);
     returns the conflicts met, or -1 when ``errors`` was set (nothing resolved then)."""
@@ -1416,7 +1426,7 @@ def pair_phase(
         )
     if err[0] != 0:
         return -1
-    return resolve_pairs(step, key, robots, pair_cells, outcome, grid, created_counts, box, sigma, deferred)
+    return resolve_pairs(step, key, robots, pair_cells, outcome, grid, created_counts, box, walls, sigma, deferred)
 
 
 @jit
@@ -1434,6 +1444,7 @@ def advance(
     outcome,
     cells,
     box,
+    walls,
     grid,
     created_counts,
     settings,
@@ -1447,8 +1458,8 @@ def advance(
     :func:`resolve` and :func:`resolve_pairs`).
 
     Arguments are the named tuples above; ``fields``, ``rates``, ``static_uni`` (``uni`` when
-    stationary elements switch spontaneously), ``deferred`` (see :func:`robot_range`) and
-    ``pairs``/``pair_cells`` (robot-robot reactions) may be None, and only the code of what is
+    stationary elements switch spontaneously), ``deferred`` (see :func:`robot_range`),
+    ``walls`` (obstacles) and ``pairs``/``pair_cells`` (robot-robot reactions) may be None, and only the code of what is
     not None is compiled. Stops after the step in which ``errors.code`` is set.
     """
     err = errors.code
@@ -1457,7 +1468,21 @@ def advance(
         if static_uni is not None:
             static_phase(step, key, stationary, static_uni, rates, outcome, grid, created_counts)
         robot_phase(
-            step, key, robots, stationary, motion, fields, reactions, uni, rates, cells, box, settings, errors, deferred
+            step,
+            key,
+            robots,
+            stationary,
+            motion,
+            fields,
+            reactions,
+            uni,
+            rates,
+            cells,
+            box,
+            walls,
+            settings,
+            errors,
+            deferred,
         )
         if err[0] != 0:
             return conflicts
@@ -1472,6 +1497,7 @@ def advance(
                 grid,
                 created_counts,
                 box,
+                walls,
                 motion.sigma,
                 settings,
                 errors,
@@ -1481,7 +1507,19 @@ def advance(
                 return conflicts
             conflicts += met
         conflicts += resolve(
-            step, key, robots, stationary, outcome, reactions, rates, grid, created_counts, box, motion.sigma, deferred
+            step,
+            key,
+            robots,
+            stationary,
+            outcome,
+            reactions,
+            rates,
+            grid,
+            created_counts,
+            box,
+            walls,
+            motion.sigma,
+            deferred,
         )
     return conflicts
 

@@ -32,6 +32,7 @@ from adrswarm.rates import rate_programs
 from adrswarm.scenario import ScenarioError
 
 if TYPE_CHECKING:
+    from adrswarm.environment.arrays import Walls
     from adrswarm.micro.interactions import PairPlan
 
 __all__ = ["Plan", "make_plan", "captured_fraction", "output_step_problems"]
@@ -50,8 +51,9 @@ class Plan:
     :mod:`adrswarm.micro.compiled` (their fields are documented there) and what the driver reads.
 
     ``motion``, ``fields`` (None: every velocity uniform), ``reactions`` (encounters with
-    stationary elements), ``uni``, ``rates`` (None: every k constant), ``outcome``, ``box``;
-    ``pairs`` the robot-robot reactions (None: none). ``mobile`` bool [n_s]; ``any_periodic``,
+    stationary elements), ``uni``, ``rates`` (None: every k constant), ``outcome``, ``box``,
+    ``walls`` (:class:`adrswarm.environment.arrays.Walls`; None: no obstacle); ``pairs`` the
+    robot-robot reactions (None: none). ``mobile`` bool [n_s]; ``any_periodic``,
     ``static_unimolecular`` (stationary elements switch spontaneously); ``max_radius``
     [length] the largest search radius for stationary partners; ``captured`` the shortcut's
     Gaussian mass within its radius (1 for the policy); ``r_e`` the policy's sensing radii.
@@ -69,6 +71,7 @@ class Plan:
     rates: Rates | None
     outcome: Outcomes
     box: Box
+    walls: Walls | None
     any_periodic: bool
     static_unimolecular: bool
     max_radius: float
@@ -307,11 +310,9 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
             upper=np.asarray(scenario.domain.upper, dtype=np.float64),
             kind_lo=kind_lo,
             kind_hi=kind_hi,
-            # obstacles: binned in cells of at least two long steps (drift plus 4 sigma)
-            **scenario.environment.walls(
-                float(np.max(np.abs(vdt), initial=0.0) + 4 * sigma.max(initial=0.0))
-            )._asdict(),
         ),
+        # obstacles: binned in cells of at least two long steps (drift plus 4 sigma)
+        walls=scenario.environment.walls(float(np.max(np.abs(vdt), initial=0.0) + 4 * sigma.max(initial=0.0))),
         any_periodic=bool(np.any(kind_lo == PERIODIC)),
         static_unimolecular=any(uni[s] for s in range(n_s) if not mobile[s]),
         max_radius=float(radius.max()) if n_s else 0.0,

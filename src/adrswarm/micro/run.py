@@ -159,6 +159,7 @@ class Simulation:
                 plan.outcome,
                 self.cells,
                 plan.box,
+                plan.walls,
                 self.grid,
                 st.created,
                 settings,
