@@ -38,7 +38,8 @@ partner`` species index, with a squared radius and a Gaussian weight per such in
 Features a scenario does not use cost neither compile time nor time per step: their argument
 is ``None`` (``fields``: every velocity uniform; ``rates``: every k constant; ``static_uni``: no
 stationary element switches spontaneously; ``deferred``: the policy's order of a step, not the
-shortcut's; ``pairs`` and ``pair_cells``: no robot-robot reaction), and numba removes the
+shortcut's; ``pairs`` and ``pair_cells``: no robot-robot reaction; ``walls``: no obstacle,
+outline or map), and numba removes the
 branches under ``x is not None`` when it compiles for a None argument, so each scenario
 compiles the one specialisation it uses.
 
@@ -55,7 +56,6 @@ from typing import NamedTuple
 import numpy as np
 
 from adrswarm._jit import jit, prange
-from adrswarm.environment.arrays import Walls
 from adrswarm.environment.compiled import near_walls, wall_step
 from adrswarm.expression import N_AXES
 from adrswarm.interpreter import eval_block
@@ -174,14 +174,14 @@ class Outcomes(NamedTuple):
     dt: float
 
 
-#: The domain: ``lower``, ``upper`` [d] and the boundary codes of each side; then the obstacles'
-#: walls, the fields of :class:`adrswarm.environment.arrays.Walls` (2-D; ``wall_active`` False
-#: without obstacles). One flat tuple: parallel loop bodies take no nested tuples.
-Box = NamedTuple(
-    "Box",
-    [("lower", np.ndarray), ("upper", np.ndarray), ("kind_lo", np.ndarray), ("kind_hi", np.ndarray)]
-    + list(Walls.__annotations__.items()),
-)
+class Box(NamedTuple):
+    """The domain: ``lower``, ``upper`` [d] and the boundary codes of each side (the obstacles'
+    walls are their own argument, :class:`adrswarm.environment.arrays.Walls` or None)."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    kind_lo: np.ndarray
+    kind_hi: np.ndarray
 
 
 class OutputGrid(NamedTuple):
@@ -210,7 +210,9 @@ class PairCells(NamedTuple):
     [d]; ``starts`` int64 [n_cells + 1] and ``order`` int32 [n] as in :mod:`adrswarm.neighbors`
     (robots of a cell in increasing index); ``listed`` bool [n_s] the partner species;
     ``pair_choice`` int32 [n] (reaction, -1 none), ``partner`` int32 [n], ``busy`` uint8 [n]
-    (took part in a pair this step)."""
+    (took part in a pair this step); ``actor`` bool [n_s] the actor species and ``bottom``
+    float64 [n] each robot's unimolecular and stationary probability total in this step
+    (phase 2 writes it, exact for actors, so phase 2b checks the whole total against 1)."""
 
     lower: np.ndarray
     inv_size: float
@@ -221,6 +223,8 @@ class PairCells(NamedTuple):
     pair_choice: np.ndarray
     partner: np.ndarray
     busy: np.ndarray
+    actor: np.ndarray
+    bottom: np.ndarray
 
 
 class Settings(NamedTuple):
@@ -310,13 +314,15 @@ def fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi):
 
 
 @jit(inline=True)
-def settle(d, p0, p1, x0, x1, x2, box):
-    """``(x0, x1, x2, inside)``: the flight from (p0, p1) to x off the obstacles' walls (if any;
-    :func:`adrswarm.environment.compiled.wall_step`), then folded into the box; inside is False
-    if it crossed an open side or stopped at an absorbing wall (both count as left)."""
+def settle(d, p0, p1, x0, x1, x2, box, walls):
+    """``(x0, x1, x2, inside)``: the flight from (p0, p1) to x off the obstacles' walls (if any:
+    ``walls`` None compiles no wall code; :func:`adrswarm.environment.compiled.wall_step`), then
+    folded into the box; inside is False if it crossed an open side or stopped at an absorbing
+    wall (both count as left)."""
     absorbed = False
-    if box.wall_active and near_walls(box, p0, p1, x0, x1):
-        x0, x1, absorbed = wall_step(box, p0, p1, x0, x1)
+    if walls is not None:
+        if near_walls(walls, p0, p1, x0, x1):
+            x0, x1, absorbed = wall_step(walls, p0, p1, x0, x1)
     x0, x1, x2, inside = fold_point(d, x0, x1, x2, box.lower, box.upper, box.kind_lo, box.kind_hi)
     return x0, x1, x2, inside and not absorbed
 
@@ -502,6 +508,7 @@ def encounters(
     upper,
     kind_lo,
     any_periodic,
+    exact,
 ):
     """Add to ``cum`` the probability of every (stationary element, reaction) near x; returns
     ``(r_sel, j_sel, cum)``, the first whose cumulative interval contains ``u`` selected.
@@ -510,8 +517,8 @@ def encounters(
     reaction order; :func:`visit_candidates`). Most robots draw a ``u`` above ``cum +
     (candidates) * coef_max[s]``, a bound on the total: then nothing can be selected nor exceed
     1, so the partners are skipped (same choice as visiting them; the returned ``cum`` is then
-    only known to be <= 1). Arrays as in :class:`StationaryCells`, :class:`Candidates` and
-    :class:`Box`.
+    only known to be <= 1), unless ``exact`` (the robot's total is needed: an actor of robot
+    pairs). Arrays as in :class:`StationaryCells`, :class:`Candidates` and :class:`Box`.
     """
     n_s = radius.shape[0]
     r = radius[s]
@@ -523,7 +530,7 @@ def encounters(
             flat = point_cell(d, y0, y1, y2, clo, inv_size, cshape)
             n_cand += nb_start[flat + 1] - nb_start[flat]
     bound = cum + n_cand * coef_max[s]
-    if bound <= 1.0 and (r_sel >= 0 or u >= bound):
+    if bound <= 1.0 and (r_sel >= 0 or u >= bound) and not exact:
         return r_sel, j_sel, cum
     for img in range(n_img):
         ok, y0, y1, y2 = image_point(img, d, x0, x1, x2, r, lower, upper, kind_lo)
@@ -709,15 +716,18 @@ def robot_range(
     rates,
     cells,
     box,
+    walls,
     any_periodic,
     deferred,
+    pair_cells,
     err,
     err_value,
 ):
     """Phase 2 of a step for robots ``lo .. hi - 1``, in the calling thread (see the module docstring).
 
     ``fields`` (:class:`Fields`) and ``rates`` (:class:`Rates`) may be None: their code is then
-    not compiled. ``deferred`` is ``motion.sigma`` under the shortcut, whose random part waits
+    not compiled; ``pair_cells`` (:class:`PairCells`, None without robot pairs) gets each
+    robot's ``bottom`` total. ``deferred`` is ``motion.sigma`` under the shortcut, whose random part waits
     until no reaction fired, and None under the policy, whose robots take their whole step
     before they search (each run compiles only its own order). Compiled with ``parallel=True``
     although it has no parallel loop: numba's parallel pipeline makes this loop many times
@@ -813,14 +823,18 @@ def robot_range(
                     cum += uni_p[e]
                     if r_sel < 0 and u < cum:
                         r_sel = uni_reac[e]
+            exact = False
+            if pair_cells is not None:
+                exact = pair_cells.actor[s]
             inside = True
             if deferred is None:
                 x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
-                x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box)
-            elif box.wall_active and near_walls(box, p0, p1, x0, x1):  # the shortcut's drift: a flight
-                x0, x1, absorbed = wall_step(box, p0, p1, x0, x1)
-                inside = not absorbed
-                p0, p1 = x0, x1
+                x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box, walls)
+            elif walls is not None:  # the shortcut's drift: a flight
+                if near_walls(walls, p0, p1, x0, x1):
+                    x0, x1, absorbed = wall_step(walls, p0, p1, x0, x1)
+                    inside = not absorbed
+                    p0, p1 = x0, x1
             if inside and radius[s] > 0.0:
                 constant = True
                 if rates is not None:
@@ -858,6 +872,7 @@ def robot_range(
                             upper,
                             kind_lo,
                             any_periodic,
+                            exact,
                         )
                 if constant:
                     r_sel, j_sel, cum = encounters(
@@ -888,6 +903,7 @@ def robot_range(
                         upper,
                         kind_lo,
                         any_periodic,
+                        exact,
                     )
             if not inside:
                 status[i] = LEFT
@@ -899,10 +915,12 @@ def robot_range(
                     err_value[0] = cum
                 choice[i] = r_sel
                 target[i] = j_sel
+                if pair_cells is not None:
+                    pair_cells.bottom[i] = cum
                 if deferred is not None:
                     if j_sel < 0:
                         x0, x1, x2, st = add_noise(d, x0, x1, x2, deferred[s], st)
-                        x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box)
+                        x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box, walls)
                         if not inside:
                             status[i] = LEFT
                             choice[i] = -1
@@ -926,8 +944,10 @@ def robot_phase_parallel(
     rates,
     cells,
     box,
+    walls,
     any_periodic,
     deferred,
+    pair_cells,
     chunk,
     err,
     err_value,
@@ -954,8 +974,10 @@ def robot_phase_parallel(
             rates,
             cells,
             box,
+            walls,
             any_periodic,
             deferred,
+            pair_cells,
             err,
             err_value,
         )
@@ -1005,7 +1027,7 @@ def choose_pairs_range(lo, hi, step, key, pos, spc, status, choice, pairs, cells
     start, reac, coef, r2, g, actor_radius, coef_max = pairs
     n_s = actor_radius.shape[0]
     lower_c, inv_size, shape, starts, order = cells.lower, cells.inv_size, cells.shape, cells.starts, cells.order
-    pair_choice, partner = cells.pair_choice, cells.partner
+    pair_choice, partner, bottom = cells.pair_choice, cells.partner, cells.bottom
     lower, upper, kind_lo = box.lower, box.upper, box.kind_lo
     for i in range(lo, hi):
         pair_choice[i] = -1
@@ -1046,9 +1068,11 @@ def choose_pairs_range(lo, hi, step, key, pos, spc, status, choice, pairs, cells
             kind_lo,
             any_periodic,
         )
-        # Most actors draw v above this bound on their pair probabilities: nothing can be chosen
-        # and the pairs alone stay <= 1, so they are not visited (same outcome as visiting them).
-        if v >= n_cand * coef_max[s]:
+        # Most actors draw v above this bound on their pair probabilities and their whole total
+        # stays <= 1 with it: nothing can be chosen nor exceed 1, so the pairs are not visited
+        # (same outcome as visiting them).
+        top = n_cand * coef_max[s]
+        if v >= top and bottom[i] + top <= 1.0:
             continue
         _, cum, r_sel, j_sel = pair_search(
             i,
@@ -1078,13 +1102,12 @@ def choose_pairs_range(lo, hi, step, key, pos, spc, status, choice, pairs, cells
             kind_lo,
             any_periodic,
         )
-        if cum > 1.0 or (r_sel >= 0 and choice[i] >= 0):
-            # Pairs above 1, or u in both the bottom and the top interval: the total exceeds 1
-            # (reported: cum, or u + cum, a lower bound on the total).
+        if bottom[i] + cum > 1.0:
+            # The whole total (phase 2's exact bottom, and the pairs) exceeds 1, wherever u is.
             err[0] = ERR_PROBABILITY
             err[1] = i
             err[2] = step
-            err_value[0] = cum if cum > 1.0 else u + cum
+            err_value[0] = bottom[i] + cum
         pair_choice[i] = r_sel
         partner[i] = j_sel
 
@@ -1114,7 +1137,7 @@ def choose_pairs_parallel(step, key, pos, spc, status, choice, pairs, cells, box
 
 
 @jit
-def resolve_pairs(step, key, robots, cells, outcome, grid, created_counts, box, sigma, deferred):
+def resolve_pairs(step, key, robots, cells, outcome, grid, created_counts, box, walls, sigma, deferred):
     """Phase 3a: apply the chosen pairs in increasing actor index (``interactions.PAIR_RULE``);
     returns the conflicts met (pairs that did not fire because a robot had already reacted).
 
@@ -1149,7 +1172,7 @@ def resolve_pairs(step, key, robots, cells, outcome, grid, created_counts, box, 
                     p0, p1 = x0, x1
                     _, st = next_uniform(stream_start(kstep, j))
                     x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[spc[j]], st)
-                    x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box)
+                    x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box, walls)
                     if not inside:
                         status[j] = LEFT
                     store_point(pos, j, d, x0, x1, x2)
@@ -1201,7 +1224,9 @@ def conflict_share(k_new, k_chosen):
 
 
 @jit
-def resolve(step, key, robots, stationary, outcome, reactions, rates, grid, created_counts, box, sigma, deferred):
+def resolve(
+    step, key, robots, stationary, outcome, reactions, rates, grid, created_counts, box, walls, sigma, deferred
+):
     """Phase 3: apply the chosen reactions in robot-index order; returns the conflicts met.
 
     A conflict is a robot whose chosen stationary element was changed earlier in this step by a
@@ -1261,7 +1286,7 @@ def resolve(step, key, robots, stationary, outcome, reactions, rates, grid, crea
                             break
                 if r_new < 0:
                     if deferred is not None:
-                        x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box)
+                        x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box, walls)
                         if not inside:
                             status[i] = LEFT
                         store_point(pos, i, d, x0, x1, x2)
@@ -1315,7 +1340,22 @@ def static_phase(step, key, stationary, uni, rates, outcome, grid, created_count
 
 @jit
 def robot_phase(
-    step, key, robots, stationary, motion, fields, reactions, uni, rates, cells, box, settings, errors, deferred
+    step,
+    key,
+    robots,
+    stationary,
+    motion,
+    fields,
+    reactions,
+    uni,
+    rates,
+    cells,
+    box,
+    walls,
+    settings,
+    errors,
+    deferred,
+    pair_cells,
 ):
     """Phase 2 of one step: robots move and choose, in parallel chunks or serially."""
     pos, spc, status, choice, target = robots.pos, robots.spc, robots.status, robots.choice, robots.target
@@ -1339,8 +1379,10 @@ def robot_phase(
             rates,
             cells,
             box,
+            walls,
             any_periodic,
             deferred,
+            pair_cells,
             settings.chunk,
             err,
             err_value,
@@ -1365,8 +1407,10 @@ def robot_phase(
             rates,
             cells,
             box,
+            walls,
             any_periodic,
             deferred,
+            pair_cells,
             err,
             err_value,
         )
@@ -1374,7 +1418,7 @@ def robot_phase(
 
 @jit
 def pair_phase(
-    step, key, robots, pairs, pair_cells, outcome, grid, created_counts, box, sigma, settings, errors, deferred
+    step, key, robots, pairs, pair_cells, outcome, grid, created_counts, box, walls, sigma, settings, errors, deferred
 ):
     """Phases 2b and 3a of one step (robot pairs: rebuild their cell list, choose, resolve);
     returns the conflicts met, or -1 when ``errors`` was set (nothing resolved then)."""
@@ -1416,7 +1460,7 @@ def pair_phase(
         )
     if err[0] != 0:
         return -1
-    return resolve_pairs(step, key, robots, pair_cells, outcome, grid, created_counts, box, sigma, deferred)
+    return resolve_pairs(step, key, robots, pair_cells, outcome, grid, created_counts, box, walls, sigma, deferred)
 
 
 @jit
@@ -1434,6 +1478,7 @@ def advance(
     outcome,
     cells,
     box,
+    walls,
     grid,
     created_counts,
     settings,
@@ -1447,8 +1492,8 @@ def advance(
     :func:`resolve` and :func:`resolve_pairs`).
 
     Arguments are the named tuples above; ``fields``, ``rates``, ``static_uni`` (``uni`` when
-    stationary elements switch spontaneously), ``deferred`` (see :func:`robot_range`) and
-    ``pairs``/``pair_cells`` (robot-robot reactions) may be None, and only the code of what is
+    stationary elements switch spontaneously), ``deferred`` (see :func:`robot_range`),
+    ``walls`` (obstacles) and ``pairs``/``pair_cells`` (robot-robot reactions) may be None, and only the code of what is
     not None is compiled. Stops after the step in which ``errors.code`` is set.
     """
     err = errors.code
@@ -1457,7 +1502,22 @@ def advance(
         if static_uni is not None:
             static_phase(step, key, stationary, static_uni, rates, outcome, grid, created_counts)
         robot_phase(
-            step, key, robots, stationary, motion, fields, reactions, uni, rates, cells, box, settings, errors, deferred
+            step,
+            key,
+            robots,
+            stationary,
+            motion,
+            fields,
+            reactions,
+            uni,
+            rates,
+            cells,
+            box,
+            walls,
+            settings,
+            errors,
+            deferred,
+            pair_cells,
         )
         if err[0] != 0:
             return conflicts
@@ -1472,6 +1532,7 @@ def advance(
                 grid,
                 created_counts,
                 box,
+                walls,
                 motion.sigma,
                 settings,
                 errors,
@@ -1481,7 +1542,19 @@ def advance(
                 return conflicts
             conflicts += met
         conflicts += resolve(
-            step, key, robots, stationary, outcome, reactions, rates, grid, created_counts, box, motion.sigma, deferred
+            step,
+            key,
+            robots,
+            stationary,
+            outcome,
+            reactions,
+            rates,
+            grid,
+            created_counts,
+            box,
+            walls,
+            motion.sigma,
+            deferred,
         )
     return conflicts
 
