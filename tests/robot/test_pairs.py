@@ -90,3 +90,17 @@ def test_a_carrier_claims_the_searcher_the_top_of_its_interval_picks(runtimes):
         assert d.reaction == (program.tasks[C].pairs[0].reaction if partner >= 0 else -1)
     # a searcher claims no one; it only is claimed
     assert native.step(S, x, x, 3, [], 1.0 - 1e-12, heard=[S, C]).partner == -1
+
+
+def test_a_step_whose_whole_total_exceeds_1_is_overfull(runtimes):
+    # as the micro model's pair phase: the switches' and objects' total plus the pairs' against 1
+    program, native, python = runtimes
+    S, C = program.kind("S"), program.kind("C")
+    p, switch = program.tasks[C].pairs[0].probability, program.tasks[C].switches[0].probability
+    n = int(1.0 / p)  # searchers heard: the pairs alone stay below 1, with the switch above it
+    assert n * p < 1.0 < n * p + switch
+    x = (5.0, 5.0, 0.0)
+    for heard, status in (([S] * n, 1), ([S] * (n - 10), 0)):
+        for u in (0.001, 0.5, 0.999):
+            d = native.step(C, x, x, 3, [], u, heard=heard)
+            assert d == python.step(C, x, x, 3, [], u, heard=heard) and d.status == status

@@ -324,7 +324,7 @@ int adrs_step(int32_t task, const double x_start[3], const double x[3], int64_t 
                 }}
             }}
         }}
-        if (top > 1.0 || (pair >= 0 && chosen >= 0)) status = ADRS_OVERFULL; /* the total exceeds 1 */
+        if (cum + top > 1.0) status = ADRS_OVERFULL; /* the whole total, objects and robots, exceeds 1 */
         if (pair >= 0) {{
             chosen = pair;
             object = -1;

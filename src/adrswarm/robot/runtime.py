@@ -258,7 +258,7 @@ class Runtime:
                     top += c.probability
                     if pair is None and v < top:
                         pair, mate = c, j
-            if top > 1.0 or (pair is not None and chosen is not None):
+            if cum + top > 1.0:  # the whole total, objects and robots (the micro model's check)
                 status = OVERFULL
             if pair is not None:
                 chosen, obj = pair, -1
