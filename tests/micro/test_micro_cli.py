@@ -41,23 +41,11 @@ def test_run_control_flags_are_micro_only(tmp_path):
     assert res.exit_code != 0 and "micro only" in res.output
 
 
-def test_ctrl_c_in_the_cli_saves_a_partial_result_that_resume_completes(tmp_path, monkeypatch):
+def test_ctrl_c_in_the_cli_saves_a_partial_result_that_resume_completes(tmp_path, monkeypatch, interrupt_after):
     from adrswarm.micro import run as simulator
 
-    class StopAtTheSecondCheck(simulator._Interrupt):
-        checks = 0
-
-        @property
-        def hit(self):
-            StopAtTheSecondCheck.checks += 1
-            return StopAtTheSecondCheck.checks > 1
-
-        @hit.setter
-        def hit(self, value):
-            pass
-
     args = _args(t_end=0.1, output_every=0.02) + ["-o", str(tmp_path / "r.nc")]
-    monkeypatch.setattr(simulator, "_Interrupt", StopAtTheSecondCheck)
+    interrupt_after(1)
     monkeypatch.setattr(simulator, "_ROBOT_STEPS_PER_CALL", 400 * 10)
     res = CliRunner().invoke(main, args)
     assert res.exit_code == 130 and "complete = 0" in res.stderr

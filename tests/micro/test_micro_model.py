@@ -256,7 +256,7 @@ def test_same_seed_is_bit_identical_on_1_and_2_threads_and_any_chunking():
     assert not np.array_equal(one["count"].values, other["count"].values)
 
 
-def test_checkpoint_and_resume_reach_the_uninterrupted_result(tmp_path, monkeypatch):
+def test_checkpoint_and_resume_reach_the_uninterrupted_result(tmp_path, monkeypatch, interrupt_after):
     from adrswarm.micro import run as simulator
 
     original = simulator._Interrupt
@@ -264,19 +264,7 @@ def test_checkpoint_and_resume_reach_the_uninterrupted_result(tmp_path, monkeypa
     whole = adrswarm.simulate(sc, model="micro", seed=21)
     ckpt = tmp_path / "run.ckpt.npz"
 
-    class StopAfterTwoChecks(simulator._Interrupt):
-        checks = 0
-
-        @property
-        def hit(self):
-            StopAfterTwoChecks.checks += 1
-            return StopAfterTwoChecks.checks > 2
-
-        @hit.setter
-        def hit(self, value):
-            pass
-
-    monkeypatch.setattr(simulator, "_Interrupt", StopAfterTwoChecks)
+    interrupt_after(2)
     monkeypatch.setattr(simulator, "_ROBOT_STEPS_PER_CALL", 3000 * 20)
     with pytest.raises(simulator.RunInterrupted) as info:
         adrswarm.simulate(sc, model="micro", seed=21, checkpoint=ckpt, checkpoint_every=35)
