@@ -47,6 +47,7 @@ from adrswarm.tables import Table
 
 __all__ = [
     "Expression",
+    "padded_programs",
     "ExpressionError",
     "VARIABLES",
     "FUNCTIONS",
@@ -522,6 +523,26 @@ class Expression:
             np.array(args, dtype=np.int64),
             np.array(consts + [0.0], dtype=np.float64),
         )
+
+
+def padded_programs(expressions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """The postfix programs of ``expressions`` (None: an empty row) as padded arrays, the form
+    :func:`adrswarm.interpreter.eval_program` reads row by row: ``(ops int64 [n, L], args int64
+    [n, L], consts float64 [n, C], lengths int64 [n], L)``; row i counts its first ``lengths[i]``
+    entries and L, C are the longest (at least 1)."""
+    programs = [e.program() if e is not None else None for e in expressions]
+    n_ops = max([len(p[0]) for p in programs if p is not None] + [1])
+    n_consts = max([len(p[2]) for p in programs if p is not None] + [1])
+    ops = np.zeros((len(programs), n_ops), dtype=np.int64)
+    args = np.zeros((len(programs), n_ops), dtype=np.int64)
+    consts = np.zeros((len(programs), n_consts))
+    lengths = np.zeros(len(programs), dtype=np.int64)
+    for i, p in enumerate(programs):
+        if p is not None:
+            o, g, c = p
+            ops[i, : len(o)], args[i, : len(g)], consts[i, : len(c)] = o, g, c
+            lengths[i] = len(o)
+    return ops, args, consts, lengths, n_ops
 
 
 # ---- block code: several expressions evaluated over a block of lanes (points) at once

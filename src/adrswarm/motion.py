@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adrswarm.expression import N_AXES, VARIABLES, BlockProgram, Expression
+from adrswarm.expression import N_AXES, VARIABLES, BlockProgram, Expression, padded_programs
 
 __all__ = ["VelocityField", "CompiledField", "block_program"]
 
@@ -115,18 +115,7 @@ class VelocityField:
         return div.is_constant and div.constant == 0.0
 
     def compile(self) -> CompiledField:
-        programs = [c.program() for c in self.components]
-        n_ops = max(len(p[0]) for p in programs)
-        n_consts = max(len(p[2]) for p in programs)
-        ops = np.zeros((self.dim, n_ops), dtype=np.int64)
-        args = np.zeros((self.dim, n_ops), dtype=np.int64)
-        consts = np.zeros((self.dim, n_consts))
-        lengths = np.zeros(self.dim, dtype=np.int64)
-        for a, (o, g, c) in enumerate(programs):
-            ops[a, : len(o)] = o
-            args[a, : len(g)] = g
-            consts[a, : len(c)] = c
-            lengths[a] = len(o)
+        ops, args, consts, lengths, _ = padded_programs(self.components)
         vector = np.array([c.constant if c.is_constant else np.nan for c in self.components])
         return CompiledField(self.is_uniform, vector, ops, args, consts, lengths)
 

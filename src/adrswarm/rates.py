@@ -13,9 +13,10 @@ from typing import NamedTuple
 import numpy as np
 
 from adrswarm._jit import jit
+from adrswarm.expression import padded_programs
 from adrswarm.interpreter import eval_program
 
-__all__ = ["RatePrograms", "rate_programs", "rate_at", "rate_of", "fill_rates"]
+__all__ = ["RatePrograms", "rate_programs", "rate_at", "rate_of", "fill_rates", "mass_action"]
 
 
 class RatePrograms(NamedTuple):
@@ -36,21 +37,9 @@ class RatePrograms(NamedTuple):
 
 def rate_programs(network) -> RatePrograms:
     """The kernel form of a CompiledNetwork's rate constants."""
-    n_r = network.n_reactions
-    exprs = list(network.k_expr) or [None] * n_r
-    programs = [e.program() if e is not None else None for e in exprs]
-    n_ops = max([len(p[0]) for p in programs if p is not None] + [1])
-    n_consts = max([len(p[2]) for p in programs if p is not None] + [1])
-    ops = np.zeros((n_r, n_ops), dtype=np.int64)
-    args = np.zeros((n_r, n_ops), dtype=np.int64)
-    consts = np.zeros((n_r, n_consts))
-    lengths = np.zeros(n_r, dtype=np.int64)
-    for r, p in enumerate(programs):
-        if p is not None:
-            o, g, c = p
-            ops[r, : len(o)], args[r, : len(g)], consts[r, : len(c)] = o, g, c
-            lengths[r] = len(o)
-    var = np.array([p is not None for p in programs], dtype=np.bool_)
+    exprs = list(network.k_expr) or [None] * network.n_reactions
+    ops, args, consts, lengths, n_ops = padded_programs(exprs)
+    var = np.array([e is not None for e in exprs], dtype=np.bool_)
     return RatePrograms(
         k=network.k.astype(np.float64),
         var=var,
@@ -61,6 +50,17 @@ def rate_programs(network) -> RatePrograms:
         any_var=bool(var.any()),
         stack=int(n_ops) + 1,
     )
+
+
+@jit(inline=True)
+def mass_action(k_r, x_a, x_b, b):
+    """The mass-action rate ``k_r x_A x_B`` of a reaction (``k_r x_A`` when it has one reactant,
+    ``b < 0``; x_b is then not read) [mass/(volume time)], the one form every compiled kernel
+    uses (:meth:`adrswarm.network.CompiledNetwork.reaction_rates` is its array twin)."""
+    rate = k_r * x_a
+    if b >= 0:
+        rate *= x_b
+    return rate
 
 
 @jit(inline=True)

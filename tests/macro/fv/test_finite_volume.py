@@ -10,6 +10,7 @@ from scipy.special import erf
 
 from adrswarm import Scenario
 from adrswarm.macro.fv.diffusion import heat_stencil
+from adrswarm.macro.fv.grid import block_mean
 from adrswarm.macro.fv.plan import plan
 from adrswarm.macro.fv.run import run
 from adrswarm.options import MacroOptions, WellMixedOptions
@@ -315,3 +316,17 @@ def test_reaction_step_bound_counts_a_reactant_consumed_twice(make_box):
     assert any("too long for the reaction rates" in p and "lambda dt = 4" in p for p in problems), problems
     ok = make_box(reactions=[("A + A -> B", 60.0)], species=species)  # lambda dt = 2.4
     assert check(ok, ok.options.macro) == []
+
+
+def test_block_means_of_the_whole_field_and_of_a_box_are_one_computation():
+    # 2-D, refine 3: fine [2, 1, 12, 18] onto 4 x 6 output cells; the mean of each 3 x 3 block
+    # (sums of v / 9 in cell order: numpy's mean to rounding), and a box recomputed alone gives
+    # exactly the whole field's means there and leaves the other cells as they were
+    fine = np.random.default_rng(3).random((2, 1, 12, 18))
+    whole = block_mean(fine, 3, 2)
+    np.testing.assert_allclose(whole, fine.reshape(2, 1, 4, 3, 6, 3).mean(axis=(3, 5)), rtol=1e-14)
+    part = np.full_like(whole, -1.0)
+    block_mean(fine, 3, 2, (np.array([1, 2, 0]), np.array([4, 3, 1])), part)  # x 1..3, y 2 (x, y, z)
+    np.testing.assert_array_equal(part[:, :, 2:3, 1:4], whole[:, :, 2:3, 1:4])
+    part[:, :, 2:3, 1:4] = -1.0
+    assert (part == -1.0).all()

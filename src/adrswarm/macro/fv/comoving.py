@@ -404,12 +404,8 @@ class ComovingSolver:
             self._coarse = block_mean(self.fix, self.refine, self.dim)
         elif np.all(self._touched_hi > self._touched_lo):
             r = np.where(np.arange(3) < self.dim, self.refine, 1)
-            c_lo, c_hi = self._touched_lo // r, -(-self._touched_hi // r)
-            f_lo, f_hi = c_lo * r, c_hi * r
-            block = self.fix[:, f_lo[2] : f_hi[2], f_lo[1] : f_hi[1], f_lo[0] : f_hi[0]]
-            n = c_hi - c_lo
-            means = block.reshape(block.shape[0], n[2], r[2], n[1], r[1], n[0], r[0]).mean(axis=(2, 4, 6))
-            self._coarse[:, c_lo[2] : c_hi[2], c_lo[1] : c_hi[1], c_lo[0] : c_hi[0]] = means
+            box = (self._touched_lo // r, -(-self._touched_hi // r))  # the output cells touched
+            block_mean(self.fix, self.refine, self.dim, box, self._coarse)
         self._touched_lo, self._touched_hi = self.nfix.copy(), np.zeros(3, dtype=np.int64)
         return self._coarse
 

@@ -18,7 +18,7 @@ REFLECTING (mirror), PERIODIC.
   meet distinct robot cells, so the caller sweeps the pieces symmetrically, each sweep cell by
   cell.
 * :func:`react_fixed_rk` does the same for reactions among stationary species alone.
-* :func:`deposit` and :func:`deposit_box` add fields to the output grid through the overlaps;
+* :func:`deposit_box` adds fields to the output grid through the overlaps;
   :func:`absorb` removes robots whose cell lies wholly past an open side, :func:`inside_sums`
   counts what lies inside.
 * :func:`remap_last_axis` transports along one axis by swept regions (the residual velocity of
@@ -35,7 +35,7 @@ import numpy as np
 
 from adrswarm._jit import jit, prange
 from adrswarm.numerics import OPEN, PERIODIC, REFLECTING
-from adrswarm.rates import RatePrograms, rate_of
+from adrswarm.rates import RatePrograms, mass_action, rate_of
 
 __all__ = [
     "ReactionTables",
@@ -48,7 +48,6 @@ __all__ = [
     "inside_sums",
     "remap_last_axis",
     "react_fixed_rk",
-    "deposit",
     "flux_last_axis",
     "add_reaction_rates",
 ]
@@ -255,11 +254,8 @@ def _rates_piece(xg, k, reactants, rx, ptr, ent_s, ent_v, out_w, out_s, n_out):
     pairs to out_s/out_w. Returns the new number of entries."""
     for q in range(rx.shape[0]):
         r = rx[q]
-        a = reactants[r, 0]
         b = reactants[r, 1]
-        rate = k[r] * xg[a]
-        if b >= 0:
-            rate *= xg[b]
+        rate = mass_action(k[r], xg[reactants[r, 0]], xg[b], b)
         if rate == 0.0:
             continue
         for e in range(ptr[r], ptr[r + 1]):
@@ -402,19 +398,6 @@ def react_fixed_rk(fix, tau, stage_c, stage_b, net, where):
                         fix[local[s], kz, jy, ix] = y[s]
 
 
-def deposit(rob, shift, weight, nfix, periodic, refine, out):
-    """Add ``weight`` times the robot fields [nsm, nz, ny, nx], each robot cell i put on fixed
-    cell ``shift + i`` (one corner of the overlaps), to the output-grid averages ``out``
-    [nsm, NZ / rz, NY / ry, NX / refine]; what lies outside the fixed grid is skipped.
-
-    Plain Python around the :func:`deposit_box` kernel: compiled, this wrapper cost a compilation
-    of its own on every first run (about a second) for two small arrays.
-    """
-    nsm, nz, ny, nx = rob.shape
-    whole = np.array([nx, ny, nz], dtype=np.int64)
-    deposit_box(rob, np.zeros(3, dtype=np.int64), whole, shift, float(weight), nfix, periodic, int(refine), out)
-
-
 @jit
 def _limited_slope(a, b, limiter):
     """Slope from backward and forward differences: 0 upwind, 1 minmod, 2 van Leer, 3 monotonised
@@ -547,13 +530,11 @@ def add_reaction_rates(x, out, net, where):
             b = reactants[r, 1]
             var = var_k[r]
             for ix in range(nx):
+                kr = k[r]
                 if var:
                     _locate(pt, origin, h, ix, jy, kz)
-                    rate = rate_of(r, k, var_k, ops, args, consts, lengths, pt, t0, stack) * x[a, kz, jy, ix]
-                else:
-                    rate = k[r] * x[a, kz, jy, ix]
-                if b >= 0:
-                    rate *= x[b, kz, jy, ix]
+                    kr = rate_of(r, k, var_k, ops, args, consts, lengths, pt, t0, stack)
+                rate = mass_action(kr, x[a, kz, jy, ix], x[b, kz, jy, ix], b)
                 if rate == 0.0:
                     continue
                 for e in range(ptr[r], ptr[r + 1]):
@@ -725,7 +706,11 @@ def inside_sums(rob, lo, hi, centre0, nfix, open_axis, inside, total):
 
 @jit
 def deposit_box(rob, lo, hi, shift, weight, nfix, periodic, refine, out):
-    """:func:`deposit` of the robot cells in box ``lo..hi`` only."""
+    """Add ``weight`` times the robot fields [nsm, nz, ny, nx] in box ``lo..hi`` (x, y, z), each
+    robot cell i put on fixed cell ``shift + i`` (one corner of the overlaps), to the output-grid
+    averages ``out`` [nsm, NZ / rz, NY / ry, NX / refine]; what lies outside the fixed grid is
+    skipped. With ``shift`` 0 and weight 1 on the fixed grid itself: its block means
+    (:func:`adrswarm.macro.fv.grid.block_mean`)."""
     nsm = rob.shape[0]
     rz = refine if nfix[2] > 1 else 1
     ry = refine if nfix[1] > 1 else 1

@@ -49,13 +49,23 @@ def obstacle_cells(scenario, refine: int, x: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(kinds)
 
 
-def block_mean(field: np.ndarray, refine: int, dim: int, shift=(0, 0, 0), weight: float = 1.0, out=None):
-    """Average fine cells [ns, NZ, NY, NX] (cell i placed on fine cell ``shift + i``) onto the
-    output grid, adding ``weight`` times it to ``out`` [ns, nz, ny, nx] (new zeros if None)."""
-    if out is None:
-        coarse = [field.shape[3 - a] // (refine if a < dim else 1) for a in range(3)]
-        out = np.zeros((field.shape[0], coarse[2], coarse[1], coarse[0]))
+def block_mean(field: np.ndarray, refine: int, dim: int, box=None, out=None) -> np.ndarray:
+    """The means of the fine cells [ns, NZ, NY, NX] over each output cell, [ns, nz, ny, nx]
+    (``refine`` fine cells per output cell on each of the first ``dim`` axes).
+
+    box : ``(lo, hi)`` int64 [3] (x, y, z) output cells: only those are recomputed, into
+    ``out`` (the means of the rest kept). The one block mean of the finite-volume method, by
+    :func:`adrswarm.macro.fv.compiled.deposit_box` (a sum of ``v / refine^dim`` in cell order).
+    """
     per_axis = np.where(np.arange(3) < dim, refine, 1)
-    nfix = np.array([out.shape[3], out.shape[2], out.shape[1]], dtype=np.int64) * per_axis
-    _k.deposit(field, np.asarray(shift, dtype=np.int64), weight, nfix, np.zeros(3, dtype=np.int64), refine, out)
+    nfix = np.array([field.shape[3], field.shape[2], field.shape[1]], dtype=np.int64)
+    if out is None:
+        out = np.zeros((field.shape[0],) + tuple(int(n) for n in (nfix // per_axis)[::-1]))
+    if box is None:
+        lo, hi = np.zeros(3, dtype=np.int64), nfix // per_axis
+    else:
+        lo, hi = (np.asarray(b, dtype=np.int64) for b in box)
+        out[:, lo[2] : hi[2], lo[1] : hi[1], lo[0] : hi[0]] = 0.0
+    origin = np.zeros(3, dtype=np.int64)
+    _k.deposit_box(field, lo * per_axis, hi * per_axis, origin, 1.0, nfix, origin, int(refine), out)
     return out

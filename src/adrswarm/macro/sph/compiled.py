@@ -21,6 +21,7 @@ import numpy as np
 from adrswarm._jit import jit
 from adrswarm.interpreter import eval_program
 from adrswarm.neighbors import BUFFER_OVERFLOW, query_radius
+from adrswarm.rates import mass_action
 
 #: Normalisation constants c_d of the cubic spline in 1, 2, 3 D: alpha_d = c_d / h^d (eq. (22)).
 SPLINE_NORM = (1.0, 15.0 / (7.0 * np.pi), 3.0 / (2.0 * np.pi))
@@ -391,11 +392,8 @@ def add_reactions(X, k, reactants, stoich_local, relevant, gate, out):
                 continue
         for p in range(relevant.shape[0]):
             r = relevant[p]
-            a = reactants[r, 0]
             b = reactants[r, 1]
-            rate = k[ki, r] * X[i, a]
-            if b >= 0:
-                rate *= X[i, b]
+            rate = mass_action(k[ki, r], X[i, reactants[r, 0]], X[i, b], b)
             if rate != 0.0:
                 for s in range(m):
                     out[i, s] += stoich_local[r, s] * rate

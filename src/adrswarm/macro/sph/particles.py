@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from adrswarm.expression import padded_programs
 from adrswarm.macro.sph import compiled as K
 from adrswarm.macro.sph.smoothing import CubicSpline
 from adrswarm.motion import VelocityField
@@ -193,9 +194,6 @@ class ParticleSet:
         """Compiled velocity and divergence programs for kernels (cached)."""
         if self._compiled is None:
             cf = self.velocity.compile()
-            o, g, c = self.velocity.divergence_expression().program()
-            self._compiled = (
-                (cf.ops, cf.args, cf.consts, cf.lengths),
-                (o[None, :], g[None, :], c[None, :], np.array([len(o)], dtype=np.int64)),
-            )
+            div = padded_programs([self.velocity.divergence_expression()])[:4]
+            self._compiled = ((cf.ops, cf.args, cf.consts, cf.lengths), div)
         return self._compiled
