@@ -315,3 +315,31 @@ def test_reaction_step_bound_counts_a_reactant_consumed_twice(make_box):
     assert any("too long for the reaction rates" in p and "lambda dt = 4" in p for p in problems), problems
     ok = make_box(reactions=[("A + A -> B", 60.0)], species=species)  # lambda dt = 2.4
     assert check(ok, ok.options.macro) == []
+
+
+def test_the_reacting_cells_are_those_of_the_box_holding_a_stationary_reactant():
+    """reacting_cells against numpy: in a box of the pollination flowers (some cells zeroed,
+    one holding only W, a product that no reaction consumes), row by row, x ascending; every
+    cell of the box when a reaction has mobile reactants only."""
+    from adrswarm.macro.fv import compiled as _k
+    from adrswarm.macro.fv.reactions import split_network
+
+    sc = pollination()
+    is_mob = np.array([s.motion is not None for s in sc.species])
+    net = split_network(sc.network, is_mob).mobile
+    rng = np.random.default_rng(3)
+    fix = rng.random((int((~is_mob).sum()), 1, 12, 20)) * (rng.random((1, 1, 12, 20)) < 0.3)
+    w = sc.species_names.index("W") - int(is_mob.sum())  # W's row among the stationary species
+    fix[:, 0, 5, 7] = 0.0
+    fix[w, 0, 5, 7] = 1.0  # a product only: no reaction can run there
+    j_lo, j_hi = np.array([3, 2, 0]), np.array([17, 10, 1])
+    row_ptr = np.zeros((j_hi[1] - j_lo[1]) + 1, dtype=np.int64)
+    cols = _k.reacting_cells(fix, j_lo, j_hi, net, row_ptr)
+    reactant = np.array([net.is_reactant[s] for s in np.flatnonzero(~is_mob)])
+    holds = np.any(fix[reactant, 0] != 0.0, axis=0)
+    for q, fy in enumerate(range(j_lo[1], j_hi[1])):
+        expected = [fx for fx in range(j_lo[0], j_hi[0]) if holds[fy, fx]]
+        assert cols[row_ptr[q] : row_ptr[q + 1]].tolist() == expected
+    assert 7 not in cols[row_ptr[3] : row_ptr[4]].tolist()  # row y = 5: W alone does not count
+    every = _k.reacting_cells(fix, j_lo, j_hi, net._replace(any_mobile_only=True), row_ptr)
+    assert every.tolist() == list(range(j_lo[0], j_hi[0])) * (j_hi[1] - j_lo[1])

@@ -380,6 +380,8 @@ class ComovingSolver:
                 back = [(o, w, half, where(lower, h, d, start + half, c)) for o, w, c in pieces[-2::-1]]
                 last = pieces[-1]
                 sweep = forward + [(last[0], last[1], tau, where(lower, h, d, start, last[2]))] + back
+                row_ptr = np.empty(max(0, int((j_hi[2] - j_lo[2]) * (j_hi[1] - j_lo[1]))) + 1, dtype=np.int64)
+                cols = _k.reacting_cells(self.fix, j_lo, j_hi, self.net.mobile, row_ptr)
                 for offs, w, step, at in sweep:
                     _k.react_pieces_rk(
                         self.rob,
@@ -390,6 +392,8 @@ class ComovingSolver:
                         self.periodic,
                         j_lo,
                         j_hi,
+                        row_ptr,
+                        cols,
                         step,
                         w,
                         self.rk_c,

@@ -16,7 +16,8 @@ REFLECTING (mirror), PERIODIC.
   values, so the reaction terms are the exact integrals of the piecewise-constant fields and
   every reaction conserves what its stoichiometry conserves. On one piece distinct fixed cells
   meet distinct robot cells, so the caller sweeps the pieces symmetrically, each sweep cell by
-  cell.
+  cell, over the cells :func:`reacting_cells` lists once per reaction step (those holding a
+  stationary reactant).
 * :func:`react_fixed_rk` does the same for reactions among stationary species alone.
 * :func:`deposit` and :func:`deposit_box` add fields to the output grid through the overlaps;
   :func:`absorb` removes robots whose cell lies wholly past an open side, :func:`inside_sums`
@@ -42,6 +43,7 @@ __all__ = [
     "diffuse_x",
     "diffuse_y",
     "active_box",
+    "reacting_cells",
     "react_pieces_rk",
     "absorb",
     "deposit_box",
@@ -546,9 +548,61 @@ def add_reaction_rates(x, out, net, where):
 # at open sides, and the residual transport inside a grid.
 
 
+@jit
+def reacting_cells(fix, j_lo, j_hi, net, row_ptr):
+    """The fixed cells of box ``j_lo..j_hi`` where a reaction of ``net`` can run: those holding
+    some stationary reactant (all of them when a reaction has mobile reactants only), row by
+    row (rows (y, z) in order, x ascending). Fills ``row_ptr`` int64 [rows + 1]; returns
+    ``cols`` int64, row q's cells being ``cols[row_ptr[q]:row_ptr[q + 1]]``. Built once per
+    reaction step and read by the :func:`react_pieces_rk` call of every piece: a reaction
+    never makes a stationary reactant where none is (it has one of its own there or only mobile
+    reactants), and a listed cell whose stationary reactants all reached zero reacts at rate 0.
+    """
+    is_mob, local, is_reactant = net.is_mob, net.local, net.is_reactant
+    stat_r = np.flatnonzero(is_reactant & ~is_mob)
+    for i in range(stat_r.shape[0]):
+        stat_r[i] = local[stat_r[i]]
+    ny = j_hi[1] - j_lo[1]
+    rows = max(0, (j_hi[2] - j_lo[2]) * ny)
+    cols = np.empty(max(0, rows * (j_hi[0] - j_lo[0])), dtype=np.int64)
+    n = 0
+    row_ptr[0] = 0
+    for q in range(rows):
+        fz = j_lo[2] + q // ny
+        fy = j_lo[1] + q % ny
+        for fx in range(j_lo[0], j_hi[0]):
+            take = net.any_mobile_only
+            if not take:
+                for s in stat_r:
+                    if fix[s, fz, fy, fx] != 0.0:
+                        take = True
+                        break
+            if take:
+                cols[n] = fx
+                n += 1
+        row_ptr[q + 1] = n
+    return cols[:n]
+
+
 @jit(parallel=True)
 def react_pieces_rk(
-    rob, fix, lost, grid_of, offs, periodic, j_lo, j_hi, tau, weight, stage_c, stage_b, threshold, net, where
+    rob,
+    fix,
+    lost,
+    grid_of,
+    offs,
+    periodic,
+    j_lo,
+    j_hi,
+    row_ptr,
+    cols,
+    tau,
+    weight,
+    stage_c,
+    stage_b,
+    threshold,
+    net,
+    where,
 ):
     r"""One explicit RK step of length ``tau`` [time] on one piece of the grids' common overlap.
 
@@ -559,12 +613,13 @@ def react_pieces_rk(
     cell j, ``where.origin + where.h * j``, from time ``where.t0``. Distinct fixed cells meet
     distinct robot cells, so rows run in parallel. ``rob`` [n_mob, nz, ny, nx] holds every
     grid's species (``grid_of`` [n_mob]); cells where every mobile reactant is <= ``threshold``
-    are skipped, and (unless a reaction has mobile reactants only) cells with no stationary
-    reactant. Products on a grid with no cell there are added to ``lost`` [n_mob]
+    are skipped, and only the cells listed by :func:`reacting_cells` are visited (``row_ptr``
+    int64 [rows + 1], ``cols`` int64: row q's cells are ``cols[row_ptr[q]:row_ptr[q + 1]]``,
+    ascending). Products on a grid with no cell there are added to ``lost`` [n_mob]
     (concentration; the grids are sized so it stays 0).
     """
     reactants, rx, ptr, ent_s, ent_v = net.reactants, net.rx, net.ptr, net.ent_s, net.ent_v
-    is_mob, local, any_mobile_only, is_reactant = net.is_mob, net.local, net.any_mobile_only, net.is_reactant
+    is_mob, local, is_reactant = net.is_mob, net.local, net.is_reactant
     rt = net.rates
     rk, rvar, rops, rargs, rconsts, rlengths, rany = rt.k, rt.var, rt.ops, rt.args, rt.consts, rt.lengths, rt.any_var
     rstack = rt.stack
@@ -577,11 +632,6 @@ def react_pieces_rk(
     ny = j_hi[1] - j_lo[1]
     rows = max(0, (j_hi[2] - j_lo[2]) * ny)
     row_lost = np.zeros((rows, n_mob))
-    # the stationary reactants (local indices): where all are zero no reaction runs, unless one
-    # has mobile reactants only (tested first: most cells under the robots hold no flowers)
-    stat_r = np.flatnonzero(is_reactant & ~is_mob)
-    for i in range(stat_r.shape[0]):
-        stat_r[i] = local[stat_r[i]]
     # rows in blocks, each with its own scratch (rows are independent: any split, the same values)
     n_blocks = min(rows, 64)
     for blk in prange(n_blocks):
@@ -596,15 +646,8 @@ def react_pieces_rk(
             for g in range(n_grids):
                 rz[g] = _shifted(fz, offs[g, 2], nrob[2], periodic[2])
                 ry[g] = _shifted(fy, offs[g, 1], nrob[1], periodic[1])
-            for fx in range(j_lo[0], j_hi[0]):
-                if not any_mobile_only:
-                    any_stat = False
-                    for s in stat_r:
-                        if fix[s, fz, fy, fx] != 0.0:
-                            any_stat = True
-                            break
-                    if not any_stat:
-                        continue
+            for c in range(row_ptr[q], row_ptr[q + 1]):
+                fx = cols[c]
                 big = 0.0
                 for g in range(n_grids):
                     rxi[g] = _shifted(fx, offs[g, 0], nrob[0], periodic[0])
