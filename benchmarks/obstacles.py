@@ -101,21 +101,39 @@ def _quarters(r, mobile):
     )
 
 
-def accuracy_table(name: str, names, refine_ref: int, seeds: int, robots: int) -> dict:
-    """One example's rows of the table (see the module docstring)."""
+def _fv(s, refine, **fv):
+    """An FV run of ``s`` at ``refine`` and its wall seconds."""
+    import adrswarm
+
+    t0 = time.perf_counter()
+    r = adrswarm.simulate(s.with_options("macro", fv={"refine": refine, **fv}), model="macro", method="fv")
+    return r, time.perf_counter() - t0
+
+
+def accuracy_table(name: str, names, levels, seeds: int, robots: int, log=print) -> dict:
+    """One example's rows of the table (see the module docstring): the FV model at each refine
+    of ``levels`` (the last is the converged reference), with and without the obstacles (the
+    flux scheme both), the micro ensemble against the reference, and the costs."""
     import adrswarm
     from adrswarm.scenario import load_scenario
 
     s = load_scenario(HERE.parent / "examples" / f"{name}.toml")
     s = s.replace(population={"n_robots": robots})
-    t0 = time.perf_counter()
-    fv = adrswarm.simulate(s, model="macro", method="fv")
-    t_fv = time.perf_counter() - t0
-    ref = adrswarm.simulate(s.with_options("macro", fv={"refine": refine_ref}), model="macro", method="fv")
     free = s.replace(obstacles=[], outline=None, map=None)
+    refine = int(s.options.macro.fv.refine)
+    conv, conv_free, seconds, seconds_free = [], [], [], []
+    for level in levels:
+        r, t = _fv(s, level)
+        rf, tf = _fv(free, level, advection="flux")
+        conv.append((_masses(r, names), _quarters(r, s.mobile_species)))
+        conv_free.append(_masses(rf, names))
+        seconds.append(t)
+        seconds_free.append(tf)
+        log(f"  {name}: refine {level}: {t:.1f} s with obstacles, {tf:.1f} s without (flux)", flush=True)
     t0 = time.perf_counter()
-    adrswarm.simulate(free, model="macro", method="fv", fv={"advection": "flux"})
-    t_fv_free = time.perf_counter() - t0
+    adrswarm.simulate(free, model="macro", method="fv")
+    t_default_free = time.perf_counter() - t0
+    m_ref, q_ref = conv[-1]
     runs, t_micro, t_micro_free = [], 0.0, 0.0
     for seed in range(seeds):
         t0 = time.perf_counter()
@@ -124,57 +142,71 @@ def accuracy_table(name: str, names, refine_ref: int, seeds: int, robots: int) -
         t0 = time.perf_counter()
         adrswarm.simulate(free, model="micro", seed=seed)
         t_micro_free += time.perf_counter() - t0
-    m_fv, m_ref = _masses(fv, names), _masses(ref, names)
+        log(f"  {name}: micro seed {seed} done", flush=True)
     m_micro = np.array([_masses(r, names) for r in runs])
-    mean, se = m_micro.mean(axis=0), m_micro.std(axis=0, ddof=1) / np.sqrt(seeds) if seeds > 1 else 0 * m_fv
-    q_fv, q_ref = _quarters(fv, s.mobile_species), _quarters(ref, s.mobile_species)
+    mean = m_micro.mean(axis=0)
+    se = m_micro.std(axis=0, ddof=1) / np.sqrt(seeds) if seeds > 1 else 0 * mean
+    q_micro = np.mean([_quarters(r, s.mobile_species) for r in runs], axis=0)
+
+    def rel(a, b):
+        return list(np.abs(a - b) / np.maximum(np.abs(b), 1e-300))
+
+    at = levels.index(refine) if refine in levels else 0
     return {
         "example": name,
         "species": list(names),
-        "fv_vs_converged": list(np.abs(m_fv - m_ref) / np.maximum(np.abs(m_ref), 1e-300)),
-        "regions_fv_vs_converged": list(np.abs(q_fv - q_ref) / max(q_ref.sum(), 1e-300)),
+        "levels": list(levels),
+        "refine": refine,
+        "fv": [list(m) for m, _ in conv],
+        "fv_free": [list(m) for m in conv_free],
+        "fv_vs_converged": [rel(m, m_ref) for m, _ in conv],
+        "fv_free_vs_converged": [rel(m, conv_free[-1]) for m in conv_free],
+        "regions_fv_vs_converged": [list(np.abs(q - q_ref) / max(q_ref.sum(), 1e-300)) for _, q in conv],
+        "regions_micro_vs_converged": list(np.abs(q_micro - q_ref) / max(q_ref.sum(), 1e-300)),
         "micro_mean": list(mean),
         "micro_se": list(se),
-        "fv": list(m_fv),
-        "micro_vs_fv": list(np.abs(mean - m_fv) / np.maximum(np.abs(m_fv), 1e-300)),
-        "micro_vs_fv_allowed": list(0.01 + 3 * np.asarray(se) / np.maximum(np.abs(m_fv), 1e-300)),
-        "fv_seconds": t_fv,
-        "fv_free_seconds": t_fv_free,
-        "fv_cost_ratio": t_fv / t_fv_free,
+        "micro_vs_fv": rel(mean, m_ref),
+        "micro_vs_fv_allowed": list(0.01 + 3 * np.asarray(se) / np.maximum(np.abs(m_ref), 1e-300)),
+        "fv_seconds": seconds,
+        "fv_free_seconds": seconds_free,
+        "fv_cost_ratio": [a / b for a, b in zip(seconds, seconds_free)],
+        "fv_default_free_seconds": t_default_free,
+        "fv_cost_ratio_default": seconds[at] / t_default_free,
         "micro_seconds": t_micro / seeds,
         "micro_cost_ratio": t_micro / t_micro_free,
     }
 
 
 def _print_accuracy(row: dict) -> None:
+    levels = row["levels"]
     print(
-        f"{row['example']}: FV cost {row['fv_seconds']:.1f} s ({row['fv_cost_ratio']:.2f}x without obstacles), "
-        f"micro {row['micro_seconds']:.1f} s per run ({row['micro_cost_ratio']:.2f}x)"
+        f"{row['example']}: micro {row['micro_seconds']:.1f} s per run ({row['micro_cost_ratio']:.2f}x without "
+        f"obstacles); FV at the example's refine {row['refine']}: {row['fv_cost_ratio_default']:.2f}x the default "
+        "flight without obstacles"
     )
-    print(f"  {'species':8s} {'FV':>10s} {'FV-conv':>8s} {'micro':>10s} {'+-SE':>8s} {'mic-FV':>8s} {'allowed':>8s}")
+    print("  FV refine:            " + "".join(f"{lv:>10d}" for lv in levels))
+    print("  seconds (obstacles):  " + "".join(f"{t:10.1f}" for t in row["fv_seconds"]))
+    print("  x same flight, free:  " + "".join(f"{t:10.2f}" for t in row["fv_cost_ratio"]))
+    for i, n in enumerate(row["species"]):
+        print(f"  {n:3s} FV               " + "".join(f"{m[i]:10.4g}" for m in row["fv"]))
+        print("      vs finest        " + "".join(f"{e[i]:10.2%}" for e in row["fv_vs_converged"]))
+        print("      free, vs finest  " + "".join(f"{e[i]:10.2%}" for e in row["fv_free_vs_converged"]))
+    print(
+        "  robots per quarter, worst vs finest: " + "".join(f"{max(e):10.2%}" for e in row["regions_fv_vs_converged"])
+    )
+    print(f"  micro ensemble against the finest FV ({len(row['species'])} species):")
+    print(f"  {'species':8s} {'FV':>10s} {'micro':>10s} {'+-SE':>8s} {'mic-FV':>8s} {'allowed':>8s}")
     for i, n in enumerate(row["species"]):
         print(
-            f"  {n:8s} {row['fv'][i]:10.4g} {row['fv_vs_converged'][i]:8.2%} {row['micro_mean'][i]:10.4g} "
-            f"{row['micro_se'][i]:8.2g} {row['micro_vs_fv'][i]:8.2%} {row['micro_vs_fv_allowed'][i]:8.2%}"
+            f"  {n:8s} {row['fv'][-1][i]:10.4g} {row['micro_mean'][i]:10.4g} {row['micro_se'][i]:8.2g} "
+            f"{row['micro_vs_fv'][i]:8.2%} {row['micro_vs_fv_allowed'][i]:8.2%}"
         )
     print(
-        "  robots per quarter of the field, FV against converged: "
-        + ", ".join(f"{e:.2%}" for e in row["regions_fv_vs_converged"])
+        "  robots per quarter, micro vs finest FV: " + ", ".join(f"{e:.2%}" for e in row["regions_micro_vs_converged"])
     )
 
 
-def main(argv=None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="1e5 robots, fewer rounds")
-    parser.add_argument("--rounds", type=int, help="interleaved timing rounds (default 5, 3 with --quick)")
-    parser.add_argument("--json", help="write the figures to this file")
-    parser.add_argument("--accuracy", action="store_true", help="also the accuracy and cost table (long)")
-    parser.add_argument("--refine-ref", type=int, default=8, help="refine of the converged FV reference")
-    parser.add_argument("--seeds", type=int, default=4, help="micro runs per example")
-    parser.add_argument("--robots", type=int, default=30_000, help="robots per micro run")
-    args = parser.parse_args(argv)
-    report = {"load_average": os.getloadavg()}
-    t0 = time.perf_counter()
+def _cost(args, report) -> None:
     n = 100_000 if args.quick else 1_000_000
     report["micro_cost"] = cost = micro_cost(n, rounds=args.rounds or (3 if args.quick else 5), steps=50)
     print(f"micro step, {n:.0e} robots (pollination swarm between rows), 1 thread, fastest of interleaved rounds:")
@@ -185,10 +217,31 @@ def main(argv=None) -> dict:
             f"  10 octagons, {name:8s} {c['cpu_ns']:6.1f} ns   ratio {c['cpu_ratio']:.2f} (wall {c['wall_ratio']:.2f})"
         )
     print("  (the issue asks <= 1.5 with 10 polygons of 8 edges)")
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="1e5 robots, fewer rounds")
+    parser.add_argument("--rounds", type=int, help="interleaved timing rounds (default 5, 3 with --quick)")
+    parser.add_argument("--json", help="write the figures to this file")
+    parser.add_argument("--accuracy", action="store_true", help="also the accuracy and cost table (long)")
+    parser.add_argument("--levels", type=int, nargs="+", help="FV refine levels, the last the reference")
+    parser.add_argument("--only", choices=["pollination-barn", "foraging-arena"], help="one example only")
+    parser.add_argument("--no-cost", action="store_true", help="skip the micro step cost")
+    parser.add_argument("--seeds", type=int, default=4, help="micro runs per example")
+    parser.add_argument("--robots", type=int, default=30_000, help="robots per micro run")
+    args = parser.parse_args(argv)
+    report = {"load_average": os.getloadavg()}
+    t0 = time.perf_counter()
+    if not args.no_cost:
+        _cost(args, report)
     if args.accuracy:
         report["accuracy"] = []
         for name, names in (("pollination-barn", ("P1", "P2", "W")), ("foraging-arena", ("S", "C", "I", "D"))):
-            row = accuracy_table(name, names, args.refine_ref, args.seeds, args.robots)
+            if args.only and name != args.only:
+                continue
+            levels = args.levels or ([1, 2, 4, 8] if name == "pollination-barn" else [1, 2, 4])
+            row = accuracy_table(name, names, levels, args.seeds, args.robots)
             _print_accuracy(row)
             report["accuracy"].append(row)
     report["seconds"] = time.perf_counter() - t0

@@ -27,3 +27,8 @@ class Walls(NamedTuple):
     wall_items: np.ndarray
     wall_near: np.ndarray
     wall_eps: float
+    wall_zr: np.ndarray
+    wall_cap: np.ndarray
+    wall_cap_poly: np.ndarray
+    wall_poly_start: np.ndarray
+    wall_poly: np.ndarray

@@ -12,12 +12,20 @@ size), ``wall_shape`` int64 [2] (nx, ny); the walls of flat cell c are
 touches); ``wall_near`` uint8 [n_cells] flags the cells that have a wall in their 3 x 3
 neighbourhood.
 
+In 3-D (boxes and prisms) a segment is a vertical face over ``wall_zr[w]`` = (z0, z1) (in 2-D
+every face spans all z), and ``wall_cap`` float64 [n_cap, 2] = (z, side) are the horizontal
+faces: the plane z bounded by polygon ``wall_cap_poly[c]`` (vertices ``wall_poly[wall_poly_start[p]:
+wall_poly_start[p + 1]]`` [., 2]), free above for side +1 and below for -1; the cell list (over
+x and y only) lists caps after the segments and discs, and ``wall_kind`` too. The caps with
+polygon -1 come first and are whole planes (the domain box's reflecting z sides, once there are
+walls): they are not in the cell list, every flight is tested against them.
+
 :func:`wall_step` takes a robot from p to q (both [length]) as a straight flight: the first wall
 the segment p-q crosses from its free side is hit; a reflecting wall mirrors the rest of the
 flight about the wall's tangent at the hit point (specular reflection) and the flight goes on from
 there, up to ``MAX_BOUNCES`` walls in one step; an absorbing wall stops the robot at the hit
 point, ``wall_eps`` [length] off the wall on its free side. It reads only its arguments and returns
-``(x, y, absorbed)``: the same on any thread.
+``(x, y, absorbed)``: the same on any thread. :func:`wall_step3` is the same in 3-D.
 """
 
 from __future__ import annotations
@@ -142,4 +150,128 @@ def wall_steps(walls, start, end, out, absorbed):
         x, y, a = wall_step(walls, start[i, 0], start[i, 1], end[i, 0], end[i, 1])
         out[i, 0] = x
         out[i, 1] = y
+        absorbed[i] = a
+
+
+@jit(inline=True)
+def _in_poly(poly, lo, hi, x, y):
+    """Even-odd rule: (x, y) inside the polygon ``poly[lo:hi]`` [., 2]."""
+    inside = False
+    j = hi - 1
+    for i in range(lo, hi):
+        ay, by = poly[i, 1], poly[j, 1]
+        if (ay > y) != (by > y):
+            if x < poly[i, 0] + (y - ay) * (poly[j, 0] - poly[i, 0]) / (by - ay):
+                inside = not inside
+        j = i
+    return inside
+
+
+@jit
+def first_hit3(walls, px, py, pz, qx, qy, qz):
+    """``(t, wall, nx, ny, nz)``: :func:`first_hit` in 3-D, over the vertical faces (their z
+    range widened by ``wall_eps``, so that a flight through a top edge meets the side face if
+    the cap's polygon test misses it by rounding) and the caps."""
+    seg, inv2, zr, cap = walls.wall_seg, walls.wall_inv2, walls.wall_zr, walls.wall_cap
+    n_seg = seg.shape[0]
+    n_flat = n_seg + walls.wall_disc.shape[0]
+    lo, inv, shape = walls.wall_lower, walls.wall_inv, walls.wall_shape
+    starts, items, eps = walls.wall_starts, walls.wall_items, walls.wall_eps
+    ix0 = _cell(min(px, qx), lo[0], inv, shape[0])
+    ix1 = _cell(max(px, qx), lo[0], inv, shape[0])
+    iy0 = _cell(min(py, qy), lo[1], inv, shape[1])
+    iy1 = _cell(max(py, qy), lo[1], inv, shape[1])
+    dx, dy, dz = qx - px, qy - py, qz - pz
+    best_t, best, bnx, bny, bnz = 2.0, -1, 0.0, 0.0, 0.0
+    for j in range(cap.shape[0]):  # the whole planes
+        if walls.wall_cap_poly[j] >= 0:
+            break
+        zc, side = cap[j, 0], cap[j, 1]
+        fp, fq = side * (pz - zc), side * (qz - zc)
+        if fp >= 0.0 and fq < 0.0:
+            t = fp / (fp - fq)
+            if t < best_t:
+                best_t, best, bnx, bny, bnz = t, n_flat + j, 0.0, 0.0, side
+    for iy in range(iy0, iy1 + 1):
+        for ix in range(ix0, ix1 + 1):
+            c = iy * shape[0] + ix
+            for k in range(starts[c], starts[c + 1]):
+                w = items[k]
+                if w < n_seg:
+                    ax, ay, ex, ey = seg[w, 0], seg[w, 1], seg[w, 2], seg[w, 3]
+                    dp = ex * (py - ay) - ey * (px - ax)
+                    dq = ex * (qy - ay) - ey * (qx - ax)
+                    if dp < 0.0 or dq >= 0.0:
+                        continue
+                    t = dp / (dp - dq)
+                    if t >= best_t:
+                        continue
+                    s = ((px + t * dx - ax) * ex + (py + t * dy - ay) * ey) * inv2[w]
+                    if s < -_S_TOL or s > 1.0 + _S_TOL:
+                        continue
+                    hz = pz + t * dz
+                    if hz < zr[w, 0] - eps or hz > zr[w, 1] + eps:
+                        continue
+                    scale = math.sqrt(inv2[w])
+                    best_t, best, bnx, bny, bnz = t, w, -ey * scale, ex * scale, 0.0
+                elif w >= n_flat:
+                    j = w - n_flat
+                    zc, side = cap[j, 0], cap[j, 1]
+                    fp, fq = side * (pz - zc), side * (qz - zc)
+                    if fp < 0.0 or fq >= 0.0:
+                        continue
+                    t = fp / (fp - fq)
+                    if t >= best_t:
+                        continue
+                    p = walls.wall_cap_poly[j]
+                    ps = walls.wall_poly_start
+                    if not _in_poly(walls.wall_poly, ps[p], ps[p + 1], px + t * dx, py + t * dy):
+                        continue
+                    best_t, best, bnx, bny, bnz = t, w, 0.0, 0.0, side
+    return best_t, best, bnx, bny, bnz
+
+
+@jit(inline=True)
+def near_walls3(walls, px, py, pz, qx, qy, qz):
+    """:func:`near_walls` in 3-D: the cells over x and y, or a whole plane crossed."""
+    if near_walls(walls, px, py, qx, qy):
+        return True
+    cap = walls.wall_cap
+    for j in range(cap.shape[0]):
+        if walls.wall_cap_poly[j] >= 0:
+            break
+        if cap[j, 1] * (qz - cap[j, 0]) < 0.0:
+            return True
+    return False
+
+
+@jit
+def wall_step3(walls, px, py, pz, qx, qy, qz):
+    """:func:`wall_step` in 3-D: ``(x, y, z, absorbed)`` [length]."""
+    nx, ny, nz = 0.0, 0.0, 0.0
+    for _ in range(MAX_BOUNCES):
+        t, w, nx, ny, nz = first_hit3(walls, px, py, pz, qx, qy, qz)
+        if w < 0:
+            return qx, qy, qz, False
+        hx, hy, hz = px + t * (qx - px), py + t * (qy - py), pz + t * (qz - pz)
+        e = walls.wall_eps
+        if walls.wall_kind[w] == ABSORB:
+            return hx + e * nx, hy + e * ny, hz + e * nz, True
+        depth = (qx - hx) * nx + (qy - hy) * ny + (qz - hz) * nz
+        qx -= 2.0 * depth * nx
+        qy -= 2.0 * depth * ny
+        qz -= 2.0 * depth * nz
+        px, py, pz = hx, hy, hz
+    e = walls.wall_eps
+    return px + e * nx, py + e * ny, pz + e * nz, False
+
+
+@jit
+def wall_steps3(walls, start, end, out, absorbed):
+    """:func:`wall_step3` for rows of start, end [n, 3] into out [n, 3] and absorbed bool [n]."""
+    for i in range(start.shape[0]):
+        x, y, z, a = wall_step3(walls, start[i, 0], start[i, 1], start[i, 2], end[i, 0], end[i, 1], end[i, 2])
+        out[i, 0] = x
+        out[i, 1] = y
+        out[i, 2] = z
         absorbed[i] = a

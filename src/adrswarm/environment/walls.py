@@ -20,6 +20,7 @@ from adrswarm.environment.shapes import (
     DiscObstacle,
     Outline,
     PolygonObstacle,
+    PrismObstacle,
     RectangleObstacle,
     signed_area,
 )
@@ -121,37 +122,102 @@ class Environment:
         kind = np.concatenate(kinds) if kinds else np.zeros(0, dtype=np.int8)
         return seg, kind, disc, np.asarray(dkinds, dtype=np.int8)
 
+    def faces3(self):
+        """A 3-D environment's walls: ``(seg [n, 4] (x0, y0, x1, y1) free on the left, zr [n, 2]
+        their z ranges, kind int8 [n], caps [m, 2] (z, side), cap polygon int64 [m] (-1: the whole
+        plane, first), cap kind int8 [m], polygons: list of [k, 2] vertex arrays)``."""
+        segs, zrs, kinds, caps, cap_poly, cap_kind, polys = [], [], [], [], [], [], []
+        planes = []
+        for ob in self.obstacles:
+            code = _CODE[ob.kind]
+            if isinstance(ob, RectangleObstacle):
+                (x0, y0, z0), (x1, y1, z1) = ob.lower, ob.upper
+                v = np.array([(x0, y0), (x1, y0), (x1, y1), (x0, y1)], dtype=np.float64)
+            elif isinstance(ob, PrismObstacle):
+                v, (z0, z1) = np.asarray(ob.vertices, dtype=np.float64), ob.z
+            else:
+                raise ValueError(f"{type(ob).__name__} obstacles are 2-D; the 3-D walls are boxes and prisms")
+            if signed_area(v) > 0:  # clockwise around the obstacle: free on the left
+                v = v[::-1]
+            segs.append(np.hstack([v, np.roll(v, -1, axis=0)]))
+            zrs.append(np.tile([float(z0), float(z1)], (len(v), 1)))
+            kinds.append(np.full(len(v), code, dtype=np.int8))
+            for z, side in ((float(z1), 1.0), (float(z0), -1.0)):
+                caps.append((z, side))
+                cap_poly.append(len(polys))
+                cap_kind.append(code)
+            polys.append(v)
+        if self.box_reflecting:
+            lo, hi = self.lower, self.upper
+            (x0, y0, _), (x1, y1, _) = lo, hi
+            sides = [((x0, y1), (x0, y0)), ((x1, y0), (x1, y1)), ((x0, y0), (x1, y0)), ((x1, y1), (x0, y1))]
+            for (axis, end), (a, b) in zip([(0, 0), (0, 1), (1, 0), (1, 1)], sides):
+                if self.box_reflecting[axis][end]:
+                    segs.append(np.array([[*a, *b]], dtype=np.float64))
+                    zrs.append(np.array([[-math.inf, math.inf]]))
+                    kinds.append(np.array([REFLECT], dtype=np.int8))
+            for end, side in ((0, 1.0), (1, -1.0)):
+                if self.box_reflecting[2][end]:
+                    planes.append(((lo, hi)[end][2], side))
+        seg = np.vstack(segs) if segs else np.zeros((0, 4))
+        zr = np.vstack(zrs) if zrs else np.zeros((0, 2))
+        kind = np.concatenate(kinds) if kinds else np.zeros(0, dtype=np.int8)
+        caps = [*planes, *caps]
+        cap_poly = [-1] * len(planes) + cap_poly
+        cap_kind = [REFLECT] * len(planes) + cap_kind
+        return (
+            seg,
+            zr,
+            kind,
+            np.asarray(caps, dtype=np.float64).reshape(-1, 2),
+            np.asarray(cap_poly, dtype=np.int64),
+            np.asarray(cap_kind, dtype=np.int8),
+            polys,
+        )
+
     def walls(self, step_length: float = 0.0) -> Walls | None:
         """The micro kernel's :class:`Walls`, binned in cells of a quarter of the median wall length
         (a disc's radius counts as its length), but at least two typical steps ``step_length``
         [length] and at most ``MAX_WALL_CELLS`` cells: a robot away from every wall then finds
         its cells empty and tests no wall at all. None without obstacles (no wall code is compiled)."""
-        if self.empty or self.dim != 2:
+        if self.empty:
             return None
-        seg, kind, disc, dkind = self.segments()
-        lo, hi = np.asarray(self.lower, dtype=np.float64), np.asarray(self.upper, dtype=np.float64)
+        if self.dim == 2:
+            seg, kind, disc, dkind = self.segments()
+            zr, cap, cap_poly, cap_kind, polys = np.zeros((len(seg), 2)), np.zeros((0, 2)), [], [], []
+            zr[:, 0], zr[:, 1] = -math.inf, math.inf
+        else:
+            seg, zr, kind, cap, cap_poly, cap_kind, polys = self.faces3()
+            disc, dkind = np.zeros((0, 3)), np.zeros(0, dtype=np.int8)
+        planes = int(np.sum(np.asarray(cap_poly) < 0))
+        lo, hi = np.asarray(self.lower[:2], dtype=np.float64), np.asarray(self.upper[:2], dtype=np.float64)
         span = hi - lo
-        n_items = len(seg) + len(disc)
+        n_items = len(seg) + len(disc) + len(cap)
         lengths = np.concatenate([np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]), disc[:, 2]])
         size = max(
             0.25 * float(np.median(lengths)), 2.0 * float(step_length), math.sqrt(span[0] * span[1] / MAX_WALL_CELLS)
         )
         shape = np.maximum(np.ceil(span / size).astype(np.int64), 1)
         inv = 1.0 / size
-        eps = 1e-9 * float(span.max())
-        # bounding boxes of every wall, widened by eps against rounding at cell borders
-        box_lo = np.vstack([np.minimum(seg[:, :2], seg[:, 2:]), disc[:, :2] - disc[:, 2:3]])
-        box_hi = np.vstack([np.maximum(seg[:, :2], seg[:, 2:]), disc[:, :2] + disc[:, 2:3]])
+        eps = 1e-9 * float((np.asarray(self.upper) - np.asarray(self.lower)).max())
+        # bounding boxes of every wall, widened by eps against rounding at cell borders (the
+        # whole planes, caps without polygon, are in no cell: every flight tests them)
+        poly_lo = [polys[p].min(axis=0) if p >= 0 else lo for p in cap_poly]
+        poly_hi = [polys[p].max(axis=0) if p >= 0 else lo for p in cap_poly]
+        box_lo = np.vstack([np.minimum(seg[:, :2], seg[:, 2:]), disc[:, :2] - disc[:, 2:3], *poly_lo])
+        box_hi = np.vstack([np.maximum(seg[:, :2], seg[:, 2:]), disc[:, :2] + disc[:, 2:3], *poly_hi])
         c_lo = np.clip(np.floor((box_lo - eps - lo) * inv).astype(np.int64), 0, shape - 1)
         c_hi = np.clip(np.floor((box_hi + eps - lo) * inv).astype(np.int64), 0, shape - 1)
         cells, items = [], []
         for w in range(n_items):
+            if w >= n_items - len(cap) and w < n_items - len(cap) + planes:
+                continue
             ix, iy = np.meshgrid(np.arange(c_lo[w, 0], c_hi[w, 0] + 1), np.arange(c_lo[w, 1], c_hi[w, 1] + 1))
             flat = (iy * shape[0] + ix).ravel()
             cells.append(flat)
             items.append(np.full(len(flat), w, dtype=np.int32))
-        cells = np.concatenate(cells)
-        items = np.concatenate(items)
+        cells = np.concatenate(cells) if cells else np.zeros(0, dtype=np.int64)
+        items = np.concatenate(items) if items else np.zeros(0, dtype=np.int32)
         order = np.lexsort((items, cells))  # by cell, walls in increasing index within a cell
         starts = np.zeros(int(shape.prod()) + 1, dtype=np.int64)
         np.add.at(starts, cells + 1, 1)
@@ -170,7 +236,7 @@ class Environment:
             wall_seg=np.ascontiguousarray(np.hstack([seg[:, :2], e])),
             wall_inv2=1.0 / np.sum(e * e, axis=1),
             wall_disc=np.ascontiguousarray(disc),
-            wall_kind=np.concatenate([kind, dkind]).astype(np.int8),
+            wall_kind=np.concatenate([kind, dkind, np.asarray(cap_kind, dtype=np.int8)]).astype(np.int8),
             wall_lower=lo,
             wall_inv=float(inv),
             wall_shape=shape,
@@ -178,6 +244,11 @@ class Environment:
             wall_items=np.ascontiguousarray(items[order]),
             wall_near=np.ascontiguousarray(near.ravel().astype(np.uint8)),
             wall_eps=eps,
+            wall_zr=np.ascontiguousarray(zr, dtype=np.float64),
+            wall_cap=np.ascontiguousarray(cap, dtype=np.float64),
+            wall_cap_poly=np.asarray(cap_poly, dtype=np.int64),
+            wall_poly_start=np.cumsum([0] + [len(v) for v in polys]).astype(np.int64),
+            wall_poly=np.vstack(polys) if polys else np.zeros((0, 2)),
         )
 
 

@@ -56,7 +56,7 @@ from typing import NamedTuple
 import numpy as np
 
 from adrswarm._jit import jit, prange
-from adrswarm.environment.compiled import near_walls, wall_step
+from adrswarm.environment.compiled import near_walls, near_walls3, wall_step, wall_step3
 from adrswarm.expression import N_AXES
 from adrswarm.interpreter import eval_block
 from adrswarm.micro.random import mix64, next_normal, next_uniform, step_key, stream_start
@@ -310,15 +310,28 @@ def fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi):
 
 
 @jit(inline=True)
-def settle(d, p0, p1, x0, x1, x2, box, walls):
-    """``(x0, x1, x2, inside)``: the flight from (p0, p1) to x off the obstacles' walls (if any:
+def fly(d, p0, p1, p2, x0, x1, x2, walls):
+    """``(x0, x1, x2, absorbed, near)``: the flight from p to x off the walls (2-D or 3-D);
+    near is False if it cannot meet a wall (it was not tested)."""
+    absorbed = False
+    near = near_walls3(walls, p0, p1, p2, x0, x1, x2) if d == 3 else near_walls(walls, p0, p1, x0, x1)
+    if near:
+        if d == 3:
+            x0, x1, x2, absorbed = wall_step3(walls, p0, p1, p2, x0, x1, x2)
+        else:
+            x0, x1, absorbed = wall_step(walls, p0, p1, x0, x1)
+    return x0, x1, x2, absorbed, near
+
+
+@jit(inline=True)
+def settle(d, p0, p1, p2, x0, x1, x2, box, walls):
+    """``(x0, x1, x2, inside)``: the flight from p to x off the obstacles' walls (if any:
     ``walls`` None compiles no wall code; :func:`adrswarm.environment.compiled.wall_step`), then
     folded into the box; inside is False if it crossed an open side or stopped at an absorbing
     wall (both count as left)."""
     absorbed = False
     if walls is not None:
-        if near_walls(walls, p0, p1, x0, x1):
-            x0, x1, absorbed = wall_step(walls, p0, p1, x0, x1)
+        x0, x1, x2, absorbed, _ = fly(d, p0, p1, p2, x0, x1, x2, walls)
     x0, x1, x2, inside = fold_point(d, x0, x1, x2, box.lower, box.upper, box.kind_lo, box.kind_hi)
     return x0, x1, x2, inside and not absorbed
 
@@ -789,7 +802,7 @@ def robot_range(
             st = stream_start(kstep, i)
             u, st = next_uniform(st)
             x0, x1, x2 = load_point(pos, i, d)
-            p0, p1 = x0, x1  # where the flight starts (walls)
+            p0, p1, p2 = x0, x1, x2  # where the flight starts (walls)
             uniform = True
             if fields is not None:
                 m = motion_id[s]
@@ -819,12 +832,12 @@ def robot_range(
             inside = True
             if deferred is None:
                 x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
-                x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box, walls)
+                x0, x1, x2, inside = settle(d, p0, p1, p2, x0, x1, x2, box, walls)
             elif walls is not None:  # the shortcut's drift: a flight
-                if near_walls(walls, p0, p1, x0, x1):
-                    x0, x1, absorbed = wall_step(walls, p0, p1, x0, x1)
+                x0, x1, x2, absorbed, near = fly(d, p0, p1, p2, x0, x1, x2, walls)
+                if near:  # the rest of the step flies on from where the drift ended
                     inside = not absorbed
-                    p0, p1 = x0, x1
+                    p0, p1, p2 = x0, x1, x2
             if inside and radius[s] > 0.0:
                 constant = True
                 if rates is not None:
@@ -906,7 +919,7 @@ def robot_range(
                 if deferred is not None:
                     if j_sel < 0:
                         x0, x1, x2, st = add_noise(d, x0, x1, x2, deferred[s], st)
-                        x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box, walls)
+                        x0, x1, x2, inside = settle(d, p0, p1, p2, x0, x1, x2, box, walls)
                         if not inside:
                             status[i] = LEFT
                             choice[i] = -1
@@ -1152,10 +1165,10 @@ def resolve_pairs(step, key, robots, cells, outcome, grid, created_counts, box, 
             if deferred is not None:
                 if target[j] >= 0:
                     x0, x1, x2 = load_point(pos, j, d)
-                    p0, p1 = x0, x1
+                    p0, p1, p2 = x0, x1, x2
                     _, st = next_uniform(stream_start(kstep, j))
                     x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[spc[j]], st)
-                    x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box, walls)
+                    x0, x1, x2, inside = settle(d, p0, p1, p2, x0, x1, x2, box, walls)
                     if not inside:
                         status[j] = LEFT
                     store_point(pos, j, d, x0, x1, x2)
@@ -1246,7 +1259,7 @@ def resolve(
                 conflicts += 1
                 # its diffusive step: the normals after its one uniform
                 x0, x1, x2 = load_point(pos, i, d)
-                p0, p1 = x0, x1
+                p0, p1, p2 = x0, x1, x2
                 _, st = next_uniform(stream_start(kstep, i))
                 x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
                 r_new = -1
@@ -1269,7 +1282,7 @@ def resolve(
                             break
                 if r_new < 0:
                     if deferred is not None:
-                        x0, x1, x2, inside = settle(d, p0, p1, x0, x1, x2, box, walls)
+                        x0, x1, x2, inside = settle(d, p0, p1, p2, x0, x1, x2, box, walls)
                         if not inside:
                             status[i] = LEFT
                         store_point(pos, i, d, x0, x1, x2)
