@@ -206,6 +206,8 @@ def check(scenario, options: MicroOptions) -> list[str]:
     """Every reason the micro model cannot run ``scenario`` with ``options`` (empty: it can)."""
     problems = _option_problems(scenario, options)
     if has_environment(scenario) and scenario.dim != 2:
+        # The 3-D walls (environment.compiled.wall_step3) pass their own tests, but a 3-D run
+        # crashed (segmentation fault) after ~1000 steps pressed against a box top: not found yet.
         problems.append("obstacles: the micro model's walls are 2-D; 3-D obstacles run in the macro model (fv)")
     try:
         make_plan(scenario, options)
