@@ -187,35 +187,17 @@ def _corner_sum(data, v0, na, a0, b0, s0, a1, b1, s1, a2, b2, s2, a3, b3, s3):
 
 
 @jit(inline=True)
-def _table_sum(data, base, na, constant, v0, x, y, z, t, timed, ot, at, bt, st):
-    """The packed table at ``data[base:]`` (n_a axes, values from ``data[v0]``) at (x, y, z, t).
-    With ``timed``, its last axis is t and that slot is given, ``(ot, at, bt, st)``, computed
-    once for a block of points at one time (:func:`packed_block`)."""
-    ns = na - 1 if timed else na
-    o0, a0, b0, s0 = _slot(data, base, 0, ns, constant, x, y, z, t)
-    o1, a1, b1, s1 = _slot(data, base, 1, ns, constant, x, y, z, t)
-    o2, a2, b2, s2 = _slot(data, base, 2, ns, constant, x, y, z, t)
-    o3, a3, b3, s3 = _slot(data, base, 3, ns, constant, x, y, z, t)
-    if timed:
-        if ns == 0:
-            o0, a0, b0, s0 = ot, at, bt, st
-        elif ns == 1:
-            o1, a1, b1, s1 = ot, at, bt, st
-        elif ns == 2:
-            o2, a2, b2, s2 = ot, at, bt, st
-        else:
-            o3, a3, b3, s3 = ot, at, bt, st
-    return _corner_sum(data, v0 + o0 + o1 + o2 + o3, na, a0, b0, s0, a1, b1, s1, a2, b2, s2, a3, b3, s3)
-
-
-@jit(inline=True)
 def packed_at_xyzt(data, base, x, y, z, t):
     """The packed table (:func:`adrswarm.tables.pack`) at ``data[base:]``, at point (x, y, z)
     and time t: the weighted sum over the 2**n_a corners of its cell (up to four axes)."""
     na = int(data[base])
     constant = data[base + 1] != 0.0
     v0 = base + int(data[base + 2])
-    return _table_sum(data, base, na, constant, v0, x, y, z, t, False, 0, 1.0, 0.0, 0)
+    o0, a0, b0, s0 = _slot(data, base, 0, na, constant, x, y, z, t)
+    o1, a1, b1, s1 = _slot(data, base, 1, na, constant, x, y, z, t)
+    o2, a2, b2, s2 = _slot(data, base, 2, na, constant, x, y, z, t)
+    o3, a3, b3, s3 = _slot(data, base, 3, na, constant, x, y, z, t)
+    return _corner_sum(data, v0 + o0 + o1 + o2 + o3, na, a0, b0, s0, a1, b1, s1, a2, b2, s2, a3, b3, s3)
 
 
 @jit(inline=True)

@@ -474,6 +474,25 @@ def visit_candidates(
 
 
 @jit(inline=True)
+def candidate_count(s, d, x0, x1, x2, clo, inv_size, cshape, nb_start, radius, lower, upper, kind_lo, any_periodic):
+    """The stationary elements in the cells a robot of species s at x searches (every
+    periodic image); arrays as in :func:`encounters`."""
+    n_img = 3**d if any_periodic else 1
+    n_cand = 0
+    for img in range(n_img):
+        ok, y0, y1, y2 = image_point(img, d, x0, x1, x2, radius[s], lower, upper, kind_lo)
+        if ok:
+            flat = point_cell(d, y0, y1, y2, clo, inv_size, cshape)
+            n_cand += nb_start[flat + 1] - nb_start[flat]
+    return n_cand
+
+
+#: Relative margin on a bound of a robot's reaction probability built from the largest rates
+#: (rounding of the plan's and the kernel's sums may differ by a few ulps).
+BOUND_MARGIN = 1e-9
+
+
+@jit(inline=True)
 def encounters(
     s,
     d,
@@ -516,12 +535,9 @@ def encounters(
     n_s = radius.shape[0]
     r = radius[s]
     n_img = 3**d if any_periodic else 1
-    n_cand = 0
-    for img in range(n_img):
-        ok, y0, y1, y2 = image_point(img, d, x0, x1, x2, r, lower, upper, kind_lo)
-        if ok:
-            flat = point_cell(d, y0, y1, y2, clo, inv_size, cshape)
-            n_cand += nb_start[flat + 1] - nb_start[flat]
+    n_cand = candidate_count(
+        s, d, x0, x1, x2, clo, inv_size, cshape, nb_start, radius, lower, upper, kind_lo, any_periodic
+    )
     bound = cum + n_cand * coef_max[s]
     if bound <= 1.0 and (r_sel >= 0 or u >= bound):
         return r_sel, j_sel, cum
@@ -798,21 +814,15 @@ def robot_range(
             r_sel = -1
             j_sel = -1
             cum = 0.0
-            constant = True
-            if rates is not None:
-                constant = not rates.uni_var[s]
-                if not constant:
-                    q[0], q[1], q[2] = load_point(pos, i, d)
-                    switch_probabilities(s, uni_start, uni_reac, rates, q, t_mid, dt, stack, p_here)
-                    for e in range(uni_start[s], uni_start[s + 1]):
-                        cum += p_here[e]
-                        if r_sel < 0 and u < cum:
-                            r_sel = uni_reac[e]
-            if constant:
-                for e in range(uni_start[s], uni_start[s + 1]):
-                    cum += uni_p[e]
-                    if r_sel < 0 and u < cum:
-                        r_sel = uni_reac[e]
+            # A rate that depends on position or time is read only where it can matter: its
+            # switch waits (pending) until a bound from the largest rates (uni_p, coef_max)
+            # shows whether u can select anything at all; most robots draw a u above it, and
+            # then nothing is selected, as with the rates read (the same result, bit for bit).
+            pending = rates is not None and rates.uni_var[s]
+            for e in range(uni_start[s], uni_start[s + 1]):
+                cum += uni_p[e]
+                if not pending and r_sel < 0 and u < cum:
+                    r_sel = uni_reac[e]
             inside = True
             if deferred is None:
                 x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
@@ -821,7 +831,31 @@ def robot_range(
                 x0, x1, absorbed = wall_step(box, p0, p1, x0, x1)
                 inside = not absorbed
                 p0, p1 = x0, x1
-            if inside and radius[s] > 0.0:
+            if inside and radius[s] > 0.0 and rates is not None and (pending or rates.enc_var[s]):
+                n_cand = candidate_count(
+                    s, d, x0, x1, x2, clo, inv_size, cshape, nb_start, radius, lower, upper, kind_lo, any_periodic
+                )
+                bound = (cum + n_cand * coef_max[s]) * (1.0 + BOUND_MARGIN)
+                if u >= bound and bound <= 1.0:  # nothing can be selected: no rate is read
+                    pending = False
+                    cum = 0.0
+                    radius_skip = True
+                else:
+                    radius_skip = False
+            else:
+                radius_skip = False
+            if pending and ((inside and radius[s] > 0.0) or u < cum * (1.0 + BOUND_MARGIN)):
+                pending = False  # the switch, read where the step starts
+                cum = 0.0
+                q[0], q[1], q[2] = load_point(pos, i, d)
+                switch_probabilities(s, uni_start, uni_reac, rates, q, t_mid, dt, stack, p_here)
+                for e in range(uni_start[s], uni_start[s + 1]):
+                    cum += p_here[e]
+                    if r_sel < 0 and u < cum:
+                        r_sel = uni_reac[e]
+            elif pending:  # u above every switch probability: none fires
+                cum = 0.0
+            if inside and radius[s] > 0.0 and not radius_skip:
                 constant = True
                 if rates is not None:
                     constant = not rates.enc_var[s]
