@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -147,15 +148,29 @@ def _frame_and_residual_speeds(scenario, fields) -> tuple[np.ndarray, np.ndarray
     pts = probe.points(scenario)
     for field in fields:
         uniform = field.is_uniform_in_space
-        lo, hi = np.full(d, np.inf), np.full(d, -np.inf)
-        for t in probe.times(scenario, field):
-            values = field(pts[:1] if uniform else pts, t)
-            lo, hi = np.minimum(lo, values.min(axis=0)), np.maximum(hi, values.max(axis=0))
+        lo, hi = _extremes(field, pts[:1] if uniform else pts, probe.times(scenario, field))
         top = np.maximum(np.abs(lo), np.abs(hi))
         frame = np.maximum(frame, np.where(moving, top, 0.0))
         spread = np.zeros(d) if uniform else hi - lo
         residual = np.maximum(residual, np.where(moving, spread, top))
     return frame, residual
+
+
+def _extremes(field, pts, times) -> tuple[np.ndarray, np.ndarray]:
+    """Per axis the smallest and largest value of ``field`` over points ``pts`` [n, d] and
+    ``times`` [n_t]: float64 [d] each. Kept on the field (frozen) for these points and times,
+    since a run plans twice and estimates its resources once with the same probe."""
+    key = hashlib.sha256(pts.tobytes() + b"|" + np.asarray(times, dtype=np.float64).tobytes()).hexdigest()
+    cache = field.__dict__.setdefault("_fv_extremes", {})
+    if key not in cache:
+        d = pts.shape[1]
+        lo, hi = np.full(d, np.inf), np.full(d, -np.inf)
+        for t in times:
+            values = np.ascontiguousarray(field(pts, t).T)  # [d, n]: each axis' reduction contiguous
+            lo, hi = np.minimum(lo, values.min(axis=1)), np.maximum(hi, values.max(axis=1))
+        cache[key] = (lo, hi)
+    lo, hi = cache[key]
+    return lo.copy(), hi.copy()
 
 
 def _reaction_step_problems(scenario, dt: float, integrator: str) -> list[str]:
