@@ -112,8 +112,9 @@ def campaign(
     settings : :class:`~adrswarm.design.settings.RunSettings` (or its fields as keywords): the
         flown ``model`` ("micro" by default: the orchard) and its ``options``; ``ties`` applied
         to every flight after the controller's values (e.g. FlightSpeedTie, KeepRegionSize);
-        ``progress`` as ``show_progress``. seed : flight ``i`` runs with seed ``seed + i``.
-        lost_fraction : of the robots that come home, the fraction lost before the next flight
+        ``progress`` as ``show_progress``.
+    seed : flight ``i`` runs with seed ``seed + i``.
+    lost_fraction : of the robots that come home, the fraction lost before the next flight
         (rounded to whole robots).
     out : a directory for ``flight-NN.nc`` (every flight's Result) and ``campaign.nc``.
     """
