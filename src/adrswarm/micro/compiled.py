@@ -328,7 +328,7 @@ def fly(d, p0, p1, p2, x0, x1, x2, walls):
 
 
 @jit(inline=True)
-def settle(d, p0, p1, p2, x0, x1, x2, box, walls):
+def settle(d, p0, p1, p2, x0, x1, x2, lower, upper, kind_lo, kind_hi, walls):
     """``(x0, x1, x2, inside)``: the flight from p to x off the obstacles' walls (if any:
     ``walls`` None compiles no wall code; :func:`adrswarm.environment.compiled.wall_step`), then
     folded into the box; inside is False if it crossed an open side or stopped at an absorbing
@@ -336,7 +336,7 @@ def settle(d, p0, p1, p2, x0, x1, x2, box, walls):
     absorbed = False
     if walls is not None:
         x0, x1, x2, absorbed, _ = fly(d, p0, p1, p2, x0, x1, x2, walls)
-    x0, x1, x2, inside = fold_point(d, x0, x1, x2, box.lower, box.upper, box.kind_lo, box.kind_hi)
+    x0, x1, x2, inside = fold_point(d, x0, x1, x2, lower, upper, kind_lo, kind_hi)
     return x0, x1, x2, inside and not absorbed
 
 
@@ -773,7 +773,7 @@ def robot_range(
     # A product, not a division, per robot; the cell list's cells are a little larger than the
     # search radius (see state.build_cells), so rounding at a cell edge cannot hide a reactant.
     inv_size = 1.0 / csize
-    lower, upper, kind_lo = box.lower, box.upper, box.kind_lo
+    lower, upper, kind_lo, kind_hi = box.lower, box.upper, box.kind_lo, box.kind_hi
     kstep = step_key(key, step)
     # Robots go in blocks of BLOCK: the non-uniform velocities of a block are evaluated first,
     # one interpreter pass per instruction over the whole block (field_block). np.empty and
@@ -853,7 +853,7 @@ def robot_range(
             inside = True
             if deferred is None:
                 x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
-                x0, x1, x2, inside = settle(d, p0, p1, p2, x0, x1, x2, box, walls)
+                x0, x1, x2, inside = settle(d, p0, p1, p2, x0, x1, x2, lower, upper, kind_lo, kind_hi, walls)
             elif walls is not None:  # the shortcut's drift: a flight
                 x0, x1, x2, absorbed, near = fly(d, p0, p1, p2, x0, x1, x2, walls)
                 if near:  # the rest of the step flies on from where the drift ended
@@ -965,7 +965,7 @@ def robot_range(
                 if deferred is not None:
                     if j_sel < 0:
                         x0, x1, x2, st = add_noise(d, x0, x1, x2, deferred[s], st)
-                        x0, x1, x2, inside = settle(d, p0, p1, p2, x0, x1, x2, box, walls)
+                        x0, x1, x2, inside = settle(d, p0, p1, p2, x0, x1, x2, lower, upper, kind_lo, kind_hi, walls)
                         if not inside:
                             status[i] = LEFT
                             choice[i] = -1
@@ -1217,7 +1217,9 @@ def resolve_pairs(step, key, robots, cells, outcome, grid, created_counts, box, 
                     p0, p1, p2 = x0, x1, x2
                     _, st = next_uniform(stream_start(kstep, j))
                     x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[spc[j]], st)
-                    x0, x1, x2, inside = settle(d, p0, p1, p2, x0, x1, x2, box, walls)
+                    x0, x1, x2, inside = settle(
+                        d, p0, p1, p2, x0, x1, x2, box.lower, box.upper, box.kind_lo, box.kind_hi, walls
+                    )
                     if not inside:
                         status[j] = LEFT
                     store_point(pos, j, d, x0, x1, x2)
@@ -1331,7 +1333,9 @@ def resolve(
                             break
                 if r_new < 0:
                     if deferred is not None:
-                        x0, x1, x2, inside = settle(d, p0, p1, p2, x0, x1, x2, box, walls)
+                        x0, x1, x2, inside = settle(
+                            d, p0, p1, p2, x0, x1, x2, box.lower, box.upper, box.kind_lo, box.kind_hi, walls
+                        )
                         if not inside:
                             status[i] = LEFT
                         store_point(pos, i, d, x0, x1, x2)
