@@ -22,6 +22,10 @@ def make_box():
 #: the files that take longest on a cold numba cache, started first so that ``pytest -n``
 #: (``--dist loadfile``: one file per worker at a time) does not end on one of them alone
 SLOWEST_FIRST = (
+    "tests/test_tables_scenario.py",
+    "tests/environment/test_macro_walls.py",
+    "tests/adjoint/test_flux_mirror.py",
+    "tests/robot/test_equality.py",
     "tests/reproduce/test_reproduce_quick.py",
     "tests/test_model_contract.py",
     "tests/test_cli_errors.py",
