@@ -130,7 +130,7 @@ def test_absorbing_disc_mean_exit_time_against_the_analytic_one():
             outline={"vertices": _circle((0.5, 0.5), b)},
             obstacles=[{"shape": "disc", "center": [0.5, 0.5], "radius": a, "kind": "absorbing"}],
             motions={"m": {"velocity": [0.0, 0.0], "D_act": D}},
-            time={"dt": 0.05, "t_end": 40.0, "output_every": 0.25},
+            time={"dt": 0.05, "t_end": 10.0, "output_every": 0.25},
             output={"cells": [40, 40]},
         )
         r = adrswarm.simulate(s, model="macro", method="fv", fv={"refine": refine})
@@ -139,7 +139,9 @@ def test_absorbing_disc_mean_exit_time_against_the_analytic_one():
         left = r["left"].values[:, 0]
         assert np.allclose(mass + left, mass[0], rtol=1e-12)  # what is lost is in left, exactly
         survival = mass / mass[0]
-        # the tail beyond t_end decays like exp(-t / tau), tau from the last outputs
+        # the tail beyond t_end decays like exp(-t / tau), tau from the last outputs: by
+        # t_end = 10 (3 tau, 4 % left) only the slowest mode is left, so the mean equals that of a
+        # run to t_end = 40 to 3e-5 relative (refine 2, measured), far below the errors compared
         tau = (t[-1] - t[-20]) / np.log(survival[-20] / survival[-1])
         mean = np.trapezoid(survival, t) + survival[-1] * tau
         errors.append(abs(mean - exact) / exact)
