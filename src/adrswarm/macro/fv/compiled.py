@@ -384,6 +384,11 @@ def react_fixed_rk(fix, tau, stage_c, stage_b, net, where):
                         fix[local[s], kz, jy, ix] = y[s]
 
 
+#: the limiter code of :func:`_limited_slope`'s monotonised central slope, an int64 (a literal 3 in
+#: the call made numba compile a second specialisation for the type Literal[int](3))
+MONOTONISED_CENTRAL = np.int64(3)
+
+
 @jit
 def _limited_slope(a, b, limiter):
     """Slope from backward and forward differences: 0 upwind, 1 minmod, 2 van Leer, 3 monotonised
@@ -805,7 +810,7 @@ def remap_last_axis(x, dep, f_lo, f_hi, mode, out_line):
                 cell[i + pad] = x[ia, ib, i % n]
         slope = np.zeros(m)
         for i in range(1, m - 1):
-            slope[i] = _limited_slope(cell[i] - cell[i - 1], cell[i + 1] - cell[i], 3)
+            slope[i] = _limited_slope(cell[i] - cell[i - 1], cell[i + 1] - cell[i], MONOTONISED_CENTRAL)
         flux = np.zeros(n + 1)
         for f in range(f_lo, f_hi):
             d = dep[ia, ib, f]
