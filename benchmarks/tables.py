@@ -10,6 +10,10 @@ robots, encounters and masses, and only the evaluation differs:
   must treat as varying in space and time) and as the formulas ``8.2 + 0 * x * t`` written
   so that they are not folded (``8.2 + 1e-30 * x * t``, ``1e-30 * y * t``).
 
+* ``D``: the flight's ``D_act`` as a number and as a linear table over x, y, t on the same grid
+  (its value at every node): the FV flux scheme with coupled diffusion, the one scheme that runs
+  a ``D`` that varies (docs/model.md 1.2), against itself with the number.
+
 Prints, per model, the CPU time of each variant and its ratio to the constant one measured in
 the same run (rounds interleaved, the fastest round of each kept, so other jobs on the machine
 bias all alike): micro in ns per robot-step of ``--robots`` robots over ``--steps`` steps of the
@@ -23,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +42,7 @@ Y_NODES = np.linspace(0.0, 18.0, 4)
 T_NODES = np.linspace(0.0, 6.2, 5)
 
 
-def _grid_table(value: float) -> dict:
+def _grid_table(value: float, units: str = "ft/s") -> dict:
     values = np.full((len(X_NODES), len(Y_NODES), len(T_NODES)), value)
     return {
         "axes": ["x", "y", "t"],
@@ -45,7 +50,7 @@ def _grid_table(value: float) -> dict:
         "y": Y_NODES.tolist(),
         "t": T_NODES.tolist(),
         "values": values.tolist(),
-        "units": "ft/s",
+        "units": units,
     }
 
 
@@ -75,6 +80,26 @@ def scenario(tables: dict, k, velocity, n_robots: int, t_end: float):
     return adrswarm.Scenario.from_dict(data)
 
 
+def diffusion_cost(t_end: float, rounds: int) -> dict:
+    """CPU seconds of the FV flux scheme (coupled diffusion) with D_act a number and a table of
+    its value, rounds interleaved, the fastest kept."""
+    D_act = adrswarm.scenarios.pollination(params="par1").motions["flight"].D_act
+    fv = {"method": "fv", "fv": {"advection": "flux", "diffusion": "coupled"}}
+    runs = {}
+    for name, tables, D in (("constant D", {}, D_act), ("D table", {"Dg": _grid_table(D_act, "ft^2/s")}, "Dg")):
+        data = scenario(tables, 10.0, [8.2, 0.0], 1000, t_end).to_dict()
+        data["motions"]["flight"]["D_act"] = D
+        runs[name] = adrswarm.Scenario.from_dict(data)
+        adrswarm.simulate(runs[name], "macro", **fv)  # compile and fill the caches
+    best = {name: float("inf") for name in runs}
+    for _ in range(rounds):
+        for name, sc in runs.items():
+            c0 = time.process_time()
+            adrswarm.simulate(sc, "macro", **fv)
+            best[name] = min(best[name], time.process_time() - c0)
+    return best
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--robots", type=int, default=100_000)
@@ -91,6 +116,12 @@ def main() -> None:
             f"{table} / {formula}: micro {micro_ns[table] / micro_ns[formula]:.2f}, "
             f"macro {macro_s[table] / macro_s[formula]:.2f}"
         )
+    d = diffusion_cost(a.t_end, a.rounds)
+    print(
+        f"D_act as a table (x, y, t) / as a number, FV flux scheme with coupled diffusion to t = {a.t_end} s: "
+        f"{d['D table']:.2f} / {d['constant D']:.2f} CPU s = {d['D table'] / d['constant D']:.2f}; "
+        "micro, co-moving FV and SPH refuse a D that varies (docs/model.md 1.2)"
+    )
 
 
 if __name__ == "__main__":

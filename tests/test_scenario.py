@@ -96,7 +96,7 @@ BAD = [
     (mutate("motions.m.velocity", [1.0, "x.real"]), "attribute access ('.real') is not allowed"),
     # strict types: a number in quotes is text, refused where only a number is allowed
     (mutate("population.n_robots", "10000"), "population.n_robots must be a whole number, not text ('10000'"),
-    (mutate("motions.m.D_act", "0.01"), "motions.m.D_act must be a number, not text ('0.01'"),
+    (mutate("motions.m.D_inh", "0.01"), "motions.m.D_inh must be a number, not text ('0.01'"),
     (mutate("output.cells", ["8", 4]), "output.cells[0] must be a whole number, not text ('8'"),
     (mutate("time.dt", "0.01"), "time.dt must be a number, not text ('0.01'"),
     (

@@ -144,7 +144,7 @@ def test_netcdf_tables_are_read_relative_to_the_scenario(tmp_path):
         ({"tables": {**TABLES, "kk": {**TABLES["kk"], "x": XS[::-1].tolist()}}}, "x must be strictly increasing"),
         ({"tables": {**TABLES, "kk": {**TABLES["kk"], "units": "1/fortnight"}}}, "unknown unit 'fortnight'"),
         ({"tables": {**TABLES, "kk": {**TABLES["kk"], "values": [[1.0]]}}}, "values must have shape [14, 3]"),
-        ({"D": "kt"}, "motions.m.D_act must be a number"),
+        ({"D": "kt"}, "motions.m.D_act reads tables.kt, whose units '1/s' are 1/time; it needs length^2/time"),
     ],
 )
 def test_bad_tables_are_refused_before_any_work(change, message):

@@ -49,6 +49,7 @@ from adrswarm.numerics import ball_volume, min_sensing_radius
 from adrswarm.probe import max_speed
 from adrswarm.scenario import Motion, ReactionSpec, Scenario, ScenarioError, format_validation_error
 from adrswarm.scenario.messages import fold_repeats
+from adrswarm.scenario.rules import varying_diffusion_problems
 
 __all__ = [
     "RobotConstraints",
@@ -223,11 +224,13 @@ def __getattr__(name: str):
 
 
 def flight_speed(scenario: Scenario, motion, speed: float | None = None) -> float:
-    """``max|v| + 2 sigma / dt`` of a motion, ``sigma = sqrt(2 D dt)`` [length/time] (docs/model.md 5.3);
-    ``speed`` is its max|v| if already known."""
+    """``max|v| + 2 sigma / dt`` of a motion, ``sigma = sqrt(2 D dt)`` [length/time] (docs/model.md 5.3),
+    at the largest D of a D that varies; ``speed`` is its max|v| if already known."""
     dt = scenario.time.dt
     speed = max_speed(scenario, motion) if speed is None else speed
-    return speed + 2.0 * math.sqrt(2.0 * motion.D * dt) / dt
+    bounds = scenario.diffusion_bounds
+    D = max(b for n, b in bounds.items() if scenario.motions[n] == motion) if motion.D_varies else motion.D
+    return speed + 2.0 * math.sqrt(2.0 * D * dt) / dt
 
 
 def _switch_expression(expr: str, task_exprs: list[str], dt: float) -> str:
@@ -257,9 +260,14 @@ def _equation_key(equation: str) -> str:
     return Reaction.parse(equation, 0.0).equation
 
 
-def _build(scenario: Scenario, constraints: RobotConstraints, r_e: float | None) -> tuple[Policy, list[str]]:
-    """The policy of a scenario and the list of every constraint it breaks."""
-    problems: list[str] = []
+def _build(scenario: Scenario, constraints: RobotConstraints, r_e: float | None) -> tuple[Policy | None, list[str]]:
+    """The policy of a scenario and the list of every constraint it breaks (None for the policy
+    when it cannot be built: a D that varies)."""
+    problems = varying_diffusion_problems(
+        scenario, "a task's command carries one D (and sigma, r_e from it), so it is not exported"
+    )
+    if problems:
+        return None, problems
     dt, d, m = scenario.time.dt, scenario.dim, scenario.mass
     L, T = scenario.units.length, scenario.units.time
     reactions = [(rs, rs.reaction, k) for rs, k in zip(scenario.reactions, scenario.rate_bounds)]

@@ -20,6 +20,7 @@ from scipy.integrate import solve_ivp
 from adrswarm.options.wellmixed import WellMixedOptions
 from adrswarm.result import left_variable, make_result
 from adrswarm.scenario import ScenarioError
+from adrswarm.scenario.rules import varying_diffusion_problems
 
 log = logging.getLogger(__name__)
 
@@ -64,6 +65,12 @@ def check(scenario, options: WellMixedOptions) -> list[str]:
                 f"reactions[{i}].k = {expr.text!r} depends on position ({', '.join(names)}); the well-mixed model "
                 "has no positions, so its rates may depend on t only: use the micro or macro model"
             )
+    problems += varying_diffusion_problems(
+        scenario,
+        "the well-mixed model assumes a uniform swarm, which a D that varies in space contradicts (its "
+        "stationary density goes as 1 / D); a D of t alone does not enter it",
+        time=True,
+    )
     return problems
 
 

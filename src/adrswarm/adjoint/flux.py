@@ -35,6 +35,7 @@ from adrswarm.adjoint.controls import ControlField, Controls
 from adrswarm.numerics import OPEN, PERIODIC, REFLECTING, TABLEAUX, loss_rates, steps_to_cover
 from adrswarm.probe import max_speed_per_axis
 from adrswarm.scenario import ScenarioError
+from adrswarm.scenario.rules import varying_diffusion_problems
 
 __all__ = ["FluxModel", "memory_estimate", "jax_module"]
 
@@ -275,6 +276,7 @@ class FluxModel:
                 problems.append(f"control {c.label}: give finite bounds with lower <= upper")
             elif np.any(c.values.ravel() < lo) or np.any(c.values.ravel() > hi):
                 problems.append(f"control {c.label}: its values must lie within its bounds [{lo.min()}, {hi.max()}]")
+        problems += varying_diffusion_problems(sc, "the gradient model takes one D per motion (a number or a control)")
         for r, rs in enumerate(sc.reactions):
             if isinstance(rs.k, str) and "t" in sc.network.k_expr[r].variables() and not self._k_controlled(r):
                 problems.append(

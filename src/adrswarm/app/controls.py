@@ -99,6 +99,8 @@ def _motion_controls(scenario: Scenario) -> list[Control]:
             low, high = (0.0, 2.0 * c) if c > 0 else (2.0 * c, 0.0)
             controls.append(Control(Variable(path, low, high), c, f"v_{axes[a]} of {name}", f"{L}/{T}"))
         path = f"motions.{name}.D_act"
+        if isinstance(motion.D_act, str):  # an expression or a table: no slider, as for a velocity
+            continue
         D_act = float(motion.D_act)
         if D_act > 0:
             variable = _log_variable(path, D_act)

@@ -188,7 +188,7 @@ class Evaluator:
     def _derived(self, scenario: Scenario) -> dict:
         out = {"flight_speed": 0.0}
         for name, motion in scenario.motions.items():
-            out[f"D_{name}"] = motion.D
+            out[f"D_{name}"] = scenario.diffusion_bounds[name]  # the largest, for a D that varies
             out["flight_speed"] = max(out["flight_speed"], flight_speed(scenario, motion))
         return out
 

@@ -30,6 +30,7 @@ from adrswarm.numerics import PERIODIC, boundary_codes
 from adrswarm.options.micro import MicroOptions
 from adrswarm.rates import rate_programs
 from adrswarm.scenario import ScenarioError
+from adrswarm.scenario.rules import varying_diffusion_problems
 
 if TYPE_CHECKING:
     from adrswarm.environment.arrays import Walls
@@ -122,6 +123,9 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
     if n_s > MAX_SPECIES:
         problems.append(f"the micro model supports at most {MAX_SPECIES} species, got {n_s}")
     problems += output_step_problems(scenario.output_times(), dt)
+    problems += varying_diffusion_problems(
+        scenario, "the micro model takes one D per motion so far", instead="; run the macro model (fv)"
+    )
 
     motion_names = list(scenario.motions)
     motion_id = np.full(n_s, -1, dtype=np.int64)
@@ -133,7 +137,7 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
             continue
         motion = scenario.motions[spec.motion]
         motion_id[s] = motion_names.index(spec.motion)
-        sigma[s] = math.sqrt(2.0 * motion.D * dt)
+        sigma[s] = math.sqrt(2.0 * scenario.diffusion_bounds[spec.motion] * dt)
         if motion.field.is_uniform:
             vdt[s] = motion.field.vector * dt
     n_m = max(1, len(motion_names))

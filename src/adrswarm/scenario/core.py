@@ -209,8 +209,28 @@ class Scenario(Summarised, _Model):
         return self.motions[spec.motion] if spec.motion is not None else None
 
     def diffusion(self) -> np.ndarray:
-        """D of every species [n_s] [length^2/time]; 0 for stationary species."""
-        return np.array([(self.motion_of(s).D if self.motion_of(s) else 0.0) for s in self.species_names])
+        """D of every species [n_s] [length^2/time]; 0 for stationary species; for a D that
+        varies (docs/model.md 1.2), its largest value over the domain and the run: a bound, what
+        the step limits read (a model that solves with it refuses such a D first)."""
+        spec = {s.name: s.motion for s in self.species}
+        return np.array([self.diffusion_bounds[spec[s]] if spec[s] else 0.0 for s in self.species_names])
+
+    @property
+    def varying_diffusion(self) -> list[str]:
+        """Names of the motions whose D varies in space or time."""
+        return [name for name, motion in self.motions.items() if motion.D_varies]
+
+    @cached_property
+    def diffusion_bounds(self) -> dict[str, float]:
+        """Per motion, D itself or, for a D that varies, the largest sampled value
+        (:func:`_rate_samples`) [length^2/time]."""
+        out = {}
+        for name, motion in self.motions.items():
+            if motion.D_varies:
+                out[name] = float(_rate_samples(self, motion.D_expression, every_step=False)[2].max())
+            else:
+                out[name] = motion.D
+        return out
 
     def output_times(self) -> np.ndarray:
         return self.time.outputs()

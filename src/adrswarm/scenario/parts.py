@@ -11,6 +11,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from adrswarm.expression import Expression
 from adrswarm.geometry import Grid, in_disc, in_rectangle
 from adrswarm.motion import VelocityField
 from adrswarm.network import Reaction
@@ -43,7 +44,7 @@ def with_tables(part, tables: dict[str, Table]):
     pydantic fields, so equality, dumps and hashes ignore them (the scenario's ``tables`` specs
     hold the data); a copy, so a part shared by two scenarios reads each one's tables."""
     copy = part.model_copy()
-    for cached in ("field", "reaction"):
+    for cached in ("field", "reaction", "D_expression"):
         copy.__dict__.pop(cached, None)
     object.__setattr__(copy, "_tables", tables)
     return copy
@@ -124,16 +125,37 @@ class Motion(_Model):
     velocity : per axis, a number [length/time] or an expression of x, y, z, t and of the
         scenario's tables by name (e.g. ``"wind_u + 0.5"``).
     D_inh : inherent noise of the robots [length^2/time]; D_act : noise the controller adds
-        (a number: a table's name or an expression is refused as text, docs/model.md 1.2).
+        [length^2/time], a number >= 0 or an expression of x, y, z, t and of the scenario's
+        tables by name (``"Dfield"``), finite and >= 0 over the domain and the run; a D that
+        varies in space is that of the Ito step, ``dc/dt = lap(D c) - div(v c)`` (docs/model.md
+        1.2).
     """
 
     velocity: tuple[Real | str, ...] = Field(min_length=1, max_length=3)
     D_inh: Real = Field(0.0, ge=0)
-    D_act: Real = Field(0.0, ge=0)
+    D_act: Annotated[Real, Field(ge=0)] | str = 0.0
+
+    @property
+    def D_varies(self) -> bool:
+        """True when ``D_act`` is an expression that is not a constant."""
+        return isinstance(self.D_act, str) and not self.D_expression.is_constant
 
     @property
     def D(self) -> float:
+        """D = D_inh + D_act [length^2/time]; a ValueError for a D that varies (read
+        :attr:`D_expression`, or ``Scenario.diffusion()`` for its bound)."""
+        if isinstance(self.D_act, str):
+            if self.D_varies:
+                raise ValueError(f"D_act = {self.D_act!r} varies in space or time; this reader takes one D per motion")
+            return self.D_expression.constant
         return self.D_inh + self.D_act
+
+    @cached_property
+    def D_expression(self) -> Expression:
+        """D = D_inh + D_act as an expression of x, y, z, t [length^2/time]."""
+        if isinstance(self.D_act, str):
+            return Expression.parse(f"{float(self.D_inh)!r} + ({self.D_act})", bound_tables(self))
+        return Expression.parse(float(self.D_inh + self.D_act))
 
     @cached_property
     def field(self) -> VelocityField:

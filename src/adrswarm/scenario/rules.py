@@ -88,45 +88,61 @@ def _velocity_problems(s: Scenario, name: str, motion: Motion) -> list[str]:
     return out
 
 
-def _rate_samples(s: Scenario, expr: Expression) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _rate_samples(s: Scenario, expr: Expression, every_step: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Where and when a rate expression is checked and bounded: the probe's points [n, d] and
     times [n_t] (:mod:`adrswarm.probe`, with every step for short runs: a rate is integrated
-    step by step), and the values there [n_t, n]."""
-    points, times = probe.points(s, expr), probe.times(s, expr, every_step=True)
+    step by step; a D with ``every_step`` False, as a velocity), and the values there [n_t, n]."""
+    points, times = probe.points(s, expr), probe.times(s, expr, every_step=every_step)
     values = np.empty((len(times), len(points)))
+    # an expression that reads tables: by the kernels' block code (the same values, faster)
+    f = VelocityField((expr,)) if expr.tables() else None
     for j, t in enumerate(times):
-        values[j] = expr(points, float(t))
+        values[j] = f(points, float(t))[:, 0] if f is not None else expr(points, float(t))
     return points, times, values
 
 
 def _rate_problems(s: Scenario, i: int, rs: ReactionSpec) -> list[str]:
     """A rate given as an expression: parseable, of the domain's coordinates and t, finite and
     >= 0 over the whole domain and the whole run."""
-    where, d = f"reactions[{i}].k", s.dim
-    try:
-        expr = Expression.parse(rs.k, bound_tables(rs))
-    except ExpressionError as exc:
-        return [f"{where}: {str(exc).splitlines()[0]}"]
     try:
         order = len(parse_equation(rs.equation)[0])
     except NetworkError:
         order = 1  # the equation's own problem is reported with it
-    if q := use_problems(where, expr, (d * (order - 1), -1), nonnegative=True):
+    where = f"reactions[{i}].k"
+    return _nonnegative_field_problems(s, where, rs.k, bound_tables(rs), (s.dim * (order - 1), -1), True)
+
+
+def _diffusion_problems(s: Scenario, name: str, motion: Motion) -> list[str]:
+    """A D_act given as an expression or a table: as a rate (:func:`_rate_problems`), in
+    [length^2/time]."""
+    return _nonnegative_field_problems(s, f"motions.{name}.D_act", motion.D_act, bound_tables(motion), (2, -1), False)
+
+
+def _nonnegative_field_problems(s: Scenario, where: str, text: str, tables, dimension, every_step) -> list[str]:
+    """An expression ``text`` of a field that must be finite and >= 0 over the domain and the
+    run (a rate constant, a D): parseable, its tables in ``dimension`` (length, time powers),
+    sampled as :func:`_rate_samples` with ``every_step``."""
+    d = s.dim
+    try:
+        expr = Expression.parse(text, tables)
+    except ExpressionError as exc:
+        return [f"{where}: {str(exc).splitlines()[0]}"]
+    if q := use_problems(where, expr, dimension, nonnegative=True):
         return q
     bad = expr.variables() - set(AXES[:d]) - {"t"}
     if bad:
-        return [f"{where} = {rs.k!r} uses {', '.join(sorted(bad))}, not a coordinate of a {d}-D domain (or t)"]
+        return [f"{where} = {text!r} uses {', '.join(sorted(bad))}, not a coordinate of a {d}-D domain (or t)"]
     if expr.is_constant:
         value = expr.constant
-        return [] if value >= 0 else [f"{where} = {rs.k!r} must be >= 0, got {_fmt(value)}"]
-    points, times, values = _rate_samples(s, expr)
+        return [] if value >= 0 else [f"{where} = {text!r} must be >= 0, got {_fmt(value)}"]
+    points, times, values = _rate_samples(s, expr, every_step)
     names = ", ".join(AXES[:d])
     for test, what in ((~np.isfinite(values), "finite"), (values < 0, ">= 0")):
         if np.any(test):
             j, n = np.unravel_index(int(np.argmax(test)), test.shape)
             q = points[n]
             return [
-                f"{where} = {rs.k!r} must be {what} everywhere in the domain {_vec(s.domain.lower)} .. "
+                f"{where} = {text!r} must be {what} everywhere in the domain {_vec(s.domain.lower)} .. "
                 f"{_vec(s.domain.upper)} during the run [0, {_fmt(s.time.t_end)}], but is {_fmt(values[j, n])} at "
                 f"({names}) = ({', '.join(_fmt(c) for c in q)}), t = {_fmt(times[j])}"
             ]
@@ -196,11 +212,17 @@ def _reaction_problems(s: Scenario, names: dict[str, int], sampled: bool) -> lis
 
 
 def _rate_problems_unsampled(s: Scenario, i: int, rs: ReactionSpec) -> list[str]:
+    q = _unparsed(f"reactions[{i}].k", rs.k, bound_tables(rs))
+    return [q] if q else []
+
+
+def _unparsed(where: str, text: str, tables) -> str | None:
+    """The parse error of an expression ``text`` as one line naming ``where``, or None."""
     try:
-        Expression.parse(rs.k, bound_tables(rs))
+        Expression.parse(text, tables)
     except ExpressionError as exc:
-        return [f"reactions[{i}].k: {str(exc).splitlines()[0]}"]
-    return []
+        return f"{where}: {str(exc).splitlines()[0]}"
+    return None
 
 
 def _summed(a: float | str, b: float | str) -> str:
@@ -249,6 +271,11 @@ def _semantic_problems(s: Scenario) -> list[str]:
             p.append(q)
         elif grid_ok and time_ok:
             p += _velocity_problems(s, name, motion)
+        if isinstance(motion.D_act, str):
+            if grid_ok and time_ok:
+                p += _diffusion_problems(s, name, motion)
+            elif q := _unparsed(f"motions.{name}.D_act", motion.D_act, bound_tables(motion)):
+                p.append(q)
 
     names: dict[str, int] = {}
     for i, sp in enumerate(s.species):
@@ -352,6 +379,20 @@ def _magnitude_problems(s: Scenario) -> list[str]:
     return p
 
 
+def varying_diffusion_problems(s: Scenario, model: str, *, time: bool = False, instead: str = "") -> list[str]:
+    """One line per motion whose D varies in a way ``model`` cannot run: in space or time, or
+    (``time`` True: a D of t alone runs) in space; ``instead`` says what can."""
+    out = []
+    for name in s.varying_diffusion:
+        motion = s.motions[name]
+        space = sorted(motion.D_expression.variables() - {"t"})
+        if time and not space:
+            continue
+        how = f"varies in {', '.join(space)}" if space else "varies in time"
+        out.append(f"motions.{name}.D_act = {motion.D_act!r} {how}; {model}{instead} (docs/model.md 1.2)")
+    return out
+
+
 def fv_option_problems(s: Scenario, fv) -> list[str]:
     """The finite-volume options ``fv`` (:class:`~adrswarm.options.fv.FiniteVolumeOptions`)
     against the scenario's boundaries and walls; the first rule broken stops the check (the
@@ -370,9 +411,17 @@ def fv_option_problems(s: Scenario, fv) -> list[str]:
             "options.macro.fv.diffusion = 'split' cannot model obstacles (the lattice heat kernel crosses walls); "
             "use 'coupled' or 'auto'"
         )
+    if fv.advection == "comoving":
+        p += varying_diffusion_problems(
+            s, "the co-moving scheme takes one D per motion", instead="; use fv advection 'flux' or 'auto'"
+        )
+    if fv.diffusion == "split":
+        p += varying_diffusion_problems(
+            s, "split diffusion (the lattice heat kernel) takes one D", instead="; use 'coupled' or 'auto'"
+        )
     if p:
         return p
-    flux = fv.advection == "flux" or (fv.advection == "auto" and walls)
+    flux = fv.advection == "flux" or (fv.advection == "auto" and (walls or s.varying_diffusion))
     if flux and fv.courant is not None and fv.courant > 1.0:
         return [f"options.macro.fv.courant must be <= 1 for the flux scheme, got {fv.courant:g}"]
     return []

@@ -487,6 +487,67 @@ def flux_last_axis(x, u, D, h, mode, limiter, out, line_outflow, blocked, walls)
 
 
 @jit(parallel=True)
+def diffuse_last_axis(w, h, mode, out, line_outflow, blocked, walls):
+    r"""Add ``-(F_{i+1/2} - F_{i-1/2}) / h`` with the Ito flux ``F = -(w_{i+1} - w_i) / h`` of
+    ``w = D x`` [a, b, n] (D at the cell centres) along the last axis to ``out``: the diffusion
+    of a D that varies, ``lap(D x)`` (docs/model.md 1.2). Ends and obstacles as in
+    :func:`flux_last_axis` with ``u = 0``: OPEN a zero concentration beyond the end, PERIODIC,
+    REFLECTING no flux; an absorbing obstacle face ``2 w / h`` out of the free cell. With a
+    constant D it is :func:`flux_last_axis`'s diffusive part. Returns the outflow, as there."""
+    na, nb, n = w.shape
+    for line in prange(na * nb):
+        ia = line // nb
+        ib = line % nb
+        prev = 0.0
+        lost = 0.0
+        for f in range(n + 1):
+            # face f lies between cells f - 1 and f
+            if 0 < f < n:
+                w_m1, w_0 = w[ia, ib, f - 1], w[ia, ib, f]
+                k_m1 = blocked[ia, ib, f - 1] if walls else 0
+                k_0 = blocked[ia, ib, f] if walls else 0
+            elif mode == PERIODIC:
+                w_m1, w_0 = w[ia, ib, n - 1], w[ia, ib, 0]
+                k_m1 = blocked[ia, ib, n - 1] if walls else 0
+                k_0 = blocked[ia, ib, 0] if walls else 0
+            elif mode == REFLECTING:
+                w_m1, w_0, k_m1, k_0 = 0.0, 0.0, 1, 1
+                if f == 0:
+                    k_0 = blocked[ia, ib, 0] if walls else 0
+                else:
+                    k_m1 = blocked[ia, ib, n - 1] if walls else 0
+            elif f == 0:  # OPEN: zero concentration beyond the end
+                w_m1, w_0, k_m1 = 0.0, w[ia, ib, 0], 0
+                k_0 = blocked[ia, ib, 0] if walls else 0
+            else:
+                w_m1, w_0, k_0 = w[ia, ib, n - 1], 0.0, 0
+                k_m1 = blocked[ia, ib, n - 1] if walls else 0
+            if k_m1 != 0 or k_0 != 0:
+                flux = 0.0
+                if k_m1 == 0 and k_0 == 2:  # free, then an absorbing obstacle
+                    flux = 2.0 * w_m1 / h
+                    lost += flux / h
+                elif k_m1 == 2 and k_0 == 0:
+                    flux = -2.0 * w_0 / h
+                    lost -= flux / h
+            else:
+                flux = -(w_0 - w_m1) / h
+                if mode != PERIODIC:
+                    if f == 0:
+                        lost -= flux / h
+                    elif f == n:
+                        lost += flux / h
+            if f > 0 and k_m1 == 0:
+                out[ia, ib, f - 1] -= (flux - prev) / h
+            prev = 0.0 if k_0 != 0 else flux
+        line_outflow[line] = lost
+    outflow = 0.0
+    for line in range(na * nb):
+        outflow += line_outflow[line]
+    return outflow
+
+
+@jit(parallel=True)
 def add_scaled(out, x, a, y):
     """out = x + a y, element by element (arrays of one shape; out may be x)."""
     o, xf, yf = out.ravel(), x.ravel(), y.ravel()

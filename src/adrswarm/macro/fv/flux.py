@@ -23,6 +23,7 @@ from adrswarm.macro.fv import compiled as _k
 from adrswarm.macro.fv.diffusion import ExactDiffusion
 from adrswarm.macro.fv.grid import block_mean, obstacle_cells, pad3, refined_initial
 from adrswarm.macro.fv.reactions import split_network, where
+from adrswarm.motion import VelocityField
 from adrswarm.numerics import PERIODIC, REFLECTING, TABLEAUX, boundary_codes, steps_to_cover
 
 __all__ = ["FluxSolver"]
@@ -77,6 +78,21 @@ class FluxSolver:
                 faces.append((points, tuple(face_shape)))
             cached = None if field.is_time_dependent else self._face_velocities(field, faces, 0.0)
             self.motions.append((np.array(members), field, faces, cached))
+        # A D that varies: D at the fine cells' centres, read at each stage time when it reads t
+        # (cached otherwise); those species' diffusion is lap(D x) (diffuse_last_axis).
+        self.varying = []  # (species, expression, cell centres, D [NZ, NY, NX] or None) per motion
+        centres = None
+        for name in scenario.varying_diffusion:
+            if centres is None:
+                coords = [lower[b] + self.h[b] * (np.arange(shape[2 - b]) + 0.5) for b in range(d)]
+                mesh = np.meshgrid(*coords[::-1], indexing="ij")
+                centres = np.stack([m.ravel() for m in mesh[::-1]], axis=1)
+            # one component of a field: its tables read by the kernels' block code
+            expr = VelocityField((scenario.motions[name].D_expression,))
+            cached = None if expr.is_time_dependent else self._cell_values(expr, centres, shape, 0.0)
+            members = groups.get(name, [])
+            self.varying.append((members, expr, centres, cached))
+            self.D[members] = 0.0  # flux_last_axis then carries advection alone
         self.line_outflow = np.zeros(int(np.prod(shape)))  # per-line scratch of flux_last_axis
         self.split = plan.split_diffusion
         self.grid_n = np.array(shape[::-1], dtype=np.int64)  # (nx, ny, nz)
@@ -101,6 +117,10 @@ class FluxSolver:
             out.append(u)
         return out
 
+    @staticmethod
+    def _cell_values(field, centres, shape, t) -> np.ndarray:
+        return np.ascontiguousarray(field(centres, t)[:, 0].reshape(shape))
+
     def rhs(self, x, t, out) -> np.ndarray:
         """d x / dt into ``out``; returns the outflow rate through open boundaries per species
         [mass/time]."""
@@ -119,6 +139,21 @@ class FluxSolver:
                         self.h[a],
                         self.mode[a],
                         self.limiter,
+                        out[s].transpose(perm),
+                        self.line_outflow,
+                        self.blocked.transpose(perm),
+                        self.walls,
+                    )
+        for members, expr, centres, cached in self.varying:
+            D = cached if cached is not None else self._cell_values(expr, centres, x.shape[1:], t)
+            for s in members:
+                w = x[s] * D
+                for a in range(self.dim):
+                    perm = _PERMS[a]
+                    outflow[s] += _k.diffuse_last_axis(
+                        w.transpose(perm),
+                        self.h[a],
+                        self.mode[a],
                         out[s].transpose(perm),
                         self.line_outflow,
                         self.blocked.transpose(perm),

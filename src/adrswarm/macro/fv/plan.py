@@ -66,8 +66,11 @@ def _plan(scenario, options) -> tuple[Plan | None, list[str]]:
     v = uniform_velocity(scenario)
     scheme = fv.advection
     walls = has_environment(scenario)
+    varying = bool(scenario.varying_diffusion)
     if walls and scheme == "auto":
         scheme, reason = "flux", "obstacles: fluxes on a fixed grid whose cells inside obstacles are closed"
+    elif varying and scheme == "auto":
+        scheme, reason = "flux", "a D that varies: the Ito fluxes of D x on a fixed grid"
     elif scheme == "auto":
         scheme = "comoving"
         reason = (
@@ -99,7 +102,8 @@ def _plan(scenario, options) -> tuple[Plan | None, list[str]]:
         # With diffusion split off (solved exactly, any step is stable) only advection bounds it.
         diffusive = 4.0 * D * sum(1.0 / ha**2 for ha in h)
         advective = 2.0 * sum(speeds[a] / h[a] for a in range(scenario.dim))
-        split = not walls and (fv.diffusion == "split" or (fv.diffusion == "auto" and diffusive > advective))
+        wanted = fv.diffusion == "split" or (fv.diffusion == "auto" and diffusive > advective)
+        split = not walls and not varying and wanted
         rate = advective + (0.0 if split else diffusive)
         if rate > 0:
             limits.append(0.9 * TABLEAUX[fv.reaction_integrator].beta / rate)

@@ -37,7 +37,7 @@ from adrswarm.options.macro import STATIONARY, MacroOptions
 from adrswarm.progress import progress_bar
 from adrswarm.result import left_variable, make_result
 from adrswarm.scenario import ScenarioError
-from adrswarm.scenario.rules import particle_set_problems
+from adrswarm.scenario.rules import particle_set_problems, varying_diffusion_problems
 
 __all__ = ["check", "run", "build_system", "particle_regions"]
 
@@ -169,6 +169,9 @@ def check(scenario, options: MacroOptions) -> list[str]:
                     f"domain.boundary: 'reflecting' on the {side} side of axis {a} is not implemented by the SPH "
                     "solver (it needs mirror particles); use 'open' or 'periodic', or method='fv'"
                 )
+    problems += varying_diffusion_problems(
+        scenario, "SPH takes one D per particle set", instead="; use method='fv' (the flux scheme)"
+    )
     for name, motion in scenario.motions.items():
         for table_name, table in motion.field.tables().items():
             steps = [a for a in table.axes if a != "t" and len(table.coordinate(a)) > 1]
