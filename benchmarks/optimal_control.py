@@ -133,7 +133,8 @@ def cma_search(model, to_vector, x0, lo, hi, budget, seed, target=None):
 
 
 def verify(scenario, members, seed):
-    """Default macro model and a micro ensemble: (ratio, eta_poll, eta_waste) and the intervals."""
+    """Default macro model and a micro ensemble: (ratio, eta_poll, eta_waste) and the intervals;
+    no ensemble when ``members`` is 0."""
     macro = simulate(scenario, "macro")
     out = {
         "macro": (
@@ -142,6 +143,9 @@ def verify(scenario, members, seed):
             float(eta_waste(macro, 6.2)),
         )
     }
+    if members == 0:
+        out["micro"] = None
+        return out
     objs = [O.ratio(6.2), O.eta_poll(6.2), O.eta_waste(6.2)]
     ens = ensemble(scenario, objs, n=members, seed=seed, workers=1)
     keys = [var_name(o.name) for o in objs]
@@ -195,6 +199,12 @@ def main(argv=None):
         "--jax", action="store_true", help="also time the JAX engine (reverse-mode AD; compiles for minutes)"
     )
     ap.add_argument("--save", default=None, help="write every design's scenario (TOML) into this directory")
+    ap.add_argument(
+        "--micro",
+        default=None,
+        help="comma-separated rows of the table to verify by micro ensembles (0 Par 1, 1 ratio, 2 eta_poll "
+        "under the waste bound, 3 constant, 4 CMA-ES constants, 5 CMA-ES 100 controls); default every row",
+    )
     a = ap.parse_args(argv)
     fv = {"refine": a.refine}
     s = pollination("par1", n_robots=10_000)
@@ -355,8 +365,9 @@ def main(argv=None):
         for i, (_name, designed, _obj, _cost) in enumerate(designs):
             designed.to_toml(os.path.join(a.save, f"design{i}.toml"))
         print(f"designs saved in {a.save}", flush=True)
-    for name, designed, _obj, cost in designs:
-        res = verify(designed, a.members, a.seed)
+    micro_rows = range(len(designs)) if a.micro is None else {int(i) for i in a.micro.split(",")}
+    for i, (name, designed, _obj, cost) in enumerate(designs):
+        res = verify(designed, a.members if i in micro_rows else 0, a.seed)
         table.append((name, cost, res))
         print(f"verified {name}: {res}", flush=True)
     print(
@@ -366,7 +377,11 @@ def main(argv=None):
     print("|---|---|---|---|---|---|---|---|")
     for name, cost, res in table:
         mr, mp, mw = res["macro"]
-        micro = " | ".join(f"{m:.4g} [{lo_:.4g}, {hi_:.4g}]" for m, lo_, hi_ in res["micro"])
+        micro = (
+            " | ".join(f"{m:.4g} [{lo_:.4g}, {hi_:.4g}]" for m, lo_, hi_ in res["micro"])
+            if res["micro"]
+            else "not run | not run | not run"
+        )
         print(f"| {name} | {cost:.0f} | {mr:.4g} | {mp:.4g} | {mw:.4g} | {micro} |")
     if a.json:
         with open(a.json, "w") as f:
