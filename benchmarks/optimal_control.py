@@ -15,6 +15,7 @@ speed left by Par 1's noise, 8.2 ft/s) and one k per row (4 values, [K_MIN, K_MA
 
     python benchmarks/optimal_control.py                 # the default run: a few minutes
     python benchmarks/optimal_control.py --budget 40 --members 8 --figure docs/figures/optimal_control.png
+    python benchmarks/optimal_control.py --members 16 --verify benchmarks/results/optimal_control/*.toml
 """
 
 from __future__ import annotations
@@ -200,12 +201,28 @@ def main(argv=None):
     )
     ap.add_argument("--save", default=None, help="write every design's scenario (TOML) into this directory")
     ap.add_argument(
+        "--verify",
+        nargs="+",
+        default=None,
+        metavar="TOML",
+        help="only verify these saved designs (default macro model and --members micro runs) and stop",
+    )
+    ap.add_argument(
         "--micro",
         default=None,
         help="comma-separated rows of the table to verify by micro ensembles (0 Par 1, 1 ratio, 2 eta_poll "
         "under the waste bound, 3 constant, 4 CMA-ES constants, 5 CMA-ES 100 controls); default every row",
     )
     a = ap.parse_args(argv)
+    if a.verify:
+        from adrswarm import load_scenario
+
+        for path in a.verify:
+            t0 = time.process_time()
+            res = verify(load_scenario(path), a.members, a.seed)
+            print(json.dumps({"design": path, "members": a.members, "seed": a.seed, **res}), flush=True)
+            print(f"  ({time.process_time() - t0:.0f} CPU s)", flush=True)
+        return
     fv = {"refine": a.refine}
     s = pollination("par1", n_robots=10_000)
     species = list(s.species_names)
