@@ -180,3 +180,25 @@ def test_the_policy_refuses_a_d_that_varies():
 
     with pytest.raises(PolicyError, match="D_act = 'Dx' varies in x; a task's command carries one D"):
         from_scenario(_closed_box("Dx", D_LINEAR, t_end=0.1))
+
+
+def test_the_ito_walk_gathers_as_the_flux_scheme_says():
+    """An Ito walk, ``q' = q + sqrt(2 D(q) dt) Z`` reflected at the walls (what a robot that draws
+    its step with its local D does), against the flux scheme's stationary state in the same
+    closed box: the walkers' final cells follow the FV cell masses (chi-square, 9 degrees of
+    freedom, at the 1e-3 level: 27.88). Fickian diffusion (a uniform density) is far outside."""
+    r = simulate(_closed_box("Dx", D_LINEAR), "macro", method="fv", fv={"advection": "flux", "refine": 2})
+    c = r["concentration"].isel(time=-1).sel(species="A").values
+    p = c / c.sum()
+    rng = np.random.default_rng(7)
+    n, dt = 20_000, 5e-4
+    q = rng.random(n)
+    for _ in range(int(8.0 / dt)):
+        q = q + np.sqrt(2.0 * _D_at(q) * dt) * rng.standard_normal(n)
+        q = np.where(q < 0.0, -q, q)
+        q = np.where(q > 1.0, 2.0 - q, q)
+    counts = np.histogram(q, bins=10, range=(0.0, 1.0))[0]
+    chi2 = float(np.sum((counts - n * p) ** 2 / (n * p)))
+    assert chi2 < 27.88, (chi2, counts, n * p)  # measured 6.9 (seeds 1, 2, 3: 4.3, 15.8, 15.8)
+    uniform = float(np.sum((counts - n / 10) ** 2 / (n / 10)))
+    assert uniform > 1000  # the walk is not Fickian: measured 4588
