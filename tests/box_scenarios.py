@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from adrswarm import Scenario
 
 
@@ -28,3 +30,11 @@ def box_scenario(dim: int = 2, reactions=(), species=None, initial=None, **extra
     }
     data.update(extra)
     return Scenario.from_dict(data)
+
+
+def star_polygon(values, centre, n):
+    """A simple polygon, star-shaped about centre: n vertices at jittered, increasing angles
+    (gaps below pi, so the polygon is simple), radii from ``values`` [2 n] in [0, 1)."""
+    angles = 2 * np.pi * (np.arange(n) + 0.4 * values[:n]) / n
+    radii = 0.3 + 1.2 * values[n : 2 * n]
+    return [(centre[0] + r * np.cos(a), centre[1] + r * np.sin(a)) for a, r in zip(angles, radii)]

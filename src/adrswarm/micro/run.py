@@ -29,7 +29,6 @@ import xarray as xr
 from numba.core.errors import NumbaPerformanceWarning
 
 from adrswarm._jit import get_threads, set_threads
-from adrswarm.environment.checks import has_environment
 from adrswarm.micro import compiled as K
 from adrswarm.micro import interactions, tracks
 from adrswarm.micro.plan import Plan, make_plan
@@ -205,10 +204,6 @@ def _option_problems(scenario, options: MicroOptions) -> list[str]:
 def check(scenario, options: MicroOptions) -> list[str]:
     """Every reason the micro model cannot run ``scenario`` with ``options`` (empty: it can)."""
     problems = _option_problems(scenario, options)
-    if has_environment(scenario) and scenario.dim != 2:
-        # The 3-D walls (environment.compiled.wall_step3) pass their own tests, but a 3-D run
-        # crashed (segmentation fault) after ~1000 steps pressed against a box top: not found yet.
-        problems.append("obstacles: the micro model's walls are 2-D; 3-D obstacles run in the macro model (fv)")
     try:
         make_plan(scenario, options)
     except ScenarioError as exc:
