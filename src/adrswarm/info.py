@@ -20,6 +20,7 @@ def environment_report() -> str:
     import scipy
     import xarray
 
+    from adrswarm._jit import cache_dir
     from adrswarm._version import __version__
 
     lines = [
@@ -31,7 +32,7 @@ def environment_report() -> str:
         f"numba      {numba.__version__}",
         f"cpu cores  {os.cpu_count()}",
         f"numba threads         {numba.config.NUMBA_NUM_THREADS} (layer: {numba.config.THREADING_LAYER})",
-        f"numba cache dir       {numba.config.CACHE_DIR or '(next to sources)'}",
+        f"numba cache dir       {cache_dir()}",
         f"numba disable jit     {bool(numba.config.DISABLE_JIT)}",
     ]
     for mod in ("h5netcdf", "h5py", "dask", "distributed", "matplotlib", "pydantic", "cma"):

@@ -1,7 +1,7 @@
 """Compile the numba kernels ahead of the first real run, in parallel processes.
 
 numba compiles a kernel the first time it is called with a new type signature and caches the
-machine code on disk (``__pycache__`` beside the sources, or ``NUMBA_CACHE_DIR``). A user's first
+machine code on disk (in a directory keyed by the kernels' sources: :func:`adrswarm._jit.cache_dir`). A user's first
 ``adrswarm run`` pays that compilation; so does every process of a test suite or a Dask cluster
 that starts before the cache holds the kernel. :func:`warm_up` runs each scenario through each
 model for a few steps in a few processes (``workers`` at a time), so that the kernels a run of
@@ -183,9 +183,9 @@ def cached_kernels() -> dict[str, tuple[int, int]]:
 def cache_report() -> str:
     """One line per model for ``adrswarm info``: warm (kernels cached) or cold (the next run
     compiles; ``adrswarm warmup`` compiles ahead)."""
-    import numba
+    from adrswarm._jit import cache_dir
 
-    where = numba.config.CACHE_DIR or "__pycache__ next to the sources"
+    where = cache_dir()
     lines = [f"kernel cache          {where}"]
     for model, (cached, total) in cached_kernels().items():
         state = "warm" if cached else "cold: the first run compiles (adrswarm warmup compiles ahead)"
