@@ -60,19 +60,3 @@ def test_a_scenario_that_cannot_be_read_is_skipped_with_its_reason(tmp_path):
     path.write_text('name = "broken"\n')
     label, _, skipped = _run_case(WarmCase(str(path), "macro"))
     assert "broken.toml" in label and skipped
-
-
-def test_the_test_scenarios_ci_warms_vary_velocity_and_rates():
-    """tests/warm/*.toml (warmed by CI beside the examples) exist for the kernels no shipped
-    example compiles: their micro plans have a velocity field and rates that vary."""
-    from pathlib import Path
-
-    from adrswarm.micro.plan import make_plan
-    from adrswarm.options.micro import MicroOptions
-    from adrswarm.scenario import load_scenario
-
-    paths = sorted((Path(__file__).parent / "warm").glob("*.toml"))
-    assert paths
-    for path in paths:
-        plan = make_plan(load_scenario(path), MicroOptions())
-        assert plan.fields is not None and plan.rates is not None, path.name

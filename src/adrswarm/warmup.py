@@ -17,7 +17,7 @@ from __future__ import annotations
 import logging
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 
 __all__ = ["WarmCase", "warm_cases", "warm_up", "WARM_STEPS"]
@@ -105,22 +105,12 @@ def _groups(cases: list[WarmCase]) -> list[list[list[WarmCase]]]:
 def warm_up(scenarios: list[str], workers: int | None = None, progress: bool = False) -> list[Outcome]:
     """Compile the kernels that ``scenarios`` use in every model, in processes of their own
     (``workers`` at once, default the number of cores; see :func:`_groups`); returns
-    ``(label, seconds, skipped reason or None)`` per case.
-
-    A model's groups of the other scenarios wait only for that model's group of the first
-    scenario, not for every group of it: the macro groups start while the micro model's first
-    group still compiles (and the other way round), so no process waits on a model it does not run.
-    """
+    ``(label, seconds, skipped reason or None)`` per case."""
     import multiprocessing
-    from concurrent.futures import FIRST_COMPLETED, wait
 
     from adrswarm.progress import progress_bar
 
     phases = _groups(warm_cases(scenarios))
-    first, later = (phases + [[], []])[:2]
-    waiting: dict[str, list[list[WarmCase]]] = {}  # model -> its groups to start after its first one
-    for group in later:
-        waiting.setdefault(group[0].model, []).append(group)
     workers = max(1, workers or os.cpu_count() or 1)
     out = []
     # Fresh "spawn" processes: a forked child of a process whose numba threads already run
@@ -128,18 +118,12 @@ def warm_up(scenarios: list[str], workers: int | None = None, progress: bool = F
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
         with progress_bar(progress, total=sum(map(len, phases)), desc="warm-up", unit="group") as bar:
-            running = {pool.submit(_run_group, group): group[0].model for group in first}
-            for model in set(waiting) - set(running.values()):  # nothing of this model to wait for
-                running.update({pool.submit(_run_group, group): None for group in waiting.pop(model)})
-            while running:
-                done, _ = wait(running, return_when=FIRST_COMPLETED)
-                for future in done:
-                    model = running.pop(future)
+            for groups in phases:
+                for future in as_completed([pool.submit(_run_group, group) for group in groups]):
                     for label, seconds, skipped in future.result():
                         log.info("warm-up %s: %.1f s%s", label, seconds, f" (skipped: {skipped})" if skipped else "")
                         out.append((label, seconds, skipped))
                     bar.update(1)
-                    running.update({pool.submit(_run_group, group): None for group in waiting.pop(model, [])})
     return sorted(out)
 
 
