@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 from cf_units import Unit
 
-from adrswarm.interpreter import eval_block, eval_program, packed_at, packed_block
+from adrswarm.expression import OP_TABLE
+from adrswarm.interpreter import eval_block, eval_program
 from adrswarm.tables import (
     Table,
     TableError,
@@ -18,6 +19,30 @@ from adrswarm.tables import (
 )
 
 RNG = np.random.default_rng(7)
+
+
+def lookup(data, base, q, t):
+    """The table packed at ``data[base:]`` at point q [d] and time t, as a program reads it: a
+    one-instruction program through :func:`eval_program` (which inlines ``packed_at``), the
+    kernel the warm-up has compiled, rather than ``packed_at`` compiled on its own for the test."""
+    ops, args = np.array([OP_TABLE], dtype=np.int64), np.array([base], dtype=np.int64)
+    return eval_program(ops, args, _writeable(data), np.ascontiguousarray(q, dtype=np.float64), t, np.empty(2))
+
+
+def _writeable(data):
+    """``data`` as the kernels get it in a run: a writeable float64 array (``Table.packed()`` is
+    read-only, and numba compiles a kernel again for a read-only argument)."""
+    return data if data.flags.writeable else data.copy()
+
+
+def block_lookup(data, base, pts, t):
+    """The same table at every row of ``pts`` [n, 3] at once, as a block program reads it: one
+    ``OP_TABLE`` instruction through :func:`eval_block` (which inlines ``packed_block``)."""
+    code = np.array([[OP_TABLE, 3, 0, base, 0, 0]], dtype=np.int64)
+    regs = np.zeros((6, len(pts)))  # rows 0-2 the points, 3 the table's value, 4-5 spare
+    regs[:3] = pts.T
+    eval_block(code, 0, 1, _writeable(data), t, regs, len(pts))
+    return regs[3].copy()
 
 
 def multilinear(x, y, t):
@@ -75,7 +100,7 @@ def test_compiled_lookup_equals_numpy(interpolation, derivative):
     points = np.vstack([RNG.uniform([-1.0, -3.0], [5.0, 3.0], size=(300, 2)), [[1.0, 0.5], [4.0, 2.0], [0.0, -2.0]]])
     for t in (-1.0, 0.0, 5.0, 7.5, 12.0):
         want = table.evaluate(points, t, derivative)
-        got = np.array([packed_at(data, 5, q, t) for q in points])
+        got = np.array([lookup(data, 5, q, t) for q in points])
         np.testing.assert_allclose(got, want, rtol=1e-14, atol=1e-14)
 
 
@@ -87,14 +112,14 @@ def test_evenly_spaced_axes_find_their_cell_at_and_beside_every_node(interpolati
     table = Table(("x",), (xs,), RNG.normal(size=11), interpolation=interpolation)
     u = np.concatenate([xs, np.nextafter(xs, -np.inf), np.nextafter(xs, np.inf)])
     data = table.packed()
-    got = np.array([packed_at(data, 0, np.array([v]), 0.0) for v in u])
+    got = np.array([lookup(data, 0, np.array([v]), 0.0) for v in u])
     np.testing.assert_allclose(got, table.evaluate(u[:, None]), rtol=1e-14, atol=1e-14)  # a few ulps of the weight
 
 
 def test_compiled_lookup_reads_zero_beyond_the_points_dimension():
     table = Table(("x", "z"), (np.array([0.0, 2.0]), np.array([0.0, 1.0])), np.array([[1.0, 5.0], [3.0, 9.0]]))
     # a 1-D point: z reads 0
-    assert packed_at(pack(table), 0, np.array([1.0]), 0.0) == pytest.approx(2.0)
+    assert lookup(pack(table), 0, np.array([1.0]), 0.0) == pytest.approx(2.0)
 
 
 def test_with_values_keeps_the_grid_and_validates():
@@ -327,11 +352,8 @@ def test_block_lookup_is_bit_identical_to_the_point_lookup(derivative):
     for table in cases:
         data = table.packed(tuple(a for a in derivative if a in table.axes))
         for t in (-1.0, 0.0, 2.5, 3.7, 10.0, 12.0):
-            regs = np.zeros((3, len(pts)))
-            regs[:] = pts.T
-            out = np.empty(len(pts))
-            packed_block(data, 0, regs, t, len(pts), out)
-            want = np.array([packed_at(data, 0, q, t) for q in pts])
+            out = block_lookup(data, 0, pts, t)
+            want = np.array([lookup(data, 0, q, t) for q in pts])
             np.testing.assert_array_equal(np.isnan(out), np.isnan(want))  # NaN where x is NaN and read
             finite = ~np.isnan(want)
             np.testing.assert_array_equal(out[finite].view(np.int64), want[finite].view(np.int64), err_msg=repr(table))
