@@ -32,7 +32,7 @@ def _short(scenario, n_outputs=4):
 
 
 def _agree(model, scenario, p=None):
-    masses, fields = model.masses(p), model.fields(p)
+    masses, fields = model.outputs(p)  # one JAX compilation for both
     ref = simulate(
         scenario,
         "macro",
@@ -107,6 +107,8 @@ def test_designed_scenario_runs_the_controls():
     designed = apply_controls(base, controls)
     assert designed.motions["flight"].velocity == ("design_vx", "design_vy")
     _agree(model, designed)
+    # masses alone (their own compiled function) are the masses of the run with every field
+    np.testing.assert_allclose(model.masses(), model.outputs()[0], rtol=1e-12, atol=0)
 
 
 def test_gradient_memory_is_estimated_and_refused_before_work(monkeypatch):

@@ -619,12 +619,16 @@ class FluxModel:
 
     def fields(self, p=None) -> np.ndarray:
         """Concentrations [n_out, ns, *grid.shape] on the output grid at every output time."""
+        return self.outputs(p)[1]
+
+    def outputs(self, p=None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`masses` and :meth:`fields` together, from one compiled function (one JAX
+        compilation where calling both compiles two)."""
         jax, jnp = jax_module()
         p = self.controls.vector() if p is None else np.asarray(p, dtype=np.float64)
-        every = tuple(range(len(self.times)))
-        f = self._jitted("fields", lambda q: self.function(every)(q)[1])
-        fine = np.asarray(f(jnp.asarray(p)))
-        return np.stack([self.coarse(x) for x in fine])
+        f = self._jitted("outputs", self.function(tuple(range(len(self.times)))))
+        masses, fine = f(jnp.asarray(p))
+        return np.asarray(masses), np.stack([self.coarse(x) for x in np.asarray(fine)])
 
     def coarse(self, x: np.ndarray) -> np.ndarray:
         """Block means of a fine field [ns, NZ, NY, NX] on the output grid [ns, *grid.shape]."""
