@@ -152,7 +152,7 @@ def test_units_of_a_d_table_are_converted():
 @pytest.mark.parametrize(
     ("model", "options", "message"),
     [
-        ("micro", {}, "the micro model takes one D per motion so far"),
+        ("micro", {}, "the micro model's D may depend on t alone so far"),
         ("macro", {"method": "sph"}, "SPH takes one D per particle set"),
         ("macro", {"method": "fv", "fv": {"advection": "comoving"}}, "the co-moving scheme takes one D"),
         ("macro", {"method": "fv", "fv": {"advection": "flux", "diffusion": "split"}}, "split diffusion"),
@@ -202,3 +202,48 @@ def test_the_ito_walk_gathers_as_the_flux_scheme_says():
     assert chi2 < 27.88, (chi2, counts, n * p)  # measured 6.9 (seeds 1, 2, 3: 4.3, 15.8, 15.8)
     uniform = float(np.sum((counts - n / 10) ** 2 / (n / 10)))
     assert uniform > 1000  # the walk is not Fickian: measured 4588
+
+
+def _timed_walk(**extra):
+    tables = {"Dt": {"axes": ["t"], "t": [0.0, 1.0], "values": [0.001, 0.003], "units": "m^2/s"}}
+    return box_scenario(
+        2,
+        motions={"m": {"velocity": [0.0, 0.0], "D_act": "Dt"}},
+        tables=tables,
+        domain={"lower": [0.0, 0.0], "upper": [2.0, 2.0], "boundary": "reflecting"},
+        initial=[
+            {
+                "species": "A",
+                "region": {"shape": "rectangle", "lower": [0.9, 0.9], "upper": [1.1, 1.1]},
+                "concentration": 1.0,
+            }
+        ],
+        population={"n_robots": 20_000},
+        time={"dt": 0.01, "t_end": 1.0, "output_every": 1.0},
+        **extra,
+    )
+
+
+def test_micro_robots_step_with_the_d_of_the_step_start():
+    """Each step's displacement has variance 2 D(t_n) dt per axis (Ito: D at the step's start),
+    so after n steps the variance is 2 dt sum_n D(t_n) = 0.00398 here; 2e4 robots and two axes
+    estimate it to sqrt(2 / 4e4) = 0.7 % (one standard error): held to four."""
+    from adrswarm.micro.run import Simulation
+
+    s = _timed_walk()
+    sim = Simulation(s, s.options.micro, seed=3)
+    start = sim.state.pos.copy()
+    sim.advance(100)
+    moved = sim.state.pos - start
+    expected = 2 * 0.01 * sum(0.001 + 0.002 * n * 0.01 for n in range(100))
+    np.testing.assert_allclose(expected, 0.00398)
+    assert abs(np.mean(moved**2) / expected - 1) < 4 * np.sqrt(2 / moved.size)
+
+
+def test_micro_refuses_a_d_of_time_where_sigma_is_planned_once():
+    s = _timed_walk(
+        species=[{"name": "A", "motion": "m"}, {"name": "F"}],
+        reactions=[("A + F -> A + F", 1.0)],
+    )
+    with pytest.raises(ScenarioError, match="A's D varies in time, and the shortcut's encounter kernel"):
+        simulate(s, "micro")

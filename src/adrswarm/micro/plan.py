@@ -79,10 +79,41 @@ class Plan:
     captured: float
     r_e: tuple[float, ...]
     pairs: PairPlan | None = None
+    noise: tuple = ()
+
+    def set_noise(self, step: int) -> None:
+        """Before step ``step``: ``motion.sigma`` of each species whose D varies in time, from
+        D at the step's start (the Ito step, docs/model.md 1.2)."""
+        for s, expr in self.noise:
+            self.motion.sigma[s] = step_sigma(expr, step * self.dt, self.dt, self.dim)
 
     @property
     def n_species(self) -> int:
         return len(self.mobile)
+
+
+def step_sigma(expr, t: float, dt: float, d: int) -> float:
+    """``sqrt(2 D(t) dt)`` [length] of a D that is an expression of t alone."""
+    return math.sqrt(2.0 * max(float(np.asarray(expr(np.zeros((1, d)), t)).ravel()[0]), 0.0) * dt)
+
+
+def _schedule_problems(scenario, options, schedule, encounters, robot_pairs, shortcut) -> list[str]:
+    """A D of t moves a robot's sigma each step; what is planned once from sigma must not read
+    it: the shortcut's encounter kernel, the default sensing radius r_e = sigma, robot pairs."""
+    varying = {s for s, _ in schedule}
+    names = scenario.species_names
+    out = []
+    for (a, _b), rs in sorted(encounters.items()):
+        if a in varying and (shortcut or options.r_e is None):
+            what = "the shortcut's encounter kernel" if shortcut else "the default sensing radius r_e = sigma"
+            out.append(
+                f"reactions[{rs[0]}]: {names[a]}'s D varies in time, and {what} would vary with it; use "
+                "encounter = 'policy' with options.micro.r_e given"
+            )
+    for (a, b), rs in sorted(robot_pairs.items()):
+        if {a, b} & varying:
+            out.append(f"reactions[{rs[0]}]: a robot pair with a D that varies in time is not run by the micro model")
+    return out
 
 
 def output_step_problems(times: np.ndarray, dt: float) -> list[str]:
@@ -124,12 +155,13 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
         problems.append(f"the micro model supports at most {MAX_SPECIES} species, got {n_s}")
     problems += output_step_problems(scenario.output_times(), dt)
     problems += varying_diffusion_problems(
-        scenario, "the micro model takes one D per motion so far", instead="; run the macro model (fv)"
+        scenario, "the micro model's D may depend on t alone so far", time=True, instead="; run the macro model (fv)"
     )
 
     motion_names = list(scenario.motions)
     motion_id = np.full(n_s, -1, dtype=np.int64)
     sigma = np.zeros(n_s)
+    schedule = []  # (species, D expression of t) for a D that varies in time
     vdt = np.zeros((n_s, d))
     for s in range(n_s):
         spec = scenario.species[s]
@@ -137,7 +169,11 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
             continue
         motion = scenario.motions[spec.motion]
         motion_id[s] = motion_names.index(spec.motion)
-        sigma[s] = math.sqrt(2.0 * scenario.diffusion_bounds[spec.motion] * dt)
+        if motion.D_varies:  # of t alone (or refused above): the driver sets sigma before each step
+            schedule.append((s, motion.D_expression))
+            sigma[s] = step_sigma(motion.D_expression, 0.0, dt, d)
+        else:
+            sigma[s] = math.sqrt(2.0 * motion.D * dt)
         if motion.field.is_uniform:
             vdt[s] = motion.field.vector * dt
     n_m = max(1, len(motion_names))
@@ -247,6 +283,8 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
 
     pair_plan, pair_problems = plan_pairs(scenario, options, robot_pairs, sigma)
     problems += pair_problems
+    problems += _schedule_problems(scenario, options, schedule, encounters, robot_pairs, shortcut)
+    largest_sigma = math.sqrt(2.0 * float(np.max(scenario.diffusion(), initial=0.0)) * dt)  # a D of t: its largest
     if problems:
         raise ScenarioError(problems)
 
@@ -316,11 +354,12 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
             kind_hi=kind_hi,
         ),
         # obstacles: binned in cells of at least two long steps (drift plus 4 sigma)
-        walls=scenario.environment.walls(float(np.max(np.abs(vdt), initial=0.0) + 4 * sigma.max(initial=0.0))),
+        walls=scenario.environment.walls(float(np.max(np.abs(vdt), initial=0.0) + 4 * largest_sigma)),
         any_periodic=bool(np.any(kind_lo == PERIODIC)),
         static_unimolecular=any(uni[s] for s in range(n_s) if not mobile[s]),
         max_radius=float(radius.max()) if n_s else 0.0,
         captured=captured_fraction(options.r_sim, d) if shortcut else 1.0,
         r_e=tuple(sorted(set(r_e_used) | set(pair_plan.r_e if pair_plan else ()))),
+        noise=tuple(schedule),
         pairs=pair_plan,
     )

@@ -138,7 +138,16 @@ class Simulation:
         self.parallel = n >= _PARALLEL_FROM and (options.threads or get_threads()) > 1
 
     def advance(self, n_steps: int) -> None:
-        """Run ``n_steps`` steps from ``state.step``; raises ScenarioError on a probability > 1."""
+        """Run ``n_steps`` steps from ``state.step``; raises ScenarioError on a probability > 1.
+        With a D that varies in time, one step per call, its sigma set before each."""
+        if self.plan.noise:
+            for _ in range(int(n_steps)):
+                self.plan.set_noise(self.state.step)
+                self._advance(1)
+            return
+        self._advance(n_steps)
+
+    def _advance(self, n_steps: int) -> None:
         st, plan = self.state, self.plan
         settings = K.Settings(any_periodic=plan.any_periodic, chunk=self.options.chunk, parallel=self.parallel)
         with warnings.catch_warnings():
