@@ -11,8 +11,9 @@ robots, encounters and masses, and only the evaluation differs:
   so that they are not folded (``8.2 + 1e-30 * x * t``, ``1e-30 * y * t``).
 
 * ``D``: the flight's ``D_act`` as a number and as a linear table over x, y, t on the same grid
-  (its value at every node): the FV flux scheme with coupled diffusion, the one scheme that runs
-  a ``D`` that varies (docs/model.md 1.2), against itself with the number.
+  (its value at every node): micro under the policy encounter rule (``r_e`` given) and the FV
+  flux scheme with coupled diffusion, the schemes that run a ``D`` that varies
+  (docs/model.md 1.2), each against itself with the number.
 
 Prints, per model, the CPU time of each variant and its ratio to the constant one measured in
 the same run (rounds interleaved, the fastest round of each kept, so other jobs on the machine
@@ -33,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 import adrswarm
+from adrswarm.micro.run import Simulation
 
 sys.path.insert(0, str(Path(__file__).parent))
 from rates import measure, report  # noqa: E402  (the same timing loop as the rate benchmark)
@@ -80,24 +82,34 @@ def scenario(tables: dict, k, velocity, n_robots: int, t_end: float):
     return adrswarm.Scenario.from_dict(data)
 
 
-def diffusion_cost(t_end: float, rounds: int) -> dict:
-    """CPU seconds of the FV flux scheme (coupled diffusion) with D_act a number and a table of
-    its value, rounds interleaved, the fastest kept."""
+def diffusion_cost(robots: int, steps: int, t_end: float, rounds: int) -> tuple[dict, dict]:
+    """With D_act a number and a table of its value: micro ns per robot-step (encounter
+    "policy" with r_e = Par 1's sigma, which a D that varies needs; as :func:`rates.measure`)
+    and CPU seconds of the FV flux scheme with coupled diffusion, rounds interleaved, the
+    fastest kept."""
     D_act = adrswarm.scenarios.pollination(params="par1").motions["flight"].D_act
     fv = {"method": "fv", "fv": {"advection": "flux", "diffusion": "coupled"}}
-    runs = {}
+    runs, sims = {}, {}
     for name, tables, D in (("constant D", {}, D_act), ("D table", {"Dg": _grid_table(D_act, "ft^2/s")}, "Dg")):
-        data = scenario(tables, 10.0, [8.2, 0.0], 1000, t_end).to_dict()
+        data = scenario(tables, 10.0, [8.2, 0.0], robots, t_end).to_dict()
         data["motions"]["flight"]["D_act"] = D
-        runs[name] = adrswarm.Scenario.from_dict(data)
-        adrswarm.simulate(runs[name], "macro", **fv)  # compile and fill the caches
-    best = {name: float("inf") for name in runs}
+        sc = adrswarm.Scenario.from_dict(data)
+        sc = sc.with_options("micro", encounter="policy", r_e=(2.0 * D_act * sc.time.dt) ** 0.5)
+        runs[name] = sc
+        adrswarm.simulate(sc, "macro", **fv)  # compile and fill the caches
+        sims[name] = Simulation(sc, sc.options.micro, seed=1)
+        sims[name].advance(150)  # compiled, and the swarm at the first row
+    micro_ns = {name: float("inf") for name in runs}
+    macro_s = {name: float("inf") for name in runs}
     for _ in range(rounds):
         for name, sc in runs.items():
             c0 = time.process_time()
+            sims[name].advance(steps)
+            micro_ns[name] = min(micro_ns[name], (time.process_time() - c0) / (steps * robots) * 1e9)
+            c0 = time.process_time()
             adrswarm.simulate(sc, "macro", **fv)
-            best[name] = min(best[name], time.process_time() - c0)
-    return best
+            macro_s[name] = min(macro_s[name], time.process_time() - c0)
+    return micro_ns, macro_s
 
 
 def main() -> None:
@@ -116,11 +128,12 @@ def main() -> None:
             f"{table} / {formula}: micro {micro_ns[table] / micro_ns[formula]:.2f}, "
             f"macro {macro_s[table] / macro_s[formula]:.2f}"
         )
-    d = diffusion_cost(a.t_end, a.rounds)
+    dm, dM = diffusion_cost(a.robots, a.steps, a.t_end, a.rounds)
     print(
-        f"D_act as a table (x, y, t) / as a number, FV flux scheme with coupled diffusion to t = {a.t_end} s: "
-        f"{d['D table']:.2f} / {d['constant D']:.2f} CPU s = {d['D table'] / d['constant D']:.2f}; "
-        "micro, co-moving FV and SPH refuse a D that varies (docs/model.md 1.2)"
+        f"D_act as a table (x, y, t) / as a number: micro (encounter policy) {dm['D table']:.1f} / "
+        f"{dm['constant D']:.1f} ns per robot-step = {dm['D table'] / dm['constant D']:.2f}; FV flux scheme with "
+        f"coupled diffusion to t = {a.t_end} s {dM['D table']:.2f} / {dM['constant D']:.2f} CPU s = "
+        f"{dM['D table'] / dM['constant D']:.2f} (co-moving FV and SPH refuse a D that varies, docs/model.md 1.2)"
     )
 
 

@@ -152,7 +152,7 @@ def test_units_of_a_d_table_are_converted():
 @pytest.mark.parametrize(
     ("model", "options", "message"),
     [
-        ("micro", {}, "the micro model's D may depend on t alone so far"),
+        ("micro", {}, "the shortcut adds the noise after the drift"),
         ("macro", {"method": "sph"}, "SPH takes one D per particle set"),
         ("macro", {"method": "fv", "fv": {"advection": "comoving"}}, "the co-moving scheme takes one D"),
         ("macro", {"method": "fv", "fv": {"advection": "flux", "diffusion": "split"}}, "split diffusion"),
@@ -245,5 +245,23 @@ def test_micro_refuses_a_d_of_time_where_sigma_is_planned_once():
         species=[{"name": "A", "motion": "m"}, {"name": "F"}],
         reactions=[("A + F -> A + F", 1.0)],
     )
-    with pytest.raises(ScenarioError, match="A's D varies in time, and the shortcut's encounter kernel"):
+    with pytest.raises(ScenarioError, match="A's D varies, and the shortcut's encounter kernel"):
         simulate(s, "micro")
+
+
+def test_micro_robots_gather_where_d_is_small_as_the_flux_scheme_says():
+    """The micro model's Ito step in the closed box of the FV test: 2e4 robots' cells at t = 8
+    against the FV stationary cell masses (chi-square, 9 degrees of freedom, 1e-3 level)."""
+    s = _closed_box("Dx", D_LINEAR, t_end=8.0, population={"n_robots": 20_000}).replace(
+        time={"dt": 5e-4, "t_end": 8.0, "output_times": [0.0, 8.0]}
+    )
+    fv = simulate(s, "macro", method="fv", fv={"advection": "flux", "refine": 2})
+    c = fv["concentration"].isel(time=-1).sel(species="A").values
+    p = c / c.sum()
+    micro = simulate(s, "micro", seed=11, encounter="policy")
+    cm = micro["concentration"].isel(time=-1).sel(species="A").values  # robots x m / V_c per cell
+    n = 20_000
+    counts = cm / cm.sum() * n
+    np.testing.assert_allclose(counts, np.round(counts), atol=1e-6)  # whole robots, none lost
+    chi2 = float(np.sum((counts - n * p) ** 2 / (n * p)))
+    assert chi2 < 27.88, (chi2, counts, n * p)  # measured 12.1 (seed 12: 5.8; a uniform density: 4455)

@@ -58,7 +58,7 @@ import numpy as np
 from adrswarm._jit import jit, prange
 from adrswarm.environment.compiled import near_walls, near_walls3, wall_step, wall_step3
 from adrswarm.expression import N_AXES
-from adrswarm.interpreter import eval_block
+from adrswarm.interpreter import eval_block, eval_program
 from adrswarm.micro.random import mix64, next_normal, next_uniform, step_key, stream_start
 from adrswarm.numerics import OPEN, PERIODIC, REFLECTING
 from adrswarm.rates import rate_at, rate_of
@@ -88,13 +88,22 @@ class Stationary(NamedTuple):
 class Motion(NamedTuple):
     """Per robot species (n_s): motion index ``motion_id`` int64 (-1 stationary), ``sigma`` =
     sqrt(2 D dt) [length], drift of a uniform motion ``vdt`` = v dt float64 [n_s, d] [length];
-    per motion: ``mot_uniform`` bool [n_m]; the step ``dt`` [time]."""
+    per motion: ``mot_uniform`` bool [n_m]; the step ``dt`` [time]. A D that varies in space
+    (docs/model.md 1.2): ``noise_var`` bool [n_s] marks the species whose sigma is
+    ``sqrt(2 D(q, t) dt)`` at the step's start (Ito), D the postfix program of row s of
+    ``noise_ops``, ``noise_args`` int64 [n_s, L], ``noise_consts`` float64 [n_s, C],
+    ``noise_lengths`` int64 [n_s] (:func:`adrswarm.expression.padded_programs`)."""
 
     motion_id: np.ndarray
     sigma: np.ndarray
     vdt: np.ndarray
     mot_uniform: np.ndarray
     dt: float
+    noise_var: np.ndarray
+    noise_ops: np.ndarray
+    noise_args: np.ndarray
+    noise_consts: np.ndarray
+    noise_lengths: np.ndarray
 
 
 class Fields(NamedTuple):
@@ -765,7 +774,7 @@ def robot_range(
     """
     # Tuples are unpacked once here: unpacking them per robot costs reference counting.
     d = pos.shape[1]
-    motion_id, sigma, vdt, mot_uniform, dt = motion
+    motion_id, sigma, vdt, mot_uniform, dt, noise_var, noise_ops, noise_args, noise_consts, noise_lengths = motion
     t = step * dt
     uni_start, uni_reac, uni_p = uni
     start, reac, coef, r2, g, radius, coef_max = reactions
@@ -789,6 +798,8 @@ def robot_range(
     # copies of the probabilities.
     t_mid = t + 0.5 * dt
     q = np.empty(3)
+    q_start = np.empty(3)  # where a robot whose D varies in space reads it
+    noise_stack = np.empty(noise_ops.shape[1] + 1)
     stack = np.empty(rates.stack if rates is not None else 1)
     p_here = np.empty(uni_p.shape[0])
     coef_here = np.empty(coef.shape[0])
@@ -852,7 +863,13 @@ def robot_range(
                     r_sel = uni_reac[e]
             inside = True
             if deferred is None:
-                x0, x1, x2, st = add_noise(d, x0, x1, x2, sigma[s], st)
+                sig = sigma[s]
+                if noise_var[s]:  # Ito: D where the robot stands at the step's start
+                    q_start[0], q_start[1], q_start[2] = p0, p1, p2
+                    n = noise_lengths[s]
+                    D = eval_program(noise_ops[s, :n], noise_args[s, :n], noise_consts[s], q_start, t, noise_stack)
+                    sig = math.sqrt(2.0 * D * dt) if D > 0.0 else 0.0
+                x0, x1, x2, st = add_noise(d, x0, x1, x2, sig, st)
                 x0, x1, x2, inside = settle(d, p0, p1, p2, x0, x1, x2, lower, upper, kind_lo, kind_hi, walls)
             elif walls is not None:  # the shortcut's drift: a flight
                 x0, x1, x2, absorbed, near = fly(d, p0, p1, p2, x0, x1, x2, walls)

@@ -23,6 +23,7 @@ import numpy as np
 from scipy.special import gammainc
 
 from adrswarm.encounter import encounter_rule, switch_probabilities
+from adrswarm.expression import padded_programs
 from adrswarm.micro.compiled import Box, Candidates, Fields, Motion, Outcomes, Rates, Switches
 from adrswarm.micro.limits import coarse_step_problem, largest_per_partner, species_csr, zero_radius_problem
 from adrswarm.motion import block_program
@@ -98,8 +99,8 @@ def step_sigma(expr, t: float, dt: float, d: int) -> float:
 
 
 def _schedule_problems(scenario, options, schedule, encounters, robot_pairs, shortcut) -> list[str]:
-    """A D of t moves a robot's sigma each step; what is planned once from sigma must not read
-    it: the shortcut's encounter kernel, the default sensing radius r_e = sigma, robot pairs."""
+    """A D that varies moves a robot's sigma; what is planned once from sigma must not read it:
+    the shortcut's encounter kernel, the default sensing radius r_e = sigma, robot pairs."""
     varying = {s for s, _ in schedule}
     names = scenario.species_names
     out = []
@@ -107,7 +108,7 @@ def _schedule_problems(scenario, options, schedule, encounters, robot_pairs, sho
         if a in varying and (shortcut or options.r_e is None):
             what = "the shortcut's encounter kernel" if shortcut else "the default sensing radius r_e = sigma"
             out.append(
-                f"reactions[{rs[0]}]: {names[a]}'s D varies in time, and {what} would vary with it; use "
+                f"reactions[{rs[0]}]: {names[a]}'s D varies, and {what} would vary with it; use "
                 "encounter = 'policy' with options.micro.r_e given"
             )
     for (a, b), rs in sorted(robot_pairs.items()):
@@ -154,14 +155,16 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
     if n_s > MAX_SPECIES:
         problems.append(f"the micro model supports at most {MAX_SPECIES} species, got {n_s}")
     problems += output_step_problems(scenario.output_times(), dt)
-    problems += varying_diffusion_problems(
-        scenario, "the micro model's D may depend on t alone so far", time=True, instead="; run the macro model (fv)"
-    )
+    if options.encounter == "shortcut":
+        problems += varying_diffusion_problems(
+            scenario, "the shortcut adds the noise after the drift", time=True, instead="; use encounter = 'policy'"
+        )
 
     motion_names = list(scenario.motions)
     motion_id = np.full(n_s, -1, dtype=np.int64)
     sigma = np.zeros(n_s)
-    schedule = []  # (species, D expression of t) for a D that varies in time
+    schedule = []  # (species, D expression of t) for a D that varies in time alone
+    noise = [None] * n_s  # the D expression of a species whose D varies in space
     vdt = np.zeros((n_s, d))
     for s in range(n_s):
         spec = scenario.species[s]
@@ -169,7 +172,10 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
             continue
         motion = scenario.motions[spec.motion]
         motion_id[s] = motion_names.index(spec.motion)
-        if motion.D_varies:  # of t alone (or refused above): the driver sets sigma before each step
+        if motion.D_varies and motion.D_expression.variables() - {"t"}:  # read per robot by the kernel
+            noise[s] = motion.D_expression
+            sigma[s] = math.sqrt(2.0 * scenario.diffusion_bounds[spec.motion] * dt)
+        elif motion.D_varies:  # of t alone: the driver sets sigma before each step
             schedule.append((s, motion.D_expression))
             sigma[s] = step_sigma(motion.D_expression, 0.0, dt, d)
         else:
@@ -283,7 +289,8 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
 
     pair_plan, pair_problems = plan_pairs(scenario, options, robot_pairs, sigma)
     problems += pair_problems
-    problems += _schedule_problems(scenario, options, schedule, encounters, robot_pairs, shortcut)
+    varying = schedule + [(s, e) for s, e in enumerate(noise) if e is not None]
+    problems += _schedule_problems(scenario, options, varying, encounters, robot_pairs, shortcut)
     largest_sigma = math.sqrt(2.0 * float(np.max(scenario.diffusion(), initial=0.0)) * dt)  # a D of t: its largest
     if problems:
         raise ScenarioError(problems)
@@ -302,6 +309,7 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
     if shortcut:
         with np.errstate(divide="ignore"):
             g = np.where(sigma > 0, 1.0 / (2.0 * sigma**2), 0.0)
+    noise_ops, noise_args, noise_consts, noise_lengths, _ = padded_programs(noise)
     programs = rate_programs(net)
     rates = None
     if programs.any_var:
@@ -322,7 +330,18 @@ def make_plan(scenario, options: MicroOptions) -> Plan:
         mass=m,
         shortcut=shortcut,
         mobile=mobile,
-        motion=Motion(motion_id=motion_id, sigma=sigma, vdt=vdt, mot_uniform=mot_uniform, dt=float(dt)),
+        motion=Motion(
+            motion_id=motion_id,
+            sigma=sigma,
+            vdt=vdt,
+            mot_uniform=mot_uniform,
+            dt=float(dt),
+            noise_var=np.array([e is not None for e in noise], dtype=np.bool_),
+            noise_ops=noise_ops,
+            noise_args=noise_args,
+            noise_consts=noise_consts,
+            noise_lengths=noise_lengths,
+        ),
         fields=fields,
         reactions=Candidates(
             start=enc_start,
