@@ -152,7 +152,7 @@ def test_units_of_a_d_table_are_converted():
 @pytest.mark.parametrize(
     ("model", "options", "message"),
     [
-        ("micro", {}, "the micro model takes one D per motion so far"),
+        ("micro", {}, "the shortcut adds the noise after the drift"),
         ("macro", {"method": "sph"}, "SPH takes one D per particle set"),
         ("macro", {"method": "fv", "fv": {"advection": "comoving"}}, "the co-moving scheme takes one D"),
         ("macro", {"method": "fv", "fv": {"advection": "flux", "diffusion": "split"}}, "split diffusion"),
@@ -202,3 +202,66 @@ def test_the_ito_walk_gathers_as_the_flux_scheme_says():
     assert chi2 < 27.88, (chi2, counts, n * p)  # measured 6.9 (seeds 1, 2, 3: 4.3, 15.8, 15.8)
     uniform = float(np.sum((counts - n / 10) ** 2 / (n / 10)))
     assert uniform > 1000  # the walk is not Fickian: measured 4588
+
+
+def _timed_walk(**extra):
+    tables = {"Dt": {"axes": ["t"], "t": [0.0, 1.0], "values": [0.001, 0.003], "units": "m^2/s"}}
+    return box_scenario(
+        2,
+        motions={"m": {"velocity": [0.0, 0.0], "D_act": "Dt"}},
+        tables=tables,
+        domain={"lower": [0.0, 0.0], "upper": [2.0, 2.0], "boundary": "reflecting"},
+        initial=[
+            {
+                "species": "A",
+                "region": {"shape": "rectangle", "lower": [0.9, 0.9], "upper": [1.1, 1.1]},
+                "concentration": 1.0,
+            }
+        ],
+        population={"n_robots": 20_000},
+        time={"dt": 0.01, "t_end": 1.0, "output_every": 1.0},
+        **extra,
+    )
+
+
+def test_micro_robots_step_with_the_d_of_the_step_start():
+    """Each step's displacement has variance 2 D(t_n) dt per axis (Ito: D at the step's start),
+    so after n steps the variance is 2 dt sum_n D(t_n) = 0.00398 here; 2e4 robots and two axes
+    estimate it to sqrt(2 / 4e4) = 0.7 % (one standard error): held to four."""
+    from adrswarm.micro.run import Simulation
+
+    s = _timed_walk()
+    sim = Simulation(s, s.options.micro, seed=3)
+    start = sim.state.pos.copy()
+    sim.advance(100)
+    moved = sim.state.pos - start
+    expected = 2 * 0.01 * sum(0.001 + 0.002 * n * 0.01 for n in range(100))
+    np.testing.assert_allclose(expected, 0.00398)
+    assert abs(np.mean(moved**2) / expected - 1) < 4 * np.sqrt(2 / moved.size)
+
+
+def test_micro_refuses_a_d_of_time_where_sigma_is_planned_once():
+    s = _timed_walk(
+        species=[{"name": "A", "motion": "m"}, {"name": "F"}],
+        reactions=[("A + F -> A + F", 1.0)],
+    )
+    with pytest.raises(ScenarioError, match="A's D varies, and the shortcut's encounter kernel"):
+        simulate(s, "micro")
+
+
+def test_micro_robots_gather_where_d_is_small_as_the_flux_scheme_says():
+    """The micro model's Ito step in the closed box of the FV test: 2e4 robots' cells at t = 8
+    against the FV stationary cell masses (chi-square, 9 degrees of freedom, 1e-3 level)."""
+    s = _closed_box("Dx", D_LINEAR, t_end=8.0, population={"n_robots": 20_000}).replace(
+        time={"dt": 5e-4, "t_end": 8.0, "output_times": [0.0, 8.0]}
+    )
+    fv = simulate(s, "macro", method="fv", fv={"advection": "flux", "refine": 2})
+    c = fv["concentration"].isel(time=-1).sel(species="A").values
+    p = c / c.sum()
+    micro = simulate(s, "micro", seed=11, encounter="policy")
+    cm = micro["concentration"].isel(time=-1).sel(species="A").values  # robots x m / V_c per cell
+    n = 20_000
+    counts = cm / cm.sum() * n
+    np.testing.assert_allclose(counts, np.round(counts), atol=1e-6)  # whole robots, none lost
+    chi2 = float(np.sum((counts - n * p) ** 2 / (n * p)))
+    assert chi2 < 27.88, (chi2, counts, n * p)  # measured 12.1 (seed 12: 5.8; a uniform density: 4455)
