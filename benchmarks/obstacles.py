@@ -12,6 +12,8 @@ Figures (``python benchmarks/obstacles.py [--quick] [--json out.json]``):
   the robots per region (the output cells' masses summed over quarters of the field), a micro
   ensemble (``--seeds`` runs of ``--robots`` robots: mean and standard error over seeds) against
   the FV model, and each flight's wall time against the same flight without obstacles.
+* **FV cost** (``--fv-cost REFINE``, :func:`fv_cost`): the barn's FV flight in CPU seconds on
+  the active box and on every cell, against the flights without obstacles (flux and default).
 """
 
 from __future__ import annotations
@@ -177,6 +179,40 @@ def accuracy_table(name: str, names, levels, seeds: int, robots: int, log=print)
     }
 
 
+def fv_cost(refine: int, log=print) -> dict:
+    """CPU seconds of the barn's FV flight at ``refine`` (1 thread, in this process, each kernel
+    compiled first): among the obstacles on the active box (the default) and on every cell
+    (``threshold = 0``), and without the obstacles by the flux scheme and by the default one;
+    P1, P2, W at the end of each."""
+    import adrswarm
+    from adrswarm.scenario import load_scenario
+
+    s = load_scenario(HERE.parent / "examples" / "pollination-barn.toml")
+    free = s.replace(obstacles=[], outline=None, map=None)
+    cases = {
+        "obstacles, active box": (s, {}),
+        "obstacles, every cell": (s, {"threshold": 0.0}),
+        "free, flux": (free, {"advection": "flux"}),
+        "free, default": (free, {}),
+    }
+    short = {"dt": 0.002, "t_end": 0.05, "output_every": 0.05}
+    out = {}
+    for name, (sc, fv) in cases.items():
+        sc = sc.with_options("macro", fv={"refine": refine, **fv})
+        adrswarm.simulate(sc.replace(time=short), model="macro", method="fv")  # compiled outside the timing
+        t0 = time.process_time()
+        r = adrswarm.simulate(sc, model="macro", method="fv")
+        out[name] = {"cpu_seconds": time.process_time() - t0, "P1 P2 W": list(_masses(r, ("P1", "P2", "W")))}
+    ref = out["free, default"]["cpu_seconds"]
+    for name, row in out.items():
+        row["x_free_default"] = row["cpu_seconds"] / ref
+        log(
+            f"  refine {refine} {name:22s} cpu {row['cpu_seconds']:7.2f} s  "
+            f"{row['x_free_default']:6.2f}x the free default  P1 P2 W {' '.join(f'{m:.6g}' for m in row['P1 P2 W'])}"
+        )
+    return out
+
+
 def _print_accuracy(row: dict) -> None:
     levels = row["levels"]
     print(
@@ -230,9 +266,13 @@ def main(argv=None) -> dict:
     parser.add_argument("--no-cost", action="store_true", help="skip the micro step cost")
     parser.add_argument("--seeds", type=int, default=4, help="micro runs per example")
     parser.add_argument("--robots", type=int, default=30_000, help="robots per micro run")
+    parser.add_argument("--fv-cost", type=int, metavar="REFINE", help="only the barn's FV flight cost at REFINE (CPU)")
     args = parser.parse_args(argv)
     report = {"load_average": os.getloadavg()}
     t0 = time.perf_counter()
+    if args.fv_cost:
+        report["fv_cost"] = fv_cost(args.fv_cost)
+        args.no_cost = True
     if not args.no_cost:
         _cost(args, report)
     if args.accuracy:

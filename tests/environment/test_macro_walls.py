@@ -45,6 +45,69 @@ def test_mass_conserved_to_rounding_in_a_closed_domain_with_holes():
     assert solver.x[0].sum() * solver.volume == pytest.approx(mass[0], rel=1e-12)
 
 
+def _blob(boundary, reactions=(), species=None, initial=()):
+    """A swarm (A) launched from a small square, drifting past the holes for 1.5 time units."""
+    return box_scenario(
+        domain={**CLOSED, "boundary": boundary},
+        obstacles=HOLES,
+        reactions=reactions,
+        species=species,
+        initial=[
+            {
+                "species": "A",
+                "concentration": 1.0,
+                "region": {"shape": "rectangle", "lower": [0.02, 0.55], "upper": [0.12, 0.65]},
+            },
+            *initial,
+        ],
+        time={"dt": 0.01, "t_end": 1.5, "output_every": 0.5},
+        motions={"m": {"velocity": [0.4, "0.1 * sin(6 * x)"], "D_act": 0.002}},
+    )
+
+
+def test_active_box_keeps_mass_to_rounding_in_a_closed_domain():
+    solver = _solver(_blob("reflecting"), refine=4)
+    mass0 = solver.x[0].sum()
+    sizes = []
+    for t in (0.05, 0.5, 1.0, 1.5):
+        solver.step_to(t, lambda: None)
+        lo, hi = solver.box
+        sizes.append(np.prod(hi - lo) / np.prod(solver.grid_n))
+        assert abs(solver.x[0].sum() - mass0) < 1e-12 * mass0
+    # the box starts around the swarm (a tenth of the side, widened by the reach of the steps:
+    # 0.32 of the cells at t = 0.05) and grows with the spread of its tails above 1e-9 of the
+    # peak (the whole square by t = 1): mass is conserved while it is partial and after
+    assert sizes[0] < 0.5 and sizes[-1] == 1.0
+
+
+def test_active_box_agrees_with_every_cell_within_the_threshold():
+    # an open domain, a flower species F and a reaction: the box against every cell
+    # (threshold 0); what the box leaves out is below 1e-9 of the peak in each cell
+    s = _blob(
+        "open",
+        reactions=[("A + F -> A + P", 5.0)],
+        species=[{"name": "A", "motion": "m"}, {"name": "F"}, {"name": "P"}],
+        initial=[
+            {
+                "species": "F",
+                "concentration": 1.0,
+                "region": {"shape": "rectangle", "lower": [0.5, 0.0], "upper": [0.6, 1.0]},
+            }
+        ],
+    )
+    th, top, area, t_end, k, perimeter = 1e-9, 1.0, 1.0, 1.5, 5.0, 4.0
+    v = 0.4 + 0.1 + 0.002 / 0.025  # the speeds along x and y plus D / h: a face's flux per concentration
+    runs = [adrswarm.simulate(s, model="macro", method="fv", fv={"refine": 4, "threshold": x}) for x in (th, 0.0)]
+    # Bound on what the box leaves out, in mass: the A kept in cells below the threshold (th top
+    # area), the reaction it skips there (k th top F t_end area, F <= 1) and the flux through
+    # the box's ends (v th top perimeter t_end)
+    bound = th * top * area * (1 + k * t_end) + v * th * top * perimeter * t_end
+    for var in ("mass", "left"):
+        a, b = runs[0][var].values, runs[1][var].values
+        assert np.all(np.abs(a - b) <= bound)
+    assert runs[1]["mass"].sel(species="P").values[-1] > 0.01  # the reaction ran
+
+
 def test_pure_diffusion_tends_to_uniform_over_the_free_area():
     s = box_scenario(
         domain=CLOSED,

@@ -37,7 +37,8 @@ class FiniteVolumeOptions(BaseModel):
         co-moving robot grid reaches beyond the initial robots on open axes.
     threshold : float, robot cells whose every mobile concentration is below ``threshold`` times
         the largest initial mobile concentration are neither reacted nor diffused (their mass is
-        kept); 0 processes every cell.
+        kept); among obstacles the flux scheme works on the box of cells above it (widened by its
+        stencil's reach over a step); 0 processes every cell.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)

@@ -399,7 +399,7 @@ def _limited_slope(a, b, limiter):
 
 
 @jit(parallel=True)
-def flux_last_axis(x, u, D, h, mode, limiter, out, line_outflow, blocked, walls):
+def flux_last_axis(x, u, D, h, mode, limiter, out, line_outflow, blocked, walls, closed_lo, closed_hi):
     r"""Add ``-(F_{i+1/2} - F_{i-1/2}) / h`` along the last axis of ``x`` [a, b, n] to ``out``.
 
     F = u+ x_L + u- x_R - D (x_{i+1} - x_i) / h with MUSCL states ``x_L``, ``x_R`` (limited
@@ -412,7 +412,9 @@ def flux_last_axis(x, u, D, h, mode, limiter, out, line_outflow, blocked, walls)
     with the outflow; a free cell's slope toward a blocked neighbour is zero (a mirror). Lines
     run in parallel; ``line_outflow`` float64 [>= a * b] is scratch. Returns the outflow through
     the ends and absorbing faces, summed line by line in order (the same on any number of
-    threads), divided by h [conc/time].
+    threads), divided by h [conc/time]. ``closed_lo`` / ``closed_hi``: the line's first / last
+    face carries nothing and its ghosts mirror, whatever ``mode`` (the end of an active box
+    inside the domain, :class:`adrswarm.macro.fv.flux.FluxSolver`).
     """
     na, nb, n = x.shape
     for line in prange(na * nb):
@@ -421,16 +423,19 @@ def flux_last_axis(x, u, D, h, mode, limiter, out, line_outflow, blocked, walls)
         cell = np.empty(n + 4)
         kind = np.zeros(n + 4, dtype=np.int8)
         for i in range(-2, n + 2):
+            m = mode
+            if (i < 0 and closed_lo) or (i >= n and closed_hi):
+                m = REFLECTING
             if 0 <= i < n:
                 v = x[ia, ib, i]
                 if walls:
                     kind[i + 2] = blocked[ia, ib, i]
-            elif mode == OPEN:
+            elif m == OPEN:
                 v = 0.0
             else:
-                v = x[ia, ib, _wrap(i, n, mode)]
+                v = x[ia, ib, _wrap(i, n, m)]
                 if walls:
-                    kind[i + 2] = blocked[ia, ib, _wrap(i, n, mode)]
+                    kind[i + 2] = blocked[ia, ib, _wrap(i, n, m)]
             cell[i + 2] = v
         # limited slope of cells -1 .. n (slope[i + 1]), each used by its two faces
         slope = np.empty(n + 2)
@@ -447,6 +452,11 @@ def flux_last_axis(x, u, D, h, mode, limiter, out, line_outflow, blocked, walls)
         lost = 0.0
         for f in range(n + 1):
             # face f lies between cells f - 1 and f (indices shifted by 2 in ``cell``)
+            if (f == 0 and closed_lo) or (f == n and closed_hi):
+                if f > 0:
+                    out[ia, ib, f - 1] += prev / h
+                prev = 0.0
+                continue
             c_m1 = cell[f + 1]
             c_0 = cell[f + 2]
             vel = u[ia, ib, f]

@@ -81,6 +81,35 @@ class FluxSolver:
         self.split = plan.split_diffusion
         self.grid_n = np.array(shape[::-1], dtype=np.int64)  # (nx, ny, nz)
         self.diffusion = ExactDiffusion(self.D, self.h, d, self.mode, self.grid_n) if self.split else None
+        # Among obstacles, each step works on the active box: the cells where some mobile
+        # species exceeds ``fv.threshold`` times the largest initial mobile concentration,
+        # widened by how far the stencil reaches in a step (2 cells a stage: the MUSCL states).
+        # Outside it nothing moves or reacts (its mass is kept, as the co-moving scheme keeps
+        # its cells below the threshold); the box's ends inside the domain carry no flux, so mass
+        # is conserved to rounding. Only where every reaction has a mobile reactant (otherwise a
+        # reaction could run anywhere) and never without obstacles (those runs stay as they were).
+        self.mobile_index = np.flatnonzero(is_mob)
+        every_mobile = all(any(is_mob[q] for q in row if q >= 0) for row in scenario.network.reactants)
+        top = float(self.x[is_mob].max(initial=0.0))
+        self.box_threshold = fv.threshold * top if self.walls and every_mobile and fv.threshold > 0 else None
+        self.box_reach = 2 * len(self.rk_b) + 1
+        self.box = (np.zeros(3, dtype=np.int64), self.grid_n.copy())
+
+    def _active_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lo, hi)`` int64 [3] (x, y, z) cells of this step's active box (the whole grid
+        without a threshold, and along periodic axes)."""
+        full_lo, full_hi = np.zeros(3, dtype=np.int64), self.grid_n.copy()
+        if self.box_threshold is None:
+            return full_lo, full_hi
+        lo, hi = np.zeros(3, dtype=np.int64), np.zeros(3, dtype=np.int64)
+        _k.active_box(self.x[self.mobile_index], full_lo, full_hi, self.box_threshold, lo, hi)
+        if np.all(hi <= lo):
+            return lo, lo.copy()  # nothing above the threshold: nothing moves
+        lo = np.maximum(lo - self.box_reach, 0)
+        hi = np.minimum(hi + self.box_reach, full_hi)
+        periodic = np.asarray(self.mode) == PERIODIC
+        lo[periodic], hi[periodic] = 0, full_hi[periodic]
+        return lo, hi
 
     def _face_velocities(self, field, faces, t):
         out = []
@@ -102,30 +131,43 @@ class FluxSolver:
         return out
 
     def rhs(self, x, t, out) -> np.ndarray:
-        """d x / dt into ``out``; returns the outflow rate through open boundaries per species
-        [mass/time]."""
+        """d x / dt into ``out`` (zero outside the active box ``self.box``); returns the
+        outflow rate through open boundaries per species [mass/time]."""
         out[:] = 0.0
         outflow = np.zeros(x.shape[0])
+        lo, hi = self.box
+        if np.any(hi <= lo):
+            return outflow
+        cells = tuple(slice(lo[a], hi[a]) for a in (2, 1, 0))  # (z, y, x) of the box
+        blocked = self.blocked[cells] if self.walls else self.blocked
         for members, field, faces, cached in self.motions:
             velocities = cached if cached is not None else self._face_velocities(field, faces, t)
             for a in range(self.dim):
                 perm = _PERMS[a]
-                u = velocities[a].transpose(perm)
+                ax = 2 - a
+                faces_of = list(cells)
+                faces_of[ax] = slice(lo[a], hi[a] + 1)
+                u = velocities[a][tuple(faces_of)].transpose(perm)
                 for s in members:
                     outflow[s] += _k.flux_last_axis(
-                        x[s].transpose(perm),
+                        x[s][cells].transpose(perm),
                         u,
                         0.0 if self.split else self.D[s],
                         self.h[a],
                         self.mode[a],
                         self.limiter,
-                        out[s].transpose(perm),
+                        out[s][cells].transpose(perm),
                         self.line_outflow,
-                        self.blocked.transpose(perm),
+                        blocked.transpose(perm),
                         self.walls,
+                        lo[a] > 0,
+                        hi[a] < self.grid_n[a],
                     )
         if self.net.n_reactions:
-            _k.add_reaction_rates(x, out, self.net.fixed, where(self.lower, self.h, self.dim, t))
+            corner = self.lower + self.h[: self.dim] * lo[: self.dim]
+            _k.add_reaction_rates(
+                x[(slice(None), *cells)], out[(slice(None), *cells)], self.net.fixed, where(corner, self.h, self.dim, t)
+            )
         return outflow * self.volume
 
     def _diffuse(self, dt: float) -> None:
@@ -139,6 +181,7 @@ class FluxSolver:
         split off)."""
         acc, kk, stage = self._buffers
         acc[:] = 0.0
+        self.box = self._active_box()
         lost = np.zeros(self.x.shape[0])
         for c, b in zip(self.rk_c, self.rk_b):
             if c == 0.0:
