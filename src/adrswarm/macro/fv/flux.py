@@ -11,7 +11,8 @@ the step limit checked by :func:`adrswarm.macro.fv.plan.plan`; when diffusion wo
 that limit, it is split off instead (option ``diffusion``) and solved exactly by the lattice heat
 kernel in two half steps around each advection-reaction step (Strang). Open boundaries absorb
 (elements that cross them leave, as in the micro model; the mass that left is recorded),
-reflecting ones carry no flux, periodic ones wrap.
+reflecting ones carry no flux, periodic ones wrap. Among obstacles each step works only on the
+active box of cells above ``fv.threshold`` (see :class:`FluxSolver`).
 """
 
 from __future__ import annotations
