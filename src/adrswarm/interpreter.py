@@ -3,7 +3,14 @@ program at one point (:func:`eval_program`) and block register code over many po
 (:func:`eval_block`), sharing one scalar operation (:func:`apply_op`); both give bit-identical
 values. A table inside a program (``OP_TABLE``) is read by :func:`packed_at` from the layout
 :func:`adrswarm.tables.pack` writes. Compiled through the one :func:`adrswarm._jit.jit` wrapper;
-nothing else in the expression and table code imports numba."""
+nothing else in the expression and table code imports numba.
+
+Compile time: the point lookup (:func:`packed_at`, :func:`packed_at_xyzt`, :func:`_slot`,
+:func:`_axis_lookup`) and :func:`apply_op` are real calls, not inlined at numba IR level:
+inlining them into :func:`eval_program` cost 30 CPU s of compilation in every scenario (FV and
+micro compile it even when every rate is a constant), 4.7-5.6 s as calls, for about 10 % more
+time per point lookup. The helpers that take a function as an argument (``cell``, ``axis``) and
+the per-lane corner sum stay inlined (a function argument must be inlined to be cached)."""
 
 from __future__ import annotations
 
@@ -117,7 +124,7 @@ def _axis_with(cell, data, c0, n, u, constant, derivative, inv_h):
     return lo, 1.0 - f, f
 
 
-@jit(inline=True)
+@jit
 def _axis_lookup(data, c0, n, u, constant, derivative, inv_h):
     """:func:`_axis_with` by :func:`_cell` (any axis)."""
     return _axis_with(_cell, data, c0, n, u, constant, derivative, inv_h)
@@ -129,7 +136,7 @@ def _axis_even(data, c0, n, u, constant, derivative, inv_h):
     return _axis_with(_cell_even, data, c0, n, u, constant, derivative, inv_h)
 
 
-@jit(inline=True)
+@jit
 def _slot(data, base, a, na, constant, x, y, z, t):
     """Axis slot a of a packed table: (offset of its cell in the values, the weights of its two
     nodes, the step to the second node); the step is 0 where the second weight is always 0 (an
@@ -186,7 +193,7 @@ def _corner_sum(data, v0, na, a0, b0, s0, a1, b1, s1, a2, b2, s2, a3, b3, s3):
     return total
 
 
-@jit(inline=True)
+@jit
 def packed_at_xyzt(data, base, x, y, z, t):
     """The packed table (:func:`adrswarm.tables.pack`) at ``data[base:]``, at point (x, y, z)
     and time t: the weighted sum over the 2**n_a corners of its cell (up to four axes)."""
@@ -271,14 +278,14 @@ def packed_block(data, base, regs, t, n, out):
         _block_lanes(_axis_lookup, data, v0, na, ns, constant, regs, n, out, slot_t, axis0, axis1, axis2)
 
 
-@jit(inline=True)
+@jit
 def packed_at(data, base, q, t):
     """:func:`packed_at_xyzt` at point q float64 [d] (axes beyond d read 0)."""
     d = q.shape[0]
     return packed_at_xyzt(data, base, q[0] if d > 0 else 0.0, q[1] if d > 1 else 0.0, q[2] if d > 2 else 0.0, t)
 
 
-@jit(inline=True)
+@jit
 def apply_op(op, a, b):
     """The scalar value of opcode ``op`` (arithmetic or function) on a (and b for binary ones)."""
     if op == OP_ADD:
