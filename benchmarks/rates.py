@@ -34,15 +34,16 @@ def scenario(k, n_robots: int, t_end: float):
     return adrswarm.Scenario.from_dict(data)
 
 
-def measure(scenarios: dict, robots: int, steps: int, rounds: int) -> tuple[dict, dict]:
+def measure(scenarios: dict, robots: int, steps: int, rounds: int, macro: dict | None = None) -> tuple[dict, dict]:
     """Per named scenario: micro ns per robot-step over ``steps`` steps after 150 (compiled
     outside the timing; the swarm reaches the first row) and macro CPU seconds of a whole run,
-    rounds interleaved and the fastest round of each kept."""
+    rounds interleaved and the fastest round of each kept; ``macro``: the macro run's options."""
+    macro = macro or {}
     sims = {}
     for name, sc in scenarios.items():
         sims[name] = Simulation(sc, sc.options.micro, seed=1)
         sims[name].advance(150)
-        simulate(sc, model="macro")
+        simulate(sc, model="macro", **macro)
     micro_ns = {name: float("inf") for name in scenarios}
     macro_s = {name: float("inf") for name in scenarios}
     for _ in range(rounds):
@@ -51,7 +52,7 @@ def measure(scenarios: dict, robots: int, steps: int, rounds: int) -> tuple[dict
             sims[name].advance(steps)
             micro_ns[name] = min(micro_ns[name], (time.process_time() - c0) / (steps * robots) * 1e9)
             c0 = time.process_time()
-            simulate(sc, model="macro")
+            simulate(sc, model="macro", **macro)
             macro_s[name] = min(macro_s[name], time.process_time() - c0)
     return micro_ns, macro_s
 

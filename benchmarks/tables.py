@@ -28,13 +28,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 import adrswarm
-from adrswarm.micro.run import Simulation
 
 sys.path.insert(0, str(Path(__file__).parent))
 from rates import measure, report  # noqa: E402  (the same timing loop as the rate benchmark)
@@ -89,27 +87,13 @@ def diffusion_cost(robots: int, steps: int, t_end: float, rounds: int) -> tuple[
     fastest kept."""
     D_act = adrswarm.scenarios.pollination(params="par1").motions["flight"].D_act
     fv = {"method": "fv", "fv": {"advection": "flux", "diffusion": "coupled"}}
-    runs, sims = {}, {}
+    runs = {}
     for name, tables, D in (("constant D", {}, D_act), ("D table", {"Dg": _grid_table(D_act, "ft^2/s")}, "Dg")):
         data = scenario(tables, 10.0, [8.2, 0.0], robots, t_end).to_dict()
         data["motions"]["flight"]["D_act"] = D
         sc = adrswarm.Scenario.from_dict(data)
-        sc = sc.with_options("micro", encounter="policy", r_e=(2.0 * D_act * sc.time.dt) ** 0.5)
-        runs[name] = sc
-        adrswarm.simulate(sc, "macro", **fv)  # compile and fill the caches
-        sims[name] = Simulation(sc, sc.options.micro, seed=1)
-        sims[name].advance(150)  # compiled, and the swarm at the first row
-    micro_ns = {name: float("inf") for name in runs}
-    macro_s = {name: float("inf") for name in runs}
-    for _ in range(rounds):
-        for name, sc in runs.items():
-            c0 = time.process_time()
-            sims[name].advance(steps)
-            micro_ns[name] = min(micro_ns[name], (time.process_time() - c0) / (steps * robots) * 1e9)
-            c0 = time.process_time()
-            adrswarm.simulate(sc, "macro", **fv)
-            macro_s[name] = min(macro_s[name], time.process_time() - c0)
-    return micro_ns, macro_s
+        runs[name] = sc.with_options("micro", encounter="policy", r_e=(2.0 * D_act * sc.time.dt) ** 0.5)
+    return measure(runs, robots, steps, rounds, macro=fv)
 
 
 def main() -> None:
